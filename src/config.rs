@@ -1,0 +1,293 @@
+//! Scene files (TOML): which mesh or phantom, the seed, and every bake and shading parameter,
+//! including which effects the scene enables. Unknown keys are errors, so a typo is reported
+//! with its line instead of silently falling back to a default.
+
+use crate::scene::centerline::CenterlineParams;
+use crate::scene::lapped::LappedParams;
+use crate::scene::phantom::PhantomParams;
+use crate::scene::textures::TextureParams;
+use crate::scene::topology::Orientation;
+use crate::scene::zline::ZlineParams;
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+
+/// The built-in scene: the phantom with every effect on.
+pub const DEFAULT_SCENE: &str = include_str!("../assets/scenes/phantom.toml");
+
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigError {
+    #[error("{file}: cannot read: {source}")]
+    Io {
+        file: String,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error("{file}: {msg}")]
+    Toml { file: String, msg: String },
+    #[error("{file}: {msg}")]
+    Invalid { file: String, msg: String },
+}
+
+/// A mesh from a file.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MeshSource {
+    /// OFF, OBJ, STL or ESFF; relative to the scene file.
+    pub path: String,
+    /// Merge coincident vertices (default: only for STL, which has no shared vertices).
+    pub weld: Option<bool>,
+    /// Weld distance as a fraction of the bounding-box diagonal.
+    #[serde(default = "default_weld")]
+    pub weld_tolerance: f64,
+    #[serde(default)]
+    pub orientation: Orientation,
+}
+
+fn default_weld() -> f64 {
+    1e-6
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct MucousParams {
+    /// §4.5: chance that a patch carries mucous.
+    pub probability: f64,
+}
+
+impl Default for MucousParams {
+    fn default() -> Self {
+        Self { probability: 0.04 }
+    }
+}
+
+/// Blinn-Phong material (§3.2).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Material {
+    pub ambient: [f32; 3],
+    pub diffuse: [f32; 3],
+    pub specular: [f32; 3],
+    /// Shininess η (the thesis shows 24 and 40).
+    pub shininess: f32,
+    /// Which gloss map masks the specular term: 1 or 2 (§4.4).
+    pub gloss_map: u8,
+}
+
+impl Default for Material {
+    fn default() -> Self {
+        Self {
+            ambient: [0.12, 0.08, 0.08],
+            diffuse: [1.0, 1.0, 1.0],
+            specular: [0.9, 0.9, 0.9],
+            shininess: 24.0,
+            gloss_map: 1,
+        }
+    }
+}
+
+/// Effects a scene can enable; anything not listed costs nothing.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Effect {
+    LappedBlending,
+    NormalMap,
+    Gloss,
+    Mucous,
+    Zline,
+    Tube,
+    Redout,
+    LensDistortion,
+    Vignette,
+}
+
+impl Effect {
+    pub const ALL: [Effect; 9] = [
+        Effect::LappedBlending,
+        Effect::NormalMap,
+        Effect::Gloss,
+        Effect::Mucous,
+        Effect::Zline,
+        Effect::Tube,
+        Effect::Redout,
+        Effect::LensDistortion,
+        Effect::Vignette,
+    ];
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Effects {
+    pub enabled: Vec<Effect>,
+}
+
+impl Default for Effects {
+    fn default() -> Self {
+        Self {
+            enabled: Effect::ALL.to_vec(),
+        }
+    }
+}
+
+impl Effects {
+    pub fn has(&self, e: Effect) -> bool {
+        self.enabled.contains(&e)
+    }
+}
+
+/// A scene file.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SceneFile {
+    /// Drives every random choice (patch order and frames, mucous, textures).
+    #[serde(default)]
+    pub seed: u64,
+    pub mesh: Option<MeshSource>,
+    pub phantom: Option<PhantomParams>,
+    #[serde(default)]
+    pub lapped: LappedParams,
+    #[serde(default)]
+    pub mucous: MucousParams,
+    #[serde(default)]
+    pub centerline: CenterlineParams,
+    #[serde(default)]
+    pub zline: ZlineParams,
+    #[serde(default)]
+    pub material: Material,
+    #[serde(default)]
+    pub textures: TextureParams,
+    #[serde(default)]
+    pub effects: Effects,
+}
+
+/// A parsed scene and the folder its relative paths start from.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Scene {
+    pub file: SceneFile,
+    pub base_dir: PathBuf,
+    /// Where it came from, for messages.
+    pub name: String,
+}
+
+impl Scene {
+    /// Parse scene TOML; `name` is used in messages.
+    pub fn parse(name: &str, text: &str, base_dir: &Path) -> Result<Self, ConfigError> {
+        let file: SceneFile = toml::from_str(text).map_err(|e| ConfigError::Toml {
+            file: name.to_string(),
+            msg: e.to_string().trim_end().to_string(),
+        })?;
+        let invalid = |msg: String| ConfigError::Invalid {
+            file: name.to_string(),
+            msg,
+        };
+        if file.mesh.is_some() && file.phantom.is_some() {
+            return Err(invalid("give either [mesh] or [phantom], not both".into()));
+        }
+        let l = &file.lapped;
+        if !(0.0..90.0).contains(&l.angle_tolerance_deg) {
+            return Err(invalid(format!(
+                "[lapped] angle_tolerance_deg = {} must be in 0..90",
+                l.angle_tolerance_deg
+            )));
+        }
+        if !(l.texels_per_mm > 0.0 && l.texels_per_mm.is_finite()) {
+            return Err(invalid("[lapped] texels_per_mm must be a positive number".into()));
+        }
+        if l.blend_rings > 2 {
+            return Err(invalid(format!("[lapped] blend_rings = {} must be 0, 1 or 2", l.blend_rings)));
+        }
+        if !(0.0..=1.0).contains(&file.mucous.probability) {
+            return Err(invalid("[mucous] probability must be in 0..1".into()));
+        }
+        if !(file.centerline.step_mm > 0.0 && file.centerline.sample_mm > 0.0) {
+            return Err(invalid("[centerline] step_mm and sample_mm must be positive".into()));
+        }
+        if !(4..=8192).contains(&file.textures.size) {
+            return Err(invalid(format!("[textures] size = {} must be in 4..8192", file.textures.size)));
+        }
+        if !(1..=2).contains(&file.material.gloss_map) {
+            return Err(invalid("[material] gloss_map must be 1 or 2".into()));
+        }
+        if let Some(p) = &file.phantom
+            && !(200..=20_000_000).contains(&p.triangles)
+        {
+            return Err(invalid(format!("[phantom] triangles = {} must be in 200..20000000", p.triangles)));
+        }
+        Ok(Self {
+            file,
+            base_dir: base_dir.to_path_buf(),
+            name: name.to_string(),
+        })
+    }
+
+    /// Read a scene file from disk.
+    pub fn load(path: &Path) -> Result<Self, ConfigError> {
+        let name = path.display().to_string();
+        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Io {
+            file: name.clone(),
+            source,
+        })?;
+        let base = path.parent().unwrap_or(Path::new(".")).to_path_buf();
+        Self::parse(&name, &text, &base)
+    }
+
+    /// The built-in phantom scene.
+    pub fn builtin() -> Self {
+        Self::parse("builtin:phantom", DEFAULT_SCENE, Path::new("."))
+            .expect("the built-in scene parses")
+    }
+
+    /// A scene around a bare mesh file: defaults, and no Z-line (a mesh has no known junction).
+    pub fn for_mesh(path: &Path) -> Self {
+        let mut s = Self::builtin();
+        s.file.phantom = None;
+        s.file.mesh = Some(MeshSource {
+            path: path.display().to_string(),
+            weld: None,
+            weld_tolerance: default_weld(),
+            orientation: Orientation::Auto,
+        });
+        s.file.effects.enabled.retain(|e| *e != Effect::Zline);
+        s.base_dir = PathBuf::from(".");
+        s.name = path.display().to_string();
+        s
+    }
+
+    pub fn resolve(&self, p: &str) -> PathBuf {
+        let p = Path::new(p);
+        if p.is_absolute() { p.to_path_buf() } else { self.base_dir.join(p) }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn builtin_parses_with_every_effect() {
+        let s = Scene::builtin();
+        assert!(s.file.phantom.is_some());
+        for e in Effect::ALL {
+            assert!(s.file.effects.has(e), "{e:?}");
+        }
+    }
+
+    #[test]
+    fn unknown_keys_and_bad_values_are_named() {
+        let e = Scene::parse("s.toml", "seed = 1\n[lapped]\nangle_tolerance = 3\n", Path::new("."))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("s.toml") && e.contains("angle_tolerance") && e.contains("line 3"), "{e}");
+        let e = Scene::parse("s.toml", "[effects]\nenabled = [\"sparkles\"]\n", Path::new("."))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("sparkles"), "{e}");
+        let e = Scene::parse("s.toml", "[mesh]\npath = \"a.off\"\n[phantom]\n", Path::new("."))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("not both"), "{e}");
+        let e = Scene::parse("s.toml", "[lapped]\nblend_rings = 3\n", Path::new("."))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("blend_rings"), "{e}");
+    }
+}

@@ -1,0 +1,13 @@
+//! endobridge: the hardware-in-the-loop core of an endoscopy training simulator.
+//!
+//! The map (see DESIGN.md in the project's shared folder and `README.md`):
+//! - [`config`]: scene files (TOML).
+//! - [`scene`] (pure): meshes in, baked scenes out: topology, normals, lapped-texture
+//!   patches, tangents, centre line, Z-line, textures, the binary cache.
+//! - [`preview`]: CPU pictures of a baked scene for people (patches, tissues, centre line).
+//!
+//! Rig link, kinematics, contact, renderer and service arrive with their issues.
+
+pub mod config;
+pub mod preview;
+pub mod scene;

@@ -1,0 +1,188 @@
+//! The `endobridge` command line: `demo` (the README's main job) and `bake`.
+
+use anyhow::{Context, Result, bail};
+use clap::{Parser, Subcommand};
+use endobridge::config::Scene;
+use endobridge::preview::{self, Colouring};
+use endobridge::scene::{self, BakedScene, Progress, cache};
+use std::path::{Path, PathBuf};
+
+#[derive(Parser)]
+#[command(name = "endobridge", version, about = "Hardware-in-the-loop core for endoscopy training simulators")]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Bake the built-in phantom and write its cache, stats, textures and preview pictures.
+    Demo {
+        /// Folder for everything the demo writes.
+        #[arg(long, default_value = "demo-out")]
+        out: PathBuf,
+        /// Phantom size in triangles.
+        #[arg(long, default_value_t = 100_000)]
+        triangles: usize,
+    },
+    /// Bake a scene (TOML), a mesh (OFF, OBJ, STL, ESFF) or `phantom` into a scene cache.
+    Bake {
+        /// Scene file, mesh file, or `phantom` for the built-in scene.
+        input: String,
+        /// The cache to write (default: the input's name with `.ebscene`).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Also write the bake statistics as JSON here.
+        #[arg(long)]
+        stats: Option<PathBuf>,
+        /// Override the phantom's triangle count.
+        #[arg(long)]
+        triangles: Option<usize>,
+        /// Also write a picture of the patches (PNG) here.
+        #[arg(long)]
+        preview: Option<PathBuf>,
+    },
+}
+
+/// indicatif bar over the bake stages (hidden when stderr is not a terminal).
+struct Bars {
+    bar: indicatif::ProgressBar,
+}
+
+impl Bars {
+    fn new() -> Self {
+        let bar = indicatif::ProgressBar::new(scene::STAGES.len() as u64);
+        bar.set_style(
+            indicatif::ProgressStyle::with_template("{spinner} bake [{bar:30.cyan/blue}] {pos}/{len} {msg:12} {elapsed}")
+                .expect("valid template")
+                .progress_chars("=> "),
+        );
+        Self { bar }
+    }
+}
+
+impl Progress for Bars {
+    fn stage(&self, _i: usize, name: &'static str) {
+        self.bar.set_message(name);
+    }
+    fn done(&self, _i: usize, name: &'static str, ms: f64) {
+        self.bar.println(format!("  {name:<12} {ms:9.1} ms"));
+        self.bar.inc(1);
+    }
+}
+
+fn scene_for(input: &str, triangles: Option<usize>) -> Result<Scene> {
+    let mut s = if input == "phantom" {
+        Scene::builtin()
+    } else {
+        let p = Path::new(input);
+        if !p.exists() {
+            bail!("{input}: no such file (give a scene .toml, a mesh .off/.obj/.stl/.esff, or `phantom`)");
+        }
+        if p.extension().and_then(|e| e.to_str()) == Some("toml") {
+            Scene::load(p)?
+        } else {
+            Scene::for_mesh(p)
+        }
+    };
+    if let Some(n) = triangles {
+        let Some(ph) = s.file.phantom.as_mut().or(None) else {
+            if s.file.mesh.is_some() {
+                bail!("--triangles applies to the phantom, but {input} names a mesh file");
+            }
+            s.file.phantom = Some(scene::phantom::PhantomParams { triangles: n, ..Default::default() });
+            return Ok(s);
+        };
+        ph.triangles = n;
+    }
+    Ok(s)
+}
+
+fn run_bake(scene: &Scene) -> Result<BakedScene> {
+    let bars = Bars::new();
+    let baked = scene::bake(scene, &bars);
+    bars.bar.finish_and_clear();
+    Ok(baked?)
+}
+
+fn write_json(path: &Path, value: &impl serde::Serialize) -> Result<()> {
+    let text = serde_json::to_string_pretty(value)?;
+    cache::write_atomic(path, text.as_bytes())?;
+    Ok(())
+}
+
+fn print_summary(b: &BakedScene) {
+    let s = &b.meta.stats;
+    println!("source            {}", s.source);
+    println!("triangles         {}", s.triangles);
+    println!("vertices          {} ({} duplicated at patch borders)", s.vertices, s.duplicated_vertices);
+    println!("patches           {} ({} single-triangle patches merged)", s.patches, s.single_patches_merged);
+    println!("border triangles  {}", s.border_triangles);
+    println!("edges             {} boundary, {} non-manifold; {} triangles flipped", s.boundary_edges, s.nonmanifold_edges, s.flipped_triangles);
+    println!("uv stretch        mean {:.3}, max {:.3}", s.mean_uv_stretch, s.max_uv_stretch);
+    println!(
+        "centre line       {} points, {:.1} mm, {:.1}% inside the lumen, wall/radius {:.2}",
+        s.centerline_points,
+        s.centerline_length_mm,
+        100.0 * s.centerline_inside_fraction,
+        s.centerline_wall_ratio_mean
+    );
+    if let Some(z) = s.zline_position_mm {
+        println!("z-line            at {z:.1} mm");
+    }
+    println!("mucous patches    {}", s.mucous_patches);
+    println!("non-finite values {}", s.nonfinite_values);
+    println!("bake time         {:.0} ms", s.total_ms);
+}
+
+fn main() -> Result<()> {
+    let cli = Cli::parse();
+    match cli.command {
+        Command::Bake { input, out, stats, triangles, preview: pic } => {
+            let scene = scene_for(&input, triangles)?;
+            let out = out.unwrap_or_else(|| {
+                let stem = if input == "phantom" { "phantom".into() } else { Path::new(&input).with_extension("").display().to_string() };
+                PathBuf::from(format!("{stem}.ebscene"))
+            });
+            let baked = run_bake(&scene)?;
+            cache::save(&out, &baked)?;
+            if let Some(p) = stats {
+                write_json(&p, &baked.meta.stats)?;
+            }
+            if let Some(p) = pic {
+                preview::render(&baked, Colouring::Patches, glam::Vec3::new(0.3, -1.0, 0.1), 900, 1200)
+                    .save(&p)
+                    .with_context(|| format!("{}: cannot write the preview", p.display()))?;
+            }
+            print_summary(&baked);
+            println!("wrote             {}", out.display());
+        }
+        Command::Demo { out, triangles } => {
+            std::fs::create_dir_all(&out).with_context(|| format!("{}: cannot create", out.display()))?;
+            let scene = scene_for("phantom", Some(triangles))?;
+            let baked = run_bake(&scene)?;
+            let cache_path = out.join("phantom.ebscene");
+            cache::save(&cache_path, &baked)?;
+            let t = std::time::Instant::now();
+            let again = cache::load(&cache_path, Some(baked.meta.input_hash))?;
+            let load_ms = t.elapsed().as_secs_f64() * 1e3;
+            if again != baked {
+                bail!("the cache did not load back identically");
+            }
+            write_json(&out.join("stats.json"), &baked.meta.stats)?;
+            for name in baked.meta.textures.iter().map(|t| t.name.clone()) {
+                if let Some(t) = baked.texture(&name) {
+                    t.save_png(&out.join(format!("{name}.png")))?;
+                }
+            }
+            let view = glam::Vec3::new(0.3, -1.0, 0.1);
+            preview::render(&baked, Colouring::Patches, view, 900, 1200).save(out.join("patches.png"))?;
+            preview::render(&baked, Colouring::Tissue, view, 900, 1200).save(out.join("tissue.png"))?;
+            print_summary(&baked);
+            println!("cache             {} ({:.1} MB, loads in {load_ms:.1} ms)", cache_path.display(), std::fs::metadata(&cache_path)?.len() as f64 / 1e6);
+            println!("pictures          {}/patches.png, tissue.png and one PNG per texture", out.display());
+            println!("not yet           rig link, kinematics, contact, renderer: see README");
+        }
+    }
+    Ok(())
+}

@@ -1,0 +1,765 @@
+//! The lumen's centre line (thesis §4.7): what the scope's insertion depth is measured along,
+//! what the tube's tail follows, and what places the Z-line by arc length.
+//!
+//! Two methods:
+//! - [`CenterlineMethod::Thesis`]: slice with planes parallel to z = 0 every `step_mm`, take
+//!   the mean of all intersection points per plane, and smooth them with a cubic B-spline. It
+//!   assumes the tract runs along z and a plane meets it once; on a J-shaped stomach both fail.
+//! - [`CenterlineMethod::March`] (default): walk along the lumen. Each step slices the mesh
+//!   with the plane perpendicular to the current direction, splits the cut into loops, keeps
+//!   the loop nearest the predicted centre (the one connected to the previous centre), moves
+//!   to its centroid and re-slices once with the corrected direction. It starts at the mouth
+//!   (the longest boundary loop) of an open mesh, or at one end of the principal axis of a
+//!   closed one, and stops where no loop continues (the closed end) or the walk turns back.
+//!
+//! Both end in the same B-spline smoothing and arc-length resampling, which are stable with
+//! coincident control points (zero-length spans are skipped, never divided by).
+
+use super::mesh::{Bounds, Mesh};
+use glam::DVec3;
+use serde::{Deserialize, Serialize};
+use std::collections::HashMap;
+
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum CenterlineMethod {
+    Thesis,
+    #[default]
+    March,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct CenterlineParams {
+    pub method: CenterlineMethod,
+    /// Distance between slices.
+    pub step_mm: f64,
+    /// Spacing of the resampled output.
+    pub sample_mm: f64,
+    /// Where to start marching (default: the mouth, or an end of the principal axis).
+    pub start: Option<[f64; 3]>,
+    /// Initial marching direction (default: into the mesh).
+    pub direction: Option<[f64; 3]>,
+}
+
+impl Default for CenterlineParams {
+    fn default() -> Self {
+        Self {
+            method: CenterlineMethod::March,
+            step_mm: 3.0,
+            sample_mm: 1.0,
+            start: None,
+            direction: None,
+        }
+    }
+}
+
+/// A centre line resampled at (nearly) even arc length.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Centerline {
+    pub points: Vec<DVec3>,
+    /// Arc length at each point, from 0 at the start.
+    pub arc_mm: Vec<f64>,
+}
+
+impl Centerline {
+    pub fn length_mm(&self) -> f64 {
+        self.arc_mm.last().copied().unwrap_or(0.0)
+    }
+
+    /// Segment index and fraction for arc length `s`, clamped to the line.
+    fn locate(&self, s: f64) -> (usize, f64) {
+        let n = self.points.len();
+        if n < 2 {
+            return (0, 0.0);
+        }
+        let s = if s.is_finite() { s.clamp(0.0, self.length_mm()) } else { 0.0 };
+        let i = self.arc_mm.partition_point(|&a| a <= s).clamp(1, n - 1) - 1;
+        let len = self.arc_mm[i + 1] - self.arc_mm[i];
+        let f = if len > 0.0 { ((s - self.arc_mm[i]) / len).clamp(0.0, 1.0) } else { 0.0 };
+        (i, f)
+    }
+
+    /// Point at arc length `s` (clamped to the ends).
+    pub fn point_at(&self, s: f64) -> DVec3 {
+        match self.points.len() {
+            0 => DVec3::ZERO,
+            1 => self.points[0],
+            _ => {
+                let (i, f) = self.locate(s);
+                self.points[i].lerp(self.points[i + 1], f)
+            }
+        }
+    }
+
+    /// Unit tangent at arc length `s`; +Z for a line without length.
+    pub fn tangent_at(&self, s: f64) -> DVec3 {
+        if self.points.len() < 2 {
+            return DVec3::Z;
+        }
+        let (i, _) = self.locate(s);
+        (self.points[i + 1] - self.points[i])
+            .try_normalize()
+            .or_else(|| (*self.points.last().unwrap() - self.points[0]).try_normalize())
+            .unwrap_or(DVec3::Z)
+    }
+
+    /// Arc length of the point of the line nearest to each query point (parry's BVH over the
+    /// line's segments). Points are taken relative to `origin` so f32 keeps its digits.
+    pub fn arc_of(&self, queries: &[DVec3], origin: DVec3) -> Vec<f64> {
+        use parry3d::query::PointQueryWithLocation;
+        use parry3d::shape::{Polyline, SegmentPointLocation};
+        use rayon::prelude::*;
+        if self.points.len() < 2 {
+            return vec![0.0; queries.len()];
+        }
+        let verts = self.points.iter().map(|p| (*p - origin).as_vec3()).collect();
+        let line = Polyline::new(verts, None);
+        queries
+            .par_iter()
+            .map(|q| {
+                let (proj, (seg, loc)) =
+                    line.project_local_point_and_get_location((*q - origin).as_vec3(), false);
+                let seg = (seg as usize).min(self.points.len() - 2);
+                let s = match loc {
+                    SegmentPointLocation::OnVertex(k) => self.arc_mm[seg + k as usize],
+                    SegmentPointLocation::OnEdge(_) => {
+                        self.arc_mm[seg] + (proj.point.as_dvec3() + origin - self.points[seg]).length()
+                    }
+                };
+                s.clamp(0.0, self.length_mm())
+            })
+            .collect()
+    }
+}
+
+/// A closed (or, at the edge of the search, open) curve where a plane cuts the mesh.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct CutLoop {
+    pub centroid: DVec3,
+    /// Mean distance of the cut from its centroid.
+    pub mean_radius: f64,
+    pub length: f64,
+}
+
+/// Uniform grid of triangle bounding boxes, for slicing without visiting every triangle.
+pub struct TriangleGrid {
+    origin: DVec3,
+    cell: f64,
+    dims: [usize; 3],
+    offsets: Vec<u32>,
+    items: Vec<u32>,
+}
+
+impl TriangleGrid {
+    pub fn new(mesh: &Mesh, bounds: Bounds) -> Self {
+        let nt = mesh.triangles.len().max(1);
+        let ext = (bounds.max - bounds.min).max(DVec3::splat(1e-9));
+        // about two triangles per cell on a surface, capped to keep memory small
+        let cell = ((ext.x * ext.y + ext.y * ext.z + ext.z * ext.x) * 2.0 / nt as f64 * 4.0)
+            .sqrt()
+            .max(ext.max_element() / 512.0);
+        let dims = [
+            ((ext.x / cell).ceil() as usize).max(1),
+            ((ext.y / cell).ceil() as usize).max(1),
+            ((ext.z / cell).ceil() as usize).max(1),
+        ];
+        let ncell = dims[0] * dims[1] * dims[2];
+        let range = |t: usize| -> ([usize; 3], [usize; 3]) {
+            let [a, b, c] = mesh.corners(t);
+            let lo = (a.min(b).min(c) - bounds.min) / cell;
+            let hi = (a.max(b).max(c) - bounds.min) / cell;
+            let clampi = |v: f64, d: usize| (v.floor().max(0.0) as usize).min(d - 1);
+            (
+                [clampi(lo.x, dims[0]), clampi(lo.y, dims[1]), clampi(lo.z, dims[2])],
+                [clampi(hi.x, dims[0]), clampi(hi.y, dims[1]), clampi(hi.z, dims[2])],
+            )
+        };
+        let mut counts = vec![0u32; ncell + 1];
+        let idx = |x: usize, y: usize, z: usize| (z * dims[1] + y) * dims[0] + x;
+        for t in 0..mesh.triangles.len() {
+            let (lo, hi) = range(t);
+            for z in lo[2]..=hi[2] {
+                for y in lo[1]..=hi[1] {
+                    for x in lo[0]..=hi[0] {
+                        counts[idx(x, y, z) + 1] += 1;
+                    }
+                }
+            }
+        }
+        for i in 0..ncell {
+            counts[i + 1] += counts[i];
+        }
+        let mut fill = counts.clone();
+        let mut items = vec![0u32; counts[ncell] as usize];
+        for t in 0..mesh.triangles.len() {
+            let (lo, hi) = range(t);
+            for z in lo[2]..=hi[2] {
+                for y in lo[1]..=hi[1] {
+                    for x in lo[0]..=hi[0] {
+                        let c = idx(x, y, z);
+                        items[fill[c] as usize] = t as u32;
+                        fill[c] += 1;
+                    }
+                }
+            }
+        }
+        Self {
+            origin: bounds.min,
+            cell,
+            dims,
+            offsets: counts,
+            items,
+        }
+    }
+
+    /// Triangles in cells that meet the plane (`point`, `normal`) within `radius` of `point`.
+    fn near_plane(&self, point: DVec3, normal: DVec3, radius: f64, stamp: &mut Stamp, out: &mut Vec<u32>) {
+        out.clear();
+        stamp.next();
+        let lo = ((point - radius - self.origin) / self.cell).floor();
+        let hi = ((point + radius - self.origin) / self.cell).floor();
+        let half_diag = self.cell * 0.5 * 3f64.sqrt();
+        let cl = |v: f64, d: usize| -> Option<usize> {
+            if v < 0.0 { Some(0) } else if v as usize >= d { None } else { Some(v as usize) }
+        };
+        let (Some(x0), Some(y0), Some(z0)) = (cl(lo.x, self.dims[0]), cl(lo.y, self.dims[1]), cl(lo.z, self.dims[2])) else {
+            return;
+        };
+        if hi.x < 0.0 || hi.y < 0.0 || hi.z < 0.0 {
+            return;
+        }
+        let x1 = (hi.x as usize).min(self.dims[0] - 1);
+        let y1 = (hi.y as usize).min(self.dims[1] - 1);
+        let z1 = (hi.z as usize).min(self.dims[2] - 1);
+        for z in z0..=z1 {
+            for y in y0..=y1 {
+                for x in x0..=x1 {
+                    let centre = self.origin + (DVec3::new(x as f64, y as f64, z as f64) + 0.5) * self.cell;
+                    if (centre - point).dot(normal).abs() > half_diag {
+                        continue;
+                    }
+                    let c = (z * self.dims[1] + y) * self.dims[0] + x;
+                    for &t in &self.items[self.offsets[c] as usize..self.offsets[c + 1] as usize] {
+                        if stamp.mark(t) {
+                            out.push(t);
+                        }
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// Visit marks that reset in O(1).
+struct Stamp {
+    marks: Vec<u32>,
+    now: u32,
+}
+
+impl Stamp {
+    fn new(n: usize) -> Self {
+        Self { marks: vec![0; n], now: 0 }
+    }
+    fn next(&mut self) {
+        self.now = self.now.wrapping_add(1);
+        if self.now == 0 {
+            self.marks.iter_mut().for_each(|m| *m = 0);
+            self.now = 1;
+        }
+    }
+    fn mark(&mut self, t: u32) -> bool {
+        let m = &mut self.marks[t as usize];
+        let fresh = *m != self.now;
+        *m = self.now;
+        fresh
+    }
+}
+
+/// Reusable state for slicing one mesh many times.
+pub struct Slicer<'a> {
+    mesh: &'a Mesh,
+    grid: TriangleGrid,
+    stamp: Stamp,
+    cand: Vec<u32>,
+}
+
+impl<'a> Slicer<'a> {
+    pub fn new(mesh: &'a Mesh) -> Option<Self> {
+        let bounds = mesh.bounds()?;
+        Some(Self {
+            mesh,
+            grid: TriangleGrid::new(mesh, bounds),
+            stamp: Stamp::new(mesh.triangles.len()),
+            cand: Vec::new(),
+        })
+    }
+
+    /// The loops where the plane through `point` with unit `normal` cuts the mesh within
+    /// about `radius` of `point`.
+    pub fn cut(&mut self, point: DVec3, normal: DVec3, radius: f64) -> Vec<CutLoop> {
+        let mut cand = std::mem::take(&mut self.cand);
+        self.grid.near_plane(point, normal, radius, &mut self.stamp, &mut cand);
+        let mut node: HashMap<(u32, u32), u32> = HashMap::new();
+        let mut parent: Vec<u32> = Vec::new();
+        let mut segs: Vec<(u32, DVec3, DVec3)> = Vec::new();
+        fn find(parent: &mut [u32], mut x: u32) -> u32 {
+            while parent[x as usize] != x {
+                parent[x as usize] = parent[parent[x as usize] as usize];
+                x = parent[x as usize];
+            }
+            x
+        }
+        for &t in &cand {
+            let tri = self.mesh.triangles[t as usize];
+            let p = self.mesh.corners(t as usize);
+            // a vertex exactly on the plane counts as above it, so every crossing is two edges
+            let d: [f64; 3] = std::array::from_fn(|k| (p[k] - point).dot(normal));
+            let above = d.map(|x| x >= 0.0);
+            if above[0] == above[1] && above[1] == above[2] {
+                continue;
+            }
+            let mut hits: [(u32, DVec3); 2] = [(0, DVec3::ZERO); 2];
+            let mut n = 0;
+            for k in 0..3 {
+                let j = (k + 1) % 3;
+                if above[k] != above[j] {
+                    let f = d[k] / (d[k] - d[j]);
+                    let x = p[k] + (p[j] - p[k]) * f;
+                    let key = (tri[k].min(tri[j]), tri[k].max(tri[j]));
+                    let next = parent.len() as u32;
+                    let id = *node.entry(key).or_insert_with(|| {
+                        parent.push(next);
+                        next
+                    });
+                    if n < 2 {
+                        hits[n] = (id, x);
+                    }
+                    n += 1;
+                }
+            }
+            if n == 2 {
+                let (a, b) = (find(&mut parent, hits[0].0), find(&mut parent, hits[1].0));
+                if a != b {
+                    parent[a as usize] = b;
+                }
+                segs.push((hits[0].0, hits[0].1, hits[1].1));
+            }
+        }
+        self.cand = cand;
+        // accumulate per component
+        let mut comp: HashMap<u32, (DVec3, f64)> = HashMap::new();
+        let mut roots = Vec::with_capacity(segs.len());
+        for &(id, a, b) in &segs {
+            let r = find(&mut parent, id);
+            roots.push(r);
+            let len = (b - a).length();
+            let e = comp.entry(r).or_insert((DVec3::ZERO, 0.0));
+            e.0 += (a + b) * 0.5 * len;
+            e.1 += len;
+        }
+        let mut spread: HashMap<u32, f64> = HashMap::new();
+        for (&(_, a, b), r) in segs.iter().zip(&roots) {
+            let (sum, len) = comp[r];
+            if len > 0.0 {
+                let c = sum / len;
+                *spread.entry(*r).or_insert(0.0) += ((a + b) * 0.5 - c).length() * (b - a).length();
+            }
+        }
+        let mut loops: Vec<CutLoop> = comp
+            .iter()
+            .filter(|(_, (_, len))| *len > 0.0)
+            .map(|(r, (sum, len))| CutLoop {
+                centroid: *sum / *len,
+                mean_radius: spread.get(r).copied().unwrap_or(0.0) / *len,
+                length: *len,
+            })
+            .collect();
+        // deterministic order whatever the hash map did
+        loops.sort_by(|a, b| a.centroid.to_array().partial_cmp(&b.centroid.to_array()).unwrap_or(std::cmp::Ordering::Equal));
+        loops
+    }
+}
+
+/// Uniform cubic B-spline through `control` (ends clamped by tripling the end points),
+/// evaluated `per_span` times per span.
+pub fn bspline(control: &[DVec3], per_span: usize) -> Vec<DVec3> {
+    if control.len() < 2 {
+        return control.to_vec();
+    }
+    let mut c = Vec::with_capacity(control.len() + 4);
+    c.extend([control[0], control[0]]);
+    c.extend_from_slice(control);
+    let last = *control.last().unwrap();
+    c.extend([last, last]);
+    let mut out = Vec::with_capacity((c.len() - 3) * per_span + 1);
+    for i in 0..c.len() - 3 {
+        for k in 0..per_span {
+            let t = k as f64 / per_span as f64;
+            let (t2, t3) = (t * t, t * t * t);
+            let b0 = (1.0 - t).powi(3) / 6.0;
+            let b1 = (3.0 * t3 - 6.0 * t2 + 4.0) / 6.0;
+            let b2 = (-3.0 * t3 + 3.0 * t2 + 3.0 * t + 1.0) / 6.0;
+            let b3 = t3 / 6.0;
+            out.push(c[i] * b0 + c[i + 1] * b1 + c[i + 2] * b2 + c[i + 3] * b3);
+        }
+    }
+    out.push(last);
+    out
+}
+
+/// Resample a polyline every `spacing` mm of arc length (the last point is kept).
+pub fn resample(poly: &[DVec3], spacing: f64) -> Centerline {
+    let mut out = Centerline::default();
+    let Some(&first) = poly.first() else {
+        return out;
+    };
+    let spacing = if spacing > 0.0 { spacing } else { 1.0 };
+    out.points.push(first);
+    out.arc_mm.push(0.0);
+    let mut s_total = 0.0;
+    let mut next = spacing;
+    for w in poly.windows(2) {
+        let len = (w[1] - w[0]).length();
+        if !(len > 0.0) {
+            continue; // coincident control points: nothing to walk
+        }
+        while next <= s_total + len {
+            let f = (next - s_total) / len;
+            out.points.push(w[0].lerp(w[1], f));
+            out.arc_mm.push(next);
+            next += spacing;
+        }
+        s_total += len;
+    }
+    let last = *poly.last().unwrap();
+    if s_total - out.arc_mm.last().unwrap() > 1e-9 {
+        out.points.push(last);
+        out.arc_mm.push(s_total);
+    }
+    out
+}
+
+/// §4.7: centres of the cuts by planes z = const, every `step` mm.
+pub fn thesis_centres(mesh: &Mesh, step: f64) -> Vec<DVec3> {
+    let Some(b) = mesh.bounds() else { return Vec::new() };
+    let step = if step > 0.0 { step } else { 1.0 };
+    let z0 = b.min.z;
+    let planes = (((b.max.z - z0) / step).floor() as usize + 1).min(1 << 20);
+    let mut acc = vec![(DVec3::ZERO, 0usize); planes];
+    for t in 0..mesh.triangles.len() {
+        let p = mesh.corners(t);
+        let zmin = p[0].z.min(p[1].z).min(p[2].z);
+        let zmax = p[0].z.max(p[1].z).max(p[2].z);
+        let k0 = ((zmin - z0) / step).ceil().max(0.0) as usize;
+        let k1 = (((zmax - z0) / step).floor() as usize).min(planes - 1);
+        for (k, slot) in acc.iter_mut().enumerate().take(k1 + 1).skip(k0) {
+            let z = z0 + k as f64 * step;
+            for e in 0..3 {
+                let (a, c) = (p[e], p[(e + 1) % 3]);
+                if (a.z >= z) != (c.z >= z) {
+                    let f = (z - a.z) / (c.z - a.z);
+                    slot.0 += a.lerp(c, f);
+                    slot.1 += 1;
+                }
+            }
+        }
+    }
+    acc.into_iter()
+        .filter(|(_, n)| *n > 0)
+        .map(|(s, n)| s / n as f64)
+        .collect()
+}
+
+/// Where marching starts: the longest boundary loop of an open mesh, heading into the mesh;
+/// otherwise one end of the principal axis.
+fn march_start(mesh: &Mesh, boundary: &[(u32, u32)]) -> (DVec3, DVec3) {
+    let n = mesh.positions.len().max(1) as f64;
+    let mean = mesh.positions.iter().copied().sum::<DVec3>() / n;
+    if !boundary.is_empty() {
+        let next: HashMap<u32, u32> = boundary.iter().copied().collect();
+        let mut used = std::collections::HashSet::new();
+        let mut best: Option<(f64, DVec3, DVec3)> = None;
+        for &(a, _) in boundary {
+            if used.contains(&a) {
+                continue;
+            }
+            let mut ring = vec![a];
+            used.insert(a);
+            let mut cur = a;
+            while let Some(&b) = next.get(&cur) {
+                if b == a || !used.insert(b) {
+                    break;
+                }
+                ring.push(b);
+                cur = b;
+            }
+            let pts: Vec<DVec3> = ring.iter().map(|&v| mesh.positions[v as usize]).collect();
+            let len: f64 = (0..pts.len()).map(|i| (pts[(i + 1) % pts.len()] - pts[i]).length()).sum();
+            let c = pts.iter().copied().sum::<DVec3>() / pts.len() as f64;
+            // Newell normal of the loop
+            let mut nrm = DVec3::ZERO;
+            for i in 0..pts.len() {
+                nrm += (pts[i] - c).cross(pts[(i + 1) % pts.len()] - c);
+            }
+            let mut d = nrm.try_normalize().unwrap_or(DVec3::Z);
+            if d.dot(mean - c) < 0.0 {
+                d = -d;
+            }
+            if best.is_none_or(|b| len > b.0) {
+                best = Some((len, c, d));
+            }
+        }
+        if let Some((_, c, d)) = best {
+            return (c, d);
+        }
+    }
+    // principal axis by power iteration on the covariance
+    let mut cov = [[0.0f64; 3]; 3];
+    for p in &mesh.positions {
+        let d = (*p - mean).to_array();
+        for i in 0..3 {
+            for j in 0..3 {
+                cov[i][j] += d[i] * d[j];
+            }
+        }
+    }
+    let mut a = DVec3::new(1.0, 0.7, 0.3).normalize();
+    for _ in 0..64 {
+        let v = a.to_array();
+        let m = DVec3::new(
+            cov[0][0] * v[0] + cov[0][1] * v[1] + cov[0][2] * v[2],
+            cov[1][0] * v[0] + cov[1][1] * v[1] + cov[1][2] * v[2],
+            cov[2][0] * v[0] + cov[2][1] * v[1] + cov[2][2] * v[2],
+        );
+        a = m.try_normalize().unwrap_or(a);
+    }
+    let lo = mesh
+        .positions
+        .iter()
+        .map(|p| (*p - mean).dot(a))
+        .fold(f64::INFINITY, f64::min);
+    (mean + a * lo, a)
+}
+
+/// Marching centres along the lumen (see the module docs).
+pub fn march_centres(mesh: &Mesh, boundary: &[(u32, u32)], params: &CenterlineParams) -> Vec<DVec3> {
+    let Some(mut slicer) = Slicer::new(mesh) else { return Vec::new() };
+    let diag = mesh.bounds().map(|b| b.diagonal()).unwrap_or(1.0);
+    let h = if params.step_mm > 0.0 { params.step_mm } else { 3.0 };
+    let (mut c, mut d) = march_start(mesh, boundary);
+    if let Some(s) = params.start {
+        c = DVec3::from_array(s);
+    }
+    if let Some(dir) = params.direction {
+        d = DVec3::from_array(dir).try_normalize().unwrap_or(d);
+    }
+    let mut r = diag / 10.0;
+    let mut centres = vec![c];
+    let max_steps = ((4.0 * diag / h) as usize).clamp(8, 1 << 16);
+    let nearest = |loops: &[CutLoop], to: DVec3| {
+        loops
+            .iter()
+            .copied()
+            .min_by(|a, b| a.centroid.distance(to).total_cmp(&b.centroid.distance(to)))
+    };
+    for step in 0..max_steps {
+        let search = (3.0 * r).max(6.0 * h);
+        let pred = c + d * h;
+        let Some(l1) = nearest(&slicer.cut(pred, d, search), pred) else { break };
+        if l1.centroid.distance(pred) > (1.5 * r).max(2.0 * h) {
+            break; // the nearest cut is another part of the tract: this one has ended
+        }
+        let d1 = (l1.centroid - c).try_normalize().unwrap_or(d);
+        let l2 = nearest(&slicer.cut(l1.centroid, d1, search), l1.centroid).unwrap_or(l1);
+        let next = l2.centroid;
+        let d2 = (next - c).try_normalize().unwrap_or(d1);
+        if d2.dot(d) < 0.26 {
+            break; // turned back by more than ~75°: a closed end
+        }
+        if step > 2 && l2.mean_radius < 0.25 * h {
+            centres.push(next);
+            break; // the cut shrank to a point: a closed end
+        }
+        r = l2.mean_radius.max(h * 0.5);
+        centres.push(next);
+        c = next;
+        d = d2;
+    }
+    centres
+}
+
+/// The centre line of a mesh by the chosen method.
+pub fn compute(mesh: &Mesh, boundary: &[(u32, u32)], params: &CenterlineParams) -> Centerline {
+    let centres = match params.method {
+        CenterlineMethod::Thesis => thesis_centres(mesh, params.step_mm),
+        CenterlineMethod::March => march_centres(mesh, boundary, params),
+    };
+    resample(&bspline(&centres, 8), params.sample_mm)
+}
+
+/// Distance from `p` to a polyline.
+pub fn distance_to_polyline(p: DVec3, line: &[DVec3]) -> f64 {
+    match line.len() {
+        0 => f64::INFINITY,
+        1 => p.distance(line[0]),
+        _ => line
+            .windows(2)
+            .map(|w| {
+                let e = w[1] - w[0];
+                let l2 = e.length_squared();
+                let f = if l2 > 0.0 { ((p - w[0]).dot(e) / l2).clamp(0.0, 1.0) } else { 0.0 };
+                p.distance(w[0] + e * f)
+            })
+            .fold(f64::INFINITY, f64::min),
+    }
+}
+
+/// How good a centre line is, measured on the mesh.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct CenterlineQuality {
+    /// Samples checked (at most 256, evenly spread).
+    pub samples: usize,
+    /// Fraction of them inside the lumen (on the normal side of the nearest wall point).
+    pub inside_fraction: f64,
+    /// Mean and minimum of (distance to the wall) / (local radius of the cut there): 1 on
+    /// the axis of a round tube, 0 on the wall.
+    pub wall_ratio_mean: f64,
+    pub wall_ratio_min: f64,
+}
+
+/// Measure `line` against the mesh, whose normals point into the lumen.
+pub fn quality(mesh: &Mesh, faces: &[Option<DVec3>], line: &Centerline) -> CenterlineQuality {
+    use parry3d::query::PointQueryWithLocation;
+    use parry3d::shape::TriMesh;
+    let (Some(b), Some(mut slicer)) = (mesh.bounds(), Slicer::new(mesh)) else {
+        return CenterlineQuality::default();
+    };
+    let n = line.points.len();
+    if n == 0 {
+        return CenterlineQuality::default();
+    }
+    let origin = b.center();
+    let verts = mesh.positions.iter().map(|p| (*p - origin).as_vec3()).collect();
+    let Ok(tm) = TriMesh::new(verts, mesh.triangles.clone()) else {
+        return CenterlineQuality::default();
+    };
+    let k = n.min(256);
+    let (mut inside, mut sum, mut min) = (0usize, 0.0, f64::INFINITY);
+    for i in 0..k {
+        let idx = if k == 1 { 0 } else { i * (n - 1) / (k - 1) };
+        let p = line.points[idx];
+        let (proj, (tri, _)) = tm.project_local_point_and_get_location((p - origin).as_vec3(), false);
+        let q = proj.point.as_dvec3() + origin;
+        let normal = faces[tri as usize].unwrap_or(DVec3::ZERO);
+        if (p - q).dot(normal) > 0.0 {
+            inside += 1;
+        }
+        let t = line.tangent_at(line.arc_mm[idx]);
+        let loops = slicer.cut(p, t, b.diagonal() / 4.0);
+        let local = loops
+            .iter()
+            .min_by(|a, c| a.centroid.distance(p).total_cmp(&c.centroid.distance(p)))
+            .map(|l| l.mean_radius)
+            .unwrap_or(0.0);
+        let ratio = if local > 0.0 { (p - q).length() / local } else { 0.0 };
+        sum += ratio;
+        min = min.min(ratio);
+    }
+    CenterlineQuality {
+        samples: k,
+        inside_fraction: inside as f64 / k as f64,
+        wall_ratio_mean: sum / k as f64,
+        wall_ratio_min: if min.is_finite() { min } else { 0.0 },
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Open tube of radius r along `axis`, normals inward, `rings` × `seg`.
+    pub fn tube(axis: DVec3, r: f64, len: f64, rings: usize, seg: usize) -> Mesh {
+        let a = axis.normalize();
+        let (u, v) = a.any_orthonormal_pair();
+        let mut pos = Vec::new();
+        for i in 0..=rings {
+            for j in 0..seg {
+                let th = j as f64 / seg as f64 * std::f64::consts::TAU;
+                pos.push(a * (len * i as f64 / rings as f64) + (u * th.cos() + v * th.sin()) * r);
+            }
+        }
+        let mut tris = Vec::new();
+        for i in 0..rings {
+            for j in 0..seg {
+                let q = |ii: usize, jj: usize| (ii * seg + jj % seg) as u32;
+                let (a0, b0, c0, d0) = (q(i, j), q(i, j + 1), q(i + 1, j), q(i + 1, j + 1));
+                tris.push([a0, c0, b0]);
+                tris.push([b0, c0, d0]);
+            }
+        }
+        Mesh::new(pos, tris)
+    }
+
+    #[test]
+    fn resample_and_lookup_are_stable_with_coincident_points() {
+        let pts = vec![DVec3::ZERO, DVec3::ZERO, DVec3::X * 10.0, DVec3::X * 10.0];
+        let c = resample(&pts, 1.0);
+        assert_eq!(c.points.len(), 11);
+        assert!((c.length_mm() - 10.0).abs() < 1e-12);
+        assert_eq!(c.point_at(2.5), DVec3::X * 2.5);
+        assert_eq!(c.point_at(-5.0), DVec3::ZERO);
+        assert_eq!(c.point_at(99.0), DVec3::X * 10.0);
+        assert_eq!(c.point_at(f64::NAN), DVec3::ZERO);
+        assert_eq!(c.tangent_at(3.0), DVec3::X);
+        // all control points in one place
+        let one = resample(&bspline(&[DVec3::ONE; 5], 8), 1.0);
+        assert_eq!(one.points.len(), 1);
+        assert_eq!(one.tangent_at(0.0), DVec3::Z);
+        assert!(one.point_at(3.0).is_finite());
+    }
+
+    #[test]
+    fn bspline_ends_on_its_end_points() {
+        let ctrl = [DVec3::ZERO, DVec3::X, DVec3::new(2.0, 1.0, 0.0), DVec3::new(3.0, 3.0, 0.0)];
+        let s = bspline(&ctrl, 8);
+        assert!((s[0] - ctrl[0]).length() < 1e-12);
+        assert!((*s.last().unwrap() - ctrl[3]).length() < 1e-12);
+    }
+
+    #[test]
+    fn march_follows_a_tube_parallel_to_the_slicing_planes() {
+        // axis along x: the thesis's z-planes cut it lengthwise; marching must not care
+        let m = tube(DVec3::X, 10.0, 200.0, 100, 32);
+        let topo = crate::scene::topology::dual_graph(&m);
+        let faces = crate::scene::normals::face_normals(&m);
+        let line = compute(&m, &topo.boundary, &CenterlineParams::default());
+        assert!(line.length_mm() > 180.0, "{}", line.length_mm());
+        for p in &line.points {
+            assert!(p.y.hypot(p.z) < 0.5, "off axis: {p:?}");
+        }
+        let q = quality(&m, &faces, &line);
+        assert_eq!(q.inside_fraction, 1.0);
+        assert!(q.wall_ratio_mean > 0.95, "{q:?}");
+        // the thesis method on the same tube collapses onto a single plane's worth of points
+        let thesis = compute(
+            &m,
+            &topo.boundary,
+            &CenterlineParams { method: CenterlineMethod::Thesis, ..Default::default() },
+        );
+        assert!(thesis.length_mm() < 25.0, "{}", thesis.length_mm());
+    }
+
+    #[test]
+    fn arc_of_projects_onto_the_line() {
+        let c = resample(&[DVec3::ZERO, DVec3::X * 100.0], 1.0);
+        let far = DVec3::new(0.0, 0.0, 1100.0);
+        let c2 = Centerline {
+            points: c.points.iter().map(|p| *p + far).collect(),
+            arc_mm: c.arc_mm.clone(),
+        };
+        let s = c2.arc_of(&[far + DVec3::new(42.5, 7.0, 0.0), far + DVec3::new(-5.0, 0.0, 0.0)], far);
+        assert!((s[0] - 42.5).abs() < 1e-3, "{s:?}");
+        assert_eq!(s[1], 0.0);
+    }
+}

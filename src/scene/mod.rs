@@ -1,0 +1,477 @@
+//! PURE: the scene pipeline. A mesh file or the built-in phantom goes in; a [`BakedScene`]
+//! comes out, holding everything the renderer and the haptic path read: split vertices with
+//! normals, tangents, two UV sets, blend factors, mucous and Z-line coordinates; patches; the
+//! centre line; textures; and the statistics of the bake (thesis §4.9 step 1, §4.2-4.8).
+//!
+//! No GPU, no sockets, no files except through [`io`] and [`cache`]: every stage is a function
+//! of its inputs and the scene seed, so the same inputs bake to the same bytes.
+
+pub mod cache;
+pub mod centerline;
+pub mod io;
+pub mod lapped;
+pub mod mesh;
+pub mod normals;
+pub mod phantom;
+pub mod tangents;
+pub mod textures;
+pub mod topology;
+pub mod zline;
+
+use crate::config::{Effect, Scene};
+use glam::{DVec2, DVec3};
+use mesh::{Incidence, Mesh};
+use serde::{Deserialize, Serialize};
+use std::time::Instant;
+
+/// One vertex as the GPU sees it (72 bytes).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
+pub struct BakedVertex {
+    pub position: [f32; 3],
+    pub normal: [f32; 3],
+    /// Tangent xyz and the bitangent's handedness in w (±1).
+    pub tangent: [f32; 4],
+    /// Own patch's texture coordinates.
+    pub uv0: [f32; 2],
+    /// The blending neighbour's texture coordinates (= uv0 where there is none).
+    pub uv1: [f32; 2],
+    /// Weight of uv0's colour (§4.2.4): 1 inside a patch, 0.5 on its border.
+    pub blend: f32,
+    /// 1 where the patch carries mucous (§4.5).
+    pub mucous: f32,
+    /// Signed mm past the Z-line, positive on the stomach side (§4.8).
+    pub zline_mm: f32,
+    pub patch: u32,
+}
+
+/// What the bake measured. Field names are the stats JSON keys.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct BakeStats {
+    pub source: String,
+    pub vertices: usize,
+    pub triangles: usize,
+    pub source_vertices: usize,
+    pub patches: usize,
+    pub single_patches_merged: usize,
+    pub border_triangles: usize,
+    pub duplicated_vertices: usize,
+    pub boundary_edges: usize,
+    pub nonmanifold_edges: usize,
+    pub inconsistent_edges: usize,
+    pub flipped_triangles: usize,
+    pub degenerate_triangles: usize,
+    pub components: usize,
+    pub polygons_triangulated: usize,
+    pub welded_vertices: usize,
+    pub max_uv_stretch: f64,
+    pub mean_uv_stretch: f64,
+    pub nonfinite_values: usize,
+    pub centerline_points: usize,
+    pub centerline_length_mm: f64,
+    pub centerline_inside_fraction: f64,
+    pub centerline_wall_ratio_mean: f64,
+    pub centerline_wall_ratio_min: f64,
+    pub mucous_patches: usize,
+    pub zline_position_mm: Option<f64>,
+    pub textures: Vec<String>,
+    /// Wall time of each stage, in order.
+    pub stage_ms: Vec<(String, f64)>,
+    pub total_ms: f64,
+}
+
+/// Everything the bake produced that is not a bulk array.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct SceneMeta {
+    /// Hash of the scene, mesh bytes and bake version: a cache whose hash differs is stale.
+    pub input_hash: u64,
+    pub seed: u64,
+    pub material: crate::config::Material,
+    pub effects: crate::config::Effects,
+    pub zline: zline::ZlineParams,
+    pub patches: Vec<lapped::Patch>,
+    pub centerline: centerline::Centerline,
+    pub textures: Vec<textures::Texture>,
+    pub stats: BakeStats,
+}
+
+/// The baked scene: what the renderer uploads and the contact model queries.
+#[derive(Clone, Debug, PartialEq)]
+pub struct BakedScene {
+    pub meta: SceneMeta,
+    pub vertices: Vec<BakedVertex>,
+    pub triangles: Vec<[u32; 3]>,
+    /// Patch of each triangle.
+    pub triangle_patch: Vec<u32>,
+    /// Blending ring of each triangle (0 = interior): the border triangles of §5.1's
+    /// two-pass layout are those with a ring.
+    pub triangle_ring: Vec<u8>,
+    /// Texture pixels, in the order of `meta.textures`.
+    pub texture_data: Vec<Vec<u8>>,
+}
+
+impl BakedScene {
+    pub fn texture(&self, name: &str) -> Option<textures::Texture> {
+        let i = self.meta.textures.iter().position(|t| t.name == name)?;
+        let mut t = self.meta.textures[i].clone();
+        t.rgba = self.texture_data[i].clone();
+        Some(t)
+    }
+}
+
+/// Why a bake failed. Nothing is written when it does.
+#[derive(Debug, thiserror::Error)]
+pub enum BakeError {
+    #[error(transparent)]
+    Mesh(#[from] io::MeshError),
+    #[error("{0}")]
+    Scene(String),
+    #[error("{0}")]
+    Texture(String),
+}
+
+/// Bake stages, in order, for progress and timing.
+pub const STAGES: [&str; 13] = [
+    "read", "topology", "orient", "normals", "patches", "mucous", "borders", "split", "tangents",
+    "centerline", "zline", "textures", "assemble",
+];
+
+/// Hears about bake progress (the CLI draws bars; the library stays silent).
+pub trait Progress: Sync {
+    fn stage(&self, _index: usize, _name: &'static str) {}
+    fn done(&self, _index: usize, _name: &'static str, _ms: f64) {}
+}
+
+/// Progress that goes nowhere.
+pub struct Silent;
+impl Progress for Silent {}
+
+struct Clock<'a> {
+    progress: &'a dyn Progress,
+    stats: Vec<(String, f64)>,
+    started: Instant,
+    at: Instant,
+    index: usize,
+}
+
+impl<'a> Clock<'a> {
+    fn new(progress: &'a dyn Progress) -> Self {
+        progress.stage(0, STAGES[0]);
+        let now = Instant::now();
+        Self { progress, stats: Vec::new(), started: now, at: now, index: 0 }
+    }
+    /// Close the current stage (which must be `name`) and open the next.
+    fn lap(&mut self, name: &'static str) {
+        debug_assert_eq!(STAGES[self.index], name);
+        let ms = self.at.elapsed().as_secs_f64() * 1e3;
+        self.stats.push((name.to_string(), ms));
+        self.progress.done(self.index, name, ms);
+        self.index += 1;
+        if let Some(next) = STAGES.get(self.index) {
+            self.progress.stage(self.index, next);
+        }
+        self.at = Instant::now();
+    }
+}
+
+/// Hash of everything a bake depends on.
+pub fn input_hash(scene: &Scene, mesh_bytes: &[u8]) -> u64 {
+    let mut h = crc32fast::Hasher::new();
+    h.update(cache::FORMAT_VERSION.to_le_bytes().as_slice());
+    h.update(env!("CARGO_PKG_VERSION").as_bytes());
+    h.update(serde_json::to_string(&scene.file).unwrap_or_default().as_bytes());
+    h.update(mesh_bytes);
+    let len = (mesh_bytes.len() as u64).wrapping_mul(0x9E37_79B9) ^ scene.file.seed;
+    ((len & 0xFFFF_FFFF) << 32) | h.finalize() as u64
+}
+
+/// The mesh a scene names, with what reading it reported, its bytes (for the hash) and, for
+/// the phantom, the junction point that places the Z-line.
+pub struct SourceMesh {
+    pub mesh: Mesh,
+    pub report: io::ReadReport,
+    pub bytes: Vec<u8>,
+    pub orientation: topology::Orientation,
+    pub junction: Option<DVec3>,
+    pub name: String,
+}
+
+pub fn read_source(scene: &Scene) -> Result<SourceMesh, BakeError> {
+    match &scene.file.mesh {
+        Some(src) => {
+            let path = scene.resolve(&src.path);
+            let is_stl = io::MeshFormat::from_path(&path) == Some(io::MeshFormat::Stl);
+            let weld = src.weld.unwrap_or(is_stl);
+            let (mut mesh, mut report) = io::load_mesh(&path, if is_stl && weld { src.weld_tolerance } else { 0.0 })?;
+            if weld && !is_stl {
+                let diag = mesh.bounds().map(|b| b.diagonal()).unwrap_or(0.0);
+                report.welded_vertices = mesh.weld(diag * src.weld_tolerance);
+            }
+            let bytes = std::fs::read(&path).unwrap_or_default();
+            Ok(SourceMesh { mesh, report, bytes, orientation: src.orientation, junction: None, name: path.display().to_string() })
+        }
+        None => {
+            let params = scene.file.phantom.clone().unwrap_or_default();
+            let p = phantom::build(&params);
+            let (junction, _) = {
+                let s = p.gej_arc_mm;
+                let mut acc = 0.0;
+                let mut at = p.axis[0];
+                for w in p.axis.windows(2) {
+                    let l = (w[1] - w[0]).length();
+                    if acc + l >= s {
+                        at = w[0].lerp(w[1], ((s - acc) / l.max(1e-12)).clamp(0.0, 1.0));
+                        break;
+                    }
+                    acc += l;
+                }
+                (at, ())
+            };
+            Ok(SourceMesh {
+                mesh: p.mesh,
+                report: io::ReadReport::default(),
+                bytes: serde_json::to_vec(&params).unwrap_or_default(),
+                orientation: topology::Orientation::Keep,
+                junction: Some(junction),
+                name: format!("builtin:phantom ({} triangles)", params.triangles),
+            })
+        }
+    }
+}
+
+/// Bake a scene. Fails before producing anything if the input is bad.
+pub fn bake(scene: &Scene, progress: &dyn Progress) -> Result<BakedScene, BakeError> {
+    let mut clock = Clock::new(progress);
+    let src = read_source(scene)?;
+    bake_source(scene, src, &mut clock)
+}
+
+fn bake_source(scene: &Scene, src: SourceMesh, clock: &mut Clock) -> Result<BakedScene, BakeError> {
+    use rayon::prelude::*;
+    let f = &scene.file;
+    let effects = &f.effects;
+    let hash = input_hash(scene, &src.bytes);
+    let mut mesh = src.mesh;
+    let mut stats = BakeStats {
+        source: src.name.clone(),
+        source_vertices: mesh.positions.len(),
+        polygons_triangulated: src.report.polygons_triangulated,
+        welded_vertices: src.report.welded_vertices,
+        ..Default::default()
+    };
+    clock.lap("read");
+
+    let mut topo = topology::dual_graph(&mesh);
+    clock.lap("topology");
+
+    stats.flipped_triangles = topology::orient(&mut mesh, &mut topo, src.orientation);
+    stats.boundary_edges = topo.boundary.len();
+    stats.nonmanifold_edges = topo.nonmanifold_edges;
+    stats.inconsistent_edges = topo.inconsistent_edges;
+    stats.components = topology::components(&topo).1;
+    clock.lap("orient");
+
+    let faces = normals::face_normals(&mesh);
+    let vnormals = normals::vertex_normals(&mesh, &faces);
+    stats.degenerate_triangles = faces.iter().filter(|n| n.is_none()).count();
+    clock.lap("normals");
+
+    let tex_size = f.textures.size;
+    let mut cover = lapped::grow_patches(&mesh, &topo.dual, &faces, &vnormals, &f.lapped, tex_size, f.seed);
+    stats.patches = cover.patches.len();
+    stats.single_patches_merged = cover.single_patches_merged;
+    clock.lap("patches");
+
+    if effects.has(Effect::Mucous) {
+        stats.mucous_patches = lapped::place_mucous(&mut cover.patches, f.mucous.probability, f.seed);
+    }
+    clock.lap("mucous");
+
+    let inc = Incidence::new(&mesh);
+    let rings = if effects.has(Effect::LappedBlending) { f.lapped.blend_rings } else { 0 };
+    let borders = lapped::assign_borders(&mesh, &inc, &cover.triangle_patch, rings);
+    stats.border_triangles = borders.ring.iter().filter(|r| **r > 0).count();
+    clock.lap("borders");
+
+    let split = lapped::split_vertices(&mesh, &inc, &cover.triangle_patch, &borders, rings);
+    let referenced = (0..inc.vertex_count()).filter(|&v| !inc.corners(v).is_empty()).count();
+    stats.duplicated_vertices = split.vertices.len() - referenced;
+    clock.lap("split");
+
+    let uv0: Vec<DVec2> = split
+        .vertices
+        .par_iter()
+        .map(|sv| cover.patches[sv.patch as usize].frame.uv(mesh.positions[sv.source as usize]))
+        .collect();
+    let mut acc = vec![tangents::TangentAcc::default(); split.vertices.len()];
+    // UV stretch over every triangle's own texture map
+    let (mut s_sum, mut a_sum, mut s_max) = (0.0, 0.0, 1.0f64);
+    for (t, tri) in split.triangles.iter().enumerate() {
+        let p = mesh.corners(t);
+        let uv = [uv0[tri[0] as usize], uv0[tri[1] as usize], uv0[tri[2] as usize]];
+        if let Some(s) = lapped::uv_stretch(p, uv) {
+            let a = mesh.area_vector(t).length();
+            s_sum += s * a;
+            a_sum += a;
+            s_max = s_max.max(s);
+        }
+        if effects.has(Effect::NormalMap)
+            && let Some((tt, bb)) = tangents::triangle_tangent(p, uv)
+        {
+            for &v in tri {
+                acc[v as usize].t += tt;
+                acc[v as usize].b += bb;
+            }
+        }
+    }
+    stats.max_uv_stretch = s_max;
+    stats.mean_uv_stretch = if a_sum > 0.0 { s_sum / a_sum } else { 1.0 };
+    let tangent4: Vec<glam::DVec4> = split
+        .vertices
+        .par_iter()
+        .zip(acc.par_iter())
+        .map(|(sv, a)| {
+            let fallback = cover.patches[sv.patch as usize].frame.u_axis;
+            tangents::finish(vnormals[sv.source as usize], *a, fallback)
+        })
+        .collect();
+    clock.lap("tangents");
+
+    let line = centerline::compute(&mesh, &topo.boundary, &f.centerline);
+    let q = centerline::quality(&mesh, &faces, &line);
+    stats.centerline_points = line.points.len();
+    stats.centerline_length_mm = line.length_mm();
+    stats.centerline_inside_fraction = q.inside_fraction;
+    stats.centerline_wall_ratio_mean = q.wall_ratio_mean;
+    stats.centerline_wall_ratio_min = q.wall_ratio_min;
+    clock.lap("centerline");
+
+    let origin = mesh.bounds().map(|b| b.center()).unwrap_or(DVec3::ZERO);
+    let mut zline_coord = vec![0.0f64; mesh.positions.len()];
+    let mut zline = f.zline.clone();
+    if effects.has(Effect::Zline) {
+        let position = match (zline.position_mm, zline.mode, src.junction) {
+            (Some(p), _, _) => p,
+            (None, zline::ZlineMode::Arc, Some(j)) => line.arc_of(&[j], origin)[0],
+            (None, zline::ZlineMode::Z, Some(j)) => j.z,
+            (None, _, None) => {
+                return Err(BakeError::Scene(format!(
+                    "{}: the scene enables the zline effect but [zline] position_mm is not set (arc length along the centre line, or z in mode \"z\")",
+                    scene.name
+                )));
+            }
+        };
+        zline.position_mm = Some(position);
+        stats.zline_position_mm = Some(position);
+        zline_coord = match zline.mode {
+            zline::ZlineMode::Arc => line.arc_of(&mesh.positions, origin).into_iter().map(|s| s - position).collect(),
+            zline::ZlineMode::Z => mesh.positions.iter().map(|p| zline::z_coordinate(p.z, position, zline.stomach_side)).collect(),
+        };
+    }
+    clock.lap("zline");
+
+    let texture_list = make_textures(scene, effects)?;
+    stats.textures = texture_list.iter().map(|t| t.name.clone()).collect();
+    clock.lap("textures");
+
+    let vertices: Vec<BakedVertex> = split
+        .vertices
+        .par_iter()
+        .enumerate()
+        .map(|(i, sv)| {
+            let p = mesh.positions[sv.source as usize];
+            let uv1 = if sv.second == lapped::NO_PATCH {
+                uv0[i]
+            } else {
+                cover.patches[sv.second as usize].frame.uv(p)
+            };
+            let patch = &cover.patches[sv.patch as usize];
+            BakedVertex {
+                position: p.as_vec3().to_array(),
+                normal: vnormals[sv.source as usize].as_vec3().to_array(),
+                tangent: tangent4[i].as_vec4().to_array(),
+                uv0: uv0[i].as_vec2().to_array(),
+                uv1: uv1.as_vec2().to_array(),
+                blend: sv.blend,
+                mucous: patch.mucous as u8 as f32,
+                zline_mm: zline_coord[sv.source as usize] as f32,
+                patch: sv.patch,
+            }
+        })
+        .collect();
+    stats.vertices = vertices.len();
+    stats.triangles = split.triangles.len();
+    stats.nonfinite_values = count_nonfinite(&vertices, &line);
+    clock.lap("assemble");
+    stats.stage_ms = std::mem::take(&mut clock.stats);
+    stats.total_ms = clock.started.elapsed().as_secs_f64() * 1e3;
+
+    let mut metas = Vec::new();
+    let mut data = Vec::new();
+    for mut t in texture_list {
+        data.push(std::mem::take(&mut t.rgba));
+        metas.push(t);
+    }
+    Ok(BakedScene {
+        meta: SceneMeta {
+            input_hash: hash,
+            seed: f.seed,
+            material: f.material.clone(),
+            effects: effects.clone(),
+            zline,
+            patches: cover.patches,
+            centerline: line,
+            textures: metas,
+            stats,
+        },
+        vertices,
+        triangles: split.triangles,
+        triangle_patch: cover.triangle_patch,
+        triangle_ring: borders.ring,
+        texture_data: data,
+    })
+}
+
+/// Floats in the bake that are NaN or infinite (must be 0).
+pub fn count_nonfinite(vertices: &[BakedVertex], line: &centerline::Centerline) -> usize {
+    let v: usize = vertices
+        .iter()
+        .map(|v| {
+            let floats: &[f32] = &bytemuck::cast_slice::<BakedVertex, f32>(std::slice::from_ref(v))[..17];
+            floats.iter().filter(|x| !x.is_finite()).count()
+        })
+        .sum();
+    let c = line.points.iter().filter(|p| !p.is_finite()).count()
+        + line.arc_mm.iter().filter(|a| !a.is_finite()).count();
+    v + c
+}
+
+/// Generate (or load) the textures the enabled effects need, in parallel.
+fn make_textures(scene: &Scene, effects: &crate::config::Effects) -> Result<Vec<textures::Texture>, BakeError> {
+    use textures as tx;
+    let p = &scene.file.textures;
+    let seed = scene.file.seed;
+    let s32 = (seed ^ (seed >> 32)) as u32;
+    type Job<'a> = (&'static str, &'a Option<String>, Box<dyn Fn() -> tx::Texture + Send + Sync + 'a>);
+    let mut jobs: Vec<Job> = vec![(tx::STOMACH, &p.tissue_stomach, Box::new(move || tx::tissue_stomach(p.size, s32)))];
+    if effects.has(Effect::Zline) {
+        jobs.push((tx::OESOPHAGUS, &p.tissue_oesophagus, Box::new(move || tx::tissue_oesophagus(p.size, s32.wrapping_add(10)))));
+    }
+    if effects.has(Effect::Mucous) {
+        jobs.push((tx::MUCOUS, &p.mucous, Box::new(move || tx::mucous(p.size, s32.wrapping_add(20)))));
+    }
+    if effects.has(Effect::NormalMap) {
+        jobs.push((tx::NORMAL_MAP, &p.normal_map, Box::new(move || tx::normal_map(p.size, p.bump_texels, s32.wrapping_add(30)))));
+    }
+    if effects.has(Effect::Gloss) {
+        jobs.push((tx::GLOSS_1, &p.gloss_1, Box::new(move || tx::gloss_spots(p.size, p.gloss_coverage, seed))));
+        jobs.push((tx::GLOSS_2, &p.gloss_2, Box::new(move || tx::gloss_sheens(p.size, s32.wrapping_add(40)))));
+    }
+    use rayon::prelude::*;
+    jobs.par_iter()
+        .map(|(name, user, make)| match user {
+            Some(path) => tx::load_png(name, &scene.resolve(path)).map_err(BakeError::Texture),
+            None => Ok(make()),
+        })
+        .collect()
+}

@@ -1,0 +1,327 @@
+//! Procedural, seeded textures (thesis §4.3-4.5): the Perlin normal map, two gloss maps, the
+//! two tissues either side of the Z-line and the mucous. All tile seamlessly (noise is sampled
+//! on a 4-D torus), because lapped-texture UVs run past [0, 1] and the sampler repeats.
+//!
+//! The normal map follows §4.3.1 literally: a Perlin heightfield on a grid the size of the
+//! image, triangulated as terrain (two triangles per cell), a normal per triangle, the normal
+//! at each grid point the normalised sum of its six triangles' (equal-area) normals, and the
+//! RGB encoding of §4.3.2: `R = (x + 1) / 2` and so on. Tangent space: x along u (image
+//! columns), y along v (image rows), z out of the surface.
+
+use noise::{Fbm, MultiFractal, NoiseFn, Perlin};
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+use std::f64::consts::TAU;
+
+/// An RGBA8 image.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Texture {
+    pub name: String,
+    pub width: u32,
+    pub height: u32,
+    #[serde(skip)]
+    pub rgba: Vec<u8>,
+}
+
+impl Texture {
+    pub fn pixel(&self, x: u32, y: u32) -> [u8; 4] {
+        let i = ((y * self.width + x) * 4) as usize;
+        [self.rgba[i], self.rgba[i + 1], self.rgba[i + 2], self.rgba[i + 3]]
+    }
+
+    pub fn save_png(&self, path: &std::path::Path) -> image::ImageResult<()> {
+        image::save_buffer(path, &self.rgba, self.width, self.height, image::ColorType::Rgba8)
+    }
+}
+
+/// Texture names, as the scene file and the renderer know them.
+pub const OESOPHAGUS: &str = "tissue_oesophagus";
+pub const STOMACH: &str = "tissue_stomach";
+pub const MUCOUS: &str = "mucous";
+pub const NORMAL_MAP: &str = "normal_map";
+pub const GLOSS_1: &str = "gloss_1";
+pub const GLOSS_2: &str = "gloss_2";
+
+/// Knobs of the procedural textures.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct TextureParams {
+    /// Width and height of every generated texture, in texels.
+    pub size: u32,
+    /// Height of the normal map's heightfield, in texels: more is bumpier.
+    pub bump_texels: f64,
+    /// Fraction of the first gloss map covered by white spots.
+    pub gloss_coverage: f64,
+    /// User images that replace a generated texture, by name (paths relative to the scene).
+    pub tissue_oesophagus: Option<String>,
+    pub tissue_stomach: Option<String>,
+    pub mucous: Option<String>,
+    pub normal_map: Option<String>,
+    pub gloss_1: Option<String>,
+    pub gloss_2: Option<String>,
+}
+
+impl Default for TextureParams {
+    fn default() -> Self {
+        Self {
+            size: 512,
+            bump_texels: 3.0,
+            gloss_coverage: 0.02,
+            tissue_oesophagus: None,
+            tissue_stomach: None,
+            mucous: None,
+            normal_map: None,
+            gloss_1: None,
+            gloss_2: None,
+        }
+    }
+}
+
+/// Tileable fractal noise in about [-1, 1]: `features` periods across the tile.
+struct Tile {
+    fbm: Fbm<Perlin>,
+    radius: f64,
+}
+
+impl Tile {
+    fn new(seed: u32, features: f64, octaves: usize) -> Self {
+        // a circle of radius R has circumference 2πR: R = features / 2π gives `features`
+        // unit-frequency periods around the torus
+        Self {
+            fbm: Fbm::<Perlin>::new(seed).set_octaves(octaves).set_frequency(1.0),
+            radius: features / TAU,
+        }
+    }
+    fn at(&self, u: f64, v: f64) -> f64 {
+        let (su, cu) = (u * TAU).sin_cos();
+        let (sv, cv) = (v * TAU).sin_cos();
+        let r = self.radius;
+        self.fbm.get([r * cu, r * su, r * cv, r * sv])
+    }
+}
+
+fn field(size: u32, f: impl Fn(f64, f64) -> f64 + Sync) -> Vec<f64> {
+    let n = size as usize;
+    let mut out = vec![0.0; n * n];
+    out.par_chunks_mut(n).enumerate().for_each(|(y, row)| {
+        for (x, v) in row.iter_mut().enumerate() {
+            *v = f(x as f64 / n as f64, y as f64 / n as f64);
+        }
+    });
+    out
+}
+
+fn image(name: &str, size: u32, px: impl Fn(usize, usize) -> [u8; 4] + Sync) -> Texture {
+    let n = size as usize;
+    let mut rgba = vec![0u8; n * n * 4];
+    rgba.par_chunks_mut(n * 4).enumerate().for_each(|(y, row)| {
+        for x in 0..n {
+            row[x * 4..x * 4 + 4].copy_from_slice(&px(x, y));
+        }
+    });
+    Texture {
+        name: name.to_string(),
+        width: size,
+        height: size,
+        rgba,
+    }
+}
+
+fn to_u8(v: f64) -> u8 {
+    (v.clamp(0.0, 1.0) * 255.0).round() as u8
+}
+
+fn mix(a: [f64; 3], b: [f64; 3], t: f64) -> [f64; 3] {
+    std::array::from_fn(|k| a[k] + (b[k] - a[k]) * t)
+}
+
+fn smoothstep(e0: f64, e1: f64, x: f64) -> f64 {
+    let t = ((x - e0) / (e1 - e0)).clamp(0.0, 1.0);
+    t * t * (3.0 - 2.0 * t)
+}
+
+/// §4.3.1-4.3.2: the normal map of a tileable Perlin heightfield.
+pub fn normal_map(size: u32, bump_texels: f64, seed: u32) -> Texture {
+    let tile = Tile::new(seed, 24.0, 5);
+    let h = field(size, |u, v| tile.at(u, v) * bump_texels);
+    let n = size as usize;
+    let at = |x: isize, y: isize| h[(y.rem_euclid(n as isize) as usize) * n + x.rem_euclid(n as isize) as usize];
+    image(NORMAL_MAP, size, |x, y| {
+        let (x, y) = (x as isize, y as isize);
+        // the six triangles around (x, y) of the terrain whose cells are split along the
+        // (x+1, y)-(x, y+1) diagonal; each normal is (-dh/dx, -dh/dy, 1)
+        let tri1 = |i: isize, j: isize| (at(i + 1, j) - at(i, j), at(i, j + 1) - at(i, j));
+        let tri2 = |i: isize, j: isize| {
+            (at(i + 1, j + 1) - at(i, j + 1), at(i + 1, j + 1) - at(i + 1, j))
+        };
+        let grads = [
+            tri1(x, y),
+            tri1(x - 1, y),
+            tri2(x - 1, y),
+            tri1(x, y - 1),
+            tri2(x, y - 1),
+            tri2(x - 1, y - 1),
+        ];
+        let mut s = [0.0f64; 3];
+        for (gx, gy) in grads {
+            s[0] -= gx;
+            s[1] -= gy;
+            s[2] += 1.0;
+        }
+        let len = (s[0] * s[0] + s[1] * s[1] + s[2] * s[2]).sqrt();
+        let e = |c: f64| to_u8((c / len + 1.0) / 2.0);
+        [e(s[0]), e(s[1]), e(s[2]), 255]
+    })
+}
+
+/// Decode a normal-map texel (§4.3.3): `x = 2R - 1`, …
+pub fn decode_normal(px: [u8; 4]) -> [f64; 3] {
+    std::array::from_fn(|k| px[k] as f64 / 255.0 * 2.0 - 1.0)
+}
+
+/// §4.4, first map: sparse small round white spots on black.
+pub fn gloss_spots(size: u32, coverage: f64, seed: u64) -> Texture {
+    use rand::{RngExt, SeedableRng};
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed ^ 0x676c_6f73_7331);
+    let n = size as usize;
+    let mut v = vec![0f64; n * n];
+    let mean_area = std::f64::consts::PI * 1.6f64.powi(2);
+    let spots = ((coverage.clamp(0.0, 1.0) * (n * n) as f64) / mean_area).round() as usize;
+    for _ in 0..spots {
+        let (cx, cy) = (rng.random::<f64>() * n as f64, rng.random::<f64>() * n as f64);
+        let r = 0.8 + rng.random::<f64>() * 1.6;
+        let reach = (r + 1.0).ceil() as isize;
+        for dy in -reach..=reach {
+            for dx in -reach..=reach {
+                let px = (cx.floor() as isize + dx).rem_euclid(n as isize) as usize;
+                let py = (cy.floor() as isize + dy).rem_euclid(n as isize) as usize;
+                let d = ((cx.floor() + dx as f64 + 0.5 - cx).powi(2) + (cy.floor() + dy as f64 + 0.5 - cy).powi(2)).sqrt();
+                let w = 1.0 - smoothstep(r - 0.5, r + 0.5, d);
+                let slot = &mut v[py * n + px];
+                *slot = slot.max(w);
+            }
+        }
+    }
+    image(GLOSS_1, size, |x, y| {
+        let g = to_u8(v[y * n + x]);
+        [g, g, g, 255]
+    })
+}
+
+/// §4.4, second map: larger irregular wet sheens (thresholded noise).
+pub fn gloss_sheens(size: u32, seed: u32) -> Texture {
+    let tile = Tile::new(seed, 10.0, 4);
+    image(GLOSS_2, size, |x, y| {
+        let n = size as f64;
+        let h = tile.at(x as f64 / n, y as f64 / n);
+        let g = to_u8(smoothstep(0.38, 0.48, h));
+        [g, g, g, 255]
+    })
+}
+
+/// Oesophagus: pale pink squamous lining with faint capillaries.
+pub fn tissue_oesophagus(size: u32, seed: u32) -> Texture {
+    let tone = Tile::new(seed, 4.0, 3);
+    let vessels = Tile::new(seed.wrapping_add(1), 14.0, 3);
+    let n = size as f64;
+    image(OESOPHAGUS, size, |x, y| {
+        let (u, v) = (x as f64 / n, y as f64 / n);
+        let base = [0.91, 0.73, 0.69];
+        let shade = 1.0 + 0.07 * tone.at(u, v);
+        let ridge = (1.0 - vessels.at(u, v).abs()).powi(14);
+        let c = mix(base, [0.78, 0.36, 0.36], 0.45 * ridge);
+        [to_u8(c[0] * shade), to_u8(c[1] * shade), to_u8(c[2] * shade), 255]
+    })
+}
+
+/// Stomach: redder glandular mucosa with the groove network of the areae gastricae.
+pub fn tissue_stomach(size: u32, seed: u32) -> Texture {
+    let tone = Tile::new(seed, 5.0, 3);
+    let grooves = Tile::new(seed.wrapping_add(2), 22.0, 2);
+    let n = size as f64;
+    image(STOMACH, size, |x, y| {
+        let (u, v) = (x as f64 / n, y as f64 / n);
+        let base = [0.80, 0.33, 0.27];
+        let shade = 1.0 + 0.10 * tone.at(u, v);
+        let g = (1.0 - grooves.at(u, v).abs()).powi(10);
+        let c = mix(base, [0.52, 0.14, 0.13], 0.6 * g);
+        [to_u8(c[0] * shade), to_u8(c[1] * shade), to_u8(c[2] * shade), 255]
+    })
+}
+
+/// Mucous (§4.5): whitish, slightly yellow, with bubbles; alpha is its thickness.
+pub fn mucous(size: u32, seed: u32) -> Texture {
+    let body = Tile::new(seed, 6.0, 4);
+    let bubbles = Tile::new(seed.wrapping_add(3), 30.0, 2);
+    let n = size as f64;
+    image(MUCOUS, size, |x, y| {
+        let (u, v) = (x as f64 / n, y as f64 / n);
+        let t = 0.5 + 0.5 * body.at(u, v);
+        let b = smoothstep(0.55, 0.7, bubbles.at(u, v));
+        let c = mix([0.90, 0.88, 0.74], [1.0, 1.0, 0.97], b);
+        [to_u8(c[0]), to_u8(c[1]), to_u8(c[2]), to_u8(0.55 + 0.45 * t)]
+    })
+}
+
+/// Load a user PNG as RGBA8 under the given name.
+pub fn load_png(name: &str, path: &std::path::Path) -> Result<Texture, String> {
+    let img = image::open(path)
+        .map_err(|e| format!("{}: cannot load texture `{name}`: {e}", path.display()))?
+        .to_rgba8();
+    Ok(Texture {
+        name: name.to_string(),
+        width: img.width(),
+        height: img.height(),
+        rgba: img.into_raw(),
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn normal_map_texels_decode_to_unit_upward_normals() {
+        let t = normal_map(64, 3.0, 1);
+        let mut tilted = 0;
+        for y in 0..64 {
+            for x in 0..64 {
+                let n = decode_normal(t.pixel(x, y));
+                let len = (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt();
+                assert!((len - 1.0).abs() < 0.02, "{len}");
+                assert!(n[2] > 0.0);
+                tilted += (n[2] < 0.99) as usize;
+            }
+        }
+        assert!(tilted > 64 * 64 / 4, "the map is nearly flat: {tilted}");
+    }
+
+    #[test]
+    fn flat_heightfield_gives_the_flat_normal() {
+        let t = normal_map(16, 0.0, 1);
+        assert!(t.rgba.chunks(4).all(|p| p == [128, 128, 255, 255]));
+    }
+
+    #[test]
+    fn tiles_wrap_seamlessly() {
+        // the jump across the tile edge is no larger than between neighbours inside
+        let t = tissue_stomach(128, 5);
+        let d = |a: [u8; 4], b: [u8; 4]| (0..3).map(|k| (a[k] as i32 - b[k] as i32).abs()).max().unwrap();
+        let mut edge = 0;
+        let mut inner = 0;
+        for y in 0..128 {
+            edge = edge.max(d(t.pixel(127, y), t.pixel(0, y)));
+            inner = inner.max(d(t.pixel(63, y), t.pixel(64, y)));
+        }
+        assert!(edge <= inner.max(8) * 2, "edge {edge} inner {inner}");
+    }
+
+    #[test]
+    fn seeded_and_deterministic() {
+        assert_eq!(mucous(32, 9), mucous(32, 9));
+        assert_ne!(mucous(32, 9).rgba, mucous(32, 10).rgba);
+        let g = gloss_spots(128, 0.02, 3);
+        let white = g.rgba.chunks(4).filter(|p| p[0] > 127).count() as f64 / (128.0 * 128.0);
+        assert!(white > 0.005 && white < 0.06, "{white}");
+    }
+}

@@ -1,0 +1,101 @@
+//! The Z-line (thesis §4.8): where the pale squamous lining of the oesophagus meets the red
+//! glandular lining of the stomach. The bake stores one coordinate per vertex, signed mm past
+//! the line (positive on the stomach side), so the shader only evaluates [`zline_weight`].
+//!
+//! The thesis places the line at a z value ([`ZlineMode::Z`]); a curved tract needs a position
+//! by arc length along the centre line ([`ZlineMode::Arc`], the default).
+
+use serde::{Deserialize, Serialize};
+
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum ZlineMode {
+    #[default]
+    Arc,
+    Z,
+}
+
+/// Which side of a z-plane Z-line is the stomach.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum StomachSide {
+    #[default]
+    Below,
+    Above,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ZlineParams {
+    pub mode: ZlineMode,
+    /// Arc length from the start of the centre line (mode `arc`) or the z value (mode `z`).
+    /// For the built-in phantom it defaults to its gastro-oesophageal junction.
+    pub position_mm: Option<f64>,
+    /// Width of the blend between the two tissues.
+    pub blend_mm: f64,
+    /// Mode `z` only.
+    pub stomach_side: StomachSide,
+}
+
+impl Default for ZlineParams {
+    fn default() -> Self {
+        Self {
+            mode: ZlineMode::Arc,
+            position_mm: None,
+            blend_mm: 6.0,
+            stomach_side: StomachSide::Below,
+        }
+    }
+}
+
+/// Z-line coordinate of a vertex in z mode.
+pub fn z_coordinate(z: f64, line_z: f64, side: StomachSide) -> f64 {
+    match side {
+        StomachSide::Below => line_z - z,
+        StomachSide::Above => z - line_z,
+    }
+}
+
+/// Weight of the stomach texture at Z-line coordinate `coord_mm` (the shader's twin):
+/// smoothstep over `blend_mm` centred on the line; a hard step when the width is zero (or
+/// not a number), 1 exactly on the line.
+pub fn zline_weight(coord_mm: f32, blend_mm: f32) -> f32 {
+    if !coord_mm.is_finite() {
+        return if coord_mm > 0.0 { 1.0 } else { 0.0 };
+    }
+    if !(blend_mm > 0.0) {
+        return if coord_mm >= 0.0 { 1.0 } else { 0.0 };
+    }
+    let t = (coord_mm / blend_mm + 0.5).clamp(0.0, 1.0);
+    t * t * (3.0 - 2.0 * t)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn weight_edges() {
+        assert_eq!(zline_weight(0.0, 6.0), 0.5);
+        assert_eq!(zline_weight(-3.0, 6.0), 0.0);
+        assert_eq!(zline_weight(3.0, 6.0), 1.0);
+        assert_eq!(zline_weight(100.0, 6.0), 1.0);
+        assert_eq!(zline_weight(0.0, 0.0), 1.0);
+        assert_eq!(zline_weight(-1e-6, 0.0), 0.0);
+        assert_eq!(zline_weight(1.0, f32::NAN), 1.0);
+        assert_eq!(zline_weight(f32::INFINITY, 6.0), 1.0);
+        assert_eq!(zline_weight(f32::NAN, 6.0), 0.0);
+        let mut last = 0.0;
+        for i in -40..=40 {
+            let w = zline_weight(i as f32 * 0.1, 6.0);
+            assert!((0.0..=1.0).contains(&w) && w >= last);
+            last = w;
+        }
+    }
+
+    #[test]
+    fn z_mode_sides() {
+        assert_eq!(z_coordinate(90.0, 100.0, StomachSide::Below), 10.0);
+        assert_eq!(z_coordinate(90.0, 100.0, StomachSide::Above), -10.0);
+    }
+}
