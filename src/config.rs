@@ -190,19 +190,29 @@ impl Scene {
             )));
         }
         if !(l.texels_per_mm > 0.0 && l.texels_per_mm.is_finite()) {
-            return Err(invalid("[lapped] texels_per_mm must be a positive number".into()));
+            return Err(invalid(
+                "[lapped] texels_per_mm must be a positive number".into(),
+            ));
         }
         if l.blend_rings > 2 {
-            return Err(invalid(format!("[lapped] blend_rings = {} must be 0, 1 or 2", l.blend_rings)));
+            return Err(invalid(format!(
+                "[lapped] blend_rings = {} must be 0, 1 or 2",
+                l.blend_rings
+            )));
         }
         if !(0.0..=1.0).contains(&file.mucous.probability) {
             return Err(invalid("[mucous] probability must be in 0..1".into()));
         }
         if !(file.centerline.step_mm > 0.0 && file.centerline.sample_mm > 0.0) {
-            return Err(invalid("[centerline] step_mm and sample_mm must be positive".into()));
+            return Err(invalid(
+                "[centerline] step_mm and sample_mm must be positive".into(),
+            ));
         }
         if !(4..=8192).contains(&file.textures.size) {
-            return Err(invalid(format!("[textures] size = {} must be in 4..8192", file.textures.size)));
+            return Err(invalid(format!(
+                "[textures] size = {} must be in 4..8192",
+                file.textures.size
+            )));
         }
         if !(1..=2).contains(&file.material.gloss_map) {
             return Err(invalid("[material] gloss_map must be 1 or 2".into()));
@@ -210,7 +220,10 @@ impl Scene {
         if let Some(p) = &file.phantom
             && !(200..=20_000_000).contains(&p.triangles)
         {
-            return Err(invalid(format!("[phantom] triangles = {} must be in 200..20000000", p.triangles)));
+            return Err(invalid(format!(
+                "[phantom] triangles = {} must be in 200..20000000",
+                p.triangles
+            )));
         }
         Ok(Self {
             file,
@@ -254,7 +267,11 @@ impl Scene {
 
     pub fn resolve(&self, p: &str) -> PathBuf {
         let p = Path::new(p);
-        if p.is_absolute() { p.to_path_buf() } else { self.base_dir.join(p) }
+        if p.is_absolute() {
+            p.to_path_buf()
+        } else {
+            self.base_dir.join(p)
+        }
     }
 }
 
@@ -273,17 +290,32 @@ mod tests {
 
     #[test]
     fn unknown_keys_and_bad_values_are_named() {
-        let e = Scene::parse("s.toml", "seed = 1\n[lapped]\nangle_tolerance = 3\n", Path::new("."))
-            .unwrap_err()
-            .to_string();
-        assert!(e.contains("s.toml") && e.contains("angle_tolerance") && e.contains("line 3"), "{e}");
-        let e = Scene::parse("s.toml", "[effects]\nenabled = [\"sparkles\"]\n", Path::new("."))
-            .unwrap_err()
-            .to_string();
+        let e = Scene::parse(
+            "s.toml",
+            "seed = 1\n[lapped]\nangle_tolerance = 3\n",
+            Path::new("."),
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(
+            e.contains("s.toml") && e.contains("angle_tolerance") && e.contains("line 3"),
+            "{e}"
+        );
+        let e = Scene::parse(
+            "s.toml",
+            "[effects]\nenabled = [\"sparkles\"]\n",
+            Path::new("."),
+        )
+        .unwrap_err()
+        .to_string();
         assert!(e.contains("sparkles"), "{e}");
-        let e = Scene::parse("s.toml", "[mesh]\npath = \"a.off\"\n[phantom]\n", Path::new("."))
-            .unwrap_err()
-            .to_string();
+        let e = Scene::parse(
+            "s.toml",
+            "[mesh]\npath = \"a.off\"\n[phantom]\n",
+            Path::new("."),
+        )
+        .unwrap_err()
+        .to_string();
         assert!(e.contains("not both"), "{e}");
         let e = Scene::parse("s.toml", "[lapped]\nblend_rings = 3\n", Path::new("."))
             .unwrap_err()

@@ -8,7 +8,11 @@ use endobridge::scene::{self, BakedScene, Progress, cache};
 use std::path::{Path, PathBuf};
 
 #[derive(Parser)]
-#[command(name = "endobridge", version, about = "Hardware-in-the-loop core for endoscopy training simulators")]
+#[command(
+    name = "endobridge",
+    version,
+    about = "Hardware-in-the-loop core for endoscopy training simulators"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -53,9 +57,11 @@ impl Bars {
     fn new() -> Self {
         let bar = indicatif::ProgressBar::new(scene::STAGES.len() as u64);
         bar.set_style(
-            indicatif::ProgressStyle::with_template("{spinner} bake [{bar:30.cyan/blue}] {pos}/{len} {msg:12} {elapsed}")
-                .expect("valid template")
-                .progress_chars("=> "),
+            indicatif::ProgressStyle::with_template(
+                "{spinner} bake [{bar:30.cyan/blue}] {pos}/{len} {msg:12} {elapsed}",
+            )
+            .expect("valid template")
+            .progress_chars("=> "),
         );
         Self { bar }
     }
@@ -77,7 +83,9 @@ fn scene_for(input: &str, triangles: Option<usize>) -> Result<Scene> {
     } else {
         let p = Path::new(input);
         if !p.exists() {
-            bail!("{input}: no such file (give a scene .toml, a mesh .off/.obj/.stl/.esff, or `phantom`)");
+            bail!(
+                "{input}: no such file (give a scene .toml, a mesh .off/.obj/.stl/.esff, or `phantom`)"
+            );
         }
         if p.extension().and_then(|e| e.to_str()) == Some("toml") {
             Scene::load(p)?
@@ -90,7 +98,10 @@ fn scene_for(input: &str, triangles: Option<usize>) -> Result<Scene> {
             if s.file.mesh.is_some() {
                 bail!("--triangles applies to the phantom, but {input} names a mesh file");
             }
-            s.file.phantom = Some(scene::phantom::PhantomParams { triangles: n, ..Default::default() });
+            s.file.phantom = Some(scene::phantom::PhantomParams {
+                triangles: n,
+                ..Default::default()
+            });
             return Ok(s);
         };
         ph.triangles = n;
@@ -115,11 +126,23 @@ fn print_summary(b: &BakedScene) {
     let s = &b.meta.stats;
     println!("source            {}", s.source);
     println!("triangles         {}", s.triangles);
-    println!("vertices          {} ({} duplicated at patch borders)", s.vertices, s.duplicated_vertices);
-    println!("patches           {} ({} single-triangle patches merged)", s.patches, s.single_patches_merged);
+    println!(
+        "vertices          {} ({} duplicated at patch borders)",
+        s.vertices, s.duplicated_vertices
+    );
+    println!(
+        "patches           {} ({} single-triangle patches merged)",
+        s.patches, s.single_patches_merged
+    );
     println!("border triangles  {}", s.border_triangles);
-    println!("edges             {} boundary, {} non-manifold; {} triangles flipped", s.boundary_edges, s.nonmanifold_edges, s.flipped_triangles);
-    println!("uv stretch        mean {:.3}, max {:.3}", s.mean_uv_stretch, s.max_uv_stretch);
+    println!(
+        "edges             {} boundary, {} non-manifold; {} triangles flipped",
+        s.boundary_edges, s.nonmanifold_edges, s.flipped_triangles
+    );
+    println!(
+        "uv stretch        mean {:.3}, max {:.3}",
+        s.mean_uv_stretch, s.max_uv_stretch
+    );
     println!(
         "centre line       {} points, {:.1} mm, {:.1}% inside the lumen, wall/radius {:.2}",
         s.centerline_points,
@@ -138,10 +161,20 @@ fn print_summary(b: &BakedScene) {
 fn main() -> Result<()> {
     let cli = Cli::parse();
     match cli.command {
-        Command::Bake { input, out, stats, triangles, preview: pic } => {
+        Command::Bake {
+            input,
+            out,
+            stats,
+            triangles,
+            preview: pic,
+        } => {
             let scene = scene_for(&input, triangles)?;
             let out = out.unwrap_or_else(|| {
-                let stem = if input == "phantom" { "phantom".into() } else { Path::new(&input).with_extension("").display().to_string() };
+                let stem = if input == "phantom" {
+                    "phantom".into()
+                } else {
+                    Path::new(&input).with_extension("").display().to_string()
+                };
                 PathBuf::from(format!("{stem}.ebscene"))
             });
             let baked = run_bake(&scene)?;
@@ -150,15 +183,22 @@ fn main() -> Result<()> {
                 write_json(&p, &baked.meta.stats)?;
             }
             if let Some(p) = pic {
-                preview::render(&baked, Colouring::Patches, glam::Vec3::new(0.3, -1.0, 0.1), 900, 1200)
-                    .save(&p)
-                    .with_context(|| format!("{}: cannot write the preview", p.display()))?;
+                preview::render(
+                    &baked,
+                    Colouring::Patches,
+                    glam::Vec3::new(0.3, -1.0, 0.1),
+                    900,
+                    1200,
+                )
+                .save(&p)
+                .with_context(|| format!("{}: cannot write the preview", p.display()))?;
             }
             print_summary(&baked);
             println!("wrote             {}", out.display());
         }
         Command::Demo { out, triangles } => {
-            std::fs::create_dir_all(&out).with_context(|| format!("{}: cannot create", out.display()))?;
+            std::fs::create_dir_all(&out)
+                .with_context(|| format!("{}: cannot create", out.display()))?;
             let scene = scene_for("phantom", Some(triangles))?;
             let baked = run_bake(&scene)?;
             let cache_path = out.join("phantom.ebscene");
@@ -166,7 +206,7 @@ fn main() -> Result<()> {
             let t = std::time::Instant::now();
             let again = cache::load(&cache_path, Some(baked.meta.input_hash))?;
             let load_ms = t.elapsed().as_secs_f64() * 1e3;
-            if again != baked {
+            if cache::to_bytes(&again) != cache::to_bytes(&baked) {
                 bail!("the cache did not load back identically");
             }
             write_json(&out.join("stats.json"), &baked.meta.stats)?;
@@ -176,11 +216,20 @@ fn main() -> Result<()> {
                 }
             }
             let view = glam::Vec3::new(0.3, -1.0, 0.1);
-            preview::render(&baked, Colouring::Patches, view, 900, 1200).save(out.join("patches.png"))?;
-            preview::render(&baked, Colouring::Tissue, view, 900, 1200).save(out.join("tissue.png"))?;
+            preview::render(&baked, Colouring::Patches, view, 900, 1200)
+                .save(out.join("patches.png"))?;
+            preview::render(&baked, Colouring::Tissue, view, 900, 1200)
+                .save(out.join("tissue.png"))?;
             print_summary(&baked);
-            println!("cache             {} ({:.1} MB, loads in {load_ms:.1} ms)", cache_path.display(), std::fs::metadata(&cache_path)?.len() as f64 / 1e6);
-            println!("pictures          {}/patches.png, tissue.png and one PNG per texture", out.display());
+            println!(
+                "cache             {} ({:.1} MB, loads in {load_ms:.1} ms)",
+                cache_path.display(),
+                std::fs::metadata(&cache_path)?.len() as f64 / 1e6
+            );
+            println!(
+                "pictures          {}/patches.png, tissue.png and one PNG per texture",
+                out.display()
+            );
             println!("not yet           rig link, kinematics, contact, renderer: see README");
         }
     }

@@ -25,7 +25,13 @@ fn patch_colour(p: u32) -> Vec3 {
 }
 
 /// Render `scene` seen along `view` (from outside), `width` × `height` pixels.
-pub fn render(scene: &BakedScene, colouring: Colouring, view: Vec3, width: u32, height: u32) -> image::RgbImage {
+pub fn render(
+    scene: &BakedScene,
+    colouring: Colouring,
+    view: Vec3,
+    width: u32,
+    height: u32,
+) -> image::RgbImage {
     let view = view.try_normalize().unwrap_or(Vec3::NEG_Y);
     let (right, up) = {
         let r = view.cross(Vec3::Z).try_normalize().unwrap_or(Vec3::X);
@@ -35,7 +41,11 @@ pub fn render(scene: &BakedScene, colouring: Colouring, view: Vec3, width: u32, 
     if scene.vertices.is_empty() {
         return img;
     }
-    let pos: Vec<Vec3> = scene.vertices.iter().map(|v| Vec3::from_array(v.position)).collect();
+    let pos: Vec<Vec3> = scene
+        .vertices
+        .iter()
+        .map(|v| Vec3::from_array(v.position))
+        .collect();
     let centre = pos.iter().copied().sum::<Vec3>() / pos.len() as f32;
     let proj = |p: Vec3| Vec2::new((p - centre).dot(right), (p - centre).dot(up));
     let (mut lo, mut hi) = (Vec2::splat(f32::MAX), Vec2::splat(f32::MIN));
@@ -62,19 +72,38 @@ pub fn render(scene: &BakedScene, colouring: Colouring, view: Vec3, width: u32, 
         let colour = match colouring {
             Colouring::Patches => {
                 let c = patch_colour(scene.triangle_patch[t]);
-                if scene.triangle_ring[t] > 0 { c * 0.8 + Vec3::splat(0.2) } else { c }
+                if scene.triangle_ring[t] > 0 {
+                    c * 0.8 + Vec3::splat(0.2)
+                } else {
+                    c
+                }
             }
             Colouring::Tissue => {
                 let z = (v[0].zline_mm + v[1].zline_mm + v[2].zline_mm) / 3.0;
                 let w = zline_weight(z, blend_mm);
                 let c = Vec3::new(0.91, 0.73, 0.69).lerp(Vec3::new(0.80, 0.30, 0.25), w);
-                if v[0].mucous > 0.5 { c.lerp(Vec3::new(0.95, 0.92, 0.70), 0.5) } else { c }
+                if v[0].mucous > 0.5 {
+                    c.lerp(Vec3::new(0.95, 0.92, 0.70), 0.5)
+                } else {
+                    c
+                }
             }
         } * shade;
         let rgb = image::Rgb(colour.to_array().map(|c| (c.clamp(0.0, 1.0) * 255.0) as u8));
         let s = p.map(to_px);
         let d = p.map(|q| (q - centre).dot(view));
-        let (bx0, by0) = (s.iter().map(|q| q.x).fold(f32::MAX, f32::min).floor().max(0.0) as u32, s.iter().map(|q| q.y).fold(f32::MAX, f32::min).floor().max(0.0) as u32);
+        let (bx0, by0) = (
+            s.iter()
+                .map(|q| q.x)
+                .fold(f32::MAX, f32::min)
+                .floor()
+                .max(0.0) as u32,
+            s.iter()
+                .map(|q| q.y)
+                .fold(f32::MAX, f32::min)
+                .floor()
+                .max(0.0) as u32,
+        );
         let (bx1, by1) = (
             (s.iter().map(|q| q.x).fold(f32::MIN, f32::max).ceil() as u32).min(width - 1),
             (s.iter().map(|q| q.y).fold(f32::MIN, f32::max).ceil() as u32).min(height - 1),

@@ -30,12 +30,20 @@ pub enum CacheError {
     },
     #[error("{file}: not an endobridge scene cache (bad magic)")]
     NotACache { file: String },
-    #[error("{file}: cache format {found}, this build reads format {FORMAT_VERSION}: re-bake it with `endobridge bake`")]
+    #[error(
+        "{file}: cache format {found}, this build reads format {FORMAT_VERSION}: re-bake it with `endobridge bake`"
+    )]
     Version { file: String, found: u32 },
     #[error("{file}: corrupt cache: {msg}")]
     Corrupt { file: String, msg: String },
-    #[error("{file}: stale cache: it was baked from other inputs (hash {found:016x}, scene now {expected:016x}): re-bake it with `endobridge bake`")]
-    Stale { file: String, found: u64, expected: u64 },
+    #[error(
+        "{file}: stale cache: it was baked from other inputs (hash {found:016x}, scene now {expected:016x}): re-bake it with `endobridge bake`"
+    )]
+    Stale {
+        file: String,
+        found: u64,
+        expected: u64,
+    },
 }
 
 fn section(out: &mut Vec<u8>, bytes: &[u8]) {
@@ -44,9 +52,14 @@ fn section(out: &mut Vec<u8>, bytes: &[u8]) {
 }
 
 /// Serialise a baked scene.
+/// Timings are left out, so the same inputs give the same bytes.
 pub fn to_bytes(scene: &BakedScene) -> Vec<u8> {
-    let meta = serde_json::to_vec(&scene.meta).expect("scene meta serialises");
-    let mut payload = Vec::with_capacity(meta.len() + scene.vertices.len() * 72 + scene.triangles.len() * 14);
+    let mut m = scene.meta.clone();
+    m.stats.stage_ms.clear();
+    m.stats.total_ms = 0.0;
+    let meta = serde_json::to_vec(&m).expect("scene meta serialises");
+    let mut payload =
+        Vec::with_capacity(meta.len() + scene.vertices.len() * 72 + scene.triangles.len() * 14);
     section(&mut payload, &meta);
     section(&mut payload, bytemuck::cast_slice(&scene.vertices));
     section(&mut payload, bytemuck::cast_slice(&scene.triangles));
@@ -69,10 +82,19 @@ pub fn to_bytes(scene: &BakedScene) -> Vec<u8> {
 }
 
 /// Parse a cache; `expected_hash` (the hash of the scene about to run) refuses stale ones.
-pub fn from_bytes(file: &str, bytes: &[u8], expected_hash: Option<u64>) -> Result<BakedScene, CacheError> {
-    let corrupt = |msg: &str| CacheError::Corrupt { file: file.to_string(), msg: msg.to_string() };
+pub fn from_bytes(
+    file: &str,
+    bytes: &[u8],
+    expected_hash: Option<u64>,
+) -> Result<BakedScene, CacheError> {
+    let corrupt = |msg: &str| CacheError::Corrupt {
+        file: file.to_string(),
+        msg: msg.to_string(),
+    };
     if bytes.len() < 8 || &bytes[..8] != MAGIC {
-        return Err(CacheError::NotACache { file: file.to_string() });
+        return Err(CacheError::NotACache {
+            file: file.to_string(),
+        });
     }
     if bytes.len() < HEADER {
         return Err(corrupt("truncated header"));
@@ -81,14 +103,20 @@ pub fn from_bytes(file: &str, bytes: &[u8], expected_hash: Option<u64>) -> Resul
     let u64_at = |o: usize| u64::from_le_bytes(bytes[o..o + 8].try_into().unwrap());
     let version = u32_at(8);
     if version != FORMAT_VERSION {
-        return Err(CacheError::Version { file: file.to_string(), found: version });
+        return Err(CacheError::Version {
+            file: file.to_string(),
+            found: version,
+        });
     }
     let hash = u64_at(16);
     let len = u64_at(24) as usize;
     let crc = u32_at(32);
     let payload = &bytes[HEADER..];
     if payload.len() != len {
-        return Err(corrupt(&format!("payload is {} bytes, header says {len} (truncated or appended to)", payload.len())));
+        return Err(corrupt(&format!(
+            "payload is {} bytes, header says {len} (truncated or appended to)",
+            payload.len()
+        )));
     }
     if crc32fast::hash(payload) != crc {
         return Err(corrupt("checksum mismatch"));
@@ -96,7 +124,11 @@ pub fn from_bytes(file: &str, bytes: &[u8], expected_hash: Option<u64>) -> Resul
     if let Some(e) = expected_hash
         && e != hash
     {
-        return Err(CacheError::Stale { file: file.to_string(), found: hash, expected: e });
+        return Err(CacheError::Stale {
+            file: file.to_string(),
+            found: hash,
+            expected: e,
+        });
     }
     let mut at = 0usize;
     let mut next = |what: &str| -> Result<&[u8], CacheError> {
@@ -104,12 +136,19 @@ pub fn from_bytes(file: &str, bytes: &[u8], expected_hash: Option<u64>) -> Resul
             .get(at..at + 8)
             .map(|b| u64::from_le_bytes(b.try_into().unwrap()) as usize)
             .ok_or_else(|| corrupt(&format!("missing section {what}")))?;
-        let s = payload.get(at + 8..at + 8 + n).ok_or_else(|| corrupt(&format!("section {what} overruns the file")))?;
+        let s = payload
+            .get(at + 8..at + 8 + n)
+            .ok_or_else(|| corrupt(&format!("section {what} overruns the file")))?;
         at += 8 + n;
         Ok(s)
     };
-    let meta: SceneMeta = serde_json::from_slice(next("meta")?).map_err(|e| corrupt(&format!("meta: {e}")))?;
-    let cast_err = |what: &str| corrupt(&format!("section {what} has a size that is not a whole number of records"));
+    let meta: SceneMeta =
+        serde_json::from_slice(next("meta")?).map_err(|e| corrupt(&format!("meta: {e}")))?;
+    let cast_err = |what: &str| {
+        corrupt(&format!(
+            "section {what} has a size that is not a whole number of records"
+        ))
+    };
     let vb = next("vertices")?;
     if vb.len() % std::mem::size_of::<BakedVertex>() != 0 {
         return Err(cast_err("vertices"));
@@ -138,7 +177,9 @@ pub fn from_bytes(file: &str, bytes: &[u8], expected_hash: Option<u64>) -> Resul
             .get(at..at + 8)
             .map(|b| u64::from_le_bytes(b.try_into().unwrap()) as usize)
             .ok_or_else(|| corrupt(&format!("missing texture {i}")))?;
-        let s = payload.get(at + 8..at + 8 + n).ok_or_else(|| corrupt(&format!("texture {i} overruns the file")))?;
+        let s = payload
+            .get(at + 8..at + 8 + n)
+            .ok_or_else(|| corrupt(&format!("texture {i} overruns the file")))?;
         texture_data.push(s.to_vec());
         at += 8 + n;
     }
@@ -150,13 +191,23 @@ pub fn from_bytes(file: &str, bytes: &[u8], expected_hash: Option<u64>) -> Resul
     {
         return Err(corrupt("sections disagree with each other"));
     }
-    Ok(BakedScene { meta, vertices, triangles, triangle_patch, triangle_ring, texture_data })
+    Ok(BakedScene {
+        meta,
+        vertices,
+        triangles,
+        triangle_patch,
+        triangle_ring,
+        texture_data,
+    })
 }
 
 /// Write `bytes` to `path` atomically: a temporary file beside it, then a rename.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), CacheError> {
     let file = path.display().to_string();
-    let io = |source| CacheError::Io { file: file.clone(), source };
+    let io = |source| CacheError::Io {
+        file: file.clone(),
+        source,
+    };
     let dir = match path.parent() {
         Some(d) if !d.as_os_str().is_empty() => d,
         _ => Path::new("."),
@@ -174,6 +225,9 @@ pub fn save(path: &Path, scene: &BakedScene) -> Result<(), CacheError> {
 
 pub fn load(path: &Path, expected_hash: Option<u64>) -> Result<BakedScene, CacheError> {
     let file = path.display().to_string();
-    let bytes = std::fs::read(path).map_err(|source| CacheError::Io { file: file.clone(), source })?;
+    let bytes = std::fs::read(path).map_err(|source| CacheError::Io {
+        file: file.clone(),
+        source,
+    })?;
     from_bytes(&file, &bytes, expected_hash)
 }

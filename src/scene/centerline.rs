@@ -7,10 +7,15 @@
 //!   assumes the tract runs along z and a plane meets it once; on a J-shaped stomach both fail.
 //! - [`CenterlineMethod::March`] (default): walk along the lumen. Each step slices the mesh
 //!   with the plane perpendicular to the current direction, splits the cut into loops, keeps
-//!   the loop nearest the predicted centre (the one connected to the previous centre), moves
-//!   to its centroid and re-slices once with the corrected direction. It starts at the mouth
-//!   (the longest boundary loop) of an open mesh, or at one end of the principal axis of a
-//!   closed one, and stops where no loop continues (the closed end) or the walk turns back.
+//!   the loop nearest the predicted centre (the one connected to the previous centre), and
+//!   re-slices once through its centroid along the lumen's local axis, which the wall gives:
+//!   the axis is the direction most nearly perpendicular to the normals along the cut (the
+//!   smallest eigenvector of Σ n nᵀ). Direction from successive centroids alone lags in a
+//!   tight bend and tilts the plane into the inner wall; the wall axis does not. Where the
+//!   normals disagree with the current direction by more than ~25° (funnel, folds, bulge) the
+//!   direction is kept for that step. It starts at the mouth (the longest boundary loop) of an
+//!   open mesh, or at one end of the principal axis of a closed one, and stops where no loop
+//!   continues (the closed end) or the walk makes no progress.
 //!
 //! Both end in the same B-spline smoothing and arc-length resampling, which are stable with
 //! coincident control points (zero-length spans are skipped, never divided by).
@@ -73,10 +78,18 @@ impl Centerline {
         if n < 2 {
             return (0, 0.0);
         }
-        let s = if s.is_finite() { s.clamp(0.0, self.length_mm()) } else { 0.0 };
+        let s = if s.is_finite() {
+            s.clamp(0.0, self.length_mm())
+        } else {
+            0.0
+        };
         let i = self.arc_mm.partition_point(|&a| a <= s).clamp(1, n - 1) - 1;
         let len = self.arc_mm[i + 1] - self.arc_mm[i];
-        let f = if len > 0.0 { ((s - self.arc_mm[i]) / len).clamp(0.0, 1.0) } else { 0.0 };
+        let f = if len > 0.0 {
+            ((s - self.arc_mm[i]) / len).clamp(0.0, 1.0)
+        } else {
+            0.0
+        };
         (i, f)
     }
 
@@ -113,7 +126,11 @@ impl Centerline {
         if self.points.len() < 2 {
             return vec![0.0; queries.len()];
         }
-        let verts = self.points.iter().map(|p| (*p - origin).as_vec3()).collect();
+        let verts = self
+            .points
+            .iter()
+            .map(|p| (*p - origin).as_vec3())
+            .collect();
         let line = Polyline::new(verts, None);
         queries
             .par_iter()
@@ -124,7 +141,8 @@ impl Centerline {
                 let s = match loc {
                     SegmentPointLocation::OnVertex(k) => self.arc_mm[seg + k as usize],
                     SegmentPointLocation::OnEdge(_) => {
-                        self.arc_mm[seg] + (proj.point.as_dvec3() + origin - self.points[seg]).length()
+                        self.arc_mm[seg]
+                            + (proj.point.as_dvec3() + origin - self.points[seg]).length()
                     }
                 };
                 s.clamp(0.0, self.length_mm())
@@ -140,6 +158,32 @@ pub struct CutLoop {
     /// Mean distance of the cut from its centroid.
     pub mean_radius: f64,
     pub length: f64,
+    /// The lumen's local axis: the direction most nearly perpendicular to the wall normals
+    /// along the cut (sign arbitrary; zero when the normals do not decide it).
+    pub axis: DVec3,
+}
+
+/// Unit eigenvector of the smallest eigenvalue of a symmetric 3x3 matrix (power iteration on
+/// trace·I − M), or zero when the matrix is zero.
+fn smallest_eigenvector(m: [[f64; 3]; 3]) -> DVec3 {
+    let tr = m[0][0] + m[1][1] + m[2][2];
+    if !(tr > 0.0) {
+        return DVec3::ZERO;
+    }
+    let s = |v: DVec3| {
+        let a = v.to_array();
+        DVec3::from_array(std::array::from_fn(|i| {
+            tr * a[i] - (m[i][0] * a[0] + m[i][1] * a[1] + m[i][2] * a[2])
+        }))
+    };
+    let mut v = DVec3::new(0.577, 0.577, 0.578);
+    for _ in 0..48 {
+        match s(v).try_normalize() {
+            Some(n) => v = n,
+            None => return DVec3::ZERO,
+        }
+    }
+    v
 }
 
 /// Uniform grid of triangle bounding boxes, for slicing without visiting every triangle.
@@ -155,10 +199,10 @@ impl TriangleGrid {
     pub fn new(mesh: &Mesh, bounds: Bounds) -> Self {
         let nt = mesh.triangles.len().max(1);
         let ext = (bounds.max - bounds.min).max(DVec3::splat(1e-9));
-        // about two triangles per cell on a surface, capped to keep memory small
-        let cell = ((ext.x * ext.y + ext.y * ext.z + ext.z * ext.x) * 2.0 / nt as f64 * 4.0)
+        // about eight triangles per cell on a surface, at most 256 cells along the longest side
+        let cell = ((ext.x * ext.y + ext.y * ext.z + ext.z * ext.x) * 2.0 / nt as f64 * 8.0)
             .sqrt()
-            .max(ext.max_element() / 512.0);
+            .max(ext.max_element() / 256.0);
         let dims = [
             ((ext.x / cell).ceil() as usize).max(1),
             ((ext.y / cell).ceil() as usize).max(1),
@@ -171,8 +215,16 @@ impl TriangleGrid {
             let hi = (a.max(b).max(c) - bounds.min) / cell;
             let clampi = |v: f64, d: usize| (v.floor().max(0.0) as usize).min(d - 1);
             (
-                [clampi(lo.x, dims[0]), clampi(lo.y, dims[1]), clampi(lo.z, dims[2])],
-                [clampi(hi.x, dims[0]), clampi(hi.y, dims[1]), clampi(hi.z, dims[2])],
+                [
+                    clampi(lo.x, dims[0]),
+                    clampi(lo.y, dims[1]),
+                    clampi(lo.z, dims[2]),
+                ],
+                [
+                    clampi(hi.x, dims[0]),
+                    clampi(hi.y, dims[1]),
+                    clampi(hi.z, dims[2]),
+                ],
             )
         };
         let mut counts = vec![0u32; ncell + 1];
@@ -214,32 +266,83 @@ impl TriangleGrid {
     }
 
     /// Triangles in cells that meet the plane (`point`, `normal`) within `radius` of `point`.
-    fn near_plane(&self, point: DVec3, normal: DVec3, radius: f64, stamp: &mut Stamp, out: &mut Vec<u32>) {
+    /// Walks only the cells the plane passes through: columns along the two axes where the
+    /// normal is smallest, and in each column the cells between the plane's lowest and
+    /// highest point over the column.
+    fn near_plane(
+        &self,
+        point: DVec3,
+        normal: DVec3,
+        radius: f64,
+        stamp: &mut Stamp,
+        out: &mut Vec<u32>,
+    ) {
         out.clear();
         stamp.next();
-        let lo = ((point - radius - self.origin) / self.cell).floor();
-        let hi = ((point + radius - self.origin) / self.cell).floor();
-        let half_diag = self.cell * 0.5 * 3f64.sqrt();
-        let cl = |v: f64, d: usize| -> Option<usize> {
-            if v < 0.0 { Some(0) } else if v as usize >= d { None } else { Some(v as usize) }
+        let an = normal.abs().to_array();
+        let k = if an[0] >= an[1] && an[0] >= an[2] {
+            0
+        } else if an[1] >= an[2] {
+            1
+        } else {
+            2
         };
-        let (Some(x0), Some(y0), Some(z0)) = (cl(lo.x, self.dims[0]), cl(lo.y, self.dims[1]), cl(lo.z, self.dims[2])) else {
-            return;
-        };
-        if hi.x < 0.0 || hi.y < 0.0 || hi.z < 0.0 {
+        let (a, b) = ((k + 1) % 3, (k + 2) % 3);
+        let n = normal.to_array();
+        if !(an[k] > 0.0) {
             return;
         }
-        let x1 = (hi.x as usize).min(self.dims[0] - 1);
-        let y1 = (hi.y as usize).min(self.dims[1] - 1);
-        let z1 = (hi.z as usize).min(self.dims[2] - 1);
-        for z in z0..=z1 {
-            for y in y0..=y1 {
-                for x in x0..=x1 {
-                    let centre = self.origin + (DVec3::new(x as f64, y as f64, z as f64) + 0.5) * self.cell;
-                    if (centre - point).dot(normal).abs() > half_diag {
-                        continue;
-                    }
-                    let c = (z * self.dims[1] + y) * self.dims[0] + x;
+        let o = self.origin.to_array();
+        let p = point.to_array();
+        let cell_range = |axis: usize, lo: f64, hi: f64| -> Option<(usize, usize)> {
+            let d = self.dims[axis];
+            let l = ((lo - o[axis]) / self.cell).floor();
+            let h = ((hi - o[axis]) / self.cell).floor();
+            if h < 0.0 || l >= d as f64 {
+                return None;
+            }
+            Some((l.max(0.0) as usize, (h as usize).min(d - 1)))
+        };
+        let (Some((a0, a1)), Some((b0, b1))) = (
+            cell_range(a, p[a] - radius, p[a] + radius),
+            cell_range(b, p[b] - radius, p[b] + radius),
+        ) else {
+            return;
+        };
+        // plane: n·(x - p) = 0  =>  x_k = p_k - (n_a (x_a - p_a) + n_b (x_b - p_b)) / n_k
+        let plane_k = |xa: f64, xb: f64| p[k] - (n[a] * (xa - p[a]) + n[b] * (xb - p[b])) / n[k];
+        let mut idx = [0usize; 3];
+        for ia in a0..=a1 {
+            for ib in b0..=b1 {
+                let (xa0, xb0) = (o[a] + ia as f64 * self.cell, o[b] + ib as f64 * self.cell);
+                let (xa1, xb1) = (xa0 + self.cell, xb0 + self.cell);
+                let zs = [
+                    plane_k(xa0, xb0),
+                    plane_k(xa1, xb0),
+                    plane_k(xa0, xb1),
+                    plane_k(xa1, xb1),
+                ];
+                let zlo = zs
+                    .iter()
+                    .copied()
+                    .fold(f64::INFINITY, f64::min)
+                    .max(p[k] - radius);
+                let zhi = zs
+                    .iter()
+                    .copied()
+                    .fold(f64::NEG_INFINITY, f64::max)
+                    .min(p[k] + radius);
+                if zlo > zhi {
+                    continue;
+                }
+                let Some((k0, k1)) = cell_range(k, zlo, zhi) else {
+                    continue;
+                };
+                idx[a] = ia;
+                idx[b] = ib;
+                for ik in k0..=k1 {
+                    idx[k] = ik;
+                    let c = (idx[2] * self.dims[1] + idx[1]) * self.dims[0] + idx[0];
                     for &t in &self.items[self.offsets[c] as usize..self.offsets[c + 1] as usize] {
                         if stamp.mark(t) {
                             out.push(t);
@@ -259,7 +362,10 @@ struct Stamp {
 
 impl Stamp {
     fn new(n: usize) -> Self {
-        Self { marks: vec![0; n], now: 0 }
+        Self {
+            marks: vec![0; n],
+            now: 0,
+        }
     }
     fn next(&mut self) {
         self.now = self.now.wrapping_add(1);
@@ -299,10 +405,11 @@ impl<'a> Slicer<'a> {
     /// about `radius` of `point`.
     pub fn cut(&mut self, point: DVec3, normal: DVec3, radius: f64) -> Vec<CutLoop> {
         let mut cand = std::mem::take(&mut self.cand);
-        self.grid.near_plane(point, normal, radius, &mut self.stamp, &mut cand);
+        self.grid
+            .near_plane(point, normal, radius, &mut self.stamp, &mut cand);
         let mut node: HashMap<(u32, u32), u32> = HashMap::new();
         let mut parent: Vec<u32> = Vec::new();
-        let mut segs: Vec<(u32, DVec3, DVec3)> = Vec::new();
+        let mut segs: Vec<(u32, DVec3, DVec3, DVec3)> = Vec::new();
         fn find(parent: &mut [u32], mut x: u32) -> u32 {
             while parent[x as usize] != x {
                 parent[x as usize] = parent[parent[x as usize] as usize];
@@ -343,24 +450,31 @@ impl<'a> Slicer<'a> {
                 if a != b {
                     parent[a as usize] = b;
                 }
-                segs.push((hits[0].0, hits[0].1, hits[1].1));
+                let n = (p[1] - p[0]).cross(p[2] - p[0]).normalize_or_zero();
+                segs.push((hits[0].0, hits[0].1, hits[1].1, n));
             }
         }
         self.cand = cand;
         // accumulate per component
-        let mut comp: HashMap<u32, (DVec3, f64)> = HashMap::new();
+        let mut comp: HashMap<u32, (DVec3, f64, [[f64; 3]; 3])> = HashMap::new();
         let mut roots = Vec::with_capacity(segs.len());
-        for &(id, a, b) in &segs {
+        for &(id, a, b, n) in &segs {
             let r = find(&mut parent, id);
             roots.push(r);
             let len = (b - a).length();
-            let e = comp.entry(r).or_insert((DVec3::ZERO, 0.0));
+            let e = comp.entry(r).or_insert((DVec3::ZERO, 0.0, [[0.0; 3]; 3]));
             e.0 += (a + b) * 0.5 * len;
             e.1 += len;
+            let na = n.to_array();
+            for i in 0..3 {
+                for j in 0..3 {
+                    e.2[i][j] += len * na[i] * na[j];
+                }
+            }
         }
         let mut spread: HashMap<u32, f64> = HashMap::new();
-        for (&(_, a, b), r) in segs.iter().zip(&roots) {
-            let (sum, len) = comp[r];
+        for (&(_, a, b, _), r) in segs.iter().zip(&roots) {
+            let (sum, len, _) = comp[r];
             if len > 0.0 {
                 let c = sum / len;
                 *spread.entry(*r).or_insert(0.0) += ((a + b) * 0.5 - c).length() * (b - a).length();
@@ -368,15 +482,21 @@ impl<'a> Slicer<'a> {
         }
         let mut loops: Vec<CutLoop> = comp
             .iter()
-            .filter(|(_, (_, len))| *len > 0.0)
-            .map(|(r, (sum, len))| CutLoop {
+            .filter(|(_, (_, len, _))| *len > 0.0)
+            .map(|(r, (sum, len, m))| CutLoop {
                 centroid: *sum / *len,
                 mean_radius: spread.get(r).copied().unwrap_or(0.0) / *len,
                 length: *len,
+                axis: smallest_eigenvector(*m),
             })
             .collect();
         // deterministic order whatever the hash map did
-        loops.sort_by(|a, b| a.centroid.to_array().partial_cmp(&b.centroid.to_array()).unwrap_or(std::cmp::Ordering::Equal));
+        loops.sort_by(|a, b| {
+            a.centroid
+                .to_array()
+                .partial_cmp(&b.centroid.to_array())
+                .unwrap_or(std::cmp::Ordering::Equal)
+        });
         loops
     }
 }
@@ -442,7 +562,9 @@ pub fn resample(poly: &[DVec3], spacing: f64) -> Centerline {
 
 /// §4.7: centres of the cuts by planes z = const, every `step` mm.
 pub fn thesis_centres(mesh: &Mesh, step: f64) -> Vec<DVec3> {
-    let Some(b) = mesh.bounds() else { return Vec::new() };
+    let Some(b) = mesh.bounds() else {
+        return Vec::new();
+    };
     let step = if step > 0.0 { step } else { 1.0 };
     let z0 = b.min.z;
     let planes = (((b.max.z - z0) / step).floor() as usize + 1).min(1 << 20);
@@ -495,7 +617,9 @@ fn march_start(mesh: &Mesh, boundary: &[(u32, u32)]) -> (DVec3, DVec3) {
                 cur = b;
             }
             let pts: Vec<DVec3> = ring.iter().map(|&v| mesh.positions[v as usize]).collect();
-            let len: f64 = (0..pts.len()).map(|i| (pts[(i + 1) % pts.len()] - pts[i]).length()).sum();
+            let len: f64 = (0..pts.len())
+                .map(|i| (pts[(i + 1) % pts.len()] - pts[i]).length())
+                .sum();
             let c = pts.iter().copied().sum::<DVec3>() / pts.len() as f64;
             // Newell normal of the loop
             let mut nrm = DVec3::ZERO;
@@ -543,10 +667,20 @@ fn march_start(mesh: &Mesh, boundary: &[(u32, u32)]) -> (DVec3, DVec3) {
 }
 
 /// Marching centres along the lumen (see the module docs).
-pub fn march_centres(mesh: &Mesh, boundary: &[(u32, u32)], params: &CenterlineParams) -> Vec<DVec3> {
-    let Some(mut slicer) = Slicer::new(mesh) else { return Vec::new() };
+pub fn march_centres(
+    mesh: &Mesh,
+    boundary: &[(u32, u32)],
+    params: &CenterlineParams,
+) -> Vec<DVec3> {
+    let Some(mut slicer) = Slicer::new(mesh) else {
+        return Vec::new();
+    };
     let diag = mesh.bounds().map(|b| b.diagonal()).unwrap_or(1.0);
-    let h = if params.step_mm > 0.0 { params.step_mm } else { 3.0 };
+    let h = if params.step_mm > 0.0 {
+        params.step_mm
+    } else {
+        3.0
+    };
     let (mut c, mut d) = march_start(mesh, boundary);
     if let Some(s) = params.start {
         c = DVec3::from_array(s);
@@ -566,16 +700,31 @@ pub fn march_centres(mesh: &Mesh, boundary: &[(u32, u32)], params: &CenterlinePa
     for step in 0..max_steps {
         let search = (3.0 * r).max(6.0 * h);
         let pred = c + d * h;
-        let Some(l1) = nearest(&slicer.cut(pred, d, search), pred) else { break };
+        let Some(l1) = nearest(&slicer.cut(pred, d, search), pred) else {
+            break;
+        };
         if l1.centroid.distance(pred) > (1.5 * r).max(2.0 * h) {
             break; // the nearest cut is another part of the tract: this one has ended
         }
-        let d1 = (l1.centroid - c).try_normalize().unwrap_or(d);
+        // The wall's normals are perpendicular to the lumen's axis: re-cut along the axis
+        // they give, so a lagging direction cannot tilt the plane into a bend's inner wall.
+        // Where folds, a funnel or a bulge make the normals disagree (the axis they give is
+        // more than ~25° off the current direction), keep the current direction this step.
+        let along = |a: DVec3, prev: DVec3| {
+            let a = if a.dot(prev) < 0.0 { -a } else { a };
+            if a.dot(prev) > 0.9 { a } else { prev }
+        };
+        let d1 = along(l1.axis, d);
         let l2 = nearest(&slicer.cut(l1.centroid, d1, search), l1.centroid).unwrap_or(l1);
-        let next = l2.centroid;
-        let d2 = (next - c).try_normalize().unwrap_or(d1);
-        if d2.dot(d) < 0.26 {
-            break; // turned back by more than ~75°: a closed end
+        // keep the refined cut only if it moved on; a plane that pivoted on a wide, uneven
+        // stomach can land behind the last centre
+        let (next, d2, l2) = if (l2.centroid - c).dot(d) > 0.25 * h {
+            (l2.centroid, along(l2.axis, d1), l2)
+        } else {
+            (l1.centroid, d1, l1)
+        };
+        if (next - c).dot(d) <= 0.0 {
+            break; // no progress along the lumen: a closed end
         }
         if step > 2 && l2.mean_radius < 0.25 * h {
             centres.push(next);
@@ -608,7 +757,11 @@ pub fn distance_to_polyline(p: DVec3, line: &[DVec3]) -> f64 {
             .map(|w| {
                 let e = w[1] - w[0];
                 let l2 = e.length_squared();
-                let f = if l2 > 0.0 { ((p - w[0]).dot(e) / l2).clamp(0.0, 1.0) } else { 0.0 };
+                let f = if l2 > 0.0 {
+                    ((p - w[0]).dot(e) / l2).clamp(0.0, 1.0)
+                } else {
+                    0.0
+                };
                 p.distance(w[0] + e * f)
             })
             .fold(f64::INFINITY, f64::min),
@@ -640,7 +793,11 @@ pub fn quality(mesh: &Mesh, faces: &[Option<DVec3>], line: &Centerline) -> Cente
         return CenterlineQuality::default();
     }
     let origin = b.center();
-    let verts = mesh.positions.iter().map(|p| (*p - origin).as_vec3()).collect();
+    let verts = mesh
+        .positions
+        .iter()
+        .map(|p| (*p - origin).as_vec3())
+        .collect();
     let Ok(tm) = TriMesh::new(verts, mesh.triangles.clone()) else {
         return CenterlineQuality::default();
     };
@@ -649,20 +806,26 @@ pub fn quality(mesh: &Mesh, faces: &[Option<DVec3>], line: &Centerline) -> Cente
     for i in 0..k {
         let idx = if k == 1 { 0 } else { i * (n - 1) / (k - 1) };
         let p = line.points[idx];
-        let (proj, (tri, _)) = tm.project_local_point_and_get_location((p - origin).as_vec3(), false);
+        let (proj, (tri, _)) =
+            tm.project_local_point_and_get_location((p - origin).as_vec3(), false);
         let q = proj.point.as_dvec3() + origin;
         let normal = faces[tri as usize].unwrap_or(DVec3::ZERO);
         if (p - q).dot(normal) > 0.0 {
             inside += 1;
         }
         let t = line.tangent_at(line.arc_mm[idx]);
-        let loops = slicer.cut(p, t, b.diagonal() / 4.0);
+        let wall = (p - q).length();
+        let loops = slicer.cut(p, t, (3.0 * wall).max(10.0));
         let local = loops
             .iter()
             .min_by(|a, c| a.centroid.distance(p).total_cmp(&c.centroid.distance(p)))
             .map(|l| l.mean_radius)
             .unwrap_or(0.0);
-        let ratio = if local > 0.0 { (p - q).length() / local } else { 0.0 };
+        let ratio = if local > 0.0 {
+            (p - q).length() / local
+        } else {
+            0.0
+        };
         sum += ratio;
         min = min.min(ratio);
     }
@@ -721,7 +884,12 @@ mod tests {
 
     #[test]
     fn bspline_ends_on_its_end_points() {
-        let ctrl = [DVec3::ZERO, DVec3::X, DVec3::new(2.0, 1.0, 0.0), DVec3::new(3.0, 3.0, 0.0)];
+        let ctrl = [
+            DVec3::ZERO,
+            DVec3::X,
+            DVec3::new(2.0, 1.0, 0.0),
+            DVec3::new(3.0, 3.0, 0.0),
+        ];
         let s = bspline(&ctrl, 8);
         assert!((s[0] - ctrl[0]).length() < 1e-12);
         assert!((*s.last().unwrap() - ctrl[3]).length() < 1e-12);
@@ -745,7 +913,10 @@ mod tests {
         let thesis = compute(
             &m,
             &topo.boundary,
-            &CenterlineParams { method: CenterlineMethod::Thesis, ..Default::default() },
+            &CenterlineParams {
+                method: CenterlineMethod::Thesis,
+                ..Default::default()
+            },
         );
         assert!(thesis.length_mm() < 25.0, "{}", thesis.length_mm());
     }
@@ -758,7 +929,13 @@ mod tests {
             points: c.points.iter().map(|p| *p + far).collect(),
             arc_mm: c.arc_mm.clone(),
         };
-        let s = c2.arc_of(&[far + DVec3::new(42.5, 7.0, 0.0), far + DVec3::new(-5.0, 0.0, 0.0)], far);
+        let s = c2.arc_of(
+            &[
+                far + DVec3::new(42.5, 7.0, 0.0),
+                far + DVec3::new(-5.0, 0.0, 0.0),
+            ],
+            far,
+        );
         assert!((s[0] - 42.5).abs() < 1e-3, "{s:?}");
         assert_eq!(s[1], 0.0);
     }

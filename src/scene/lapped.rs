@@ -349,7 +349,8 @@ pub fn assign_borders(mesh: &Mesh, inc: &Incidence, patch_of: &[u32], rings: u8)
                 let start = cands.len();
                 for &c in inc.corners(v as usize) {
                     let u = c as usize / 3;
-                    if patch_of[u] == q && b.ring[u] == 1 && !cands[start..].contains(&b.second[u]) {
+                    if patch_of[u] == q && b.ring[u] == 1 && !cands[start..].contains(&b.second[u])
+                    {
                         cands.push(b.second[u]);
                     }
                 }
@@ -365,7 +366,15 @@ pub fn assign_borders(mesh: &Mesh, inc: &Incidence, patch_of: &[u32], rings: u8)
 
 /// Blend factor α of vertex `v` seen from patch `q` blending with `p` (§4.2.4): the weight
 /// of the own texture. 0.5 where `v` lies on `p`, rising to 1.0 `rings` rings in.
-pub fn blend_factor(mesh: &Mesh, inc: &Incidence, patch_of: &[u32], v: u32, q: u32, p: u32, rings: u8) -> f32 {
+pub fn blend_factor(
+    mesh: &Mesh,
+    inc: &Incidence,
+    patch_of: &[u32],
+    v: u32,
+    q: u32,
+    p: u32,
+    rings: u8,
+) -> f32 {
     if p == NO_PATCH || rings == 0 {
         return 1.0;
     }
@@ -388,7 +397,13 @@ pub fn blend_factor(mesh: &Mesh, inc: &Incidence, patch_of: &[u32], v: u32, q: u
 }
 
 /// §4.2.5: one output vertex per (source vertex, patch, blending neighbour) in use.
-pub fn split_vertices(mesh: &Mesh, inc: &Incidence, patch_of: &[u32], borders: &Borders, rings: u8) -> Split {
+pub fn split_vertices(
+    mesh: &Mesh,
+    inc: &Incidence,
+    patch_of: &[u32],
+    borders: &Borders,
+    rings: u8,
+) -> Split {
     let nt = mesh.triangles.len();
     let mut out = Split {
         vertices: Vec::with_capacity(mesh.positions.len() * 5 / 4),
@@ -427,7 +442,10 @@ pub fn uv_stretch(p: [DVec3; 3], uv: [DVec2; 3]) -> Option<f64> {
     let e1 = p[1] - p[0];
     let e2 = p[2] - p[0];
     let n = e1.cross(e2);
-    let longest = e1.length_squared().max(e2.length_squared()).max((p[2] - p[1]).length_squared());
+    let longest = e1
+        .length_squared()
+        .max(e2.length_squared())
+        .max((p[2] - p[1]).length_squared());
     if !(n.length() > 1e-12 * longest) {
         return None;
     }
@@ -470,7 +488,11 @@ mod tests {
             DVec3::new(1.0, 0.0, 0.0),
             DVec3::new(0.0, tilt.cos(), tilt.sin()),
         ];
-        let uv = [DVec2::ZERO, DVec2::new(1.0, 0.0), DVec2::new(0.0, tilt.cos())];
+        let uv = [
+            DVec2::ZERO,
+            DVec2::new(1.0, 0.0),
+            DVec2::new(0.0, tilt.cos()),
+        ];
         let s = uv_stretch(p, uv).unwrap();
         assert!((s - 1.0 / tilt.cos()).abs() < 1e-9, "{s}");
     }
@@ -480,10 +502,19 @@ mod tests {
         let p = [DVec3::ZERO, DVec3::X, DVec3::Y];
         assert_eq!(uv_stretch(p, [DVec2::ZERO, DVec2::X, DVec2::Y]), Some(1.0));
         // texture image collapsed to a line
-        assert_eq!(uv_stretch(p, [DVec2::ZERO, DVec2::X, DVec2::X * 2.0]), Some(STRETCH_CAP));
+        assert_eq!(
+            uv_stretch(p, [DVec2::ZERO, DVec2::X, DVec2::X * 2.0]),
+            Some(STRETCH_CAP)
+        );
         assert_eq!(uv_stretch(p, [DVec2::ZERO; 3]), Some(STRETCH_CAP));
         // no area in 3D
-        assert_eq!(uv_stretch([DVec3::ZERO, DVec3::X, DVec3::X * 2.0], [DVec2::ZERO, DVec2::X, DVec2::Y]), None);
+        assert_eq!(
+            uv_stretch(
+                [DVec3::ZERO, DVec3::X, DVec3::X * 2.0],
+                [DVec2::ZERO, DVec2::X, DVec2::Y]
+            ),
+            None
+        );
     }
 
     #[test]

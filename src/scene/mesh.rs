@@ -99,11 +99,7 @@ impl Mesh {
         for (i, &p) in self.positions.iter().enumerate() {
             let c = cell(p);
             let q = p / tolerance;
-            let frac = [
-                q.x - q.x.floor(),
-                q.y - q.y.floor(),
-                q.z - q.z.floor(),
-            ];
+            let frac = [q.x - q.x.floor(), q.y - q.y.floor(), q.z - q.z.floor()];
             let step = |k: usize| if frac[k] < 0.5 { -1 } else { 1 };
             let mut found = None;
             'search: for dx in [0, step(0)] {
@@ -246,12 +242,7 @@ mod tests {
     #[test]
     fn degenerate_detection() {
         let m = Mesh::new(
-            vec![
-                DVec3::ZERO,
-                DVec3::X,
-                DVec3::new(2.0, 0.0, 0.0),
-                DVec3::Y,
-            ],
+            vec![DVec3::ZERO, DVec3::X, DVec3::new(2.0, 0.0, 0.0), DVec3::Y],
             vec![[0, 1, 2], [0, 1, 3], [0, 0, 1]],
         );
         assert!(is_degenerate(&m, 0));

@@ -132,8 +132,19 @@ pub enum BakeError {
 
 /// Bake stages, in order, for progress and timing.
 pub const STAGES: [&str; 13] = [
-    "read", "topology", "orient", "normals", "patches", "mucous", "borders", "split", "tangents",
-    "centerline", "zline", "textures", "assemble",
+    "read",
+    "topology",
+    "orient",
+    "normals",
+    "patches",
+    "mucous",
+    "borders",
+    "split",
+    "tangents",
+    "centerline",
+    "zline",
+    "textures",
+    "assemble",
 ];
 
 /// Hears about bake progress (the CLI draws bars; the library stays silent).
@@ -158,7 +169,13 @@ impl<'a> Clock<'a> {
     fn new(progress: &'a dyn Progress) -> Self {
         progress.stage(0, STAGES[0]);
         let now = Instant::now();
-        Self { progress, stats: Vec::new(), started: now, at: now, index: 0 }
+        Self {
+            progress,
+            stats: Vec::new(),
+            started: now,
+            at: now,
+            index: 0,
+        }
     }
     /// Close the current stage (which must be `name`) and open the next.
     fn lap(&mut self, name: &'static str) {
@@ -179,7 +196,11 @@ pub fn input_hash(scene: &Scene, mesh_bytes: &[u8]) -> u64 {
     let mut h = crc32fast::Hasher::new();
     h.update(cache::FORMAT_VERSION.to_le_bytes().as_slice());
     h.update(env!("CARGO_PKG_VERSION").as_bytes());
-    h.update(serde_json::to_string(&scene.file).unwrap_or_default().as_bytes());
+    h.update(
+        serde_json::to_string(&scene.file)
+            .unwrap_or_default()
+            .as_bytes(),
+    );
     h.update(mesh_bytes);
     let len = (mesh_bytes.len() as u64).wrapping_mul(0x9E37_79B9) ^ scene.file.seed;
     ((len & 0xFFFF_FFFF) << 32) | h.finalize() as u64
@@ -202,13 +223,27 @@ pub fn read_source(scene: &Scene) -> Result<SourceMesh, BakeError> {
             let path = scene.resolve(&src.path);
             let is_stl = io::MeshFormat::from_path(&path) == Some(io::MeshFormat::Stl);
             let weld = src.weld.unwrap_or(is_stl);
-            let (mut mesh, mut report) = io::load_mesh(&path, if is_stl && weld { src.weld_tolerance } else { 0.0 })?;
+            let (mut mesh, mut report) = io::load_mesh(
+                &path,
+                if is_stl && weld {
+                    src.weld_tolerance
+                } else {
+                    0.0
+                },
+            )?;
             if weld && !is_stl {
                 let diag = mesh.bounds().map(|b| b.diagonal()).unwrap_or(0.0);
                 report.welded_vertices = mesh.weld(diag * src.weld_tolerance);
             }
             let bytes = std::fs::read(&path).unwrap_or_default();
-            Ok(SourceMesh { mesh, report, bytes, orientation: src.orientation, junction: None, name: path.display().to_string() })
+            Ok(SourceMesh {
+                mesh,
+                report,
+                bytes,
+                orientation: src.orientation,
+                junction: None,
+                name: path.display().to_string(),
+            })
         }
         None => {
             let params = scene.file.phantom.clone().unwrap_or_default();
@@ -246,6 +281,44 @@ pub fn bake(scene: &Scene, progress: &dyn Progress) -> Result<BakedScene, BakeEr
     bake_source(scene, src, &mut clock)
 }
 
+/// Bake an in-memory mesh with a scene's parameters (what tests and tools use).
+pub fn bake_mesh(
+    scene: &Scene,
+    mesh: Mesh,
+    orientation: topology::Orientation,
+    progress: &dyn Progress,
+) -> Result<BakedScene, BakeError> {
+    let mut clock = Clock::new(progress);
+    io::require_faces(&scene.name, &mesh)?;
+    if let Some(i) = mesh.positions.iter().position(|p| !p.is_finite()) {
+        return Err(BakeError::Scene(format!(
+            "{}: vertex {i} is not finite",
+            scene.name
+        )));
+    }
+    if let Some(t) = mesh
+        .triangles
+        .iter()
+        .position(|t| t.iter().any(|&v| v as usize >= mesh.positions.len()))
+    {
+        return Err(BakeError::Scene(format!(
+            "{}: triangle {t} indexes a vertex out of range",
+            scene.name
+        )));
+    }
+    let mut bytes: Vec<u8> = bytemuck::cast_slice::<DVec3, u8>(&mesh.positions).to_vec();
+    bytes.extend_from_slice(bytemuck::cast_slice(&mesh.triangles));
+    let src = SourceMesh {
+        mesh,
+        report: io::ReadReport::default(),
+        bytes,
+        orientation,
+        junction: None,
+        name: scene.name.clone(),
+    };
+    bake_source(scene, src, &mut clock)
+}
+
 fn bake_source(scene: &Scene, src: SourceMesh, clock: &mut Clock) -> Result<BakedScene, BakeError> {
     use rayon::prelude::*;
     let f = &scene.file;
@@ -277,38 +350,55 @@ fn bake_source(scene: &Scene, src: SourceMesh, clock: &mut Clock) -> Result<Bake
     clock.lap("normals");
 
     let tex_size = f.textures.size;
-    let mut cover = lapped::grow_patches(&mesh, &topo.dual, &faces, &vnormals, &f.lapped, tex_size, f.seed);
+    let mut cover = lapped::grow_patches(
+        &mesh, &topo.dual, &faces, &vnormals, &f.lapped, tex_size, f.seed,
+    );
     stats.patches = cover.patches.len();
     stats.single_patches_merged = cover.single_patches_merged;
     clock.lap("patches");
 
     if effects.has(Effect::Mucous) {
-        stats.mucous_patches = lapped::place_mucous(&mut cover.patches, f.mucous.probability, f.seed);
+        stats.mucous_patches =
+            lapped::place_mucous(&mut cover.patches, f.mucous.probability, f.seed);
     }
     clock.lap("mucous");
 
     let inc = Incidence::new(&mesh);
-    let rings = if effects.has(Effect::LappedBlending) { f.lapped.blend_rings } else { 0 };
+    let rings = if effects.has(Effect::LappedBlending) {
+        f.lapped.blend_rings
+    } else {
+        0
+    };
     let borders = lapped::assign_borders(&mesh, &inc, &cover.triangle_patch, rings);
     stats.border_triangles = borders.ring.iter().filter(|r| **r > 0).count();
     clock.lap("borders");
 
     let split = lapped::split_vertices(&mesh, &inc, &cover.triangle_patch, &borders, rings);
-    let referenced = (0..inc.vertex_count()).filter(|&v| !inc.corners(v).is_empty()).count();
+    let referenced = (0..inc.vertex_count())
+        .filter(|&v| !inc.corners(v).is_empty())
+        .count();
     stats.duplicated_vertices = split.vertices.len() - referenced;
     clock.lap("split");
 
     let uv0: Vec<DVec2> = split
         .vertices
         .par_iter()
-        .map(|sv| cover.patches[sv.patch as usize].frame.uv(mesh.positions[sv.source as usize]))
+        .map(|sv| {
+            cover.patches[sv.patch as usize]
+                .frame
+                .uv(mesh.positions[sv.source as usize])
+        })
         .collect();
     let mut acc = vec![tangents::TangentAcc::default(); split.vertices.len()];
     // UV stretch over every triangle's own texture map
     let (mut s_sum, mut a_sum, mut s_max) = (0.0, 0.0, 1.0f64);
     for (t, tri) in split.triangles.iter().enumerate() {
         let p = mesh.corners(t);
-        let uv = [uv0[tri[0] as usize], uv0[tri[1] as usize], uv0[tri[2] as usize]];
+        let uv = [
+            uv0[tri[0] as usize],
+            uv0[tri[1] as usize],
+            uv0[tri[2] as usize],
+        ];
         if let Some(s) = lapped::uv_stretch(p, uv) {
             let a = mesh.area_vector(t).length();
             s_sum += s * a;
@@ -364,8 +454,16 @@ fn bake_source(scene: &Scene, src: SourceMesh, clock: &mut Clock) -> Result<Bake
         zline.position_mm = Some(position);
         stats.zline_position_mm = Some(position);
         zline_coord = match zline.mode {
-            zline::ZlineMode::Arc => line.arc_of(&mesh.positions, origin).into_iter().map(|s| s - position).collect(),
-            zline::ZlineMode::Z => mesh.positions.iter().map(|p| zline::z_coordinate(p.z, position, zline.stomach_side)).collect(),
+            zline::ZlineMode::Arc => line
+                .arc_of(&mesh.positions, origin)
+                .into_iter()
+                .map(|s| s - position)
+                .collect(),
+            zline::ZlineMode::Z => mesh
+                .positions
+                .iter()
+                .map(|p| zline::z_coordinate(p.z, position, zline.stomach_side))
+                .collect(),
         };
     }
     clock.lap("zline");
@@ -437,7 +535,8 @@ pub fn count_nonfinite(vertices: &[BakedVertex], line: &centerline::Centerline) 
     let v: usize = vertices
         .iter()
         .map(|v| {
-            let floats: &[f32] = &bytemuck::cast_slice::<BakedVertex, f32>(std::slice::from_ref(v))[..17];
+            let floats: &[f32] =
+                &bytemuck::cast_slice::<BakedVertex, f32>(std::slice::from_ref(v))[..17];
             floats.iter().filter(|x| !x.is_finite()).count()
         })
         .sum();
@@ -447,25 +546,56 @@ pub fn count_nonfinite(vertices: &[BakedVertex], line: &centerline::Centerline) 
 }
 
 /// Generate (or load) the textures the enabled effects need, in parallel.
-fn make_textures(scene: &Scene, effects: &crate::config::Effects) -> Result<Vec<textures::Texture>, BakeError> {
+fn make_textures(
+    scene: &Scene,
+    effects: &crate::config::Effects,
+) -> Result<Vec<textures::Texture>, BakeError> {
     use textures as tx;
     let p = &scene.file.textures;
     let seed = scene.file.seed;
     let s32 = (seed ^ (seed >> 32)) as u32;
-    type Job<'a> = (&'static str, &'a Option<String>, Box<dyn Fn() -> tx::Texture + Send + Sync + 'a>);
-    let mut jobs: Vec<Job> = vec![(tx::STOMACH, &p.tissue_stomach, Box::new(move || tx::tissue_stomach(p.size, s32)))];
+    type Job<'a> = (
+        &'static str,
+        &'a Option<String>,
+        Box<dyn Fn() -> tx::Texture + Send + Sync + 'a>,
+    );
+    let mut jobs: Vec<Job> = vec![(
+        tx::STOMACH,
+        &p.tissue_stomach,
+        Box::new(move || tx::tissue_stomach(p.size, s32)),
+    )];
     if effects.has(Effect::Zline) {
-        jobs.push((tx::OESOPHAGUS, &p.tissue_oesophagus, Box::new(move || tx::tissue_oesophagus(p.size, s32.wrapping_add(10)))));
+        jobs.push((
+            tx::OESOPHAGUS,
+            &p.tissue_oesophagus,
+            Box::new(move || tx::tissue_oesophagus(p.size, s32.wrapping_add(10))),
+        ));
     }
     if effects.has(Effect::Mucous) {
-        jobs.push((tx::MUCOUS, &p.mucous, Box::new(move || tx::mucous(p.size, s32.wrapping_add(20)))));
+        jobs.push((
+            tx::MUCOUS,
+            &p.mucous,
+            Box::new(move || tx::mucous(p.size, s32.wrapping_add(20))),
+        ));
     }
     if effects.has(Effect::NormalMap) {
-        jobs.push((tx::NORMAL_MAP, &p.normal_map, Box::new(move || tx::normal_map(p.size, p.bump_texels, s32.wrapping_add(30)))));
+        jobs.push((
+            tx::NORMAL_MAP,
+            &p.normal_map,
+            Box::new(move || tx::normal_map(p.size, p.bump_texels, s32.wrapping_add(30))),
+        ));
     }
     if effects.has(Effect::Gloss) {
-        jobs.push((tx::GLOSS_1, &p.gloss_1, Box::new(move || tx::gloss_spots(p.size, p.gloss_coverage, seed))));
-        jobs.push((tx::GLOSS_2, &p.gloss_2, Box::new(move || tx::gloss_sheens(p.size, s32.wrapping_add(40)))));
+        jobs.push((
+            tx::GLOSS_1,
+            &p.gloss_1,
+            Box::new(move || tx::gloss_spots(p.size, p.gloss_coverage, seed)),
+        ));
+        jobs.push((
+            tx::GLOSS_2,
+            &p.gloss_2,
+            Box::new(move || tx::gloss_sheens(p.size, s32.wrapping_add(40))),
+        ));
     }
     use rayon::prelude::*;
     jobs.par_iter()

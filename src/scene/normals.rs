@@ -91,12 +91,20 @@ mod tests {
     #[test]
     fn degenerate_triangles_stay_finite() {
         let m = Mesh::new(
-            vec![DVec3::ZERO, DVec3::X, DVec3::new(2.0, 0.0, 0.0), DVec3::ZERO],
+            vec![
+                DVec3::ZERO,
+                DVec3::X,
+                DVec3::new(2.0, 0.0, 0.0),
+                DVec3::ZERO,
+            ],
             vec![[0, 1, 2], [0, 3, 1]],
         );
         let f = face_normals(&m);
         assert!(f.iter().all(|x| x.is_none()));
         let n = vertex_normals(&m, &f);
-        assert!(n.iter().all(|v| v.is_finite() && (v.length() - 1.0).abs() < 1e-12));
+        assert!(
+            n.iter()
+                .all(|v| v.is_finite() && (v.length() - 1.0).abs() < 1e-12)
+        );
     }
 }

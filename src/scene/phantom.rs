@@ -59,12 +59,12 @@ const CONTROL: [[f64; 3]; 14] = [
     [4.0, -4.0, -292.0],
     [-22.0, -4.0, -340.0],
     [-30.0, 0.0, -398.0],
-    [-8.0, 5.0, -452.0],
-    [42.0, 6.0, -468.0],
-    [84.0, 2.0, -436.0],
-    [102.0, -4.0, -392.0], // pylorus
-    [112.0, -14.0, -364.0],
-    [116.0, -30.0, -330.0],
+    [-6.0, 5.0, -462.0],
+    [48.0, 6.0, -482.0],
+    [96.0, 2.0, -450.0],
+    [112.0, -4.0, -404.0], // pylorus
+    [120.0, -14.0, -374.0],
+    [124.0, -30.0, -340.0],
 ];
 const GEJ_INDEX: usize = 4;
 const PYLORUS_INDEX: usize = 11;
@@ -74,7 +74,11 @@ fn catmull_rom(p: &[DVec3], per_span: usize) -> (Vec<DVec3>, Vec<usize>) {
     let mut starts = Vec::new();
     for i in 0..p.len() - 1 {
         let p0 = if i == 0 { p[0] * 2.0 - p[1] } else { p[i - 1] };
-        let p3 = if i + 2 < p.len() { p[i + 2] } else { p[i + 1] * 2.0 - p[i] };
+        let p3 = if i + 2 < p.len() {
+            p[i + 2]
+        } else {
+            p[i + 1] * 2.0 - p[i]
+        };
         let (p1, p2) = (p[i], p[i + 1]);
         starts.push(out.len());
         for k in 0..per_span {
@@ -106,7 +110,10 @@ pub fn tilt() -> DMat3 {
 
 pub fn build(params: &PhantomParams) -> Phantom {
     let rot = tilt();
-    let ctrl: Vec<DVec3> = CONTROL.iter().map(|c| rot * DVec3::from_array(*c)).collect();
+    let ctrl: Vec<DVec3> = CONTROL
+        .iter()
+        .map(|c| rot * DVec3::from_array(*c))
+        .collect();
     let (dense, starts) = catmull_rom(&ctrl, 200);
     // arc length along the dense axis
     let mut arc = vec![0.0];
@@ -135,19 +142,39 @@ pub fn build(params: &PhantomParams) -> Phantom {
         let stomach = 42.0;
         let antrum = 42.0 - 22.0 * smooth(s_pyl - 110.0, s_pyl - 10.0, s);
         let body = oes + sphincter + (stomach - oes) * smooth(s_gej + 2.0, s_gej + 45.0, s);
-        let r = if s < s_pyl - 110.0 { body } else { antrum.min(body) };
+        let r = if s < s_pyl - 110.0 {
+            body
+        } else {
+            antrum.min(body)
+        };
         let pylorus = 6.0;
         let duodenum = 13.0;
         let r = r + (pylorus - r) * smooth(s_pyl - 12.0, s_pyl, s);
         r + (duodenum - pylorus) * smooth(s_pyl + 4.0, s_pyl + 18.0, s) * (s > s_pyl) as i32 as f64
     };
-    // bend-safe radius: min over a window of 0.85 / curvature, then the profile
-    let window = 30;
+    // bend-safe radius: the minimum of 0.85 / curvature within ±20 mm, then averaged over
+    // ±20 mm so that the clamp itself does not make ripples
+    let bend: Vec<f64> = (0..dense.len())
+        .map(|j| 0.85 / curvature(j).max(1e-6))
+        .collect();
+    let window = |i: usize| {
+        let lo = arc.partition_point(|&a| a < arc[i] - 20.0);
+        let hi = arc.partition_point(|&a| a <= arc[i] + 20.0).max(lo + 1);
+        lo..hi
+    };
+    let min_r: Vec<f64> = (0..dense.len())
+        .map(|i| {
+            bend[window(i)]
+                .iter()
+                .copied()
+                .fold(f64::INFINITY, f64::min)
+        })
+        .collect();
     let max_r: Vec<f64> = (0..dense.len())
         .map(|i| {
-            let lo = i.saturating_sub(window);
-            let hi = (i + window).min(dense.len() - 1);
-            (lo..=hi).map(|j| 0.85 / curvature(j).max(1e-6)).fold(f64::INFINITY, f64::min)
+            let w = window(i);
+            let n = w.len() as f64;
+            min_r[w].iter().sum::<f64>() / n
         })
         .collect();
     let radius = |s: f64| -> f64 {
@@ -172,7 +199,11 @@ pub fn build(params: &PhantomParams) -> Phantom {
         let t1 = tangent(i + 1);
         let v2 = t1 - t_l;
         let c2 = v2.dot(v2);
-        r0 = if c2 > 1e-18 { r_l - v2 * (2.0 / c2 * v2.dot(r_l)) } else { r_l };
+        r0 = if c2 > 1e-18 {
+            r_l - v2 * (2.0 / c2 * v2.dot(r_l))
+        } else {
+            r_l
+        };
         frames.push((t1, r0));
     }
     // ring placement: equal steps of ∫ ds / r
@@ -184,8 +215,13 @@ pub fn build(params: &PhantomParams) -> Phantom {
     }
     let u_total = *u_acc.last().unwrap();
     let target = params.triangles.max(200) as f64;
-    let segments = ((target / 2.0 * std::f64::consts::TAU / u_total).sqrt().round() as usize).max(8);
-    let rings = ((target - segments as f64) / (2.0 * segments as f64)).round().max(2.0) as usize;
+    let segments = ((target / 2.0 * std::f64::consts::TAU / u_total)
+        .sqrt()
+        .round() as usize)
+        .max(8);
+    let rings = ((target - segments as f64) / (2.0 * segments as f64))
+        .round()
+        .max(2.0) as usize;
     let s_of_u = |u: f64| -> f64 {
         let k = u_acc.partition_point(|&a| a <= u).clamp(1, u_acc.len() - 1) - 1;
         let f = ((u - u_acc[k]) / (u_acc[k + 1] - u_acc[k]).max(1e-15)).clamp(0.0, 1.0);
@@ -199,7 +235,8 @@ pub fn build(params: &PhantomParams) -> Phantom {
         let (t, n1) = frames[k];
         let n2 = t.cross(n1);
         let r = radius(s);
-        let in_stomach = smooth(s_gej + 25.0, s_gej + 55.0, s) * (1.0 - smooth(s_pyl - 40.0, s_pyl - 15.0, s));
+        let in_stomach =
+            smooth(s_gej + 25.0, s_gej + 55.0, s) * (1.0 - smooth(s_pyl - 40.0, s_pyl - 15.0, s));
         for j in 0..segments {
             let th = j as f64 / segments as f64 * std::f64::consts::TAU;
             let dir = n1 * th.cos() + n2 * th.sin();
@@ -207,7 +244,8 @@ pub fn build(params: &PhantomParams) -> Phantom {
             let fold = (0.5 + 0.5 * (14.0 * th + 0.25 * (s / 17.0).sin()).cos()).powi(6);
             let mut rr = r - params.rugae_mm * fold * in_stomach;
             // fundus: the stomach bulges up beside the junction
-            let bulge = (-((s - (s_gej + 40.0)) / 22.0).powi(2)).exp() * dir.dot(fundus_dir).max(0.0).powi(2);
+            let bulge = (-((s - (s_gej + 40.0)) / 22.0).powi(2)).exp()
+                * dir.dot(fundus_dir).max(0.0).powi(2);
             rr += 14.0 * bulge * (rr / 42.0);
             positions.push(c + dir * rr);
         }
@@ -246,7 +284,10 @@ mod tests {
     #[test]
     fn sizes_scale_with_one_parameter() {
         for target in [10_000, 100_000] {
-            let p = build(&PhantomParams { triangles: target, ..Default::default() });
+            let p = build(&PhantomParams {
+                triangles: target,
+                ..Default::default()
+            });
             let n = p.mesh.triangles.len() as f64;
             assert!((n / target as f64 - 1.0).abs() < 0.05, "{target}: {n}");
         }
@@ -254,7 +295,10 @@ mod tests {
 
     #[test]
     fn anatomy_is_in_range_and_normals_face_the_lumen() {
-        let p = build(&PhantomParams { triangles: 20_000, ..Default::default() });
+        let p = build(&PhantomParams {
+            triangles: 20_000,
+            ..Default::default()
+        });
         assert!((240.0..270.0).contains(&p.gej_arc_mm), "{}", p.gej_arc_mm);
         let m = &p.mesh;
         let mut inward = 0;
@@ -283,8 +327,23 @@ mod tests {
         for w in p.axis.windows(2) {
             s += (w[1] - w[0]).length();
             if s >= ring {
-                let r: f64 = m.positions.iter().filter(|v| (**v - w[0]).dot((w[1] - w[0]).normalize()).abs() < 2.0 && v.distance(w[0]) < 25.0).map(|v| v.distance(w[0])).sum::<f64>();
-                let cnt = m.positions.iter().filter(|v| (**v - w[0]).dot((w[1] - w[0]).normalize()).abs() < 2.0 && v.distance(w[0]) < 25.0).count();
+                let r: f64 = m
+                    .positions
+                    .iter()
+                    .filter(|v| {
+                        (**v - w[0]).dot((w[1] - w[0]).normalize()).abs() < 2.0
+                            && v.distance(w[0]) < 25.0
+                    })
+                    .map(|v| v.distance(w[0]))
+                    .sum::<f64>();
+                let cnt = m
+                    .positions
+                    .iter()
+                    .filter(|v| {
+                        (**v - w[0]).dot((w[1] - w[0]).normalize()).abs() < 2.0
+                            && v.distance(w[0]) < 25.0
+                    })
+                    .count();
                 acc = r / cnt as f64;
                 break;
             }
@@ -298,7 +357,10 @@ mod tests {
 
     #[test]
     fn mouth_open_rest_closed() {
-        let p = build(&PhantomParams { triangles: 10_000, ..Default::default() });
+        let p = build(&PhantomParams {
+            triangles: 10_000,
+            ..Default::default()
+        });
         let topo = crate::scene::topology::dual_graph(&p.mesh);
         assert_eq!(topo.boundary.len(), p.segments);
         assert_eq!(topo.nonmanifold_edges, 0);

@@ -45,7 +45,11 @@ pub struct TangentAcc {
 /// The final tangent `(T, w)` with `w = ±1` such that `B = w · (N × T)` (§4.9 3(c)iii D).
 pub fn finish(n: DVec3, acc: TangentAcc, fallback: DVec3) -> DVec4 {
     let t = orthonormal_tangent(n, acc.t, fallback);
-    let w = if n.cross(t).dot(acc.b) < 0.0 { -1.0 } else { 1.0 };
+    let w = if n.cross(t).dot(acc.b) < 0.0 {
+        -1.0
+    } else {
+        1.0
+    };
     t.extend(w)
 }
 
@@ -55,7 +59,11 @@ mod tests {
 
     #[test]
     fn planar_map_gives_axes() {
-        let p = [DVec3::ZERO, DVec3::new(2.0, 0.0, 0.0), DVec3::new(0.0, 3.0, 0.0)];
+        let p = [
+            DVec3::ZERO,
+            DVec3::new(2.0, 0.0, 0.0),
+            DVec3::new(0.0, 3.0, 0.0),
+        ];
         let uv = [DVec2::ZERO, DVec2::new(1.0, 0.0), DVec2::new(0.0, 1.0)];
         let (t, b) = triangle_tangent(p, uv).unwrap();
         assert!((t - DVec3::new(2.0, 0.0, 0.0)).length() < 1e-12);

@@ -1,6 +1,6 @@
 //! Procedural, seeded textures (thesis §4.3-4.5): the Perlin normal map, two gloss maps, the
-//! two tissues either side of the Z-line and the mucous. All tile seamlessly (noise is sampled
-//! on a 4-D torus), because lapped-texture UVs run past [0, 1] and the sampler repeats.
+//! two tissues either side of the Z-line and the mucous. All tile seamlessly (the noise lattice
+//! is periodic), because lapped-texture UVs run past [0, 1] and the sampler repeats.
 //!
 //! The normal map follows §4.3.1 literally: a Perlin heightfield on a grid the size of the
 //! image, triangulated as terrain (two triangles per cell), a normal per triangle, the normal
@@ -8,10 +8,8 @@
 //! RGB encoding of §4.3.2: `R = (x + 1) / 2` and so on. Tangent space: x along u (image
 //! columns), y along v (image rows), z out of the surface.
 
-use noise::{Fbm, MultiFractal, NoiseFn, Perlin};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
-use std::f64::consts::TAU;
 
 /// An RGBA8 image.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -26,11 +24,22 @@ pub struct Texture {
 impl Texture {
     pub fn pixel(&self, x: u32, y: u32) -> [u8; 4] {
         let i = ((y * self.width + x) * 4) as usize;
-        [self.rgba[i], self.rgba[i + 1], self.rgba[i + 2], self.rgba[i + 3]]
+        [
+            self.rgba[i],
+            self.rgba[i + 1],
+            self.rgba[i + 2],
+            self.rgba[i + 3],
+        ]
     }
 
     pub fn save_png(&self, path: &std::path::Path) -> image::ImageResult<()> {
-        image::save_buffer(path, &self.rgba, self.width, self.height, image::ColorType::Rgba8)
+        image::save_buffer(
+            path,
+            &self.rgba,
+            self.width,
+            self.height,
+            image::ColorType::Rgba8,
+        )
     }
 }
 
@@ -77,26 +86,100 @@ impl Default for TextureParams {
     }
 }
 
-/// Tileable fractal noise in about [-1, 1]: `features` periods across the tile.
+/// Periodic improved Perlin noise (Perlin 2002: quintic fade, gradient hashing through a
+/// permutation table), written here because the `noise` crate has no tileable variant and
+/// sampling its 4-D noise on a torus costs about five times as much. The lattice wraps every
+/// `period` cells, so a tile of `period` cells repeats without a seam.
+struct Periodic {
+    perm: [u8; 512],
+    period: i64,
+}
+
+impl Periodic {
+    fn new(seed: u32, period: u32) -> Self {
+        use rand::SeedableRng;
+        use rand::seq::SliceRandom;
+        let mut p: Vec<u8> = (0..=255).collect();
+        p.shuffle(&mut rand_chacha::ChaCha8Rng::seed_from_u64(
+            seed as u64 ^ 0x7065_726c_696e,
+        ));
+        let mut perm = [0u8; 512];
+        for i in 0..512 {
+            perm[i] = p[i & 255];
+        }
+        Self {
+            perm,
+            period: period.max(1) as i64,
+        }
+    }
+
+    /// Gradient at lattice point (ix, iy), both already in 0..period.
+    #[inline]
+    fn grad(&self, ix: usize, iy: usize, dx: f64, dy: f64) -> f64 {
+        // eight unit gradient directions
+        const R: f64 = std::f64::consts::FRAC_1_SQRT_2;
+        const G: [(f64, f64); 8] = [
+            (R, R),
+            (R, -R),
+            (-R, R),
+            (-R, -R),
+            (1.0, 0.0),
+            (-1.0, 0.0),
+            (0.0, 1.0),
+            (0.0, -1.0),
+        ];
+        let (gx, gy) = G[(self.perm[self.perm[ix & 255] as usize + (iy & 255)] & 7) as usize];
+        gx * dx + gy * dy
+    }
+
+    /// Noise at lattice coordinates (x, y), about [-1, 1].
+    #[inline]
+    fn at(&self, x: f64, y: f64) -> f64 {
+        let (x0, y0) = (x.floor(), y.floor());
+        let (fx, fy) = (x - x0, y - y0);
+        let p = self.period;
+        let ix = (x0 as i64).rem_euclid(p) as usize;
+        let iy = (y0 as i64).rem_euclid(p) as usize;
+        let jx = if ix + 1 == p as usize { 0 } else { ix + 1 };
+        let jy = if iy + 1 == p as usize { 0 } else { iy + 1 };
+        let fade = |t: f64| t * t * t * (t * (t * 6.0 - 15.0) + 10.0);
+        let (u, v) = (fade(fx), fade(fy));
+        let n00 = self.grad(ix, iy, fx, fy);
+        let n10 = self.grad(jx, iy, fx - 1.0, fy);
+        let n01 = self.grad(ix, jy, fx, fy - 1.0);
+        let n11 = self.grad(jx, jy, fx - 1.0, fy - 1.0);
+        let a = n00 + u * (n10 - n00);
+        let b = n01 + u * (n11 - n01);
+        a + v * (b - a)
+    }
+}
+
+/// Tileable fractal noise (fBm of [`Periodic`] octaves), about [-1, 1]: `features` lattice
+/// periods across the tile at the first octave, doubling per octave.
 struct Tile {
-    fbm: Fbm<Perlin>,
-    radius: f64,
+    octaves: Vec<Periodic>,
+    features: f64,
 }
 
 impl Tile {
     fn new(seed: u32, features: f64, octaves: usize) -> Self {
-        // a circle of radius R has circumference 2πR: R = features / 2π gives `features`
-        // unit-frequency periods around the torus
+        let base = features.round().max(1.0) as u32;
         Self {
-            fbm: Fbm::<Perlin>::new(seed).set_octaves(octaves).set_frequency(1.0),
-            radius: features / TAU,
+            octaves: (0..octaves as u32)
+                .map(|o| Periodic::new(seed.wrapping_add(o * 7919), base << o))
+                .collect(),
+            features: base as f64,
         }
     }
     fn at(&self, u: f64, v: f64) -> f64 {
-        let (su, cu) = (u * TAU).sin_cos();
-        let (sv, cv) = (v * TAU).sin_cos();
-        let r = self.radius;
-        self.fbm.get([r * cu, r * su, r * cv, r * sv])
+        let (mut sum, mut amp, mut norm, mut f) = (0.0, 1.0, 0.0, self.features);
+        for o in &self.octaves {
+            sum += amp * o.at(u * f, v * f);
+            norm += amp;
+            amp *= 0.5;
+            f *= 2.0;
+        }
+        sum / norm.max(1e-12)
     }
 }
 
@@ -145,14 +228,19 @@ pub fn normal_map(size: u32, bump_texels: f64, seed: u32) -> Texture {
     let tile = Tile::new(seed, 24.0, 5);
     let h = field(size, |u, v| tile.at(u, v) * bump_texels);
     let n = size as usize;
-    let at = |x: isize, y: isize| h[(y.rem_euclid(n as isize) as usize) * n + x.rem_euclid(n as isize) as usize];
+    let at = |x: isize, y: isize| {
+        h[(y.rem_euclid(n as isize) as usize) * n + x.rem_euclid(n as isize) as usize]
+    };
     image(NORMAL_MAP, size, |x, y| {
         let (x, y) = (x as isize, y as isize);
         // the six triangles around (x, y) of the terrain whose cells are split along the
         // (x+1, y)-(x, y+1) diagonal; each normal is (-dh/dx, -dh/dy, 1)
         let tri1 = |i: isize, j: isize| (at(i + 1, j) - at(i, j), at(i, j + 1) - at(i, j));
         let tri2 = |i: isize, j: isize| {
-            (at(i + 1, j + 1) - at(i, j + 1), at(i + 1, j + 1) - at(i + 1, j))
+            (
+                at(i + 1, j + 1) - at(i, j + 1),
+                at(i + 1, j + 1) - at(i + 1, j),
+            )
         };
         let grads = [
             tri1(x, y),
@@ -188,14 +276,19 @@ pub fn gloss_spots(size: u32, coverage: f64, seed: u64) -> Texture {
     let mean_area = std::f64::consts::PI * 1.6f64.powi(2);
     let spots = ((coverage.clamp(0.0, 1.0) * (n * n) as f64) / mean_area).round() as usize;
     for _ in 0..spots {
-        let (cx, cy) = (rng.random::<f64>() * n as f64, rng.random::<f64>() * n as f64);
+        let (cx, cy) = (
+            rng.random::<f64>() * n as f64,
+            rng.random::<f64>() * n as f64,
+        );
         let r = 0.8 + rng.random::<f64>() * 1.6;
         let reach = (r + 1.0).ceil() as isize;
         for dy in -reach..=reach {
             for dx in -reach..=reach {
                 let px = (cx.floor() as isize + dx).rem_euclid(n as isize) as usize;
                 let py = (cy.floor() as isize + dy).rem_euclid(n as isize) as usize;
-                let d = ((cx.floor() + dx as f64 + 0.5 - cx).powi(2) + (cy.floor() + dy as f64 + 0.5 - cy).powi(2)).sqrt();
+                let d = ((cx.floor() + dx as f64 + 0.5 - cx).powi(2)
+                    + (cy.floor() + dy as f64 + 0.5 - cy).powi(2))
+                .sqrt();
                 let w = 1.0 - smoothstep(r - 0.5, r + 0.5, d);
                 let slot = &mut v[py * n + px];
                 *slot = slot.max(w);
@@ -230,7 +323,12 @@ pub fn tissue_oesophagus(size: u32, seed: u32) -> Texture {
         let shade = 1.0 + 0.07 * tone.at(u, v);
         let ridge = (1.0 - vessels.at(u, v).abs()).powi(14);
         let c = mix(base, [0.78, 0.36, 0.36], 0.45 * ridge);
-        [to_u8(c[0] * shade), to_u8(c[1] * shade), to_u8(c[2] * shade), 255]
+        [
+            to_u8(c[0] * shade),
+            to_u8(c[1] * shade),
+            to_u8(c[2] * shade),
+            255,
+        ]
     })
 }
 
@@ -245,7 +343,12 @@ pub fn tissue_stomach(size: u32, seed: u32) -> Texture {
         let shade = 1.0 + 0.10 * tone.at(u, v);
         let g = (1.0 - grooves.at(u, v).abs()).powi(10);
         let c = mix(base, [0.52, 0.14, 0.13], 0.6 * g);
-        [to_u8(c[0] * shade), to_u8(c[1] * shade), to_u8(c[2] * shade), 255]
+        [
+            to_u8(c[0] * shade),
+            to_u8(c[1] * shade),
+            to_u8(c[2] * shade),
+            255,
+        ]
     })
 }
 
@@ -259,7 +362,12 @@ pub fn mucous(size: u32, seed: u32) -> Texture {
         let t = 0.5 + 0.5 * body.at(u, v);
         let b = smoothstep(0.55, 0.7, bubbles.at(u, v));
         let c = mix([0.90, 0.88, 0.74], [1.0, 1.0, 0.97], b);
-        [to_u8(c[0]), to_u8(c[1]), to_u8(c[2]), to_u8(0.55 + 0.45 * t)]
+        [
+            to_u8(c[0]),
+            to_u8(c[1]),
+            to_u8(c[2]),
+            to_u8(0.55 + 0.45 * t),
+        ]
     })
 }
 
@@ -306,7 +414,12 @@ mod tests {
     fn tiles_wrap_seamlessly() {
         // the jump across the tile edge is no larger than between neighbours inside
         let t = tissue_stomach(128, 5);
-        let d = |a: [u8; 4], b: [u8; 4]| (0..3).map(|k| (a[k] as i32 - b[k] as i32).abs()).max().unwrap();
+        let d = |a: [u8; 4], b: [u8; 4]| {
+            (0..3)
+                .map(|k| (a[k] as i32 - b[k] as i32).abs())
+                .max()
+                .unwrap()
+        };
         let mut edge = 0;
         let mut inner = 0;
         for y in 0..128 {

@@ -123,9 +123,13 @@ pub(crate) fn content_lines(text: &str) -> impl Iterator<Item = (usize, &str)> {
 
 /// Parse a finite float, naming the field when it is not one.
 pub(crate) fn parse_f64(file: &str, line: usize, tok: &str, what: &str) -> Result<f64, MeshError> {
-    let v: f64 = tok
-        .parse()
-        .map_err(|_| MeshError::parse(file, line, format!("expected a number for {what}, found `{tok}`")))?;
+    let v: f64 = tok.parse().map_err(|_| {
+        MeshError::parse(
+            file,
+            line,
+            format!("expected a number for {what}, found `{tok}`"),
+        )
+    })?;
     if !v.is_finite() {
         return Err(MeshError::parse(
             file,
@@ -137,7 +141,12 @@ pub(crate) fn parse_f64(file: &str, line: usize, tok: &str, what: &str) -> Resul
 }
 
 /// Parse a count or index.
-pub(crate) fn parse_usize(file: &str, line: usize, tok: &str, what: &str) -> Result<usize, MeshError> {
+pub(crate) fn parse_usize(
+    file: &str,
+    line: usize,
+    tok: &str,
+    what: &str,
+) -> Result<usize, MeshError> {
     tok.parse().map_err(|_| {
         MeshError::parse(
             file,

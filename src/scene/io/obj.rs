@@ -102,7 +102,10 @@ mod tests {
     fn reads_slashes_negatives_and_quads() {
         let text = "# cube corner\no thing\nv 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nvt 0 0\nvn 0 0 1\nf 1/1/1 2/1/1 3/1/1\nf -4 -2 -1\nf 1//1 2//1 3//1 4//1\n";
         let (m, r) = parse("t.obj", text).unwrap();
-        assert_eq!(m.triangles, vec![[0, 1, 2], [0, 2, 3], [0, 1, 2], [0, 2, 3]]);
+        assert_eq!(
+            m.triangles,
+            vec![[0, 1, 2], [0, 2, 3], [0, 1, 2], [0, 2, 3]]
+        );
         assert_eq!(r.source_faces, 3);
         assert_eq!(r.polygons_triangulated, 1);
     }
@@ -110,7 +113,10 @@ mod tests {
     #[test]
     fn errors() {
         let e = |t: &str| parse("b.obj", t).unwrap_err().to_string();
-        assert!(e("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 9\n").contains("b.obj:4: vertex index 9 is out of range"));
+        assert!(
+            e("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 9\n")
+                .contains("b.obj:4: vertex index 9 is out of range")
+        );
         assert!(e("v 0 0 0\nf 0 1 2\n").contains("start at 1"));
         assert!(e("v 0 0\n").contains("b.obj:1:"));
         assert!(e("v 0 0 nan\n").contains("finite"));

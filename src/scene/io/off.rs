@@ -4,9 +4,7 @@
 //! the next, `COFF`/`NOFF`/`STOFF` extra vertex columns and face colour columns (ignored), and
 //! polygon faces (fan-triangulated). Read strictly: counts must match the content exactly.
 
-use super::{
-    MeshError, ReadReport, content_lines, fan, parse_f64, parse_usize, require_faces,
-};
+use super::{MeshError, ReadReport, content_lines, fan, parse_f64, parse_usize, require_faces};
 use crate::scene::mesh::Mesh;
 use glam::DVec3;
 use std::fmt::Write as _;
@@ -41,7 +39,11 @@ pub fn parse(file: &str, text: &str) -> Result<(Mesh, ReadReport), MeshError> {
     let rest: Vec<&str> = toks.collect();
     let (count_line, count_toks): (usize, Vec<&str>) = if rest.is_empty() {
         let (n, l) = lines.next().ok_or_else(|| {
-            MeshError::parse(file, line_no, "file ends after the keyword: expected `vertices faces edges`")
+            MeshError::parse(
+                file,
+                line_no,
+                "file ends after the keyword: expected `vertices faces edges`",
+            )
         })?;
         (n, l.split_whitespace().collect())
     } else {
@@ -127,7 +129,9 @@ pub fn parse(file: &str, text: &str) -> Result<(Mesh, ReadReport), MeshError> {
                 return Err(MeshError::parse(
                     file,
                     n,
-                    format!("face {f}: vertex index {idx} is out of range (the file has {nv} vertices, numbered from 0)"),
+                    format!(
+                        "face {f}: vertex index {idx} is out of range (the file has {nv} vertices, numbered from 0)"
+                    ),
                 ));
             }
             corners.push(idx as u32);
@@ -152,7 +156,12 @@ pub fn parse(file: &str, text: &str) -> Result<(Mesh, ReadReport), MeshError> {
 /// Write a mesh as OFF with `{:.6}` coordinates (what the thesis's tools wrote).
 pub fn write(mesh: &Mesh) -> String {
     let mut s = String::with_capacity(mesh.positions.len() * 40 + mesh.triangles.len() * 24);
-    let _ = writeln!(s, "OFF\n{} {} 0", mesh.positions.len(), mesh.triangles.len());
+    let _ = writeln!(
+        s,
+        "OFF\n{} {} 0",
+        mesh.positions.len(),
+        mesh.triangles.len()
+    );
     for p in &mesh.positions {
         let _ = writeln!(s, "{:.6} {:.6} {:.6}", p.x, p.y, p.z);
     }
@@ -166,7 +175,8 @@ pub fn write(mesh: &Mesh) -> String {
 mod tests {
     use super::*;
 
-    const RECT: &str = "OFF\n4 2 0\n-0.5 -0.5 0\n0.5 -0.5 0\n-0.5 0.5 0\n0.5 0.5 0\n3 0 1 2\n3 0 1 3\n";
+    const RECT: &str =
+        "OFF\n4 2 0\n-0.5 -0.5 0\n0.5 -0.5 0\n-0.5 0.5 0\n0.5 0.5 0\n3 0 1 2\n3 0 1 3\n";
 
     #[test]
     fn appendix_a1_example() {
@@ -199,11 +209,19 @@ mod tests {
         assert!(err("").contains("empty file"));
         assert!(err("PLY\n").contains("bad.off:1: expected the keyword OFF"));
         let e = err("OFF\n4000000000 1 0\n");
-        assert!(e.contains("bad.off:2:") && e.contains("4000000000 vertices"), "{e}");
+        assert!(
+            e.contains("bad.off:2:") && e.contains("4000000000 vertices"),
+            "{e}"
+        );
         let e = err("OFF\n3 1 0\n0 0 0\n1 0 0\n");
+        assert!(e.contains("need at least 26 bytes"), "{e}");
+        let e = err("OFF\n3 1 0\n0.000000 0.000000 0.000000\n1.000000 0.000000 0.000000\n");
         assert!(e.contains("file ends after 2 of the 3 vertices"), "{e}");
         let e = err("OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 5\n");
-        assert!(e.contains("bad.off:6:") && e.contains("out of range"), "{e}");
+        assert!(
+            e.contains("bad.off:6:") && e.contains("out of range"),
+            "{e}"
+        );
         let e = err("OFF\n3 1 0\n0 0 0\n1 x 0\n0 1 0\n3 0 1 2\n");
         assert!(e.contains("bad.off:4:") && e.contains("`x`"), "{e}");
         let e = err("OFF\n3 1 0\n0 0 0\n1 nan 0\n0 1 0\n3 0 1 2\n");

@@ -40,7 +40,9 @@ fn parse_binary(file: &str, bytes: &[u8], n: usize) -> Result<(Mesh, ReadReport)
                 if !v.is_finite() {
                     return Err(MeshError::invalid(
                         file,
-                        format!("facet {f}, vertex {k}: coordinate is {v}: coordinates must be finite"),
+                        format!(
+                            "facet {f}, vertex {k}: coordinate is {v}: coordinates must be finite"
+                        ),
                     ));
                 }
                 *slot = v as f64;
@@ -99,7 +101,9 @@ fn parse_ascii(file: &str, text: &str) -> Result<(Mesh, ReadReport), MeshError> 
 }
 
 fn finish(file: &str, positions: Vec<DVec3>, n: usize) -> Result<(Mesh, ReadReport), MeshError> {
-    let triangles = (0..n as u32).map(|f| [3 * f, 3 * f + 1, 3 * f + 2]).collect();
+    let triangles = (0..n as u32)
+        .map(|f| [3 * f, 3 * f + 1, 3 * f + 2])
+        .collect();
     let mesh = Mesh::new(positions, triangles);
     require_faces(file, &mesh)?;
     Ok((
@@ -157,7 +161,9 @@ mod tests {
         let e = |b: &[u8]| parse("x.stl", b).unwrap_err().to_string();
         assert!(e(b"garbage").contains("neither binary STL"));
         assert!(e(b"solid x\nfacet normal 0 0 1\nouter loop\nvertex 0 0 0\nvertex 1 0 0\nendloop\nendfacet\nendsolid\n").contains("x.stl:2: facet has 2 vertices"));
-        assert!(e(b"solid x\nfacet normal 0 0 1\nouter loop\nvertex 0 0 0\n").contains("truncated"));
+        assert!(
+            e(b"solid x\nfacet normal 0 0 1\nouter loop\nvertex 0 0 0\n").contains("truncated")
+        );
         assert!(e(b"solid x\nendsolid x\n").contains("no faces"));
         let mut bin = write_binary(&Mesh::new(
             vec![DVec3::ZERO, DVec3::X, DVec3::Y],

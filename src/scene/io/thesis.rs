@@ -65,14 +65,26 @@ pub fn parse_esff(file: &str, text: &str) -> Result<EsffFile, MeshError> {
         .first()
         .ok_or_else(|| MeshError::invalid(file, "empty file: expected the keyword ESFF"))?;
     if head != "ESFF" {
-        return Err(MeshError::parse(file, n0, format!("expected the keyword ESFF, found `{head}`")));
+        return Err(MeshError::parse(
+            file,
+            n0,
+            format!("expected the keyword ESFF, found `{head}`"),
+        ));
     }
-    let (n1, counts) = *lines
-        .get(1)
-        .ok_or_else(|| MeshError::parse(file, n0, "file ends after the keyword: expected `vertices faces edges`"))?;
+    let (n1, counts) = *lines.get(1).ok_or_else(|| {
+        MeshError::parse(
+            file,
+            n0,
+            "file ends after the keyword: expected `vertices faces edges`",
+        )
+    })?;
     let c: Vec<&str> = counts.split_whitespace().collect();
     if c.len() < 2 {
-        return Err(MeshError::parse(file, n1, "expected the counts `vertices faces edges`"));
+        return Err(MeshError::parse(
+            file,
+            n1,
+            "expected the counts `vertices faces edges`",
+        ));
     }
     let nv = parse_usize(file, n1, c[0], "the vertex count")?;
     let nf = parse_usize(file, n1, c[1], "the face count")?;
@@ -111,14 +123,23 @@ pub fn parse_esff(file: &str, text: &str) -> Result<EsffFile, MeshError> {
             THESIS_LAYOUT.iter().map(|x| x.0.to_string()).collect()
         }
         None => (0..n_attr)
-            .map(|j| if j == 0 { "pos".into() } else { format!("attr{j}") })
+            .map(|j| {
+                if j == 0 {
+                    "pos".into()
+                } else {
+                    format!("attr{j}")
+                }
+            })
             .collect(),
     };
     if widths[0] != 3 {
         return Err(MeshError::parse(
             file,
             body[0].0,
-            format!("attribute 0 is the position and needs 3 values, found {}", widths[0]),
+            format!(
+                "attribute 0 is the position and needs 3 values, found {}",
+                widths[0]
+            ),
         ));
     }
     let mut positions = Vec::with_capacity(nv);
@@ -165,7 +186,11 @@ pub fn parse_esff(file: &str, text: &str) -> Result<EsffFile, MeshError> {
         let toks: Vec<&str> = l.split_whitespace().collect();
         let k = parse_usize(file, n, toks[0], "the face's corner count")?;
         if k < 3 || toks.len() < k + 1 {
-            return Err(MeshError::parse(file, n, format!("face {f}: expected `k i0 .. ik-1` with k ≥ 3")));
+            return Err(MeshError::parse(
+                file,
+                n,
+                format!("face {f}: expected `k i0 .. ik-1` with k ≥ 3"),
+            ));
         }
         let mut corners = Vec::with_capacity(k);
         for t in &toks[1..=k] {
@@ -174,7 +199,9 @@ pub fn parse_esff(file: &str, text: &str) -> Result<EsffFile, MeshError> {
                 return Err(MeshError::parse(
                     file,
                     n,
-                    format!("face {f}: vertex index {idx} is out of range (the file has {nv} vertices)"),
+                    format!(
+                        "face {f}: vertex index {idx} is out of range (the file has {nv} vertices)"
+                    ),
                 ));
             }
             corners.push(idx as u32);
@@ -225,7 +252,11 @@ pub fn parse_dgff(file: &str, text: &str) -> Result<Vec<[u32; 3]>, MeshError> {
         .ok_or_else(|| MeshError::invalid(file, "empty file: expected the node count"))?;
     let n = parse_usize(file, n0, head, "the node count")?;
     if n > text.len() {
-        return Err(MeshError::parse(file, n0, format!("{n} nodes cannot fit in {} bytes", text.len())));
+        return Err(MeshError::parse(
+            file,
+            n0,
+            format!("{n} nodes cannot fit in {} bytes", text.len()),
+        ));
     }
     let mut out = Vec::with_capacity(n);
     for i in 0..n {
@@ -234,25 +265,41 @@ pub fn parse_dgff(file: &str, text: &str) -> Result<Vec<[u32; 3]>, MeshError> {
         })?;
         let t: Vec<&str> = l.split_whitespace().collect();
         if t.len() != 3 {
-            return Err(MeshError::parse(file, ln, format!("node {i}: expected three neighbours, found {}", t.len())));
+            return Err(MeshError::parse(
+                file,
+                ln,
+                format!("node {i}: expected three neighbours, found {}", t.len()),
+            ));
         }
         let mut row = [NO_NEIGHBOUR; 3];
         for (k, tok) in t.iter().enumerate() {
             let v: i64 = tok.parse().map_err(|_| {
-                MeshError::parse(file, ln, format!("expected an integer (or -1), found `{tok}`"))
+                MeshError::parse(
+                    file,
+                    ln,
+                    format!("expected an integer (or -1), found `{tok}`"),
+                )
             })?;
             row[k] = match v {
                 -1 => NO_NEIGHBOUR,
                 v if v >= 0 && (v as usize) < n => v as u32,
                 v => {
-                    return Err(MeshError::parse(file, ln, format!("node {i}: neighbour {v} is out of range (0..{n})")));
+                    return Err(MeshError::parse(
+                        file,
+                        ln,
+                        format!("node {i}: neighbour {v} is out of range (0..{n})"),
+                    ));
                 }
             };
         }
         out.push(row);
     }
     if let Some((ln, _)) = lines.next() {
-        return Err(MeshError::parse(file, ln, format!("unexpected content after the {n} nodes")));
+        return Err(MeshError::parse(
+            file,
+            ln,
+            format!("unexpected content after the {n} nodes"),
+        ));
     }
     Ok(out)
 }
@@ -274,16 +321,24 @@ pub fn parse_gclff(file: &str, text: &str) -> Result<Vec<DVec3>, MeshError> {
         .ok_or_else(|| MeshError::invalid(file, "empty file: expected the point count"))?;
     let n = parse_usize(file, n0, head, "the point count")?;
     if n > text.len() {
-        return Err(MeshError::parse(file, n0, format!("{n} points cannot fit in {} bytes", text.len())));
+        return Err(MeshError::parse(
+            file,
+            n0,
+            format!("{n} points cannot fit in {} bytes", text.len()),
+        ));
     }
     let mut pts = Vec::with_capacity(n);
     for i in 0..n {
-        let (ln, l) = lines
-            .next()
-            .ok_or_else(|| MeshError::invalid(file, format!("file ends after {i} of the {n} points")))?;
+        let (ln, l) = lines.next().ok_or_else(|| {
+            MeshError::invalid(file, format!("file ends after {i} of the {n} points"))
+        })?;
         let t: Vec<&str> = l.split_whitespace().collect();
         if t.len() != 3 {
-            return Err(MeshError::parse(file, ln, format!("point {i}: expected `x y z`")));
+            return Err(MeshError::parse(
+                file,
+                ln,
+                format!("point {i}: expected `x y z`"),
+            ));
         }
         pts.push(DVec3::new(
             parse_f64(file, ln, t[0], "x")?,
@@ -292,7 +347,11 @@ pub fn parse_gclff(file: &str, text: &str) -> Result<Vec<DVec3>, MeshError> {
         ));
     }
     if let Some((ln, _)) = lines.next() {
-        return Err(MeshError::parse(file, ln, format!("unexpected content after the {n} points")));
+        return Err(MeshError::parse(
+            file,
+            ln,
+            format!("unexpected content after the {n} points"),
+        ));
     }
     Ok(pts)
 }
@@ -351,15 +410,33 @@ mod tests {
 
     #[test]
     fn dgff_and_gclff_round_trip() {
-        let g = vec![[1, NO_NEIGHBOUR, NO_NEIGHBOUR], [0, NO_NEIGHBOUR, NO_NEIGHBOUR]];
+        let g = vec![
+            [1, NO_NEIGHBOUR, NO_NEIGHBOUR],
+            [0, NO_NEIGHBOUR, NO_NEIGHBOUR],
+        ];
         let text = write_dgff(&g);
         assert_eq!(text, "2\n1 -1 -1\n0 -1 -1\n");
         assert_eq!(parse_dgff("g.dgff", &text).unwrap(), g);
-        assert!(parse_dgff("g.dgff", "2\n1 -1 -1\n").unwrap_err().to_string().contains("after 1 of the 2"));
-        assert!(parse_dgff("g.dgff", "1\n5 -1 -1\n").unwrap_err().to_string().contains("out of range"));
+        assert!(
+            parse_dgff("g.dgff", "2\n1 -1 -1\n")
+                .unwrap_err()
+                .to_string()
+                .contains("after 1 of the 2")
+        );
+        assert!(
+            parse_dgff("g.dgff", "1\n5 -1 -1\n")
+                .unwrap_err()
+                .to_string()
+                .contains("out of range")
+        );
         let pts = vec![DVec3::new(1.0, 2.0, 3.5), DVec3::new(-1.0, 0.0, 1100.25)];
         let text = write_gclff(&pts);
         assert_eq!(parse_gclff("c.gclff", &text).unwrap(), pts);
-        assert!(parse_gclff("c.gclff", "1\n1 2 nan\n").unwrap_err().to_string().contains("finite"));
+        assert!(
+            parse_gclff("c.gclff", "1\n1 2 nan\n")
+                .unwrap_err()
+                .to_string()
+                .contains("finite")
+        );
     }
 }
