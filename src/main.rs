@@ -210,11 +210,11 @@ fn main() -> Result<()> {
                 bail!("the cache did not load back identically");
             }
             write_json(&out.join("stats.json"), &baked.meta.stats)?;
-            for name in baked.meta.textures.iter().map(|t| t.name.clone()) {
-                if let Some(t) = baked.texture(&name) {
-                    t.save_png(&out.join(format!("{name}.png")))?;
-                }
+            let textures: Vec<_> = baked.meta.textures.iter().filter_map(|t| baked.texture(&t.name)).collect();
+            for t in &textures {
+                t.save_png(&out.join(format!("{}.png", t.name)))?;
             }
+            preview::texture_sheet(&textures, 256).save(out.join("textures.png"))?;
             let view = glam::Vec3::new(0.3, -1.0, 0.1);
             preview::render(&baked, Colouring::Patches, view, 900, 1200)
                 .save(out.join("patches.png"))?;
@@ -227,8 +227,9 @@ fn main() -> Result<()> {
                 std::fs::metadata(&cache_path)?.len() as f64 / 1e6
             );
             println!(
-                "pictures          {}/patches.png, tissue.png and one PNG per texture",
-                out.display()
+                "pictures          {0}/patches.png, {0}/tissue.png, {0}/textures.png ({1}), one PNG per texture",
+                out.display(),
+                textures.iter().map(|t| t.name.as_str()).collect::<Vec<_>>().join(", ")
             );
             println!("not yet           rig link, kinematics, contact, renderer: see README");
         }

@@ -144,3 +144,23 @@ pub fn render(
     }
     img
 }
+
+/// The textures side by side, each scaled to `thumb` × `thumb` (nearest texel), in one row.
+pub fn texture_sheet(textures: &[crate::scene::textures::Texture], thumb: u32) -> image::RgbImage {
+    let gap = 6;
+    let n = textures.len().max(1) as u32;
+    let mut img = image::RgbImage::from_pixel(n * (thumb + gap) + gap, thumb + 2 * gap, image::Rgb([18, 18, 24]));
+    for (i, t) in textures.iter().enumerate() {
+        let x0 = gap + i as u32 * (thumb + gap);
+        for y in 0..thumb {
+            for x in 0..thumb {
+                let p = t.pixel(x * t.width / thumb, y * t.height / thumb);
+                // show alpha over a mid grey so the mucous reads as a layer
+                let a = p[3] as u32;
+                let c = |v: u8| ((v as u32 * a + 96 * (255 - a)) / 255) as u8;
+                img.put_pixel(x0 + x, gap + y, image::Rgb([c(p[0]), c(p[1]), c(p[2])]));
+            }
+        }
+    }
+    img
+}

@@ -307,7 +307,7 @@ pub fn gloss_sheens(size: u32, seed: u32) -> Texture {
     image(GLOSS_2, size, |x, y| {
         let n = size as f64;
         let h = tile.at(x as f64 / n, y as f64 / n);
-        let g = to_u8(smoothstep(0.38, 0.48, h));
+        let g = to_u8(smoothstep(0.20, 0.27, h));
         [g, g, g, 255]
     })
 }
@@ -321,8 +321,8 @@ pub fn tissue_oesophagus(size: u32, seed: u32) -> Texture {
         let (u, v) = (x as f64 / n, y as f64 / n);
         let base = [0.91, 0.73, 0.69];
         let shade = 1.0 + 0.07 * tone.at(u, v);
-        let ridge = (1.0 - vessels.at(u, v).abs()).powi(14);
-        let c = mix(base, [0.78, 0.36, 0.36], 0.45 * ridge);
+        let ridge = (1.0 - vessels.at(u, v).abs()).powi(40);
+        let c = mix(base, [0.78, 0.36, 0.36], 0.35 * ridge);
         [
             to_u8(c[0] * shade),
             to_u8(c[1] * shade),
@@ -359,8 +359,8 @@ pub fn mucous(size: u32, seed: u32) -> Texture {
     let n = size as f64;
     image(MUCOUS, size, |x, y| {
         let (u, v) = (x as f64 / n, y as f64 / n);
-        let t = 0.5 + 0.5 * body.at(u, v);
-        let b = smoothstep(0.55, 0.7, bubbles.at(u, v));
+        let t = (0.5 + body.at(u, v)).clamp(0.0, 1.0);
+        let b = smoothstep(0.22, 0.32, bubbles.at(u, v));
         let c = mix([0.90, 0.88, 0.74], [1.0, 1.0, 0.97], b);
         [
             to_u8(c[0]),
@@ -436,5 +436,9 @@ mod tests {
         let g = gloss_spots(128, 0.02, 3);
         let white = g.rgba.chunks(4).filter(|p| p[0] > 127).count() as f64 / (128.0 * 128.0);
         assert!(white > 0.005 && white < 0.06, "{white}");
+        // §4.4: mostly black with white spots, for the second map too
+        let g2 = gloss_sheens(256, 3);
+        let white = g2.rgba.chunks(4).filter(|p| p[0] > 127).count() as f64 / (256.0 * 256.0);
+        assert!(white > 0.02 && white < 0.25, "{white}");
     }
 }
