@@ -12,12 +12,21 @@ use std::time::Duration;
 
 fn stages(c: &mut Criterion) {
     let mut g = c.benchmark_group("bake");
-    g.sample_size(10).warm_up_time(Duration::from_millis(500)).measurement_time(Duration::from_secs(3));
+    g.sample_size(10)
+        .warm_up_time(Duration::from_millis(500))
+        .measurement_time(Duration::from_secs(3));
     for n in [10_000usize, 100_000, 1_000_000] {
-        let params = phantom::PhantomParams { triangles: n, ..Default::default() };
-        g.bench_with_input(BenchmarkId::new("phantom", n), &params, |b, p| b.iter(|| phantom::build(p)));
+        let params = phantom::PhantomParams {
+            triangles: n,
+            ..Default::default()
+        };
+        g.bench_with_input(BenchmarkId::new("phantom", n), &params, |b, p| {
+            b.iter(|| phantom::build(p))
+        });
         let mesh = phantom::build(&params).mesh;
-        g.bench_with_input(BenchmarkId::new("dual_graph", n), &mesh, |b, m| b.iter(|| topology::dual_graph(m)));
+        g.bench_with_input(BenchmarkId::new("dual_graph", n), &mesh, |b, m| {
+            b.iter(|| topology::dual_graph(m))
+        });
         let topo = topology::dual_graph(&mesh);
         g.bench_with_input(BenchmarkId::new("normals", n), &mesh, |b, m| {
             b.iter(|| {
@@ -46,13 +55,17 @@ fn stages(c: &mut Criterion) {
         });
         let line = centerline::compute(&mesh, &topo.boundary, &cp);
         g.bench_function(BenchmarkId::new("centerline_quality", n), |b| {
-            b.iter(|| centerline::quality(&mesh, &faces, &line))
+            b.iter(|| centerline::quality(&mesh, &line))
         });
         let origin = mesh.bounds().unwrap().center();
-        g.bench_function(BenchmarkId::new("zline_arc", n), |b| b.iter(|| line.arc_of(&mesh.positions, origin)));
+        g.bench_function(BenchmarkId::new("zline_arc", n), |b| {
+            b.iter(|| line.arc_of(&mesh.positions, origin))
+        });
         let mut s = Scene::builtin();
         s.file.phantom.as_mut().unwrap().triangles = n;
-        g.bench_function(BenchmarkId::new("total", n), |b| b.iter(|| black_box(scene::bake(&s, &Silent).unwrap())));
+        g.bench_function(BenchmarkId::new("total", n), |b| {
+            b.iter(|| black_box(scene::bake(&s, &Silent).unwrap()))
+        });
     }
     g.bench_function("textures_512", |b| {
         b.iter(|| {

@@ -210,7 +210,12 @@ fn main() -> Result<()> {
                 bail!("the cache did not load back identically");
             }
             write_json(&out.join("stats.json"), &baked.meta.stats)?;
-            let textures: Vec<_> = baked.meta.textures.iter().filter_map(|t| baked.texture(&t.name)).collect();
+            let textures: Vec<_> = baked
+                .meta
+                .textures
+                .iter()
+                .filter_map(|t| baked.texture(&t.name))
+                .collect();
             for t in &textures {
                 t.save_png(&out.join(format!("{}.png", t.name)))?;
             }
@@ -229,7 +234,11 @@ fn main() -> Result<()> {
             println!(
                 "pictures          {0}/patches.png, {0}/tissue.png, {0}/textures.png ({1}), one PNG per texture",
                 out.display(),
-                textures.iter().map(|t| t.name.as_str()).collect::<Vec<_>>().join(", ")
+                textures
+                    .iter()
+                    .map(|t| t.name.as_str())
+                    .collect::<Vec<_>>()
+                    .join(", ")
             );
             println!("not yet           rig link, kinematics, contact, renderer: see README");
         }

@@ -149,7 +149,11 @@ pub fn render(
 pub fn texture_sheet(textures: &[crate::scene::textures::Texture], thumb: u32) -> image::RgbImage {
     let gap = 6;
     let n = textures.len().max(1) as u32;
-    let mut img = image::RgbImage::from_pixel(n * (thumb + gap) + gap, thumb + 2 * gap, image::Rgb([18, 18, 24]));
+    let mut img = image::RgbImage::from_pixel(
+        n * (thumb + gap) + gap,
+        thumb + 2 * gap,
+        image::Rgb([18, 18, 24]),
+    );
     for (i, t) in textures.iter().enumerate() {
         let x0 = gap + i as u32 * (thumb + gap);
         for y in 0..thumb {

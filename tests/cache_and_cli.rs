@@ -27,7 +27,10 @@ fn cache_round_trip_and_refusals() {
 
     // stale: another scene's hash
     let e = cache::from_bytes("c", &bytes, Some(b.meta.input_hash ^ 1)).unwrap_err();
-    assert!(matches!(e, CacheError::Stale { .. }) && e.to_string().contains("re-bake"), "{e}");
+    assert!(
+        matches!(e, CacheError::Stale { .. }) && e.to_string().contains("re-bake"),
+        "{e}"
+    );
     // one flipped bit in the payload
     let mut bad = bytes.clone();
     let k = bad.len() / 2;
@@ -59,12 +62,20 @@ fn bad_mesh_fails_with_file_and_line_and_writes_nothing() {
     let out = dir.path().join("bad.ebscene");
     std::fs::write(&out, b"previous cache").unwrap();
     let r = endobridge()
-        .args(["bake", mesh.to_str().unwrap(), "--out", out.to_str().unwrap()])
+        .args([
+            "bake",
+            mesh.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ])
         .output()
         .unwrap();
     assert!(!r.status.success());
     let err = String::from_utf8_lossy(&r.stderr);
-    assert!(err.contains("bad.off:5:") && err.contains("finite"), "{err}");
+    assert!(
+        err.contains("bad.off:5:") && err.contains("finite"),
+        "{err}"
+    );
     // the old file is untouched and no temporary is left behind
     assert_eq!(std::fs::read(&out).unwrap(), b"previous cache");
     assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 2);
@@ -75,10 +86,16 @@ fn absurd_header_fails_fast() {
     let dir = tempfile::tempdir().unwrap();
     let mesh = dir.path().join("huge.off");
     std::fs::write(&mesh, "OFF\n4000000000 1 0\n").unwrap();
-    let r = endobridge().args(["bake", mesh.to_str().unwrap()]).output().unwrap();
+    let r = endobridge()
+        .args(["bake", mesh.to_str().unwrap()])
+        .output()
+        .unwrap();
     assert!(!r.status.success());
     let err = String::from_utf8_lossy(&r.stderr);
-    assert!(err.contains("huge.off:2:") && err.contains("4000000000 vertices"), "{err}");
+    assert!(
+        err.contains("huge.off:2:") && err.contains("4000000000 vertices"),
+        "{err}"
+    );
 }
 
 #[test]
@@ -89,7 +106,14 @@ fn bake_writes_cache_and_stats_json() {
     let out = dir.path().join("quad.ebscene");
     let stats = dir.path().join("quad.json");
     let r = endobridge()
-        .args(["bake", mesh.to_str().unwrap(), "--out", out.to_str().unwrap(), "--stats", stats.to_str().unwrap()])
+        .args([
+            "bake",
+            mesh.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+            "--stats",
+            stats.to_str().unwrap(),
+        ])
         .output()
         .unwrap();
     assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
@@ -126,13 +150,22 @@ fn scene_file_errors_name_the_line() {
     let dir = tempfile::tempdir().unwrap();
     let scene = dir.path().join("s.toml");
     std::fs::write(&scene, "seed = 1\n[lapped]\ntolerance = 3\n").unwrap();
-    let r = endobridge().args(["bake", scene.to_str().unwrap()]).output().unwrap();
+    let r = endobridge()
+        .args(["bake", scene.to_str().unwrap()])
+        .output()
+        .unwrap();
     assert!(!r.status.success());
     let err = String::from_utf8_lossy(&r.stderr);
-    assert!(err.contains("s.toml") && err.contains("line 3") && err.contains("tolerance"), "{err}");
+    assert!(
+        err.contains("s.toml") && err.contains("line 3") && err.contains("tolerance"),
+        "{err}"
+    );
     // a missing mesh is named too
     std::fs::write(&scene, "[mesh]\npath = \"nowhere.off\"\n").unwrap();
-    let r = endobridge().args(["bake", scene.to_str().unwrap()]).output().unwrap();
+    let r = endobridge()
+        .args(["bake", scene.to_str().unwrap()])
+        .output()
+        .unwrap();
     let err = String::from_utf8_lossy(&r.stderr);
     assert!(!r.status.success() && err.contains("nowhere.off"), "{err}");
     let _ = Path::new(".");

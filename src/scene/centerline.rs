@@ -13,9 +13,11 @@
 //!   smallest eigenvector of Σ n nᵀ). Direction from successive centroids alone lags in a
 //!   tight bend and tilts the plane into the inner wall; the wall axis does not. Where the
 //!   normals disagree with the current direction by more than ~25° (funnel, folds, bulge) the
-//!   direction is kept for that step. It starts at the mouth (the longest boundary loop) of an
-//!   open mesh, or at one end of the principal axis of a closed one, and stops where no loop
-//!   continues (the closed end) or the walk makes no progress.
+//!   direction is kept for that step. A cut is implausible when it is far from the prediction,
+//!   much wider or much longer than the last (a plane across a bend meets the wall twice);
+//!   then the step is retried shorter and along the last wall axis. It starts at the mouth
+//!   (the longest boundary loop) of an open mesh, or at one end of the principal axis of a
+//!   closed one, and stops where no retry continues (the closed end).
 //!
 //! Both end in the same B-spline smoothing and arc-length resampling, which are stable with
 //! coincident control points (zero-length spans are skipped, never divided by).
@@ -161,6 +163,10 @@ pub struct CutLoop {
     /// The lumen's local axis: the direction most nearly perpendicular to the wall normals
     /// along the cut (sign arbitrary; zero when the normals do not decide it).
     pub axis: DVec3,
+    /// Distance from the cut's query point to the nearest point of this loop.
+    pub nearest_mm: f64,
+    /// Whether the query point is on the lumen side (the normal side) of that nearest point.
+    pub inside: bool,
 }
 
 /// Unit eigenvector of the smallest eigenvalue of a symmetric 3x3 matrix (power iteration on
@@ -385,20 +391,19 @@ impl Stamp {
 /// Reusable state for slicing one mesh many times.
 pub struct Slicer<'a> {
     mesh: &'a Mesh,
-    grid: TriangleGrid,
+    grid: &'a TriangleGrid,
     stamp: Stamp,
     cand: Vec<u32>,
 }
 
 impl<'a> Slicer<'a> {
-    pub fn new(mesh: &'a Mesh) -> Option<Self> {
-        let bounds = mesh.bounds()?;
-        Some(Self {
+    pub fn new(mesh: &'a Mesh, grid: &'a TriangleGrid) -> Self {
+        Self {
             mesh,
-            grid: TriangleGrid::new(mesh, bounds),
+            grid,
             stamp: Stamp::new(mesh.triangles.len()),
             cand: Vec::new(),
-        })
+        }
     }
 
     /// The loops where the plane through `point` with unit `normal` cuts the mesh within
@@ -472,8 +477,22 @@ impl<'a> Slicer<'a> {
                 }
             }
         }
+        let mut near: HashMap<u32, (f64, bool)> = HashMap::new();
         let mut spread: HashMap<u32, f64> = HashMap::new();
-        for (&(_, a, b, _), r) in segs.iter().zip(&roots) {
+        for (&(_, a, b, n), r) in segs.iter().zip(&roots) {
+            let e = b - a;
+            let l2 = e.length_squared();
+            let f = if l2 > 0.0 {
+                ((point - a).dot(e) / l2).clamp(0.0, 1.0)
+            } else {
+                0.0
+            };
+            let q = a + e * f;
+            let dist = point.distance(q);
+            let slot = near.entry(*r).or_insert((f64::INFINITY, false));
+            if dist < slot.0 {
+                *slot = (dist, (point - q).dot(n) > 0.0);
+            }
             let (sum, len, _) = comp[r];
             if len > 0.0 {
                 let c = sum / len;
@@ -488,6 +507,8 @@ impl<'a> Slicer<'a> {
                 mean_radius: spread.get(r).copied().unwrap_or(0.0) / *len,
                 length: *len,
                 axis: smallest_eigenvector(*m),
+                nearest_mm: near.get(r).map(|x| x.0).unwrap_or(f64::INFINITY),
+                inside: near.get(r).is_some_and(|x| x.1),
             })
             .collect();
         // deterministic order whatever the hash map did
@@ -669,12 +690,14 @@ fn march_start(mesh: &Mesh, boundary: &[(u32, u32)]) -> (DVec3, DVec3) {
 /// Marching centres along the lumen (see the module docs).
 pub fn march_centres(
     mesh: &Mesh,
+    grid: &TriangleGrid,
     boundary: &[(u32, u32)],
     params: &CenterlineParams,
 ) -> Vec<DVec3> {
-    let Some(mut slicer) = Slicer::new(mesh) else {
+    if mesh.triangles.is_empty() {
         return Vec::new();
-    };
+    }
+    let mut slicer = Slicer::new(mesh, grid);
     let diag = mesh.bounds().map(|b| b.diagonal()).unwrap_or(1.0);
     let h = if params.step_mm > 0.0 {
         params.step_mm
@@ -689,6 +712,8 @@ pub fn march_centres(
         d = DVec3::from_array(dir).try_normalize().unwrap_or(d);
     }
     let mut r = diag / 10.0;
+    let mut prev_len = f64::INFINITY; // the first cut may be any size
+    let mut last_axis = DVec3::ZERO;
     let mut centres = vec![c];
     let max_steps = ((4.0 * diag / h) as usize).clamp(8, 1 << 16);
     let nearest = |loops: &[CutLoop], to: DVec3| {
@@ -697,40 +722,75 @@ pub fn march_centres(
             .copied()
             .min_by(|a, b| a.centroid.distance(to).total_cmp(&b.centroid.distance(to)))
     };
-    for step in 0..max_steps {
-        let search = (3.0 * r).max(6.0 * h);
-        let pred = c + d * h;
-        let Some(l1) = nearest(&slicer.cut(pred, d, search), pred) else {
-            break;
+    // The wall's normals are perpendicular to the lumen's axis: re-cut along the axis they
+    // give, so a lagging direction cannot tilt the plane into a bend's inner wall. Where
+    // folds, a funnel or a bulge make the normals disagree (the axis they give is more than
+    // ~25° off the current direction), keep the current direction for that step.
+    let along = |a: DVec3, prev: DVec3| {
+        let a = if a.dot(prev) < 0.0 { -a } else { a };
+        if a.dot(prev) > 0.9 { a } else { prev }
+    };
+    // One step of length `h_try` from (c, d) with radius r: the next centre, direction and
+    // cut, or None when the cut is missing, belongs to another part of the tract, jumps in
+    // size (a plane across a bend meets the wall twice) or makes no progress.
+    let attempt = |slicer: &mut Slicer,
+                   c: DVec3,
+                   d: DVec3,
+                   r: f64,
+                   prev_len: f64,
+                   h_try: f64|
+     -> Option<(DVec3, DVec3, CutLoop)> {
+        let search = (3.0 * r).max(6.0 * h_try);
+        let pred = c + d * h_try;
+        let plausible = |l: &CutLoop, at: DVec3| {
+            l.centroid.distance(at) <= (1.5 * r).max(2.0 * h_try)
+                && l.mean_radius <= 1.5 * r + h_try
+                && l.length <= 1.6 * prev_len + std::f64::consts::TAU * h_try
         };
-        if l1.centroid.distance(pred) > (1.5 * r).max(2.0 * h) {
-            break; // the nearest cut is another part of the tract: this one has ended
+        let l1 = nearest(&slicer.cut(pred, d, search), pred)?;
+        if !plausible(&l1, pred) {
+            return None;
         }
-        // The wall's normals are perpendicular to the lumen's axis: re-cut along the axis
-        // they give, so a lagging direction cannot tilt the plane into a bend's inner wall.
-        // Where folds, a funnel or a bulge make the normals disagree (the axis they give is
-        // more than ~25° off the current direction), keep the current direction this step.
-        let along = |a: DVec3, prev: DVec3| {
-            let a = if a.dot(prev) < 0.0 { -a } else { a };
-            if a.dot(prev) > 0.9 { a } else { prev }
-        };
         let d1 = along(l1.axis, d);
         let l2 = nearest(&slicer.cut(l1.centroid, d1, search), l1.centroid).unwrap_or(l1);
-        // keep the refined cut only if it moved on; a plane that pivoted on a wide, uneven
-        // stomach can land behind the last centre
-        let (next, d2, l2) = if (l2.centroid - c).dot(d) > 0.25 * h {
-            (l2.centroid, along(l2.axis, d1), l2)
+        // keep the refined cut only if it is plausible and moved on; a plane that pivoted on
+        // a wide, uneven stomach can land behind the last centre
+        let (next, d2, l) =
+            if plausible(&l2, l1.centroid) && (l2.centroid - c).dot(d) > 0.25 * h_try {
+                (l2.centroid, along(l2.axis, d1), l2)
+            } else {
+                (l1.centroid, d1, l1)
+            };
+        ((next - c).dot(d) > 0.0).then_some((next, d2, l))
+    };
+    for step in 0..max_steps {
+        // a step that fails is retried at half and a quarter of the length before the walk
+        // ends: a tight bend needs shorter steps, a closed end fails at every length
+        // If the current direction keeps failing, it lags a bend: the last cut's wall axis
+        // (trusted for direction changes up to 60° here) is tried before giving up.
+        let wall = if last_axis.dot(d) < 0.0 {
+            -last_axis
         } else {
-            (l1.centroid, d1, l1)
+            last_axis
         };
-        if (next - c).dot(d) <= 0.0 {
-            break; // no progress along the lumen: a closed end
+        let mut tries = vec![(d, h), (d, h / 2.0)];
+        if wall.dot(d) > 0.5 {
+            tries.extend([(wall, h), (wall, h / 2.0)]);
         }
-        if step > 2 && l2.mean_radius < 0.25 * h {
+        tries.push((d, h / 4.0));
+        let Some((next, d2, l)) = tries
+            .iter()
+            .find_map(|&(dir, ht)| attempt(&mut slicer, c, dir, r, prev_len, ht))
+        else {
+            break;
+        };
+        if step > 2 && l.mean_radius < 0.25 * h {
             centres.push(next);
             break; // the cut shrank to a point: a closed end
         }
-        r = l2.mean_radius.max(h * 0.5);
+        r = l.mean_radius.max(h * 0.5);
+        prev_len = l.length;
+        last_axis = l.axis;
         centres.push(next);
         c = next;
         d = d2;
@@ -740,11 +800,39 @@ pub fn march_centres(
 
 /// The centre line of a mesh by the chosen method.
 pub fn compute(mesh: &Mesh, boundary: &[(u32, u32)], params: &CenterlineParams) -> Centerline {
+    let Some(b) = mesh.bounds() else {
+        return Centerline::default();
+    };
+    compute_with(mesh, &TriangleGrid::new(mesh, b), boundary, params)
+}
+
+/// [`compute`] with a grid built once and shared with [`quality_with`].
+pub fn compute_with(
+    mesh: &Mesh,
+    grid: &TriangleGrid,
+    boundary: &[(u32, u32)],
+    params: &CenterlineParams,
+) -> Centerline {
     let centres = match params.method {
         CenterlineMethod::Thesis => thesis_centres(mesh, params.step_mm),
-        CenterlineMethod::March => march_centres(mesh, boundary, params),
+        CenterlineMethod::March => march_centres(mesh, grid, boundary, params),
     };
     resample(&bspline(&centres, 8), params.sample_mm)
+}
+
+/// The centre line and its quality, sharing one slicing grid.
+pub fn compute_and_measure(
+    mesh: &Mesh,
+    boundary: &[(u32, u32)],
+    params: &CenterlineParams,
+) -> (Centerline, CenterlineQuality) {
+    let Some(b) = mesh.bounds() else {
+        return Default::default();
+    };
+    let grid = TriangleGrid::new(mesh, b);
+    let line = compute_with(mesh, &grid, boundary, params);
+    let q = quality_with(mesh, &grid, &line);
+    (line, q)
 }
 
 /// Distance from `p` to a polyline.
@@ -782,53 +870,54 @@ pub struct CenterlineQuality {
 }
 
 /// Measure `line` against the mesh, whose normals point into the lumen.
-pub fn quality(mesh: &Mesh, faces: &[Option<DVec3>], line: &Centerline) -> CenterlineQuality {
-    use parry3d::query::PointQueryWithLocation;
-    use parry3d::shape::TriMesh;
-    let (Some(b), Some(mut slicer)) = (mesh.bounds(), Slicer::new(mesh)) else {
+pub fn quality(mesh: &Mesh, line: &Centerline) -> CenterlineQuality {
+    let Some(b) = mesh.bounds() else {
         return CenterlineQuality::default();
     };
+    quality_with(mesh, &TriangleGrid::new(mesh, b), line)
+}
+
+/// Quality by cross-sections: each sample is cut with the plane across the line there; the
+/// loop around it gives the local radius (its mean radius), the wall distance (to its nearest
+/// point) and inside-ness (the sample is on the normal side of that point). Samples run in
+/// parallel, each thread with its own slicer.
+pub fn quality_with(mesh: &Mesh, grid: &TriangleGrid, line: &Centerline) -> CenterlineQuality {
+    use rayon::prelude::*;
     let n = line.points.len();
-    if n == 0 {
+    if n == 0 || mesh.triangles.is_empty() {
         return CenterlineQuality::default();
     }
-    let origin = b.center();
-    let verts = mesh
-        .positions
-        .iter()
-        .map(|p| (*p - origin).as_vec3())
-        .collect();
-    let Ok(tm) = TriMesh::new(verts, mesh.triangles.clone()) else {
-        return CenterlineQuality::default();
-    };
+    let diag = mesh.bounds().map(|b| b.diagonal()).unwrap_or(1.0);
     let k = n.min(256);
-    let (mut inside, mut sum, mut min) = (0usize, 0.0, f64::INFINITY);
-    for i in 0..k {
-        let idx = if k == 1 { 0 } else { i * (n - 1) / (k - 1) };
-        let p = line.points[idx];
-        let (proj, (tri, _)) =
-            tm.project_local_point_and_get_location((p - origin).as_vec3(), false);
-        let q = proj.point.as_dvec3() + origin;
-        let normal = faces[tri as usize].unwrap_or(DVec3::ZERO);
-        if (p - q).dot(normal) > 0.0 {
-            inside += 1;
-        }
-        let t = line.tangent_at(line.arc_mm[idx]);
-        let wall = (p - q).length();
-        let loops = slicer.cut(p, t, (3.0 * wall).max(10.0));
-        let local = loops
-            .iter()
-            .min_by(|a, c| a.centroid.distance(p).total_cmp(&c.centroid.distance(p)))
-            .map(|l| l.mean_radius)
-            .unwrap_or(0.0);
-        let ratio = if local > 0.0 {
-            (p - q).length() / local
-        } else {
-            0.0
-        };
-        sum += ratio;
-        min = min.min(ratio);
-    }
+    let results: Vec<(bool, f64)> = (0..k)
+        .into_par_iter()
+        .map_init(
+            || Slicer::new(mesh, grid),
+            |slicer, i| {
+                let idx = if k == 1 { 0 } else { i * (n - 1) / (k - 1) };
+                let p = line.points[idx];
+                let t = line.tangent_at(line.arc_mm[idx]);
+                let pick = |loops: Vec<CutLoop>| {
+                    loops.into_iter().min_by(|a, c| {
+                        a.nearest_mm
+                            .total_cmp(&c.nearest_mm)
+                            .then(a.centroid.distance(p).total_cmp(&c.centroid.distance(p)))
+                    })
+                };
+                let mut best = pick(slicer.cut(p, t, 40.0));
+                if best.is_none_or(|l| l.mean_radius > 24.0) {
+                    best = pick(slicer.cut(p, t, diag / 3.0)).or(best);
+                }
+                match best {
+                    Some(l) if l.mean_radius > 0.0 => (l.inside, l.nearest_mm / l.mean_radius),
+                    _ => (false, 0.0),
+                }
+            },
+        )
+        .collect();
+    let inside = results.iter().filter(|r| r.0).count();
+    let sum: f64 = results.iter().map(|r| r.1).sum();
+    let min = results.iter().map(|r| r.1).fold(f64::INFINITY, f64::min);
     CenterlineQuality {
         samples: k,
         inside_fraction: inside as f64 / k as f64,
@@ -900,13 +989,12 @@ mod tests {
         // axis along x: the thesis's z-planes cut it lengthwise; marching must not care
         let m = tube(DVec3::X, 10.0, 200.0, 100, 32);
         let topo = crate::scene::topology::dual_graph(&m);
-        let faces = crate::scene::normals::face_normals(&m);
         let line = compute(&m, &topo.boundary, &CenterlineParams::default());
         assert!(line.length_mm() > 180.0, "{}", line.length_mm());
         for p in &line.points {
             assert!(p.y.hypot(p.z) < 0.5, "off axis: {p:?}");
         }
-        let q = quality(&m, &faces, &line);
+        let q = quality(&m, &line);
         assert_eq!(q.inside_fraction, 1.0);
         assert!(q.wall_ratio_mean > 0.95, "{q:?}");
         // the thesis method on the same tube collapses onto a single plane's worth of points

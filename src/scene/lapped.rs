@@ -225,7 +225,7 @@ pub fn grow_patches(
     }
     let mut merged = 0;
     if params.merge_single_patches {
-        merged = merge_singles(dual, &mut patches, &mut patch_of);
+        merged = merge_singles(mesh, dual, &mut patches, &mut patch_of);
     }
     Patches {
         patches,
@@ -234,21 +234,43 @@ pub fn grow_patches(
     }
 }
 
+/// A merged triangle may not be stretched more than this by its new patch's projection.
+pub const MERGE_STRETCH_LIMIT: f64 = 3.0;
+
 /// §5.1: move every single-triangle patch's triangle into its largest neighbouring patch,
-/// then renumber the surviving patches in their original order.
-fn merge_singles(dual: &[[u32; 3]], patches: &mut Vec<Patch>, patch_of: &mut [u32]) -> usize {
+/// then renumber the surviving patches in their original order. The thesis merges blindly;
+/// a single triangle is single because its normal differs from its neighbours', and
+/// projecting it into a plane at up to 90° smears the texture into a line. So the largest
+/// neighbour whose projection stretches the triangle by at most [`MERGE_STRETCH_LIMIT`] takes
+/// it, and a triangle no neighbour can take stays a patch of its own.
+fn merge_singles(
+    mesh: &Mesh,
+    dual: &[[u32; 3]],
+    patches: &mut Vec<Patch>,
+    patch_of: &mut [u32],
+) -> usize {
     let mut merged = 0;
+    let mut cands: Vec<u32> = Vec::with_capacity(3);
     for p in 0..patches.len() {
         if patches[p].triangles != 1 {
             continue;
         }
         let t = patches[p].seed as usize;
-        let best = dual[t]
-            .iter()
-            .filter(|&&u| u != NO_NEIGHBOUR)
-            .map(|&u| patch_of[u as usize])
-            .filter(|&q| q as usize != p)
-            .max_by_key(|&q| (patches[q as usize].triangles, std::cmp::Reverse(q)));
+        cands.clear();
+        for &u in &dual[t] {
+            if u != NO_NEIGHBOUR {
+                let q = patch_of[u as usize];
+                if q as usize != p && !cands.contains(&q) {
+                    cands.push(q);
+                }
+            }
+        }
+        cands.sort_by_key(|&q| (std::cmp::Reverse(patches[q as usize].triangles), q));
+        let corners = mesh.corners(t);
+        let best = cands.iter().copied().find(|&q| {
+            let f = &patches[q as usize].frame;
+            uv_stretch(corners, corners.map(|c| f.uv(c))).is_none_or(|s| s <= MERGE_STRETCH_LIMIT)
+        });
         if let Some(q) = best {
             patch_of[t] = q;
             patches[q as usize].triangles += 1;

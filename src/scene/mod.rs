@@ -427,8 +427,7 @@ fn bake_source(scene: &Scene, src: SourceMesh, clock: &mut Clock) -> Result<Bake
         .collect();
     clock.lap("tangents");
 
-    let line = centerline::compute(&mesh, &topo.boundary, &f.centerline);
-    let q = centerline::quality(&mesh, &faces, &line);
+    let (line, q) = centerline::compute_and_measure(&mesh, &topo.boundary, &f.centerline);
     stats.centerline_points = line.points.len();
     stats.centerline_length_mm = line.length_mm();
     stats.centerline_inside_fraction = q.inside_fraction;
