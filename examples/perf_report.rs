@@ -500,16 +500,24 @@ fn main() -> Result<()> {
         md,
         "100k phantom; error is the distance of each centre-line sample to the phantom's known axis\n(mean and max), coverage is the centre line's length over the axis's. Time is the centre-line\ncomputation alone (median of 3), without the quality measurement. The thesis method (§4.7, planes\nz = const) averages everything a plane cuts: on a J-shaped stomach tilted off the axes a\nplane meets the tract two or three times, so its centres fall between the branches, outside the\nlumen.\n"
     )?;
-    writeln!(
-        md,
-        "| method | step mm | mean error mm | max error mm | coverage | inside lumen | ms |"
-    )?;
-    writeln!(md, "|---|---:|---:|---:|---:|---:|---:|")?;
     let p = phantom::build(&phantom::PhantomParams {
         triangles: 100_000,
         ..Default::default()
     });
     let axis_len: f64 = p.axis.windows(2).map(|w| (w[1] - w[0]).length()).sum();
+    writeln!(
+        md,
+        "The phantom's axis is {axis_len:.0} mm long; its gastro-oesophageal junction is at {:.0} mm and\nthe pylorus at {:.0} mm. The axis is the sweep path of the construction, not the centroid of\nthe cross-section: where the fundus bulges to one side (from about {:.0} to {:.0} mm) the true\ncross-section centre leaves it by up to ~14 mm.\n",
+        p.gej_arc_mm,
+        p.pylorus_arc_mm,
+        p.gej_arc_mm + 10.0,
+        p.gej_arc_mm + 70.0
+    )?;
+    writeln!(
+        md,
+        "| method | step mm | mean error mm | max error mm | max at arc mm | coverage | inside lumen | ms |"
+    )?;
+    writeln!(md, "|---|---:|---:|---:|---:|---:|---:|---:|")?;
     let topo = topology::dual_graph(&p.mesh);
     let mut cl_rows: Vec<(CenterlineMethod, f64, f64, f64, f64)> = Vec::new();
     for method in [CenterlineMethod::March, CenterlineMethod::Thesis] {
@@ -527,11 +535,16 @@ fn main() -> Result<()> {
                 .map(|q| distance_to_polyline(*q, &p.axis))
                 .collect();
             let mean = errs.iter().sum::<f64>() / errs.len().max(1) as f64;
-            let max = errs.iter().copied().fold(0.0, f64::max);
+            let (imax, max) = errs
+                .iter()
+                .copied()
+                .enumerate()
+                .fold((0, 0.0), |a, (i, e)| if e > a.1 { (i, e) } else { a });
+            let at = line.arc_mm.get(imax).copied().unwrap_or(0.0);
             let q = centerline::quality(&p.mesh, &line);
             writeln!(
                 md,
-                "| {method:?} | {step} | {mean:.2} | {max:.1} | {:.2} | {:.2} | {ms:.1} |",
+                "| {method:?} | {step} | {mean:.2} | {max:.1} | {at:.0} | {:.2} | {:.2} | {ms:.1} |",
                 line.length_mm() / axis_len,
                 q.inside_fraction
             )?;

@@ -45,6 +45,9 @@ enum Command {
         /// Also write a picture of the patches (PNG) here.
         #[arg(long)]
         preview: Option<PathBuf>,
+        /// Also write the baked vertices as ESFF (thesis A.2, vertex layout of B.1) here.
+        #[arg(long)]
+        esff: Option<PathBuf>,
     },
 }
 
@@ -167,6 +170,7 @@ fn main() -> Result<()> {
             stats,
             triangles,
             preview: pic,
+            esff,
         } => {
             let scene = scene_for(&input, triangles)?;
             let out = out.unwrap_or_else(|| {
@@ -181,6 +185,9 @@ fn main() -> Result<()> {
             cache::save(&out, &baked)?;
             if let Some(p) = stats {
                 write_json(&p, &baked.meta.stats)?;
+            }
+            if let Some(p) = esff {
+                cache::write_atomic(&p, scene::to_esff(&baked).as_bytes())?;
             }
             if let Some(p) = pic {
                 preview::render(

@@ -440,3 +440,77 @@ fn no_patch_marker_never_reaches_a_vertex() {
     let b = bake(grid(6, |u, v| DVec3::new(u * 10.0, v * 10.0, 0.0)));
     assert!(b.vertices.iter().all(|v| v.patch != NO_PATCH));
 }
+
+#[test]
+fn esff_export_reads_back_in_the_thesis_layout() {
+    let b = scene::bake(&small_phantom(3_000), &Silent).unwrap();
+    let text = scene::to_esff(&b);
+    let e = endobridge::scene::io::thesis::parse_esff("out.esff", &text).unwrap();
+    assert_eq!(e.mesh.positions.len(), b.vertices.len());
+    assert_eq!(e.mesh.triangles, b.triangles);
+    let names: Vec<&str> = e.attributes.iter().map(|a| a.name.as_str()).collect();
+    assert_eq!(
+        names,
+        [
+            "nor",
+            "tan",
+            "uv_texture",
+            "patch_col_texture",
+            "is_partial_patch",
+            "partial_blending",
+            "bound_uv_texture1",
+            "is_mucous_present"
+        ]
+    );
+    let blend = &e.attributes[5].values;
+    assert!(
+        blend
+            .iter()
+            .zip(&b.vertices)
+            .all(|(x, v)| (*x as f32 - v.blend).abs() < 1e-6)
+    );
+}
+
+#[test]
+fn zline_in_thesis_z_mode() {
+    // §4.8 as the thesis has it: a z value; vertices below it are stomach (positive)
+    let mut s = small_phantom(5_000);
+    s.file.zline.mode = endobridge::scene::zline::ZlineMode::Z;
+    s.file.zline.position_mm = Some(-150.0);
+    let b = scene::bake(&s, &Silent).unwrap();
+    check_invariants(&b);
+    for v in &b.vertices {
+        assert!((v.zline_mm - (-150.0 - v.position[2])).abs() < 1e-3);
+    }
+    // a mesh without a junction and no position: a clear error, not a silent default
+    let mut s = scene_without_zline();
+    s.file.effects.enabled.push(Effect::Zline);
+    let e = scene::bake_mesh(
+        &s,
+        grid(3, |u, v| DVec3::new(u, v, 0.0)),
+        Orientation::Auto,
+        &Silent,
+    )
+    .unwrap_err();
+    assert!(e.to_string().contains("position_mm"), "{e}");
+}
+
+#[test]
+fn user_png_replaces_a_generated_texture() {
+    let dir = tempfile::tempdir().unwrap();
+    let png = dir.path().join("mine.png");
+    image::RgbaImage::from_pixel(8, 4, image::Rgba([1, 2, 3, 255]))
+        .save(&png)
+        .unwrap();
+    let mut s = small_phantom(3_000);
+    s.base_dir = dir.path().to_path_buf();
+    s.file.textures.normal_map = Some("mine.png".into());
+    let b = scene::bake(&s, &Silent).unwrap();
+    let t = b.texture("normal_map").unwrap();
+    assert_eq!((t.width, t.height), (8, 4));
+    assert_eq!(t.pixel(7, 3), [1, 2, 3, 255]);
+    // a missing file is named
+    s.file.textures.normal_map = Some("absent.png".into());
+    let e = scene::bake(&s, &Silent).unwrap_err().to_string();
+    assert!(e.contains("absent.png") && e.contains("normal_map"), "{e}");
+}

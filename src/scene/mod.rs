@@ -529,6 +529,58 @@ fn bake_source(scene: &Scene, src: SourceMesh, clock: &mut Clock) -> Result<Bake
     })
 }
 
+/// The baked vertices as ESFF (thesis A.2) in the thesis's own vertex layout (B.1): position,
+/// normal, tangent, texture coordinate, patch colour, border flag, blend factor, second texture
+/// coordinate, mucous flag. For the thesis's tools and for people who want to read the bake.
+pub fn to_esff(b: &BakedScene) -> String {
+    use io::thesis::{EsffAttribute, THESIS_LAYOUT};
+    let n = b.vertices.len();
+    let mesh = Mesh::new(
+        b.vertices
+            .iter()
+            .map(|v| glam::Vec3::from_array(v.position).as_dvec3())
+            .collect(),
+        b.triangles.clone(),
+    );
+    let mut ring = vec![0u8; n];
+    for (t, tri) in b.triangles.iter().enumerate() {
+        for &v in tri {
+            ring[v as usize] = ring[v as usize].max(b.triangle_ring[t]);
+        }
+    }
+    let attr = |k: usize, f: &dyn Fn(usize, &BakedVertex) -> Vec<f32>| EsffAttribute {
+        name: THESIS_LAYOUT[k].0.to_string(),
+        width: THESIS_LAYOUT[k].1,
+        values: b
+            .vertices
+            .iter()
+            .enumerate()
+            .flat_map(|(i, v)| f(i, v))
+            .map(f64::from)
+            .collect(),
+    };
+    let colour = |p: u32| {
+        let h = p.wrapping_mul(2_654_435_761);
+        vec![
+            (h & 0xff) as f32 / 255.0,
+            ((h >> 8) & 0xff) as f32 / 255.0,
+            ((h >> 16) & 0xff) as f32 / 255.0,
+        ]
+    };
+    let attrs = vec![
+        attr(1, &|_, v| v.normal.to_vec()),
+        attr(2, &|_, v| v.tangent[..3].to_vec()),
+        attr(3, &|_, v| v.uv0.to_vec()),
+        attr(4, &|_, v| colour(v.patch)),
+        attr(5, &|i, _| vec![(ring[i] > 0) as u8 as f32]),
+        attr(6, &|_, v| vec![v.blend]),
+        attr(7, &|_, v| v.uv1.to_vec()),
+        attr(8, &|_, v| vec![v.mucous]),
+    ];
+    let _ = n;
+    io::thesis::write_esff(&mesh, &attrs)
+}
+
 /// Floats in the bake that are NaN or infinite (must be 0).
 pub fn count_nonfinite(vertices: &[BakedVertex], line: &centerline::Centerline) -> usize {
     let v: usize = vertices
