@@ -763,6 +763,16 @@ pub fn march_centres(
             };
         ((next - c).dot(d) > 0.0).then_some((next, d2, l))
     };
+    // a walk along a lumen moves away from where it was a few steps ago; a centre that comes
+    // closer to the centre of five steps back than the current one has doubled back (a cut
+    // through a narrow ring that found the wider part behind it)
+    let doubles_back = |centres: &[DVec3], next: DVec3| {
+        let n = centres.len();
+        n > 5 && {
+            let q = centres[n - 6];
+            q.distance(next) < q.distance(centres[n - 1]) - h
+        }
+    };
     for step in 0..max_steps {
         // a step that fails is retried at half and a quarter of the length before the walk
         // ends: a tight bend needs shorter steps, a closed end fails at every length
@@ -780,7 +790,8 @@ pub fn march_centres(
         tries.push((d, h / 4.0));
         let Some((next, d2, l)) = tries
             .iter()
-            .find_map(|&(dir, ht)| attempt(&mut slicer, c, dir, r, prev_len, ht))
+            .filter_map(|&(dir, ht)| attempt(&mut slicer, c, dir, r, prev_len, ht))
+            .find(|(next, _, _)| !doubles_back(&centres, *next))
         else {
             break;
         };
