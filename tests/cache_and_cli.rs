@@ -54,6 +54,18 @@ fn endobridge() -> Command {
     Command::new(env!("CARGO_BIN_EXE_endobridge"))
 }
 
+/// Write `text` to `dir/name`, run `endobridge bake` on it, expect failure, return stderr.
+fn bake_must_fail(dir: &Path, name: &str, text: &str) -> String {
+    let file = dir.join(name);
+    std::fs::write(&file, text).unwrap();
+    let r = endobridge()
+        .args(["bake", file.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(!r.status.success(), "{name} baked");
+    String::from_utf8_lossy(&r.stderr).into_owned()
+}
+
 #[test]
 fn bad_mesh_fails_with_file_and_line_and_writes_nothing() {
     let dir = tempfile::tempdir().unwrap();
@@ -84,14 +96,7 @@ fn bad_mesh_fails_with_file_and_line_and_writes_nothing() {
 #[test]
 fn absurd_header_fails_fast() {
     let dir = tempfile::tempdir().unwrap();
-    let mesh = dir.path().join("huge.off");
-    std::fs::write(&mesh, "OFF\n4000000000 1 0\n").unwrap();
-    let r = endobridge()
-        .args(["bake", mesh.to_str().unwrap()])
-        .output()
-        .unwrap();
-    assert!(!r.status.success());
-    let err = String::from_utf8_lossy(&r.stderr);
+    let err = bake_must_fail(dir.path(), "huge.off", "OFF\n4000000000 1 0\n");
     assert!(
         err.contains("huge.off:2:") && err.contains("4000000000 vertices"),
         "{err}"
@@ -148,25 +153,12 @@ fn bake_writes_cache_and_stats_json() {
 #[test]
 fn scene_file_errors_name_the_line() {
     let dir = tempfile::tempdir().unwrap();
-    let scene = dir.path().join("s.toml");
-    std::fs::write(&scene, "seed = 1\n[lapped]\ntolerance = 3\n").unwrap();
-    let r = endobridge()
-        .args(["bake", scene.to_str().unwrap()])
-        .output()
-        .unwrap();
-    assert!(!r.status.success());
-    let err = String::from_utf8_lossy(&r.stderr);
+    let err = bake_must_fail(dir.path(), "s.toml", "seed = 1\n[lapped]\ntolerance = 3\n");
     assert!(
         err.contains("s.toml") && err.contains("line 3") && err.contains("tolerance"),
         "{err}"
     );
     // a missing mesh is named too
-    std::fs::write(&scene, "[mesh]\npath = \"nowhere.off\"\n").unwrap();
-    let r = endobridge()
-        .args(["bake", scene.to_str().unwrap()])
-        .output()
-        .unwrap();
-    let err = String::from_utf8_lossy(&r.stderr);
-    assert!(!r.status.success() && err.contains("nowhere.off"), "{err}");
-    let _ = Path::new(".");
+    let err = bake_must_fail(dir.path(), "s.toml", "[mesh]\npath = \"nowhere.off\"\n");
+    assert!(err.contains("nowhere.off"), "{err}");
 }
