@@ -1,7 +1,351 @@
-//! endobridge-protocol: the wire protocol between the rig and the daemon (`no_std`, no
-//! allocation). The specification, codec, golden vectors and C reference arrive with the
-//! rig-link issue; this crate is the empty skeleton that the workspace builds today.
+//! endobridge-protocol: the wire protocol between the rig (the cabinet's electronics, the
+//! haptics team's firmware) and the daemon. `no_std`, no allocation; `SPEC.md` beside this
+//! crate is normative and `vectors/` holds golden frames written from the spec.
+//!
+//! In the data flow this is the first and the last step of the haptic path: rig bytes go
+//! through [`Decoder`] into [`Frame`]s; [`encode`] turns the answer back into bytes.
+//!
+//! Framing: `COBS(header | payload | CRC-32C) 0x00`. COBS is the `cobs` crate and CRC-32C
+//! (Castagnoli, check value 0xE3069283) the `crc` crate.
 #![no_std]
 
-/// Protocol major version this crate will speak.
+pub mod messages;
+
+pub use messages::*;
+
+/// Protocol major version this crate speaks. A frame with another major is refused.
 pub const PROTOCOL_MAJOR: u8 = 1;
+/// Protocol minor version this crate writes. Minors only append payload fields.
+pub const PROTOCOL_MINOR: u8 = 0;
+/// Bytes of the frame header.
+pub const HEADER_LEN: usize = 16;
+/// Largest payload a frame may carry.
+pub const MAX_PAYLOAD: usize = 240;
+/// Largest frame body (header, payload, CRC) before COBS.
+pub const MAX_BODY: usize = HEADER_LEN + MAX_PAYLOAD + 4;
+/// Largest frame on the wire: COBS adds at most one byte per 254 plus the delimiter.
+pub const MAX_FRAME: usize = cobs::max_encoding_length(MAX_BODY) + 1;
+
+/// CRC-32C (iSCSI, Castagnoli): poly 0x1EDC6F41, init 0xFFFFFFFF, reflected in and out,
+/// xorout 0xFFFFFFFF, check("123456789") = 0xE3069283.
+pub const CRC: crc::Crc<u32> = crc::Crc::<u32>::new(&crc::CRC_32_ISCSI);
+
+/// The 16-byte frame header (little-endian).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub struct Header {
+    pub major: u8,
+    pub minor: u8,
+    pub id: u8,
+    /// Reserved, zero in 1.0; receivers ignore it.
+    pub flags: u8,
+    /// Per direction, wraps from 65535 to 0.
+    pub seq: u16,
+    pub len: u16,
+    /// Sender's clock in µs (the device's own for device → host).
+    pub time_us: u64,
+}
+
+impl Header {
+    pub fn to_bytes(&self) -> [u8; HEADER_LEN] {
+        let mut b = [0u8; HEADER_LEN];
+        b[0] = self.major;
+        b[1] = self.minor;
+        b[2] = self.id;
+        b[3] = self.flags;
+        b[4..6].copy_from_slice(&self.seq.to_le_bytes());
+        b[6..8].copy_from_slice(&self.len.to_le_bytes());
+        b[8..16].copy_from_slice(&self.time_us.to_le_bytes());
+        b
+    }
+
+    pub fn from_bytes(b: &[u8; HEADER_LEN]) -> Self {
+        Self {
+            major: b[0],
+            minor: b[1],
+            id: b[2],
+            flags: b[3],
+            seq: u16::from_le_bytes([b[4], b[5]]),
+            len: u16::from_le_bytes([b[6], b[7]]),
+            time_us: u64::from_le_bytes([b[8], b[9], b[10], b[11], b[12], b[13], b[14], b[15]]),
+        }
+    }
+}
+
+/// A decoded frame.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Frame {
+    pub header: Header,
+    pub message: Message,
+}
+
+/// Why a frame was refused. Every variant is survivable: the decoder resynchronises at the
+/// next delimiter.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum DecodeError {
+    /// More than [`MAX_FRAME`] bytes without a delimiter (garbage or a lost delimiter).
+    Overlong,
+    /// Not valid COBS.
+    Cobs,
+    /// Shorter than a header and a CRC.
+    Truncated { len: usize },
+    /// The CRC does not match.
+    Crc { expected: u32, found: u32 },
+    /// The header's length disagrees with the bytes received.
+    Length { declared: u16, actual: usize },
+    /// Another protocol major version: answer with an `Error` saying what we speak.
+    Version { major: u8, minor: u8 },
+    /// A message id this version does not know.
+    UnknownMessage { id: u8, seq: u16 },
+    /// A field is out of its range (e.g. an Error text longer than its array).
+    BadPayload { id: u8 },
+}
+
+impl core::fmt::Display for DecodeError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            Self::Overlong => write!(f, "frame longer than {MAX_FRAME} bytes without a delimiter"),
+            Self::Cobs => write!(f, "invalid COBS encoding"),
+            Self::Truncated { len } => {
+                write!(f, "frame of {len} bytes is shorter than a header and CRC")
+            }
+            Self::Crc { expected, found } => write!(
+                f,
+                "CRC mismatch: computed {expected:#010x}, frame says {found:#010x}"
+            ),
+            Self::Length { declared, actual } => write!(
+                f,
+                "header declares {declared} payload bytes, frame has {actual}"
+            ),
+            Self::Version { major, minor } => write!(
+                f,
+                "protocol version {major}.{minor} is not supported: this side speaks {PROTOCOL_MAJOR}.x"
+            ),
+            Self::UnknownMessage { id, seq } => {
+                write!(f, "unknown message id {id:#04x} (seq {seq})")
+            }
+            Self::BadPayload { id } => write!(f, "malformed payload for message id {id:#04x}"),
+        }
+    }
+}
+
+/// Why a frame could not be encoded.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum EncodeError {
+    /// The output buffer is smaller than [`MAX_FRAME`] needs for this frame.
+    BufferTooSmall { needed: usize },
+}
+
+/// Decode one frame body (after COBS): header, payload, CRC. Shared by every transport
+/// (serial and UDP carry COBS frames, CAN and HID carry bodies).
+pub fn decode_body(body: &[u8]) -> Result<Frame, DecodeError> {
+    if body.len() < HEADER_LEN + 4 {
+        return Err(DecodeError::Truncated { len: body.len() });
+    }
+    let (data, crc_bytes) = body.split_at(body.len() - 4);
+    let found = u32::from_le_bytes([crc_bytes[0], crc_bytes[1], crc_bytes[2], crc_bytes[3]]);
+    let expected = CRC.checksum(data);
+    if expected != found {
+        return Err(DecodeError::Crc { expected, found });
+    }
+    let mut hb = [0u8; HEADER_LEN];
+    hb.copy_from_slice(&data[..HEADER_LEN]);
+    let header = Header::from_bytes(&hb);
+    if header.major != PROTOCOL_MAJOR {
+        return Err(DecodeError::Version {
+            major: header.major,
+            minor: header.minor,
+        });
+    }
+    let payload = &data[HEADER_LEN..];
+    if payload.len() != header.len as usize {
+        return Err(DecodeError::Length {
+            declared: header.len,
+            actual: payload.len(),
+        });
+    }
+    let message = Message::decode(header.id, header.seq, payload)?;
+    Ok(Frame { header, message })
+}
+
+/// Write a frame body (header, payload, CRC) into `out`; returns its length.
+pub fn encode_body(
+    seq: u16,
+    time_us: u64,
+    message: &Message,
+    out: &mut [u8],
+) -> Result<usize, EncodeError> {
+    let mut payload = [0u8; MAX_PAYLOAD];
+    let n = message.encode(&mut payload);
+    let total = HEADER_LEN + n + 4;
+    if out.len() < total {
+        return Err(EncodeError::BufferTooSmall { needed: total });
+    }
+    let header = Header {
+        major: PROTOCOL_MAJOR,
+        minor: PROTOCOL_MINOR,
+        id: message.id(),
+        flags: 0,
+        seq,
+        len: n as u16,
+        time_us,
+    };
+    out[..HEADER_LEN].copy_from_slice(&header.to_bytes());
+    out[HEADER_LEN..HEADER_LEN + n].copy_from_slice(&payload[..n]);
+    let crc = CRC.checksum(&out[..HEADER_LEN + n]);
+    out[HEADER_LEN + n..total].copy_from_slice(&crc.to_le_bytes());
+    Ok(total)
+}
+
+/// Encode a whole wire frame, `COBS(body) 0x00`, into `out`; returns its length.
+pub fn encode(
+    seq: u16,
+    time_us: u64,
+    message: &Message,
+    out: &mut [u8],
+) -> Result<usize, EncodeError> {
+    let mut body = [0u8; MAX_BODY];
+    let n = encode_body(seq, time_us, message, &mut body)?;
+    let needed = cobs::max_encoding_length(n) + 1;
+    if out.len() < needed {
+        return Err(EncodeError::BufferTooSmall { needed });
+    }
+    let k = cobs::encode(&body[..n], out);
+    out[k] = 0;
+    Ok(k + 1)
+}
+
+/// Counters a decoder keeps (the link supervisor reports them).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct DecoderStats {
+    pub frames: u64,
+    pub errors: u64,
+    pub crc_errors: u64,
+    /// Bytes thrown away while looking for the next delimiter.
+    pub discarded_bytes: u64,
+}
+
+/// Streaming decoder: feed it bytes as they arrive, in any split; each delimiter yields a
+/// frame or an error, and decoding picks up again at the next frame.
+pub struct Decoder {
+    raw: [u8; MAX_FRAME],
+    len: usize,
+    overlong: bool,
+    pub stats: DecoderStats,
+}
+
+impl Default for Decoder {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl Decoder {
+    pub const fn new() -> Self {
+        Self {
+            raw: [0; MAX_FRAME],
+            len: 0,
+            overlong: false,
+            stats: DecoderStats {
+                frames: 0,
+                errors: 0,
+                crc_errors: 0,
+                discarded_bytes: 0,
+            },
+        }
+    }
+
+    /// Feed one byte. Returns `Some` at a delimiter that ends a non-empty frame.
+    pub fn push(&mut self, byte: u8) -> Option<Result<Frame, DecodeError>> {
+        if byte != 0 {
+            if self.len < self.raw.len() {
+                self.raw[self.len] = byte;
+                self.len += 1;
+            } else {
+                self.overlong = true;
+                self.stats.discarded_bytes += 1;
+            }
+            return None;
+        }
+        // a delimiter: empty frames (0x00 0x00) are idle fill and say nothing
+        if self.len == 0 && !self.overlong {
+            return None;
+        }
+        let result = if self.overlong {
+            self.stats.discarded_bytes += self.len as u64;
+            Err(DecodeError::Overlong)
+        } else {
+            let mut body = [0u8; MAX_FRAME];
+            match cobs::decode(&self.raw[..self.len], &mut body) {
+                Ok(r) => decode_body(&body[..r.frame_size()]),
+                Err(_) => Err(DecodeError::Cobs),
+            }
+        };
+        self.len = 0;
+        self.overlong = false;
+        match &result {
+            Ok(_) => self.stats.frames += 1,
+            Err(e) => {
+                self.stats.errors += 1;
+                if matches!(e, DecodeError::Crc { .. }) {
+                    self.stats.crc_errors += 1;
+                }
+            }
+        }
+        Some(result)
+    }
+
+    /// Feed a slice; `each` is called for every frame or error it completes.
+    pub fn push_slice(&mut self, bytes: &[u8], mut each: impl FnMut(Result<Frame, DecodeError>)) {
+        for &b in bytes {
+            if let Some(r) = self.push(b) {
+                each(r);
+            }
+        }
+    }
+
+    /// Bytes of the frame in progress (not yet delimited).
+    pub fn pending(&self) -> usize {
+        self.len
+    }
+}
+
+/// Sequence numbers per direction: increments and wraps; gaps on receive are counted.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Sequence {
+    next: u16,
+}
+
+impl Sequence {
+    pub fn next(&mut self) -> u16 {
+        let s = self.next;
+        self.next = self.next.wrapping_add(1);
+        s
+    }
+}
+
+/// Frames missing between two received sequence numbers (0 for consecutive ones, wrap
+/// included; a repeat or an older frame counts as 0 missing).
+pub fn sequence_gap(previous: u16, current: u16) -> u16 {
+    let d = current.wrapping_sub(previous);
+    if d == 0 || d > 0x8000 { 0 } else { d - 1 }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn crc_parameters_match_the_spec() {
+        assert_eq!(CRC.checksum(b"123456789"), 0xE306_9283);
+    }
+
+    #[test]
+    fn sequence_wrap_and_gaps() {
+        let mut s = Sequence { next: 65534 };
+        assert_eq!([s.next(), s.next(), s.next()], [65534, 65535, 0]);
+        assert_eq!(sequence_gap(65535, 0), 0);
+        assert_eq!(sequence_gap(65534, 1), 2);
+        assert_eq!(sequence_gap(10, 10), 0);
+        assert_eq!(sequence_gap(10, 9), 0);
+    }
+}

@@ -1,0 +1,132 @@
+//! Property tests of the codec: round trip, garbage never panics and the decoder always
+//! resynchronises, any split of the input decodes the same.
+
+use endobridge_protocol::*;
+use proptest::prelude::*;
+
+fn message() -> impl Strategy<Value = Message> {
+    prop_oneof![
+        (any::<u32>(), any::<u32>(), any::<u32>(), any::<u16>()).prop_map(|(a, b, c, d)| {
+            Message::Hello(Hello {
+                device_id: a,
+                firmware_version: b,
+                capabilities: c,
+                max_rate_hz: d,
+            })
+        }),
+        (any::<u32>(), any::<u32>(), any::<u16>()).prop_map(|(a, b, c)| Message::HelloAck(
+            HelloAck {
+                host_version: a,
+                accepted_capabilities: b,
+                sample_rate_hz: c
+            }
+        )),
+        (any::<[i32; 4]>(), any::<u16>(), any::<u16>()).prop_map(|(c, b, s)| Message::RigSample(
+            RigSample {
+                insertion_counts: c[0],
+                roll_counts: c[1],
+                knob_ud_counts: c[2],
+                knob_lr_counts: c[3],
+                buttons: b,
+                status: s
+            }
+        )),
+        (
+            any::<u16>(),
+            any::<u8>(),
+            any::<i32>(),
+            any::<[i16; 3]>(),
+            any::<u32>()
+        )
+            .prop_map(|(a, f, d, n, m)| Message::Contact(Contact {
+                answers_seq: a,
+                flags: f,
+                depth_um: d,
+                normal_q15: n,
+                force_mn: m
+            })),
+        any::<u32>().prop_map(|u| Message::Heartbeat(Heartbeat { uptime_ms: u })),
+        any::<u64>().prop_map(|t| Message::TimePing(TimePing { host_t0_us: t })),
+        any::<[u64; 3]>().prop_map(|t| Message::TimePong(TimePong {
+            host_t0_us: t[0],
+            device_rx_us: t[1],
+            device_tx_us: t[2]
+        })),
+        (any::<u16>(), "[a-z0-9 ]{0,80}").prop_map(|(c, t)| Message::Error(ErrorMsg::new(c, &t))),
+    ]
+}
+
+fn wire(seq: u16, t: u64, m: &Message) -> Vec<u8> {
+    let mut out = [0u8; MAX_FRAME];
+    let n = encode(seq, t, m, &mut out).unwrap();
+    out[..n].to_vec()
+}
+
+fn decode_all(bytes: &[u8]) -> Vec<Result<Frame, DecodeError>> {
+    let mut d = Decoder::new();
+    let mut out = Vec::new();
+    d.push_slice(bytes, |r| out.push(r));
+    out
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(512))]
+
+    #[test]
+    fn round_trip(m in message(), seq in any::<u16>(), t in any::<u64>()) {
+        let w = wire(seq, t, &m);
+        prop_assert_eq!(w.iter().filter(|b| **b == 0).count(), 1, "exactly one delimiter");
+        prop_assert!(w.len() <= MAX_FRAME);
+        let got = decode_all(&w);
+        prop_assert_eq!(got.len(), 1);
+        let f = got[0].unwrap();
+        prop_assert_eq!(f.message, m);
+        prop_assert_eq!((f.header.seq, f.header.time_us), (seq, t));
+    }
+
+    #[test]
+    fn garbage_never_panics_and_the_next_frame_decodes(garbage in proptest::collection::vec(any::<u8>(), 0..700), m in message()) {
+        let mut bytes = garbage.clone();
+        bytes.push(0);
+        bytes.extend(wire(1, 2, &m));
+        let got = decode_all(&bytes);
+        let last = got.last().expect("the good frame yields a result");
+        prop_assert_eq!(last.unwrap().message, m);
+    }
+
+    #[test]
+    fn any_split_decodes_the_same(ms in proptest::collection::vec(message(), 1..6), cuts in proptest::collection::vec(any::<prop::sample::Index>(), 0..12)) {
+        let mut bytes = Vec::new();
+        for (i, m) in ms.iter().enumerate() {
+            bytes.extend(wire(i as u16, i as u64, m));
+        }
+        let whole = decode_all(&bytes);
+        let mut points: Vec<usize> = cuts.iter().map(|c| c.index(bytes.len() + 1)).collect();
+        points.sort();
+        let mut d = Decoder::new();
+        let mut split = Vec::new();
+        let mut at = 0;
+        for p in points.into_iter().chain([bytes.len()]) {
+            d.push_slice(&bytes[at..p], |r| split.push(r));
+            at = p;
+        }
+        prop_assert_eq!(&whole, &split);
+        prop_assert_eq!(whole.len(), ms.len());
+    }
+
+    #[test]
+    fn a_flipped_bit_is_caught(m in message(), bit in 0usize..2000) {
+        let w = wire(5, 6, &m);
+        let body_bits = (w.len() - 1) * 8;
+        let mut bad = w.clone();
+        let k = bit % body_bits;
+        bad[k / 8] ^= 1 << (k % 8);
+        // a flipped bit may create a delimiter and split the frame: no result may be a
+        // different valid message
+        for r in decode_all(&bad) {
+            if let Ok(f) = r {
+                prop_assert_eq!(f.message, m, "corruption went undetected");
+            }
+        }
+    }
+}
