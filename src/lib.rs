@@ -5,9 +5,12 @@
 //! - [`scene`] (pure): meshes in, baked scenes out: topology, normals, lapped-texture
 //!   patches, tangents, centre line, Z-line, textures, the binary cache.
 //! - [`preview`]: CPU pictures of a baked scene for people (patches, tissues, centre line).
+//! - [`rig`] (IO): transports, link supervision, calibration; the protocol itself is the
+//!   `endobridge-protocol` crate.
 //!
-//! Rig link, kinematics, contact, renderer and service arrive with their issues.
+//! Kinematics, contact, renderer and service arrive with their issues.
 
 pub mod config;
 pub mod preview;
+pub mod rig;
 pub mod scene;

@@ -1,0 +1,7 @@
+//! IO edge between the cabinet's electronics and the pure core: transports behind one trait
+//! ([`transport`]), link supervision ([`link`], pure), per-rig calibration ([`calibration`],
+//! pure). Decoding and encoding are the `endobridge-protocol` crate's.
+
+pub mod calibration;
+pub mod link;
+pub mod transport;
