@@ -20,6 +20,27 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
+    /// Serve the rig link alone (no scene yet): handshake, supervision, calibration, and a
+    /// zero-force Contact for every sample; prints the link's counters and host latency.
+    Rig {
+        /// Serial device (or a pty from `endobridge-sim play --pty`).
+        #[arg(long, conflicts_with = "udp")]
+        serial: Option<String>,
+        #[arg(long, default_value_t = 921_600)]
+        baud: u32,
+        /// Local UDP address to listen on (with --peer).
+        #[arg(long, requires = "peer")]
+        udp: Option<String>,
+        /// The rig's UDP address.
+        #[arg(long)]
+        peer: Option<String>,
+        /// Calibration file (TOML); default: the example gastroscope rig.
+        #[arg(long)]
+        calibration: Option<PathBuf>,
+        /// Stop after this many seconds (default: until Ctrl-C).
+        #[arg(long)]
+        seconds: Option<f64>,
+    },
     /// Bake the built-in phantom and write its cache, stats, textures and preview pictures.
     Demo {
         /// Folder for everything the demo writes.
@@ -161,9 +182,112 @@ fn print_summary(b: &BakedScene) {
     println!("bake time         {:.0} ms", s.total_ms);
 }
 
+fn serve_rig(
+    serial: Option<String>,
+    baud: u32,
+    udp: Option<String>,
+    peer: Option<String>,
+    calibration: Option<PathBuf>,
+    seconds: Option<f64>,
+) -> Result<()> {
+    use endobridge::rig::calibration::{Calibration, Calibrator};
+    use endobridge::rig::link::{Backoff, LinkConfig};
+    use endobridge::rig::transport::{FrameContext, SerialTransport, UdpTransport, run_link};
+    use endobridge_protocol::{Contact, Message, contact_flags};
+    let cal = match &calibration {
+        Some(p) => Calibration::load(p)?,
+        None => Calibration::example(),
+    };
+    let calibrator = std::sync::Arc::new(std::sync::Mutex::new(Calibrator::new(cal)));
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(1)
+        .enable_all()
+        .build()?;
+    let (stop_tx, stop_rx) = tokio::sync::watch::channel(false);
+    let c2 = calibrator.clone();
+    let answer = move |ctx: FrameContext| match ctx.frame.message {
+        Message::RigSample(s) => {
+            let _input = c2.lock().unwrap().apply(&s);
+            // no contact model yet (the daemon issue): report no contact, command no force
+            Some(Message::Contact(Contact {
+                answers_seq: ctx.frame.header.seq,
+                flags: contact_flags::FORCE_INHIBITED,
+                ..Default::default()
+            }))
+        }
+        _ => None,
+    };
+    rt.spawn(async move {
+        match seconds {
+            Some(s) => tokio::time::sleep(std::time::Duration::from_secs_f64(s)).await,
+            None => {
+                let _ = tokio::signal::ctrl_c().await;
+            }
+        }
+        let _ = stop_tx.send(true);
+    });
+    let cfg = LinkConfig::default();
+    let backoff = Backoff::new(50, 2000);
+    let link = match (serial, udp, peer) {
+        (Some(path), _, _) => rt.spawn(run_link(
+            move || {
+                let p = path.clone();
+                async move { SerialTransport::open(&p, baud) }
+            },
+            cfg,
+            backoff,
+            answer,
+            stop_rx,
+        )),
+        (None, Some(local), Some(peer)) => {
+            let (l, p): (std::net::SocketAddr, std::net::SocketAddr) = (
+                local.parse().context("--udp")?,
+                peer.parse().context("--peer")?,
+            );
+            rt.spawn(run_link(
+                move || UdpTransport::connect(l, p),
+                cfg,
+                backoff,
+                answer,
+                stop_rx,
+            ))
+        }
+        _ => bail!("say where the rig is: --serial PATH, or --udp ADDR --peer ADDR"),
+    };
+    let report = rt.block_on(link)?;
+    let c = report.counters;
+    println!(
+        "frames {} (samples {}), decode errors {} (CRC {}), version errors {}, unknown {}",
+        c.frames, c.samples, c.decode_errors, c.crc_errors, c.version_errors, c.unknown_messages
+    );
+    println!(
+        "sequence gaps {}, duplicates {}, stale events {}, reconnects {}",
+        c.sequence_gaps, c.duplicates, c.stale_events, c.reconnects
+    );
+    println!("host latency {}", report.host_latency.summary());
+    let cc = calibrator.lock().unwrap().counters;
+    println!(
+        "calibration clamped {:?}, non-finite {:?} (insertion, roll, up/down, left/right)",
+        cc.clamped, cc.nonfinite
+    );
+    Ok(())
+}
+
 fn main() -> Result<()> {
     let cli = Cli::parse();
+    tracing_subscriber::fmt()
+        .with_writer(std::io::stderr)
+        .with_target(false)
+        .init();
     match cli.command {
+        Command::Rig {
+            serial,
+            baud,
+            udp,
+            peer,
+            calibration,
+            seconds,
+        } => serve_rig(serial, baud, udp, peer, calibration, seconds)?,
         Command::Bake {
             input,
             out,

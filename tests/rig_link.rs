@@ -124,7 +124,7 @@ fn serial_link_over_a_pty_answers_every_sample_and_survives_garbage() {
     }
     let frames = reader.join().unwrap();
     stop_tx.send(true).unwrap();
-    let counters = rt.block_on(link).unwrap();
+    let counters = rt.block_on(link).unwrap().counters;
     assert_eq!(frames.len(), 101, "HelloAck and 100 Contacts over {path}");
     assert!(matches!(frames[0].message, Message::HelloAck(_)));
     for (i, f) in frames[1..].iter().enumerate() {
@@ -192,7 +192,7 @@ fn udp_link_on_loopback() {
     }
     let frames = collect(Udp(device), 52, Duration::from_secs(10));
     stop_tx.send(true).unwrap();
-    let counters = rt.block_on(link).unwrap();
+    let counters = rt.block_on(link).unwrap().counters;
     assert_eq!(frames.len(), 52);
     let Message::Error(e) = frames[51].message else {
         panic!("{:?}", frames[51])
@@ -247,7 +247,7 @@ fn serial_link_reconnects_when_the_device_comes_back() {
     w2.write_all(&wire(1, &sample(2))).unwrap();
     let got2 = collect(m2, 2, Duration::from_secs(5));
     stop_tx.send(true).unwrap();
-    let counters = rt.block_on(link).unwrap();
+    let counters = rt.block_on(link).unwrap().counters;
     assert_eq!(got2.len(), 2, "the second device is served");
     assert!(matches!(got2[0].message, Message::HelloAck(_)));
     assert_eq!(counters.reconnects, 1);

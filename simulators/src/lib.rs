@@ -1,5 +1,35 @@
-//! endobridge-sim: rig emulator, haptic-device emulator and fault injection. Arrives with the
-//! rig-link issue; this crate is the empty skeleton that the workspace builds today.
+//! endobridge-sim: the rig emulator. It plays scripted scenarios (keyframes of insertion,
+//! roll and the two knobs, interpolated) as protocol frames at a chosen rate, injects faults
+//! on request, and measures the latency of the Contact answers from their echoed sequence
+//! numbers. The binary (`endobridge-sim`) puts this on a pseudo-terminal, a serial device or
+//! UDP; tests and the daemon's end-to-end tests use the library directly.
+//!
+//! Pure except [`pty`]: no async runtime, so it builds in seconds.
 
-/// Name of the simulator binary to come.
-pub const BINARY: &str = "endobridge-sim";
+pub mod faults;
+pub mod latency;
+pub mod pty;
+pub mod scenario;
+
+pub use faults::{FaultConfig, FaultCounters, FaultInjector};
+pub use latency::LatencyHistogram;
+pub use scenario::{Keyframe, Scenario};
+
+/// The scenarios shipped with the simulator, by name.
+pub const SCENARIOS: [(&str, &str); 4] = [
+    ("intubation", include_str!("../scenarios/intubation.toml")),
+    (
+        "retroflexion",
+        include_str!("../scenarios/retroflexion.toml"),
+    ),
+    ("wall-push", include_str!("../scenarios/wall_push.toml")),
+    ("rough", include_str!("../scenarios/rough.toml")),
+];
+
+/// A shipped scenario by name.
+pub fn builtin(name: &str) -> Option<Scenario> {
+    SCENARIOS
+        .iter()
+        .find(|(n, _)| *n == name)
+        .map(|(n, text)| Scenario::parse(n, text).expect("shipped scenarios parse"))
+}

@@ -9,6 +9,7 @@
 
 use super::link::{Backoff, LinkConfig, LinkCounters, Supervisor};
 use endobridge_protocol::{Decoder, Frame, MAX_FRAME, Message, Sequence, encode};
+use endobridge_sim::LatencyHistogram;
 use std::io;
 use std::time::{Duration, Instant};
 use tokio::io::{AsyncReadExt, AsyncWriteExt};
@@ -119,6 +120,18 @@ pub struct FrameContext<'a> {
     pub force_allowed: bool,
 }
 
+/// How long a write may wait for the device before the link counts as lost.
+pub const WRITE_TIMEOUT: Duration = Duration::from_millis(100);
+
+/// What a link run measured.
+#[derive(Clone, Debug, Default)]
+pub struct LinkReport {
+    pub counters: LinkCounters,
+    /// Host-side added latency per answered frame: from the read that completed the frame
+    /// returning to the answer's write starting, µs.
+    pub host_latency: LatencyHistogram,
+}
+
 /// Runs a link until `shutdown` turns true: opens the transport (retrying with capped
 /// exponential backoff), decodes, supervises, answers the handshake and version errors, and
 /// hands every valid frame to `on_frame`, whose reply is encoded and written at once (no
@@ -129,7 +142,7 @@ pub async fn run_link<T, O, Fut, H>(
     mut backoff: Backoff,
     mut on_frame: H,
     mut shutdown: tokio::sync::watch::Receiver<bool>,
-) -> LinkCounters
+) -> LinkReport
 where
     T: Transport,
     O: FnMut() -> Fut,
@@ -141,6 +154,7 @@ where
     let mut sup = Supervisor::new(config);
     let mut seq = Sequence::default();
     let mut first = true;
+    let mut host_latency = LatencyHistogram::default();
     while !*shutdown.borrow() {
         if !first {
             let delay = backoff.next_delay_ms();
@@ -166,6 +180,7 @@ where
         loop {
             tokio::select! {
                 r = t.read(&mut buf) => {
+                    let arrived = Instant::now();
                     let n = match r {
                         Ok(0) | Err(_) => {
                             tracing::warn!("rig link on {} lost; reconnecting", t.describe());
@@ -174,7 +189,11 @@ where
                         }
                         Ok(n) => n,
                     };
+                    let mut write_failed = false;
                     for &b in &buf[..n] {
+                        if write_failed {
+                            break;
+                        }
                         let Some(result) = dec.push(b) else { continue };
                         let now = now_us();
                         replies.clear();
@@ -193,12 +212,26 @@ where
                             }
                         }
                         for m in &replies {
-                            if let Ok(k) = encode(seq.next(), now_us(), m, &mut out)
-                                && t.write_frame(&out[..k]).await.is_err()
-                            {
-                                break;
+                            if let Ok(k) = encode(seq.next(), now_us(), m, &mut out) {
+                                if matches!(m, Message::Contact(_)) {
+                                    host_latency.record(arrived.elapsed().as_micros() as u64);
+                                }
+                                // a device that stops taking bytes must not stall the haptic
+                                // path: after WRITE_TIMEOUT the link counts as lost
+                                match tokio::time::timeout(WRITE_TIMEOUT, t.write_frame(&out[..k])).await {
+                                    Ok(Ok(())) => {}
+                                    _ => {
+                                        write_failed = true;
+                                        break;
+                                    }
+                                }
                             }
                         }
+                    }
+                    if write_failed {
+                        tracing::warn!("rig link on {}: the device stopped taking bytes; reconnecting", t.describe());
+                        sup.on_disconnect();
+                        break;
                     }
                 }
                 _ = tokio::time::sleep(Duration::from_millis(5)) => {
@@ -208,5 +241,8 @@ where
             }
         }
     }
-    sup.counters
+    LinkReport {
+        counters: sup.counters,
+        host_latency,
+    }
 }

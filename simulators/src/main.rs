@@ -1,0 +1,423 @@
+//! `endobridge-sim`: play a scenario as a rig would, over a pseudo-terminal, a serial device
+//! or UDP, with faults on request, and report the latency of the answers.
+
+use anyhow::{Context, Result, bail};
+use clap::{Parser, Subcommand};
+use endobridge_protocol::*;
+use endobridge_sim::{FaultConfig, FaultInjector, LatencyHistogram, Scenario, builtin, pty};
+use std::io::{Read, Write};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+#[derive(Parser)]
+#[command(
+    name = "endobridge-sim",
+    version,
+    about = "Rig emulator for endobridge: scenarios, faults, latency"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Cmd,
+}
+
+#[derive(Subcommand)]
+enum Cmd {
+    /// List the shipped scenarios.
+    List,
+    /// Play a scenario (a shipped name or a .toml file).
+    Play {
+        scenario: String,
+        /// Create a pseudo-terminal pair and print the path the daemon should open.
+        #[arg(long, conflicts_with_all = ["serial", "udp"])]
+        pty: bool,
+        /// Keep a symlink here pointing at the current pty (stable across reconnects).
+        #[arg(long, requires = "pty")]
+        link: Option<std::path::PathBuf>,
+        /// Write to an existing serial device.
+        #[arg(long)]
+        serial: Option<String>,
+        /// Send datagrams to this address (e.g. 127.0.0.1:9000).
+        #[arg(long)]
+        udp: Option<String>,
+        /// Samples per second (overrides the scenario; 100 to 4000).
+        #[arg(long)]
+        rate: Option<u32>,
+        /// Pace bytes as a serial line at this baud would (8N1).
+        #[arg(long)]
+        baud: Option<u32>,
+        /// Wait this long before the first frame (lets the daemon open the port).
+        #[arg(long, default_value_t = 500)]
+        start_delay_ms: u64,
+        #[arg(long)]
+        bit_flip: Option<f64>,
+        #[arg(long)]
+        drop_byte: Option<f64>,
+        #[arg(long)]
+        garbage: Option<f64>,
+        #[arg(long)]
+        duplicate: Option<f64>,
+        #[arg(long)]
+        reorder: Option<f64>,
+        #[arg(long)]
+        wrong_version: Option<f64>,
+        /// Stall for --stall-ms every this many seconds.
+        #[arg(long)]
+        stall_every_s: Option<f64>,
+        #[arg(long)]
+        stall_ms: Option<u64>,
+        /// Disconnect at these seconds (pty and serial), reconnecting after --reconnect-ms.
+        #[arg(long, value_delimiter = ',')]
+        disconnect_at_s: Vec<f64>,
+        #[arg(long)]
+        reconnect_ms: Option<u64>,
+        /// Fault RNG seed.
+        #[arg(long)]
+        seed: Option<u64>,
+    },
+}
+
+enum Out {
+    Pty {
+        master: std::fs::File,
+        link: Option<std::path::PathBuf>,
+    },
+    Serial(std::fs::File),
+    Udp(std::net::UdpSocket),
+}
+
+impl Out {
+    /// Write everything; the fds are non-blocking (so the reader thread can be stopped and
+    /// the fd really closed on a simulated unplug), so a full buffer is waited out, for at
+    /// most a second.
+    fn write(&mut self, mut bytes: &[u8]) -> std::io::Result<()> {
+        let t = Instant::now();
+        while !bytes.is_empty() {
+            let r = match self {
+                Out::Pty { master, .. } => master.write(bytes),
+                Out::Serial(f) => f.write(bytes),
+                Out::Udp(s) => s.send(bytes),
+            };
+            match r {
+                Ok(n) => bytes = &bytes[n..],
+                Err(e)
+                    if e.kind() == std::io::ErrorKind::WouldBlock
+                        && t.elapsed() < Duration::from_secs(1) =>
+                {
+                    std::thread::sleep(Duration::from_micros(100))
+                }
+                Err(e) => return Err(e),
+            }
+        }
+        Ok(())
+    }
+    fn reader(&self) -> std::io::Result<Box<dyn Read + Send>> {
+        let nonblocking = |f: &std::fs::File| {
+            use std::os::fd::AsRawFd;
+            // SAFETY: fcntl on a valid fd owned by `f`
+            unsafe {
+                let fl = libc::fcntl(f.as_raw_fd(), libc::F_GETFL);
+                libc::fcntl(f.as_raw_fd(), libc::F_SETFL, fl | libc::O_NONBLOCK);
+            }
+        };
+        Ok(match self {
+            Out::Pty { master, .. } => {
+                nonblocking(master);
+                Box::new(master.try_clone()?)
+            }
+            Out::Serial(f) => {
+                nonblocking(f);
+                Box::new(f.try_clone()?)
+            }
+            Out::Udp(s) => {
+                s.set_nonblocking(true)?;
+                struct U(std::net::UdpSocket);
+                impl Read for U {
+                    fn read(&mut self, b: &mut [u8]) -> std::io::Result<usize> {
+                        self.0.recv(b)
+                    }
+                }
+                Box::new(U(s.try_clone()?))
+            }
+        })
+    }
+}
+
+fn open_pty(link: Option<std::path::PathBuf>) -> Result<Out> {
+    let (master, path) = pty::open_pair().context("cannot create a pseudo-terminal")?;
+    if let Some(l) = &link {
+        let _ = std::fs::remove_file(l);
+        std::os::unix::fs::symlink(&path, l)
+            .with_context(|| format!("{}: cannot create the link", l.display()))?;
+        println!("pty: {path} (link {})", l.display());
+    } else {
+        println!("pty: {path}");
+    }
+    std::io::stdout().flush().ok();
+    Ok(Out::Pty { master, link })
+}
+
+/// Read answers and record the latency of each Contact against its sample's send time.
+fn spawn_reader(
+    mut r: Box<dyn Read + Send>,
+    sent: Arc<Mutex<Vec<Option<Instant>>>>,
+    hist: Arc<Mutex<LatencyHistogram>>,
+    errors: Arc<Mutex<Vec<String>>>,
+    stop: Arc<std::sync::atomic::AtomicBool>,
+) {
+    std::thread::spawn(move || {
+        let mut dec = Decoder::new();
+        let mut buf = [0u8; 1024];
+        let mut idle_errors = 0;
+        loop {
+            if stop.load(std::sync::atomic::Ordering::Relaxed) {
+                break;
+            }
+            let n = match r.read(&mut buf) {
+                Ok(0) => break,
+                Ok(n) => n,
+                Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => {
+                    std::thread::sleep(Duration::from_micros(50));
+                    continue;
+                }
+                // a pty master reads EIO until the daemon has opened the slave
+                Err(_) if idle_errors < 2000 => {
+                    idle_errors += 1;
+                    std::thread::sleep(Duration::from_millis(5));
+                    continue;
+                }
+                Err(_) => break,
+            };
+            let now = Instant::now();
+            dec.push_slice(&buf[..n], |res| match res {
+                Ok(Frame {
+                    message: Message::Contact(c),
+                    ..
+                }) => {
+                    if let Some(t) = sent.lock().unwrap()[c.answers_seq as usize].take() {
+                        hist.lock()
+                            .unwrap()
+                            .record(now.duration_since(t).as_micros() as u64);
+                    }
+                }
+                Ok(Frame {
+                    message: Message::Error(e),
+                    ..
+                }) => errors.lock().unwrap().push(e.text().to_string()),
+                _ => {}
+            });
+        }
+    });
+}
+
+fn main() -> Result<()> {
+    let cli = Cli::parse();
+    let Cmd::Play {
+        scenario,
+        pty: use_pty,
+        link,
+        serial,
+        udp,
+        rate,
+        baud,
+        start_delay_ms,
+        bit_flip,
+        drop_byte,
+        garbage,
+        duplicate,
+        reorder,
+        wrong_version,
+        stall_every_s,
+        stall_ms,
+        disconnect_at_s,
+        reconnect_ms,
+        seed,
+    } = cli.command
+    else {
+        for (name, text) in endobridge_sim::SCENARIOS {
+            let s = Scenario::parse(name, text)?;
+            println!(
+                "{name:14} {:5.1} s at {} Hz  {}",
+                s.duration_s(),
+                s.rate_hz,
+                s.description
+            );
+        }
+        return Ok(());
+    };
+    let mut sc = match builtin(&scenario) {
+        Some(s) => s,
+        None => {
+            let text = std::fs::read_to_string(&scenario).with_context(|| {
+                format!("{scenario}: not a shipped scenario (see `list`) and not a readable file")
+            })?;
+            Scenario::parse(&scenario, &text)?
+        }
+    };
+    if let Some(r) = rate {
+        if !(100..=4000).contains(&r) {
+            bail!("--rate {r}: must be in 100..4000");
+        }
+        sc.rate_hz = r;
+    }
+    let f: &mut FaultConfig = &mut sc.faults;
+    macro_rules! set { ($($x:ident),*) => { $(if let Some(v) = $x { f.$x = v; })* } }
+    set!(
+        bit_flip,
+        drop_byte,
+        garbage,
+        duplicate,
+        reorder,
+        wrong_version,
+        stall_every_s,
+        stall_ms,
+        reconnect_ms,
+        seed
+    );
+    if !disconnect_at_s.is_empty() {
+        f.disconnect_at_s = disconnect_at_s;
+    }
+    f.validate().map_err(anyhow::Error::msg)?;
+    let mut out = match (use_pty, serial, udp) {
+        (true, _, _) => open_pty(link)?,
+        (_, Some(p), _) => Out::Serial(
+            std::fs::OpenOptions::new()
+                .read(true)
+                .write(true)
+                .open(&p)
+                .with_context(|| format!("{p}: cannot open"))?,
+        ),
+        (_, _, Some(a)) => {
+            let s = std::net::UdpSocket::bind("127.0.0.1:0")?;
+            s.connect(&a)
+                .with_context(|| format!("{a}: cannot reach"))?;
+            Out::Udp(s)
+        }
+        _ => bail!("say where to play: --pty, --serial PATH or --udp HOST:PORT"),
+    };
+    let sent = Arc::new(Mutex::new(vec![None; 65536]));
+    let hist = Arc::new(Mutex::new(LatencyHistogram::default()));
+    let errors = Arc::new(Mutex::new(Vec::new()));
+    let mut stop = Arc::new(std::sync::atomic::AtomicBool::new(false));
+    spawn_reader(
+        out.reader()?,
+        sent.clone(),
+        hist.clone(),
+        errors.clone(),
+        stop.clone(),
+    );
+    std::thread::sleep(Duration::from_millis(start_delay_ms));
+
+    let mut inj = FaultInjector::new(sc.faults.clone());
+    let mut seq = Sequence::default();
+    let start = Instant::now();
+    let mut buf = [0u8; MAX_FRAME];
+    let hello = Message::Hello(Hello {
+        device_id: 0x0051_4D00,
+        firmware_version: 0x0001_0000,
+        capabilities: caps::SERIAL | caps::FORCE_FEEDBACK | caps::BUTTONS,
+        max_rate_hz: 4000,
+    });
+    let n = encode(seq.next(), 0, &hello, &mut buf)?;
+    out.write(&buf[..n])?;
+    let mut next_stall = if sc.faults.stall_every_s > 0.0 {
+        sc.faults.stall_every_s
+    } else {
+        f64::INFINITY
+    };
+    let mut disconnects: Vec<f64> = sc.faults.disconnect_at_s.clone();
+    disconnects.sort_by(|a, b| a.total_cmp(b));
+    let mut stall_offset = Duration::ZERO;
+    let total = sc.sample_count();
+    for i in 0..total {
+        let t = sc.time_of(i);
+        if t >= next_stall {
+            inj.counters.stalls += 1;
+            std::thread::sleep(Duration::from_millis(sc.faults.stall_ms));
+            stall_offset += Duration::from_millis(sc.faults.stall_ms);
+            next_stall += sc.faults.stall_every_s;
+        }
+        if disconnects.first().is_some_and(|d| t >= *d) {
+            disconnects.remove(0);
+            inj.counters.disconnects += 1;
+            if let Out::Pty { link, .. } = &out {
+                let link = link.clone();
+                // unplug: stop the reader so that every fd of the master closes
+                stop.store(true, std::sync::atomic::Ordering::Relaxed);
+                drop(std::mem::replace(
+                    &mut out,
+                    Out::Udp(std::net::UdpSocket::bind("127.0.0.1:0")?),
+                ));
+                std::thread::sleep(Duration::from_millis(sc.faults.reconnect_ms));
+                stall_offset += Duration::from_millis(sc.faults.reconnect_ms);
+                out = open_pty(link)?;
+                stop = Arc::new(std::sync::atomic::AtomicBool::new(false));
+                spawn_reader(
+                    out.reader()?,
+                    sent.clone(),
+                    hist.clone(),
+                    errors.clone(),
+                    stop.clone(),
+                );
+                let n = encode(seq.next(), (t * 1e6) as u64, &hello, &mut buf)?;
+                out.write(&buf[..n])?;
+            }
+        }
+        // absolute schedule: no drift however long a write took
+        let due = start + stall_offset + Duration::from_secs_f64(t);
+        if let Some(wait) = due.checked_duration_since(Instant::now()) {
+            std::thread::sleep(wait);
+        }
+        let s = seq.next();
+        let n = encode(
+            s,
+            (t * 1e6) as u64,
+            &Message::RigSample(sc.sample_at(t)),
+            &mut buf,
+        )?;
+        let bytes = inj.process(&buf[..n]);
+        sent.lock().unwrap()[s as usize] = Some(Instant::now());
+        if out.write(&bytes).is_err() {
+            eprintln!("endobridge-sim: the other side went away at {t:.3} s");
+            break;
+        }
+        if let Some(b) = baud {
+            std::thread::sleep(Duration::from_secs_f64(
+                bytes.len() as f64 * 10.0 / b as f64,
+            ));
+        }
+    }
+    let tail = inj.flush();
+    if !tail.is_empty() {
+        out.write(&tail).ok();
+    }
+    std::thread::sleep(Duration::from_millis(300));
+    let c = inj.counters;
+    println!(
+        "played {} ({} samples at {} Hz in {:.2} s)",
+        sc.name,
+        total,
+        sc.rate_hz,
+        start.elapsed().as_secs_f64()
+    );
+    println!("latency {}", hist.lock().unwrap().summary());
+    if sc.faults.any() {
+        println!(
+            "faults  bit flips {}, dropped bytes {}, garbage bursts {}, duplicates {}, reorders {}, wrong versions {}, stalls {}, disconnects {}",
+            c.bit_flips,
+            c.dropped_bytes,
+            c.garbage_bursts,
+            c.duplicates,
+            c.reorders,
+            c.wrong_versions,
+            c.stalls,
+            c.disconnects
+        );
+    }
+    for e in errors.lock().unwrap().iter().take(3) {
+        println!("host said: {e}");
+    }
+    if let Out::Pty { link: Some(l), .. } = &out {
+        let _ = std::fs::remove_file(l);
+    }
+    Ok(())
+}
