@@ -616,7 +616,20 @@ fn main() -> Result<()> {
         root.present().map_err(plot_err)?;
     }
 
-    std::fs::write("docs/PERFORMANCE.md", &md)?;
+    // Only the scene part between the markers is this program's; the rest of the page (the
+    // rig link's figures) is kept as it is.
+    const BEGIN: &str = "<!-- scene:begin (written by examples/perf_report.rs) -->";
+    const END: &str = "<!-- scene:end -->";
+    let body = md.trim_start_matches("# Performance\n\n");
+    let page = match std::fs::read_to_string("docs/PERFORMANCE.md") {
+        Ok(old) if old.contains(BEGIN) && old.contains(END) => {
+            let (head, rest) = old.split_once(BEGIN).unwrap();
+            let (_, tail) = rest.split_once(END).unwrap();
+            format!("{head}{BEGIN}\n{body}\n{END}{tail}")
+        }
+        _ => format!("# Performance\n\n{BEGIN}\n{body}\n{END}\n"),
+    };
+    std::fs::write("docs/PERFORMANCE.md", page)?;
     println!("{md}");
     eprintln!(
         "wrote docs/PERFORMANCE.md, docs/scaling.png, docs/tolerance.png, docs/centerline.png"
