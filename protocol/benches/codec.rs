@@ -6,14 +6,29 @@ use endobridge_protocol::*;
 use std::hint::black_box;
 
 fn codec(c: &mut Criterion) {
-    let sample = Message::RigSample(RigSample { insertion_counts: 123_456, roll_counts: -4096, knob_ud_counts: 700, knob_lr_counts: -1, buttons: 5, status: 8 });
-    let contact = Message::Contact(Contact { answers_seq: 7, flags: 1, depth_um: 1500, normal_q15: [0, -23170, 23170], force_mn: 2500 });
+    let sample = Message::RigSample(RigSample {
+        insertion_counts: 123_456,
+        roll_counts: -4096,
+        knob_ud_counts: 700,
+        knob_lr_counts: -1,
+        buttons: 5,
+        status: 8,
+    });
+    let contact = Message::Contact(Contact {
+        answers_seq: 7,
+        flags: 1,
+        depth_um: 1500,
+        normal_q15: [0, -23170, 23170],
+        force_mn: 2500,
+    });
     let mut g = c.benchmark_group("codec");
     for (name, m) in [("rig_sample", sample), ("contact", contact)] {
         let mut out = [0u8; MAX_FRAME];
         let n = encode(1, 2, &m, &mut out).unwrap();
         g.throughput(Throughput::Bytes(n as u64));
-        g.bench_function(format!("encode_{name}"), |b| b.iter(|| encode(black_box(1), 2, black_box(&m), &mut out).unwrap()));
+        g.bench_function(format!("encode_{name}"), |b| {
+            b.iter(|| encode(black_box(1), 2, black_box(&m), &mut out).unwrap())
+        });
         // a stream of 1000 frames decoded byte by byte, as a serial link delivers them
         let mut stream = Vec::new();
         for i in 0..1000u16 {

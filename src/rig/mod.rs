@@ -3,5 +3,6 @@
 //! pure). Decoding and encoding are the `endobridge-protocol` crate's.
 
 pub mod calibration;
+pub mod can;
 pub mod link;
 pub mod transport;
