@@ -4,5 +4,6 @@
 
 pub mod calibration;
 pub mod can;
+pub mod hid;
 pub mod link;
 pub mod transport;
