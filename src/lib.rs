@@ -7,6 +7,7 @@
 //! - [`preview`]: CPU pictures of a baked scene for people (patches, tissues, centre line).
 //! - [`rig`] (IO): transports, link supervision, calibration; the protocol itself is the
 //!   `endobridge-protocol` crate.
+//! - [`session`] (IO): MCAP recording of rig sessions, beside the haptic path, and replay.
 //!
 //! Kinematics, contact, renderer and service arrive with their issues.
 
@@ -14,3 +15,4 @@ pub mod config;
 pub mod preview;
 pub mod rig;
 pub mod scene;
+pub mod session;

@@ -40,6 +40,17 @@ enum Command {
         /// Stop after this many seconds (default: until Ctrl-C).
         #[arg(long)]
         seconds: Option<f64>,
+        /// Record the session (MCAP) here.
+        #[arg(long)]
+        record: Option<PathBuf>,
+    },
+    /// Replay a recorded session (MCAP) through the real decoder, supervisor and calibration,
+    /// on the recording's clock: as fast as possible, or at recorded speed.
+    Replay {
+        file: PathBuf,
+        /// Keep the recorded pace instead of running as fast as possible.
+        #[arg(long)]
+        realtime: bool,
     },
     /// Bake the built-in phantom and write its cache, stats, textures and preview pictures.
     Demo {
@@ -189,6 +200,7 @@ fn serve_rig(
     peer: Option<String>,
     calibration: Option<PathBuf>,
     seconds: Option<f64>,
+    record: Option<PathBuf>,
 ) -> Result<()> {
     use endobridge::rig::calibration::{Calibration, Calibrator};
     use endobridge::rig::link::{Backoff, LinkConfig};
@@ -198,6 +210,18 @@ fn serve_rig(
         Some(p) => Calibration::load(p)?,
         None => Calibration::example(),
     };
+    let recorder = match &record {
+        Some(p) => Some(endobridge::session::Recorder::start(
+            p,
+            &endobridge::session::SessionInfo {
+                calibration_toml: toml::to_string(&cal).unwrap_or_default(),
+                scene_hash: String::new(),
+            },
+            65_536,
+        )?),
+        None => None,
+    };
+    let handle = recorder.as_ref().map(|r| r.handle.clone());
     let calibrator = std::sync::Arc::new(std::sync::Mutex::new(Calibrator::new(cal)));
     let rt = tokio::runtime::Builder::new_multi_thread()
         .worker_threads(1)
@@ -238,6 +262,7 @@ fn serve_rig(
             backoff,
             answer,
             stop_rx,
+            handle.clone(),
         )),
         (None, Some(local), Some(peer)) => {
             let (l, p): (std::net::SocketAddr, std::net::SocketAddr) = (
@@ -250,11 +275,20 @@ fn serve_rig(
                 backoff,
                 answer,
                 stop_rx,
+                handle.clone(),
             ))
         }
         _ => bail!("say where the rig is: --serial PATH, or --udp ADDR --peer ADDR"),
     };
     let report = rt.block_on(link)?;
+    if let (Some(r), Some(p)) = (recorder, &record) {
+        let dropped = r.handle.dropped();
+        let written = r.finish().map_err(anyhow::Error::msg)?;
+        println!(
+            "recorded {written} events to {} ({dropped} dropped)",
+            p.display()
+        );
+    }
     let c = report.counters;
     println!(
         "frames {} (samples {}), decode errors {} (CRC {}), version errors {}, unknown {}",
@@ -273,6 +307,88 @@ fn serve_rig(
     Ok(())
 }
 
+/// The zero-force answer of `rig` and `replay` until the contact model exists.
+fn zero_force(
+    ctx: endobridge::rig::transport::FrameContext,
+) -> Option<endobridge_protocol::Message> {
+    use endobridge_protocol::{Contact, Message, contact_flags};
+    match ctx.frame.message {
+        Message::RigSample(_) => Some(Message::Contact(Contact {
+            answers_seq: ctx.frame.header.seq,
+            flags: contact_flags::FORCE_INHIBITED,
+            ..Default::default()
+        })),
+        _ => None,
+    }
+}
+
+fn replay(file: &Path, realtime: bool) -> Result<()> {
+    use endobridge::rig::calibration::{Calibration, Calibrator};
+    use endobridge::rig::link::LinkConfig;
+    use endobridge::rig::transport::LinkCore;
+    let (chunks, meta) = endobridge::session::read_rx(file)?;
+    let Some(&(t0, _)) = chunks.first() else {
+        bail!("{}: no received bytes to replay", file.display())
+    };
+    let cal = match meta.get("calibration").filter(|t| !t.is_empty()) {
+        Some(t) => Calibration::parse(&format!("{} (calibration)", file.display()), t)?,
+        None => Calibration::example(),
+    };
+    let mut calibrator = Calibrator::new(cal);
+    let mut core = LinkCore::new(LinkConfig::default(), None);
+    let mut sent = 0usize;
+    let mut tx_digest = crc32fast::Hasher::new();
+    let wall = std::time::Instant::now();
+    let bytes: usize = chunks.iter().map(|c| c.1.len()).sum();
+    for (t, data) in &chunks {
+        let now = t - t0;
+        if realtime
+            && let Some(wait) = std::time::Duration::from_micros(now).checked_sub(wall.elapsed())
+        {
+            std::thread::sleep(wait);
+        }
+        // time passes first: a gap in the recording makes the link stale before the next bytes
+        core.supervisor.tick(now);
+        let mut answer = |ctx: endobridge::rig::transport::FrameContext| {
+            if let endobridge_protocol::Message::RigSample(s) = ctx.frame.message {
+                calibrator.apply(&s);
+            }
+            zero_force(ctx)
+        };
+        core.on_bytes(now, data, &mut answer, &|| now, |w| {
+            sent += 1;
+            tx_digest.update(w);
+            true
+        });
+    }
+    let span_s = (chunks.last().unwrap().0 - t0) as f64 / 1e6;
+    let took = wall.elapsed().as_secs_f64();
+    let c = core.supervisor.counters;
+    println!(
+        "replayed {} ({} chunks, {bytes} bytes, {span_s:.2} s of session) in {:.3} s ({:.0}x real time)",
+        file.display(),
+        chunks.len(),
+        took,
+        span_s / took.max(1e-9)
+    );
+    println!(
+        "frames {} (samples {}), decode errors {} (CRC {}), version errors {}, sequence gaps {}, duplicates {}, stale events {}",
+        c.frames,
+        c.samples,
+        c.decode_errors,
+        c.crc_errors,
+        c.version_errors,
+        c.sequence_gaps,
+        c.duplicates,
+        c.stale_events
+    );
+    println!(
+        "answers {sent}, digest {:08x} (the same recording always gives the same digest)",
+        tx_digest.finalize()
+    );
+    Ok(())
+}
+
 fn main() -> Result<()> {
     let cli = Cli::parse();
     tracing_subscriber::fmt()
@@ -287,7 +403,9 @@ fn main() -> Result<()> {
             peer,
             calibration,
             seconds,
-        } => serve_rig(serial, baud, udp, peer, calibration, seconds)?,
+            record,
+        } => serve_rig(serial, baud, udp, peer, calibration, seconds, record)?,
+        Command::Replay { file, realtime } => replay(&file, realtime)?,
         Command::Bake {
             input,
             out,

@@ -111,6 +111,7 @@ fn serial_link_over_a_pty_answers_every_sample_and_survives_garbage() {
         Backoff::new(10, 100),
         answer,
         stop_rx,
+        None,
     ));
     let mut writer = master.try_clone().unwrap();
     let reader = std::thread::spawn(move || collect(master, 101, Duration::from_secs(10)));
@@ -162,6 +163,7 @@ fn udp_link_on_loopback() {
         Backoff::new(10, 100),
         answer,
         stop_rx,
+        None,
     ));
     let host = addr_rx.recv_timeout(Duration::from_secs(5)).unwrap();
     device.connect(host).unwrap();
@@ -227,6 +229,7 @@ fn serial_link_reconnects_when_the_device_comes_back() {
         Backoff::new(10, 80),
         answer,
         stop_rx,
+        None,
     ));
     std::thread::sleep(Duration::from_millis(200));
     let mut w1 = m1.try_clone().unwrap();

@@ -24,6 +24,16 @@ struct Cli {
 enum Cmd {
     /// List the shipped scenarios.
     List,
+    /// Write a scenario's byte stream (with its faults, without timing) to a file: a
+    /// recorded mock-serial stream for tests.
+    Record {
+        scenario: String,
+        #[arg(long)]
+        out: std::path::PathBuf,
+        /// Stop after this many samples.
+        #[arg(long)]
+        max_samples: Option<usize>,
+    },
     /// Play a scenario (a shipped name or a .toml file).
     Play {
         scenario: String,
@@ -211,6 +221,56 @@ fn spawn_reader(
 
 fn main() -> Result<()> {
     let cli = Cli::parse();
+    if let Cmd::Record {
+        scenario,
+        out,
+        max_samples,
+    } = &cli.command
+    {
+        let sc = builtin(scenario).map(Ok).unwrap_or_else(|| {
+            std::fs::read_to_string(scenario)
+                .map_err(anyhow::Error::from)
+                .and_then(|t| Ok(Scenario::parse(scenario, &t)?))
+        })?;
+        let mut inj = FaultInjector::new(sc.faults.clone());
+        let mut seq = Sequence::default();
+        let mut buf = [0u8; MAX_FRAME];
+        let mut bytes = Vec::new();
+        let hello = Message::Hello(Hello {
+            device_id: 0x0051_4D00,
+            firmware_version: 0x0001_0000,
+            capabilities: caps::SERIAL,
+            max_rate_hz: 4000,
+        });
+        let n = encode(seq.next(), 0, &hello, &mut buf)?;
+        bytes.extend_from_slice(&buf[..n]);
+        let count = sc.sample_count().min(max_samples.unwrap_or(usize::MAX));
+        for i in 0..count {
+            let t = sc.time_of(i);
+            let n = encode(
+                seq.next(),
+                (t * 1e6) as u64,
+                &Message::RigSample(sc.sample_at(t)),
+                &mut buf,
+            )?;
+            bytes.extend(inj.process(&buf[..n]));
+        }
+        bytes.extend(inj.flush());
+        std::fs::write(out, &bytes).with_context(|| format!("{}: cannot write", out.display()))?;
+        let c = inj.counters;
+        println!(
+            "{}: {count} samples, {} bytes; bit flips {}, dropped bytes {}, garbage {}, duplicates {}, reorders {}, wrong versions {}",
+            out.display(),
+            bytes.len(),
+            c.bit_flips,
+            c.dropped_bytes,
+            c.garbage_bursts,
+            c.duplicates,
+            c.reorders,
+            c.wrong_versions
+        );
+        return Ok(());
+    }
     let Cmd::Play {
         scenario,
         pty: use_pty,

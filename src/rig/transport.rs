@@ -8,6 +8,7 @@
 //! CAN and HID carry frame bodies in their own units; see [`super::can`] and [`super::hid`].
 
 use super::link::{Backoff, LinkConfig, LinkCounters, Supervisor};
+use crate::session::{Event, RecorderHandle};
 use endobridge_protocol::{Decoder, Frame, MAX_FRAME, Message, Sequence, encode};
 use endobridge_sim::LatencyHistogram;
 use std::io;
@@ -132,16 +133,129 @@ pub struct LinkReport {
     pub host_latency: LatencyHistogram,
 }
 
+/// The synchronous heart of a link: bytes in, replies out, at a given host time. The async
+/// runner drives it with the wall clock, replay with the recording's clock, so both run the
+/// same decoder, supervisor and haptic callback.
+pub struct LinkCore {
+    pub decoder: Decoder,
+    pub supervisor: Supervisor,
+    pub host_latency: LatencyHistogram,
+    seq: Sequence,
+    recorder: Option<RecorderHandle>,
+}
+
+impl LinkCore {
+    pub fn new(config: LinkConfig, recorder: Option<RecorderHandle>) -> Self {
+        Self {
+            decoder: Decoder::new(),
+            supervisor: Supervisor::new(config),
+            host_latency: LatencyHistogram::default(),
+            seq: Sequence::default(),
+            recorder,
+        }
+    }
+
+    /// The device went away: a new decoder, and the handshake again.
+    pub fn reset(&mut self) {
+        self.decoder = Decoder::new();
+        self.supervisor.on_disconnect();
+    }
+
+    /// Feed received bytes; every reply (handshake, version error, the callback's answer) is
+    /// encoded and handed to `send` at once, in order. `now_us` is the host time of receipt and
+    /// `clock` gives the time when a reply is sent (the wall clock live, `now_us` in replay).
+    pub fn on_bytes<H>(
+        &mut self,
+        now_us: u64,
+        bytes: &[u8],
+        on_frame: &mut H,
+        clock: &dyn Fn() -> u64,
+        mut send: impl FnMut(&[u8]) -> bool,
+    ) where
+        H: FnMut(FrameContext) -> Option<Message>,
+    {
+        if let Some(r) = &self.recorder {
+            r.record(Event::Rx {
+                host_us: now_us,
+                bytes: bytes.to_vec(),
+            });
+        }
+        let mut out = [0u8; MAX_FRAME];
+        let mut replies: Vec<Message> = Vec::with_capacity(4);
+        for &b in bytes {
+            let Some(result) = self.decoder.push(b) else {
+                continue;
+            };
+            replies.clear();
+            match result {
+                Ok(frame) => {
+                    let reaction = self.supervisor.on_frame(now_us, &frame);
+                    if let Some(l) = reaction.log {
+                        tracing::info!("{l}");
+                    }
+                    replies.extend(reaction.reply);
+                    if let (Some(r), Message::RigSample(s)) = (&self.recorder, frame.message) {
+                        r.record(Event::Sample {
+                            host_us: now_us,
+                            device_us: frame.header.time_us,
+                            seq: frame.header.seq,
+                            sample: s,
+                        });
+                    }
+                    let force_allowed = self.supervisor.force_allowed(now_us);
+                    replies.extend(on_frame(FrameContext {
+                        frame: &frame,
+                        now_us,
+                        force_allowed,
+                    }));
+                }
+                Err(e) => {
+                    let reaction = self.supervisor.on_error(now_us, &e);
+                    if let Some(l) = reaction.log {
+                        tracing::warn!("{l}");
+                    }
+                    replies.extend(reaction.reply);
+                }
+            }
+            for m in &replies {
+                let t = clock();
+                let Ok(k) = encode(self.seq.next(), t, m, &mut out) else {
+                    continue;
+                };
+                if let Message::Contact(c) = m {
+                    self.host_latency.record(t.saturating_sub(now_us));
+                    if let Some(r) = &self.recorder {
+                        r.record(Event::Contact {
+                            host_us: t,
+                            contact: *c,
+                        });
+                    }
+                }
+                if let Some(r) = &self.recorder {
+                    r.record(Event::Tx {
+                        host_us: t,
+                        bytes: out[..k].to_vec(),
+                    });
+                }
+                if !send(&out[..k]) {
+                    return;
+                }
+            }
+        }
+    }
+}
+
 /// Runs a link until `shutdown` turns true: opens the transport (retrying with capped
 /// exponential backoff), decodes, supervises, answers the handshake and version errors, and
-/// hands every valid frame to `on_frame`, whose reply is encoded and written at once (no
-/// await between decode and write other than the write itself). Returns the counters.
+/// hands every valid frame to `on_frame`, whose reply is encoded and written at once.
+/// Everything it sees and sends goes to `recorder` when one is given. Returns what it measured.
 pub async fn run_link<T, O, Fut, H>(
     mut open: O,
     config: LinkConfig,
     mut backoff: Backoff,
     mut on_frame: H,
     mut shutdown: tokio::sync::watch::Receiver<bool>,
+    recorder: Option<RecorderHandle>,
 ) -> LinkReport
 where
     T: Transport,
@@ -150,11 +264,9 @@ where
     H: FnMut(FrameContext) -> Option<Message>,
 {
     let start = Instant::now();
-    let now_us = || start.elapsed().as_micros() as u64;
-    let mut sup = Supervisor::new(config);
-    let mut seq = Sequence::default();
+    let now_us = move || start.elapsed().as_micros() as u64;
+    let mut core = LinkCore::new(config, recorder);
     let mut first = true;
-    let mut host_latency = LatencyHistogram::default();
     while !*shutdown.borrow() {
         if !first {
             let delay = backoff.next_delay_ms();
@@ -173,76 +285,45 @@ where
         };
         backoff.reset();
         tracing::info!("rig link open on {}", t.describe());
-        let mut dec = Decoder::new();
         let mut buf = [0u8; 4096];
-        let mut out = [0u8; MAX_FRAME];
-        let mut replies: Vec<Message> = Vec::with_capacity(4);
+        let mut pending: Vec<Vec<u8>> = Vec::with_capacity(8);
         loop {
             tokio::select! {
                 r = t.read(&mut buf) => {
-                    let arrived = Instant::now();
                     let n = match r {
                         Ok(0) | Err(_) => {
                             tracing::warn!("rig link on {} lost; reconnecting", t.describe());
-                            sup.on_disconnect();
+                            core.reset();
                             break;
                         }
                         Ok(n) => n,
                     };
-                    let mut write_failed = false;
-                    for &b in &buf[..n] {
-                        if write_failed {
+                    pending.clear();
+                    core.on_bytes(now_us(), &buf[..n], &mut on_frame, &now_us, |w| { pending.push(w.to_vec()); true });
+                    // a device that stops taking bytes must not stall the haptic path: after
+                    // WRITE_TIMEOUT the link counts as lost
+                    let mut failed = false;
+                    for w in &pending {
+                        if !matches!(tokio::time::timeout(WRITE_TIMEOUT, t.write_frame(w)).await, Ok(Ok(()))) {
+                            failed = true;
                             break;
                         }
-                        let Some(result) = dec.push(b) else { continue };
-                        let now = now_us();
-                        replies.clear();
-                        match result {
-                            Ok(frame) => {
-                                let reaction = sup.on_frame(now, &frame);
-                                if let Some(l) = reaction.log { tracing::info!("{l}"); }
-                                replies.extend(reaction.reply);
-                                let force_allowed = sup.force_allowed(now);
-                                replies.extend(on_frame(FrameContext { frame: &frame, now_us: now, force_allowed }));
-                            }
-                            Err(e) => {
-                                let reaction = sup.on_error(now, &e);
-                                if let Some(l) = reaction.log { tracing::warn!("{l}"); }
-                                replies.extend(reaction.reply);
-                            }
-                        }
-                        for m in &replies {
-                            if let Ok(k) = encode(seq.next(), now_us(), m, &mut out) {
-                                if matches!(m, Message::Contact(_)) {
-                                    host_latency.record(arrived.elapsed().as_micros() as u64);
-                                }
-                                // a device that stops taking bytes must not stall the haptic
-                                // path: after WRITE_TIMEOUT the link counts as lost
-                                match tokio::time::timeout(WRITE_TIMEOUT, t.write_frame(&out[..k])).await {
-                                    Ok(Ok(())) => {}
-                                    _ => {
-                                        write_failed = true;
-                                        break;
-                                    }
-                                }
-                            }
-                        }
                     }
-                    if write_failed {
+                    if failed {
                         tracing::warn!("rig link on {}: the device stopped taking bytes; reconnecting", t.describe());
-                        sup.on_disconnect();
+                        core.reset();
                         break;
                     }
                 }
                 _ = tokio::time::sleep(Duration::from_millis(5)) => {
-                    if let Some(l) = sup.tick(now_us()) { tracing::warn!("{l}"); }
+                    if let Some(l) = core.supervisor.tick(now_us()) { tracing::warn!("{l}"); }
                 }
                 _ = shutdown.changed() => break,
             }
         }
     }
     LinkReport {
-        counters: sup.counters,
-        host_latency,
+        counters: core.supervisor.counters,
+        host_latency: core.host_latency,
     }
 }
