@@ -3,39 +3,16 @@
 //! counted, and reconnection after the device disappears and comes back.
 
 use endobridge::rig::link::{Backoff, LinkConfig};
-use endobridge::rig::transport::{SerialTransport, Transport, UdpTransport, run_link};
+use endobridge::rig::transport::{SerialTransport, UdpTransport, run_link};
 use endobridge_protocol::*;
 use std::io::{Read, Write};
-use std::os::fd::FromRawFd;
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
-/// A pty pair; the slave is closed again so the link opens it by path like a real device.
+/// A pty pair (the simulator's); the slave is closed again so the link opens it by path
+/// like a real device.
 fn pty() -> (std::fs::File, String) {
-    let (mut master, mut slave) = (0, 0);
-    let r = unsafe {
-        libc::openpty(
-            &mut master,
-            &mut slave,
-            std::ptr::null_mut(),
-            std::ptr::null(),
-            std::ptr::null(),
-        )
-    };
-    assert_eq!(r, 0, "openpty failed");
-    let name = unsafe { std::ffi::CStr::from_ptr(libc::ttyname(slave)) }
-        .to_string_lossy()
-        .into_owned();
-    // raw mode on the slave so the line discipline neither echoes nor rewrites bytes until
-    // the transport configures it itself
-    unsafe {
-        let mut t: libc::termios = std::mem::zeroed();
-        libc::tcgetattr(slave, &mut t);
-        libc::cfmakeraw(&mut t);
-        libc::tcsetattr(slave, libc::TCSANOW, &t);
-        libc::close(slave);
-    }
-    (unsafe { std::fs::File::from_raw_fd(master) }, name)
+    endobridge_sim::pty::open_pair().expect("openpty")
 }
 
 fn wire(seq: u16, m: &Message) -> Vec<u8> {
@@ -172,8 +149,7 @@ fn udp_link_on_loopback() {
         device.send(&wire(i, &sample(i as i32))).unwrap();
     }
     // a frame of protocol 2 is answered with an Error that says what the host speaks
-    let mut v2 = wire(51, &sample(51));
-    {
+    let v2 = {
         // rebuild with major 2 and a correct CRC
         let mut body = [0u8; MAX_BODY];
         let n = encode_body(51, 0, &sample(51), &mut body).unwrap();
@@ -183,8 +159,8 @@ fn udp_link_on_loopback() {
         let mut out = vec![0u8; MAX_FRAME];
         let k = cobs::encode(&body[..n], &mut out);
         out[k] = 0;
-        v2 = out[..=k].to_vec();
-    }
+        out[..=k].to_vec()
+    };
     device.send(&v2).unwrap();
     struct Udp(std::net::UdpSocket);
     impl Read for Udp {

@@ -219,6 +219,16 @@ fn spawn_reader(
     });
 }
 
+/// The simulated rig introduces itself.
+fn hello() -> Message {
+    Message::Hello(Hello {
+        device_id: 0x0051_4D00,
+        firmware_version: 0x0001_0000,
+        capabilities: caps::SERIAL | caps::FORCE_FEEDBACK | caps::BUTTONS,
+        max_rate_hz: 4000,
+    })
+}
+
 fn main() -> Result<()> {
     let cli = Cli::parse();
     if let Cmd::Record {
@@ -236,12 +246,7 @@ fn main() -> Result<()> {
         let mut seq = Sequence::default();
         let mut buf = [0u8; MAX_FRAME];
         let mut bytes = Vec::new();
-        let hello = Message::Hello(Hello {
-            device_id: 0x0051_4D00,
-            firmware_version: 0x0001_0000,
-            capabilities: caps::SERIAL,
-            max_rate_hz: 4000,
-        });
+        let hello = hello();
         let n = encode(seq.next(), 0, &hello, &mut buf)?;
         bytes.extend_from_slice(&buf[..n]);
         let count = sc.sample_count().min(max_samples.unwrap_or(usize::MAX));
@@ -371,12 +376,7 @@ fn main() -> Result<()> {
     let mut seq = Sequence::default();
     let start = Instant::now();
     let mut buf = [0u8; MAX_FRAME];
-    let hello = Message::Hello(Hello {
-        device_id: 0x0051_4D00,
-        firmware_version: 0x0001_0000,
-        capabilities: caps::SERIAL | caps::FORCE_FEEDBACK | caps::BUTTONS,
-        max_rate_hz: 4000,
-    });
+    let hello = hello();
     let n = encode(seq.next(), 0, &hello, &mut buf)?;
     out.write(&buf[..n])?;
     let mut next_stall = if sc.faults.stall_every_s > 0.0 {

@@ -87,6 +87,24 @@ impl Reassembler {
     }
 }
 
+/// The body inside a COBS wire frame (for transports that carry bodies).
+pub(crate) fn body_of_wire(frame: &[u8]) -> std::io::Result<Vec<u8>> {
+    let end = frame.iter().position(|b| *b == 0).unwrap_or(frame.len());
+    let mut body = [0u8; MAX_BODY + 8];
+    let r = cobs::decode(&frame[..end], &mut body)
+        .map_err(|_| std::io::Error::other("not a COBS frame"))?;
+    Ok(body[..r.frame_size()].to_vec())
+}
+
+/// A body as a COBS wire frame, so the link runner's decoder sees what a serial line gives.
+pub(crate) fn wire_of_body(body: &[u8]) -> Vec<u8> {
+    let mut w = vec![0u8; cobs::max_encoding_length(body.len()) + 1];
+    let k = cobs::encode(body, &mut w);
+    w.truncate(k);
+    w.push(0);
+    w
+}
+
 /// Frames sent device → host in a `candump -L` log, with their log time in µs.
 pub fn read_candump(text: &str) -> Result<Vec<(u64, Result<Frame, SegmentError>)>, String> {
     use socketcan::EmbeddedFrame;
@@ -172,11 +190,7 @@ impl super::transport::Transport for CanTransport {
                 Some(Ok(_)) | Some(Err(SegmentError::Frame(_))) => self.re.last_body.clone(),
                 Some(Err(_)) => vec![1; HEADER_LEN + 4],
             };
-            let mut w = vec![0u8; cobs::max_encoding_length(body.len()) + 1];
-            let k = cobs::encode(&body, &mut w);
-            w.truncate(k);
-            w.push(0);
-            self.pending = w;
+            self.pending = wire_of_body(&body);
         }
         let n = self.pending.len().min(buf.len());
         buf[..n].copy_from_slice(&self.pending[..n]);
@@ -185,11 +199,7 @@ impl super::transport::Transport for CanTransport {
     }
 
     async fn write_frame(&mut self, frame: &[u8]) -> std::io::Result<()> {
-        let end = frame.iter().position(|b| *b == 0).unwrap_or(frame.len());
-        let mut body = [0u8; MAX_BODY + 8];
-        let r = cobs::decode(&frame[..end], &mut body)
-            .map_err(|_| std::io::Error::other("not a COBS frame"))?;
-        for d in segment(&body[..r.frame_size()], CLASSIC_CHUNK) {
+        for d in segment(&body_of_wire(frame)?, CLASSIC_CHUNK) {
             let id = socketcan::StandardId::new(HOST_TO_DEVICE_ID as u16).expect("11-bit id");
             let f = <socketcan::CanFrame as socketcan::EmbeddedFrame>::new(id, &d)
                 .expect("8 data bytes at most");

@@ -6,7 +6,7 @@
 //! segmentation as CAN with 62-byte chunks (a RigSample body fits in one report). Input
 //! reports (device → host) have id 0x01, output reports id 0x02.
 
-use super::can::{Reassembler, SegmentError, segment};
+use super::can::{Reassembler, SegmentError, body_of_wire, segment, wire_of_body};
 use endobridge_protocol::Frame;
 
 pub const REPORT_LEN: usize = 64;
@@ -80,12 +80,10 @@ impl HidTransport {
                     Ok(0) => {}
                     Ok(n) => {
                         if reader.push(&buf[..n]).is_some() {
-                            let body = reader.last_body().to_vec();
-                            let mut w = vec![0u8; cobs::max_encoding_length(body.len()) + 1];
-                            let k = cobs::encode(&body, &mut w);
-                            w.truncate(k);
-                            w.push(0);
-                            if in_tx.blocking_send(Ok(w)).is_err() {
+                            if in_tx
+                                .blocking_send(Ok(wire_of_body(reader.last_body())))
+                                .is_err()
+                            {
                                 return;
                             }
                         }
@@ -123,11 +121,7 @@ impl super::transport::Transport for HidTransport {
     }
 
     async fn write_frame(&mut self, frame: &[u8]) -> std::io::Result<()> {
-        let end = frame.iter().position(|b| *b == 0).unwrap_or(frame.len());
-        let mut body = [0u8; endobridge_protocol::MAX_BODY + 8];
-        let r = cobs::decode(&frame[..end], &mut body)
-            .map_err(|_| std::io::Error::other("not a COBS frame"))?;
-        for rep in reports(&body[..r.frame_size()], OUTPUT_REPORT_ID) {
+        for rep in reports(&body_of_wire(frame)?, OUTPUT_REPORT_ID) {
             self.tx
                 .send(rep)
                 .map_err(|_| std::io::Error::from(std::io::ErrorKind::BrokenPipe))?;
