@@ -147,6 +147,32 @@ impl FaultInjector {
         out
     }
 
+    /// Faults on bytes that are not one frame (a recorded chunk): bit flips, dropped bytes
+    /// and garbage only; framing-level faults need whole frames.
+    pub fn process_raw(&mut self, bytes: &[u8]) -> Vec<u8> {
+        let c = self.config.clone();
+        let mut f = bytes.to_vec();
+        if f.len() > 1 && self.rng.random_bool(c.bit_flip) {
+            let bit = self.rng.random_range(0..(f.len() - 1) * 8);
+            f[bit / 8] ^= 1 << (bit % 8);
+            self.counters.bit_flips += 1;
+        }
+        if f.len() > 1 && self.rng.random_bool(c.drop_byte) {
+            let at = self.rng.random_range(0..f.len() - 1);
+            f.remove(at);
+            self.counters.dropped_bytes += 1;
+        }
+        if self.rng.random_bool(c.garbage) {
+            let n = self.rng.random_range(1..=32);
+            let mut g: Vec<u8> = (0..n).map(|_| self.rng.random::<u8>()).collect();
+            g.push(0);
+            g.extend(f);
+            f = g;
+            self.counters.garbage_bursts += 1;
+        }
+        f
+    }
+
     /// Whatever is still held back (call at the end).
     pub fn flush(&mut self) -> Vec<u8> {
         self.held.take().unwrap_or_default()

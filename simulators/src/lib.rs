@@ -9,6 +9,7 @@
 pub mod faults;
 pub mod latency;
 pub mod pty;
+pub mod recording;
 pub mod scenario;
 
 pub use faults::{FaultConfig, FaultCounters, FaultInjector};

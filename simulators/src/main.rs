@@ -34,7 +34,9 @@ enum Cmd {
         #[arg(long)]
         max_samples: Option<usize>,
     },
-    /// Play a scenario (a shipped name or a .toml file).
+    /// Play a scenario (a shipped name or a .toml file), or a recorded session: an MCAP
+    /// recording (its /rig/rx bytes at their recorded times) or a raw stream (.bin, frame by
+    /// frame at the scenario rate).
     Play {
         scenario: String,
         /// Create a pseudo-terminal pair and print the path the daemon should open.
@@ -309,8 +311,10 @@ fn main() -> Result<()> {
         }
         return Ok(());
     };
+    let recorded = scenario.ends_with(".mcap") || scenario.ends_with(".bin");
     let mut sc = match builtin(&scenario) {
         Some(s) => s,
+        None if recorded => Scenario::parse(&scenario, "[[key]]\nt_s = 0\n")?,
         None => {
             let text = std::fs::read_to_string(&scenario).with_context(|| {
                 format!("{scenario}: not a shipped scenario (see `list`) and not a readable file")
@@ -379,6 +383,36 @@ fn main() -> Result<()> {
     let hello = hello();
     let n = encode(seq.next(), 0, &hello, &mut buf)?;
     out.write(&buf[..n])?;
+    if recorded {
+        let chunks = endobridge_sim::recording::chunks(&scenario, sc.rate_hz)?;
+        let mut d = Decoder::new();
+        for (t_us, bytes) in &chunks {
+            let due = start + Duration::from_micros(*t_us);
+            if let Some(wait) = due.checked_duration_since(Instant::now()) {
+                std::thread::sleep(wait);
+            }
+            let now = Instant::now();
+            d.push_slice(bytes, |r| {
+                if let Ok(f) = r {
+                    sent.lock().unwrap()[f.header.seq as usize] = Some(now);
+                }
+            });
+            let bytes = inj.process_raw(bytes);
+            if out.write(&bytes).is_err() {
+                eprintln!("endobridge-sim: the other side went away");
+                break;
+            }
+        }
+        std::thread::sleep(Duration::from_millis(300));
+        println!(
+            "played the recording {} ({} chunks in {:.2} s)",
+            scenario,
+            chunks.len(),
+            start.elapsed().as_secs_f64()
+        );
+        println!("latency {}", hist.lock().unwrap().summary());
+        return Ok(());
+    }
     let mut next_stall = if sc.faults.stall_every_s > 0.0 {
         sc.faults.stall_every_s
     } else {
