@@ -34,6 +34,9 @@ enum Command {
         /// The rig's UDP address.
         #[arg(long)]
         peer: Option<String>,
+        /// CAN interface (e.g. can0, vcan0): frames as SPEC.md §6 maps them.
+        #[arg(long, conflicts_with_all = ["serial", "udp"])]
+        can: Option<String>,
         /// Calibration file (TOML); default: the example gastroscope rig.
         #[arg(long)]
         calibration: Option<PathBuf>,
@@ -193,11 +196,13 @@ fn print_summary(b: &BakedScene) {
     println!("bake time         {:.0} ms", s.total_ms);
 }
 
+#[allow(clippy::too_many_arguments)]
 fn serve_rig(
     serial: Option<String>,
     baud: u32,
     udp: Option<String>,
     peer: Option<String>,
+    can: Option<String>,
     calibration: Option<PathBuf>,
     seconds: Option<f64>,
     record: Option<PathBuf>,
@@ -253,6 +258,20 @@ fn serve_rig(
     let cfg = LinkConfig::default();
     let backoff = Backoff::new(50, 2000);
     let link = match (serial, udp, peer) {
+        _ if can.is_some() => {
+            let iface = can.clone().unwrap_or_default();
+            rt.spawn(run_link(
+                move || {
+                    let i = iface.clone();
+                    async move { endobridge::rig::can::CanTransport::open(&i) }
+                },
+                cfg,
+                backoff,
+                answer,
+                stop_rx,
+                handle.clone(),
+            ))
+        }
         (Some(path), _, _) => rt.spawn(run_link(
             move || {
                 let p = path.clone();
@@ -278,7 +297,7 @@ fn serve_rig(
                 handle.clone(),
             ))
         }
-        _ => bail!("say where the rig is: --serial PATH, or --udp ADDR --peer ADDR"),
+        _ => bail!("say where the rig is: --serial PATH, --udp ADDR --peer ADDR, or --can IFACE"),
     };
     let report = rt.block_on(link)?;
     if let (Some(r), Some(p)) = (recorder, &record) {
@@ -401,10 +420,11 @@ fn main() -> Result<()> {
             baud,
             udp,
             peer,
+            can,
             calibration,
             seconds,
             record,
-        } => serve_rig(serial, baud, udp, peer, calibration, seconds, record)?,
+        } => serve_rig(serial, baud, udp, peer, can, calibration, seconds, record)?,
         Command::Replay { file, realtime } => replay(&file, realtime)?,
         Command::Bake {
             input,

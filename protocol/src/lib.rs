@@ -9,6 +9,7 @@
 //! (Castagnoli, check value 0xE3069283) the `crc` crate.
 #![no_std]
 
+pub mod can;
 pub mod messages;
 
 pub use messages::*;

@@ -3,6 +3,7 @@
 
 use anyhow::{Context, Result, bail};
 use clap::{Parser, Subcommand};
+use endobridge_protocol::can;
 use endobridge_protocol::*;
 use endobridge_sim::{FaultConfig, FaultInjector, LatencyHistogram, Scenario, builtin, pty};
 use std::io::{Read, Write};
@@ -51,6 +52,9 @@ enum Cmd {
         /// Send datagrams to this address (e.g. 127.0.0.1:9000).
         #[arg(long)]
         udp: Option<String>,
+        /// Play on this CAN interface (e.g. vcan0): bodies in classic CAN frames, SPEC.md §6.
+        #[arg(long)]
+        can: Option<String>,
         /// Samples per second (overrides the scenario; 100 to 4000).
         #[arg(long)]
         rate: Option<u32>,
@@ -95,6 +99,63 @@ enum Out {
     },
     Serial(std::fs::File),
     Udp(std::net::UdpSocket),
+    Can {
+        socket: socketcan::CanSocket,
+        iface: String,
+    },
+}
+
+/// Send wire frames on CAN: each COBS frame becomes its body in segments; line noise has no
+/// CAN equivalent and is not sent.
+fn can_write(socket: &socketcan::CanSocket, bytes: &[u8]) -> std::io::Result<()> {
+    use socketcan::{EmbeddedFrame, Socket};
+    for wire in bytes.split(|b| *b == 0).filter(|w| !w.is_empty()) {
+        let mut body = [0u8; MAX_FRAME];
+        let Ok(r) = cobs::decode(wire, &mut body) else {
+            continue;
+        };
+        for (d, n) in can::segments(&body[..r.frame_size()], can::CLASSIC_CHUNK) {
+            let id = socketcan::StandardId::new(can::DEVICE_TO_HOST_ID as u16).expect("11-bit id");
+            let f = socketcan::CanFrame::new(id, &d[..n]).expect("8 data bytes at most");
+            socket.write_frame(&f)?;
+        }
+    }
+    Ok(())
+}
+
+/// Contacts from CAN as COBS wire bytes, so the same reader measures their latency.
+struct CanReader {
+    socket: socketcan::CanSocket,
+    re: can::Reassembler,
+}
+
+impl Read for CanReader {
+    fn read(&mut self, buf: &mut [u8]) -> std::io::Result<usize> {
+        use socketcan::{EmbeddedFrame, Socket};
+        loop {
+            let f = match self.socket.read_frame_timeout(Duration::from_millis(1)) {
+                Ok(f) => f,
+                Err(e)
+                    if e.kind() == std::io::ErrorKind::WouldBlock
+                        || e.kind() == std::io::ErrorKind::TimedOut =>
+                {
+                    return Err(std::io::ErrorKind::WouldBlock.into());
+                }
+                Err(e) => return Err(e),
+            };
+            let id = match f.id() {
+                socketcan::Id::Standard(s) => s.as_raw() as u32,
+                socketcan::Id::Extended(e) => e.as_raw(),
+            };
+            if id != can::HOST_TO_DEVICE_ID || self.re.push(f.data()).is_none() {
+                continue;
+            }
+            let body = self.re.last_body();
+            let k = cobs::encode(body, buf);
+            buf[k] = 0;
+            return Ok(k + 1);
+        }
+    }
 }
 
 impl Out {
@@ -108,6 +169,7 @@ impl Out {
                 Out::Pty { master, .. } => master.write(bytes),
                 Out::Serial(f) => f.write(bytes),
                 Out::Udp(s) => s.send(bytes),
+                Out::Can { socket, .. } => can_write(socket, bytes).map(|_| bytes.len()),
             };
             match r {
                 Ok(n) => bytes = &bytes[n..],
@@ -132,6 +194,15 @@ impl Out {
             }
         };
         Ok(match self {
+            Out::Can { iface, .. } => {
+                use socketcan::Socket;
+                let socket = socketcan::CanSocket::open(iface)
+                    .map_err(|e| std::io::Error::other(format!("CAN {iface}: {e}")))?;
+                Box::new(CanReader {
+                    socket,
+                    re: can::Reassembler::new(),
+                })
+            }
             Out::Pty { master, .. } => {
                 nonblocking(master);
                 Box::new(master.try_clone()?)
@@ -284,6 +355,7 @@ fn main() -> Result<()> {
         link,
         serial,
         udp,
+        can,
         rate,
         baud,
         start_delay_ms,
@@ -347,6 +419,14 @@ fn main() -> Result<()> {
     }
     f.validate().map_err(anyhow::Error::msg)?;
     let mut out = match (use_pty, serial, udp) {
+        _ if can.is_some() => {
+            use socketcan::Socket;
+            let iface = can.clone().unwrap_or_default();
+            let socket = socketcan::CanSocket::open(&iface).with_context(|| {
+                format!("CAN {iface}: cannot open (is the interface up? vcan: modprobe vcan)")
+            })?;
+            Out::Can { socket, iface }
+        }
         (true, _, _) => open_pty(link)?,
         (_, Some(p), _) => Out::Serial(
             std::fs::OpenOptions::new()
@@ -361,7 +441,7 @@ fn main() -> Result<()> {
                 .with_context(|| format!("{a}: cannot reach"))?;
             Out::Udp(s)
         }
-        _ => bail!("say where to play: --pty, --serial PATH or --udp HOST:PORT"),
+        _ => bail!("say where to play: --pty, --serial PATH, --udp HOST:PORT or --can IFACE"),
     };
     let sent = Arc::new(Mutex::new(vec![None; 65536]));
     let hist = Arc::new(Mutex::new(LatencyHistogram::default()));

@@ -9,82 +9,19 @@
 //! complete; the CRC then checks it as on every other transport. Fixed identifiers:
 //! 0x510 device → host, 0x520 host → device (11-bit).
 
-use endobridge_protocol::{DecodeError, Frame, HEADER_LEN, MAX_BODY, MAX_PAYLOAD, decode_body};
+use endobridge_protocol::{Frame, HEADER_LEN};
 
-pub const DEVICE_TO_HOST_ID: u32 = 0x510;
-pub const HOST_TO_DEVICE_ID: u32 = 0x520;
-/// Body bytes per classic CAN frame (8 data bytes, one is the segment byte).
-pub const CLASSIC_CHUNK: usize = 7;
-/// Body bytes per CAN FD frame (64 data bytes).
-pub const FD_CHUNK: usize = 63;
+use endobridge_protocol::MAX_BODY;
+pub use endobridge_protocol::can::{
+    CLASSIC_CHUNK, DEVICE_TO_HOST_ID, FD_CHUNK, HOST_TO_DEVICE_ID, Reassembler, SegmentError,
+};
 
-/// Cut a body into CAN data fields of at most `chunk + 1` bytes.
+/// Cut a body into CAN data fields of at most `chunk + 1` bytes (the protocol crate's
+/// segmentation, as owned vectors).
 pub fn segment(body: &[u8], chunk: usize) -> Vec<Vec<u8>> {
-    body.chunks(chunk.max(1))
-        .enumerate()
-        .map(|(i, part)| {
-            let mut d = Vec::with_capacity(part.len() + 1);
-            d.push(if i == 0 { 0x80 } else { (i % 128) as u8 });
-            d.extend_from_slice(part);
-            d
-        })
+    endobridge_protocol::can::segments(body, chunk)
+        .map(|(d, n)| d[..n].to_vec())
         .collect()
-}
-
-/// Why segments were thrown away.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum SegmentError {
-    /// A continuation without a first segment, or out of order (a lost CAN frame).
-    OutOfOrder,
-    /// The header announces more than a body can hold.
-    TooLong,
-    /// The body was complete but did not decode.
-    Frame(DecodeError),
-}
-
-/// Reassembles bodies from CAN data fields of one direction.
-#[derive(Clone, Debug, Default)]
-pub struct Reassembler {
-    buf: Vec<u8>,
-    next_index: Option<u8>,
-    /// The last body completed (checked or not), for adapters that forward bytes.
-    pub last_body: Vec<u8>,
-}
-
-impl Reassembler {
-    /// Feed one CAN data field; returns a frame (or why one was lost) when a body completes.
-    pub fn push(&mut self, data: &[u8]) -> Option<Result<Frame, SegmentError>> {
-        let (&head, part) = data.split_first()?;
-        if head & 0x80 != 0 {
-            self.buf.clear();
-            self.next_index = Some(1);
-        } else if self.next_index != Some(head) {
-            let had = self.next_index.take().is_some();
-            self.buf.clear();
-            return had.then_some(Err(SegmentError::OutOfOrder));
-        } else {
-            self.next_index = Some(((head as usize + 1) % 128) as u8);
-        }
-        self.buf.extend_from_slice(part);
-        if self.buf.len() < HEADER_LEN {
-            return None;
-        }
-        let len = u16::from_le_bytes([self.buf[6], self.buf[7]]) as usize;
-        if len > MAX_PAYLOAD {
-            self.buf.clear();
-            self.next_index = None;
-            return Some(Err(SegmentError::TooLong));
-        }
-        let total = HEADER_LEN + len + 4;
-        if self.buf.len() < total {
-            return None;
-        }
-        let r = decode_body(&self.buf[..total]).map_err(SegmentError::Frame);
-        self.last_body = self.buf[..total].to_vec();
-        self.buf.clear();
-        self.next_index = None;
-        Some(r)
-    }
 }
 
 /// The body inside a COBS wire frame (for transports that carry bodies).
@@ -187,7 +124,7 @@ impl super::transport::Transport for CanTransport {
             // so it is counted like any other corrupt frame
             let body: Vec<u8> = match self.re.push(f.data()) {
                 None => continue,
-                Some(Ok(_)) | Some(Err(SegmentError::Frame(_))) => self.re.last_body.clone(),
+                Some(Ok(_)) | Some(Err(SegmentError::Frame(_))) => self.re.last_body().to_vec(),
                 Some(Err(_)) => vec![1; HEADER_LEN + 4],
             };
             self.pending = wire_of_body(&body);

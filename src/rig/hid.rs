@@ -43,7 +43,7 @@ impl ReportReader {
     }
     /// The last body completed, for adapters that forward bytes.
     pub fn last_body(&self) -> &[u8] {
-        &self.re.last_body
+        self.re.last_body()
     }
 }
 
