@@ -310,7 +310,7 @@ fn serve_rig(
     }
     let c = report.counters;
     println!(
-        "frames {} (samples {}), decode errors {} (CRC {}), version errors {}, unknown {}",
+        "frames {} (samples {}), decode errors {} (CRC {}; each a resync), version errors {}, unknown {}",
         c.frames, c.samples, c.decode_errors, c.crc_errors, c.version_errors, c.unknown_messages
     );
     println!(

@@ -149,7 +149,8 @@ fn recorded_fixtures_replay_as_recorded() {
     // 42-byte reads as a serial port would deliver them; *.expect holds the counters. The
     // clean one is counted by hand (Hello + 400 samples); the rough one was checked by hand
     // against the simulator's fault counts (801 frames + 4 duplicates − 4 bit flips − 2 dropped
-    // bytes − 1 wrong version = 798) and pins the error count.
+    // bytes − 1 wrong version = 798) and pins the error count; hard_cases.bin is every golden
+    // vector of protocol/vectors in a row, its counts taken from the vectors' own results.
     let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures");
     let mut checked = 0;
     for entry in std::fs::read_dir(&dir).unwrap() {
@@ -172,5 +173,5 @@ fn recorded_fixtures_replay_as_recorded() {
         assert_eq!(line, expect.trim(), "{}", p.display());
         checked += 1;
     }
-    assert!(checked >= 2, "fixtures missing in {}", dir.display());
+    assert!(checked >= 3, "fixtures missing in {}", dir.display());
 }

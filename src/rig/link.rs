@@ -48,6 +48,9 @@ pub struct LinkCounters {
     pub crc_errors: u64,
     /// Every refused frame (CRC included).
     pub decode_errors: u64,
+    /// Times the decoder threw bytes away and picked up again at the next delimiter (every
+    /// refused frame is one).
+    pub resyncs: u64,
     pub version_errors: u64,
     pub unknown_messages: u64,
     /// Frames missing by sequence number.
@@ -168,6 +171,7 @@ impl Supervisor {
 
     pub fn on_error(&mut self, now_us: u64, e: &DecodeError) -> Reaction {
         self.counters.decode_errors += 1;
+        self.counters.resyncs += 1;
         let mut reply = None;
         match e {
             DecodeError::Crc { .. } => self.counters.crc_errors += 1,
