@@ -79,10 +79,17 @@ fn serial_link_over_a_pty_answers_every_sample_and_survives_garbage() {
     let (master, path) = pty();
     let (stop_tx, stop_rx) = tokio::sync::watch::channel(false);
     let p = path.clone();
+    let (opened_tx, opened_rx) = std::sync::mpsc::channel();
     let link = rt.spawn(run_link(
         move || {
-            let p = p.clone();
-            async move { SerialTransport::open(&p, 921_600) }
+            let (p, tx) = (p.clone(), opened_tx.clone());
+            async move {
+                let t = SerialTransport::open(&p, 921_600);
+                if t.is_ok() {
+                    let _ = tx.send(());
+                }
+                t
+            }
         },
         LinkConfig::default(),
         Backoff::new(10, 100),
@@ -90,9 +97,12 @@ fn serial_link_over_a_pty_answers_every_sample_and_survives_garbage() {
         stop_rx,
         None,
     ));
+    // a pty master reads EIO until the slave is open: wait for the link to open it
+    opened_rx
+        .recv_timeout(Duration::from_secs(10))
+        .expect("the link opened the pty");
     let mut writer = master.try_clone().unwrap();
     let reader = std::thread::spawn(move || collect(master, 101, Duration::from_secs(10)));
-    std::thread::sleep(Duration::from_millis(200)); // let the link open the pty
     writer.write_all(&wire(0, &hello())).unwrap();
     for i in 1..=100u16 {
         if i % 10 == 0 {
@@ -188,17 +198,23 @@ fn serial_link_reconnects_when_the_device_comes_back() {
     *current.lock().unwrap() = Some(p1);
     let (stop_tx, stop_rx) = tokio::sync::watch::channel(false);
     let c2 = current.clone();
+    let (opened_tx, opened_rx) = std::sync::mpsc::channel();
     let link = rt.spawn(run_link(
         move || {
             let path = c2.lock().unwrap().clone();
+            let tx = opened_tx.clone();
             async move {
-                match path {
+                let t = match path {
                     Some(p) => SerialTransport::open(&p, 115_200),
                     None => Err(std::io::Error::new(
                         std::io::ErrorKind::NotFound,
                         "unplugged",
                     )),
+                };
+                if t.is_ok() {
+                    let _ = tx.send(());
                 }
+                t
             }
         },
         LinkConfig::default(),
@@ -207,7 +223,9 @@ fn serial_link_reconnects_when_the_device_comes_back() {
         stop_rx,
         None,
     ));
-    std::thread::sleep(Duration::from_millis(200));
+    opened_rx
+        .recv_timeout(Duration::from_secs(10))
+        .expect("the link opened the first pty");
     let mut w1 = m1.try_clone().unwrap();
     w1.write_all(&wire(0, &hello())).unwrap();
     w1.write_all(&wire(1, &sample(1))).unwrap();
@@ -220,7 +238,9 @@ fn serial_link_reconnects_when_the_device_comes_back() {
     // plug back in, under another name
     let (m2, p2) = pty();
     *current.lock().unwrap() = Some(p2);
-    std::thread::sleep(Duration::from_millis(300));
+    opened_rx
+        .recv_timeout(Duration::from_secs(10))
+        .expect("the link opened the second pty");
     let mut w2 = m2.try_clone().unwrap();
     w2.write_all(&wire(0, &hello())).unwrap();
     w2.write_all(&wire(1, &sample(2))).unwrap();
