@@ -109,24 +109,9 @@ impl FaultInjector {
             f = rewrite_major(&f, 2);
             self.counters.wrong_versions += 1;
         }
-        if f.len() > 1 && self.rng.random_bool(c.bit_flip) {
-            // any bit but the delimiter's
-            let bit = self.rng.random_range(0..(f.len() - 1) * 8);
-            f[bit / 8] ^= 1 << (bit % 8);
-            self.counters.bit_flips += 1;
-        }
-        if f.len() > 1 && self.rng.random_bool(c.drop_byte) {
-            let at = self.rng.random_range(0..f.len() - 1);
-            f.remove(at);
-            self.counters.dropped_bytes += 1;
-        }
+        self.flip_and_drop(&mut f);
         let mut out = Vec::with_capacity(f.len() * 2);
-        if self.rng.random_bool(c.garbage) {
-            let n = self.rng.random_range(1..=32);
-            out.extend((0..n).map(|_| self.rng.random::<u8>()));
-            out.push(0); // noise ends at a delimiter here, so the frame after it is intact
-            self.counters.garbage_bursts += 1;
-        }
+        self.noise(&mut out);
         let dup = self.rng.random_bool(c.duplicate);
         if dup {
             self.counters.duplicates += 1;
@@ -150,27 +135,38 @@ impl FaultInjector {
     /// Faults on bytes that are not one frame (a recorded chunk): bit flips, dropped bytes
     /// and garbage only; framing-level faults need whole frames.
     pub fn process_raw(&mut self, bytes: &[u8]) -> Vec<u8> {
-        let c = self.config.clone();
         let mut f = bytes.to_vec();
-        if f.len() > 1 && self.rng.random_bool(c.bit_flip) {
+        self.flip_and_drop(&mut f);
+        let mut out = Vec::with_capacity(f.len() + 34);
+        self.noise(&mut out);
+        out.extend(f);
+        out
+    }
+
+    /// Bit flip and dropped byte, each with its probability; the last byte (a frame's
+    /// delimiter) is never touched.
+    fn flip_and_drop(&mut self, f: &mut Vec<u8>) {
+        if f.len() > 1 && self.rng.random_bool(self.config.bit_flip) {
             let bit = self.rng.random_range(0..(f.len() - 1) * 8);
             f[bit / 8] ^= 1 << (bit % 8);
             self.counters.bit_flips += 1;
         }
-        if f.len() > 1 && self.rng.random_bool(c.drop_byte) {
+        if f.len() > 1 && self.rng.random_bool(self.config.drop_byte) {
             let at = self.rng.random_range(0..f.len() - 1);
             f.remove(at);
             self.counters.dropped_bytes += 1;
         }
-        if self.rng.random_bool(c.garbage) {
+    }
+
+    /// With its probability, 1 to 32 random bytes of line noise ending at a delimiter (so the
+    /// frame after it is intact).
+    fn noise(&mut self, out: &mut Vec<u8>) {
+        if self.rng.random_bool(self.config.garbage) {
             let n = self.rng.random_range(1..=32);
-            let mut g: Vec<u8> = (0..n).map(|_| self.rng.random::<u8>()).collect();
-            g.push(0);
-            g.extend(f);
-            f = g;
+            out.extend((0..n).map(|_| self.rng.random::<u8>()));
+            out.push(0);
             self.counters.garbage_bursts += 1;
         }
-        f
     }
 
     /// Whatever is still held back (call at the end).
