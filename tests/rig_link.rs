@@ -9,6 +9,10 @@ use std::io::{Read, Write};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
+/// The pty tests run one at a time: pty numbers are reused as soon as they are freed, and a
+/// link retrying its old path must never meet another test's pty.
+static PTY_TESTS: Mutex<()> = Mutex::new(());
+
 /// A pty pair (the simulator's); the slave is closed again so the link opens it by path
 /// like a real device.
 fn pty() -> (std::fs::File, String) {
@@ -75,6 +79,7 @@ fn collect(mut src: impl Read, want: usize, deadline: Duration) -> Vec<Frame> {
 
 #[test]
 fn serial_link_over_a_pty_answers_every_sample_and_survives_garbage() {
+    let _one_at_a_time = PTY_TESTS.lock().unwrap_or_else(|e| e.into_inner());
     let rt = tokio::runtime::Runtime::new().unwrap();
     let (master, path) = pty();
     let (stop_tx, stop_rx) = tokio::sync::watch::channel(false);
@@ -102,7 +107,10 @@ fn serial_link_over_a_pty_answers_every_sample_and_survives_garbage() {
         .recv_timeout(Duration::from_secs(10))
         .expect("the link opened the pty");
     let mut writer = master.try_clone().unwrap();
-    let reader = std::thread::spawn(move || collect(master, 101, Duration::from_secs(10)));
+    // the master stays open here until the link has stopped: a freed pty number can be
+    // handed to another test's pty, and a link still retrying its old path would open it
+    let reader_side = master.try_clone().unwrap();
+    let reader = std::thread::spawn(move || collect(reader_side, 101, Duration::from_secs(10)));
     writer.write_all(&wire(0, &hello())).unwrap();
     for i in 1..=100u16 {
         if i % 10 == 0 {
@@ -113,6 +121,7 @@ fn serial_link_over_a_pty_answers_every_sample_and_survives_garbage() {
     let frames = reader.join().unwrap();
     stop_tx.send(true).unwrap();
     let counters = rt.block_on(link).unwrap().counters;
+    drop(master);
     assert_eq!(frames.len(), 101, "HelloAck and 100 Contacts over {path}");
     assert!(matches!(frames[0].message, Message::HelloAck(_)));
     for (i, f) in frames[1..].iter().enumerate() {
@@ -192,6 +201,7 @@ fn udp_link_on_loopback() {
 
 #[test]
 fn serial_link_reconnects_when_the_device_comes_back() {
+    let _one_at_a_time = PTY_TESTS.lock().unwrap_or_else(|e| e.into_inner());
     let rt = tokio::runtime::Runtime::new().unwrap();
     let current: Arc<Mutex<Option<String>>> = Arc::new(Mutex::new(None));
     let (m1, p1) = pty();
@@ -229,11 +239,12 @@ fn serial_link_reconnects_when_the_device_comes_back() {
     let mut w1 = m1.try_clone().unwrap();
     w1.write_all(&wire(0, &hello())).unwrap();
     w1.write_all(&wire(1, &sample(1))).unwrap();
-    let got1 = collect(m1, 2, Duration::from_secs(5));
+    let got1 = collect(m1.try_clone().unwrap(), 2, Duration::from_secs(5));
     assert_eq!(got1.len(), 2);
-    // unplug: the pty disappears with its master
+    // unplug: the path goes first, then the pty disappears with its master
     *current.lock().unwrap() = None;
     drop(w1);
+    drop(m1);
     std::thread::sleep(Duration::from_millis(300));
     // plug back in, under another name
     let (m2, p2) = pty();
@@ -244,9 +255,10 @@ fn serial_link_reconnects_when_the_device_comes_back() {
     let mut w2 = m2.try_clone().unwrap();
     w2.write_all(&wire(0, &hello())).unwrap();
     w2.write_all(&wire(1, &sample(2))).unwrap();
-    let got2 = collect(m2, 2, Duration::from_secs(5));
+    let got2 = collect(m2.try_clone().unwrap(), 2, Duration::from_secs(5));
     stop_tx.send(true).unwrap();
     let counters = rt.block_on(link).unwrap().counters;
+    drop(m2);
     assert_eq!(got2.len(), 2, "the second device is served");
     assert!(matches!(got2[0].message, Message::HelloAck(_)));
     assert_eq!(counters.reconnects, 1);
