@@ -248,26 +248,12 @@ pub fn read_source(scene: &Scene) -> Result<SourceMesh, BakeError> {
         None => {
             let params = scene.file.phantom.clone().unwrap_or_default();
             let p = phantom::build(&params);
-            let (junction, _) = {
-                let s = p.gej_arc_mm;
-                let mut acc = 0.0;
-                let mut at = p.axis[0];
-                for w in p.axis.windows(2) {
-                    let l = (w[1] - w[0]).length();
-                    if acc + l >= s {
-                        at = w[0].lerp(w[1], ((s - acc) / l.max(1e-12)).clamp(0.0, 1.0));
-                        break;
-                    }
-                    acc += l;
-                }
-                (at, ())
-            };
             Ok(SourceMesh {
                 mesh: p.mesh,
                 report: io::ReadReport::default(),
                 bytes: serde_json::to_vec(&params).unwrap_or_default(),
                 orientation: topology::Orientation::Keep,
-                junction: Some(junction),
+                junction: Some(p.gej_point),
                 name: format!("builtin:phantom ({} triangles)", params.triangles),
             })
         }

@@ -42,6 +42,8 @@ pub struct Phantom {
     pub axis: Vec<DVec3>,
     /// Arc length of the gastro-oesophageal junction along `axis`.
     pub gej_arc_mm: f64,
+    /// The gastro-oesophageal junction on the axis (where the Z-line is placed).
+    pub gej_point: DVec3,
     /// Arc length of the pylorus along `axis`.
     pub pylorus_arc_mm: f64,
     /// Rings and segments used.
@@ -261,6 +263,7 @@ pub fn build(params: &PhantomParams) -> Phantom {
         }
     }
     let (end, _) = at(total);
+    let (gej_point, _) = at(s_gej);
     let cap = positions.len() as u32;
     positions.push(end);
     for j in 0..segments {
@@ -270,6 +273,7 @@ pub fn build(params: &PhantomParams) -> Phantom {
         mesh: Mesh::new(positions, triangles),
         axis: dense,
         gej_arc_mm: s_gej,
+        gej_point,
         pylorus_arc_mm: s_pyl,
         rings,
         segments,
