@@ -54,12 +54,14 @@ fn endobridge() -> Command {
     Command::new(env!("CARGO_BIN_EXE_endobridge"))
 }
 
-/// Write `text` to `dir/name`, run `endobridge bake` on it, expect failure, return stderr.
-fn bake_must_fail(dir: &Path, name: &str, text: &str) -> String {
+/// Write `text` to `dir/name`, run `endobridge bake` on it (with `extra` arguments), expect
+/// failure, return stderr.
+fn bake_must_fail(dir: &Path, name: &str, text: &str, extra: &[&str]) -> String {
     let file = dir.join(name);
     std::fs::write(&file, text).unwrap();
     let r = endobridge()
         .args(["bake", file.to_str().unwrap()])
+        .args(extra)
         .output()
         .unwrap();
     assert!(!r.status.success(), "{name} baked");
@@ -69,21 +71,15 @@ fn bake_must_fail(dir: &Path, name: &str, text: &str) -> String {
 #[test]
 fn bad_mesh_fails_with_file_and_line_and_writes_nothing() {
     let dir = tempfile::tempdir().unwrap();
-    let mesh = dir.path().join("bad.off");
-    std::fs::write(&mesh, "OFF\n3 1 0\n0 0 0\n1 0 0\n0 nan 0\n3 0 1 2\n").unwrap();
     let out = dir.path().join("bad.ebscene");
     std::fs::write(&out, b"previous cache").unwrap();
-    let r = endobridge()
-        .args([
-            "bake",
-            mesh.to_str().unwrap(),
-            "--out",
-            out.to_str().unwrap(),
-        ])
-        .output()
-        .unwrap();
-    assert!(!r.status.success());
-    let err = String::from_utf8_lossy(&r.stderr);
+    let text = "OFF\n3 1 0\n0 0 0\n1 0 0\n0 nan 0\n3 0 1 2\n";
+    let err = bake_must_fail(
+        dir.path(),
+        "bad.off",
+        text,
+        &["--out", out.to_str().unwrap()],
+    );
     assert!(
         err.contains("bad.off:5:") && err.contains("finite"),
         "{err}"
@@ -96,7 +92,7 @@ fn bad_mesh_fails_with_file_and_line_and_writes_nothing() {
 #[test]
 fn absurd_header_fails_fast() {
     let dir = tempfile::tempdir().unwrap();
-    let err = bake_must_fail(dir.path(), "huge.off", "OFF\n4000000000 1 0\n");
+    let err = bake_must_fail(dir.path(), "huge.off", "OFF\n4000000000 1 0\n", &[]);
     assert!(
         err.contains("huge.off:2:") && err.contains("4000000000 vertices"),
         "{err}"
@@ -153,12 +149,22 @@ fn bake_writes_cache_and_stats_json() {
 #[test]
 fn scene_file_errors_name_the_line() {
     let dir = tempfile::tempdir().unwrap();
-    let err = bake_must_fail(dir.path(), "s.toml", "seed = 1\n[lapped]\ntolerance = 3\n");
+    let err = bake_must_fail(
+        dir.path(),
+        "s.toml",
+        "seed = 1\n[lapped]\ntolerance = 3\n",
+        &[],
+    );
     assert!(
         err.contains("s.toml") && err.contains("line 3") && err.contains("tolerance"),
         "{err}"
     );
     // a missing mesh is named too
-    let err = bake_must_fail(dir.path(), "s.toml", "[mesh]\npath = \"nowhere.off\"\n");
+    let err = bake_must_fail(
+        dir.path(),
+        "s.toml",
+        "[mesh]\npath = \"nowhere.off\"\n",
+        &[],
+    );
     assert!(err.contains("nowhere.off"), "{err}");
 }
