@@ -15,4 +15,5 @@ pub mod config;
 pub mod preview;
 pub mod rig;
 pub mod scene;
+pub mod scope;
 pub mod session;
