@@ -12,6 +12,7 @@
 //! Kinematics, contact, renderer and service arrive with their issues.
 
 pub mod config;
+pub mod contact;
 pub mod preview;
 pub mod rig;
 pub mod scene;

@@ -1,0 +1,227 @@
+//! The force the rig's motors command for a penetration: a spring-damper, clamped, ramped in
+//! softly, and zero whenever the link may not command force. These are safety rules of a
+//! device that pushes on a person's hands; each has a test.
+
+use serde::{Deserialize, Serialize};
+
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ForceParams {
+    /// Spring: newtons per millimetre of penetration.
+    pub stiffness_n_per_mm: f64,
+    /// Damper: newtons per millimetre per second of penetration speed (only while pressing
+    /// in: the damper never pulls the scope toward the wall).
+    pub damping_n_s_per_mm: f64,
+    /// The most the motors are ever told to push.
+    pub max_force_n: f64,
+    /// After the link comes up (start, reconnect, recovery from stale) force rises from zero
+    /// to full over this long, so a scope already against the wall is not kicked.
+    pub ramp_ms: f64,
+}
+
+impl Default for ForceParams {
+    fn default() -> Self {
+        Self {
+            stiffness_n_per_mm: 0.6,
+            damping_n_s_per_mm: 0.004,
+            max_force_n: 3.0,
+            ramp_ms: 500.0,
+        }
+    }
+}
+
+impl ForceParams {
+    pub fn validate(&self) -> Result<(), String> {
+        for (k, v) in [
+            ("stiffness_n_per_mm", self.stiffness_n_per_mm),
+            ("damping_n_s_per_mm", self.damping_n_s_per_mm),
+            ("max_force_n", self.max_force_n),
+            ("ramp_ms", self.ramp_ms),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(format!("[force] {k} = {v} must be a number ≥ 0"));
+            }
+        }
+        if self.max_force_n > 20.0 {
+            return Err(format!(
+                "[force] max_force_n = {} is more than 20 N: no training rig should push that hard",
+                self.max_force_n
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// State of the force law across samples (time in device µs, so a replay gives the same
+/// forces as the live session did).
+#[derive(Clone, Debug, Default)]
+pub struct ForceModel {
+    pub params: ForceParams,
+    ramp_from_us: Option<u64>,
+    last: Option<(u64, f64)>,
+}
+
+impl ForceModel {
+    pub fn new(params: ForceParams) -> Self {
+        Self {
+            params,
+            ramp_from_us: None,
+            last: None,
+        }
+    }
+
+    /// Force off until the next allowed sample, which starts the ramp again.
+    pub fn reset(&mut self) {
+        self.ramp_from_us = None;
+        self.last = None;
+    }
+
+    /// Force in newtons for a penetration `depth_mm` at device time `t_us`; `allowed` is
+    /// false while the link is starting or stale, and then the force is zero.
+    pub fn force_n(&mut self, t_us: u64, depth_mm: f64, allowed: bool) -> f64 {
+        if !allowed {
+            self.reset();
+            return 0.0;
+        }
+        let depth = if depth_mm.is_finite() {
+            depth_mm.max(0.0)
+        } else {
+            0.0
+        };
+        let from = match self.ramp_from_us {
+            // a device clock that went back (a firmware restart) starts the ramp over
+            Some(f) if t_us >= f => f,
+            _ => {
+                self.ramp_from_us = Some(t_us);
+                self.last = None;
+                t_us
+            }
+        };
+        let p = &self.params;
+        let speed = match self.last {
+            Some((t0, d0)) if t_us > t0 => (depth - d0) / ((t_us - t0) as f64 * 1e-6),
+            _ => 0.0,
+        };
+        self.last = Some((t_us, depth));
+        if depth <= 0.0 {
+            return 0.0;
+        }
+        let raw = p.stiffness_n_per_mm * depth + p.damping_n_s_per_mm * speed.max(0.0);
+        let ramp = if p.ramp_ms > 0.0 {
+            ((t_us - from) as f64 / (p.ramp_ms * 1e3)).clamp(0.0, 1.0)
+        } else {
+            1.0
+        };
+        let f = (raw * ramp).clamp(0.0, p.max_force_n);
+        if f.is_finite() { f } else { 0.0 }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn model() -> ForceModel {
+        ForceModel::new(ForceParams::default())
+    }
+
+    #[test]
+    fn zero_when_not_allowed_even_deep_in_the_wall() {
+        let mut m = model();
+        for t in 0..1000u64 {
+            assert_eq!(m.force_n(t * 1000, 50.0, false), 0.0);
+        }
+    }
+
+    #[test]
+    fn ramps_in_from_zero_and_again_after_a_reconnect() {
+        let mut m = model();
+        let depth = 2.0; // 1.2 N of spring at full strength
+        assert_eq!(
+            m.force_n(1_000_000, depth, true),
+            0.0,
+            "the first sample commands nothing"
+        );
+        let f_quarter = m.force_n(1_125_000, depth, true);
+        assert!((f_quarter - 0.25 * 1.2).abs() < 1e-9, "{f_quarter}");
+        let mut prev = f_quarter;
+        for k in 1..=100u64 {
+            let f = m.force_n(1_125_000 + k * 5000, depth, true);
+            assert!(
+                f >= prev - 1e-12,
+                "the ramp never steps down at constant depth"
+            );
+            prev = f;
+        }
+        assert!((prev - 1.2).abs() < 1e-9);
+        // stale, then back: from zero again
+        assert_eq!(m.force_n(2_000_000, depth, false), 0.0);
+        assert_eq!(m.force_n(2_001_000, depth, true), 0.0);
+        let f = m.force_n(2_251_000, depth, true);
+        assert!((f - 0.6).abs() < 1e-9, "half way up the ramp again: {f}");
+    }
+
+    #[test]
+    fn clamped_to_the_maximum_however_deep_or_fast() {
+        let mut m = model();
+        m.force_n(0, 0.0, true);
+        for (t, d) in [
+            (600_000, 100.0),
+            (600_001, 1e9),
+            (700_000, f64::MAX),
+            (800_000, 4.9),
+        ] {
+            let f = m.force_n(t, d, true);
+            assert!(f <= 3.0 && f >= 0.0, "{d} mm → {f} N");
+        }
+        assert_eq!(m.force_n(900_000, 100.0, true), 3.0);
+    }
+
+    #[test]
+    fn the_damper_pushes_on_the_way_in_and_never_pulls_on_the_way_out() {
+        let mut m = model();
+        m.force_n(0, 1.0, true);
+        m.force_n(600_000, 1.0, true); // ramp done
+        let still = m.force_n(601_000, 1.0, true);
+        let pressing = m.force_n(602_000, 1.1, true); // 100 mm/s inward
+        assert!((still - 0.6).abs() < 1e-9);
+        assert!((pressing - (0.66 + 0.4)).abs() < 1e-9, "{pressing}");
+        let leaving = m.force_n(603_000, 0.5, true); // fast outward
+        assert!(
+            (leaving - 0.3).abs() < 1e-9,
+            "spring only on the way out: {leaving}"
+        );
+        assert_eq!(m.force_n(604_000, 0.0, true), 0.0);
+        assert_eq!(m.force_n(605_000, -3.0, true), 0.0);
+    }
+
+    #[test]
+    fn nonfinite_depth_and_a_clock_going_back_are_safe() {
+        let mut m = model();
+        m.force_n(5_000_000, 1.0, true);
+        assert_eq!(m.force_n(6_000_000, f64::NAN, true), 0.0);
+        assert_eq!(m.force_n(6_001_000, f64::INFINITY, true), 0.0);
+        // the device restarted its clock: ramp again from zero
+        assert_eq!(m.force_n(1000, 1.0, true), 0.0);
+        assert!(m.force_n(126_000, 1.0, true) < 0.2);
+    }
+
+    #[test]
+    fn validation_names_the_key_and_refuses_a_dangerous_maximum() {
+        assert!(ForceParams::default().validate().is_ok());
+        let e = ForceParams {
+            max_force_n: 50.0,
+            ..Default::default()
+        }
+        .validate()
+        .unwrap_err();
+        assert!(e.contains("max_force_n"));
+        let e = ForceParams {
+            ramp_ms: f64::NAN,
+            ..Default::default()
+        }
+        .validate()
+        .unwrap_err();
+        assert!(e.contains("ramp_ms"));
+    }
+}

@@ -1,0 +1,272 @@
+//! Contact and force (pure): the distance from the scope to the lumen wall, and the force
+//! the rig's motors should push with. It sits after `scope::Endoscope` on the haptic path and
+//! before the protocol encoder: bytes in, kinematics, then this, then bytes out, with no
+//! frame in between (the thesis read collision back from the GPU once per frame, §4.6 and
+//! §5.2: ~40 Hz, far too slow for force feedback; [`gpu_twin`] is the CPU copy of that
+//! test, kept to measure what it misses).
+//!
+//! The wall is the baked mesh in a BVH (parry3d's `TriMesh`). Each of the scope's probes (the
+//! tip and points along the bending section, `scope::HEAD_PROBES`) is a sphere of the scope's
+//! radius; its penetration is the radius minus its signed distance to the wall (positive
+//! inside the lumen: baked meshes face inward). The deepest probe is the contact.
+
+pub mod force;
+pub mod gpu_twin;
+
+pub use force::{ForceModel, ForceParams};
+
+use crate::scope::{HEAD_PROBES, ScopePose};
+use glam::{DVec3, Vec3};
+use parry3d::bounding_volume::Aabb;
+use parry3d::query::{PointQuery, PointQueryWithLocation};
+use parry3d::shape::TriMesh;
+
+/// How the nearest wall point is found. All three give the same contacts (tested); they
+/// differ in time (docs/PERFORMANCE.md).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Method {
+    /// parry3d's exact nearest point, however far the wall is.
+    Exact,
+    /// parry3d's nearest point, abandoned beyond the radius plus a margin: far from every
+    /// wall the search stops at the first BVH level.
+    MaxDistance,
+    /// Triangles whose boxes meet the probe's box (parry3d's BVH), each projected exactly:
+    /// the deepest of those near enough.
+    Candidates,
+}
+
+/// The nearest wall point to one probe.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct WallHit {
+    /// Signed: positive inside the lumen, negative when the probe centre is past the wall.
+    pub distance_mm: f64,
+    pub point: DVec3,
+    /// Unit direction the wall pushes the probe (into the lumen).
+    pub normal: DVec3,
+    pub triangle: u32,
+}
+
+/// One sample's contact.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Contact {
+    pub in_contact: bool,
+    /// Penetration of the deepest probe (0 when not in contact).
+    pub depth_mm: f64,
+    /// Push direction in the world (zero when not in contact).
+    pub normal_world: DVec3,
+    pub triangle: Option<u32>,
+    /// Which of `HEAD_PROBES` (3 = the tip).
+    pub probe: usize,
+    /// Signed distance of the tip centre to the wall, when the wall is within reach.
+    pub tip_distance_mm: Option<f64>,
+}
+
+/// Why a wall cannot be built.
+#[derive(Debug, thiserror::Error)]
+pub enum WallError {
+    #[error("the scene has no triangles to collide with")]
+    Empty,
+    #[error("cannot build the collision BVH: {0}")]
+    Build(String),
+}
+
+/// The lumen wall in a BVH, with inward face normals.
+pub struct Wall {
+    mesh: TriMesh,
+    /// Subtracted from every position so f32 keeps its digits far from the origin.
+    origin: DVec3,
+    normals: Vec<Vec3>,
+}
+
+impl Wall {
+    pub fn new(positions: &[DVec3], triangles: &[[u32; 3]]) -> Result<Self, WallError> {
+        if triangles.is_empty() || positions.is_empty() {
+            return Err(WallError::Empty);
+        }
+        let (lo, hi) = positions.iter().fold(
+            (DVec3::splat(f64::MAX), DVec3::splat(f64::MIN)),
+            |(lo, hi), p| (lo.min(*p), hi.max(*p)),
+        );
+        let origin = (lo + hi) * 0.5;
+        let verts: Vec<Vec3> = positions.iter().map(|p| (*p - origin).as_vec3()).collect();
+        let normals = triangles
+            .iter()
+            .map(|t| {
+                let [a, b, c] = t.map(|i| verts.get(i as usize).copied().unwrap_or(Vec3::ZERO));
+                (b - a).cross(c - a).normalize_or_zero()
+            })
+            .collect();
+        let mesh = TriMesh::new(verts, triangles.to_vec())
+            .map_err(|e| WallError::Build(format!("{e:?}")))?;
+        Ok(Self {
+            mesh,
+            origin,
+            normals,
+        })
+    }
+
+    /// The wall of a baked scene (its duplicated border vertices change nothing here).
+    pub fn from_baked(scene: &crate::scene::BakedScene) -> Result<Self, WallError> {
+        let p: Vec<DVec3> = scene
+            .vertices
+            .iter()
+            .map(|v| Vec3::from(v.position).as_dvec3())
+            .collect();
+        Self::new(&p, &scene.triangles)
+    }
+
+    pub fn triangles(&self) -> usize {
+        self.normals.len()
+    }
+
+    pub fn mesh(&self) -> &TriMesh {
+        &self.mesh
+    }
+
+    pub fn origin(&self) -> DVec3 {
+        self.origin
+    }
+
+    fn hit(&self, p: Vec3, q: Vec3, tri: u32) -> WallHit {
+        let n = self
+            .normals
+            .get(tri as usize)
+            .copied()
+            .unwrap_or(Vec3::ZERO);
+        let d = p - q;
+        let len = d.length();
+        let side = d.dot(n);
+        let (distance, normal) = if len > 1e-6 && side >= 0.0 {
+            // inside: the push is along the shortest way out, exact at edges and corners
+            (len, d / len)
+        } else if len > 1e-6 {
+            (-len, n)
+        } else {
+            (0.0, n)
+        };
+        WallHit {
+            distance_mm: distance as f64,
+            point: q.as_dvec3() + self.origin,
+            normal: normal.as_dvec3(),
+            triangle: tri,
+        }
+    }
+
+    /// Does the segment from `a` to `b` pass through the wall?
+    pub fn crosses(&self, a: DVec3, b: DVec3) -> bool {
+        use parry3d::query::{Ray, RayCast};
+        let d = b - a;
+        let len = d.length();
+        if !(len > 0.0 && len.is_finite()) {
+            return false;
+        }
+        let ray = Ray::new((a - self.origin).as_vec3(), (d / len).as_vec3());
+        self.mesh.cast_local_ray(&ray, len as f32, false).is_some()
+    }
+
+    /// The nearest wall point to `p_world`; `reach_mm` bounds the search for the methods
+    /// that have one (None: nothing that near).
+    pub fn nearest(&self, p_world: DVec3, method: Method, reach_mm: f64) -> Option<WallHit> {
+        if !p_world.is_finite() {
+            return None;
+        }
+        let p = (p_world - self.origin).as_vec3();
+        match method {
+            Method::Exact => {
+                let (proj, (tri, _)) = self.mesh.project_local_point_and_get_location(p, false);
+                Some(self.hit(p, proj.point, tri))
+            }
+            Method::MaxDistance => {
+                let (proj, (tri, _)) = self
+                    .mesh
+                    .project_local_point_and_get_location_with_max_dist(
+                        p,
+                        false,
+                        reach_mm as f32,
+                    )?;
+                Some(self.hit(p, proj.point, tri))
+            }
+            Method::Candidates => {
+                let r = Vec3::splat(reach_mm as f32);
+                let aabb = Aabb::new(p - r, p + r);
+                let mut best: Option<(f32, u32, Vec3)> = None;
+                for tri in self.mesh.bvh().intersect_aabb(&aabb) {
+                    let t = self.mesh.triangle(tri);
+                    let q = t.project_local_point(p, false).point;
+                    let d2 = (p - q).length_squared();
+                    if best.is_none_or(|(b, _, _)| d2 < b) {
+                        best = Some((d2, tri, q));
+                    }
+                }
+                let (d2, tri, q) = best?;
+                (d2.sqrt() <= reach_mm as f32).then(|| self.hit(p, q, tri))
+            }
+        }
+    }
+}
+
+/// The scope's probes against one wall.
+pub struct Probe {
+    pub wall: Wall,
+    pub radius_mm: f64,
+    /// Extra search reach beyond the radius (the damper sees the wall coming).
+    pub margin_mm: f64,
+    pub method: Method,
+}
+
+impl Probe {
+    pub fn new(wall: Wall, radius_mm: f64, method: Method) -> Self {
+        Self {
+            wall,
+            radius_mm,
+            margin_mm: 1.0,
+            method,
+        }
+    }
+
+    /// The deepest contact over the probes of a pose.
+    ///
+    /// A bounded search finds nothing both far inside the lumen and far past the wall; the
+    /// chain of probes tells the two apart: the base of the bending section is on the centre
+    /// line, and a probe whose segment from the previous one crosses the wall is past it, so
+    /// it and every probe after it are measured exactly (a scope pushed deep through the wall
+    /// must push back hardest, not go quiet).
+    pub fn contact(&self, pose: &ScopePose) -> Contact {
+        let reach = self.radius_mm + self.margin_mm;
+        let mut out = Contact::default();
+        let mut prev = pose.world_from_base.translation;
+        let mut exact = self.method == Method::Exact;
+        for (k, p) in pose.head_points.iter().enumerate() {
+            let m = if exact { Method::Exact } else { self.method };
+            let mut hit = self.wall.nearest(*p, m, reach);
+            if hit.is_none() && self.wall.crosses(prev, *p) {
+                exact = true;
+                hit = self.wall.nearest(*p, Method::Exact, reach);
+            }
+            prev = *p;
+            let Some(h) = hit else {
+                continue;
+            };
+            exact |= h.distance_mm < 0.0;
+            if k == HEAD_PROBES.len() - 1 {
+                out.tip_distance_mm = Some(h.distance_mm);
+            }
+            let depth = self.radius_mm - h.distance_mm;
+            if depth > 0.0 && depth.is_finite() && depth > out.depth_mm {
+                out = Contact {
+                    in_contact: true,
+                    depth_mm: depth,
+                    normal_world: h.normal,
+                    triangle: Some(h.triangle),
+                    probe: k,
+                    tip_distance_mm: out.tip_distance_mm,
+                };
+            }
+        }
+        out
+    }
+}
+
+#[cfg(test)]
+mod tests;
