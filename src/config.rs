@@ -243,6 +243,51 @@ impl Scene {
         Self::parse(&name, &text, &base)
     }
 
+    /// A scene from what a user names: `phantom`, a scene file (.toml) or a mesh file,
+    /// with the phantom's size overridden when `triangles` is given. Relative paths are
+    /// taken from `base_dir`.
+    pub fn from_source(
+        input: &str,
+        triangles: Option<usize>,
+        base_dir: &Path,
+    ) -> Result<Self, ConfigError> {
+        let invalid = |msg: String| ConfigError::Invalid {
+            file: input.to_string(),
+            msg,
+        };
+        let mut s = if input == "phantom" {
+            Self::builtin()
+        } else {
+            let p = base_dir.join(input);
+            if !p.exists() {
+                return Err(invalid(
+                    "no such file (give a scene .toml, a mesh .off/.obj/.stl/.esff, or `phantom`)"
+                        .into(),
+                ));
+            }
+            if p.extension().and_then(|e| e.to_str()) == Some("toml") {
+                Self::load(&p)?
+            } else {
+                Self::for_mesh(&p)
+            }
+        };
+        if let Some(n) = triangles {
+            if s.file.mesh.is_some() {
+                return Err(invalid(
+                    "a triangle count applies to the phantom, but this names a mesh file".into(),
+                ));
+            }
+            if !(200..=20_000_000).contains(&n) {
+                return Err(invalid(format!("triangles = {n} must be in 200..20000000")));
+            }
+            s.file
+                .phantom
+                .get_or_insert_with(Default::default)
+                .triangles = n;
+        }
+        Ok(s)
+    }
+
     /// The built-in phantom scene.
     pub fn builtin() -> Self {
         Self::parse("builtin:phantom", DEFAULT_SCENE, Path::new("."))

@@ -17,4 +17,5 @@ pub mod preview;
 pub mod rig;
 pub mod scene;
 pub mod scope;
+pub mod service;
 pub mod session;

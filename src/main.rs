@@ -47,10 +47,30 @@ enum Command {
         #[arg(long)]
         record: Option<PathBuf>,
     },
-    /// Replay a recorded session (MCAP) through the real decoder, supervisor and calibration,
-    /// on the recording's clock: as fast as possible, or at recorded speed.
+    /// Run the daemon: load (or bake) the scene, serve the rig, answer every sample with
+    /// contact and force, publish poses to the frame loop; until SIGTERM or SIGINT.
+    Run {
+        /// Daemon configuration (see systemd/endobridge.toml).
+        #[arg(long)]
+        config: PathBuf,
+        /// Use this serial device instead of the configured one (e.g. a simulator's pty).
+        #[arg(long)]
+        device: Option<String>,
+        /// Stop after this many seconds.
+        #[arg(long)]
+        seconds: Option<f64>,
+    },
+    /// Validate a daemon configuration, its calibration and its scene; exit 1 on errors.
+    CheckConfig { file: PathBuf },
+    /// Replay a recorded session (MCAP, or a raw .bin stream at 1 kHz) through the real
+    /// decoder, supervisor, calibration, kinematics and contact model, on the recording's
+    /// clock: as fast as possible, or at recorded speed.
     Replay {
         file: PathBuf,
+        /// The daemon configuration whose scene, scope and force law to use (default: the
+        /// built-in one, the phantom).
+        #[arg(long)]
+        config: Option<PathBuf>,
         /// Keep the recorded pace instead of running as fast as possible.
         #[arg(long)]
         realtime: bool,
@@ -116,35 +136,7 @@ impl Progress for Bars {
 }
 
 fn scene_for(input: &str, triangles: Option<usize>) -> Result<Scene> {
-    let mut s = if input == "phantom" {
-        Scene::builtin()
-    } else {
-        let p = Path::new(input);
-        if !p.exists() {
-            bail!(
-                "{input}: no such file (give a scene .toml, a mesh .off/.obj/.stl/.esff, or `phantom`)"
-            );
-        }
-        if p.extension().and_then(|e| e.to_str()) == Some("toml") {
-            Scene::load(p)?
-        } else {
-            Scene::for_mesh(p)
-        }
-    };
-    if let Some(n) = triangles {
-        let Some(ph) = s.file.phantom.as_mut().or(None) else {
-            if s.file.mesh.is_some() {
-                bail!("--triangles applies to the phantom, but {input} names a mesh file");
-            }
-            s.file.phantom = Some(scene::phantom::PhantomParams {
-                triangles: n,
-                ..Default::default()
-            });
-            return Ok(s);
-        };
-        ph.triangles = n;
-    }
-    Ok(s)
+    Ok(Scene::from_source(input, triangles, Path::new("."))?)
 }
 
 fn run_bake(scene: &Scene) -> Result<BakedScene> {
@@ -326,69 +318,51 @@ fn serve_rig(
     Ok(())
 }
 
-/// The zero-force answer of `rig` and `replay` until the contact model exists.
-fn zero_force(
-    ctx: endobridge::rig::transport::FrameContext,
-) -> Option<endobridge_protocol::Message> {
-    use endobridge_protocol::{Contact, Message, contact_flags};
-    match ctx.frame.message {
-        Message::RigSample(_) => Some(Message::Contact(Contact {
-            answers_seq: ctx.frame.header.seq,
-            flags: contact_flags::FORCE_INHIBITED,
-            ..Default::default()
-        })),
-        _ => None,
-    }
-}
-
-fn replay(file: &Path, realtime: bool) -> Result<()> {
-    use endobridge::rig::calibration::{Calibration, Calibrator};
-    use endobridge::rig::link::LinkConfig;
-    use endobridge::rig::transport::LinkCore;
-    let (chunks, meta) = endobridge::session::read_rx(file)?;
-    let Some(&(t0, _)) = chunks.first() else {
+fn replay(file: &Path, config: Option<&Path>, realtime: bool) -> Result<()> {
+    use endobridge::service::{self, config::DaemonConfig, notify::Notifier, replay};
+    let (chunks, meta) = if file.extension().and_then(|e| e.to_str()) == Some("bin") {
+        let bytes =
+            std::fs::read(file).with_context(|| format!("{}: cannot read", file.display()))?;
+        (
+            endobridge_sim::recording::split_raw(&bytes, 1000),
+            Default::default(),
+        )
+    } else {
+        endobridge::session::read_rx(file)?
+    };
+    if chunks.is_empty() {
         bail!("{}: no received bytes to replay", file.display())
+    }
+    let cfg = match config {
+        Some(p) => DaemonConfig::load(p)?,
+        None => DaemonConfig::builtin(),
     };
     let cal = match meta.get("calibration").filter(|t| !t.is_empty()) {
-        Some(t) => Calibration::parse(&format!("{} (calibration)", file.display()), t)?,
-        None => Calibration::example(),
+        Some(t) => endobridge::rig::calibration::Calibration::parse(
+            &format!("{} (calibration)", file.display()),
+            t,
+        )?,
+        None => service::calibration_of(&cfg)?,
     };
-    let mut calibrator = Calibrator::new(cal);
-    let mut core = LinkCore::new(LinkConfig::default(), None);
-    let mut sent = 0usize;
-    let mut tx_digest = crc32fast::Hasher::new();
-    let wall = std::time::Instant::now();
+    let (baked, how) = service::load_scene(&cfg, &Notifier::default())?;
+    eprintln!("{how}");
+    let mut haptic = service::haptic_path(&cfg, &baked, cal)?;
+    drop(baked);
+    let link = endobridge::rig::link::LinkConfig {
+        stale_after_us: cfg.file.rig.stale_after_ms * 1000,
+        sample_rate_hz: cfg.file.rig.sample_rate_hz,
+        ..Default::default()
+    };
     let bytes: usize = chunks.iter().map(|c| c.1.len()).sum();
-    for (t, data) in &chunks {
-        let now = t - t0;
-        if realtime
-            && let Some(wait) = std::time::Duration::from_micros(now).checked_sub(wall.elapsed())
-        {
-            std::thread::sleep(wait);
-        }
-        // time passes first: a gap in the recording makes the link stale before the next bytes
-        core.supervisor.tick(now);
-        let mut answer = |ctx: endobridge::rig::transport::FrameContext| {
-            if let endobridge_protocol::Message::RigSample(s) = ctx.frame.message {
-                calibrator.apply(&s);
-            }
-            zero_force(ctx)
-        };
-        core.on_bytes(now, data, &mut answer, &|| now, |w| {
-            sent += 1;
-            tx_digest.update(w);
-            true
-        });
-    }
-    let span_s = (chunks.last().unwrap().0 - t0) as f64 / 1e6;
-    let took = wall.elapsed().as_secs_f64();
-    let c = core.supervisor.counters;
+    let r = replay::replay(&chunks, link, &mut |ctx| haptic.answer(&ctx), realtime);
+    let c = r.counters;
     println!(
-        "replayed {} ({} chunks, {bytes} bytes, {span_s:.2} s of session) in {:.3} s ({:.0}x real time)",
+        "replayed {} ({} chunks, {bytes} bytes, {:.2} s of session) in {:.3} s ({:.0}x real time)",
         file.display(),
         chunks.len(),
-        took,
-        span_s / took.max(1e-9)
+        r.span_s,
+        r.took_s,
+        r.span_s / r.took_s.max(1e-9)
     );
     println!(
         "frames {} (samples {}), decode errors {} (CRC {}), version errors {}, sequence gaps {}, duplicates {}, stale events {}",
@@ -401,19 +375,63 @@ fn replay(file: &Path, realtime: bool) -> Result<()> {
         c.duplicates,
         c.stale_events
     );
+    let h = haptic.stats;
     println!(
-        "answers {sent}, digest {:08x} (the same recording always gives the same digest)",
-        tx_digest.finalize()
+        "contacts {} sent: {} samples in contact ({} touches), deepest {:.2} mm, strongest {:.2} N",
+        r.contacts.len(),
+        h.in_contact,
+        h.touches,
+        h.max_depth_mm,
+        h.max_force_n
     );
+    println!(
+        "answers {}, contact digest {:08x}, frame digest {:08x} (the same recording always gives the same digests)",
+        r.sent,
+        replay::contact_digest(&r.contacts),
+        r.tx_digest
+    );
+    Ok(())
+}
+
+fn run_daemon(config: &Path, device: Option<String>, seconds: Option<f64>) -> Result<()> {
+    use endobridge::service::{self, RunOptions, config::DaemonConfig};
+    let cfg = DaemonConfig::load(config)?;
+    let report = service::run(&cfg, &RunOptions { seconds, device })?;
+    for l in service::metrics_lines(
+        &report.link,
+        &report.haptic,
+        report.frames,
+        report.stale_ms,
+        report.uptime_s,
+    ) {
+        println!("{l}");
+    }
+    if let Some((p, n)) = &report.recorded {
+        println!("recorded {n} events to {}", p.display());
+    }
+    Ok(())
+}
+
+fn check_config(file: &Path) -> Result<()> {
+    let r = endobridge::service::check_config(file);
+    for l in &r.ok {
+        println!("ok       {l}");
+    }
+    for l in &r.warnings {
+        println!("warning  {l}");
+    }
+    for l in &r.errors {
+        println!("error    {l}");
+    }
+    if !r.errors.is_empty() {
+        bail!("{}: {} error(s)", file.display(), r.errors.len());
+    }
     Ok(())
 }
 
 fn main() -> Result<()> {
     let cli = Cli::parse();
-    tracing_subscriber::fmt()
-        .with_writer(std::io::stderr)
-        .with_target(false)
-        .init();
+    endobridge::service::init_logs();
     match cli.command {
         Command::Rig {
             serial,
@@ -425,7 +443,17 @@ fn main() -> Result<()> {
             seconds,
             record,
         } => serve_rig(serial, baud, udp, peer, can, calibration, seconds, record)?,
-        Command::Replay { file, realtime } => replay(&file, realtime)?,
+        Command::Replay {
+            file,
+            config,
+            realtime,
+        } => replay(&file, config.as_deref(), realtime)?,
+        Command::Run {
+            config,
+            device,
+            seconds,
+        } => run_daemon(&config, device, seconds)?,
+        Command::CheckConfig { file } => check_config(&file)?,
         Command::Bake {
             input,
             out,

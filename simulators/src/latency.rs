@@ -1,28 +1,53 @@
 //! Latency of the host's answers, from the sequence number each Contact echoes: the time
 //! between sending a RigSample and receiving its Contact, summarised as p50/p99/max.
 
-/// All measured latencies in µs (a session has at most a few million).
-#[derive(Clone, Debug, Default, PartialEq)]
+/// Latencies in µs, in an HDR histogram: exact below 2048 µs, three significant digits
+/// above, up to an hour; bounded memory (a daemon answering 4000 samples a second for weeks
+/// must not grow).
+#[derive(Clone, Debug)]
 pub struct LatencyHistogram {
-    samples_us: Vec<u64>,
+    h: hdrhistogram::Histogram<u64>,
+}
+
+impl Default for LatencyHistogram {
+    fn default() -> Self {
+        Self {
+            h: hdrhistogram::Histogram::new_with_bounds(1, 3_600_000_000, 3)
+                .expect("valid histogram bounds"),
+        }
+    }
+}
+
+impl PartialEq for LatencyHistogram {
+    fn eq(&self, other: &Self) -> bool {
+        self.h == other.h
+    }
 }
 
 impl LatencyHistogram {
     pub fn record(&mut self, us: u64) {
-        self.samples_us.push(us);
+        self.h.saturating_record(us.max(1));
     }
     pub fn count(&self) -> usize {
-        self.samples_us.len()
+        self.h.len() as usize
     }
     /// The q-quantile (0..1) by nearest rank; None when empty.
     pub fn quantile(&self, q: f64) -> Option<u64> {
-        if self.samples_us.is_empty() {
+        if self.h.is_empty() {
             return None;
         }
-        let mut v = self.samples_us.clone();
-        v.sort_unstable();
-        let rank = ((q.clamp(0.0, 1.0) * v.len() as f64).ceil() as usize).clamp(1, v.len());
-        Some(v[rank - 1])
+        let v = if q <= 0.0 {
+            self.h.min()
+        } else if q >= 1.0 {
+            self.h.max()
+        } else {
+            self.h.value_at_quantile(q)
+        };
+        Some(self.h.highest_equivalent(v))
+    }
+    /// Add another histogram's counts.
+    pub fn merge(&mut self, other: &Self) {
+        let _ = self.h.add(&other.h);
     }
     pub fn summary(&self) -> String {
         match (self.quantile(0.5), self.quantile(0.99), self.quantile(1.0)) {
@@ -51,5 +76,11 @@ mod tests {
         assert_eq!(h.quantile(1.0), Some(100));
         assert_eq!(h.quantile(0.0), Some(1));
         assert!(h.summary().starts_with("100 answers: p50 50 µs"));
+        // bounded: a million samples take no more room than a hundred
+        for v in 0..1_000_000u64 {
+            h.record(v % 5000);
+        }
+        assert_eq!(h.count(), 1_000_100);
+        assert!(h.quantile(0.99).unwrap() >= 4940 && h.quantile(0.99).unwrap() <= 4960);
     }
 }

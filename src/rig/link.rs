@@ -116,6 +116,11 @@ impl Supervisor {
         }
     }
 
+    /// Sequence number of the last valid frame since the handshake.
+    pub fn last_seq(&self) -> Option<u16> {
+        self.last_seq
+    }
+
     /// The device went away: keep the counters, start over with the handshake.
     pub fn on_disconnect(&mut self) {
         self.state = LinkState::WaitingForHello;

@@ -119,6 +119,8 @@ pub struct FrameContext<'a> {
     pub now_us: u64,
     /// False while the link is not up (handshake pending, stale): command zero force.
     pub force_allowed: bool,
+    /// Changes whenever the link went stale or was lost: the force must ramp in again.
+    pub epoch: u64,
 }
 
 /// How long a write may wait for the device before the link counts as lost.
@@ -153,6 +155,35 @@ impl LinkCore {
             seq: Sequence::default(),
             recorder,
         }
+    }
+
+    /// Advance time without bytes. When the link turns stale this returns a zero-force
+    /// `Contact` to send at once: the motors must not hold their last push while no sample
+    /// arrives to compute a new one.
+    pub fn tick(&mut self, now_us: u64) -> Option<Vec<u8>> {
+        let log = self.supervisor.tick(now_us)?;
+        tracing::warn!("{log}");
+        self.zero_force_frame(now_us)
+    }
+
+    /// Zero force, inhibited, answering the last sample: for a link gone stale and for the
+    /// last word before the host stops.
+    pub fn zero_force_frame(&mut self, now_us: u64) -> Option<Vec<u8>> {
+        self.supervisor.device?;
+        let m = Message::Contact(endobridge_protocol::Contact {
+            answers_seq: self.supervisor.last_seq().unwrap_or(0),
+            flags: endobridge_protocol::contact_flags::FORCE_INHIBITED,
+            ..Default::default()
+        });
+        let mut out = [0u8; MAX_FRAME];
+        let k = encode(self.seq.next(), now_us, &m, &mut out).ok()?;
+        if let Some(r) = &self.recorder {
+            r.record(Event::Tx {
+                host_us: now_us,
+                bytes: out[..k].to_vec(),
+            });
+        }
+        Some(out[..k].to_vec())
     }
 
     /// The device went away: a new decoder, and the handshake again.
@@ -203,10 +234,12 @@ impl LinkCore {
                         });
                     }
                     let force_allowed = self.supervisor.force_allowed(now_us);
+                    let c = &self.supervisor.counters;
                     replies.extend(on_frame(FrameContext {
                         frame: &frame,
                         now_us,
                         force_allowed,
+                        epoch: c.stale_events + c.reconnects,
                     }));
                 }
                 Err(e) => {
@@ -245,16 +278,41 @@ impl LinkCore {
     }
 }
 
+/// What a running link shows the rest of the service (the watchdog, STATUS= lines, metrics on
+/// SIGUSR1) without taking anything from the haptic path: atomics, and a snapshot of the
+/// counters refreshed a few times a second.
+#[derive(Default)]
+pub struct LinkProbe {
+    /// Turns of the runner's loop: advances at least every 5 ms while the rig task lives.
+    pub ticks: std::sync::atomic::AtomicU64,
+    /// The link is up (handshake done, not stale).
+    pub up: std::sync::atomic::AtomicBool,
+    /// Time spent connected but not up (stale or waiting for the handshake), µs.
+    pub stale_us: std::sync::atomic::AtomicU64,
+    pub snapshot: std::sync::Mutex<LinkReport>,
+    /// Where the link is (or is trying to be), for people.
+    pub describe: std::sync::Mutex<String>,
+}
+
+impl LinkProbe {
+    fn publish(&self, core: &LinkCore) {
+        if let Ok(mut s) = self.snapshot.try_lock() {
+            s.counters = core.supervisor.counters;
+            s.host_latency = core.host_latency.clone();
+        }
+    }
+}
+
 /// Runs a link until `shutdown` turns true: opens the transport (retrying with capped
 /// exponential backoff), decodes, supervises, answers the handshake and version errors, and
 /// hands every valid frame to `on_frame`, whose reply is encoded and written at once.
 /// Everything it sees and sends goes to `recorder` when one is given. Returns what it measured.
 pub async fn run_link<T, O, Fut, H>(
-    mut open: O,
+    open: O,
     config: LinkConfig,
-    mut backoff: Backoff,
-    mut on_frame: H,
-    mut shutdown: tokio::sync::watch::Receiver<bool>,
+    backoff: Backoff,
+    on_frame: H,
+    shutdown: tokio::sync::watch::Receiver<bool>,
     recorder: Option<RecorderHandle>,
 ) -> LinkReport
 where
@@ -263,31 +321,80 @@ where
     Fut: std::future::Future<Output = io::Result<T>>,
     H: FnMut(FrameContext) -> Option<Message>,
 {
+    let probe = std::sync::Arc::new(LinkProbe::default());
+    run_link_probed(open, config, backoff, on_frame, shutdown, recorder, probe).await
+}
+
+/// [`run_link`] that also keeps `probe` current; on shutdown the device is told zero force.
+pub async fn run_link_probed<T, O, Fut, H>(
+    mut open: O,
+    config: LinkConfig,
+    mut backoff: Backoff,
+    mut on_frame: H,
+    mut shutdown: tokio::sync::watch::Receiver<bool>,
+    recorder: Option<RecorderHandle>,
+    probe: std::sync::Arc<LinkProbe>,
+) -> LinkReport
+where
+    T: Transport,
+    O: FnMut() -> Fut,
+    Fut: std::future::Future<Output = io::Result<T>>,
+    H: FnMut(FrameContext) -> Option<Message>,
+{
+    use std::sync::atomic::Ordering::Relaxed;
     let start = Instant::now();
     let now_us = move || start.elapsed().as_micros() as u64;
     let mut core = LinkCore::new(config, recorder);
     let mut first = true;
-    while !*shutdown.borrow() {
+    let mut last_publish = 0u64;
+    'outer: while !*shutdown.borrow() {
         if !first {
             let delay = backoff.next_delay_ms();
-            tokio::select! {
-                _ = tokio::time::sleep(Duration::from_millis(delay)) => {}
-                _ = shutdown.changed() => break,
+            let until = tokio::time::Instant::now() + Duration::from_millis(delay);
+            // keep ticking while waiting: a rig that is away is not a hung daemon
+            loop {
+                tokio::select! {
+                    _ = tokio::time::sleep_until(until) => break,
+                    _ = tokio::time::sleep(Duration::from_millis(5)) => { probe.ticks.fetch_add(1, Relaxed); }
+                    _ = shutdown.changed() => break 'outer,
+                }
             }
         }
         first = false;
+        probe.up.store(false, Relaxed);
         let mut t = match open().await {
             Ok(t) => t,
             Err(e) => {
                 tracing::warn!("rig link: cannot open: {e}; retrying");
+                if let Ok(mut d) = probe.describe.lock() {
+                    *d = format!("waiting for the rig ({e})");
+                }
                 continue;
             }
         };
         backoff.reset();
         tracing::info!("rig link open on {}", t.describe());
+        if let Ok(mut d) = probe.describe.lock() {
+            *d = t.describe();
+        }
         let mut buf = [0u8; 4096];
         let mut pending: Vec<Vec<u8>> = Vec::with_capacity(8);
+        let mut last_tick = now_us();
         loop {
+            let now = now_us();
+            probe.ticks.fetch_add(1, Relaxed);
+            let up = core.supervisor.state == super::link::LinkState::Up;
+            probe.up.store(up, Relaxed);
+            if !up {
+                probe
+                    .stale_us
+                    .fetch_add(now.saturating_sub(last_tick), Relaxed);
+            }
+            last_tick = now;
+            if now.saturating_sub(last_publish) > 200_000 {
+                probe.publish(&core);
+                last_publish = now;
+            }
             tokio::select! {
                 r = t.read(&mut buf) => {
                     let n = match r {
@@ -316,12 +423,22 @@ where
                     }
                 }
                 _ = tokio::time::sleep(Duration::from_millis(5)) => {
-                    if let Some(l) = core.supervisor.tick(now_us()) { tracing::warn!("{l}"); }
+                    if let Some(w) = core.tick(now_us()) {
+                        let _ = tokio::time::timeout(WRITE_TIMEOUT, t.write_frame(&w)).await;
+                    }
                 }
-                _ = shutdown.changed() => break,
+                _ = shutdown.changed() => {
+                    if let Some(w) = core.zero_force_frame(now_us()) {
+                        let _ = tokio::time::timeout(WRITE_TIMEOUT, t.write_frame(&w)).await;
+                        tracing::info!("rig link on {}: zero force commanded; closing", t.describe());
+                    }
+                    break 'outer;
+                }
             }
         }
     }
+    probe.up.store(false, Relaxed);
+    probe.publish(&core);
     LinkReport {
         counters: core.supervisor.counters,
         host_latency: core.host_latency,

@@ -206,6 +206,23 @@ pub fn input_hash(scene: &Scene, mesh_bytes: &[u8]) -> u64 {
     ((len & 0xFFFF_FFFF) << 32) | h.finalize() as u64
 }
 
+/// The hash a bake of `scene` would carry, without baking (the phantom is not even built):
+/// what tells whether a cache is still fresh.
+pub fn source_hash(scene: &Scene) -> Result<u64, BakeError> {
+    let bytes = match &scene.file.mesh {
+        Some(src) => {
+            let path = scene.resolve(&src.path);
+            std::fs::read(&path).map_err(|e| {
+                BakeError::Scene(format!("{}: cannot read the mesh: {e}", path.display()))
+            })?
+        }
+        None => {
+            serde_json::to_vec(&scene.file.phantom.clone().unwrap_or_default()).unwrap_or_default()
+        }
+    };
+    Ok(input_hash(scene, &bytes))
+}
+
 /// The mesh a scene names, with what reading it reported, its bytes (for the hash) and, for
 /// the phantom, the junction point that places the Z-line.
 pub struct SourceMesh {

@@ -1,0 +1,278 @@
+//! The daemon's configuration file (`/etc/endobridge/endobridge.toml`, example in
+//! `systemd/endobridge.toml`): which scene, which rig transport, the scope's profile, the
+//! force law, the input filter, and where sessions are recorded. Unknown keys are errors;
+//! relative paths are relative to the file.
+
+use crate::contact::{ForceParams, Method};
+use crate::scope::ScopeProfile;
+use crate::scope::filter::OneEuroParams;
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SceneSection {
+    /// `phantom`, a scene file (.toml), or a mesh (.off, .obj, .stl, .esff).
+    pub source: String,
+    /// The baked cache: loaded when it matches the source, baked and written when not.
+    pub cache: Option<String>,
+    /// Phantom size (only for `phantom`).
+    pub triangles: Option<usize>,
+}
+
+impl Default for SceneSection {
+    fn default() -> Self {
+        Self {
+            source: "phantom".into(),
+            cache: None,
+            triangles: None,
+        }
+    }
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum TransportKind {
+    Serial,
+    Udp,
+    Can,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RigSection {
+    pub transport: TransportKind,
+    /// Serial device (`/dev/endobridge-rig` with the shipped udev rule).
+    pub device: String,
+    pub baud: u32,
+    /// UDP: local address to bind and the rig's address.
+    pub udp_bind: String,
+    pub udp_peer: String,
+    /// CAN interface.
+    pub can: String,
+    /// Calibration file; the example gastroscope rig when absent.
+    pub calibration: Option<String>,
+    /// No valid frame for this long and force goes to zero.
+    pub stale_after_ms: u64,
+    pub sample_rate_hz: u16,
+    /// Reconnect backoff.
+    pub reconnect_initial_ms: u64,
+    pub reconnect_max_ms: u64,
+}
+
+impl Default for RigSection {
+    fn default() -> Self {
+        Self {
+            transport: TransportKind::Serial,
+            device: "/dev/endobridge-rig".into(),
+            baud: 921_600,
+            udp_bind: "0.0.0.0:9000".into(),
+            udp_peer: "127.0.0.1:9001".into(),
+            can: "can0".into(),
+            calibration: None,
+            stale_after_ms: 50,
+            sample_rate_hz: 1000,
+            reconnect_initial_ms: 50,
+            reconnect_max_ms: 2000,
+        }
+    }
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ContactSection {
+    pub method: Method,
+    /// Search reach beyond the scope's radius.
+    pub margin_mm: f64,
+}
+
+impl Default for ContactSection {
+    fn default() -> Self {
+        Self {
+            method: Method::Candidates,
+            margin_mm: 1.0,
+        }
+    }
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ServiceSection {
+    /// Rate of the frame loop (the renderer's, a stub until it exists).
+    pub frame_hz: f64,
+    /// Record every run as an MCAP session here (one file per start).
+    pub record_dir: Option<String>,
+    /// Also print the metrics this often (0: only on SIGUSR1 and at exit).
+    pub metrics_every_s: f64,
+}
+
+impl Default for ServiceSection {
+    fn default() -> Self {
+        Self {
+            frame_hz: 60.0,
+            record_dir: None,
+            metrics_every_s: 0.0,
+        }
+    }
+}
+
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct DaemonFile {
+    pub scene: SceneSection,
+    pub rig: RigSection,
+    pub scope: ScopeProfile,
+    pub force: ForceParams,
+    pub filter: OneEuroParams,
+    pub contact: ContactSection,
+    pub service: ServiceSection,
+}
+
+/// A loaded daemon configuration and the folder its relative paths start from.
+#[derive(Clone, Debug, PartialEq)]
+pub struct DaemonConfig {
+    pub file: DaemonFile,
+    pub name: String,
+    pub base_dir: PathBuf,
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum DaemonConfigError {
+    #[error("{file}: cannot read: {source}")]
+    Io {
+        file: String,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error("{file}: {msg}")]
+    Invalid { file: String, msg: String },
+}
+
+impl DaemonConfig {
+    pub fn parse(name: &str, text: &str, base_dir: &Path) -> Result<Self, DaemonConfigError> {
+        let invalid = |msg: String| DaemonConfigError::Invalid {
+            file: name.into(),
+            msg,
+        };
+        let file: DaemonFile =
+            toml::from_str(text).map_err(|e| invalid(e.to_string().trim_end().into()))?;
+        file.scope.validate().map_err(invalid)?;
+        file.force.validate().map_err(invalid)?;
+        file.filter.validate().map_err(invalid)?;
+        let r = &file.rig;
+        if r.stale_after_ms == 0 {
+            return Err(invalid("[rig] stale_after_ms must be at least 1".into()));
+        }
+        if !(100..=10_000).contains(&r.sample_rate_hz) {
+            return Err(invalid(format!(
+                "[rig] sample_rate_hz = {} must be between 100 and 10000",
+                r.sample_rate_hz
+            )));
+        }
+        if r.baud == 0 {
+            return Err(invalid("[rig] baud must be positive".into()));
+        }
+        if r.transport == TransportKind::Udp {
+            for (k, v) in [("udp_bind", &r.udp_bind), ("udp_peer", &r.udp_peer)] {
+                v.parse::<std::net::SocketAddr>()
+                    .map_err(|e| invalid(format!("[rig] {k} = {v:?}: {e} (want ip:port)")))?;
+            }
+        }
+        let c = &file.contact;
+        if !(c.margin_mm.is_finite() && c.margin_mm >= 0.0) {
+            return Err(invalid(format!(
+                "[contact] margin_mm = {} must be ≥ 0",
+                c.margin_mm
+            )));
+        }
+        let s = &file.service;
+        if !(s.frame_hz.is_finite() && s.frame_hz > 0.0 && s.frame_hz <= 1000.0) {
+            return Err(invalid(format!(
+                "[service] frame_hz = {} must be in (0, 1000]",
+                s.frame_hz
+            )));
+        }
+        if !(s.metrics_every_s.is_finite() && s.metrics_every_s >= 0.0) {
+            return Err(invalid(format!(
+                "[service] metrics_every_s = {} must be ≥ 0",
+                s.metrics_every_s
+            )));
+        }
+        Ok(Self {
+            file,
+            name: name.into(),
+            base_dir: base_dir.to_path_buf(),
+        })
+    }
+
+    pub fn load(path: &Path) -> Result<Self, DaemonConfigError> {
+        let text = std::fs::read_to_string(path).map_err(|source| DaemonConfigError::Io {
+            file: path.display().to_string(),
+            source,
+        })?;
+        let dir = path.parent().unwrap_or(Path::new("."));
+        Self::parse(&path.display().to_string(), &text, dir)
+    }
+
+    /// The built-in configuration: the phantom, a serial rig at the udev rule's path.
+    pub fn builtin() -> Self {
+        Self {
+            file: DaemonFile::default(),
+            name: "built-in configuration".into(),
+            base_dir: PathBuf::from("."),
+        }
+    }
+
+    pub fn resolve(&self, p: &str) -> PathBuf {
+        let p = Path::new(p);
+        if p.is_absolute() {
+            p.to_path_buf()
+        } else {
+            self.base_dir.join(p)
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_shipped_example_parses() {
+        let text = include_str!("../../systemd/endobridge.toml");
+        let c = DaemonConfig::parse("endobridge.toml", text, Path::new("/etc/endobridge")).unwrap();
+        assert_eq!(c.file.rig.transport, TransportKind::Serial);
+        assert_eq!(c.resolve("x.toml"), Path::new("/etc/endobridge/x.toml"));
+    }
+
+    #[test]
+    fn errors_name_the_file_key_and_line() {
+        let e = DaemonConfig::parse("a.toml", "[rig]\nbaud = 9600\nstale = 3\n", Path::new("."))
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.starts_with("a.toml:") && e.contains("stale") && e.contains("line 3"),
+            "{e}"
+        );
+        let e = DaemonConfig::parse("a.toml", "[force]\nmax_force_n = 100\n", Path::new("."))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("max_force_n"), "{e}");
+        let e = DaemonConfig::parse(
+            "a.toml",
+            "[rig]\ntransport = \"udp\"\nudp_peer = \"nowhere\"\n",
+            Path::new("."),
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(e.contains("udp_peer"), "{e}");
+        let e = DaemonConfig::parse("a.toml", "[rig]\ntransport = \"usb\"\n", Path::new("."))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("usb"), "{e}");
+        let e = DaemonConfig::parse("a.toml", "[scope]\nbending_length_mm = 0\n", Path::new("."))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("bending_length_mm"), "{e}");
+    }
+}

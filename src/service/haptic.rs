@@ -1,0 +1,248 @@
+//! The haptic path of one sample, as one synchronous call: calibration, input filter,
+//! kinematics, contact, force, and the `Contact` answer. The rig task calls it between decode
+//! and encode (DESIGN.md: no await, no frame in between); replay calls the very same code on
+//! the recording's clock, which is what makes a replay give the same contacts as live.
+
+use crate::contact::{Contact, ForceModel, ForceParams, Probe};
+use crate::rig::calibration::{Calibration, Calibrator, ScopeInput};
+use crate::rig::transport::FrameContext;
+use crate::scope::filter::{InputFilter, OneEuroParams};
+use crate::scope::{Endoscope, ScopePose};
+use endobridge_protocol::{Message, RigSample, contact_flags, status};
+
+/// What the frame loop reads: the newest pose and what it touches.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct FramePose {
+    pub pose: ScopePose,
+    pub contact: Contact,
+    pub force_n: f64,
+    pub seq: u16,
+    pub device_us: u64,
+    pub input: ScopeInput,
+}
+
+/// Counts kept by the haptic path (the metrics).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct HapticStats {
+    pub samples: u64,
+    /// Samples answered in contact, and how many separate touches (rising edges) they were.
+    pub in_contact: u64,
+    pub touches: u64,
+    /// Samples answered with force inhibited (link starting or stale, or a rig fault).
+    pub inhibited: u64,
+    /// Samples whose status reported an emergency stop or motor fault.
+    pub rig_faults: u64,
+    pub max_force_n: f64,
+    pub max_depth_mm: f64,
+}
+
+pub struct HapticPath {
+    pub calibrator: Calibrator,
+    pub filter: InputFilter,
+    pub scope: Endoscope,
+    pub probe: Probe,
+    pub force: ForceModel,
+    pub stats: HapticStats,
+    pub last: Option<FramePose>,
+    was_in_contact: bool,
+    epoch: u64,
+}
+
+fn q15(x: f64) -> i16 {
+    (x.clamp(-1.0, 1.0) * 32767.0).round() as i16
+}
+
+impl HapticPath {
+    pub fn new(
+        calibration: Calibration,
+        filter: OneEuroParams,
+        scope: Endoscope,
+        probe: Probe,
+        force: ForceParams,
+    ) -> Self {
+        Self {
+            calibrator: Calibrator::new(calibration),
+            filter: InputFilter::new(filter),
+            scope,
+            probe,
+            force: ForceModel::new(force),
+            stats: HapticStats::default(),
+            last: None,
+            was_in_contact: false,
+            epoch: 0,
+        }
+    }
+
+    /// One sample: the answer for the rig and the pose for the frame loop.
+    pub fn sample(
+        &mut self,
+        seq: u16,
+        device_us: u64,
+        s: &RigSample,
+        link_allows_force: bool,
+    ) -> (endobridge_protocol::Contact, FramePose) {
+        let raw = self.calibrator.apply(s);
+        let input = self.filter.apply(device_us, raw);
+        let pose = self.scope.pose(&input);
+        let contact = self.probe.contact(&pose);
+        let fault = s.status & (status::EMERGENCY_STOP | status::MOTOR_FAULT) != 0;
+        let allowed = link_allows_force && !fault;
+        let force_n = self.force.force_n(device_us, contact.depth_mm, allowed);
+        let st = &mut self.stats;
+        st.samples += 1;
+        st.rig_faults += fault as u64;
+        st.inhibited += (!allowed) as u64;
+        if contact.in_contact {
+            st.in_contact += 1;
+            st.touches += (!self.was_in_contact) as u64;
+            st.max_depth_mm = st.max_depth_mm.max(contact.depth_mm);
+        }
+        st.max_force_n = st.max_force_n.max(force_n);
+        self.was_in_contact = contact.in_contact;
+        // the normal goes to the rig in the tip's frame: the motors act on the scope's axes
+        let n_tip = pose.world_from_tip.matrix3.transpose() * contact.normal_world;
+        let mut flags = 0;
+        if contact.in_contact {
+            flags |= contact_flags::IN_CONTACT;
+        }
+        if !allowed {
+            flags |= contact_flags::FORCE_INHIBITED;
+        }
+        let answer = endobridge_protocol::Contact {
+            answers_seq: seq,
+            flags,
+            depth_um: (contact.depth_mm * 1000.0)
+                .round()
+                .clamp(0.0, i32::MAX as f64) as i32,
+            normal_q15: [q15(n_tip.x), q15(n_tip.y), q15(n_tip.z)],
+            force_mn: (force_n * 1000.0).round().clamp(0.0, u32::MAX as f64) as u32,
+        };
+        let fp = FramePose {
+            pose,
+            contact,
+            force_n,
+            seq,
+            device_us,
+            input,
+        };
+        self.last = Some(fp);
+        (answer, fp)
+    }
+
+    /// The runner's callback: a `Contact` for every `RigSample`, nothing for other frames.
+    pub fn answer(&mut self, ctx: &FrameContext) -> Option<Message> {
+        let Message::RigSample(s) = ctx.frame.message else {
+            return None;
+        };
+        if ctx.epoch != self.epoch {
+            // the link went stale or was lost since the last sample: ramp in again
+            self.epoch = ctx.epoch;
+            self.force.reset();
+        }
+        let (c, _) = self.sample(
+            ctx.frame.header.seq,
+            ctx.frame.header.time_us,
+            &s,
+            ctx.force_allowed,
+        );
+        Some(Message::Contact(c))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::contact::{Method, Wall};
+    use crate::scope::ScopeProfile;
+    use glam::DVec3;
+
+    /// A straight tube of radius 10 along +Z (inward-facing), its centre line, and the path.
+    fn path() -> HapticPath {
+        let (seg, rings) = (64usize, 100usize);
+        let mut p = Vec::new();
+        for r in 0..=rings {
+            for s in 0..seg {
+                let a = std::f64::consts::TAU * s as f64 / seg as f64;
+                p.push(DVec3::new(10.0 * a.cos(), 10.0 * a.sin(), 5.0 * r as f64));
+            }
+        }
+        let id = |r: usize, s: usize| (r * seg + s % seg) as u32;
+        let mut t = Vec::new();
+        for r in 0..rings {
+            for s in 0..seg {
+                t.push([id(r, s), id(r + 1, s), id(r, s + 1)]);
+                t.push([id(r, s + 1), id(r + 1, s), id(r + 1, s + 1)]);
+            }
+        }
+        let line =
+            crate::scene::centerline::resample(&[DVec3::ZERO, DVec3::new(0.0, 0.0, 500.0)], 2.0);
+        let scope = Endoscope::new(ScopeProfile::default(), &line, None);
+        let probe = Probe::new(Wall::new(&p, &t).unwrap(), 4.5, Method::Candidates);
+        HapticPath::new(
+            Calibration::example(),
+            OneEuroParams::default(),
+            scope,
+            probe,
+            ForceParams::default(),
+        )
+    }
+
+    fn sample(lr_counts: i32, status: u16) -> RigSample {
+        RigSample {
+            insertion_counts: 20_000, // 200 mm
+            knob_lr_counts: lr_counts,
+            status,
+            ..Default::default()
+        }
+    }
+
+    #[test]
+    fn a_bend_into_the_wall_pushes_back_after_the_ramp() {
+        let mut h = path();
+        let (c, _) = h.sample(1, 0, &sample(0, 0), true);
+        assert_eq!(c.flags, 0);
+        assert_eq!(c.force_mn, 0);
+        // 40° left/right: the tip sphere reaches the wall
+        let mut last = c;
+        for k in 0..800u64 {
+            last = h
+                .sample(2 + k as u16, 1000 + k * 1000, &sample(700, 0), true)
+                .0;
+        }
+        assert_eq!(last.flags, contact_flags::IN_CONTACT);
+        assert!(last.depth_um > 0);
+        let expect_mn = (0.6 * last.depth_um as f64).round() as u32; // spring only at rest
+        assert!(
+            last.force_mn.abs_diff(expect_mn) <= 1,
+            "{} vs {expect_mn}",
+            last.force_mn
+        );
+        // bent toward +X of the tip: the wall pushes back toward −X, mostly
+        assert!(last.normal_q15[0] < -10_000, "{:?}", last.normal_q15);
+        assert_eq!(h.stats.touches, 1);
+    }
+
+    #[test]
+    fn stale_link_and_rig_faults_command_zero_force() {
+        let mut h = path();
+        for k in 0..800u64 {
+            h.sample(k as u16, k * 1000, &sample(700, 0), true);
+        }
+        let (c, _) = h.sample(900, 800_000, &sample(700, 0), false);
+        assert_eq!(c.force_mn, 0);
+        assert_eq!(
+            c.flags,
+            contact_flags::IN_CONTACT | contact_flags::FORCE_INHIBITED
+        );
+        assert!(c.depth_um > 0, "the contact is still reported");
+        for st in [status::EMERGENCY_STOP, status::MOTOR_FAULT] {
+            let (c, _) = h.sample(901, 900_000, &sample(700, st), true);
+            assert_eq!(c.force_mn, 0);
+            assert!(c.flags & contact_flags::FORCE_INHIBITED != 0);
+        }
+        assert_eq!(h.stats.rig_faults, 2);
+        // and back: from zero, up the ramp again
+        let (c, _) = h.sample(902, 1_000_000, &sample(700, 0), true);
+        assert_eq!(c.force_mn, 0);
+    }
+}

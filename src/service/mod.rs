@@ -1,0 +1,581 @@
+//! The daemon (`endobridge run --config FILE`): the scene loaded (or baked), the rig link with
+//! the haptic path inside its task, the newest pose published for the frame loop, systemd's
+//! notify protocol, metrics, and a graceful stop. Everything here is IO and wiring; what it
+//! computes lives in the pure modules.
+//!
+//! Threads: one tokio worker runs the rig task (decode → kinematics → contact → encode →
+//! write, no await in between but the write); the frame loop owns one OS thread and reads the
+//! newest [`haptic::FramePose`] from a `watch` channel. Without the renderer (the renderer
+//! issue) the frame loop is a stub that consumes poses and builds the tube curve the
+//! renderer will sweep.
+
+pub mod config;
+pub mod haptic;
+pub mod notify;
+pub mod replay;
+
+use crate::config::Scene;
+use crate::contact::{Probe, Wall};
+use crate::rig::calibration::Calibration;
+use crate::rig::link::{Backoff, LinkConfig};
+use crate::rig::transport::{
+    LinkProbe, LinkReport, SerialTransport, UdpTransport, run_link_probed,
+};
+use crate::scene::{self, BakedScene, cache};
+use crate::scope::Endoscope;
+use config::{DaemonConfig, TransportKind};
+use haptic::{FramePose, HapticPath, HapticStats};
+use notify::Notifier;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering::Relaxed};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+#[derive(Debug, thiserror::Error)]
+pub enum ServiceError {
+    #[error(transparent)]
+    Config(#[from] config::DaemonConfigError),
+    #[error(transparent)]
+    Scene(#[from] crate::config::ConfigError),
+    #[error(transparent)]
+    Bake(#[from] scene::BakeError),
+    #[error(transparent)]
+    Calibration(#[from] crate::rig::calibration::CalibrationError),
+    #[error("collision wall: {0}")]
+    Wall(#[from] crate::contact::WallError),
+    #[error("{0}")]
+    Other(String),
+}
+
+/// Start logging: to journald when systemd connected our output to it, else to stderr.
+pub fn init_logs() {
+    use tracing_subscriber::prelude::*;
+    let filter = tracing_subscriber::filter::LevelFilter::INFO;
+    if std::env::var_os("JOURNAL_STREAM").is_some()
+        && let Ok(j) = tracing_journald::layer()
+    {
+        let _ = tracing_subscriber::registry()
+            .with(j.with_syslog_identifier("endobridge".into()))
+            .with(filter)
+            .try_init();
+        return;
+    }
+    let _ = tracing_subscriber::fmt()
+        .with_writer(std::io::stderr)
+        .with_target(false)
+        .with_max_level(filter)
+        .try_init();
+}
+
+/// The scene a configuration names (not yet baked).
+pub fn scene_of(cfg: &DaemonConfig) -> Result<Scene, ServiceError> {
+    let s = &cfg.file.scene;
+    Ok(Scene::from_source(&s.source, s.triangles, &cfg.base_dir)?)
+}
+
+/// Load the cache when it matches the scene; bake (and write the cache) when it does not.
+/// Returns the scene and a line saying which happened.
+pub fn load_scene(
+    cfg: &DaemonConfig,
+    notifier: &Notifier,
+) -> Result<(BakedScene, String), ServiceError> {
+    let scene = scene_of(cfg)?;
+    let hash = scene::source_hash(&scene)?;
+    let cache_path = cfg.file.scene.cache.as_ref().map(|c| cfg.resolve(c));
+    if let Some(p) = &cache_path {
+        let t = Instant::now();
+        match cache::load(p, Some(hash)) {
+            Ok(b) => {
+                let line = format!(
+                    "scene {} ({} triangles) loaded from {} in {:.0} ms",
+                    b.meta.stats.source,
+                    b.triangles.len(),
+                    p.display(),
+                    t.elapsed().as_secs_f64() * 1e3
+                );
+                return Ok((b, line));
+            }
+            Err(e) => tracing::info!("{e}; baking the scene"),
+        }
+    }
+    struct Log<'a>(&'a Notifier);
+    impl scene::Progress for Log<'_> {
+        fn stage(&self, i: usize, name: &'static str) {
+            self.0.status(&format!(
+                "baking the scene: {name} ({}/{})",
+                i + 1,
+                scene::STAGES.len()
+            ));
+        }
+        fn done(&self, i: usize, name: &'static str, ms: f64) {
+            tracing::info!("bake {}/{} {name}: {ms:.0} ms", i + 1, scene::STAGES.len());
+        }
+    }
+    let t = Instant::now();
+    let baked = scene::bake(&scene, &Log(notifier))?;
+    let mut line = format!(
+        "scene {} ({} triangles) baked in {:.1} s",
+        baked.meta.stats.source,
+        baked.triangles.len(),
+        t.elapsed().as_secs_f64()
+    );
+    if let Some(p) = &cache_path {
+        match cache::save(p, &baked) {
+            Ok(()) => line.push_str(&format!("; cache written to {}", p.display())),
+            Err(e) => tracing::warn!("{e}; running without a cache"),
+        }
+    }
+    Ok((baked, line))
+}
+
+pub fn calibration_of(cfg: &DaemonConfig) -> Result<Calibration, ServiceError> {
+    Ok(match &cfg.file.rig.calibration {
+        Some(p) => Calibration::load(&cfg.resolve(p))?,
+        None => Calibration::example(),
+    })
+}
+
+/// The haptic path for a baked scene and a configuration.
+pub fn haptic_path(
+    cfg: &DaemonConfig,
+    baked: &BakedScene,
+    calibration: Calibration,
+) -> Result<HapticPath, ServiceError> {
+    let f = &cfg.file;
+    let scope = Endoscope::new(
+        f.scope,
+        &baked.meta.centerline,
+        baked.meta.stats.zline_position_mm,
+    );
+    let mut probe = Probe::new(
+        Wall::from_baked(baked)?,
+        f.scope.radius_mm,
+        f.contact.method,
+    );
+    probe.margin_mm = f.contact.margin_mm;
+    Ok(HapticPath::new(
+        calibration,
+        f.filter,
+        scope,
+        probe,
+        f.force,
+    ))
+}
+
+/// What `run` measured, for the exit report and the tests.
+#[derive(Clone, Debug, Default)]
+pub struct RunReport {
+    pub link: LinkReport,
+    pub haptic: HapticStats,
+    pub frames: u64,
+    pub stale_ms: u64,
+    pub uptime_s: f64,
+    pub recorded: Option<(std::path::PathBuf, u64)>,
+}
+
+/// One line per subject, for SIGUSR1, the periodic report and the exit.
+pub fn metrics_lines(
+    link: &LinkReport,
+    h: &HapticStats,
+    frames: u64,
+    stale_ms: u64,
+    uptime_s: f64,
+) -> Vec<String> {
+    let c = &link.counters;
+    vec![
+        format!(
+            "metrics: uptime {uptime_s:.1} s; rig {} samples ({:.0}/s), {} frames, {} decode errors ({} CRC), {} version errors, {} sequence gaps, {} stale events, {} reconnects, {stale_ms} ms not up",
+            c.samples,
+            c.samples as f64 / uptime_s.max(1e-9),
+            c.frames,
+            c.decode_errors,
+            c.crc_errors,
+            c.version_errors,
+            c.sequence_gaps,
+            c.stale_events,
+            c.reconnects
+        ),
+        format!("metrics: host latency {}", link.host_latency.summary()),
+        format!(
+            "metrics: contacts {} samples in contact ({} touches), deepest {:.2} mm, strongest {:.2} N, {} answers with force inhibited, {} rig faults",
+            h.in_contact, h.touches, h.max_depth_mm, h.max_force_n, h.inhibited, h.rig_faults
+        ),
+        format!(
+            "metrics: frames {frames} ({:.1}/s, stub frame loop: no renderer yet)",
+            frames as f64 / uptime_s.max(1e-9)
+        ),
+    ]
+}
+
+/// Options of one run beyond the configuration file.
+#[derive(Clone, Debug, Default)]
+pub struct RunOptions {
+    /// Stop after this long (tests, benches); None: until SIGTERM or SIGINT.
+    pub seconds: Option<f64>,
+    /// Override the configured serial device (tests and the simulator's pty).
+    pub device: Option<String>,
+}
+
+/// The frame loop until the renderer exists: at `frame_hz` it takes the newest pose and
+/// builds the tube curve a renderer would sweep, then counts the frame.
+fn frame_loop(
+    rx: tokio::sync::watch::Receiver<Option<FramePose>>,
+    scope: Endoscope,
+    frame_hz: f64,
+    frames: Arc<AtomicU64>,
+    stop: Arc<AtomicBool>,
+) {
+    let period = Duration::from_secs_f64(1.0 / frame_hz);
+    let mut next = Instant::now();
+    while !stop.load(Relaxed) {
+        let pose = *rx.borrow();
+        if let Some(p) = pose {
+            let tube = scope.tube(&p.pose, 2.0);
+            std::hint::black_box(tube);
+        }
+        frames.fetch_add(1, Relaxed);
+        next += period;
+        let now = Instant::now();
+        if next > now {
+            std::thread::sleep(next - now);
+        } else {
+            next = now; // fell behind: do not try to catch up with a burst
+        }
+    }
+}
+
+/// Run the daemon until SIGTERM/SIGINT (or `opts.seconds`). Returns what it measured.
+pub fn run(cfg: &DaemonConfig, opts: &RunOptions) -> Result<RunReport, ServiceError> {
+    let started = Instant::now();
+    let notifier = Notifier::from_env();
+    notifier.status("loading the scene");
+    let calibration = calibration_of(cfg)?;
+    let (baked, how) = load_scene(cfg, &notifier)?;
+    tracing::info!("{how}");
+    let t = Instant::now();
+    let haptic = haptic_path(cfg, &baked, calibration.clone())?;
+    tracing::info!(
+        "collision BVH over {} triangles built in {:.0} ms; contact by {:?}",
+        haptic.probe.wall.triangles(),
+        t.elapsed().as_secs_f64() * 1e3,
+        cfg.file.contact.method
+    );
+    let frame_scope = haptic.scope.clone();
+    let scene_hash = format!("{:016x}", baked.meta.input_hash);
+    drop(baked);
+
+    let recorder = match &cfg.file.service.record_dir {
+        Some(dir) => {
+            let dir = cfg.resolve(dir);
+            std::fs::create_dir_all(&dir).map_err(|e| {
+                ServiceError::Other(format!("{}: cannot create: {e}", dir.display()))
+            })?;
+            let stamp = std::time::SystemTime::now()
+                .duration_since(std::time::UNIX_EPOCH)
+                .map(|d| d.as_secs())
+                .unwrap_or(0);
+            let path = dir.join(format!("session-{stamp}-{}.mcap", std::process::id()));
+            let r = crate::session::Recorder::start(
+                &path,
+                &crate::session::SessionInfo {
+                    calibration_toml: toml::to_string(&calibration).unwrap_or_default(),
+                    scene_hash,
+                },
+                65_536,
+            )
+            .map_err(|e| ServiceError::Other(e.to_string()))?;
+            tracing::info!("recording the session to {}", path.display());
+            Some((r, path))
+        }
+        None => None,
+    };
+    let rec_handle = recorder.as_ref().map(|(r, _)| r.handle.clone());
+
+    let rig = &cfg.file.rig;
+    let link_cfg = LinkConfig {
+        stale_after_us: rig.stale_after_ms * 1000,
+        sample_rate_hz: rig.sample_rate_hz,
+        ..LinkConfig::default()
+    };
+    let backoff = Backoff::new(rig.reconnect_initial_ms, rig.reconnect_max_ms);
+    let (pose_tx, pose_rx) = tokio::sync::watch::channel(None::<FramePose>);
+    let haptic = Arc::new(Mutex::new(haptic));
+    let h2 = haptic.clone();
+    let answer = move |ctx: crate::rig::transport::FrameContext| {
+        let mut h = h2.lock().unwrap_or_else(|e| e.into_inner());
+        let reply = h.answer(&ctx);
+        if let (Some(_), Some(p)) = (&reply, h.last) {
+            pose_tx.send_replace(Some(p));
+        }
+        reply
+    };
+
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(1)
+        .thread_name("endobridge-rig")
+        .enable_all()
+        .build()
+        .map_err(|e| ServiceError::Other(format!("tokio runtime: {e}")))?;
+    let (stop_tx, stop_rx) = tokio::sync::watch::channel(false);
+    let probe = Arc::new(LinkProbe::default());
+    let p2 = probe.clone();
+    let link = {
+        let _guard = rt.enter();
+        match rig.transport {
+            TransportKind::Serial => {
+                let path = opts.device.clone().unwrap_or_else(|| rig.device.clone());
+                let baud = rig.baud;
+                rt.spawn(run_link_probed(
+                    move || {
+                        let p = path.clone();
+                        async move { SerialTransport::open(&p, baud) }
+                    },
+                    link_cfg,
+                    backoff,
+                    answer,
+                    stop_rx,
+                    rec_handle,
+                    p2,
+                ))
+            }
+            TransportKind::Udp => {
+                let bind: std::net::SocketAddr = rig
+                    .udp_bind
+                    .parse()
+                    .map_err(|e| ServiceError::Other(format!("[rig] udp_bind: {e}")))?;
+                let peer: std::net::SocketAddr = rig
+                    .udp_peer
+                    .parse()
+                    .map_err(|e| ServiceError::Other(format!("[rig] udp_peer: {e}")))?;
+                rt.spawn(run_link_probed(
+                    move || UdpTransport::connect(bind, peer),
+                    link_cfg,
+                    backoff,
+                    answer,
+                    stop_rx,
+                    rec_handle,
+                    p2,
+                ))
+            }
+            TransportKind::Can => {
+                let iface = rig.can.clone();
+                rt.spawn(run_link_probed(
+                    move || {
+                        let i = iface.clone();
+                        async move { crate::rig::can::CanTransport::open(&i) }
+                    },
+                    link_cfg,
+                    backoff,
+                    answer,
+                    stop_rx,
+                    rec_handle,
+                    p2,
+                ))
+            }
+        }
+    };
+
+    let frames = Arc::new(AtomicU64::new(0));
+    let frame_stop = Arc::new(AtomicBool::new(false));
+    let frame_thread = {
+        let (frames, stop, hz) = (
+            frames.clone(),
+            frame_stop.clone(),
+            cfg.file.service.frame_hz,
+        );
+        std::thread::Builder::new()
+            .name("endobridge-frame".into())
+            .spawn(move || frame_loop(pose_rx, frame_scope, hz, frames, stop))
+            .map_err(|e| ServiceError::Other(format!("frame thread: {e}")))?
+    };
+
+    notifier.ready(&format!("{how}; rig link starting"));
+    let metrics_every = cfg.file.service.metrics_every_s;
+    let deadline = opts
+        .seconds
+        .map(|s| tokio::time::Instant::now() + Duration::from_secs_f64(s));
+    let watchdog = notifier.watchdog_period();
+    let snapshot = |uptime: f64| {
+        let link = probe.snapshot.lock().map(|s| s.clone()).unwrap_or_default();
+        let h = haptic.lock().map(|h| h.stats).unwrap_or_default();
+        metrics_lines(
+            &link,
+            &h,
+            frames.load(Relaxed),
+            probe.stale_us.load(Relaxed) / 1000,
+            uptime,
+        )
+    };
+    rt.block_on(async {
+        use tokio::signal::unix::{SignalKind, signal};
+        let (Ok(mut term), Ok(mut int), Ok(mut usr1)) = (
+            signal(SignalKind::terminate()),
+            signal(SignalKind::interrupt()),
+            signal(SignalKind::user_defined1()),
+        ) else {
+            tracing::error!("cannot install signal handlers; stopping");
+            return;
+        };
+        // the watchdog is fed only while both loops move; STATUS= is refreshed with it
+        let beat = watchdog.map(|w| w / 2).unwrap_or(Duration::from_secs(1)).min(Duration::from_secs(1));
+        let mut tick = tokio::time::interval(beat);
+        let mut last = (probe.ticks.load(Relaxed), frames.load(Relaxed));
+        let mut last_metrics = Instant::now();
+        let mut last_samples = (0u64, Instant::now());
+        loop {
+            let until_deadline = async {
+                match deadline {
+                    Some(d) => tokio::time::sleep_until(d).await,
+                    None => std::future::pending().await,
+                }
+            };
+            tokio::select! {
+                _ = term.recv() => { tracing::info!("SIGTERM: stopping"); break; }
+                _ = int.recv() => { tracing::info!("SIGINT: stopping"); break; }
+                _ = until_deadline => break,
+                _ = usr1.recv() => {
+                    for l in snapshot(started.elapsed().as_secs_f64()) { println!("{l}"); }
+                }
+                _ = tick.tick() => {
+                    let now = (probe.ticks.load(Relaxed), frames.load(Relaxed));
+                    let alive = now.0 > last.0 && now.1 > last.1;
+                    if alive {
+                        notifier.watchdog();
+                    } else {
+                        tracing::warn!("a loop made no progress (rig ticks {} → {}, frames {} → {}): the watchdog is not fed", last.0, now.0, last.1, now.1);
+                    }
+                    last = now;
+                    let samples = probe.snapshot.lock().map(|s| s.counters.samples).unwrap_or(0);
+                    let rate = (samples.saturating_sub(last_samples.0)) as f64 / last_samples.1.elapsed().as_secs_f64().max(1e-3);
+                    last_samples = (samples, Instant::now());
+                    let link = probe.describe.lock().map(|d| d.clone()).unwrap_or_default();
+                    let h = haptic.lock().map(|h| h.stats).unwrap_or_default();
+                    let state = if probe.up.load(Relaxed) { "up" } else { "not up" };
+                    notifier.status(&format!("rig {state} on {link}: {rate:.0} samples/s, {} touches, {} samples in contact", h.touches, h.in_contact));
+                    if metrics_every > 0.0 && last_metrics.elapsed().as_secs_f64() >= metrics_every {
+                        last_metrics = Instant::now();
+                        for l in snapshot(started.elapsed().as_secs_f64()) { tracing::info!("{l}"); }
+                    }
+                }
+            }
+        }
+    });
+    notifier.stopping();
+    let _ = stop_tx.send(true);
+    let link_report = rt
+        .block_on(link)
+        .map_err(|e| ServiceError::Other(format!("the rig task failed: {e}")))?;
+    frame_stop.store(true, Relaxed);
+    let _ = frame_thread.join();
+    let recorded = match recorder {
+        Some((r, path)) => {
+            let n = r.finish().map_err(ServiceError::Other)?;
+            tracing::info!("recorded {n} events to {}", path.display());
+            Some((path, n))
+        }
+        None => None,
+    };
+    let report = RunReport {
+        haptic: haptic.lock().map(|h| h.stats).unwrap_or_default(),
+        link: link_report,
+        frames: frames.load(Relaxed),
+        stale_ms: probe.stale_us.load(Relaxed) / 1000,
+        uptime_s: started.elapsed().as_secs_f64(),
+        recorded,
+    };
+    Ok(report)
+}
+
+/// What `check-config` found: facts, warnings (the daemon will run) and errors (it will not).
+#[derive(Clone, Debug, Default)]
+pub struct CheckReport {
+    pub ok: Vec<String>,
+    pub warnings: Vec<String>,
+    pub errors: Vec<String>,
+}
+
+/// Validate a configuration file, its calibration and its scene without starting anything.
+/// Every problem is collected, not only the first.
+pub fn check_config(path: &std::path::Path) -> CheckReport {
+    let mut r = CheckReport::default();
+    let cfg = match DaemonConfig::load(path) {
+        Ok(c) => c,
+        Err(e) => {
+            r.errors.push(e.to_string());
+            return r;
+        }
+    };
+    r.ok.push(format!("{}: configuration valid", path.display()));
+    match calibration_of(&cfg) {
+        Ok(c) => r.ok.push(format!("calibration: {}", c.rig)),
+        Err(e) => r.errors.push(e.to_string()),
+    }
+    match scene_of(&cfg) {
+        Err(e) => r.errors.push(e.to_string()),
+        Ok(scene) => {
+            if scene.file.mesh.is_some() {
+                match scene::read_source(&scene) {
+                    Ok(src) => r.ok.push(format!(
+                        "scene: {} ({} triangles)",
+                        src.name,
+                        src.mesh.triangles.len()
+                    )),
+                    Err(e) => r.errors.push(format!("scene {}: {e}", scene.name)),
+                }
+            } else {
+                let n = scene.file.phantom.clone().unwrap_or_default().triangles;
+                r.ok.push(format!("scene: the built-in phantom ({n} triangles)"));
+            }
+            if let (Ok(hash), Some(c)) = (scene::source_hash(&scene), &cfg.file.scene.cache) {
+                let p = cfg.resolve(c);
+                if !p.exists() {
+                    r.warnings.push(format!(
+                        "cache {}: absent; the daemon bakes the scene at start",
+                        p.display()
+                    ));
+                    if p.parent()
+                        .is_some_and(|d| !d.as_os_str().is_empty() && !d.exists())
+                    {
+                        r.warnings.push(format!(
+                            "cache {}: its folder does not exist; the bake will not be kept",
+                            p.display()
+                        ));
+                    }
+                } else {
+                    match cache::load(&p, Some(hash)) {
+                        Ok(_) => {
+                            r.ok.push(format!("cache {}: matches the scene", p.display()))
+                        }
+                        Err(e) => r.warnings.push(format!("{e}; the daemon rebakes at start")),
+                    }
+                }
+            }
+        }
+    }
+    let rig = &cfg.file.rig;
+    match rig.transport {
+        TransportKind::Serial => {
+            if std::path::Path::new(&rig.device).exists() {
+                r.ok.push(format!("rig: serial {} @ {}", rig.device, rig.baud));
+            } else {
+                r.warnings.push(format!(
+                    "rig: {} does not exist now; the daemon waits for it",
+                    rig.device
+                ));
+            }
+        }
+        TransportKind::Udp => {
+            r.ok.push(format!("rig: udp {} ↔ {}", rig.udp_bind, rig.udp_peer))
+        }
+        TransportKind::Can => r.ok.push(format!("rig: CAN {}", rig.can)),
+    }
+    if let Some(d) = &cfg.file.service.record_dir {
+        let d = cfg.resolve(d);
+        if !d.exists() {
+            r.warnings.push(format!(
+                "record_dir {}: does not exist; the daemon creates it",
+                d.display()
+            ));
+        }
+    }
+    r
+}
