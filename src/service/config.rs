@@ -89,7 +89,7 @@ pub struct ContactSection {
 impl Default for ContactSection {
     fn default() -> Self {
         Self {
-            method: Method::Candidates,
+            method: Method::MaxDistance,
             margin_mm: 1.0,
         }
     }

@@ -86,7 +86,7 @@ pub fn load_scene(
         match cache::load(p, Some(hash)) {
             Ok(b) => {
                 let line = format!(
-                    "scene {} ({} triangles) loaded from {} in {:.0} ms",
+                    "scene {}: {} triangles, loaded from {} in {:.0} ms",
                     b.meta.stats.source,
                     b.triangles.len(),
                     p.display(),
@@ -113,7 +113,7 @@ pub fn load_scene(
     let t = Instant::now();
     let baked = scene::bake(&scene, &Log(notifier))?;
     let mut line = format!(
-        "scene {} ({} triangles) baked in {:.1} s",
+        "scene {}: {} triangles, baked in {:.1} s",
         baked.meta.stats.source,
         baked.triangles.len(),
         t.elapsed().as_secs_f64()

@@ -1,0 +1,400 @@
+//! The haptic path's figures (`cargo bench --bench haptic`), printed as the Markdown tables
+//! of docs/PERFORMANCE.md, with plots written to docs/:
+//!
+//! 1. the whole haptic path (decode, calibration, kinematics, contact, force, encode) per
+//!    sample on the 1M-triangle phantom, p50/p99/max, for each contact method and scenario;
+//! 2. contact accuracy against time: each method and parry3d's own `project_point` (the
+//!    peer) on a set of known contacts in front of, beside and behind the camera, with the
+//!    CPU twin of the thesis's GPU test (§4.6 whole buffer, §5.2 2×2 centre) for its misses;
+//! 3. the One-Euro filter: jitter removed against lag added.
+//!
+//! `cargo bench --bench haptic -- quick` runs on a 100k phantom (seconds, for a smoke test).
+
+use endobridge::contact::gpu_twin::{TwinCamera, centre_2x2_sees, whole_buffer_sees};
+use endobridge::contact::{Method, Probe, Wall};
+use endobridge::service::config::DaemonConfig;
+use endobridge::service::haptic::HapticPath;
+use endobridge_protocol::{Decoder, Frame, MAX_FRAME, Message, RigSample, encode};
+use glam::{DAffine3, DMat3, DVec3};
+use rand::{RngExt, SeedableRng};
+use std::time::Instant;
+
+fn quantiles(mut v: Vec<f64>) -> (f64, f64, f64, f64) {
+    v.sort_by(|a, b| a.total_cmp(b));
+    let q = |p: f64| v[((p * v.len() as f64).ceil() as usize).clamp(1, v.len()) - 1];
+    let mean = v.iter().sum::<f64>() / v.len() as f64;
+    (q(0.5), q(0.99), *v.last().unwrap(), mean)
+}
+
+fn frames_of(scenario: &str, max: usize) -> Vec<Vec<u8>> {
+    let s = endobridge_sim::builtin(scenario).expect("shipped scenario");
+    let n = s.sample_count().min(max);
+    let mut out = Vec::with_capacity(n);
+    let mut buf = [0u8; MAX_FRAME];
+    for i in 0..n {
+        let t = s.time_of(i);
+        let m = Message::RigSample(s.sample_at(t));
+        let k = encode(i as u16, (t * 1e6) as u64, &m, &mut buf).unwrap();
+        out.push(buf[..k].to_vec());
+    }
+    out
+}
+
+fn haptic_section(cfg: &DaemonConfig, baked: &endobridge::scene::BakedScene) {
+    println!(
+        "\n### Haptic path per sample ({} triangles)\n",
+        baked.triangles.len()
+    );
+    println!("| contact method | scenario | samples | in contact | p50 µs | p99 µs | max µs |");
+    println!("|---|---|---:|---:|---:|---:|---:|");
+    for method in [Method::MaxDistance, Method::Candidates, Method::Exact] {
+        let mut c = cfg.clone();
+        c.file.contact.method = method;
+        let mut h = endobridge::service::haptic_path(
+            &c,
+            baked,
+            endobridge::rig::calibration::Calibration::example(),
+        )
+        .unwrap();
+        for sc in ["intubation", "wall-push", "retroflexion"] {
+            let frames = frames_of(sc, 20_000);
+            let mut dec = Decoder::new();
+            let mut out = [0u8; MAX_FRAME];
+            let mut times = Vec::with_capacity(frames.len());
+            let before = h.stats.in_contact;
+            for f in &frames {
+                let t0 = Instant::now();
+                let mut got: Option<Frame> = None;
+                dec.push_slice(f, |r| got = r.ok());
+                let frame = got.expect("valid frame");
+                let ctx = endobridge::rig::transport::FrameContext {
+                    frame: &frame,
+                    now_us: 0,
+                    force_allowed: true,
+                    epoch: 0,
+                };
+                let reply = h.answer(&ctx).unwrap();
+                let k = encode(frame.header.seq, 0, &reply, &mut out).unwrap();
+                std::hint::black_box(&out[..k]);
+                times.push(t0.elapsed().as_nanos() as f64 / 1e3);
+            }
+            let (p50, p99, max, _) = quantiles(times);
+            println!(
+                "| {method:?} | {sc} | {} | {} | {p50:.2} | {p99:.2} | {max:.1} |",
+                frames.len(),
+                h.stats.in_contact - before
+            );
+        }
+    }
+}
+
+/// A known contact: a tip centre `r − δ` inside the wall at a wall point, and a camera
+/// looking toward the wall (front), along it (beside) or away from it (behind).
+struct Known {
+    tip: DAffine3,
+    class: usize,
+}
+
+fn known_contacts(
+    baked: &endobridge::scene::BakedScene,
+    wall: &Wall,
+    n: usize,
+    r: f64,
+) -> Vec<Known> {
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+    let mut out = Vec::new();
+    while out.len() < n * 4 {
+        let t = baked.triangles[rng.random_range(0..baked.triangles.len())];
+        let p = t.map(|i| glam::Vec3::from(baked.vertices[i as usize].position).as_dvec3());
+        let (u, v): (f64, f64) = (rng.random(), rng.random());
+        let (u, v) = if u + v > 1.0 {
+            (1.0 - u, 1.0 - v)
+        } else {
+            (u, v)
+        };
+        let q = p[0] + (p[1] - p[0]) * u + (p[2] - p[0]) * v;
+        let nrm = (p[1] - p[0]).cross(p[2] - p[0]).normalize_or_zero();
+        if nrm == DVec3::ZERO {
+            continue;
+        }
+        let class = out.len() % 4;
+        let delta: f64 = rng.random_range(0.2..2.0);
+        // "no contact" samples stand 0.5..3 mm beyond the radius
+        let centre = if class == 3 {
+            q + nrm * (r + 0.5 + 2.5 * delta / 2.0)
+        } else {
+            q + nrm * (r - delta)
+        };
+        // skip places where another wall is nearer than this one (narrow folds)
+        let Some(h) = wall.nearest(centre, Method::Exact, 100.0) else {
+            continue;
+        };
+        if class < 3 && (h.distance_mm - (r - delta)).abs() > 0.05 {
+            continue;
+        }
+        if class == 3 && h.distance_mm < r + 0.3 {
+            continue;
+        }
+        let side = endobridge::scope::frames::any_normal(nrm);
+        let view = match class {
+            0 | 3 => -nrm,
+            1 => side,
+            _ => nrm,
+        };
+        let x = endobridge::scope::frames::any_normal(view);
+        out.push(Known {
+            tip: DAffine3 {
+                matrix3: DMat3::from_cols(x, view.cross(x), view),
+                translation: centre,
+            },
+            class,
+        });
+    }
+    out
+}
+
+fn contact_section(baked: &endobridge::scene::BakedScene, per_class: usize, plot: bool) {
+    let r = 4.5;
+    let wall = Wall::from_baked(baked).unwrap();
+    let known = known_contacts(baked, &wall, per_class, r);
+    println!(
+        "\n### Contact accuracy against time ({} triangles, {} known contacts in each of front/beside/behind, {} places without contact; radius {r} mm)\n",
+        baked.triangles.len(),
+        per_class,
+        per_class
+    );
+    println!("| method | µs/query p50 | p99 | misses front | beside | behind | false contacts |");
+    println!("|---|---:|---:|---:|---:|---:|---:|");
+    use parry3d::query::PointQuery;
+    let mut rows: Vec<(String, f64, usize)> = Vec::new();
+    let mut run = |name: &str, f: &dyn Fn(DVec3, &DAffine3) -> bool| {
+        let mut times = Vec::new();
+        let mut miss = [0usize; 4];
+        for k in &known {
+            let t0 = Instant::now();
+            let hit = f(k.tip.translation, &k.tip);
+            times.push(t0.elapsed().as_nanos() as f64 / 1e3);
+            if hit != (k.class < 3) {
+                miss[k.class] += 1;
+            }
+        }
+        let (p50, p99, _, _) = quantiles(times);
+        println!(
+            "| {name} | {p50:.2} | {p99:.2} | {} | {} | {} | {} |",
+            miss[0], miss[1], miss[2], miss[3]
+        );
+        rows.push((name.into(), p50, miss[0] + miss[1] + miss[2] + miss[3]));
+    };
+    for m in [Method::Exact, Method::MaxDistance, Method::Candidates] {
+        run(&format!("ours: {m:?}"), &|p, _| {
+            wall.nearest(p, m, r + 1.0)
+                .is_some_and(|h| h.distance_mm < r)
+        });
+    }
+    let o = wall.origin();
+    run("peer: parry3d project_point", &|p, _| {
+        let proj =
+            wall.mesh()
+                .project_point(&parry3d::math::Pose::IDENTITY, (p - o).as_vec3(), false);
+        (proj.point - (p - o).as_vec3()).length() < r as f32
+    });
+    let cam = TwinCamera::default();
+    run(
+        "§4.6 whole buffer (CPU twin; GPU time pending the renderer)",
+        &|_, tip| whole_buffer_sees(&wall, &cam, tip, r, 16),
+    );
+    run(
+        "§5.2 2×2 centre (CPU twin; GPU time pending the renderer)",
+        &|_, tip| centre_2x2_sees(&wall, &cam, tip, r),
+    );
+    if plot {
+        plot_contact(&rows, known.len());
+    }
+    // the probe as the daemon uses it: four probes a sample
+    let probe = Probe::new(wall, r, Method::Candidates);
+    std::hint::black_box(&probe);
+}
+
+fn plot_contact(rows: &[(String, f64, usize)], total: usize) {
+    use plotters::prelude::*;
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/docs/contact.png");
+    let root = BitMapBackend::new(path, (900, 560)).into_drawing_area();
+    root.fill(&WHITE).unwrap();
+    let xmax = rows.iter().map(|r| r.1).fold(1.0, f64::max) * 3.0;
+    let mut chart = ChartBuilder::on(&root)
+        .caption(
+            "Contact: time per query against contacts missed (1M phantom)",
+            ("DejaVu Sans", 20),
+        )
+        .margin(20)
+        .x_label_area_size(45)
+        .y_label_area_size(60)
+        .build_cartesian_2d((0.05f64..xmax).log_scale(), 0.0f64..100.0)
+        .unwrap();
+    chart
+        .configure_mesh()
+        .x_desc("µs per query (CPU; log)")
+        .y_desc("% of known cases wrong")
+        .label_style(("DejaVu Sans", 14))
+        .draw()
+        .unwrap();
+    let colours = [BLUE, GREEN, CYAN, BLACK, RED, MAGENTA];
+    for (i, (name, t, miss)) in rows.iter().enumerate() {
+        let y = 100.0 * *miss as f64 / total as f64;
+        let c = colours[i % colours.len()];
+        chart
+            .draw_series([Circle::new((t.max(0.06), y), 7, c.filled())])
+            .unwrap()
+            .label(name.clone())
+            .legend(move |(x, y)| Circle::new((x + 8, y), 5, c.filled()));
+    }
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::UpperLeft)
+        .label_font(("DejaVu Sans", 13))
+        .background_style(WHITE.mix(0.9))
+        .border_style(BLACK)
+        .draw()
+        .unwrap();
+    root.present().unwrap();
+    println!("\n(plot: docs/contact.png)");
+}
+
+fn filter_section(plot: bool) {
+    use endobridge::scope::filter::{OneEuro, OneEuroParams};
+    // knob signal: 0.002 rad (2 counts) of Gaussian-ish encoder jitter at rest, then a 1 rad/s
+    // turn, at 1 kHz
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+    let n = 4000usize;
+    let truth: Vec<f64> = (0..n)
+        .map(|i| {
+            if i < 2000 {
+                0.0
+            } else {
+                (i - 2000) as f64 * 1e-3
+            }
+        })
+        .collect();
+    let noisy: Vec<f64> = truth
+        .iter()
+        .map(|x| {
+            let g: f64 = (0..4).map(|_| rng.random::<f64>() - 0.5).sum::<f64>() * 0.002 * 1.7;
+            x + g
+        })
+        .collect();
+    let rms = |a: &[f64], b: &[f64]| {
+        (a.iter().zip(b).map(|(x, y)| (x - y).powi(2)).sum::<f64>() / a.len() as f64).sqrt()
+    };
+    let raw_jitter = rms(&noisy[500..2000], &truth[500..2000]);
+    println!(
+        "\n### One-Euro filter: jitter removed against lag added (knob at rest, then turning at 1 rad/s; 1 kHz)\n"
+    );
+    println!(
+        "| min_cutoff_hz | beta | jitter at rest (mrad RMS) | removed | lag while turning (ms) | µs/sample |"
+    );
+    println!("|---:|---:|---:|---:|---:|---:|");
+    println!("| off | – | {:.3} | 0% | 0.0 | – |", raw_jitter * 1e3);
+    let mut pts = Vec::new();
+    for (mc, beta) in [
+        (20.0, 0.0),
+        (10.0, 0.0),
+        (5.0, 0.0),
+        (1.0, 0.0),
+        (5.0, 0.05),
+        (1.0, 0.05),
+        (1.0, 0.5),
+        (0.5, 1.0),
+    ] {
+        let p = OneEuroParams {
+            enabled: true,
+            min_cutoff_hz: mc,
+            beta,
+            d_cutoff_hz: 1.0,
+        };
+        let mut f = OneEuro::default();
+        let t0 = Instant::now();
+        let out: Vec<f64> = noisy
+            .iter()
+            .enumerate()
+            .map(|(i, x)| f.filter(&p, i as u64 * 1000, *x))
+            .collect();
+        let us = t0.elapsed().as_secs_f64() * 1e6 / n as f64;
+        let jitter = rms(&out[500..2000], &truth[500..2000]);
+        // lag: how far behind the ramp the output runs, in time (the ramp moves 1 mrad/ms)
+        let lag_ms = (3000..n).map(|i| truth[i] - out[i]).sum::<f64>() / (n - 3000) as f64 / 1e-3;
+        println!(
+            "| {mc} | {beta} | {:.3} | {:.0}% | {lag_ms:.1} | {us:.3} |",
+            jitter * 1e3,
+            100.0 * (1.0 - jitter / raw_jitter)
+        );
+        pts.push((
+            format!("{mc} Hz, β {beta}"),
+            lag_ms,
+            100.0 * (1.0 - jitter / raw_jitter),
+        ));
+    }
+    if plot {
+        use plotters::prelude::*;
+        let path = concat!(env!("CARGO_MANIFEST_DIR"), "/docs/filter.png");
+        let root = BitMapBackend::new(path, (900, 560)).into_drawing_area();
+        root.fill(&WHITE).unwrap();
+        let xmax = pts.iter().map(|p| p.1).fold(1.0, f64::max) * 1.15;
+        let mut chart = ChartBuilder::on(&root)
+            .caption(
+                "One-Euro filter: jitter removed against lag added",
+                ("DejaVu Sans", 20),
+            )
+            .margin(20)
+            .x_label_area_size(45)
+            .y_label_area_size(60)
+            .build_cartesian_2d(0.0f64..xmax, 0.0f64..100.0)
+            .unwrap();
+        chart
+            .configure_mesh()
+            .x_desc("lag while turning (ms)")
+            .y_desc("jitter removed at rest (%)")
+            .label_style(("DejaVu Sans", 14))
+            .draw()
+            .unwrap();
+        chart
+            .draw_series(
+                pts.iter()
+                    .map(|p| Circle::new((p.1, p.2), 6, BLUE.filled())),
+            )
+            .unwrap();
+        chart
+            .draw_series(
+                pts.iter()
+                    .map(|p| Text::new(p.0.clone(), (p.1, p.2 - 4.0), ("DejaVu Sans", 13))),
+            )
+            .unwrap();
+        root.present().unwrap();
+        println!("\n(plot: docs/filter.png)");
+    }
+}
+
+fn main() {
+    let quick = std::env::args().any(|a| a == "quick");
+    let triangles = if quick { 100_000 } else { 1_000_000 };
+    let mut cfg = DaemonConfig::builtin();
+    cfg.file.scene.triangles = Some(triangles);
+    let t = Instant::now();
+    let scene = endobridge::service::scene_of(&cfg).unwrap();
+    let baked = endobridge::scene::bake(&scene, &endobridge::scene::Silent).unwrap();
+    eprintln!(
+        "baked {} triangles in {:.1} s",
+        baked.triangles.len(),
+        t.elapsed().as_secs_f64()
+    );
+    let t = Instant::now();
+    let _ = Wall::from_baked(&baked).unwrap();
+    println!(
+        "collision BVH over {} triangles built in {:.0} ms",
+        baked.triangles.len(),
+        t.elapsed().as_secs_f64() * 1e3
+    );
+    haptic_section(&cfg, &baked);
+    contact_section(&baked, if quick { 50 } else { 300 }, !quick);
+    filter_section(!quick);
+    let _ = RigSample::default();
+}

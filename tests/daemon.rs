@@ -1,0 +1,507 @@
+//! The daemon end to end: `endobridge run` as the cabinet starts it (a config file, a fake
+//! systemd NOTIFY_SOCKET with a watchdog), a rig on a real pseudo-terminal played with the
+//! simulator's code, and SIGTERM at the end.
+//!
+//! 1. A recorded session (tests/fixtures/wall_push.bin) comes back as the same contacts live,
+//!    from an in-process replay of the same bytes, from the daemon's own MCAP recording
+//!    replayed by `endobridge replay`, and as the golden digest in
+//!    tests/fixtures/wall_push.contacts (`UPDATE_GOLDEN=1` rewrites it).
+//! 2. The same session over a bad cable (every fault of the simulator, and stalls longer than
+//!    the stale limit): nothing panics, the daemon's counters equal those of a replay of the
+//!    bytes that were sent, every stall is a stale event answered with zero force, and force
+//!    ramps in from zero after each.
+
+use endobridge::service::config::DaemonConfig;
+use endobridge::service::{self, notify::Notifier, replay};
+use endobridge_protocol::*;
+use std::io::{Read, Write};
+use std::os::unix::net::UnixDatagram;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+/// One pty test at a time (pty numbers are reused as soon as they are freed).
+static PTY_TESTS: Mutex<()> = Mutex::new(());
+
+fn fixture(name: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/fixtures")
+        .join(name)
+}
+
+struct Daemon {
+    child: Child,
+    notes: Arc<Mutex<Vec<String>>>,
+    dir: tempfile::TempDir,
+    config: PathBuf,
+    master: std::fs::File,
+    pty: String,
+}
+
+fn config_text(dir: &Path, stale_ms: u64) -> String {
+    format!(
+        "[scene]\nsource = \"phantom\"\ncache = \"{0}/scene.ebscene\"\ntriangles = 20000\n\n\
+         [rig]\ndevice = \"/dev/null-rig\"\nstale_after_ms = {stale_ms}\nreconnect_initial_ms = 20\n\n\
+         [service]\nframe_hz = 60.0\nrecord_dir = \"{0}/sessions\"\n",
+        dir.display()
+    )
+}
+
+impl Daemon {
+    fn start(stale_ms: u64) -> Daemon {
+        let dir = tempfile::tempdir().unwrap();
+        let config = dir.path().join("endobridge.toml");
+        std::fs::write(&config, config_text(dir.path(), stale_ms)).unwrap();
+        let sock_path = dir.path().join("notify.sock");
+        let sock = UnixDatagram::bind(&sock_path).unwrap();
+        sock.set_read_timeout(Some(Duration::from_millis(200)))
+            .unwrap();
+        let notes = Arc::new(Mutex::new(Vec::new()));
+        let n2 = notes.clone();
+        std::thread::spawn(move || {
+            let mut buf = [0u8; 4096];
+            loop {
+                match sock.recv(&mut buf) {
+                    Ok(n) => n2
+                        .lock()
+                        .unwrap()
+                        .push(String::from_utf8_lossy(&buf[..n]).into_owned()),
+                    Err(e)
+                        if e.kind() == std::io::ErrorKind::WouldBlock
+                            || e.kind() == std::io::ErrorKind::TimedOut =>
+                    {
+                        if Arc::strong_count(&n2) == 1 {
+                            return;
+                        }
+                    }
+                    Err(_) => return,
+                }
+            }
+        });
+        let (master, pty) = endobridge_sim::pty::open_pair().unwrap();
+        let child = Command::new(env!("CARGO_BIN_EXE_endobridge"))
+            .args(["run", "--config"])
+            .arg(&config)
+            .args(["--device", &pty])
+            .env("NOTIFY_SOCKET", &sock_path)
+            .env("WATCHDOG_USEC", "400000")
+            .env_remove("WATCHDOG_PID")
+            .env_remove("JOURNAL_STREAM")
+            .stdout(Stdio::piped())
+            .stderr(std::fs::File::create(dir.path().join("stderr.log")).unwrap())
+            .spawn()
+            .unwrap();
+        let d = Daemon {
+            child,
+            notes,
+            dir,
+            config,
+            master,
+            pty,
+        };
+        // READY=1 once the scene is loaded; then the link opens the pty by its path
+        d.wait_note(|n| n.contains("READY=1"), "READY=1");
+        let pty = d.pty.clone();
+        d.wait_note(
+            move |n| n.contains(&format!("on {pty} @")),
+            "a STATUS= naming the open pty",
+        );
+        d
+    }
+
+    fn wait_note(&self, f: impl Fn(&str) -> bool, what: &str) {
+        let t = Instant::now();
+        while t.elapsed() < Duration::from_secs(120) {
+            if self.notes.lock().unwrap().iter().any(|n| f(n)) {
+                return;
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        panic!(
+            "no {what} from the daemon; notes {:?}; stderr:\n{}",
+            self.notes.lock().unwrap(),
+            self.stderr()
+        );
+    }
+
+    fn stderr(&self) -> String {
+        std::fs::read_to_string(self.dir.path().join("stderr.log")).unwrap_or_default()
+    }
+
+    /// SIGTERM; the exit status and stdout.
+    fn stop(
+        mut self,
+    ) -> (
+        std::process::ExitStatus,
+        String,
+        Vec<String>,
+        String,
+        tempfile::TempDir,
+        PathBuf,
+    ) {
+        let ok = Command::new("kill")
+            .args(["-TERM", &self.child.id().to_string()])
+            .status()
+            .unwrap();
+        assert!(ok.success());
+        let t = Instant::now();
+        let status = loop {
+            if let Some(s) = self.child.try_wait().unwrap() {
+                break s;
+            }
+            assert!(
+                t.elapsed() < Duration::from_secs(20),
+                "the daemon did not stop on SIGTERM"
+            );
+            std::thread::sleep(Duration::from_millis(20));
+        };
+        let mut out = String::new();
+        self.child
+            .stdout
+            .take()
+            .unwrap()
+            .read_to_string(&mut out)
+            .unwrap();
+        std::thread::sleep(Duration::from_millis(300));
+        let notes = self.notes.lock().unwrap().clone();
+        let err = self.stderr();
+        (status, out, notes, err, self.dir, self.config)
+    }
+}
+
+/// Frames from the pty master until `stop` is set (a pty master reads EIO until its slave is
+/// open, and whenever it is closed again).
+fn reader(
+    master: std::fs::File,
+    stop: Arc<std::sync::atomic::AtomicBool>,
+) -> std::thread::JoinHandle<Vec<Frame>> {
+    use std::os::fd::AsRawFd;
+    // SAFETY: fcntl on a valid fd owned by `master`
+    unsafe {
+        let fl = libc_fcntl(master.as_raw_fd(), 3 /* F_GETFL */, 0);
+        libc_fcntl(
+            master.as_raw_fd(),
+            4,           /* F_SETFL */
+            fl | 0o4000, /* O_NONBLOCK */
+        );
+    }
+    std::thread::spawn(move || {
+        let mut master = master;
+        let mut dec = Decoder::new();
+        let mut frames = Vec::new();
+        let mut buf = [0u8; 4096];
+        while !stop.load(std::sync::atomic::Ordering::Relaxed) {
+            match master.read(&mut buf) {
+                Ok(n) if n > 0 => dec.push_slice(&buf[..n], |r| frames.extend(r.ok())),
+                _ => std::thread::sleep(Duration::from_micros(200)),
+            }
+        }
+        frames
+    })
+}
+
+unsafe extern "C" {
+    #[link_name = "fcntl"]
+    fn libc_fcntl(fd: i32, cmd: i32, arg: i32) -> i32;
+}
+
+fn contacts(frames: &[Frame]) -> Vec<Contact> {
+    frames
+        .iter()
+        .filter_map(|f| match f.message {
+            Message::Contact(c) => Some(c),
+            _ => None,
+        })
+        .collect()
+}
+
+fn wait_for(frames_seen: impl Fn() -> bool, secs: u64) {
+    let t = Instant::now();
+    while !frames_seen() && t.elapsed() < Duration::from_secs(secs) {
+        std::thread::sleep(Duration::from_millis(10));
+    }
+}
+
+/// The number after `key` in a metrics line ("... 12 decode errors ..." → key "decode errors").
+fn metric(out: &str, key: &str) -> u64 {
+    for line in out.lines().filter(|l| l.starts_with("metrics:")) {
+        let words: Vec<&str> = line
+            .split([' ', ',', '(', ')', ';'])
+            .filter(|w| !w.is_empty())
+            .collect();
+        let k: Vec<&str> = key.split(' ').collect();
+        for i in 1..words.len() {
+            if words[i..].starts_with(&k)
+                && let Ok(v) = words[i - 1].parse()
+            {
+                return v;
+            }
+        }
+    }
+    panic!("no `{key}` in the metrics:\n{out}");
+}
+
+#[test]
+fn a_recorded_session_gives_the_same_contacts_live_in_replay_and_from_the_recording() {
+    let _one = PTY_TESTS.lock().unwrap_or_else(|e| e.into_inner());
+    // a generous stale limit: this test is about determinism, not about a loaded CI machine
+    let d = Daemon::start(2000);
+    let chunks =
+        endobridge_sim::recording::chunks(fixture("wall_push.bin").to_str().unwrap(), 1000)
+            .unwrap();
+    let samples = chunks.len() - 1; // a Hello, then one sample per chunk
+    let stop = Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let rx = reader(d.master.try_clone().unwrap(), stop.clone());
+    let mut w = d.master.try_clone().unwrap();
+    // the simulator's recorded stream at 2 kHz
+    let t0 = Instant::now();
+    for (k, (_, bytes)) in chunks.iter().enumerate() {
+        w.write_all(bytes).unwrap();
+        let due = Duration::from_micros(k as u64 * 500);
+        if let Some(wait) = due.checked_sub(t0.elapsed()) {
+            std::thread::sleep(wait);
+        }
+    }
+    std::thread::sleep(Duration::from_millis(300));
+    // metrics on SIGUSR1 while running, and again at exit
+    let pid = d.child.id().to_string();
+    assert!(Command::new("kill").args(["-USR1", &pid]).status().unwrap().success());
+    std::thread::sleep(Duration::from_millis(300));
+    let (status, out, notes, err, dir, config) = d.stop();
+    assert_eq!(out.matches("metrics: uptime").count(), 2, "{out}");
+    stop.store(true, std::sync::atomic::Ordering::Relaxed);
+    let frames = rx.join().unwrap();
+    assert!(status.success(), "exit {status:?}\n{err}");
+    assert!(!err.contains("panicked"), "{err}");
+
+    let live = contacts(&frames);
+    // every sample answered, then the zero-force goodbye of SIGTERM
+    assert_eq!(live.len(), samples + 1, "{out}\n{err}");
+    let bye = live.last().unwrap();
+    assert_eq!(
+        (bye.force_mn, bye.flags & contact_flags::FORCE_INHIBITED),
+        (0, contact_flags::FORCE_INHIBITED)
+    );
+    let live = &live[..samples];
+    let touching = live
+        .iter()
+        .filter(|c| c.flags & contact_flags::IN_CONTACT != 0)
+        .count();
+    assert!(
+        touching > samples / 2,
+        "the wall push touches the wall: {touching} of {samples}"
+    );
+    assert!(live.iter().any(|c| c.force_mn > 1000), "and pushes back");
+    assert!(
+        live.iter().all(|c| c.force_mn <= 3000),
+        "never above max_force_n"
+    );
+    assert_eq!(metric(&out, "samples in contact") as usize, touching);
+
+    // the same bytes through the same code offline
+    let cfg = DaemonConfig::load(&config).unwrap();
+    let (baked, how) = service::load_scene(&cfg, &Notifier::default()).unwrap();
+    assert!(
+        how.contains("loaded from"),
+        "the daemon left its cache: {how}"
+    );
+    let mut h = service::haptic_path(&cfg, &baked, service::calibration_of(&cfg).unwrap()).unwrap();
+    let link = endobridge::rig::link::LinkConfig {
+        stale_after_us: 2_000_000,
+        ..Default::default()
+    };
+    let r = replay::replay(&chunks, link, &mut |ctx| h.answer(&ctx), false);
+    assert_eq!(
+        r.contacts, live,
+        "replay gives the contacts the live run gave"
+    );
+
+    // the daemon's own recording, replayed by the CLI, gives the same digest
+    let digest = format!("{:08x}", replay::contact_digest(live));
+    let session = std::fs::read_dir(dir.path().join("sessions"))
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .find(|p| p.extension().is_some_and(|e| e == "mcap"))
+        .expect("the daemon recorded the session");
+    let cli = Command::new(env!("CARGO_BIN_EXE_endobridge"))
+        .arg("replay")
+        .arg(&session)
+        .arg("--config")
+        .arg(&config)
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&cli.stdout);
+    assert!(
+        cli.status.success(),
+        "{text}{}",
+        String::from_utf8_lossy(&cli.stderr)
+    );
+    // the recording's replay also sends the goodbye-less answers: compare the answers' digest
+    let want = format!("contacts {} sent", samples);
+    assert!(text.contains(&want), "{text}");
+    assert!(
+        text.contains(&format!("contact digest {digest}")),
+        "want {digest}:\n{text}"
+    );
+
+    // and the golden
+    let golden = fixture("wall_push.contacts");
+    let line = format!("samples={samples} in_contact={touching} digest={digest}\n");
+    if std::env::var_os("UPDATE_GOLDEN").is_some() {
+        std::fs::write(&golden, &line).unwrap();
+    }
+    assert_eq!(
+        std::fs::read_to_string(&golden).unwrap(),
+        line,
+        "the contacts changed: if on purpose, UPDATE_GOLDEN=1"
+    );
+
+    // systemd saw the whole life: status while baking, ready, fed watchdog, stopping
+    let all = notes.join("\n");
+    assert!(all.contains("STATUS=baking the scene"), "{all}");
+    assert!(all.contains("READY=1"));
+    assert!(all.contains("WATCHDOG=1"));
+    assert!(all.contains("STOPPING=1"));
+    let ready = notes.iter().position(|n| n.contains("READY=1")).unwrap();
+    let baking = notes.iter().position(|n| n.contains("baking")).unwrap();
+    assert!(baking < ready, "READY=1 only after the scene is loaded");
+}
+
+#[test]
+fn a_rough_session_counts_every_fault_and_commands_zero_force_while_stale() {
+    let _one = PTY_TESTS.lock().unwrap_or_else(|e| e.into_inner());
+    let d = Daemon::start(50);
+    let sc = endobridge_sim::builtin("wall-push").unwrap();
+    let mut inj = endobridge_sim::FaultInjector::new(endobridge_sim::FaultConfig {
+        seed: 7,
+        bit_flip: 0.01,
+        drop_byte: 0.005,
+        garbage: 0.01,
+        duplicate: 0.005,
+        reorder: 0.005,
+        wrong_version: 0.004,
+        ..Default::default()
+    });
+    let stop = Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let rx = reader(d.master.try_clone().unwrap(), stop.clone());
+    let mut w = d.master.try_clone().unwrap();
+    let mut seq = Sequence::default();
+    let mut buf = [0u8; MAX_FRAME];
+    let mut sent: Vec<(u64, Vec<u8>)> = Vec::new();
+    let t0 = Instant::now();
+    let hello = Message::Hello(Hello {
+        device_id: 7,
+        firmware_version: 0x010000,
+        capabilities: caps::SERIAL | caps::FORCE_FEEDBACK,
+        max_rate_hz: 1000,
+    });
+    let n = encode(seq.next(), 0, &hello, &mut buf).unwrap();
+    w.write_all(&buf[..n]).unwrap();
+    sent.push((0, buf[..n].to_vec()));
+    // three stalls of 150 ms (the stale limit is 50 ms); remember the sample after each
+    let stall_before = [800usize, 1600, 2400];
+    let mut after_stall_seq = Vec::new();
+    let mut offset = Duration::ZERO;
+    for i in 0..3000usize {
+        if stall_before.contains(&i) {
+            std::thread::sleep(Duration::from_millis(150));
+            offset += Duration::from_millis(150);
+        }
+        let t = sc.time_of(i);
+        let s = seq.next();
+        if stall_before.contains(&i) {
+            after_stall_seq.push(s);
+        }
+        let n = encode(
+            s,
+            (t * 1e6) as u64 + offset.as_micros() as u64,
+            &Message::RigSample(sc.sample_at(t)),
+            &mut buf,
+        )
+        .unwrap();
+        let bytes = inj.process(&buf[..n]);
+        w.write_all(&bytes).unwrap();
+        sent.push((t0.elapsed().as_micros() as u64, bytes));
+        let due = Duration::from_millis(i as u64) + offset;
+        if let Some(wait) = due.checked_sub(t0.elapsed()) {
+            std::thread::sleep(wait);
+        }
+    }
+    let tail = inj.flush();
+    w.write_all(&tail).unwrap();
+    sent.push((t0.elapsed().as_micros() as u64, tail));
+    std::thread::sleep(Duration::from_millis(300));
+    let (status, out, _notes, err, _dir, config) = d.stop();
+    stop.store(true, std::sync::atomic::Ordering::Relaxed);
+    let frames = rx.join().unwrap();
+    assert!(status.success(), "exit {status:?}\n{err}");
+    assert!(!err.contains("panicked"), "{err}");
+
+    // the daemon counted what a replay of the sent bytes counts, and the faults were real
+    let cfg = DaemonConfig::load(&config).unwrap();
+    let (baked, _) = service::load_scene(&cfg, &Notifier::default()).unwrap();
+    let mut h = service::haptic_path(&cfg, &baked, service::calibration_of(&cfg).unwrap()).unwrap();
+    let link = endobridge::rig::link::LinkConfig {
+        stale_after_us: 50_000,
+        ..Default::default()
+    };
+    let r = replay::replay(&sent, link, &mut |ctx| h.answer(&ctx), false);
+    let c = inj.counters;
+    assert!(
+        c.bit_flips + c.dropped_bytes + c.garbage_bursts > 20 && c.wrong_versions > 0,
+        "{c:?}"
+    );
+    for (key, want) in [
+        ("frames", r.counters.frames),
+        ("decode errors", r.counters.decode_errors),
+        ("CRC", r.counters.crc_errors),
+        ("version errors", r.counters.version_errors),
+    ] {
+        assert_eq!(
+            metric(&out, key),
+            want,
+            "{key}: daemon against replay\n{out}"
+        );
+    }
+    assert!(r.counters.version_errors <= c.wrong_versions && r.counters.version_errors > 0);
+    assert!(
+        r.counters.decode_errors >= c.garbage_bursts / 2,
+        "{:?} vs {c:?}",
+        r.counters
+    );
+    // every stall went stale (a loaded machine may add one more, never fewer)
+    let stale = metric(&out, "stale events");
+    assert!((3..=4).contains(&stale), "stale events {stale}\n{out}");
+
+    // zero force while stale: for each stall a zero-force frame answering the last sample
+    // before it, and the first answer after it ramps in from zero
+    let live = contacts(&frames);
+    let inhibited_zero: Vec<&Contact> = live
+        .iter()
+        .filter(|c| c.flags & contact_flags::FORCE_INHIBITED != 0)
+        .collect();
+    assert!(
+        inhibited_zero.iter().all(|c| c.force_mn == 0),
+        "inhibited answers carry no force"
+    );
+    for s in &after_stall_seq {
+        if let Some(c) = live.iter().find(|c| c.answers_seq == *s) {
+            assert_eq!(
+                c.force_mn, 0,
+                "the first answer after a stall ramps in from zero: {c:?}"
+            );
+        }
+        let before = s.wrapping_sub(2);
+        assert!(
+            live.iter()
+                .any(|c| c.flags & contact_flags::FORCE_INHIBITED != 0
+                    && c.answers_seq.wrapping_sub(before) < 3),
+            "a zero-force frame was sent during the stall before seq {s}"
+        );
+    }
+    assert!(
+        live.iter().any(|c| c.force_mn > 500),
+        "force does come back after the stalls"
+    );
+}
