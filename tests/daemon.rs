@@ -266,7 +266,13 @@ fn a_recorded_session_gives_the_same_contacts_live_in_replay_and_from_the_record
     std::thread::sleep(Duration::from_millis(300));
     // metrics on SIGUSR1 while running, and again at exit
     let pid = d.child.id().to_string();
-    assert!(Command::new("kill").args(["-USR1", &pid]).status().unwrap().success());
+    assert!(
+        Command::new("kill")
+            .args(["-USR1", &pid])
+            .status()
+            .unwrap()
+            .success()
+    );
     std::thread::sleep(Duration::from_millis(300));
     let (status, out, notes, err, dir, config) = d.stop();
     assert_eq!(out.matches("metrics: uptime").count(), 2, "{out}");
@@ -504,4 +510,55 @@ fn a_rough_session_counts_every_fault_and_commands_zero_force_while_stale() {
         live.iter().any(|c| c.force_mn > 500),
         "force does come back after the stalls"
     );
+}
+
+#[test]
+fn check_config_names_every_problem_and_exits_non_zero() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = |text: &str| {
+        let p = dir.path().join("c.toml");
+        std::fs::write(&p, text).unwrap();
+        let o = Command::new(env!("CARGO_BIN_EXE_endobridge"))
+            .arg("check-config")
+            .arg(&p)
+            .output()
+            .unwrap();
+        (
+            o.status.code(),
+            String::from_utf8_lossy(&o.stdout).into_owned() + &String::from_utf8_lossy(&o.stderr),
+        )
+    };
+    // the shipped example is valid (its device and cache are absent here: warnings only)
+    let example = std::fs::read_to_string(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("systemd/endobridge.toml"),
+    )
+    .unwrap();
+    let (code, out) = run(&example);
+    assert_eq!(code, Some(0), "{out}");
+    assert!(
+        out.contains("warning  rig: /dev/endobridge-rig does not exist now"),
+        "{out}"
+    );
+    // two problems at once: both are named, and the exit status says so
+    let (code, out) =
+        run("[scene]\nsource = \"missing.off\"\n[rig]\ncalibration = \"nope.toml\"\n");
+    assert_eq!(code, Some(1), "{out}");
+    assert!(
+        out.contains("missing.off") && out.contains("no such file"),
+        "{out}"
+    );
+    assert!(out.contains("nope.toml"), "{out}");
+    assert!(out.contains("2 error(s)"), "{out}");
+    // a typo is an error with its line
+    let (code, out) = run("[force]\nmax_forse_n = 2.0\n");
+    assert_eq!(code, Some(1));
+    assert!(
+        out.contains("max_forse_n") && out.contains("line 2"),
+        "{out}"
+    );
+    // a calibration that is there but wrong
+    std::fs::write(dir.path().join("cal.toml"), "rig = \"x\"\n").unwrap();
+    let (code, out) = run("[rig]\ncalibration = \"cal.toml\"\n");
+    assert_eq!(code, Some(1), "{out}");
+    assert!(out.contains("cal.toml"), "{out}");
 }
