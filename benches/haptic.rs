@@ -224,7 +224,7 @@ fn plot_contact(rows: &[(String, f64, usize)], total: usize) {
     let mut chart = ChartBuilder::on(&root)
         .caption(
             "Contact: time per query against contacts missed (1M phantom)",
-            ("DejaVu Sans", 20),
+            ("sans-serif", 20),
         )
         .margin(20)
         .x_label_area_size(45)
@@ -235,7 +235,7 @@ fn plot_contact(rows: &[(String, f64, usize)], total: usize) {
         .configure_mesh()
         .x_desc("µs per query (CPU; log)")
         .y_desc("% of known cases wrong")
-        .label_style(("DejaVu Sans", 14))
+        .label_style(("sans-serif", 14))
         .draw()
         .unwrap();
     let colours = [BLUE, GREEN, CYAN, BLACK, RED, MAGENTA];
@@ -251,7 +251,7 @@ fn plot_contact(rows: &[(String, f64, usize)], total: usize) {
     chart
         .configure_series_labels()
         .position(SeriesLabelPosition::UpperLeft)
-        .label_font(("DejaVu Sans", 13))
+        .label_font(("sans-serif", 13))
         .background_style(WHITE.mix(0.9))
         .border_style(BLACK)
         .draw()
@@ -342,7 +342,7 @@ fn filter_section(plot: bool) {
         let mut chart = ChartBuilder::on(&root)
             .caption(
                 "One-Euro filter: jitter removed against lag added",
-                ("DejaVu Sans", 20),
+                ("sans-serif", 20),
             )
             .margin(20)
             .x_label_area_size(45)
@@ -353,7 +353,7 @@ fn filter_section(plot: bool) {
             .configure_mesh()
             .x_desc("lag while turning (ms)")
             .y_desc("jitter removed at rest (%)")
-            .label_style(("DejaVu Sans", 14))
+            .label_style(("sans-serif", 14))
             .draw()
             .unwrap();
         chart
@@ -365,7 +365,7 @@ fn filter_section(plot: bool) {
         chart
             .draw_series(
                 pts.iter()
-                    .map(|p| Text::new(p.0.clone(), (p.1, p.2 - 4.0), ("DejaVu Sans", 13))),
+                    .map(|p| Text::new(p.0.clone(), (p.1, p.2 - 4.0), ("sans-serif", 13))),
             )
             .unwrap();
         root.present().unwrap();
@@ -375,6 +375,16 @@ fn filter_section(plot: bool) {
 
 fn main() {
     let quick = std::env::args().any(|a| a == "quick");
+    if !quick {
+        const FONT: &str = "/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf";
+        let font: &'static [u8] = Box::leak(
+            std::fs::read(FONT)
+                .unwrap_or_else(|e| panic!("{FONT}: {e}: the plots need DejaVu Sans (apt-get install fonts-dejavu-core)"))
+                .into_boxed_slice(),
+        );
+        plotters::style::register_font("sans-serif", plotters::style::FontStyle::Normal, font)
+            .unwrap_or_else(|_| panic!("{FONT}: not a usable font"));
+    }
     let triangles = if quick { 100_000 } else { 1_000_000 };
     let mut cfg = DaemonConfig::builtin();
     cfg.file.scene.triangles = Some(triangles);

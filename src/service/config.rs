@@ -36,6 +36,7 @@ pub enum TransportKind {
     Serial,
     Udp,
     Can,
+    Hid,
 }
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -50,6 +51,9 @@ pub struct RigSection {
     pub udp_peer: String,
     /// CAN interface.
     pub can: String,
+    /// USB HID vendor and product id of the rig (the udev rule's).
+    pub hid_vendor: u16,
+    pub hid_product: u16,
     /// Calibration file; the example gastroscope rig when absent.
     pub calibration: Option<String>,
     /// No valid frame for this long and force goes to zero.
@@ -69,6 +73,8 @@ impl Default for RigSection {
             udp_bind: "0.0.0.0:9000".into(),
             udp_peer: "127.0.0.1:9001".into(),
             can: "can0".into(),
+            hid_vendor: 0x1209,
+            hid_product: 0x0001,
             calibration: None,
             stale_after_ms: 50,
             sample_rate_hz: 1000,

@@ -356,6 +356,18 @@ pub fn run(cfg: &DaemonConfig, opts: &RunOptions) -> Result<RunReport, ServiceEr
                     p2,
                 ))
             }
+            TransportKind::Hid => {
+                let (vid, pid) = (rig.hid_vendor, rig.hid_product);
+                rt.spawn(run_link_probed(
+                    move || async move { crate::rig::hid::HidTransport::open(vid, pid) },
+                    link_cfg,
+                    backoff,
+                    answer,
+                    stop_rx,
+                    rec_handle,
+                    p2,
+                ))
+            }
             TransportKind::Can => {
                 let iface = rig.can.clone();
                 rt.spawn(run_link_probed(
@@ -567,6 +579,10 @@ pub fn check_config(path: &std::path::Path) -> CheckReport {
             r.ok.push(format!("rig: udp {} ↔ {}", rig.udp_bind, rig.udp_peer))
         }
         TransportKind::Can => r.ok.push(format!("rig: CAN {}", rig.can)),
+        TransportKind::Hid => r.ok.push(format!(
+            "rig: USB HID {:04x}:{:04x}",
+            rig.hid_vendor, rig.hid_product
+        )),
     }
     if let Some(d) = &cfg.file.service.record_dir {
         let d = cfg.resolve(d);
