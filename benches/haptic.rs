@@ -13,8 +13,7 @@
 use endobridge::contact::gpu_twin::{TwinCamera, centre_2x2_sees, whole_buffer_sees};
 use endobridge::contact::{Method, Probe, Wall};
 use endobridge::service::config::DaemonConfig;
-use endobridge::service::haptic::HapticPath;
-use endobridge_protocol::{Decoder, Frame, MAX_FRAME, Message, RigSample, encode};
+use endobridge_protocol::{Decoder, Frame, MAX_FRAME, Message, encode};
 use glam::{DAffine3, DMat3, DVec3};
 use rand::{RngExt, SeedableRng};
 use std::time::Instant;
@@ -406,5 +405,4 @@ fn main() {
     haptic_section(&cfg, &baked);
     contact_section(&baked, if quick { 50 } else { 300 }, !quick);
     filter_section(!quick);
-    let _ = RigSample::default();
 }

@@ -393,6 +393,94 @@ fn replay(file: &Path, config: Option<&Path>, realtime: bool) -> Result<()> {
     Ok(())
 }
 
+/// The demo's second half: the shipped scenarios through the daemon's haptic path on the
+/// baked phantom, a table of what they touched, and a picture of the scope in each.
+fn demo_sessions(baked: &BakedScene, out: &Path, view: glam::Vec3) -> Result<()> {
+    use endobridge::preview::Overlay;
+    use endobridge::service::{self, config::DaemonConfig, replay};
+    let cfg = DaemonConfig::builtin();
+    let mut haptic = service::haptic_path(
+        &cfg,
+        baked,
+        endobridge::rig::calibration::Calibration::example(),
+    )?;
+    let mut overlays = Vec::new();
+    println!();
+    println!("scenario        samples  in contact  touches  deepest  strongest  haptic path p99");
+    let mut red = Vec::new();
+    for (name, rgb) in [
+        ("retroflexion", [255, 240, 60]),
+        ("intubation", [90, 230, 90]),
+        ("wall-push", [255, 150, 30]),
+    ] {
+        let Some(sc) = endobridge_sim::builtin(name) else {
+            continue;
+        };
+        let chunks = sc.chunks(usize::MAX);
+        haptic.stats = Default::default();
+        let mut times = endobridge_sim::LatencyHistogram::default();
+        let mut deepest: Option<endobridge::service::haptic::FramePose> = None;
+        let mut touches: Vec<glam::DVec3> = Vec::new();
+        let link = endobridge::rig::link::LinkConfig::default();
+        replay::replay(
+            &chunks,
+            link,
+            &mut |ctx| {
+                let t = std::time::Instant::now();
+                let r = haptic.answer(&ctx);
+                times.record(t.elapsed().as_micros() as u64);
+                if let Some(p) = haptic.last {
+                    // the moment worth drawing: deepest in the wall, most bent, furthest in
+                    let bent = |q: &endobridge::service::haptic::FramePose| {
+                        q.contact.depth_mm + q.pose.bend_rad + q.pose.insertion_mm * 1e-3
+                    };
+                    if deepest.as_ref().is_none_or(|d| bent(&p) > bent(d)) {
+                        deepest = Some(p);
+                    }
+                    if p.contact.in_contact && p.seq % 50 == 0 {
+                        touches.push(p.pose.tip_mm());
+                    }
+                }
+                r
+            },
+            false,
+        );
+        let h = haptic.stats;
+        println!(
+            "{name:<14} {:>8}  {:>10}  {:>7}  {:>5.1} mm  {:>7.2} N  {:>9} µs",
+            h.samples,
+            h.in_contact,
+            h.touches,
+            h.max_depth_mm,
+            h.max_force_n,
+            times.quantile(0.99).unwrap_or(0)
+        );
+        if let Some(p) = deepest {
+            let tube = haptic.scope.tube(&p.pose, 2.0);
+            overlays.push(Overlay {
+                points: tube.points,
+                rgb,
+                radius_px: 2,
+            });
+        }
+        red.extend(touches);
+    }
+    overlays.push(Overlay {
+        points: red,
+        rgb: [230, 30, 30],
+        radius_px: 3,
+    });
+    let pic = out.join("scope.png");
+    preview::render_with(baked, Colouring::Tissue, view, 900, 1200, &overlays)
+        .save(&pic)
+        .with_context(|| format!("{}: cannot write", pic.display()))?;
+    println!(
+        "scope picture     {} (the tube at each scenario's deepest or most bent moment: intubation green, wall push orange, retroflexion yellow; tip positions in contact red)",
+        pic.display()
+    );
+    Ok(())
+}
+
 fn run_daemon(config: &Path, device: Option<String>, seconds: Option<f64>) -> Result<()> {
     use endobridge::service::{self, RunOptions, config::DaemonConfig};
     let cfg = DaemonConfig::load(config)?;
@@ -431,7 +519,12 @@ fn check_config(file: &Path) -> Result<()> {
 
 fn main() -> Result<()> {
     let cli = Cli::parse();
-    endobridge::service::init_logs();
+    // the demo's table is for people: only warnings in between
+    endobridge::service::init_logs(if matches!(cli.command, Command::Demo { .. }) {
+        tracing::Level::WARN
+    } else {
+        tracing::Level::INFO
+    });
     match cli.command {
         Command::Rig {
             serial,
@@ -537,7 +630,8 @@ fn main() -> Result<()> {
                     .collect::<Vec<_>>()
                     .join(", ")
             );
-            println!("not yet           rig link, kinematics, contact, renderer: see README");
+            demo_sessions(&baked, &out, view)?;
+            println!("not yet           the renderer (the frame loop is a stub): see README");
         }
     }
     Ok(())

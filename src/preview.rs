@@ -25,12 +25,32 @@ fn patch_colour(p: u32) -> Vec3 {
 }
 
 /// Render `scene` seen along `view` (from outside), `width` × `height` pixels.
+/// A curve drawn over the picture, through the wall (the scope's tube, contact points).
+pub struct Overlay {
+    pub points: Vec<glam::DVec3>,
+    pub rgb: [u8; 3],
+    /// Half-width of the stroke in pixels.
+    pub radius_px: i64,
+}
+
 pub fn render(
     scene: &BakedScene,
     colouring: Colouring,
     view: Vec3,
     width: u32,
     height: u32,
+) -> image::RgbImage {
+    render_with(scene, colouring, view, width, height, &[])
+}
+
+/// [`render`] with curves drawn on top, after the centre line.
+pub fn render_with(
+    scene: &BakedScene,
+    colouring: Colouring,
+    view: Vec3,
+    width: u32,
+    height: u32,
+    overlays: &[Overlay],
 ) -> image::RgbImage {
     let view = view.try_normalize().unwrap_or(Vec3::NEG_Y);
     let (right, up) = {
@@ -131,14 +151,28 @@ pub fn render(
         }
     }
     // the centre line, drawn through the wall so it can be seen
-    for p in &scene.meta.centerline.points {
-        let q = to_px(p.as_vec3());
-        for dy in -1..=1 {
-            for dx in -1..=1 {
+    let mut dot = |q: Vec2, r: i64, rgb: [u8; 3]| {
+        for dy in -r..=r {
+            for dx in -r..=r {
                 let (x, y) = (q.x as i64 + dx, q.y as i64 + dy);
                 if x >= 0 && y >= 0 && (x as u32) < width && (y as u32) < height {
-                    img.put_pixel(x as u32, y as u32, image::Rgb([40, 220, 255]));
+                    img.put_pixel(x as u32, y as u32, image::Rgb(rgb));
                 }
+            }
+        }
+    };
+    for p in &scene.meta.centerline.points {
+        dot(to_px(p.as_vec3()), 1, [40, 220, 255]);
+    }
+    for o in overlays {
+        let px: Vec<Vec2> = o.points.iter().map(|p| to_px(p.as_vec3())).collect();
+        if px.len() == 1 {
+            dot(px[0], o.radius_px, o.rgb);
+        }
+        for w in px.windows(2) {
+            let n = (w[1] - w[0]).length().ceil().max(1.0) as usize;
+            for k in 0..=n {
+                dot(w[0].lerp(w[1], k as f32 / n as f32), o.radius_px, o.rgb);
             }
         }
     }

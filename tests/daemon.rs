@@ -216,13 +216,6 @@ fn contacts(frames: &[Frame]) -> Vec<Contact> {
         .collect()
 }
 
-fn wait_for(frames_seen: impl Fn() -> bool, secs: u64) {
-    let t = Instant::now();
-    while !frames_seen() && t.elapsed() < Duration::from_secs(secs) {
-        std::thread::sleep(Duration::from_millis(10));
-    }
-}
-
 /// The number after `key` in a metrics line ("... 12 decode errors ..." → key "decode errors").
 fn metric(out: &str, key: &str) -> u64 {
     for line in out.lines().filter(|l| l.starts_with("metrics:")) {

@@ -27,6 +27,17 @@ pub const SCENARIOS: [(&str, &str); 4] = [
     ("rough", include_str!("../scenarios/rough.toml")),
 ];
 
+/// The Hello the simulator sends (device 0x00514D00, firmware 1.0.0, up to 4 kHz).
+pub fn hello() -> endobridge_protocol::Message {
+    use endobridge_protocol::{Hello, Message, caps};
+    Message::Hello(Hello {
+        device_id: 0x0051_4D00,
+        firmware_version: 0x0001_0000,
+        capabilities: caps::SERIAL | caps::FORCE_FEEDBACK | caps::BUTTONS,
+        max_rate_hz: 4000,
+    })
+}
+
 /// A shipped scenario by name.
 pub fn builtin(name: &str) -> Option<Scenario> {
     SCENARIOS

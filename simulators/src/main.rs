@@ -293,14 +293,7 @@ fn spawn_reader(
 }
 
 /// The simulated rig introduces itself.
-fn hello() -> Message {
-    Message::Hello(Hello {
-        device_id: 0x0051_4D00,
-        firmware_version: 0x0001_0000,
-        capabilities: caps::SERIAL | caps::FORCE_FEEDBACK | caps::BUTTONS,
-        max_rate_hz: 4000,
-    })
-}
+use endobridge_sim::hello;
 
 fn main() -> Result<()> {
     let cli = Cli::parse();

@@ -134,6 +134,32 @@ impl Scenario {
     pub fn time_of(&self, n: usize) -> f64 {
         n as f64 / self.rate_hz as f64
     }
+
+    /// The clean stream a rig would send, as (µs, bytes) chunks: the simulator's Hello, then
+    /// one RigSample frame per sample (at most `max_samples`), at the scenario's rate. What
+    /// the daemon's replay, demo and benches feed in-process.
+    pub fn chunks(&self, max_samples: usize) -> Vec<(u64, Vec<u8>)> {
+        use endobridge_protocol::{MAX_FRAME, Message, Sequence, encode};
+        let mut seq = Sequence::default();
+        let mut buf = [0u8; MAX_FRAME];
+        let mut out = Vec::new();
+        if let Ok(k) = encode(seq.next(), 0, &crate::hello(), &mut buf) {
+            out.push((0, buf[..k].to_vec()));
+        }
+        for i in 0..self.sample_count().min(max_samples) {
+            let t = self.time_of(i);
+            let us = (t * 1e6) as u64;
+            if let Ok(k) = encode(
+                seq.next(),
+                us,
+                &Message::RigSample(self.sample_at(t)),
+                &mut buf,
+            ) {
+                out.push((us, buf[..k].to_vec()));
+            }
+        }
+        out
+    }
 }
 
 #[cfg(test)]

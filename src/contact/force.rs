@@ -172,7 +172,7 @@ mod tests {
             (800_000, 4.9),
         ] {
             let f = m.force_n(t, d, true);
-            assert!(f <= 3.0 && f >= 0.0, "{d} mm → {f} N");
+            assert!((0.0..=3.0).contains(&f), "{d} mm → {f} N");
         }
         assert_eq!(m.force_n(900_000, 100.0, true), 3.0);
     }

@@ -47,9 +47,9 @@ pub enum ServiceError {
 }
 
 /// Start logging: to journald when systemd connected our output to it, else to stderr.
-pub fn init_logs() {
+pub fn init_logs(level: tracing::Level) {
     use tracing_subscriber::prelude::*;
-    let filter = tracing_subscriber::filter::LevelFilter::INFO;
+    let filter = tracing_subscriber::filter::LevelFilter::from_level(level);
     if std::env::var_os("JOURNAL_STREAM").is_some()
         && let Ok(j) = tracing_journald::layer()
     {
