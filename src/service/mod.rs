@@ -206,6 +206,22 @@ pub fn metrics_lines(
     ]
 }
 
+/// The watchdog's rule: fed only when both the rig task and the frame loop moved since the
+/// last look (a hung haptic path or a hung renderer must get the daemon restarted).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Liveness {
+    last: Option<(u64, u64)>,
+}
+
+impl Liveness {
+    /// `rig_ticks` and `frames` are counters that only grow while their loop runs.
+    pub fn check(&mut self, rig_ticks: u64, frames: u64) -> bool {
+        let alive = self.last.is_none_or(|(r, f)| rig_ticks > r && frames > f);
+        self.last = Some((rig_ticks, frames));
+        alive
+    }
+}
+
 /// Options of one run beyond the configuration file.
 #[derive(Clone, Debug, Default)]
 pub struct RunOptions {
@@ -417,7 +433,8 @@ pub fn run(cfg: &DaemonConfig, opts: &RunOptions) -> Result<RunReport, ServiceEr
             uptime,
         )
     };
-    rt.block_on(async {
+    let mut link = link;
+    let link_died = rt.block_on(async {
         use tokio::signal::unix::{SignalKind, signal};
         let (Ok(mut term), Ok(mut int), Ok(mut usr1)) = (
             signal(SignalKind::terminate()),
@@ -425,12 +442,14 @@ pub fn run(cfg: &DaemonConfig, opts: &RunOptions) -> Result<RunReport, ServiceEr
             signal(SignalKind::user_defined1()),
         ) else {
             tracing::error!("cannot install signal handlers; stopping");
-            return;
+            return None;
         };
         // the watchdog is fed only while both loops move; STATUS= is refreshed with it
         let beat = watchdog.map(|w| w / 2).unwrap_or(Duration::from_secs(1)).min(Duration::from_secs(1));
         let mut tick = tokio::time::interval(beat);
-        let mut last = (probe.ticks.load(Relaxed), frames.load(Relaxed));
+        let mut liveness = Liveness::default();
+        liveness.check(probe.ticks.load(Relaxed), frames.load(Relaxed));
+        let mut link_died: Option<Result<LinkReport, tokio::task::JoinError>> = None;
         let mut last_metrics = Instant::now();
         let mut last_samples = (0u64, Instant::now());
         loop {
@@ -444,18 +463,22 @@ pub fn run(cfg: &DaemonConfig, opts: &RunOptions) -> Result<RunReport, ServiceEr
                 _ = term.recv() => { tracing::info!("SIGTERM: stopping"); break; }
                 _ = int.recv() => { tracing::info!("SIGINT: stopping"); break; }
                 _ = until_deadline => break,
+                r = &mut link, if link_died.is_none() => {
+                    // the rig task ended on its own: only a panic does that
+                    tracing::error!("the rig task stopped; stopping");
+                    link_died = Some(r);
+                    break;
+                }
                 _ = usr1.recv() => {
                     for l in snapshot(started.elapsed().as_secs_f64()) { println!("{l}"); }
                 }
                 _ = tick.tick() => {
-                    let now = (probe.ticks.load(Relaxed), frames.load(Relaxed));
-                    let alive = now.0 > last.0 && now.1 > last.1;
-                    if alive {
+                    let (ticks, f) = (probe.ticks.load(Relaxed), frames.load(Relaxed));
+                    if liveness.check(ticks, f) {
                         notifier.watchdog();
                     } else {
-                        tracing::warn!("a loop made no progress (rig ticks {} → {}, frames {} → {}): the watchdog is not fed", last.0, now.0, last.1, now.1);
+                        tracing::warn!("a loop made no progress (rig ticks {ticks}, frames {f}): the watchdog is not fed");
                     }
-                    last = now;
                     let samples = probe.snapshot.lock().map(|s| s.counters.samples).unwrap_or(0);
                     let rate = (samples.saturating_sub(last_samples.0)) as f64 / last_samples.1.elapsed().as_secs_f64().max(1e-3);
                     last_samples = (samples, Instant::now());
@@ -470,13 +493,21 @@ pub fn run(cfg: &DaemonConfig, opts: &RunOptions) -> Result<RunReport, ServiceEr
                 }
             }
         }
+        link_died
     });
     notifier.stopping();
     let _ = stop_tx.send(true);
+    frame_stop.store(true, Relaxed);
+    if let Some(r) = link_died {
+        let _ = frame_thread.join();
+        return Err(ServiceError::Other(match r {
+            Err(e) => format!("the rig task failed: {e}"),
+            Ok(_) => "the rig task stopped on its own".into(),
+        }));
+    }
     let link_report = rt
         .block_on(link)
         .map_err(|e| ServiceError::Other(format!("the rig task failed: {e}")))?;
-    frame_stop.store(true, Relaxed);
     let _ = frame_thread.join();
     let recorded = match recorder {
         Some((r, path)) => {
@@ -594,4 +625,20 @@ pub fn check_config(path: &std::path::Path) -> CheckReport {
         }
     }
     r
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_watchdog_is_fed_only_while_both_loops_move() {
+        let mut l = Liveness::default();
+        assert!(l.check(0, 0), "the first look has nothing to compare");
+        assert!(l.check(5, 3));
+        assert!(!l.check(5, 4), "the rig task stood still");
+        assert!(!l.check(9, 4), "the frame loop stood still");
+        assert!(l.check(10, 5));
+        assert!(!l.check(10, 5));
+    }
 }
