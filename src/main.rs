@@ -201,7 +201,7 @@ fn serve_rig(
 ) -> Result<()> {
     use endobridge::rig::calibration::{Calibration, Calibrator};
     use endobridge::rig::link::{Backoff, LinkConfig};
-    use endobridge::rig::transport::{FrameContext, SerialTransport, UdpTransport, run_link};
+    use endobridge::rig::transport::FrameContext;
     use endobridge_protocol::{Contact, Message, contact_flags};
     let cal = match &calibration {
         Some(p) => Calibration::load(p)?,
@@ -247,50 +247,36 @@ fn serve_rig(
         }
         let _ = stop_tx.send(true);
     });
-    let cfg = LinkConfig::default();
-    let backoff = Backoff::new(50, 2000);
-    let link = match (serial, udp, peer) {
-        _ if can.is_some() => {
-            let iface = can.clone().unwrap_or_default();
-            rt.spawn(run_link(
-                move || {
-                    let i = iface.clone();
-                    async move { endobridge::rig::can::CanTransport::open(&i) }
-                },
-                cfg,
-                backoff,
-                answer,
-                stop_rx,
-                handle.clone(),
-            ))
+    use endobridge::service::config::{RigSection, TransportKind};
+    let mut rig = RigSection::default();
+    match (serial, udp, peer, can) {
+        (_, _, _, Some(iface)) => {
+            rig.transport = TransportKind::Can;
+            rig.can = iface;
         }
-        (Some(path), _, _) => rt.spawn(run_link(
-            move || {
-                let p = path.clone();
-                async move { SerialTransport::open(&p, baud) }
-            },
-            cfg,
-            backoff,
-            answer,
-            stop_rx,
-            handle.clone(),
-        )),
-        (None, Some(local), Some(peer)) => {
-            let (l, p): (std::net::SocketAddr, std::net::SocketAddr) = (
-                local.parse().context("--udp")?,
-                peer.parse().context("--peer")?,
-            );
-            rt.spawn(run_link(
-                move || UdpTransport::connect(l, p),
-                cfg,
-                backoff,
-                answer,
-                stop_rx,
-                handle.clone(),
-            ))
+        (Some(path), _, _, None) => {
+            rig.device = path;
+            rig.baud = baud;
+        }
+        (None, Some(local), Some(peer), None) => {
+            rig.transport = TransportKind::Udp;
+            (rig.udp_bind, rig.udp_peer) = (local, peer);
         }
         _ => bail!("say where the rig is: --serial PATH, --udp ADDR --peer ADDR, or --can IFACE"),
-    };
+    }
+    let link = endobridge::service::spawn_link(
+        &rt,
+        &rig,
+        None,
+        endobridge::service::LinkParts {
+            config: LinkConfig::default(),
+            backoff: Backoff::new(rig.reconnect_initial_ms, rig.reconnect_max_ms),
+            answer,
+            stop: stop_rx,
+            recorder: handle.clone(),
+            probe: Default::default(),
+        },
+    )?;
     let report = rt.block_on(link)?;
     if let (Some(r), Some(p)) = (recorder, &record) {
         let dropped = r.handle.dropped();

@@ -469,10 +469,10 @@ fn a_rough_session_counts_every_fault_and_commands_zero_force_while_stale() {
         "{:?} vs {c:?}",
         r.counters
     );
-    // every stall went stale (a loaded machine may add one more, never fewer)
+    // every stall went stale, and so did the end of the session before SIGTERM; a loaded
+    // machine that starves the daemon for 50 ms adds more, never fewer
     let stale = metric(&out, "stale events");
-    assert!((3..=4).contains(&stale), "stale events {stale}\n{out}");
-
+    assert!(stale >= 4, "stale events {stale}\n{out}");
     // zero force while stale: for each stall a zero-force frame answering the last sample
     // before it, and the first answer after it ramps in from zero
     let live = contacts(&frames);

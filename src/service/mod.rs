@@ -231,6 +231,71 @@ pub struct RunOptions {
     pub device: Option<String>,
 }
 
+/// Everything a rig link task needs but its transport.
+pub struct LinkParts<H> {
+    pub config: LinkConfig,
+    pub backoff: Backoff,
+    pub answer: H,
+    pub stop: tokio::sync::watch::Receiver<bool>,
+    pub recorder: Option<crate::session::RecorderHandle>,
+    pub probe: Arc<LinkProbe>,
+}
+
+/// Spawn the rig link task on the transport `rig` names (`device` overrides the serial
+/// device): the daemon's and `endobridge rig`'s one way to open a rig.
+pub fn spawn_link<H>(
+    rt: &tokio::runtime::Runtime,
+    rig: &config::RigSection,
+    device: Option<String>,
+    p: LinkParts<H>,
+) -> Result<tokio::task::JoinHandle<LinkReport>, ServiceError>
+where
+    H: FnMut(crate::rig::transport::FrameContext) -> Option<endobridge_protocol::Message>
+        + Send
+        + 'static,
+{
+    // one spawn per transport type (the trait's futures are Send only per concrete type)
+    macro_rules! spawn {
+        ($open:expr) => {
+            rt.spawn(run_link_probed(
+                $open, p.config, p.backoff, p.answer, p.stop, p.recorder, p.probe,
+            ))
+        };
+    }
+    let addr = |k: &str, v: &str| -> Result<std::net::SocketAddr, ServiceError> {
+        v.parse()
+            .map_err(|e| ServiceError::Other(format!("[rig] {k} = {v:?}: {e} (want ip:port)")))
+    };
+    Ok(match rig.transport {
+        TransportKind::Serial => {
+            let path = device.unwrap_or_else(|| rig.device.clone());
+            let baud = rig.baud;
+            spawn!(move || {
+                let p = path.clone();
+                async move { SerialTransport::open(&p, baud) }
+            })
+        }
+        TransportKind::Udp => {
+            let (bind, peer) = (
+                addr("udp_bind", &rig.udp_bind)?,
+                addr("udp_peer", &rig.udp_peer)?,
+            );
+            spawn!(move || UdpTransport::connect(bind, peer))
+        }
+        TransportKind::Hid => {
+            let (vid, pid) = (rig.hid_vendor, rig.hid_product);
+            spawn!(move || async move { crate::rig::hid::HidTransport::open(vid, pid) })
+        }
+        TransportKind::Can => {
+            let iface = rig.can.clone();
+            spawn!(move || {
+                let i = iface.clone();
+                async move { crate::rig::can::CanTransport::open(&i) }
+            })
+        }
+    })
+}
+
 /// The frame loop until the renderer exists: at `frame_hz` it takes the newest pose and
 /// builds the tube curve a renderer would sweep, then counts the frame.
 fn frame_loop(
@@ -334,73 +399,19 @@ pub fn run(cfg: &DaemonConfig, opts: &RunOptions) -> Result<RunReport, ServiceEr
     let (stop_tx, stop_rx) = tokio::sync::watch::channel(false);
     let probe = Arc::new(LinkProbe::default());
     let p2 = probe.clone();
-    let link = {
-        let _guard = rt.enter();
-        match rig.transport {
-            TransportKind::Serial => {
-                let path = opts.device.clone().unwrap_or_else(|| rig.device.clone());
-                let baud = rig.baud;
-                rt.spawn(run_link_probed(
-                    move || {
-                        let p = path.clone();
-                        async move { SerialTransport::open(&p, baud) }
-                    },
-                    link_cfg,
-                    backoff,
-                    answer,
-                    stop_rx,
-                    rec_handle,
-                    p2,
-                ))
-            }
-            TransportKind::Udp => {
-                let bind: std::net::SocketAddr = rig
-                    .udp_bind
-                    .parse()
-                    .map_err(|e| ServiceError::Other(format!("[rig] udp_bind: {e}")))?;
-                let peer: std::net::SocketAddr = rig
-                    .udp_peer
-                    .parse()
-                    .map_err(|e| ServiceError::Other(format!("[rig] udp_peer: {e}")))?;
-                rt.spawn(run_link_probed(
-                    move || UdpTransport::connect(bind, peer),
-                    link_cfg,
-                    backoff,
-                    answer,
-                    stop_rx,
-                    rec_handle,
-                    p2,
-                ))
-            }
-            TransportKind::Hid => {
-                let (vid, pid) = (rig.hid_vendor, rig.hid_product);
-                rt.spawn(run_link_probed(
-                    move || async move { crate::rig::hid::HidTransport::open(vid, pid) },
-                    link_cfg,
-                    backoff,
-                    answer,
-                    stop_rx,
-                    rec_handle,
-                    p2,
-                ))
-            }
-            TransportKind::Can => {
-                let iface = rig.can.clone();
-                rt.spawn(run_link_probed(
-                    move || {
-                        let i = iface.clone();
-                        async move { crate::rig::can::CanTransport::open(&i) }
-                    },
-                    link_cfg,
-                    backoff,
-                    answer,
-                    stop_rx,
-                    rec_handle,
-                    p2,
-                ))
-            }
-        }
-    };
+    let link = spawn_link(
+        &rt,
+        rig,
+        opts.device.clone(),
+        LinkParts {
+            config: link_cfg,
+            backoff,
+            answer,
+            stop: stop_rx,
+            recorder: rec_handle,
+            probe: p2,
+        },
+    )?;
 
     let frames = Arc::new(AtomicU64::new(0));
     let frame_stop = Arc::new(AtomicBool::new(false));
