@@ -14,6 +14,7 @@
 pub mod config;
 pub mod contact;
 pub mod preview;
+pub mod render;
 pub mod rig;
 pub mod scene;
 pub mod scope;

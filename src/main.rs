@@ -60,6 +60,35 @@ enum Command {
         #[arg(long)]
         seconds: Option<f64>,
     },
+    /// Render what the scope camera sees at one pose, headless, to a PNG.
+    Render {
+        /// A scene file, a mesh, a baked cache (.ebscene) or `phantom`.
+        #[arg(long, default_value = "phantom")]
+        scene: String,
+        /// Phantom size (for `phantom`).
+        #[arg(long)]
+        triangles: Option<usize>,
+        /// Insertion depth along the centre line.
+        #[arg(long, default_value_t = 100.0)]
+        insertion_mm: f64,
+        #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
+        roll_deg: f64,
+        /// Up/down knob (up positive; limits up 210°, down 90°).
+        #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
+        ud_deg: f64,
+        /// Left/right knob (right positive; limits ±100°).
+        #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
+        lr_deg: f64,
+        #[arg(long, default_value_t = 640)]
+        width: u32,
+        #[arg(long, default_value_t = 512)]
+        height: u32,
+        /// How red-out is decided: whole-buffer (§4.6), centre2x2 (§5.2) or cpu (contact).
+        #[arg(long, default_value = "whole-buffer")]
+        redout: String,
+        #[arg(long, default_value = "frame.png")]
+        out: PathBuf,
+    },
     /// Validate a daemon configuration, its calibration and its scene; exit 1 on errors.
     CheckConfig { file: PathBuf },
     /// Replay a recorded session (MCAP, or a raw .bin stream at 1 kHz) through the real
@@ -467,6 +496,58 @@ fn demo_sessions(baked: &BakedScene, out: &Path, view: glam::Vec3) -> Result<()>
     Ok(())
 }
 
+fn render_one(
+    scene: &str,
+    triangles: Option<usize>,
+    input: endobridge::rig::calibration::ScopeInput,
+    (width, height): (u32, u32),
+    redout: &str,
+    out: &Path,
+) -> Result<()> {
+    use endobridge::render::{RedoutSource, RenderOptions, Renderer};
+    let redout: RedoutSource = serde_json::from_value(serde_json::Value::String(redout.into()))
+        .map_err(|_| anyhow::anyhow!("--redout {redout}: give whole-buffer, centre2x2 or cpu"))?;
+    let baked = if scene.ends_with(".ebscene") {
+        cache::load(Path::new(scene), None)?
+    } else {
+        run_bake(&scene_for(scene, triangles)?)?
+    };
+    let cfg = endobridge::service::config::DaemonConfig::builtin();
+    let mut haptic = endobridge::service::haptic_path(
+        &cfg,
+        &baked,
+        endobridge::rig::calibration::Calibration::example(),
+    )?;
+    let pose = haptic.scope.pose(&input);
+    let contact = haptic.probe.contact(&pose);
+    let mut r = Renderer::new(
+        &baked,
+        RenderOptions {
+            width,
+            height,
+            redout,
+            ..Default::default()
+        },
+    )?;
+    let f = r.render(&pose.world_from_tip, contact.in_contact)?;
+    f.image
+        .save(out)
+        .with_context(|| format!("{}: cannot write", out.display()))?;
+    println!(
+        "rendered {width}×{height} on {} in {:.1} ms{}; tip at {:.1} mm, {} ; wrote {}",
+        r.adapter,
+        f.ms,
+        if f.redout { " (red-out)" } else { "" },
+        pose.insertion_mm,
+        match contact.tip_distance_mm {
+            Some(d) => format!("wall {d:.1} mm from the tip centre"),
+            None => "no wall within reach".into(),
+        },
+        out.display()
+    );
+    Ok(())
+}
+
 fn run_daemon(config: &Path, device: Option<String>, seconds: Option<f64>) -> Result<()> {
     use endobridge::service::{self, RunOptions, config::DaemonConfig};
     let cfg = DaemonConfig::load(config)?;
@@ -533,6 +614,31 @@ fn main() -> Result<()> {
             seconds,
         } => run_daemon(&config, device, seconds)?,
         Command::CheckConfig { file } => check_config(&file)?,
+        Command::Render {
+            scene,
+            triangles,
+            insertion_mm,
+            roll_deg,
+            ud_deg,
+            lr_deg,
+            width,
+            height,
+            redout,
+            out,
+        } => render_one(
+            &scene,
+            triangles,
+            endobridge::rig::calibration::ScopeInput {
+                insertion_mm,
+                roll_rad: roll_deg.to_radians(),
+                bend_ud_rad: ud_deg.to_radians(),
+                bend_lr_rad: lr_deg.to_radians(),
+                buttons: 0,
+            },
+            (width, height),
+            &redout,
+            &out,
+        )?,
         Command::Bake {
             input,
             out,

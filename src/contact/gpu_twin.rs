@@ -30,12 +30,13 @@ impl Default for TwinCamera {
 }
 
 impl TwinCamera {
-    /// The unit ray through the centre of pixel (i, j) in the world, looking along the tip's +Z.
+    /// The unit ray through the centre of pixel (i, j) (row j from the top) in the world: the
+    /// tip frame's +X is the image's right, +Y its down, +Z the view.
     fn ray(&self, world_from_tip: &DAffine3, i: f64, j: f64) -> DVec3 {
         let tx = (self.fov_x_deg.to_radians() / 2.0).tan();
         let ty = tx * self.height as f64 / self.width as f64;
         let x = (2.0 * (i + 0.5) / self.width as f64 - 1.0) * tx;
-        let y = (1.0 - 2.0 * (j + 0.5) / self.height as f64) * ty;
+        let y = (2.0 * (j + 0.5) / self.height as f64 - 1.0) * ty;
         (world_from_tip.matrix3 * DVec3::new(x, y, 1.0)).normalize()
     }
 }

@@ -90,8 +90,9 @@ pub const HEAD_PROBES: [f64; 4] = [0.25, 0.5, 0.75, 1.0];
 /// Where the scope is, for one sample.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct ScopePose {
-    /// Camera and light at the origin of the tip frame, looking along its +Z; +Y is the
-    /// image's up (the up/down knob's direction), +X its right.
+    /// Camera and light at the origin of the tip frame, looking along its +Z, with +X the
+    /// image's right and +Y its down (right-handed, the camera convention of OpenCV): the
+    /// up/down knob bends toward −Y, the left/right knob toward +X.
     pub world_from_tip: DAffine3,
     /// Base of the bending section in the world: position and rotation.
     pub world_from_base: DAffine3,
@@ -102,7 +103,7 @@ pub struct ScopePose {
     pub base_arc_mm: f64,
     /// The insertion was outside [0, length of the centre line] and was clamped.
     pub clamped: bool,
-    /// Total bend angle and the plane it bends in (0 = right, π/2 = up, in the base frame).
+    /// Total bend angle and the plane it bends in, as the image shows it (0 = right, π/2 = up).
     pub bend_rad: f64,
     pub bend_plane_rad: f64,
     /// Up/down and left/right after the profile's limits.
@@ -149,6 +150,12 @@ fn sinc(x: f64) -> f64 {
 pub fn arc_coefficients(phi: f64) -> (f64, f64) {
     let h = sinc(phi / 2.0);
     (0.5 * h * h, sinc(phi))
+}
+
+/// The curvature vector of the bending section in its base frame (x right, y down): up is −y.
+/// Its length is the total bend angle; it has no direction to lose at zero bend.
+pub fn bend_vector(ud_rad: f64, lr_rad: f64) -> DVec3 {
+    DVec3::new(lr_rad, -ud_rad, 0.0)
 }
 
 /// The scope over one scene's centre line.
@@ -251,13 +258,13 @@ impl Endoscope {
         let ud = fin(input.bend_ud_rad).clamp(-p.down_limit_deg * deg, p.up_limit_deg * deg);
         let lr = fin(input.bend_lr_rad)
             .clamp(-p.left_right_limit_deg * deg, p.left_right_limit_deg * deg);
-        // curvature vector in the base frame; the bend turns +Z about Z × (lr, ud, 0)
-        let bend = DVec3::new(lr, ud, 0.0);
+        // the bend turns +Z about Z × bend, toward the bend
+        let bend = bend_vector(ud, lr);
         let theta = bend.length();
         if theta >= p.plane_hold_deg * deg {
             self.last_plane_rad = ud.atan2(lr);
         }
-        let omega = DVec3::new(-ud, lr, 0.0);
+        let omega = DVec3::Z.cross(bend);
         let along = |f: f64| -> (DVec3, DQuat) {
             let (a, b) = arc_coefficients(f * theta);
             let l = f * lb;
@@ -330,7 +337,7 @@ impl Endoscope {
         }
         let n = (lb / step).ceil().max(4.0) as usize;
         let base = pose.world_from_base;
-        let theta_vec = DVec3::new(pose.bend_lr_rad, pose.bend_ud_rad, 0.0);
+        let theta_vec = bend_vector(pose.bend_ud_rad, pose.bend_lr_rad);
         for k in 1..=n {
             let f = k as f64 / n as f64;
             let (a, b) = arc_coefficients(f * pose.bend_rad);

@@ -130,8 +130,8 @@ fn retroflexion_past_180_degrees_looks_back() {
     let theta = 200.0 * DEG;
     let chord = 2.0 * 30.0 * (theta / 2.0).sin() / theta;
     assert!(((p.tip_mm() - base.translation).length() - chord).abs() < 1e-9);
-    // bent toward "up" of the base frame
-    assert!((p.tip_mm() - base.translation).dot(base.matrix3.y_axis) > 10.0);
+    // bent toward the image's up, which is −Y of the base frame
+    assert!((p.tip_mm() - base.translation).dot(-base.matrix3.y_axis) > 10.0);
     // every probe lies within the bending length of the base
     for h in p.head_points {
         assert!((h - base.translation).length() <= 30.0 + 1e-9);

@@ -1,0 +1,157 @@
+// The tissue of the GI tract as the scope camera sees it (thesis §4.9 step 3): lapped
+// textures with two UV sets and a blend factor (§4.2.3-4.2.4), the tissue switched across the
+// Z-line (§4.8), mucous (§4.5), Blinn-Phong (§3.2) with the normal map in tangent space
+// (§4.3.3) masked by the gloss map (§4.4), the light at the tip with inverse-square falloff,
+// and the §4.6 collision target. Each effect is an `override` constant fixed when the
+// pipeline is made: a disabled effect's branch is folded away, never taken per fragment.
+// The CPU twins of the maths are in src/render/twin.rs.
+
+override LAPPED: bool = true;
+override NORMAL_MAP: bool = true;
+override GLOSS: bool = true;
+override MUCOUS: bool = true;
+override ZLINE: bool = true;
+
+struct Frame {
+    clip_from_world: mat4x4<f32>,
+    // xyz: camera (= light) position in the world, mm; w: collision threshold, mm
+    camera: vec4<f32>,
+    // x: light intensity, y: near clamp (mm), z: falloff reference distance (mm), w: Z-line blend (mm)
+    light: vec4<f32>,
+    ambient: vec4<f32>,
+    diffuse: vec4<f32>,
+    // rgb: specular colour, a: shininess η
+    specular: vec4<f32>,
+};
+
+@group(0) @binding(0) var<uniform> frame: Frame;
+@group(0) @binding(1) var samp: sampler;
+@group(0) @binding(2) var t_oesophagus: texture_2d<f32>;
+@group(0) @binding(3) var t_stomach: texture_2d<f32>;
+@group(0) @binding(4) var t_mucous: texture_2d<f32>;
+@group(0) @binding(5) var t_normal: texture_2d<f32>;
+@group(0) @binding(6) var t_gloss: texture_2d<f32>;
+
+struct VertexIn {
+    @location(0) position: vec3<f32>,
+    @location(1) normal: vec3<f32>,
+    @location(2) tangent: vec4<f32>,
+    @location(3) uv0: vec2<f32>,
+    @location(4) uv1: vec2<f32>,
+    @location(5) blend: f32,
+    @location(6) mucous: f32,
+    @location(7) zline_mm: f32,
+};
+
+struct VertexOut {
+    @builtin(position) clip: vec4<f32>,
+    @location(0) world: vec3<f32>,
+    @location(1) normal: vec3<f32>,
+    @location(2) tangent: vec4<f32>,
+    @location(3) uv0: vec2<f32>,
+    @location(4) uv1: vec2<f32>,
+    @location(5) blend: f32,
+    @location(6) mucous: f32,
+    @location(7) zline_mm: f32,
+};
+
+@vertex
+fn vs_main(v: VertexIn) -> VertexOut {
+    var o: VertexOut;
+    o.clip = frame.clip_from_world * vec4<f32>(v.position, 1.0);
+    o.world = v.position;
+    o.normal = v.normal;
+    o.tangent = v.tangent;
+    o.uv0 = v.uv0;
+    o.uv1 = v.uv1;
+    o.blend = v.blend;
+    o.mucous = v.mucous;
+    o.zline_mm = v.zline_mm;
+    return o;
+}
+
+// §4.8: weight of the stomach texture; twin: scene::zline::zline_weight
+fn zline_weight(coord_mm: f32, blend_mm: f32) -> f32 {
+    if (blend_mm <= 0.0) {
+        return select(0.0, 1.0, coord_mm >= 0.0);
+    }
+    let t = clamp(coord_mm / blend_mm + 0.5, 0.0, 1.0);
+    return t * t * (3.0 - 2.0 * t);
+}
+
+// the light at the tip: inverse square, clamped near the lens; twin: render::twin::falloff
+fn falloff(d_mm: f32, near_mm: f32, ref_mm: f32) -> f32 {
+    let d = max(d_mm, near_mm);
+    return (ref_mm * ref_mm) / (d * d);
+}
+
+fn tissue(uv: vec2<f32>, w_stomach: f32) -> vec3<f32> {
+    let oes = textureSample(t_oesophagus, samp, uv).rgb;
+    if (!ZLINE) {
+        return oes;
+    }
+    let sto = textureSample(t_stomach, samp, uv).rgb;
+    return mix(oes, sto, w_stomach);
+}
+
+fn shade(i: VertexOut) -> vec3<f32> {
+    var w_stomach = 0.0;
+    if (ZLINE) {
+        w_stomach = zline_weight(i.zline_mm, frame.light.w);
+    }
+    // §4.2.4: the own patch's texture weighted by α, the neighbour's by 1 − α
+    var albedo = tissue(i.uv0, w_stomach);
+    if (LAPPED) {
+        albedo = mix(tissue(i.uv1, w_stomach), albedo, i.blend);
+    }
+    // §4.5: mucous patches half mucous (sampled everywhere: textureSample needs uniform
+    // control flow, and the patch flag varies per fragment)
+    if (MUCOUS) {
+        let m = textureSample(t_mucous, samp, i.uv0).rgb;
+        albedo = mix(albedo, m, select(0.0, 0.5, i.mucous > 0.5));
+    }
+    // §4.9 3(c)iii: N, T re-orthogonalised, B = N × T with the baked handedness
+    var n = normalize(i.normal);
+    if (NORMAL_MAP) {
+        let t = normalize(i.tangent.xyz - n * dot(n, i.tangent.xyz));
+        let b = cross(n, t) * i.tangent.w;
+        let m = textureSample(t_normal, samp, i.uv0).xyz * 2.0 - 1.0;
+        n = normalize(t * m.x + b * m.y + n * m.z);
+    }
+    let to_light = frame.camera.xyz - i.world;
+    let d = length(to_light);
+    let l = to_light / max(d, 1e-6);
+    // the light is at the camera: V = L, H = L
+    let h = l;
+    let atten = frame.light.x * falloff(d, frame.light.y, frame.light.z);
+    let diff = max(dot(n, l), 0.0);
+    var spec = 0.0;
+    if (diff > 0.0) {
+        spec = pow(max(dot(n, h), 0.0), frame.specular.a);
+    }
+    if (GLOSS) {
+        spec = spec * textureSample(t_gloss, samp, i.uv0).r;
+    }
+    return frame.ambient.rgb * albedo
+        + atten * (frame.diffuse.rgb * albedo * diff + frame.specular.rgb * spec);
+}
+
+@fragment
+fn fs_main(i: VertexOut) -> @location(0) vec4<f32> {
+    return vec4<f32>(shade(i), 1.0);
+}
+
+struct TwoTargets {
+    @location(0) colour: vec4<f32>,
+    // §4.6: black where the fragment is nearer the camera than the threshold, else white
+    @location(1) collision: vec4<f32>,
+};
+
+@fragment
+fn fs_collision(i: VertexOut) -> TwoTargets {
+    var o: TwoTargets;
+    o.colour = vec4<f32>(shade(i), 1.0);
+    let near = distance(frame.camera.xyz, i.world) < frame.camera.w;
+    o.collision = select(vec4<f32>(1.0), vec4<f32>(0.0, 0.0, 0.0, 1.0), near);
+    return o;
+}

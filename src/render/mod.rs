@@ -1,0 +1,716 @@
+//! The wgpu renderer (IO: it owns a GPU device): what the scope camera sees, headless into an
+//! offscreen target read back as an image. It takes a [`BakedScene`] once (vertex and index
+//! buffers, textures) and a tip pose per frame (`scope::ScopePose::world_from_tip`); the
+//! shading is shaders/scene.wgsl (thesis §4.9 step 3), with each effect the scene does not
+//! enable folded away by `override` constants when the pipeline is made.
+//!
+//! Red-out (§4.6): with the effect on, the fragment stage also writes a collision target,
+//! black where the wall is nearer the lens than the threshold; the frame reads back either
+//! the whole target or, as §5.2 does, only its 2×2 centre, or takes the CPU contact result.
+//! Any black pixel (or a CPU contact) turns the whole view red.
+
+pub mod twin;
+
+use crate::config::Effect;
+use crate::scene::BakedScene;
+use glam::{DAffine3, DMat4, DVec3};
+use std::time::Instant;
+
+/// The WGSL of the tissue pass.
+pub const SCENE_WGSL: &str = include_str!("../../shaders/scene.wgsl");
+
+#[derive(Debug, thiserror::Error)]
+pub enum RenderError {
+    #[error(
+        "no GPU adapter: {0}. On Debian, `apt-get install mesa-vulkan-drivers libvulkan1` gives \
+         lavapipe, a software Vulkan rasteriser (WGPU_BACKEND=vulkan); the daemon keeps serving \
+         the haptic path without a renderer"
+    )]
+    NoAdapter(String),
+    #[error("GPU device: {0}")]
+    Device(String),
+    #[error("target {width}×{height}: {msg}")]
+    Target {
+        width: u32,
+        height: u32,
+        msg: String,
+    },
+    #[error("read-back: {0}")]
+    Readback(String),
+}
+
+/// How red-out is decided.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum RedoutSource {
+    /// §4.6: read back the whole collision target.
+    WholeBuffer,
+    /// §5.2: read back only its 2×2 centre.
+    Centre2x2,
+    /// The haptic path's contact result (no read-back at all).
+    Cpu,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct RenderOptions {
+    pub width: u32,
+    pub height: u32,
+    /// Horizontal field of view of the (undistorted) camera.
+    pub fov_x_deg: f64,
+    pub near_mm: f64,
+    pub far_mm: f64,
+    /// The light at the tip: brightness at `light_ref_mm`, clamped nearer than `light_near_mm`.
+    pub light_intensity: f32,
+    pub light_near_mm: f32,
+    pub light_ref_mm: f32,
+    /// Red-out when the wall is nearer the lens than this.
+    pub collision_mm: f32,
+    pub redout: RedoutSource,
+}
+
+impl Default for RenderOptions {
+    fn default() -> Self {
+        Self {
+            width: 640,
+            height: 512,
+            fov_x_deg: 120.0,
+            near_mm: 0.5,
+            far_mm: 2000.0,
+            light_intensity: 0.85,
+            light_near_mm: 3.0,
+            light_ref_mm: 11.0,
+            collision_mm: 4.5,
+            redout: RedoutSource::WholeBuffer,
+        }
+    }
+}
+
+/// One rendered frame.
+pub struct Frame {
+    pub image: image::RgbaImage,
+    /// The view went red (§4.6).
+    pub redout: bool,
+    /// Collision pixels found by the read-back (None: not read back).
+    pub collision_pixels: Option<u64>,
+    /// Wall time of the frame: encode, submit, wait, read back.
+    pub ms: f64,
+    /// Of which the collision read-back.
+    pub collision_ms: f64,
+}
+
+/// GPU memory the scene uses, by what it is for.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct GpuBytes {
+    pub vertices: u64,
+    pub indices: u64,
+    pub textures: Vec<(String, u64)>,
+    pub targets: u64,
+}
+
+const COLOUR_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8UnormSrgb;
+const COLLISION_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::R8Unorm;
+const DEPTH_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
+/// The red of red-out.
+pub const REDOUT_RGBA: [u8; 4] = [176, 16, 12, 255];
+
+#[repr(C)]
+#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
+struct FrameUniform {
+    clip_from_world: [[f32; 4]; 4],
+    camera: [f32; 4],
+    light: [f32; 4],
+    ambient: [f32; 4],
+    diffuse: [f32; 4],
+    specular: [f32; 4],
+}
+
+pub struct Renderer {
+    device: wgpu::Device,
+    queue: wgpu::Queue,
+    pipeline: wgpu::RenderPipeline,
+    bind_group: wgpu::BindGroup,
+    uniform: wgpu::Buffer,
+    vertices: wgpu::Buffer,
+    indices: wgpu::Buffer,
+    index_count: u32,
+    colour: wgpu::Texture,
+    collision: Option<wgpu::Texture>,
+    depth: wgpu::Texture,
+    readback: wgpu::Buffer,
+    collision_readback: Option<wgpu::Buffer>,
+    pub options: RenderOptions,
+    pub adapter: String,
+    pub bytes: GpuBytes,
+    redout_enabled: bool,
+    material: crate::config::Material,
+    zline_blend_mm: f32,
+    /// World positions are sent relative to this, so f32 keeps its digits.
+    origin: DVec3,
+}
+
+fn padded_row(width: u32, bytes_per_pixel: u32) -> u32 {
+    let align = wgpu::COPY_BYTES_PER_ROW_ALIGNMENT;
+    (width * bytes_per_pixel).div_ceil(align) * align
+}
+
+impl Renderer {
+    /// Open a GPU (WGPU_BACKEND and WGPU_ADAPTER_NAME are honoured), upload the scene, and
+    /// make the pipeline for the scene's effects.
+    pub fn new(scene: &BakedScene, options: RenderOptions) -> Result<Self, RenderError> {
+        let (w, h) = (options.width, options.height);
+        if w == 0 || h == 0 || w > 8192 || h > 8192 {
+            return Err(RenderError::Target {
+                width: w,
+                height: h,
+                msg: "each side must be 1 to 8192 pixels".into(),
+            });
+        }
+        let instance =
+            wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle_from_env());
+        let adapter =
+            pollster::block_on(
+                instance.request_adapter(&wgpu::RequestAdapterOptions {
+                    power_preference: wgpu::PowerPreference::from_env()
+                        .unwrap_or(wgpu::PowerPreference::HighPerformance),
+                    force_fallback_adapter: false,
+                    compatible_surface: None,
+                    apply_limit_buckets: false,
+                }),
+            )
+            .map_err(|e| RenderError::NoAdapter(e.to_string()))?;
+        let info = adapter.get_info();
+        let adapter_name = format!("{} ({:?}, {})", info.name, info.backend, info.driver);
+        let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
+            label: Some("endobridge"),
+            required_limits: wgpu::Limits::downlevel_defaults().using_resolution(adapter.limits()),
+            ..Default::default()
+        }))
+        .map_err(|e| RenderError::Device(e.to_string()))?;
+        let effects = &scene.meta.effects;
+        let redout_enabled = effects.has(Effect::Redout);
+
+        use wgpu::util::DeviceExt;
+        // positions relative to the scene's centre: f32 keeps its digits far from the origin
+        let origin = {
+            let (lo, hi) = scene.vertices.iter().fold(
+                (DVec3::splat(f64::MAX), DVec3::splat(f64::MIN)),
+                |(lo, hi), v| {
+                    let p = glam::Vec3::from(v.position).as_dvec3();
+                    (lo.min(p), hi.max(p))
+                },
+            );
+            if scene.vertices.is_empty() {
+                DVec3::ZERO
+            } else {
+                (lo + hi) * 0.5
+            }
+        };
+        let mut shifted = scene.vertices.clone();
+        for v in &mut shifted {
+            v.position = (glam::Vec3::from(v.position).as_dvec3() - origin)
+                .as_vec3()
+                .to_array();
+        }
+        let vertices = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some("vertices"),
+            contents: if shifted.is_empty() {
+                &[0u8; 72]
+            } else {
+                bytemuck::cast_slice(&shifted)
+            },
+            usage: wgpu::BufferUsages::VERTEX,
+        });
+        let idx: Vec<u32> = scene.triangles.iter().flatten().copied().collect();
+        let indices = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some("indices"),
+            contents: if idx.is_empty() {
+                &[0u8; 12]
+            } else {
+                bytemuck::cast_slice(&idx)
+            },
+            usage: wgpu::BufferUsages::INDEX,
+        });
+
+        let mut bytes = GpuBytes {
+            vertices: vertices.size(),
+            indices: indices.size(),
+            ..Default::default()
+        };
+        let gloss = format!("gloss_{}", scene.meta.material.gloss_map);
+        let wanted: [(&str, bool, bool); 5] = [
+            ("tissue_oesophagus", true, true),
+            ("tissue_stomach", effects.has(Effect::Zline), true),
+            ("mucous", effects.has(Effect::Mucous), true),
+            ("normal_map", effects.has(Effect::NormalMap), false),
+            (gloss.as_str(), effects.has(Effect::Gloss), false),
+        ];
+        let mut views = Vec::new();
+        for (name, used, srgb) in wanted {
+            let tex = used.then(|| scene.texture(name)).flatten().filter(|t| {
+                t.width > 0 && t.height > 0 && t.rgba.len() == (t.width * t.height * 4) as usize
+            });
+            let (tw, th, data) = match &tex {
+                Some(t) => (t.width, t.height, t.rgba.clone()),
+                // not enabled (or not baked): one white texel, never sampled by the pipeline
+                None => (1, 1, vec![255u8; 4]),
+            };
+            let format = if srgb {
+                wgpu::TextureFormat::Rgba8UnormSrgb
+            } else {
+                wgpu::TextureFormat::Rgba8Unorm
+            };
+            let t = device.create_texture_with_data(
+                &queue,
+                &wgpu::TextureDescriptor {
+                    label: Some(name),
+                    size: wgpu::Extent3d {
+                        width: tw,
+                        height: th,
+                        depth_or_array_layers: 1,
+                    },
+                    mip_level_count: 1,
+                    sample_count: 1,
+                    dimension: wgpu::TextureDimension::D2,
+                    format,
+                    usage: wgpu::TextureUsages::TEXTURE_BINDING,
+                    view_formats: &[],
+                },
+                wgpu::util::TextureDataOrder::LayerMajor,
+                &data,
+            );
+            if tex.is_some() {
+                bytes.textures.push((name.to_string(), data.len() as u64));
+            }
+            views.push(t.create_view(&Default::default()));
+        }
+        let sampler = device.create_sampler(&wgpu::SamplerDescriptor {
+            label: Some("tissue"),
+            address_mode_u: wgpu::AddressMode::Repeat,
+            address_mode_v: wgpu::AddressMode::Repeat,
+            mag_filter: wgpu::FilterMode::Linear,
+            min_filter: wgpu::FilterMode::Linear,
+            ..Default::default()
+        });
+        let uniform = device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("frame"),
+            size: std::mem::size_of::<FrameUniform>() as u64,
+            usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        let tex_entry = |binding: u32| wgpu::BindGroupLayoutEntry {
+            binding,
+            visibility: wgpu::ShaderStages::FRAGMENT,
+            ty: wgpu::BindingType::Texture {
+                sample_type: wgpu::TextureSampleType::Float { filterable: true },
+                view_dimension: wgpu::TextureViewDimension::D2,
+                multisampled: false,
+            },
+            count: None,
+        };
+        let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+            label: Some("scene"),
+            entries: &[
+                wgpu::BindGroupLayoutEntry {
+                    binding: 0,
+                    visibility: wgpu::ShaderStages::VERTEX_FRAGMENT,
+                    ty: wgpu::BindingType::Buffer {
+                        ty: wgpu::BufferBindingType::Uniform,
+                        has_dynamic_offset: false,
+                        min_binding_size: None,
+                    },
+                    count: None,
+                },
+                wgpu::BindGroupLayoutEntry {
+                    binding: 1,
+                    visibility: wgpu::ShaderStages::FRAGMENT,
+                    ty: wgpu::BindingType::Sampler(wgpu::SamplerBindingType::Filtering),
+                    count: None,
+                },
+                tex_entry(2),
+                tex_entry(3),
+                tex_entry(4),
+                tex_entry(5),
+                tex_entry(6),
+            ],
+        });
+        let mut entries = vec![
+            wgpu::BindGroupEntry {
+                binding: 0,
+                resource: uniform.as_entire_binding(),
+            },
+            wgpu::BindGroupEntry {
+                binding: 1,
+                resource: wgpu::BindingResource::Sampler(&sampler),
+            },
+        ];
+        for (k, v) in views.iter().enumerate() {
+            entries.push(wgpu::BindGroupEntry {
+                binding: 2 + k as u32,
+                resource: wgpu::BindingResource::TextureView(v),
+            });
+        }
+        let bind_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some("scene"),
+            layout: &layout,
+            entries: &entries,
+        });
+        let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
+            label: Some("scene.wgsl"),
+            source: wgpu::ShaderSource::Wgsl(SCENE_WGSL.into()),
+        });
+        let flag = |e: Effect| if effects.has(e) { 1.0 } else { 0.0 };
+        let constants = [
+            ("LAPPED", flag(Effect::LappedBlending)),
+            ("NORMAL_MAP", flag(Effect::NormalMap)),
+            ("GLOSS", flag(Effect::Gloss)),
+            ("MUCOUS", flag(Effect::Mucous)),
+            ("ZLINE", flag(Effect::Zline)),
+        ];
+        let options_c = wgpu::PipelineCompilationOptions {
+            constants: &constants,
+            zero_initialize_workgroup_memory: false,
+        };
+        let attrs = wgpu::vertex_attr_array![
+            0 => Float32x3, 1 => Float32x3, 2 => Float32x4, 3 => Float32x2,
+            4 => Float32x2, 5 => Float32, 6 => Float32, 7 => Float32
+        ];
+        let pipeline_layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+            label: Some("scene"),
+            bind_group_layouts: &[Some(&layout)],
+            immediate_size: 0,
+        });
+        let targets_one = [Some(wgpu::ColorTargetState {
+            format: COLOUR_FORMAT,
+            blend: None,
+            write_mask: wgpu::ColorWrites::ALL,
+        })];
+        let targets_two = [
+            targets_one[0].clone(),
+            Some(wgpu::ColorTargetState {
+                format: COLLISION_FORMAT,
+                blend: None,
+                write_mask: wgpu::ColorWrites::ALL,
+            }),
+        ];
+        let pipeline = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+            label: Some("tissue"),
+            layout: Some(&pipeline_layout),
+            vertex: wgpu::VertexState {
+                module: &module,
+                entry_point: Some("vs_main"),
+                compilation_options: options_c.clone(),
+                buffers: &[Some(wgpu::VertexBufferLayout {
+                    array_stride: std::mem::size_of::<crate::scene::BakedVertex>() as u64,
+                    step_mode: wgpu::VertexStepMode::Vertex,
+                    attributes: &attrs,
+                })],
+            },
+            primitive: wgpu::PrimitiveState {
+                topology: wgpu::PrimitiveTopology::TriangleList,
+                cull_mode: None,
+                ..Default::default()
+            },
+            depth_stencil: Some(wgpu::DepthStencilState {
+                format: DEPTH_FORMAT,
+                depth_write_enabled: Some(true),
+                depth_compare: Some(wgpu::CompareFunction::Less),
+                stencil: Default::default(),
+                bias: Default::default(),
+            }),
+            multisample: Default::default(),
+            fragment: Some(wgpu::FragmentState {
+                module: &module,
+                entry_point: Some(if redout_enabled {
+                    "fs_collision"
+                } else {
+                    "fs_main"
+                }),
+                compilation_options: options_c,
+                targets: if redout_enabled {
+                    &targets_two
+                } else {
+                    &targets_one
+                },
+            }),
+            multiview_mask: None,
+            cache: None,
+        });
+        let target = |label: &str, format: wgpu::TextureFormat, usage: wgpu::TextureUsages| {
+            device.create_texture(&wgpu::TextureDescriptor {
+                label: Some(label),
+                size: wgpu::Extent3d {
+                    width: w,
+                    height: h,
+                    depth_or_array_layers: 1,
+                },
+                mip_level_count: 1,
+                sample_count: 1,
+                dimension: wgpu::TextureDimension::D2,
+                format,
+                usage,
+                view_formats: &[],
+            })
+        };
+        let rt = wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC;
+        let colour = target("colour", COLOUR_FORMAT, rt);
+        let depth = target(
+            "depth",
+            DEPTH_FORMAT,
+            wgpu::TextureUsages::RENDER_ATTACHMENT,
+        );
+        let collision = redout_enabled.then(|| target("collision", COLLISION_FORMAT, rt));
+        let readback = device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("colour read-back"),
+            size: padded_row(w, 4) as u64 * h as u64,
+            usage: wgpu::BufferUsages::COPY_DST | wgpu::BufferUsages::MAP_READ,
+            mapped_at_creation: false,
+        });
+        let collision_readback = redout_enabled.then(|| {
+            device.create_buffer(&wgpu::BufferDescriptor {
+                label: Some("collision read-back"),
+                size: padded_row(w, 1) as u64 * h as u64,
+                usage: wgpu::BufferUsages::COPY_DST | wgpu::BufferUsages::MAP_READ,
+                mapped_at_creation: false,
+            })
+        });
+        bytes.targets = (w as u64 * h as u64) * (4 + 4 + if redout_enabled { 1 } else { 0 })
+            + readback.size()
+            + collision_readback.as_ref().map(|b| b.size()).unwrap_or(0);
+        Ok(Self {
+            device,
+            queue,
+            pipeline,
+            bind_group,
+            uniform,
+            vertices,
+            indices,
+            index_count: idx.len() as u32,
+            colour,
+            collision,
+            depth,
+            readback,
+            collision_readback,
+            options,
+            adapter: adapter_name,
+            bytes,
+            redout_enabled,
+            material: scene.meta.material.clone(),
+            zline_blend_mm: scene.meta.zline.blend_mm as f32,
+            origin,
+        })
+    }
+
+    /// Clip from world for a tip pose: the tip frame is x right, y down, z forward.
+    pub fn clip_from_world(&self, world_from_tip: &DAffine3) -> DMat4 {
+        let o = &self.options;
+        let aspect = o.width as f64 / o.height as f64;
+        let fov_y = 2.0 * ((o.fov_x_deg.to_radians() / 2.0).tan() / aspect).atan();
+        // left-handed, looking along +Z with +Y up, depth 0..1 (wgpu): flip y from the tip's "down"
+        let proj =
+            glam::dcamera::lh::proj::directx::perspective(fov_y, aspect, o.near_mm, o.far_mm);
+        let flip = DMat4::from_scale(DVec3::new(1.0, -1.0, 1.0));
+        let mut local = *world_from_tip;
+        local.translation -= self.origin;
+        proj * flip * DMat4::from(local.inverse())
+    }
+
+    fn map(&self, buffer: &wgpu::Buffer) -> Result<Vec<u8>, RenderError> {
+        let (tx, rx) = std::sync::mpsc::channel();
+        buffer.map_async(wgpu::MapMode::Read, .., move |r| {
+            let _ = tx.send(r);
+        });
+        self.device
+            .poll(wgpu::PollType::wait_indefinitely())
+            .map_err(|e| RenderError::Readback(e.to_string()))?;
+        rx.recv()
+            .map_err(|e| RenderError::Readback(e.to_string()))?
+            .map_err(|e| RenderError::Readback(e.to_string()))?;
+        let data = buffer
+            .get_mapped_range(..)
+            .map_err(|e| RenderError::Readback(format!("{e:?}")))?
+            .to_vec();
+        buffer.unmap();
+        Ok(data)
+    }
+
+    /// Render one frame for a tip pose; `cpu_contact` is the haptic path's contact flag (used
+    /// when red-out is driven by the CPU).
+    pub fn render(
+        &mut self,
+        world_from_tip: &DAffine3,
+        cpu_contact: bool,
+    ) -> Result<Frame, RenderError> {
+        let t0 = Instant::now();
+        let o = self.options;
+        let m = &self.material;
+        let cam = world_from_tip.translation - self.origin;
+        let u = FrameUniform {
+            clip_from_world: self
+                .clip_from_world(world_from_tip)
+                .as_mat4()
+                .to_cols_array_2d(),
+            camera: [cam.x as f32, cam.y as f32, cam.z as f32, o.collision_mm],
+            light: [
+                o.light_intensity,
+                o.light_near_mm,
+                o.light_ref_mm,
+                self.zline_blend_mm,
+            ],
+            ambient: [m.ambient[0], m.ambient[1], m.ambient[2], 0.0],
+            diffuse: [m.diffuse[0], m.diffuse[1], m.diffuse[2], 0.0],
+            specular: [m.specular[0], m.specular[1], m.specular[2], m.shininess],
+        };
+        self.queue
+            .write_buffer(&self.uniform, 0, bytemuck::bytes_of(&u));
+        let colour_view = self.colour.create_view(&Default::default());
+        let depth_view = self.depth.create_view(&Default::default());
+        let collision_view = self
+            .collision
+            .as_ref()
+            .map(|t| t.create_view(&Default::default()));
+        let mut enc = self.device.create_command_encoder(&Default::default());
+        {
+            let mut atts = vec![Some(wgpu::RenderPassColorAttachment {
+                view: &colour_view,
+                depth_slice: None,
+                resolve_target: None,
+                ops: wgpu::Operations {
+                    load: wgpu::LoadOp::Clear(wgpu::Color::BLACK),
+                    store: wgpu::StoreOp::Store,
+                },
+            })];
+            if let Some(v) = &collision_view {
+                atts.push(Some(wgpu::RenderPassColorAttachment {
+                    view: v,
+                    depth_slice: None,
+                    resolve_target: None,
+                    ops: wgpu::Operations {
+                        load: wgpu::LoadOp::Clear(wgpu::Color::WHITE),
+                        store: wgpu::StoreOp::Store,
+                    },
+                }));
+            }
+            let mut pass = enc.begin_render_pass(&wgpu::RenderPassDescriptor {
+                label: Some("tissue"),
+                color_attachments: &atts,
+                depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
+                    view: &depth_view,
+                    depth_ops: Some(wgpu::Operations {
+                        load: wgpu::LoadOp::Clear(1.0),
+                        store: wgpu::StoreOp::Discard,
+                    }),
+                    stencil_ops: None,
+                }),
+                timestamp_writes: None,
+                occlusion_query_set: None,
+                multiview_mask: None,
+            });
+            pass.set_pipeline(&self.pipeline);
+            pass.set_bind_group(0, &self.bind_group, &[]);
+            pass.set_vertex_buffer(0, self.vertices.slice(..));
+            pass.set_index_buffer(self.indices.slice(..), wgpu::IndexFormat::Uint32);
+            pass.draw_indexed(0..self.index_count, 0, 0..1);
+        }
+        let (w, h) = (o.width, o.height);
+        let row = padded_row(w, 4);
+        enc.copy_texture_to_buffer(
+            wgpu::TexelCopyTextureInfo {
+                texture: &self.colour,
+                mip_level: 0,
+                origin: wgpu::Origin3d::ZERO,
+                aspect: wgpu::TextureAspect::All,
+            },
+            wgpu::TexelCopyBufferInfo {
+                buffer: &self.readback,
+                layout: wgpu::TexelCopyBufferLayout {
+                    offset: 0,
+                    bytes_per_row: Some(row),
+                    rows_per_image: Some(h),
+                },
+            },
+            wgpu::Extent3d {
+                width: w,
+                height: h,
+                depth_or_array_layers: 1,
+            },
+        );
+        // §4.6 whole buffer, or §5.2's 2×2 centre
+        let read_collision = self.redout_enabled && o.redout != RedoutSource::Cpu;
+        let (cx, cy, cw, ch) = match o.redout {
+            RedoutSource::Centre2x2 => {
+                let (cw, ch) = (w.min(2), h.min(2));
+                ((w - cw) / 2, (h - ch) / 2, cw, ch)
+            }
+            _ => (0, 0, w, h),
+        };
+        if read_collision && let (Some(t), Some(b)) = (&self.collision, &self.collision_readback) {
+            enc.copy_texture_to_buffer(
+                wgpu::TexelCopyTextureInfo {
+                    texture: t,
+                    mip_level: 0,
+                    origin: wgpu::Origin3d { x: cx, y: cy, z: 0 },
+                    aspect: wgpu::TextureAspect::All,
+                },
+                wgpu::TexelCopyBufferInfo {
+                    buffer: b,
+                    layout: wgpu::TexelCopyBufferLayout {
+                        offset: 0,
+                        bytes_per_row: Some(padded_row(cw, 1)),
+                        rows_per_image: Some(ch),
+                    },
+                },
+                wgpu::Extent3d {
+                    width: cw,
+                    height: ch,
+                    depth_or_array_layers: 1,
+                },
+            );
+        }
+        self.queue.submit([enc.finish()]);
+        let tc = Instant::now();
+        let collision_pixels = match (&self.collision_readback, read_collision) {
+            (Some(b), true) => {
+                let data = self.map(b)?;
+                let prow = padded_row(cw, 1) as usize;
+                let mut n = 0u64;
+                for y in 0..ch as usize {
+                    n += data[y * prow..y * prow + cw as usize]
+                        .iter()
+                        .filter(|v| **v < 128)
+                        .count() as u64;
+                }
+                Some(n)
+            }
+            _ => None,
+        };
+        let collision_ms = if read_collision {
+            tc.elapsed().as_secs_f64() * 1e3
+        } else {
+            0.0
+        };
+        let data = self.map(&self.readback)?;
+        let mut image = image::RgbaImage::new(w, h);
+        for y in 0..h as usize {
+            let src = &data[y * row as usize..y * row as usize + w as usize * 4];
+            image.as_mut()[y * w as usize * 4..(y + 1) * w as usize * 4].copy_from_slice(src);
+        }
+        let redout = self.redout_enabled
+            && match o.redout {
+                RedoutSource::Cpu => cpu_contact,
+                _ => collision_pixels.unwrap_or(0) > 0,
+            };
+        if redout {
+            // §4.6: "make the screen red"
+            for p in image.pixels_mut() {
+                *p = image::Rgba(REDOUT_RGBA);
+            }
+        }
+        Ok(Frame {
+            image,
+            redout,
+            collision_pixels,
+            ms: t0.elapsed().as_secs_f64() * 1e3,
+            collision_ms,
+        })
+    }
+}
