@@ -201,6 +201,24 @@ fn reader(
     })
 }
 
+/// `write_all` on the master, whose file description the reader made non-blocking: a full
+/// pty buffer (a daemon slowed down by a loaded machine) is waited out.
+fn send(w: &mut std::fs::File, mut bytes: &[u8]) {
+    let t = Instant::now();
+    while !bytes.is_empty() {
+        match w.write(bytes) {
+            Ok(n) => bytes = &bytes[n..],
+            Err(e)
+                if e.kind() == std::io::ErrorKind::WouldBlock
+                    && t.elapsed() < Duration::from_secs(10) =>
+            {
+                std::thread::sleep(Duration::from_micros(200))
+            }
+            Err(e) => panic!("writing to the pty: {e}"),
+        }
+    }
+}
+
 unsafe extern "C" {
     #[link_name = "fcntl"]
     fn libc_fcntl(fd: i32, cmd: i32, arg: i32) -> i32;
@@ -250,7 +268,7 @@ fn a_recorded_session_gives_the_same_contacts_live_in_replay_and_from_the_record
     // the simulator's recorded stream at 2 kHz
     let t0 = Instant::now();
     for (k, (_, bytes)) in chunks.iter().enumerate() {
-        w.write_all(bytes).unwrap();
+        send(&mut w, bytes);
         let due = Duration::from_micros(k as u64 * 500);
         if let Some(wait) = due.checked_sub(t0.elapsed()) {
             std::thread::sleep(wait);
@@ -396,7 +414,7 @@ fn a_rough_session_counts_every_fault_and_commands_zero_force_while_stale() {
         max_rate_hz: 1000,
     });
     let n = encode(seq.next(), 0, &hello, &mut buf).unwrap();
-    w.write_all(&buf[..n]).unwrap();
+    send(&mut w, &buf[..n]);
     sent.push((0, buf[..n].to_vec()));
     // three stalls of 150 ms (the stale limit is 50 ms); remember the sample after each
     let stall_before = [800usize, 1600, 2400];
@@ -420,7 +438,7 @@ fn a_rough_session_counts_every_fault_and_commands_zero_force_while_stale() {
         )
         .unwrap();
         let bytes = inj.process(&buf[..n]);
-        w.write_all(&bytes).unwrap();
+        send(&mut w, &bytes);
         sent.push((t0.elapsed().as_micros() as u64, bytes));
         let due = Duration::from_millis(i as u64) + offset;
         if let Some(wait) = due.checked_sub(t0.elapsed()) {
@@ -428,7 +446,7 @@ fn a_rough_session_counts_every_fault_and_commands_zero_force_while_stale() {
         }
     }
     let tail = inj.flush();
-    w.write_all(&tail).unwrap();
+    send(&mut w, &tail);
     sent.push((t0.elapsed().as_micros() as u64, tail));
     std::thread::sleep(Duration::from_millis(300));
     let (status, out, _notes, err, _dir, config) = d.stop();
