@@ -1,0 +1,314 @@
+//! The renderer: every WGSL file validated by naga on the CPU, and frames against golden
+//! images (256×256, tests/golden/) with a tolerance, on whatever adapter there is (lavapipe
+//! in CI, which installs it and sets ENDOBRIDGE_REQUIRE_GPU=1 so that these cannot be
+//! skipped there). A failing comparison writes the frame and a difference image to
+//! target/golden-diff/. `UPDATE_GOLDEN=1` rewrites the goldens.
+
+use endobridge::config::{Effect, Scene};
+use endobridge::render::{REDOUT_RGBA, RedoutSource, RenderError, RenderOptions, Renderer};
+use endobridge::rig::calibration::ScopeInput;
+use endobridge::scene::{self, BakedScene};
+use endobridge::scope::{Endoscope, ScopeProfile};
+use glam::{DAffine3, DMat3, DVec3};
+use std::path::{Path, PathBuf};
+use std::sync::OnceLock;
+
+#[test]
+fn every_wgsl_file_validates_with_naga() {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("shaders");
+    let mut n = 0;
+    for e in std::fs::read_dir(&dir).unwrap() {
+        let p = e.unwrap().path();
+        if p.extension().is_none_or(|x| x != "wgsl") {
+            continue;
+        }
+        let src = std::fs::read_to_string(&p).unwrap();
+        let module = naga::front::wgsl::parse_str(&src)
+            .unwrap_or_else(|e| panic!("{}:\n{}", p.display(), e.emit_to_string(&src)));
+        naga::valid::Validator::new(
+            naga::valid::ValidationFlags::all(),
+            naga::valid::Capabilities::all(),
+        )
+        .validate(&module)
+        .unwrap_or_else(|e| panic!("{}: {e:?}", p.display()));
+        n += 1;
+    }
+    assert!(n >= 1, "no WGSL in {}", dir.display());
+    // and the check is real: a broken shader is refused
+    assert!(naga::front::wgsl::parse_str("fn f() -> f32 { return 1; ").is_err());
+}
+
+fn baked(effects: Option<Vec<Effect>>) -> BakedScene {
+    let mut s = Scene::builtin();
+    s.file
+        .phantom
+        .get_or_insert_with(Default::default)
+        .triangles = 20_000;
+    if let Some(e) = effects {
+        s.file.effects.enabled = e;
+    }
+    scene::bake(&s, &scene::Silent).unwrap()
+}
+
+fn phantom() -> &'static BakedScene {
+    static B: OnceLock<BakedScene> = OnceLock::new();
+    B.get_or_init(|| baked(None))
+}
+
+/// A renderer, or None (with a note) where this machine has no adapter and none is required.
+fn renderer(scene: &BakedScene, options: RenderOptions) -> Option<Renderer> {
+    match Renderer::new(scene, options) {
+        Ok(r) => Some(r),
+        Err(RenderError::NoAdapter(e)) if std::env::var_os("ENDOBRIDGE_REQUIRE_GPU").is_none() => {
+            eprintln!("no GPU adapter ({e}): render test skipped");
+            None
+        }
+        Err(e) => panic!("{e}"),
+    }
+}
+
+fn opts(w: u32, h: u32) -> RenderOptions {
+    RenderOptions {
+        width: w,
+        height: h,
+        ..Default::default()
+    }
+}
+
+fn pose(scene: &BakedScene, insertion_mm: f64, ud_deg: f64, lr_deg: f64) -> DAffine3 {
+    let mut s = Endoscope::new(
+        ScopeProfile::default(),
+        &scene.meta.centerline,
+        scene.meta.stats.zline_position_mm,
+    );
+    s.pose(&ScopeInput {
+        insertion_mm,
+        bend_ud_rad: ud_deg.to_radians(),
+        bend_lr_rad: lr_deg.to_radians(),
+        ..Default::default()
+    })
+    .world_from_tip
+}
+
+fn golden_dir() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/golden")
+}
+
+/// Compare with tests/golden/NAME.png: mean absolute difference under 3 levels and under 2%
+/// of the pixels off by more than 24 (software and hardware rasterisers differ in the last
+/// bits of filtering, not in what is drawn).
+fn check_golden(name: &str, img: &image::RgbaImage) {
+    let path = golden_dir().join(format!("{name}.png"));
+    if std::env::var_os("UPDATE_GOLDEN").is_some() {
+        std::fs::create_dir_all(golden_dir()).unwrap();
+        img.save(&path).unwrap();
+    }
+    let want = image::open(&path)
+        .unwrap_or_else(|e| panic!("{}: {e} (UPDATE_GOLDEN=1 writes it)", path.display()))
+        .to_rgba8();
+    assert_eq!(want.dimensions(), img.dimensions(), "{name}: size");
+    let mut diff = image::RgbaImage::new(img.width(), img.height());
+    let (mut sum, mut bad) = (0u64, 0u64);
+    for (x, y, p) in img.enumerate_pixels() {
+        let q = want.get_pixel(x, y);
+        let d = (0..3)
+            .map(|c| (p[c] as i32 - q[c] as i32).unsigned_abs())
+            .max()
+            .unwrap();
+        sum += d as u64;
+        bad += (d > 24) as u64;
+        let v = (d * 4).min(255) as u8;
+        diff.put_pixel(x, y, image::Rgba([v, v, v, 255]));
+    }
+    let n = (img.width() * img.height()) as f64;
+    let (mean, frac) = (sum as f64 / n, bad as f64 / n);
+    if mean > 3.0 || frac > 0.02 {
+        let out = Path::new(env!("CARGO_MANIFEST_DIR")).join("target/golden-diff");
+        std::fs::create_dir_all(&out).unwrap();
+        img.save(out.join(format!("{name}-actual.png"))).unwrap();
+        diff.save(out.join(format!("{name}-diff.png"))).unwrap();
+        panic!(
+            "{name}: mean difference {mean:.2}, {:.2}% of pixels off by > 24; see {}",
+            frac * 100.0,
+            out.display()
+        );
+    }
+}
+
+fn mean_rgb(img: &image::RgbaImage) -> [f64; 3] {
+    let mut s = [0.0; 3];
+    for p in img.pixels() {
+        for c in 0..3 {
+            s[c] += p[c] as f64;
+        }
+    }
+    s.map(|v| v / (img.width() * img.height()) as f64)
+}
+
+#[test]
+fn golden_views_of_the_phantom() {
+    let b = phantom();
+    let Some(mut r) = renderer(b, opts(256, 256)) else {
+        return;
+    };
+    // straight down the oesophagus: pale tissue, dark far lumen in the middle
+    let f = r.render(&pose(b, 100.0, 0.0, 0.0), false).unwrap();
+    assert!(!f.redout);
+    check_golden("oesophagus", &f.image);
+    let centre = f.image.get_pixel(128, 128);
+    let edge = f.image.get_pixel(8, 128);
+    let lum = |p: &image::Rgba<u8>| p[0] as u32 + p[1] as u32 + p[2] as u32;
+    assert!(
+        lum(centre) < lum(edge),
+        "the far lumen is darker than the wall near the lens"
+    );
+    // at the Z-line: the red stomach ahead of the pale oesophagus
+    let z = b.meta.stats.zline_position_mm.unwrap();
+    let f = r.render(&pose(b, z - 5.0, 0.0, 0.0), false).unwrap();
+    check_golden("zline", &f.image);
+    let oes = mean_rgb(&r.render(&pose(b, 100.0, 0.0, 0.0), false).unwrap().image);
+    let sto = mean_rgb(&r.render(&pose(b, z + 40.0, 0.0, 0.0), false).unwrap().image);
+    assert!(
+        sto[0] / sto[1].max(1.0) > oes[0] / oes[1].max(1.0) * 1.3,
+        "the stomach is redder: {sto:?} vs {oes:?}"
+    );
+    // retroflexed in the stomach, looking back at the cardia
+    let f = r.render(&pose(b, 380.0, 210.0, 0.0), false).unwrap();
+    check_golden("retroflexion", &f.image);
+}
+
+#[test]
+fn redout_by_whole_buffer_2x2_and_cpu() {
+    let b = phantom();
+    for (src, want) in [
+        (RedoutSource::WholeBuffer, true),
+        (RedoutSource::Centre2x2, true),
+        (RedoutSource::Cpu, true),
+    ] {
+        let Some(mut r) = renderer(
+            b,
+            RenderOptions {
+                redout: src,
+                ..opts(128, 128)
+            },
+        ) else {
+            return;
+        };
+        // the lens 2 mm from the wall, looking at it
+        let (tip, n) = wall_point(b);
+        let at = look(tip + n * 2.0, -n);
+        let f = r.render(&at, true).unwrap();
+        assert_eq!(f.redout, want, "{src:?}");
+        assert!(
+            f.image.pixels().all(|p| p.0 == REDOUT_RGBA),
+            "{src:?}: the whole view is red"
+        );
+        // the same lens looking along the wall: the 2×2 read misses it, the whole buffer not
+        let side = endobridge::scope::frames::any_normal(n);
+        let f = r.render(&look(tip + n * 2.0, side), false).unwrap();
+        match src {
+            RedoutSource::WholeBuffer => assert!(f.redout, "whole buffer sees the wall beside"),
+            RedoutSource::Centre2x2 => assert!(!f.redout, "the 2×2 centre misses the wall beside"),
+            RedoutSource::Cpu => assert!(!f.redout, "the CPU said no contact"),
+        }
+    }
+}
+
+/// A wall point of the oesophagus and its inward normal.
+fn wall_point(b: &BakedScene) -> (DVec3, DVec3) {
+    let line = &b.meta.centerline;
+    let c = line.point_at(120.0);
+    let t = line.tangent_at(120.0);
+    let side = endobridge::scope::frames::any_normal(t);
+    let wall = endobridge::contact::Wall::from_baked(b).unwrap();
+    // walk out from the centre line until the wall
+    let mut p = c;
+    for _ in 0..400 {
+        p += side * 0.1;
+        if let Some(h) = wall.nearest(p, endobridge::contact::Method::Exact, 100.0)
+            && h.distance_mm < 0.05
+        {
+            return (h.point, h.normal);
+        }
+    }
+    panic!("no wall found");
+}
+
+fn look(from: DVec3, dir: DVec3) -> DAffine3 {
+    let z = dir.normalize();
+    let x = endobridge::scope::frames::any_normal(z);
+    DAffine3 {
+        matrix3: DMat3::from_cols(x, z.cross(x), z),
+        translation: from,
+    }
+}
+
+#[test]
+fn every_effect_off_renders_plain_lit_tissue() {
+    let b = baked(Some(vec![]));
+    let Some(mut r) = renderer(&b, opts(256, 256)) else {
+        return;
+    };
+    // no effect, no texture: the tissue is the material's colour, lit
+    assert!(r.bytes.textures.len() <= 1, "{:?}", r.bytes.textures);
+    let f = r.render(&pose(&b, 100.0, 0.0, 0.0), true).unwrap();
+    assert!(!f.redout, "red-out is off");
+    assert_eq!(
+        f.collision_pixels, None,
+        "no collision target, no read-back"
+    );
+    check_golden("effects_off", &f.image);
+}
+
+#[test]
+fn hard_cases_one_pixel_wide_targets_and_the_camera_on_the_wall() {
+    let b = phantom();
+    let Some(mut r) = renderer(b, opts(1, 1)) else {
+        return;
+    };
+    let f = r.render(&pose(b, 100.0, 0.0, 0.0), false).unwrap();
+    assert_eq!(f.image.dimensions(), (1, 1));
+    let Some(mut r) = renderer(b, opts(4096, 8)) else {
+        return;
+    };
+    let f = r.render(&pose(b, 100.0, 0.0, 0.0), false).unwrap();
+    assert_eq!(f.image.dimensions(), (4096, 8));
+    assert!(f.image.pixels().any(|p| p[0] > 0), "something was drawn");
+    // the lens exactly on the wall, looking out through it: the wall itself is inside the
+    // near plane, so the §4.6 test sees nothing near (a miss the contact report counts);
+    // the CPU contact does see it
+    let (p, n) = wall_point(b);
+    let Some(mut r) = renderer(b, opts(64, 64)) else {
+        return;
+    };
+    let f = r.render(&look(p, -n), false).unwrap();
+    assert!(
+        !f.redout,
+        "the GPU test misses the lens on the wall looking out"
+    );
+    let Some(mut r) = renderer(
+        b,
+        RenderOptions {
+            redout: RedoutSource::Cpu,
+            ..opts(64, 64)
+        },
+    ) else {
+        return;
+    };
+    assert!(r.render(&look(p, -n), true).unwrap().redout);
+    // looking in from the wall: the wall near the lens lies at 90° to the view, outside a
+    // 120° field: the §4.6 test misses this one too, which is why force never rests on it
+    let Some(mut r) = renderer(b, opts(64, 64)) else {
+        return;
+    };
+    let f = r.render(&look(p, n), false).unwrap();
+    assert_eq!(f.collision_pixels, Some(0));
+    assert!(
+        f.image.pixels().any(|q| q[0] > 0),
+        "the lumen ahead is drawn"
+    );
+    assert!(matches!(
+        Renderer::new(b, opts(0, 10)),
+        Err(RenderError::Target { .. })
+    ));
+}
