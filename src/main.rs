@@ -529,7 +529,8 @@ fn render_one(
             ..Default::default()
         },
     )?;
-    let f = r.render(&pose.world_from_tip, contact.in_contact)?;
+    let tube = haptic.scope.tube(&pose, 2.0);
+    let f = r.render_view(&pose.world_from_tip, Some(&tube), contact.in_contact)?;
     f.image
         .save(out)
         .with_context(|| format!("{}: cannot write", out.display()))?;

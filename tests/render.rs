@@ -90,6 +90,26 @@ fn pose(scene: &BakedScene, insertion_mm: f64, ud_deg: f64, lr_deg: f64) -> DAff
     .world_from_tip
 }
 
+fn view(
+    scene: &BakedScene,
+    insertion_mm: f64,
+    ud_deg: f64,
+    lr_deg: f64,
+) -> (DAffine3, endobridge::scope::TubeCurve) {
+    let mut s = Endoscope::new(
+        ScopeProfile::default(),
+        &scene.meta.centerline,
+        scene.meta.stats.zline_position_mm,
+    );
+    let p = s.pose(&ScopeInput {
+        insertion_mm,
+        bend_ud_rad: ud_deg.to_radians(),
+        bend_lr_rad: lr_deg.to_radians(),
+        ..Default::default()
+    });
+    (p.world_from_tip, s.tube(&p, 2.0))
+}
+
 fn golden_dir() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/golden")
 }
@@ -172,9 +192,31 @@ fn golden_views_of_the_phantom() {
         sto[0] / sto[1].max(1.0) > oes[0] / oes[1].max(1.0) * 1.3,
         "the stomach is redder: {sto:?} vs {oes:?}"
     );
-    // retroflexed in the stomach, looking back at the cardia
-    let f = r.render(&pose(b, 380.0, 210.0, 0.0), false).unwrap();
+    // retroflexed in the stomach, looking back at the cardia: the scope's own tube comes in
+    let (at, tube) = view(b, 380.0, 210.0, 0.0);
+    let without = r.render(&at, false).unwrap();
+    let f = r.render_view(&at, Some(&tube), false).unwrap();
     check_golden("retroflexion", &f.image);
+    let changed = f
+        .image
+        .pixels()
+        .zip(without.image.pixels())
+        .filter(|(p, q)| (0..3).any(|c| (p[c] as i32 - q[c] as i32).abs() > 30))
+        .count();
+    assert!(
+        changed > 256 * 256 / 10,
+        "the tube covers part of the view: {changed} pixels"
+    );
+    // a tube that is only a point: nothing drawn, nothing broken
+    let point = endobridge::scope::TubeCurve {
+        points: vec![at.translation; 3],
+        tangents: vec![DVec3::Z; 3],
+        normals: vec![DVec3::X; 3],
+        tail_points: 3,
+        radius_mm: 4.5,
+    };
+    let f2 = r.render_view(&at, Some(&point), false).unwrap();
+    assert_eq!(f2.image, without.image);
 }
 
 #[test]

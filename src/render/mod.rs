@@ -9,6 +9,7 @@
 //! the whole target or, as §5.2 does, only its 2×2 centre, or takes the CPU contact result.
 //! Any black pixel (or a CPU contact) turns the whole view red.
 
+pub mod tube;
 pub mod twin;
 
 use crate::config::Effect;
@@ -18,6 +19,8 @@ use std::time::Instant;
 
 /// The WGSL of the tissue pass.
 pub const SCENE_WGSL: &str = include_str!("../../shaders/scene.wgsl");
+/// The WGSL of the tube (§4.7).
+pub const TUBE_WGSL: &str = include_str!("../../shaders/tube.wgsl");
 
 #[derive(Debug, thiserror::Error)]
 pub enum RenderError {
@@ -142,6 +145,8 @@ pub struct Renderer {
     pub adapter: String,
     pub bytes: GpuBytes,
     redout_enabled: bool,
+    /// §4.7, when the scene enables the tube: pipeline, vertex and index buffers.
+    tube: Option<(wgpu::RenderPipeline, wgpu::Buffer, wgpu::Buffer)>,
     material: crate::config::Material,
     zline_blend_mm: f32,
     /// World positions are sent relative to this, so f32 keeps its digits.
@@ -435,6 +440,75 @@ impl Renderer {
             multiview_mask: None,
             cache: None,
         });
+        let tube = effects.has(Effect::Tube).then(|| {
+            let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
+                label: Some("tube.wgsl"),
+                source: wgpu::ShaderSource::Wgsl(TUBE_WGSL.into()),
+            });
+            let attrs = wgpu::vertex_attr_array![0 => Float32x3, 1 => Float32x3];
+            let p = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+                label: Some("tube"),
+                layout: Some(&pipeline_layout),
+                vertex: wgpu::VertexState {
+                    module: &module,
+                    entry_point: Some("vs_tube"),
+                    compilation_options: Default::default(),
+                    buffers: &[Some(wgpu::VertexBufferLayout {
+                        array_stride: std::mem::size_of::<tube::TubeVertex>() as u64,
+                        step_mode: wgpu::VertexStepMode::Vertex,
+                        attributes: &attrs,
+                    })],
+                },
+                primitive: wgpu::PrimitiveState {
+                    topology: wgpu::PrimitiveTopology::TriangleList,
+                    cull_mode: None,
+                    ..Default::default()
+                },
+                depth_stencil: Some(wgpu::DepthStencilState {
+                    format: DEPTH_FORMAT,
+                    depth_write_enabled: Some(true),
+                    depth_compare: Some(wgpu::CompareFunction::Less),
+                    stencil: Default::default(),
+                    bias: Default::default(),
+                }),
+                multisample: Default::default(),
+                fragment: Some(wgpu::FragmentState {
+                    module: &module,
+                    entry_point: Some(if redout_enabled {
+                        "fs_tube_collision"
+                    } else {
+                        "fs_tube"
+                    }),
+                    compilation_options: Default::default(),
+                    targets: if redout_enabled {
+                        &targets_two
+                    } else {
+                        &targets_one
+                    },
+                }),
+                multiview_mask: None,
+                cache: None,
+            });
+            let vb = device.create_buffer(&wgpu::BufferDescriptor {
+                label: Some("tube vertices"),
+                size: (tube::MAX_RINGS * tube::SEGMENTS * std::mem::size_of::<tube::TubeVertex>())
+                    as u64,
+                usage: wgpu::BufferUsages::VERTEX | wgpu::BufferUsages::COPY_DST,
+                mapped_at_creation: false,
+            });
+            let ib = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                label: Some("tube indices"),
+                contents: bytemuck::cast_slice(&tube::indices(tube::MAX_RINGS)),
+                usage: wgpu::BufferUsages::INDEX,
+            });
+            (p, vb, ib)
+        });
+        if let Some((_, vb, ib)) = &tube {
+            bytes.textures.push((
+                "tube (vertex and index buffers)".into(),
+                vb.size() + ib.size(),
+            ));
+        }
         let target = |label: &str, format: wgpu::TextureFormat, usage: wgpu::TextureUsages| {
             device.create_texture(&wgpu::TextureDescriptor {
                 label: Some(label),
@@ -494,6 +568,7 @@ impl Renderer {
             adapter: adapter_name,
             bytes,
             redout_enabled,
+            tube,
             material: scene.meta.material.clone(),
             zline_blend_mm: scene.meta.zline.blend_mm as f32,
             origin,
@@ -540,7 +615,25 @@ impl Renderer {
         world_from_tip: &DAffine3,
         cpu_contact: bool,
     ) -> Result<Frame, RenderError> {
+        self.render_view(world_from_tip, None, cpu_contact)
+    }
+
+    /// [`Self::render`] with the scope's tube (§4.7) drawn where the scene enables it.
+    pub fn render_view(
+        &mut self,
+        world_from_tip: &DAffine3,
+        tube_curve: Option<&crate::scope::TubeCurve>,
+        cpu_contact: bool,
+    ) -> Result<Frame, RenderError> {
         let t0 = Instant::now();
+        let mut tube_rings = 0;
+        if let (Some((_, vb, _)), Some(curve)) = (&self.tube, tube_curve) {
+            let v = tube::sweep(curve, self.origin, 8.0);
+            tube_rings = v.len() / tube::SEGMENTS;
+            if tube_rings >= 2 {
+                self.queue.write_buffer(vb, 0, bytemuck::cast_slice(&v));
+            }
+        }
         let o = self.options;
         let m = &self.material;
         let cam = world_from_tip.translation - self.origin;
@@ -610,6 +703,14 @@ impl Renderer {
             pass.set_vertex_buffer(0, self.vertices.slice(..));
             pass.set_index_buffer(self.indices.slice(..), wgpu::IndexFormat::Uint32);
             pass.draw_indexed(0..self.index_count, 0, 0..1);
+            if let Some((p, vb, ib)) = &self.tube
+                && tube_rings >= 2
+            {
+                pass.set_pipeline(p);
+                pass.set_vertex_buffer(0, vb.slice(..));
+                pass.set_index_buffer(ib.slice(..), wgpu::IndexFormat::Uint32);
+                pass.draw_indexed(0..tube::indices(tube_rings).len() as u32, 0, 0..1);
+            }
         }
         let (w, h) = (o.width, o.height);
         let row = padded_row(w, 4);

@@ -1,0 +1,70 @@
+// The endoscope's own tube (§4.7), swept along the scope model's tube curve and drawn in the
+// tissue pass's depth buffer: black plastic lit by the light at the tip, so a retroflexed
+// camera sees the shaft coming in through the cardia.
+
+struct Frame {
+    clip_from_world: mat4x4<f32>,
+    camera: vec4<f32>,
+    light: vec4<f32>,
+    ambient: vec4<f32>,
+    diffuse: vec4<f32>,
+    specular: vec4<f32>,
+};
+
+@group(0) @binding(0) var<uniform> frame: Frame;
+
+struct VertexIn {
+    @location(0) position: vec3<f32>,
+    @location(1) normal: vec3<f32>,
+};
+
+struct VertexOut {
+    @builtin(position) clip: vec4<f32>,
+    @location(0) world: vec3<f32>,
+    @location(1) normal: vec3<f32>,
+};
+
+@vertex
+fn vs_tube(v: VertexIn) -> VertexOut {
+    var o: VertexOut;
+    o.clip = frame.clip_from_world * vec4<f32>(v.position, 1.0);
+    o.world = v.position;
+    o.normal = v.normal;
+    return o;
+}
+
+fn falloff(d_mm: f32, near_mm: f32, ref_mm: f32) -> f32 {
+    let d = max(d_mm, near_mm);
+    return (ref_mm * ref_mm) / (d * d);
+}
+
+fn tube_colour(i: VertexOut) -> vec4<f32> {
+    let to_light = frame.camera.xyz - i.world;
+    let d = length(to_light);
+    let l = to_light / max(d, 1e-6);
+    let n = normalize(i.normal);
+    let atten = frame.light.x * falloff(d, frame.light.y, frame.light.z);
+    let diff = abs(dot(n, l));
+    let spec = pow(diff, 60.0);
+    let plastic = vec3<f32>(0.05, 0.055, 0.06);
+    return vec4<f32>(plastic * (0.3 + atten * diff) + vec3<f32>(0.6) * atten * spec, 1.0);
+}
+
+@fragment
+fn fs_tube(i: VertexOut) -> @location(0) vec4<f32> {
+    return tube_colour(i);
+}
+
+@fragment
+fn fs_tube_collision(i: VertexOut) -> TubeTargets {
+    var o: TubeTargets;
+    o.colour = tube_colour(i);
+    // the scope's own tube is never a wall contact
+    o.collision = vec4<f32>(1.0);
+    return o;
+}
+
+struct TubeTargets {
+    @location(0) colour: vec4<f32>,
+    @location(1) collision: vec4<f32>,
+};
