@@ -176,7 +176,7 @@ fn golden_views_of_the_phantom() {
     assert!(!f.redout);
     check_golden("oesophagus", &f.image);
     let centre = f.image.get_pixel(128, 128);
-    let edge = f.image.get_pixel(8, 128);
+    let edge = f.image.get_pixel(40, 128); // inside the vignette
     let lum = |p: &image::Rgba<u8>| p[0] as u32 + p[1] as u32 + p[2] as u32;
     assert!(
         lum(centre) < lum(edge),
@@ -353,4 +353,113 @@ fn hard_cases_one_pixel_wide_targets_and_the_camera_on_the_wall() {
         Renderer::new(b, opts(0, 10)),
         Err(RenderError::Target { .. })
     ));
+}
+
+/// The same baked scene with another effect list (the lens effects change nothing baked).
+fn with_effects(b: &BakedScene, keep: impl Fn(Effect) -> bool) -> BakedScene {
+    let mut c = b.clone();
+    c.meta.effects.enabled.retain(|e| keep(*e));
+    c
+}
+
+#[test]
+fn lens_distortion_matches_its_cpu_twin_and_the_vignette_is_round() {
+    use endobridge::render::twin::{distort_source, pixel_to_point, point_to_pixel, vignette};
+    let b = phantom();
+    let plain = with_effects(b, |e| e != Effect::LensDistortion && e != Effect::Vignette);
+    let distorted = with_effects(b, |e| e != Effect::Vignette);
+    let (w, h) = (256u32, 192u32);
+    let Some(mut ra) = renderer(&plain, opts(w, h)) else {
+        return;
+    };
+    let Some(mut rb) = renderer(&distorted, opts(w, h)) else {
+        return;
+    };
+    let at = pose(b, 100.0, 0.0, 0.0);
+    let a = ra.render(&at, false).unwrap().image;
+    let d = rb.render(&at, false).unwrap().image;
+    check_golden("lens_off", &a);
+    check_golden("lens_on", &d);
+    let o = RenderOptions::default();
+    let bilinear = |img: &image::RgbaImage, x: f32, y: f32| -> [f32; 3] {
+        let (x0, y0) = (x.floor().max(0.0) as u32, y.floor().max(0.0) as u32);
+        let (x1, y1) = (
+            (x0 + 1).min(img.width() - 1),
+            (y0 + 1).min(img.height() - 1),
+        );
+        let (fx, fy) = (x - x0 as f32, y - y0 as f32);
+        let p = |x, y, c| img.get_pixel(x, y)[c] as f32;
+        [0, 1, 2].map(|c| {
+            let top = p(x0, y0, c) * (1.0 - fx) + p(x1, y0, c) * fx;
+            let bot = p(x0, y1, c) * (1.0 - fx) + p(x1, y1, c) * fx;
+            top * (1.0 - fy) + bot * fy
+        })
+    };
+    let (mut n, mut worst, mut sum) = (0, 0.0f32, 0.0f32);
+    for y in (8..h - 8).step_by(13) {
+        for x in (8..w - 8).step_by(17) {
+            let src = point_to_pixel(
+                distort_source(
+                    pixel_to_point(x, y, w, h),
+                    o.distortion_k,
+                    w as f32 / h as f32,
+                ),
+                w,
+                h,
+            );
+            if src[0] < 1.0 || src[1] < 1.0 || src[0] > (w - 2) as f32 || src[1] > (h - 2) as f32 {
+                continue;
+            }
+            let want = bilinear(&a, src[0], src[1]);
+            let got = d.get_pixel(x, y);
+            let e = (0..3)
+                .map(|c| (got[c] as f32 - want[c]).abs())
+                .fold(0.0, f32::max);
+            worst = worst.max(e);
+            sum += e;
+            n += 1;
+        }
+    }
+    assert!(n > 100, "{n} samples");
+    assert!(
+        sum / n as f32 <= 4.0,
+        "the GPU's distortion follows its CPU twin: mean error {}",
+        sum / n as f32
+    );
+    assert!(worst <= 40.0, "worst sampled error {worst}");
+    // and distortion moved the picture: the same pixels differ from the undistorted view
+    let moved = a
+        .pixels()
+        .zip(d.pixels())
+        .filter(|(p, q)| (0..3).any(|c| (p[c] as i32 - q[c] as i32).abs() > 20))
+        .count();
+    assert!(moved > (w * h / 10) as usize, "{moved}");
+    // the vignette: black corners, the centre untouched, its edge where its twin says
+    let vig = with_effects(b, |e| e != Effect::LensDistortion);
+    let Some(mut rv) = renderer(&vig, opts(w, h)) else {
+        return;
+    };
+    let v = rv.render(&at, false).unwrap().image;
+    assert_eq!(&v.get_pixel(0, 0).0[..3], &[0, 0, 0]);
+    assert_eq!(v.get_pixel(w / 2, h / 2), a.get_pixel(w / 2, h / 2));
+    for x in (0..w).step_by(7) {
+        let y = h / 2;
+        let p = pixel_to_point(x, y, w, h);
+        let f = vignette(
+            (p[0] * p[0] + p[1] * p[1]).sqrt(),
+            o.vignette_radius,
+            o.vignette_edge,
+        );
+        for c in 0..3 {
+            let want = a.get_pixel(x, y)[c] as f32 * f;
+            // the GPU multiplies in linear light, the twin here in sRGB bytes: equal at 0 and 1
+            if f == 0.0 || f == 1.0 {
+                assert!(
+                    (v.get_pixel(x, y)[c] as f32 - want).abs() <= 1.0,
+                    "x {x}: {} vs {want}",
+                    v.get_pixel(x, y)[c]
+                );
+            }
+        }
+    }
 }

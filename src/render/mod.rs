@@ -21,6 +21,8 @@ use std::time::Instant;
 pub const SCENE_WGSL: &str = include_str!("../../shaders/scene.wgsl");
 /// The WGSL of the tube (§4.7).
 pub const TUBE_WGSL: &str = include_str!("../../shaders/tube.wgsl");
+/// The WGSL of the lens post pass (distortion, vignette).
+pub const POST_WGSL: &str = include_str!("../../shaders/post.wgsl");
 
 #[derive(Debug, thiserror::Error)]
 pub enum RenderError {
@@ -69,6 +71,11 @@ pub struct RenderOptions {
     /// Red-out when the wall is nearer the lens than this.
     pub collision_mm: f32,
     pub redout: RedoutSource,
+    /// Barrel distortion: the corners move outward by this fraction of their radius.
+    pub distortion_k: f32,
+    /// Vignette radius and edge, in half-heights from the centre.
+    pub vignette_radius: f32,
+    pub vignette_edge: f32,
 }
 
 impl Default for RenderOptions {
@@ -84,6 +91,9 @@ impl Default for RenderOptions {
             light_ref_mm: 11.0,
             collision_mm: 4.5,
             redout: RedoutSource::WholeBuffer,
+            distortion_k: 0.35,
+            vignette_radius: 1.0,
+            vignette_edge: 0.06,
         }
     }
 }
@@ -147,6 +157,9 @@ pub struct Renderer {
     redout_enabled: bool,
     /// §4.7, when the scene enables the tube: pipeline, vertex and index buffers.
     tube: Option<(wgpu::RenderPipeline, wgpu::Buffer, wgpu::Buffer)>,
+    /// The lens post pass, when the scene enables distortion or vignette: the tissue pass
+    /// then draws into `scene_colour`, and the post pass from it into `colour`.
+    post: Option<(wgpu::RenderPipeline, wgpu::BindGroup, wgpu::Texture)>,
     material: crate::config::Material,
     zline_blend_mm: f32,
     /// World positions are sent relative to this, so f32 keeps its digits.
@@ -527,6 +540,125 @@ impl Renderer {
         };
         let rt = wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC;
         let colour = target("colour", COLOUR_FORMAT, rt);
+        let lens = effects.has(Effect::LensDistortion) || effects.has(Effect::Vignette);
+        let post = lens.then(|| {
+            let scene_colour = target(
+                "scene colour",
+                COLOUR_FORMAT,
+                wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::TEXTURE_BINDING,
+            );
+            let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
+                label: Some("post.wgsl"),
+                source: wgpu::ShaderSource::Wgsl(POST_WGSL.into()),
+            });
+            let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+                label: Some("post"),
+                entries: &[
+                    wgpu::BindGroupLayoutEntry {
+                        binding: 0,
+                        visibility: wgpu::ShaderStages::FRAGMENT,
+                        ty: wgpu::BindingType::Buffer {
+                            ty: wgpu::BufferBindingType::Uniform,
+                            has_dynamic_offset: false,
+                            min_binding_size: None,
+                        },
+                        count: None,
+                    },
+                    tex_entry(1),
+                    wgpu::BindGroupLayoutEntry {
+                        binding: 2,
+                        visibility: wgpu::ShaderStages::FRAGMENT,
+                        ty: wgpu::BindingType::Sampler(wgpu::SamplerBindingType::Filtering),
+                        count: None,
+                    },
+                ],
+            });
+            let o = &options;
+            let u = [
+                o.distortion_k,
+                w as f32 / h as f32,
+                o.vignette_radius,
+                o.vignette_edge,
+            ];
+            let ubuf = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                label: Some("post"),
+                contents: bytemuck::cast_slice(&u),
+                usage: wgpu::BufferUsages::UNIFORM,
+            });
+            let clamp_sampler = device.create_sampler(&wgpu::SamplerDescriptor {
+                label: Some("post"),
+                mag_filter: wgpu::FilterMode::Linear,
+                min_filter: wgpu::FilterMode::Linear,
+                ..Default::default()
+            });
+            let view = scene_colour.create_view(&Default::default());
+            let bg = device.create_bind_group(&wgpu::BindGroupDescriptor {
+                label: Some("post"),
+                layout: &layout,
+                entries: &[
+                    wgpu::BindGroupEntry {
+                        binding: 0,
+                        resource: ubuf.as_entire_binding(),
+                    },
+                    wgpu::BindGroupEntry {
+                        binding: 1,
+                        resource: wgpu::BindingResource::TextureView(&view),
+                    },
+                    wgpu::BindGroupEntry {
+                        binding: 2,
+                        resource: wgpu::BindingResource::Sampler(&clamp_sampler),
+                    },
+                ],
+            });
+            let pl = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+                label: Some("post"),
+                bind_group_layouts: &[Some(&layout)],
+                immediate_size: 0,
+            });
+            let constants = [
+                (
+                    "DISTORT",
+                    if effects.has(Effect::LensDistortion) {
+                        1.0
+                    } else {
+                        0.0
+                    },
+                ),
+                (
+                    "VIGNETTE",
+                    if effects.has(Effect::Vignette) {
+                        1.0
+                    } else {
+                        0.0
+                    },
+                ),
+            ];
+            let pipeline = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+                label: Some("lens"),
+                layout: Some(&pl),
+                vertex: wgpu::VertexState {
+                    module: &module,
+                    entry_point: Some("vs_full"),
+                    compilation_options: Default::default(),
+                    buffers: &[],
+                },
+                primitive: Default::default(),
+                depth_stencil: None,
+                multisample: Default::default(),
+                fragment: Some(wgpu::FragmentState {
+                    module: &module,
+                    entry_point: Some("fs_post"),
+                    compilation_options: wgpu::PipelineCompilationOptions {
+                        constants: &constants,
+                        zero_initialize_workgroup_memory: false,
+                    },
+                    targets: &targets_one,
+                }),
+                multiview_mask: None,
+                cache: None,
+            });
+            (pipeline, bg, scene_colour)
+        });
         let depth = target(
             "depth",
             DEPTH_FORMAT,
@@ -547,7 +679,8 @@ impl Renderer {
                 mapped_at_creation: false,
             })
         });
-        bytes.targets = (w as u64 * h as u64) * (4 + 4 + if redout_enabled { 1 } else { 0 })
+        bytes.targets = (w as u64 * h as u64)
+            * (4 + 4 + if redout_enabled { 1 } else { 0 } + if lens { 4 } else { 0 })
             + readback.size()
             + collision_readback.as_ref().map(|b| b.size()).unwrap_or(0);
         Ok(Self {
@@ -569,6 +702,7 @@ impl Renderer {
             bytes,
             redout_enabled,
             tube,
+            post,
             material: scene.meta.material.clone(),
             zline_blend_mm: scene.meta.zline.blend_mm as f32,
             origin,
@@ -655,7 +789,10 @@ impl Renderer {
         };
         self.queue
             .write_buffer(&self.uniform, 0, bytemuck::bytes_of(&u));
-        let colour_view = self.colour.create_view(&Default::default());
+        let colour_view = match &self.post {
+            Some((_, _, scene_colour)) => scene_colour.create_view(&Default::default()),
+            None => self.colour.create_view(&Default::default()),
+        };
         let depth_view = self.depth.create_view(&Default::default());
         let collision_view = self
             .collision
@@ -711,6 +848,28 @@ impl Renderer {
                 pass.set_index_buffer(ib.slice(..), wgpu::IndexFormat::Uint32);
                 pass.draw_indexed(0..tube::indices(tube_rings).len() as u32, 0, 0..1);
             }
+        }
+        if let Some((pipeline, bg, _)) = &self.post {
+            let out = self.colour.create_view(&Default::default());
+            let mut pass = enc.begin_render_pass(&wgpu::RenderPassDescriptor {
+                label: Some("lens"),
+                color_attachments: &[Some(wgpu::RenderPassColorAttachment {
+                    view: &out,
+                    depth_slice: None,
+                    resolve_target: None,
+                    ops: wgpu::Operations {
+                        load: wgpu::LoadOp::Clear(wgpu::Color::BLACK),
+                        store: wgpu::StoreOp::Store,
+                    },
+                })],
+                depth_stencil_attachment: None,
+                timestamp_writes: None,
+                occlusion_query_set: None,
+                multiview_mask: None,
+            });
+            pass.set_pipeline(pipeline);
+            pass.set_bind_group(0, bg, &[]);
+            pass.draw(0..3, 0..1);
         }
         let (w, h) = (o.width, o.height);
         let row = padded_row(w, 4);
