@@ -557,6 +557,7 @@ fn run_daemon(config: &Path, device: Option<String>, seconds: Option<f64>) -> Re
         &report.link,
         &report.haptic,
         report.frames,
+        &report.frame,
         report.stale_ms,
         report.uptime_s,
     ) {

@@ -39,20 +39,21 @@ struct Daemon {
     pty: String,
 }
 
-fn config_text(dir: &Path, stale_ms: u64) -> String {
+fn config_text(dir: &Path, stale_ms: u64, render: bool) -> String {
     format!(
         "[scene]\nsource = \"phantom\"\ncache = \"{0}/scene.ebscene\"\ntriangles = 20000\n\n\
          [rig]\ndevice = \"/dev/null-rig\"\nstale_after_ms = {stale_ms}\nreconnect_initial_ms = 20\n\n\
-         [service]\nframe_hz = 60.0\nrecord_dir = \"{0}/sessions\"\n",
+         [service]\nframe_hz = 30.0\nrecord_dir = \"{0}/sessions\"\nrender = {render}\n\
+         render_width = 160\nrender_height = 128\n",
         dir.display()
     )
 }
 
 impl Daemon {
-    fn start(stale_ms: u64) -> Daemon {
+    fn start(stale_ms: u64, render: bool) -> Daemon {
         let dir = tempfile::tempdir().unwrap();
         let config = dir.path().join("endobridge.toml");
-        std::fs::write(&config, config_text(dir.path(), stale_ms)).unwrap();
+        std::fs::write(&config, config_text(dir.path(), stale_ms, render)).unwrap();
         let sock_path = dir.path().join("notify.sock");
         let sock = UnixDatagram::bind(&sock_path).unwrap();
         sock.set_read_timeout(Some(Duration::from_millis(200)))
@@ -257,7 +258,8 @@ fn metric(out: &str, key: &str) -> u64 {
 fn a_recorded_session_gives_the_same_contacts_live_in_replay_and_from_the_recording() {
     let _one = PTY_TESTS.lock().unwrap_or_else(|e| e.into_inner());
     // a generous stale limit: this test is about determinism, not about a loaded CI machine
-    let d = Daemon::start(2000);
+    // rendering on (lavapipe in CI): the haptic answers must not depend on the frame loop
+    let d = Daemon::start(2000, true);
     let chunks =
         endobridge_sim::recording::chunks(fixture("wall_push.bin").to_str().unwrap(), 1000)
             .unwrap();
@@ -315,6 +317,18 @@ fn a_recorded_session_gives_the_same_contacts_live_in_replay_and_from_the_record
         "never above max_force_n"
     );
     assert_eq!(metric(&out, "samples in contact") as usize, touching);
+    // the frame loop rendered the poses (where there is an adapter) and timed them
+    let frames_line = out
+        .lines()
+        .find(|l| l.starts_with("metrics: frames"))
+        .unwrap();
+    if std::env::var_os("ENDOBRIDGE_REQUIRE_GPU").is_some() {
+        assert!(
+            frames_line.contains("motion to photon") && !frames_line.contains("no frames"),
+            "{frames_line}"
+        );
+        assert!(!frames_line.contains("on none"), "{frames_line}");
+    }
 
     // the same bytes through the same code offline
     let cfg = DaemonConfig::load(&config).unwrap();
@@ -388,7 +402,7 @@ fn a_recorded_session_gives_the_same_contacts_live_in_replay_and_from_the_record
 #[test]
 fn a_rough_session_counts_every_fault_and_commands_zero_force_while_stale() {
     let _one = PTY_TESTS.lock().unwrap_or_else(|e| e.into_inner());
-    let d = Daemon::start(50);
+    let d = Daemon::start(50, false);
     let sc = endobridge_sim::builtin("wall-push").unwrap();
     let mut inj = endobridge_sim::FaultInjector::new(endobridge_sim::FaultConfig {
         seed: 7,

@@ -110,6 +110,14 @@ pub struct ServiceSection {
     pub record_dir: Option<String>,
     /// Also print the metrics this often (0: only on SIGUSR1 and at exit).
     pub metrics_every_s: f64,
+    /// Render each frame headless (wgpu); without an adapter the daemon says so and serves
+    /// the haptic path alone.
+    pub render: bool,
+    pub render_width: u32,
+    pub render_height: u32,
+    /// How red-out is decided: `cpu` (the haptic path's contact), `whole-buffer` (§4.6) or
+    /// `centre2x2` (§5.2).
+    pub redout: crate::render::RedoutSource,
 }
 
 impl Default for ServiceSection {
@@ -118,6 +126,10 @@ impl Default for ServiceSection {
             frame_hz: 60.0,
             record_dir: None,
             metrics_every_s: 0.0,
+            render: true,
+            render_width: 640,
+            render_height: 512,
+            redout: crate::render::RedoutSource::Cpu,
         }
     }
 }
@@ -196,6 +208,12 @@ impl DaemonConfig {
             return Err(invalid(format!(
                 "[service] frame_hz = {} must be in (0, 1000]",
                 s.frame_hz
+            )));
+        }
+        if !(1..=8192).contains(&s.render_width) || !(1..=8192).contains(&s.render_height) {
+            return Err(invalid(format!(
+                "[service] render_width × render_height = {} × {} must be 1 to 8192 each",
+                s.render_width, s.render_height
             )));
         }
         if !(s.metrics_every_s.is_finite() && s.metrics_every_s >= 0.0) {

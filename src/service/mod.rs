@@ -24,6 +24,7 @@ use crate::rig::transport::{
 use crate::scene::{self, BakedScene, cache};
 use crate::scope::Endoscope;
 use config::{DaemonConfig, TransportKind};
+use endobridge_sim::LatencyHistogram;
 use haptic::{FramePose, HapticPath, HapticStats};
 use notify::Notifier;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering::Relaxed};
@@ -167,6 +168,7 @@ pub struct RunReport {
     pub link: LinkReport,
     pub haptic: HapticStats,
     pub frames: u64,
+    pub frame: FrameStats,
     pub stale_ms: u64,
     pub uptime_s: f64,
     pub recorded: Option<(std::path::PathBuf, u64)>,
@@ -177,6 +179,7 @@ pub fn metrics_lines(
     link: &LinkReport,
     h: &HapticStats,
     frames: u64,
+    frame: &FrameStats,
     stale_ms: u64,
     uptime_s: f64,
 ) -> Vec<String> {
@@ -200,8 +203,14 @@ pub fn metrics_lines(
             h.in_contact, h.touches, h.max_depth_mm, h.max_force_n, h.inhibited, h.rig_faults
         ),
         format!(
-            "metrics: frames {frames} ({:.1}/s, stub frame loop: no renderer yet)",
-            frames as f64 / uptime_s.max(1e-9)
+            "metrics: frames {frames} ({:.1}/s) on {}, {} red-out; motion to photon {}",
+            frames as f64 / uptime_s.max(1e-9),
+            frame.renderer,
+            frame.redout_frames,
+            frame
+                .motion_to_photon
+                .summary()
+                .replace("answers", "frames")
         ),
     ]
 }
@@ -296,22 +305,51 @@ where
     })
 }
 
-/// The frame loop until the renderer exists: at `frame_hz` it takes the newest pose and
-/// builds the tube curve a renderer would sweep, then counts the frame.
+/// What the frame loop measured.
+#[derive(Clone, Debug, Default)]
+pub struct FrameStats {
+    /// Pose published by the haptic path → its frame finished (read back), µs.
+    pub motion_to_photon: LatencyHistogram,
+    pub redout_frames: u64,
+    /// The renderer in use, or why there is none.
+    pub renderer: String,
+}
+
+/// The frame loop: at up to `frame_hz` it takes the newest pose (with the time the haptic
+/// path published it), builds the tube curve, and renders the frame headless when there is a
+/// renderer (red-out from the configured source); without one it only consumes the poses.
 fn frame_loop(
-    rx: tokio::sync::watch::Receiver<Option<FramePose>>,
+    rx: tokio::sync::watch::Receiver<Option<(FramePose, Instant)>>,
     scope: Endoscope,
+    mut renderer: Option<crate::render::Renderer>,
     frame_hz: f64,
     frames: Arc<AtomicU64>,
+    stats: Arc<Mutex<FrameStats>>,
     stop: Arc<AtomicBool>,
 ) {
     let period = Duration::from_secs_f64(1.0 / frame_hz);
     let mut next = Instant::now();
     while !stop.load(Relaxed) {
         let pose = *rx.borrow();
-        if let Some(p) = pose {
+        if let Some((p, published)) = pose {
             let tube = scope.tube(&p.pose, 2.0);
-            std::hint::black_box(tube);
+            if let Some(r) = renderer.as_mut() {
+                match r.render_view(&p.pose.world_from_tip, Some(&tube), p.contact.in_contact) {
+                    Ok(f) => {
+                        if let Ok(mut s) = stats.lock() {
+                            s.motion_to_photon
+                                .record(published.elapsed().as_micros() as u64);
+                            s.redout_frames += f.redout as u64;
+                        }
+                    }
+                    Err(e) => {
+                        tracing::error!("renderer: {e}; frames stop, the haptic path goes on");
+                        renderer = None;
+                    }
+                }
+            } else {
+                std::hint::black_box(tube);
+            }
         }
         frames.fetch_add(1, Relaxed);
         next += period;
@@ -342,6 +380,43 @@ pub fn run(cfg: &DaemonConfig, opts: &RunOptions) -> Result<RunReport, ServiceEr
     );
     let frame_scope = haptic.scope.clone();
     let scene_hash = format!("{:016x}", baked.meta.input_hash);
+    let sv = &cfg.file.service;
+    let renderer = if sv.render {
+        match crate::render::Renderer::new(
+            &baked,
+            crate::render::RenderOptions {
+                width: sv.render_width,
+                height: sv.render_height,
+                redout: sv.redout,
+                collision_mm: cfg.file.scope.radius_mm as f32,
+                ..Default::default()
+            },
+        ) {
+            Ok(r) => {
+                tracing::info!(
+                    "renderer on {} at {}×{}",
+                    r.adapter,
+                    sv.render_width,
+                    sv.render_height
+                );
+                Some(r)
+            }
+            Err(e) => {
+                tracing::warn!("{e}");
+                None
+            }
+        }
+    } else {
+        None
+    };
+    let frame_stats = Arc::new(Mutex::new(FrameStats {
+        renderer: match &renderer {
+            Some(r) => r.adapter.clone(),
+            None if sv.render => "none (no adapter: see the log)".into(),
+            None => "off ([service] render = false)".into(),
+        },
+        ..Default::default()
+    }));
     drop(baked);
 
     let recorder = match &cfg.file.service.record_dir {
@@ -378,14 +453,14 @@ pub fn run(cfg: &DaemonConfig, opts: &RunOptions) -> Result<RunReport, ServiceEr
         ..LinkConfig::default()
     };
     let backoff = Backoff::new(rig.reconnect_initial_ms, rig.reconnect_max_ms);
-    let (pose_tx, pose_rx) = tokio::sync::watch::channel(None::<FramePose>);
+    let (pose_tx, pose_rx) = tokio::sync::watch::channel(None::<(FramePose, Instant)>);
     let haptic = Arc::new(Mutex::new(haptic));
     let h2 = haptic.clone();
     let answer = move |ctx: crate::rig::transport::FrameContext| {
         let mut h = h2.lock().unwrap_or_else(|e| e.into_inner());
         let reply = h.answer(&ctx);
         if let (Some(_), Some(p)) = (&reply, h.last) {
-            pose_tx.send_replace(Some(p));
+            pose_tx.send_replace(Some((p, Instant::now())));
         }
         reply
     };
@@ -423,7 +498,10 @@ pub fn run(cfg: &DaemonConfig, opts: &RunOptions) -> Result<RunReport, ServiceEr
         );
         std::thread::Builder::new()
             .name("endobridge-frame".into())
-            .spawn(move || frame_loop(pose_rx, frame_scope, hz, frames, stop))
+            .spawn({
+                let fs = frame_stats.clone();
+                move || frame_loop(pose_rx, frame_scope, renderer, hz, frames, fs, stop)
+            })
             .map_err(|e| ServiceError::Other(format!("frame thread: {e}")))?
     };
 
@@ -436,10 +514,12 @@ pub fn run(cfg: &DaemonConfig, opts: &RunOptions) -> Result<RunReport, ServiceEr
     let snapshot = |uptime: f64| {
         let link = probe.snapshot.lock().map(|s| s.clone()).unwrap_or_default();
         let h = haptic.lock().map(|h| h.stats).unwrap_or_default();
+        let fs = frame_stats.lock().map(|s| s.clone()).unwrap_or_default();
         metrics_lines(
             &link,
             &h,
             frames.load(Relaxed),
+            &fs,
             probe.stale_us.load(Relaxed) / 1000,
             uptime,
         )
@@ -532,6 +612,7 @@ pub fn run(cfg: &DaemonConfig, opts: &RunOptions) -> Result<RunReport, ServiceEr
         haptic: haptic.lock().map(|h| h.stats).unwrap_or_default(),
         link: link_report,
         frames: frames.load(Relaxed),
+        frame: frame_stats.lock().map(|s| s.clone()).unwrap_or_default(),
         stale_ms: probe.stale_us.load(Relaxed) / 1000,
         uptime_s: started.elapsed().as_secs_f64(),
         recorded,
