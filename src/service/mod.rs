@@ -203,8 +203,9 @@ pub fn metrics_lines(
             h.in_contact, h.touches, h.max_depth_mm, h.max_force_n, h.inhibited, h.rig_faults
         ),
         format!(
-            "metrics: frames {frames} ({:.1}/s) on {}, {} red-out; motion to photon {}",
-            frames as f64 / uptime_s.max(1e-9),
+            "metrics: frames {} rendered ({:.1}/s) on {}, {} red-out, {frames} frame-loop turns; motion to photon {}",
+            frame.rendered,
+            frame.rendered as f64 / uptime_s.max(1e-9),
             frame.renderer,
             frame.redout_frames,
             frame
@@ -311,6 +312,8 @@ pub struct FrameStats {
     /// Pose published by the haptic path → its frame finished (read back), µs.
     pub motion_to_photon: LatencyHistogram,
     pub redout_frames: u64,
+    /// Frames rendered (one per new pose at most).
+    pub rendered: u64,
     /// The renderer in use, or why there is none.
     pub renderer: String,
 }
@@ -329,9 +332,12 @@ fn frame_loop(
 ) {
     let period = Duration::from_secs_f64(1.0 / frame_hz);
     let mut next = Instant::now();
+    let mut last: Option<Instant> = None;
     while !stop.load(Relaxed) {
         let pose = *rx.borrow();
-        if let Some((p, published)) = pose {
+        // a pose already drawn is not drawn again (the rig stopped, or is slower than frames)
+        if let Some((p, published)) = pose.filter(|(_, t)| last != Some(*t)) {
+            last = Some(published);
             let tube = scope.tube(&p.pose, 2.0);
             if let Some(r) = renderer.as_mut() {
                 match r.render_view(&p.pose.world_from_tip, Some(&tube), p.contact.in_contact) {
@@ -340,6 +346,7 @@ fn frame_loop(
                             s.motion_to_photon
                                 .record(published.elapsed().as_micros() as u64);
                             s.redout_frames += f.redout as u64;
+                            s.rendered += 1;
                         }
                     }
                     Err(e) => {
