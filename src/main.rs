@@ -549,10 +549,68 @@ fn render_one(
     Ok(())
 }
 
+/// The demo's last act: the daemon over an internal pty, the `tour` scenario, frames.
+fn demo_tour(triangles: usize, cache: &Path, out: &Path) -> Result<()> {
+    use endobridge::service::{config::DaemonConfig, tour};
+    let mut cfg = DaemonConfig::builtin();
+    cfg.file.scene.triangles = Some(triangles);
+    cfg.file.scene.cache = Some(cache.display().to_string());
+    cfg.file.service.render_width = 480;
+    cfg.file.service.render_height = 384;
+    cfg.file.service.frame_hz = 30.0;
+    let sc = endobridge_sim::builtin("tour").context("the tour scenario")?;
+    println!();
+    println!(
+        "tour              the daemon on an internal pty, {:.0} s of the `tour` scenario at {} Hz (real time)...",
+        sc.duration_s(),
+        sc.rate_hz
+    );
+    let r = tour::tour(&cfg, &sc, &out.join("contact_sheet.png"))?;
+    let h = &r.run.haptic;
+    let f = &r.run.frame;
+    println!(
+        "  samples         {} sent, {} answered",
+        r.samples, r.answers
+    );
+    println!(
+        "  round trip      {} (rig side: sample written to its Contact read)",
+        r.round_trip.summary()
+    );
+    println!("  host latency    {}", r.run.link.host_latency.summary());
+    println!(
+        "  contacts        {} samples in contact ({} touches), deepest {:.1} mm, strongest {:.2} N",
+        h.in_contact, h.touches, h.max_depth_mm, h.max_force_n
+    );
+    println!(
+        "  frames          {} rendered ({:.1} FPS) on {}, {} red-out",
+        f.rendered,
+        f.rendered as f64 / r.scenario_s.max(1e-9),
+        f.renderer,
+        f.redout_frames
+    );
+    println!(
+        "  motion to photon {}",
+        f.motion_to_photon.summary().replace("answers", "frames")
+    );
+    println!(
+        "  contact sheet   {} ({} frames, every 0.5 s; red frames: in contact)",
+        r.sheet.display(),
+        r.sheet_frames
+    );
+    Ok(())
+}
+
 fn run_daemon(config: &Path, device: Option<String>, seconds: Option<f64>) -> Result<()> {
     use endobridge::service::{self, RunOptions, config::DaemonConfig};
     let cfg = DaemonConfig::load(config)?;
-    let report = service::run(&cfg, &RunOptions { seconds, device })?;
+    let report = service::run(
+        &cfg,
+        &RunOptions {
+            seconds,
+            device,
+            ..Default::default()
+        },
+    )?;
     for l in service::metrics_lines(
         &report.link,
         &report.haptic,
@@ -725,7 +783,7 @@ fn main() -> Result<()> {
                     .join(", ")
             );
             demo_sessions(&baked, &out, view)?;
-            println!("not yet           the renderer (the frame loop is a stub): see README");
+            demo_tour(triangles, &cache_path, &out)?;
         }
     }
     Ok(())

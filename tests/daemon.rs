@@ -180,12 +180,8 @@ fn reader(
     use std::os::fd::AsRawFd;
     // SAFETY: fcntl on a valid fd owned by `master`
     unsafe {
-        let fl = libc_fcntl(master.as_raw_fd(), 3 /* F_GETFL */, 0);
-        libc_fcntl(
-            master.as_raw_fd(),
-            4,           /* F_SETFL */
-            fl | 0o4000, /* O_NONBLOCK */
-        );
+        let fl = libc::fcntl(master.as_raw_fd(), libc::F_GETFL);
+        libc::fcntl(master.as_raw_fd(), libc::F_SETFL, fl | libc::O_NONBLOCK);
     }
     std::thread::spawn(move || {
         let mut master = master;
@@ -218,11 +214,6 @@ fn send(w: &mut std::fs::File, mut bytes: &[u8]) {
             Err(e) => panic!("writing to the pty: {e}"),
         }
     }
-}
-
-unsafe extern "C" {
-    #[link_name = "fcntl"]
-    fn libc_fcntl(fd: i32, cmd: i32, arg: i32) -> i32;
 }
 
 fn contacts(frames: &[Frame]) -> Vec<Contact> {

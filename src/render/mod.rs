@@ -9,6 +9,7 @@
 //! the whole target or, as §5.2 does, only its 2×2 centre, or takes the CPU contact result.
 //! Any black pixel (or a CPU contact) turns the whole view red.
 
+pub mod sheet;
 pub mod tube;
 pub mod twin;
 

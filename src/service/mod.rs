@@ -13,6 +13,7 @@ pub mod config;
 pub mod haptic;
 pub mod notify;
 pub mod replay;
+pub mod tour;
 
 use crate::config::Scene;
 use crate::contact::{Probe, Wall};
@@ -239,6 +240,10 @@ pub struct RunOptions {
     pub seconds: Option<f64>,
     /// Override the configured serial device (tests and the simulator's pty).
     pub device: Option<String>,
+    /// Send a rendered frame here every `sheet_every_ms` of rig time (the demo's contact
+    /// sheet).
+    pub frames_out: Option<std::sync::mpsc::Sender<crate::render::sheet::SheetFrame>>,
+    pub sheet_every_ms: u64,
 }
 
 /// Everything a rig link task needs but its transport.
@@ -329,7 +334,12 @@ fn frame_loop(
     frames: Arc<AtomicU64>,
     stats: Arc<Mutex<FrameStats>>,
     stop: Arc<AtomicBool>,
+    sheet: Option<(
+        std::sync::mpsc::Sender<crate::render::sheet::SheetFrame>,
+        u64,
+    )>,
 ) {
+    let mut next_sheet_us = 0u64;
     let period = Duration::from_secs_f64(1.0 / frame_hz);
     let mut next = Instant::now();
     let mut last: Option<Instant> = None;
@@ -347,6 +357,16 @@ fn frame_loop(
                                 .record(published.elapsed().as_micros() as u64);
                             s.redout_frames += f.redout as u64;
                             s.rendered += 1;
+                        }
+                        if let Some((tx, every_ms)) = &sheet
+                            && p.device_us >= next_sheet_us
+                        {
+                            next_sheet_us = p.device_us + every_ms * 1000;
+                            let _ = tx.send(crate::render::sheet::SheetFrame {
+                                t_s: p.device_us as f64 / 1e6,
+                                image: f.image,
+                                in_contact: p.contact.in_contact,
+                            });
                         }
                     }
                     Err(e) => {
@@ -507,7 +527,11 @@ pub fn run(cfg: &DaemonConfig, opts: &RunOptions) -> Result<RunReport, ServiceEr
             .name("endobridge-frame".into())
             .spawn({
                 let fs = frame_stats.clone();
-                move || frame_loop(pose_rx, frame_scope, renderer, hz, frames, fs, stop)
+                let sheet = opts
+                    .frames_out
+                    .clone()
+                    .map(|tx| (tx, opts.sheet_every_ms.max(1)));
+                move || frame_loop(pose_rx, frame_scope, renderer, hz, frames, fs, stop, sheet)
             })
             .map_err(|e| ServiceError::Other(format!("frame thread: {e}")))?
     };

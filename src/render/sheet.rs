@@ -1,0 +1,122 @@
+//! Contact sheets: a grid of frame thumbnails with their session time stamped on each, the
+//! frames in contact framed in red, for an engineer to look at a session at a glance. Pure
+//! image code; the digits are a built-in 3×5 pixel font (no font file needed).
+
+use image::{Rgba, RgbaImage, imageops};
+
+/// One frame of a sheet.
+pub struct SheetFrame {
+    pub t_s: f64,
+    pub image: RgbaImage,
+    pub in_contact: bool,
+}
+
+/// 3×5 glyphs, rows top to bottom, 3 bits each (bit 2 = left).
+fn glyph(c: char) -> Option<[u8; 5]> {
+    Some(match c {
+        '0' => [7, 5, 5, 5, 7],
+        '1' => [2, 6, 2, 2, 7],
+        '2' => [7, 1, 7, 4, 7],
+        '3' => [7, 1, 7, 1, 7],
+        '4' => [5, 5, 7, 1, 1],
+        '5' => [7, 4, 7, 1, 7],
+        '6' => [7, 4, 7, 5, 7],
+        '7' => [7, 1, 1, 1, 1],
+        '8' => [7, 5, 7, 5, 7],
+        '9' => [7, 5, 7, 1, 7],
+        '.' => [0, 0, 0, 0, 2],
+        's' => [0, 3, 6, 1, 6],
+        ' ' => [0, 0, 0, 0, 0],
+        _ => return None,
+    })
+}
+
+/// Draw `text` at (x, y) with `scale`-pixel dots; characters without a glyph are skipped.
+pub fn stamp(img: &mut RgbaImage, text: &str, x: u32, y: u32, scale: u32, colour: [u8; 4]) {
+    let mut cx = x;
+    for c in text.chars() {
+        let Some(g) = glyph(c) else { continue };
+        for (row, bits) in g.iter().enumerate() {
+            for col in 0..3u32 {
+                if bits >> (2 - col) & 1 == 1 {
+                    for dy in 0..scale {
+                        for dx in 0..scale {
+                            let (px, py) = (cx + col * scale + dx, y + row as u32 * scale + dy);
+                            if px < img.width() && py < img.height() {
+                                img.put_pixel(px, py, Rgba(colour));
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        cx += 4 * scale;
+    }
+}
+
+/// The sheet: `cols` thumbnails a row, each `thumb_w` wide (height by the frames' aspect).
+pub fn contact_sheet(frames: &[SheetFrame], cols: u32, thumb_w: u32) -> RgbaImage {
+    let cols = cols.max(1);
+    let Some(first) = frames.first() else {
+        return RgbaImage::from_pixel(thumb_w.max(1), 1, Rgba([0, 0, 0, 255]));
+    };
+    let aspect = first.image.height() as f64 / first.image.width().max(1) as f64;
+    let th = ((thumb_w as f64 * aspect).round() as u32).max(1);
+    let gap = 4;
+    let rows = (frames.len() as u32).div_ceil(cols);
+    let mut sheet = RgbaImage::from_pixel(
+        cols * (thumb_w + gap) + gap,
+        rows * (th + gap) + gap,
+        Rgba([24, 24, 28, 255]),
+    );
+    for (i, f) in frames.iter().enumerate() {
+        let (c, r) = (i as u32 % cols, i as u32 / cols);
+        let (x, y) = (gap + c * (thumb_w + gap), gap + r * (th + gap));
+        let t = imageops::resize(&f.image, thumb_w, th, imageops::FilterType::Triangle);
+        imageops::overlay(&mut sheet, &t, x as i64, y as i64);
+        if f.in_contact {
+            for k in 0..3 {
+                for px in x..x + thumb_w {
+                    sheet.put_pixel(px, y + k, Rgba([230, 30, 30, 255]));
+                    sheet.put_pixel(px, y + th - 1 - k, Rgba([230, 30, 30, 255]));
+                }
+                for py in y..y + th {
+                    sheet.put_pixel(x + k, py, Rgba([230, 30, 30, 255]));
+                    sheet.put_pixel(x + thumb_w - 1 - k, py, Rgba([230, 30, 30, 255]));
+                }
+            }
+        }
+        let label = format!("{:.2} s", f.t_s);
+        let scale = (thumb_w / 80).max(1);
+        for (dx, dy, col) in [(1, 1, [0, 0, 0, 255]), (0, 0, [255, 255, 255, 255])] {
+            stamp(&mut sheet, &label, x + 5 + dx, y + 5 + dy, scale, col);
+        }
+    }
+    sheet
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_sheet_has_one_thumbnail_a_frame_with_stamps_and_red_frames() {
+        let frames: Vec<SheetFrame> = (0..5)
+            .map(|i| SheetFrame {
+                t_s: i as f64 * 0.5,
+                image: RgbaImage::from_pixel(64, 48, Rgba([0, 0, 120, 255])),
+                in_contact: i == 3,
+            })
+            .collect();
+        let s = contact_sheet(&frames, 3, 160);
+        // 3 columns, 2 rows of 160×120 with 4-pixel gaps
+        assert_eq!(s.dimensions(), (3 * 164 + 4, 2 * 124 + 4));
+        // the fourth frame (row 1, column 0) is framed in red, the first is not
+        assert_eq!(s.get_pixel(4 + 80, 128).0, [230, 30, 30, 255]);
+        assert_ne!(s.get_pixel(4 + 80, 4).0, [230, 30, 30, 255]);
+        // the time stamp is drawn in white
+        let white = s.pixels().filter(|p| p.0 == [255, 255, 255, 255]).count();
+        assert!(white > 5 * 20, "{white}");
+        assert_eq!(contact_sheet(&[], 3, 160).dimensions(), (160, 1));
+    }
+}

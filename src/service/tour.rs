@@ -1,0 +1,156 @@
+//! The demo's tour: the daemon as the cabinet runs it (the real rig path over an internal
+//! pseudo-terminal, the haptic path, the frame loop rendering headless) driven by the
+//! simulator's `tour` scenario, with the answers' round trips measured on the rig's side
+//! and a contact sheet of the frames at the end.
+
+use super::config::DaemonConfig;
+use super::{RunOptions, RunReport, ServiceError};
+use crate::render::sheet::{SheetFrame, contact_sheet};
+use endobridge_protocol::{Decoder, MAX_FRAME, Message, Sequence, encode};
+use endobridge_sim::LatencyHistogram;
+use std::io::{Read, Write};
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+
+pub struct TourReport {
+    pub run: RunReport,
+    /// Rig side: sample written → its Contact read back, µs.
+    pub round_trip: LatencyHistogram,
+    pub samples: usize,
+    pub answers: usize,
+    pub sheet: PathBuf,
+    pub sheet_frames: usize,
+    pub scenario_s: f64,
+}
+
+/// Play `scenario` into a daemon serving `cfg` on a fresh pty; write the contact sheet to
+/// `sheet_path`.
+pub fn tour(
+    cfg: &DaemonConfig,
+    scenario: &endobridge_sim::Scenario,
+    sheet_path: &Path,
+) -> Result<TourReport, ServiceError> {
+    let err = |e: std::io::Error| ServiceError::Other(format!("internal pty: {e}"));
+    let (master, pty) = endobridge_sim::pty::open_pair().map_err(err)?;
+    let (tx, rx) = std::sync::mpsc::channel();
+    let duration = scenario.duration_s();
+    let opts = RunOptions {
+        seconds: Some(duration + 3.0),
+        device: Some(pty),
+        frames_out: Some(tx),
+        sheet_every_ms: 500,
+    };
+    let cfg2 = cfg.clone();
+    let daemon = std::thread::spawn(move || super::run(&cfg2, &opts));
+    // a pty master reads EIO until the daemon has opened the other side
+    {
+        use std::os::fd::AsRawFd;
+        // SAFETY: fcntl on a valid fd owned by `master`
+        unsafe {
+            let fl = libc::fcntl(master.as_raw_fd(), libc::F_GETFL);
+            libc::fcntl(master.as_raw_fd(), libc::F_SETFL, fl | libc::O_NONBLOCK);
+        }
+    }
+    let t = Instant::now();
+    let mut probe = [0u8; 64];
+    let mut m = master.try_clone().map_err(err)?;
+    loop {
+        match m.read(&mut probe) {
+            Err(e) if e.raw_os_error() == Some(5) => {
+                if t.elapsed() > Duration::from_secs(60) || daemon.is_finished() {
+                    break;
+                }
+                std::thread::sleep(Duration::from_millis(10));
+            }
+            _ => break,
+        }
+    }
+    let sent_at = std::sync::Arc::new(std::sync::Mutex::new(vec![None::<Instant>; 65536]));
+    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let reader = {
+        let (sent_at, stop) = (sent_at.clone(), stop.clone());
+        let mut r = master.try_clone().map_err(err)?;
+        std::thread::spawn(move || {
+            let mut hist = LatencyHistogram::default();
+            let mut answers = 0usize;
+            let mut dec = Decoder::new();
+            let mut buf = [0u8; 4096];
+            while !stop.load(std::sync::atomic::Ordering::Relaxed) {
+                match r.read(&mut buf) {
+                    Ok(n) if n > 0 => {
+                        let now = Instant::now();
+                        dec.push_slice(&buf[..n], |f| {
+                            if let Ok(f) = f
+                                && let Message::Contact(c) = f.message
+                                && let Some(t) =
+                                    sent_at.lock().unwrap()[c.answers_seq as usize].take()
+                            {
+                                answers += 1;
+                                hist.record(now.duration_since(t).as_micros() as u64);
+                            }
+                        })
+                    }
+                    _ => std::thread::sleep(Duration::from_micros(100)),
+                }
+            }
+            (hist, answers)
+        })
+    };
+    let mut seq = Sequence::default();
+    let mut frame = [0u8; MAX_FRAME];
+    let mut write = |bytes: &[u8]| {
+        let mut b = bytes;
+        let t = Instant::now();
+        while !b.is_empty() && t.elapsed() < Duration::from_secs(2) {
+            match m.write(b) {
+                Ok(n) => b = &b[n..],
+                Err(_) => std::thread::sleep(Duration::from_micros(100)),
+            }
+        }
+    };
+    if let Ok(k) = encode(seq.next(), 0, &endobridge_sim::hello(), &mut frame) {
+        write(&frame[..k]);
+    }
+    // the first sample well inside the stale limit after the handshake
+    std::thread::sleep(Duration::from_millis(5));
+    let n = scenario.sample_count();
+    let t0 = Instant::now();
+    for i in 0..n {
+        let ts = scenario.time_of(i);
+        let s = seq.next();
+        if let Ok(k) = encode(
+            s,
+            (ts * 1e6) as u64,
+            &Message::RigSample(scenario.sample_at(ts)),
+            &mut frame,
+        ) {
+            sent_at.lock().unwrap()[s as usize] = Some(Instant::now());
+            write(&frame[..k]);
+        }
+        if let Some(wait) = Duration::from_secs_f64(ts).checked_sub(t0.elapsed()) {
+            std::thread::sleep(wait);
+        }
+    }
+    std::thread::sleep(Duration::from_millis(200));
+    stop.store(true, std::sync::atomic::Ordering::Relaxed);
+    let (round_trip, answers) = reader
+        .join()
+        .map_err(|_| ServiceError::Other("the tour's reader panicked".into()))?;
+    let run = daemon
+        .join()
+        .map_err(|_| ServiceError::Other("the daemon thread panicked".into()))??;
+    let frames: Vec<SheetFrame> = rx.try_iter().collect();
+    let sheet = contact_sheet(&frames, 6, 240);
+    sheet
+        .save(sheet_path)
+        .map_err(|e| ServiceError::Other(format!("{}: {e}", sheet_path.display())))?;
+    Ok(TourReport {
+        run,
+        round_trip,
+        samples: n,
+        answers,
+        sheet: sheet_path.to_path_buf(),
+        sheet_frames: frames.len(),
+        scenario_s: duration,
+    })
+}
