@@ -103,6 +103,16 @@ enum Command {
         /// Keep the recorded pace instead of running as fast as possible.
         #[arg(long)]
         realtime: bool,
+        /// Render the session to a PNG sequence here, with a contact sheet (contact_sheet.png).
+        #[arg(long)]
+        frames: Option<PathBuf>,
+        /// One frame per this much session time.
+        #[arg(long, default_value_t = 100)]
+        frame_every_ms: u64,
+        #[arg(long, default_value_t = 480)]
+        width: u32,
+        #[arg(long, default_value_t = 384)]
+        height: u32,
     },
     /// Bake the built-in phantom and write its cache, stats, textures and preview pictures.
     Demo {
@@ -333,7 +343,12 @@ fn serve_rig(
     Ok(())
 }
 
-fn replay(file: &Path, config: Option<&Path>, realtime: bool) -> Result<()> {
+fn replay(
+    file: &Path,
+    config: Option<&Path>,
+    realtime: bool,
+    frames: Option<(PathBuf, u64, u32, u32)>,
+) -> Result<()> {
     use endobridge::service::{self, config::DaemonConfig, notify::Notifier, replay};
     let (chunks, meta) = if file.extension().and_then(|e| e.to_str()) == Some("bin") {
         let bytes =
@@ -362,14 +377,99 @@ fn replay(file: &Path, config: Option<&Path>, realtime: bool) -> Result<()> {
     let (baked, how) = service::load_scene(&cfg, &Notifier::default())?;
     eprintln!("{how}");
     let mut haptic = service::haptic_path(&cfg, &baked, cal)?;
+    let mut renderer = match &frames {
+        Some((dir, _, w, h)) => {
+            std::fs::create_dir_all(dir)
+                .with_context(|| format!("{}: cannot create", dir.display()))?;
+            Some(endobridge::render::Renderer::new(
+                &baked,
+                endobridge::render::RenderOptions {
+                    width: *w,
+                    height: *h,
+                    redout: cfg.file.service.redout,
+                    ..Default::default()
+                },
+            )?)
+        }
+        None => None,
+    };
     drop(baked);
+    let samples_total = chunks.len() as u64;
+    let bar = indicatif::ProgressBar::new(samples_total);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template(
+            "{spinner} replay [{bar:30.cyan/blue}] {pos}/{len} chunks {msg} {elapsed}",
+        )
+        .expect("valid template")
+        .progress_chars("=> "),
+    );
+    if renderer.is_none() {
+        bar.set_draw_target(indicatif::ProgressDrawTarget::hidden());
+    }
+    let mut sheet: Vec<endobridge::render::sheet::SheetFrame> = Vec::new();
+    let mut next_frame_us = 0u64;
+    let mut saved = 0usize;
+    let mut frame_error: Option<anyhow::Error> = None;
     let link = endobridge::rig::link::LinkConfig {
         stale_after_us: cfg.file.rig.stale_after_ms * 1000,
         sample_rate_hz: cfg.file.rig.sample_rate_hz,
         ..Default::default()
     };
     let bytes: usize = chunks.iter().map(|c| c.1.len()).sum();
-    let r = replay::replay(&chunks, link, &mut |ctx| haptic.answer(&ctx), realtime);
+    let r = replay::replay(
+        &chunks,
+        link,
+        &mut |ctx| {
+            let answer = haptic.answer(&ctx);
+            bar.inc(1);
+            if let (Some(r), Some(p), Some((dir, every, _, _))) =
+                (renderer.as_mut(), haptic.last, &frames)
+                && answer.is_some()
+                && p.device_us >= next_frame_us
+                && frame_error.is_none()
+            {
+                next_frame_us = p.device_us + every * 1000;
+                let tube = haptic.scope.tube(&p.pose, 2.0);
+                match r.render_view(&p.pose.world_from_tip, Some(&tube), p.contact.in_contact) {
+                    Ok(f) => {
+                        let path = dir.join(format!("frame_{:08}.png", p.device_us / 1000));
+                        if let Err(e) = f.image.save(&path) {
+                            frame_error = Some(anyhow::anyhow!("{}: {e}", path.display()));
+                        }
+                        saved += 1;
+                        bar.set_message(format!("{saved} frames"));
+                        sheet.push(endobridge::render::sheet::SheetFrame {
+                            t_s: p.device_us as f64 / 1e6,
+                            image: f.image,
+                            in_contact: p.contact.in_contact,
+                        });
+                    }
+                    Err(e) => frame_error = Some(e.into()),
+                }
+            }
+            answer
+        },
+        realtime,
+    );
+    bar.finish_and_clear();
+    if let Some(e) = frame_error {
+        return Err(e);
+    }
+    if let Some((dir, ..)) = &frames {
+        // at most 48 thumbnails, evenly through the session
+        let step = sheet.len().div_ceil(48).max(1);
+        let picked: Vec<_> = sheet.into_iter().step_by(step).collect();
+        let path = dir.join("contact_sheet.png");
+        endobridge::render::sheet::contact_sheet(&picked, 8, 200)
+            .save(&path)
+            .with_context(|| format!("{}: cannot write", path.display()))?;
+        println!(
+            "frames {saved} PNGs in {}, contact sheet {} ({} thumbnails)",
+            dir.display(),
+            path.display(),
+            picked.len()
+        );
+    }
     let c = r.counters;
     println!(
         "replayed {} ({} chunks, {bytes} bytes, {:.2} s of session) in {:.3} s ({:.0}x real time)",
@@ -667,7 +767,16 @@ fn main() -> Result<()> {
             file,
             config,
             realtime,
-        } => replay(&file, config.as_deref(), realtime)?,
+            frames,
+            frame_every_ms,
+            width,
+            height,
+        } => replay(
+            &file,
+            config.as_deref(),
+            realtime,
+            frames.map(|d| (d, frame_every_ms.max(1), width, height)),
+        )?,
         Command::Run {
             config,
             device,

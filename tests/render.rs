@@ -463,3 +463,60 @@ fn lens_distortion_matches_its_cpu_twin_and_the_vignette_is_round() {
         }
     }
 }
+
+#[test]
+fn replay_renders_a_session_to_frames_and_a_contact_sheet_without_changing_its_contacts() {
+    if renderer(phantom(), opts(8, 8)).is_none() {
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let fixture = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/wall_push.bin");
+    let run = |extra: &[&str]| {
+        let o = std::process::Command::new(env!("CARGO_BIN_EXE_endobridge"))
+            .arg("replay")
+            .arg(&fixture)
+            .args(extra)
+            .output()
+            .unwrap();
+        let text = String::from_utf8_lossy(&o.stdout).into_owned();
+        assert!(
+            o.status.success(),
+            "{text}{}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+        text
+    };
+    let frames = dir.path().join("frames");
+    let with = run(&[
+        "--frames",
+        frames.to_str().unwrap(),
+        "--frame-every-ms",
+        "500",
+        "--width",
+        "64",
+        "--height",
+        "48",
+    ]);
+    let without = run(&[]);
+    let digest = |t: &str| {
+        t.lines()
+            .find(|l| l.contains("contact digest"))
+            .unwrap()
+            .to_string()
+    };
+    assert_eq!(
+        digest(&with),
+        digest(&without),
+        "rendering changes no contact"
+    );
+    let pngs: Vec<_> = std::fs::read_dir(&frames)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().into_string().unwrap())
+        .collect();
+    // 2.5 s at one frame per 0.5 s: frames at 0, 0.5, 1, 1.5, 2 s (and 2.5 when the last sample lands on it)
+    let n = pngs.iter().filter(|p| p.starts_with("frame_")).count();
+    assert!((5..=6).contains(&n), "{pngs:?}");
+    assert!(pngs.iter().any(|p| p == "contact_sheet.png"));
+    let sheet = image::open(frames.join("contact_sheet.png")).unwrap();
+    assert!(sheet.width() > 200 && sheet.height() > 100);
+}
