@@ -86,7 +86,7 @@ impl Default for RenderOptions {
             height: 512,
             fov_x_deg: 120.0,
             near_mm: 0.5,
-            far_mm: 2000.0,
+            far_mm: 250.0,
             light_intensity: 0.85,
             light_near_mm: 3.0,
             light_ref_mm: 11.0,
@@ -146,7 +146,12 @@ pub struct Renderer {
     uniform: wgpu::Buffer,
     vertices: wgpu::Buffer,
     indices: wgpu::Buffer,
-    index_count: u32,
+    /// Indices in the scene (three a triangle).
+    pub index_count: u32,
+    /// (first index, index count, box min, box max) of each chunk, relative to `origin`.
+    chunks: Vec<(u32, u32, glam::Vec3, glam::Vec3)>,
+    /// Triangles drawn in the last frame (after culling).
+    pub last_drawn_triangles: u64,
     colour: wgpu::Texture,
     collision: Option<wgpu::Texture>,
     depth: wgpu::Texture,
@@ -165,6 +170,91 @@ pub struct Renderer {
     zline_blend_mm: f32,
     /// World positions are sent relative to this, so f32 keeps its digits.
     origin: DVec3,
+}
+
+/// Triangles per culling chunk.
+const CHUNK: usize = 256;
+
+/// Index list in Morton order of the triangles' centroids, cut into chunks with boxes.
+fn chunk_triangles(
+    v: &[crate::scene::BakedVertex],
+    tris: &[[u32; 3]],
+) -> (Vec<u32>, Vec<(u32, u32, glam::Vec3, glam::Vec3)>) {
+    use glam::Vec3;
+    let pos = |i: u32| {
+        v.get(i as usize)
+            .map(|v| Vec3::from(v.position))
+            .unwrap_or(Vec3::ZERO)
+    };
+    let cent: Vec<Vec3> = tris
+        .iter()
+        .map(|t| (pos(t[0]) + pos(t[1]) + pos(t[2])) / 3.0)
+        .collect();
+    let (lo, hi) = cent.iter().fold(
+        (Vec3::splat(f32::MAX), Vec3::splat(f32::MIN)),
+        |(l, h), c| (l.min(*c), h.max(*c)),
+    );
+    let span = (hi - lo).max(Vec3::splat(1e-6));
+    let spread = |x: u32| {
+        let mut x = x & 0x3ff;
+        x = (x | (x << 16)) & 0x030000ff;
+        x = (x | (x << 8)) & 0x0300f00f;
+        x = (x | (x << 4)) & 0x030c30c3;
+        (x | (x << 2)) & 0x09249249
+    };
+    let mut order: Vec<(u32, u32)> = cent
+        .iter()
+        .enumerate()
+        .map(|(i, c)| {
+            let q = ((*c - lo) / span * 1023.0).clamp(Vec3::ZERO, Vec3::splat(1023.0));
+            (
+                spread(q.x as u32) | spread(q.y as u32) << 1 | spread(q.z as u32) << 2,
+                i as u32,
+            )
+        })
+        .collect();
+    order.sort_unstable();
+    let mut idx = Vec::with_capacity(tris.len() * 3);
+    let mut chunks = Vec::new();
+    for c in order.chunks(CHUNK) {
+        let start = idx.len() as u32;
+        let (mut l, mut h) = (Vec3::splat(f32::MAX), Vec3::splat(f32::MIN));
+        for &(_, t) in c {
+            for &i in &tris[t as usize] {
+                idx.push(i);
+                l = l.min(pos(i));
+                h = h.max(pos(i));
+            }
+        }
+        chunks.push((start, idx.len() as u32 - start, l, h));
+    }
+    (idx, chunks)
+}
+
+/// The six planes (a, b, c, d with a·x + b·y + c·z + d ≥ 0 inside) of a clip matrix with
+/// depth 0..1 (Gribb and Hartmann).
+fn frustum_planes(m: &glam::Mat4) -> [glam::Vec4; 6] {
+    let r = |i: usize| m.row(i);
+    [
+        r(3) + r(0),
+        r(3) - r(0),
+        r(3) + r(1),
+        r(3) - r(1),
+        r(2),
+        r(3) - r(2),
+    ]
+}
+
+/// Is the box wholly outside one of the planes?
+fn box_outside(planes: &[glam::Vec4; 6], lo: glam::Vec3, hi: glam::Vec3) -> bool {
+    planes.iter().any(|p| {
+        let v = glam::Vec3::new(
+            if p.x >= 0.0 { hi.x } else { lo.x },
+            if p.y >= 0.0 { hi.y } else { lo.y },
+            if p.z >= 0.0 { hi.z } else { lo.z },
+        );
+        p.truncate().dot(v) + p.w < 0.0
+    })
 }
 
 fn padded_row(width: u32, bytes_per_pixel: u32) -> u32 {
@@ -239,7 +329,10 @@ impl Renderer {
             },
             usage: wgpu::BufferUsages::VERTEX,
         });
-        let idx: Vec<u32> = scene.triangles.iter().flatten().copied().collect();
+        // triangles in Morton order of their centroids, in chunks with bounding boxes: each
+        // frame draws only the chunks in the view frustum (most of the tract is behind the
+        // camera or beside it)
+        let (idx, chunks) = chunk_triangles(&shifted, &scene.triangles);
         let indices = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
             label: Some("indices"),
             contents: if idx.is_empty() {
@@ -693,6 +786,8 @@ impl Renderer {
             vertices,
             indices,
             index_count: idx.len() as u32,
+            chunks,
+            last_drawn_triangles: 0,
             colour,
             collision,
             depth,
@@ -840,7 +935,31 @@ impl Renderer {
             pass.set_bind_group(0, &self.bind_group, &[]);
             pass.set_vertex_buffer(0, self.vertices.slice(..));
             pass.set_index_buffer(self.indices.slice(..), wgpu::IndexFormat::Uint32);
-            pass.draw_indexed(0..self.index_count, 0, 0..1);
+            // frustum culling by chunk, consecutive visible chunks drawn as one range
+            let planes = frustum_planes(&self.clip_from_world(world_from_tip).as_mat4());
+            let mut drawn = 0u64;
+            let mut run: Option<(u32, u32)> = None;
+            for &(start, count, lo, hi) in &self.chunks {
+                if box_outside(&planes, lo, hi) {
+                    if let Some((a, b)) = run.take() {
+                        pass.draw_indexed(a..b, 0, 0..1);
+                    }
+                    continue;
+                }
+                drawn += count as u64 / 3;
+                run = match run {
+                    Some((a, b)) if b == start => Some((a, start + count)),
+                    Some((a, b)) => {
+                        pass.draw_indexed(a..b, 0, 0..1);
+                        Some((start, start + count))
+                    }
+                    None => Some((start, start + count)),
+                };
+            }
+            if let Some((a, b)) = run {
+                pass.draw_indexed(a..b, 0, 0..1);
+            }
+            self.last_drawn_triangles = drawn;
             if let Some((p, vb, ib)) = &self.tube
                 && tube_rings >= 2
             {
@@ -973,5 +1092,57 @@ impl Renderer {
             ms: t0.elapsed().as_secs_f64() * 1e3,
             collision_ms,
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use glam::{Mat4, Vec3};
+
+    #[test]
+    fn frustum_culling_keeps_what_is_ahead_and_drops_what_is_behind() {
+        // looking along +Z from the origin, 90° wide, depth 0..1 from 1 to 100
+        let m = glam::camera::lh::proj::directx::perspective(
+            std::f32::consts::FRAC_PI_2,
+            1.0,
+            1.0,
+            100.0,
+        );
+        let p = frustum_planes(&m);
+        let unit = |c: Vec3| (c - Vec3::splat(0.5), c + Vec3::splat(0.5));
+        let (lo, hi) = unit(Vec3::new(0.0, 0.0, 10.0));
+        assert!(!box_outside(&p, lo, hi), "ahead");
+        let (lo, hi) = unit(Vec3::new(0.0, 0.0, -10.0));
+        assert!(box_outside(&p, lo, hi), "behind");
+        let (lo, hi) = unit(Vec3::new(50.0, 0.0, 10.0));
+        assert!(box_outside(&p, lo, hi), "far to the side");
+        let (lo, hi) = unit(Vec3::new(0.0, 0.0, 200.0));
+        assert!(box_outside(&p, lo, hi), "beyond the far plane");
+        // a box around the camera is kept
+        assert!(!box_outside(&p, Vec3::splat(-5.0), Vec3::splat(5.0)));
+        let _ = Mat4::IDENTITY;
+    }
+
+    #[test]
+    fn chunks_cover_every_triangle_once() {
+        let v: Vec<crate::scene::BakedVertex> = (0..3000)
+            .map(|i| crate::scene::BakedVertex {
+                position: [i as f32, (i * 7 % 13) as f32, 0.0],
+                ..bytemuck::Zeroable::zeroed()
+            })
+            .collect();
+        let tris: Vec<[u32; 3]> = (0..2998u32).map(|i| [i, i + 1, i + 2]).collect();
+        let (idx, chunks) = chunk_triangles(&v, &tris);
+        assert_eq!(idx.len(), tris.len() * 3);
+        assert_eq!(
+            chunks.iter().map(|c| c.1 as usize).sum::<usize>(),
+            idx.len()
+        );
+        let mut seen: Vec<[u32; 3]> = idx.chunks(3).map(|c| [c[0], c[1], c[2]]).collect();
+        seen.sort();
+        let mut want = tris.clone();
+        want.sort();
+        assert_eq!(seen, want);
     }
 }

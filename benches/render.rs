@@ -1,0 +1,253 @@
+//! Frame time of the renderer (`cargo bench --bench render`), on whatever adapter wgpu picks
+//! (WGPU_BACKEND=vulkan with lavapipe on a machine without a GPU): each effect alone on top of
+//! plain lit tissue, none, and all, at 640×512 and 1280×1024, on the phantom at 100k and 1M
+//! triangles; the median over many frames with the first excluded. Also the cost of the red-out
+//! read-backs (whole buffer, 2×2 centre, none: CPU contact) and the GPU memory of each effect.
+//! Prints the Markdown tables of docs/PERFORMANCE.md and draws docs/render.png.
+//! `cargo bench --bench render -- quick` runs 100k at 640×512 only.
+
+use endobridge::config::Effect;
+use endobridge::render::{RedoutSource, RenderOptions, Renderer};
+use endobridge::rig::calibration::ScopeInput;
+use endobridge::scene::BakedScene;
+use endobridge::scope::{Endoscope, ScopeProfile};
+use std::time::Instant;
+
+fn bake(n: usize) -> BakedScene {
+    let mut s = endobridge::config::Scene::builtin();
+    s.file
+        .phantom
+        .get_or_insert_with(Default::default)
+        .triangles = n;
+    endobridge::scene::bake(&s, &endobridge::scene::Silent).unwrap()
+}
+
+fn with(b: &BakedScene, effects: &[Effect]) -> BakedScene {
+    let mut c = b.clone();
+    c.meta.effects.enabled = effects.to_vec();
+    c
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(|a, b| a.total_cmp(b));
+    v[v.len() / 2]
+}
+
+/// Median frame time in ms over `n` frames after one warm-up frame.
+fn frame_ms(
+    r: &mut Renderer,
+    view: &(glam::DAffine3, endobridge::scope::TubeCurve),
+    n: usize,
+) -> f64 {
+    let _ = r.render_view(&view.0, Some(&view.1), false).unwrap();
+    let times: Vec<f64> = (0..n)
+        .map(|_| {
+            let t = Instant::now();
+            let _ = r.render_view(&view.0, Some(&view.1), false).unwrap();
+            t.elapsed().as_secs_f64() * 1e3
+        })
+        .collect();
+    median(times)
+}
+
+fn main() {
+    let quick = std::env::args().any(|a| a == "quick");
+    let sizes: &[usize] = if quick {
+        &[100_000]
+    } else {
+        &[100_000, 1_000_000]
+    };
+    let res: &[(u32, u32)] = if quick {
+        &[(160, 128), (640, 512)]
+    } else {
+        &[(640, 512), (1280, 1024)]
+    };
+    let mut rows_for_plot: Vec<(String, f64)> = Vec::new();
+    let mut adapter = String::new();
+    for &n in sizes {
+        let b = bake(n);
+        let mut scope = Endoscope::new(
+            ScopeProfile::default(),
+            &b.meta.centerline,
+            b.meta.stats.zline_position_mm,
+        );
+        let pose = scope.pose(&ScopeInput {
+            insertion_mm: 120.0,
+            ..Default::default()
+        });
+        let view = (pose.world_from_tip, scope.tube(&pose, 2.0));
+        let mut configs: Vec<(String, Vec<Effect>)> = vec![("none".into(), vec![])];
+        for e in Effect::ALL {
+            configs.push((format!("{e:?} alone"), vec![e]));
+        }
+        configs.push(("all".into(), Effect::ALL.to_vec()));
+        for &(w, h) in res {
+            println!("\n### {} triangles at {w}×{h}\n", b.triangles.len());
+            println!("| effects | median ms | FPS | GPU memory (MB) |");
+            println!("|---|---:|---:|---:|");
+            let frames = if w >= 1280 { 12 } else { 20 };
+            for (name, effects) in &configs {
+                let scene = with(&b, effects);
+                let mut r = match Renderer::new(
+                    &scene,
+                    RenderOptions {
+                        width: w,
+                        height: h,
+                        ..Default::default()
+                    },
+                ) {
+                    Ok(r) => r,
+                    Err(e) => {
+                        println!("no adapter: {e}");
+                        return;
+                    }
+                };
+                adapter = r.adapter.clone();
+                let ms = frame_ms(&mut r, &view, frames);
+                let by = &r.bytes;
+                let mb = (by.vertices
+                    + by.indices
+                    + by.targets
+                    + by.textures.iter().map(|t| t.1).sum::<u64>()) as f64
+                    / 1e6;
+                println!("| {name} | {ms:.1} | {:.0} | {mb:.1} |", 1000.0 / ms);
+                if n == 100_000 && w == 640 {
+                    rows_for_plot.push((name.clone(), ms));
+                }
+            }
+            // the read-back of §4.6 and §5.2 against none (red-out from the CPU contact)
+            println!(
+                "\n| red-out source ({w}×{h}, all effects) | median ms | of which read-back |"
+            );
+            println!("|---|---:|---:|");
+            let mut base = 0.0;
+            for src in [
+                RedoutSource::Cpu,
+                RedoutSource::Centre2x2,
+                RedoutSource::WholeBuffer,
+            ] {
+                let mut r = Renderer::new(
+                    &b,
+                    RenderOptions {
+                        width: w,
+                        height: h,
+                        redout: src,
+                        ..Default::default()
+                    },
+                )
+                .unwrap();
+                let ms = frame_ms(&mut r, &view, frames);
+                if src == RedoutSource::Cpu {
+                    base = ms;
+                }
+                println!(
+                    "| {src:?} | {ms:.1} | {:.1} ms ({:.0}%) |",
+                    ms - base,
+                    100.0 * (ms - base).max(0.0) / ms
+                );
+            }
+        }
+        // draw distance: what the far plane costs and what it changes (accuracy against time)
+        if n == 100_000 {
+            println!(
+                "\n| far plane (640×512, all effects) | median ms | triangles drawn | pixels changed vs 2000 mm |"
+            );
+            println!("|---:|---:|---:|---:|");
+            let render_at = |far: f64| {
+                let mut r = Renderer::new(
+                    &b,
+                    RenderOptions {
+                        far_mm: far,
+                        ..Default::default()
+                    },
+                )
+                .unwrap();
+                let ms = frame_ms(&mut r, &view, 20);
+                let img = r.render_view(&view.0, Some(&view.1), false).unwrap().image;
+                (ms, r.last_drawn_triangles, img)
+            };
+            let (_, _, reference) = render_at(2000.0);
+            for far in [100.0, 150.0, 250.0, 400.0, 2000.0] {
+                let (ms, tris, img) = render_at(far);
+                let changed = img
+                    .pixels()
+                    .zip(reference.pixels())
+                    .filter(|(p, q)| (0..3).any(|c| (p[c] as i32 - q[c] as i32).abs() > 8))
+                    .count();
+                println!(
+                    "| {far} mm | {ms:.1} | {tris} | {:.2}% |",
+                    100.0 * changed as f64 / (img.width() * img.height()) as f64
+                );
+            }
+        }
+        // memory each effect adds, by resource
+        let r = Renderer::new(&b, RenderOptions::default()).unwrap();
+        println!(
+            "\nGPU memory at {} triangles, 640×512, all effects: vertices {:.1} MB, indices {:.1} MB, targets and read-back {:.1} MB; textures and tube buffers:",
+            b.triangles.len(),
+            r.bytes.vertices as f64 / 1e6,
+            r.bytes.indices as f64 / 1e6,
+            r.bytes.targets as f64 / 1e6
+        );
+        for (name, bytes) in &r.bytes.textures {
+            println!("- {name}: {:.2} MB", *bytes as f64 / 1e6);
+        }
+    }
+    println!("\nadapter: {adapter}");
+    if !quick {
+        plot(&rows_for_plot, &adapter);
+    }
+}
+
+fn plot(rows: &[(String, f64)], adapter: &str) {
+    use plotters::prelude::*;
+    const FONT: &str = "/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf";
+    let font: &'static [u8] = Box::leak(
+        std::fs::read(FONT)
+            .expect("DejaVu Sans for the plot")
+            .into_boxed_slice(),
+    );
+    let _ = plotters::style::register_font("sans-serif", FontStyle::Normal, font);
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/docs/render.png");
+    let root = BitMapBackend::new(path, (900, 520)).into_drawing_area();
+    root.fill(&WHITE).unwrap();
+    let max = rows.iter().map(|r| r.1).fold(1.0, f64::max) * 1.15;
+    let mut chart = ChartBuilder::on(&root)
+        .caption(
+            format!(
+                "Frame time per effect, 100k phantom, 640×512 ({})",
+                adapter.split(" (").next().unwrap_or("")
+            ),
+            ("sans-serif", 20),
+        )
+        .margin(20)
+        .x_label_area_size(40)
+        .y_label_area_size(170)
+        .build_cartesian_2d(0.0..max, (0..rows.len()).into_segmented())
+        .unwrap();
+    let names: Vec<String> = rows.iter().map(|r| r.0.clone()).collect();
+    chart
+        .configure_mesh()
+        .disable_y_mesh()
+        .x_desc("median ms per frame")
+        .y_label_formatter(&|v| match v {
+            SegmentValue::CenterOf(i) => names.get(*i).cloned().unwrap_or_default(),
+            _ => String::new(),
+        })
+        .label_style(("sans-serif", 14))
+        .draw()
+        .unwrap();
+    chart
+        .draw_series(rows.iter().enumerate().map(|(i, r)| {
+            Rectangle::new(
+                [
+                    (0.0, SegmentValue::Exact(i)),
+                    (r.1, SegmentValue::Exact(i + 1)),
+                ],
+                BLUE.mix(0.6).filled(),
+            )
+        }))
+        .unwrap();
+    root.present().unwrap();
+    println!("(plot: docs/render.png)");
+}
