@@ -172,6 +172,61 @@ pub struct Renderer {
     origin: DVec3,
 }
 
+/// A triangle-list pipeline into the colour (and collision) targets with the shared depth
+/// buffer: the tissue's and the tube's.
+#[allow(clippy::too_many_arguments)]
+fn mesh_pipeline(
+    device: &wgpu::Device,
+    layout: &wgpu::PipelineLayout,
+    module: &wgpu::ShaderModule,
+    (label, vs, fs): (&str, &str, &str),
+    stride: u64,
+    attrs: &[wgpu::VertexAttribute],
+    constants: &[(&str, f64)],
+    targets: &[Option<wgpu::ColorTargetState>],
+) -> wgpu::RenderPipeline {
+    let options = wgpu::PipelineCompilationOptions {
+        constants,
+        zero_initialize_workgroup_memory: false,
+    };
+    device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+        label: Some(label),
+        layout: Some(layout),
+        vertex: wgpu::VertexState {
+            module,
+            entry_point: Some(vs),
+            compilation_options: options.clone(),
+            buffers: &[Some(wgpu::VertexBufferLayout {
+                array_stride: stride,
+                step_mode: wgpu::VertexStepMode::Vertex,
+                attributes: attrs,
+            })],
+        },
+        primitive: wgpu::PrimitiveState {
+            topology: wgpu::PrimitiveTopology::TriangleList,
+            // the camera is inside the lumen and inside the tube's loops: no culling
+            cull_mode: None,
+            ..Default::default()
+        },
+        depth_stencil: Some(wgpu::DepthStencilState {
+            format: DEPTH_FORMAT,
+            depth_write_enabled: Some(true),
+            depth_compare: Some(wgpu::CompareFunction::Less),
+            stencil: Default::default(),
+            bias: Default::default(),
+        }),
+        multisample: Default::default(),
+        fragment: Some(wgpu::FragmentState {
+            module,
+            entry_point: Some(fs),
+            compilation_options: options,
+            targets,
+        }),
+        multiview_mask: None,
+        cache: None,
+    })
+}
+
 /// Triangles per culling chunk.
 const CHUNK: usize = 256;
 
@@ -478,10 +533,6 @@ impl Renderer {
             ("MUCOUS", flag(Effect::Mucous)),
             ("ZLINE", flag(Effect::Zline)),
         ];
-        let options_c = wgpu::PipelineCompilationOptions {
-            constants: &constants,
-            zero_initialize_workgroup_memory: false,
-        };
         let attrs = wgpu::vertex_attr_array![
             0 => Float32x3, 1 => Float32x3, 2 => Float32x4, 3 => Float32x2,
             4 => Float32x2, 5 => Float32, 6 => Float32, 7 => Float32
@@ -504,98 +555,53 @@ impl Renderer {
                 write_mask: wgpu::ColorWrites::ALL,
             }),
         ];
-        let pipeline = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
-            label: Some("tissue"),
-            layout: Some(&pipeline_layout),
-            vertex: wgpu::VertexState {
-                module: &module,
-                entry_point: Some("vs_main"),
-                compilation_options: options_c.clone(),
-                buffers: &[Some(wgpu::VertexBufferLayout {
-                    array_stride: std::mem::size_of::<crate::scene::BakedVertex>() as u64,
-                    step_mode: wgpu::VertexStepMode::Vertex,
-                    attributes: &attrs,
-                })],
-            },
-            primitive: wgpu::PrimitiveState {
-                topology: wgpu::PrimitiveTopology::TriangleList,
-                cull_mode: None,
-                ..Default::default()
-            },
-            depth_stencil: Some(wgpu::DepthStencilState {
-                format: DEPTH_FORMAT,
-                depth_write_enabled: Some(true),
-                depth_compare: Some(wgpu::CompareFunction::Less),
-                stencil: Default::default(),
-                bias: Default::default(),
-            }),
-            multisample: Default::default(),
-            fragment: Some(wgpu::FragmentState {
-                module: &module,
-                entry_point: Some(if redout_enabled {
+        let targets: &[Option<wgpu::ColorTargetState>] = if redout_enabled {
+            &targets_two
+        } else {
+            &targets_one
+        };
+        let pipeline = mesh_pipeline(
+            &device,
+            &pipeline_layout,
+            &module,
+            (
+                "tissue",
+                "vs_main",
+                if redout_enabled {
                     "fs_collision"
                 } else {
                     "fs_main"
-                }),
-                compilation_options: options_c,
-                targets: if redout_enabled {
-                    &targets_two
-                } else {
-                    &targets_one
                 },
-            }),
-            multiview_mask: None,
-            cache: None,
-        });
+            ),
+            std::mem::size_of::<crate::scene::BakedVertex>() as u64,
+            &attrs,
+            &constants,
+            targets,
+        );
         let tube = effects.has(Effect::Tube).then(|| {
             let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
                 label: Some("tube.wgsl"),
                 source: wgpu::ShaderSource::Wgsl(TUBE_WGSL.into()),
             });
             let attrs = wgpu::vertex_attr_array![0 => Float32x3, 1 => Float32x3];
-            let p = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
-                label: Some("tube"),
-                layout: Some(&pipeline_layout),
-                vertex: wgpu::VertexState {
-                    module: &module,
-                    entry_point: Some("vs_tube"),
-                    compilation_options: Default::default(),
-                    buffers: &[Some(wgpu::VertexBufferLayout {
-                        array_stride: std::mem::size_of::<tube::TubeVertex>() as u64,
-                        step_mode: wgpu::VertexStepMode::Vertex,
-                        attributes: &attrs,
-                    })],
-                },
-                primitive: wgpu::PrimitiveState {
-                    topology: wgpu::PrimitiveTopology::TriangleList,
-                    cull_mode: None,
-                    ..Default::default()
-                },
-                depth_stencil: Some(wgpu::DepthStencilState {
-                    format: DEPTH_FORMAT,
-                    depth_write_enabled: Some(true),
-                    depth_compare: Some(wgpu::CompareFunction::Less),
-                    stencil: Default::default(),
-                    bias: Default::default(),
-                }),
-                multisample: Default::default(),
-                fragment: Some(wgpu::FragmentState {
-                    module: &module,
-                    entry_point: Some(if redout_enabled {
+            let p = mesh_pipeline(
+                &device,
+                &pipeline_layout,
+                &module,
+                (
+                    "tube",
+                    "vs_tube",
+                    if redout_enabled {
                         "fs_tube_collision"
                     } else {
                         "fs_tube"
-                    }),
-                    compilation_options: Default::default(),
-                    targets: if redout_enabled {
-                        &targets_two
-                    } else {
-                        &targets_one
                     },
-                }),
-                multiview_mask: None,
-                cache: None,
-            });
+                ),
+                std::mem::size_of::<tube::TubeVertex>() as u64,
+                &attrs,
+                &[],
+                targets,
+            );
             let vb = device.create_buffer(&wgpu::BufferDescriptor {
                 label: Some("tube vertices"),
                 size: (tube::MAX_RINGS * tube::SEGMENTS * std::mem::size_of::<tube::TubeVertex>())
