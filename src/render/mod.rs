@@ -149,7 +149,7 @@ pub struct Renderer {
     /// Indices in the scene (three a triangle).
     pub index_count: u32,
     /// (first index, index count, box min, box max) of each chunk, relative to `origin`.
-    chunks: Vec<(u32, u32, glam::Vec3, glam::Vec3)>,
+    chunks: Vec<Chunk>,
     /// Triangles drawn in the last frame (after culling).
     pub last_drawn_triangles: u64,
     colour: wgpu::Texture,
@@ -227,14 +227,14 @@ fn mesh_pipeline(
     })
 }
 
+/// A culling chunk: first index, index count, box min and max (relative to the origin).
+type Chunk = (u32, u32, glam::Vec3, glam::Vec3);
+
 /// Triangles per culling chunk.
 const CHUNK: usize = 256;
 
 /// Index list in Morton order of the triangles' centroids, cut into chunks with boxes.
-fn chunk_triangles(
-    v: &[crate::scene::BakedVertex],
-    tris: &[[u32; 3]],
-) -> (Vec<u32>, Vec<(u32, u32, glam::Vec3, glam::Vec3)>) {
+fn chunk_triangles(v: &[crate::scene::BakedVertex], tris: &[[u32; 3]]) -> (Vec<u32>, Vec<Chunk>) {
     use glam::Vec3;
     let pos = |i: u32| {
         v.get(i as usize)

@@ -326,6 +326,7 @@ pub struct FrameStats {
 /// The frame loop: at up to `frame_hz` it takes the newest pose (with the time the haptic
 /// path published it), builds the tube curve, and renders the frame headless when there is a
 /// renderer (red-out from the configured source); without one it only consumes the poses.
+#[allow(clippy::too_many_arguments)]
 fn frame_loop(
     rx: tokio::sync::watch::Receiver<Option<(FramePose, Instant)>>,
     scope: Endoscope,
