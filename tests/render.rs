@@ -520,3 +520,65 @@ fn replay_renders_a_session_to_frames_and_a_contact_sheet_without_changing_its_c
     let sheet = image::open(frames.join("contact_sheet.png")).unwrap();
     assert!(sheet.width() > 200 && sheet.height() > 100);
 }
+
+#[test]
+fn gloss_highlights_and_mucous_patches_are_where_their_effects_put_them() {
+    let b = phantom();
+    let z = b.meta.stats.zline_position_mm.unwrap();
+    // near the wall in the stomach, bent toward it: the gloss map's white spots catch the light
+    let at = pose(b, z + 60.0, 80.0, 0.0);
+    let Some(mut on) = renderer(b, opts(256, 256)) else {
+        return;
+    };
+    let Some(mut off) = renderer(&with_effects(b, |e| e != Effect::Gloss), opts(256, 256)) else {
+        return;
+    };
+    let (g1, g0) = (
+        on.render(&at, false).unwrap().image,
+        off.render(&at, false).unwrap().image,
+    );
+    check_golden("gloss", &g1);
+    // the mask only takes specular light away (without it the whole wall shines): with it
+    // never brighter, darker wherever the map is black, and bright spots left where it is white
+    let mut darker = 0;
+    for (p, q) in g1.pixels().zip(g0.pixels()) {
+        assert!(
+            (0..3).all(|c| p[c] as i32 <= q[c] as i32 + 2),
+            "the gloss mask never adds light"
+        );
+        darker += (0..3).any(|c| (q[c] as i32 - p[c] as i32) > 8) as usize;
+    }
+    assert!(
+        darker > 500,
+        "{darker} pixels lost their highlight to the mask"
+    );
+    let kept = g1
+        .pixels()
+        .zip(g0.pixels())
+        .filter(|(p, q)| p[0] > 60 && (0..3).all(|c| (p[c] as i32 - q[c] as i32).abs() <= 2))
+        .count();
+    assert!(
+        kept > 20,
+        "{kept} highlight pixels kept where the map is white"
+    );
+    // mucous: the same view down the stomach with and without it differs only where patches are
+    let at = pose(b, z + 5.0, 0.0, 0.0);
+    let Some(mut off) = renderer(&with_effects(b, |e| e != Effect::Mucous), opts(256, 256)) else {
+        return;
+    };
+    let (m1, m0) = (
+        on.render(&at, false).unwrap().image,
+        off.render(&at, false).unwrap().image,
+    );
+    check_golden("mucous", &m1);
+    let changed = m1
+        .pixels()
+        .zip(m0.pixels())
+        .filter(|(p, q)| (0..3).any(|c| (p[c] as i32 - q[c] as i32).abs() > 12))
+        .count();
+    let n = (256 * 256) as usize;
+    assert!(
+        changed > n / 200 && changed < n / 2,
+        "mucous changes some of the view, not all: {changed}"
+    );
+}

@@ -93,7 +93,7 @@ impl Default for RenderOptions {
             collision_mm: 4.5,
             redout: RedoutSource::WholeBuffer,
             distortion_k: 0.35,
-            vignette_radius: 1.0,
+            vignette_radius: 0.85,
             vignette_edge: 0.06,
         }
     }
@@ -225,6 +225,36 @@ fn mesh_pipeline(
         multiview_mask: None,
         cache: None,
     })
+}
+
+/// The levels of a mip chain down to 1×1 by 2×2 box filtering (the textures tile, so the
+/// box wraps at odd sizes), concatenated level by level: the count and the bytes.
+fn mip_chain(w: u32, h: u32, rgba: &[u8]) -> (u32, Vec<u8>) {
+    let mut out = rgba.to_vec();
+    let (mut cw, mut ch) = (w, h);
+    let mut prev = rgba.to_vec();
+    let mut levels = 1;
+    while cw > 1 || ch > 1 {
+        let (nw, nh) = ((cw / 2).max(1), (ch / 2).max(1));
+        let mut next = vec![0u8; (nw * nh * 4) as usize];
+        for y in 0..nh {
+            for x in 0..nw {
+                for c in 0..4 {
+                    let mut sum = 0u32;
+                    for (dx, dy) in [(0, 0), (1, 0), (0, 1), (1, 1)] {
+                        let (sx, sy) = ((x * 2 + dx) % cw, (y * 2 + dy) % ch);
+                        sum += prev[((sy * cw + sx) * 4 + c) as usize] as u32;
+                    }
+                    next[((y * nw + x) * 4 + c) as usize] = ((sum + 2) / 4) as u8;
+                }
+            }
+        }
+        out.extend_from_slice(&next);
+        prev = next;
+        (cw, ch) = (nw, nh);
+        levels += 1;
+    }
+    (levels, out)
 }
 
 /// A culling chunk: first index, index count, box min and max (relative to the origin).
@@ -426,6 +456,8 @@ impl Renderer {
             } else {
                 wgpu::TextureFormat::Rgba8Unorm
             };
+            // a mip chain: distant wall is sampled from a level its size, not aliased
+            let (levels, data) = mip_chain(tw, th, &data);
             let t = device.create_texture_with_data(
                 &queue,
                 &wgpu::TextureDescriptor {
@@ -435,7 +467,7 @@ impl Renderer {
                         height: th,
                         depth_or_array_layers: 1,
                     },
-                    mip_level_count: 1,
+                    mip_level_count: levels,
                     sample_count: 1,
                     dimension: wgpu::TextureDimension::D2,
                     format,
@@ -456,6 +488,7 @@ impl Renderer {
             address_mode_v: wgpu::AddressMode::Repeat,
             mag_filter: wgpu::FilterMode::Linear,
             min_filter: wgpu::FilterMode::Linear,
+            mipmap_filter: wgpu::MipmapFilterMode::Linear,
             ..Default::default()
         });
         let uniform = device.create_buffer(&wgpu::BufferDescriptor {
@@ -1128,6 +1161,20 @@ mod tests {
         // a box around the camera is kept
         assert!(!box_outside(&p, Vec3::splat(-5.0), Vec3::splat(5.0)));
         let _ = Mat4::IDENTITY;
+    }
+
+    #[test]
+    fn a_mip_chain_halves_down_to_one_texel_and_averages() {
+        let (levels, data) = mip_chain(4, 2, &[10u8; 4 * 2 * 4]);
+        assert_eq!(levels, 3); // 4×2, 2×1, 1×1
+        assert_eq!(data.len(), (8 + 2 + 1) * 4);
+        assert!(data.iter().all(|v| *v == 10));
+        let checker: Vec<u8> = (0..4)
+            .flat_map(|i| [if i % 3 == 0 { 0 } else { 200 }; 4])
+            .collect();
+        let (l, d) = mip_chain(2, 2, &checker);
+        assert_eq!((l, &d[16..20]), (2, &[100u8, 100, 100, 100][..]));
+        assert_eq!(mip_chain(1, 1, &[1, 2, 3, 4]), (1, vec![1, 2, 3, 4]));
     }
 
     #[test]
