@@ -177,12 +177,7 @@ fn reader(
     master: std::fs::File,
     stop: Arc<std::sync::atomic::AtomicBool>,
 ) -> std::thread::JoinHandle<Vec<Frame>> {
-    use std::os::fd::AsRawFd;
-    // SAFETY: fcntl on a valid fd owned by `master`
-    unsafe {
-        let fl = libc::fcntl(master.as_raw_fd(), libc::F_GETFL);
-        libc::fcntl(master.as_raw_fd(), libc::F_SETFL, fl | libc::O_NONBLOCK);
-    }
+    endobridge_sim::pty::set_nonblocking(&master);
     std::thread::spawn(move || {
         let mut master = master;
         let mut dec = Decoder::new();

@@ -185,14 +185,6 @@ impl Out {
         Ok(())
     }
     fn reader(&self) -> std::io::Result<Box<dyn Read + Send>> {
-        let nonblocking = |f: &std::fs::File| {
-            use std::os::fd::AsRawFd;
-            // SAFETY: fcntl on a valid fd owned by `f`
-            unsafe {
-                let fl = libc::fcntl(f.as_raw_fd(), libc::F_GETFL);
-                libc::fcntl(f.as_raw_fd(), libc::F_SETFL, fl | libc::O_NONBLOCK);
-            }
-        };
         Ok(match self {
             Out::Can { iface, .. } => {
                 use socketcan::Socket;
@@ -204,11 +196,11 @@ impl Out {
                 })
             }
             Out::Pty { master, .. } => {
-                nonblocking(master);
+                pty::set_nonblocking(master);
                 Box::new(master.try_clone()?)
             }
             Out::Serial(f) => {
-                nonblocking(f);
+                pty::set_nonblocking(f);
                 Box::new(f.try_clone()?)
             }
             Out::Udp(s) => {

@@ -3,6 +3,18 @@
 
 use std::os::fd::FromRawFd;
 
+/// Make reads and writes on `f` non-blocking (so a reader thread can be stopped, and a pty
+/// master read before its slave is open returns EIO at once instead of hanging). The flag
+/// belongs to the open file description: clones of `f` share it.
+pub fn set_nonblocking(f: &std::fs::File) {
+    use std::os::fd::AsRawFd;
+    // SAFETY: fcntl on a valid fd owned by `f`
+    unsafe {
+        let fl = libc::fcntl(f.as_raw_fd(), libc::F_GETFL);
+        libc::fcntl(f.as_raw_fd(), libc::F_SETFL, fl | libc::O_NONBLOCK);
+    }
+}
+
 /// Create a pty pair in raw mode; returns the master and the slave's path. The slave is
 /// closed again, so the first to open it is the daemon.
 pub fn open_pair() -> std::io::Result<(std::fs::File, String)> {

@@ -43,14 +43,7 @@ pub fn tour(
     let cfg2 = cfg.clone();
     let daemon = std::thread::spawn(move || super::run(&cfg2, &opts));
     // a pty master reads EIO until the daemon has opened the other side
-    {
-        use std::os::fd::AsRawFd;
-        // SAFETY: fcntl on a valid fd owned by `master`
-        unsafe {
-            let fl = libc::fcntl(master.as_raw_fd(), libc::F_GETFL);
-            libc::fcntl(master.as_raw_fd(), libc::F_SETFL, fl | libc::O_NONBLOCK);
-        }
-    }
+    endobridge_sim::pty::set_nonblocking(&master);
     let t = Instant::now();
     let mut probe = [0u8; 64];
     let mut m = master.try_clone().map_err(err)?;
