@@ -446,8 +446,9 @@ impl Renderer {
             let tex = used.then(|| scene.texture(name)).flatten().filter(|t| {
                 t.width > 0 && t.height > 0 && t.rgba.len() == (t.width * t.height * 4) as usize
             });
-            let (tw, th, data) = match &tex {
-                Some(t) => (t.width, t.height, t.rgba.clone()),
+            let uploaded = tex.is_some();
+            let (tw, th, data) = match tex {
+                Some(t) => (t.width, t.height, t.rgba),
                 // not enabled (or not baked): one white texel, never sampled by the pipeline
                 None => (1, 1, vec![255u8; 4]),
             };
@@ -477,7 +478,7 @@ impl Renderer {
                 wgpu::util::TextureDataOrder::LayerMajor,
                 &data,
             );
-            if tex.is_some() {
+            if uploaded {
                 bytes.textures.push((name.to_string(), data.len() as u64));
             }
             views.push(t.create_view(&Default::default()));
@@ -906,11 +907,9 @@ impl Renderer {
         let o = self.options;
         let m = &self.material;
         let cam = world_from_tip.translation - self.origin;
+        let clip_from_world = self.clip_from_world(world_from_tip).as_mat4();
         let u = FrameUniform {
-            clip_from_world: self
-                .clip_from_world(world_from_tip)
-                .as_mat4()
-                .to_cols_array_2d(),
+            clip_from_world: clip_from_world.to_cols_array_2d(),
             camera: [cam.x as f32, cam.y as f32, cam.z as f32, o.collision_mm],
             light: [
                 o.light_intensity,
@@ -975,7 +974,7 @@ impl Renderer {
             pass.set_vertex_buffer(0, self.vertices.slice(..));
             pass.set_index_buffer(self.indices.slice(..), wgpu::IndexFormat::Uint32);
             // frustum culling by chunk, consecutive visible chunks drawn as one range
-            let planes = frustum_planes(&self.clip_from_world(world_from_tip).as_mat4());
+            let planes = frustum_planes(&clip_from_world);
             let mut drawn = 0u64;
             let mut run: Option<(u32, u32)> = None;
             for &(start, count, lo, hi) in &self.chunks {
@@ -1005,7 +1004,7 @@ impl Renderer {
                 pass.set_pipeline(p);
                 pass.set_vertex_buffer(0, vb.slice(..));
                 pass.set_index_buffer(ib.slice(..), wgpu::IndexFormat::Uint32);
-                pass.draw_indexed(0..tube::indices(tube_rings).len() as u32, 0, 0..1);
+                pass.draw_indexed(0..tube::index_count(tube_rings), 0, 0..1);
             }
         }
         if let Some((pipeline, bg, _)) = &self.post {

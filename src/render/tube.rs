@@ -61,10 +61,16 @@ pub fn sweep(tube: &TubeCurve, origin: DVec3, skip_tip_mm: f64) -> Vec<TubeVerte
     out
 }
 
+/// How many indices [`indices`] gives for `rings` rings (what a frame draws, without making
+/// the list).
+pub fn index_count(rings: usize) -> u32 {
+    (rings.saturating_sub(1) * SEGMENTS * 6) as u32
+}
+
 /// Triangle indices joining consecutive rings, for `rings` rings (a prefix of the list for
 /// `MAX_RINGS` serves any smaller count).
 pub fn indices(rings: usize) -> Vec<u32> {
-    let mut out = Vec::with_capacity(rings.saturating_sub(1) * SEGMENTS * 6);
+    let mut out = Vec::with_capacity(index_count(rings) as usize);
     for k in 0..rings.saturating_sub(1) {
         for s in 0..SEGMENTS {
             let a = (k * SEGMENTS + s) as u32;
@@ -106,6 +112,7 @@ mod tests {
         }
         assert_eq!(v.len() / SEGMENTS, 93);
         assert_eq!(indices(93).len(), 92 * SEGMENTS * 6);
+        assert_eq!(index_count(93) as usize, indices(93).len());
         assert!(indices(93).iter().all(|i| (*i as usize) < v.len()));
     }
 
