@@ -13,7 +13,7 @@
 use endobridge::contact::gpu_twin::{TwinCamera, centre_2x2_sees, whole_buffer_sees};
 use endobridge::contact::{Method, Probe, Wall};
 use endobridge::service::config::DaemonConfig;
-use endobridge_protocol::{Decoder, Frame, MAX_FRAME, Message, encode};
+use endobridge_protocol::{Decoder, Frame, MAX_FRAME, encode};
 use glam::{DAffine3, DMat3, DVec3};
 use rand::{RngExt, SeedableRng};
 use std::time::Instant;
@@ -25,18 +25,10 @@ fn quantiles(mut v: Vec<f64>) -> (f64, f64, f64, f64) {
     (q(0.5), q(0.99), *v.last().unwrap(), mean)
 }
 
+/// The scenario's sample frames (its chunks without the leading Hello).
 fn frames_of(scenario: &str, max: usize) -> Vec<Vec<u8>> {
     let s = endobridge_sim::builtin(scenario).expect("shipped scenario");
-    let n = s.sample_count().min(max);
-    let mut out = Vec::with_capacity(n);
-    let mut buf = [0u8; MAX_FRAME];
-    for i in 0..n {
-        let t = s.time_of(i);
-        let m = Message::RigSample(s.sample_at(t));
-        let k = encode(i as u16, (t * 1e6) as u64, &m, &mut buf).unwrap();
-        out.push(buf[..k].to_vec());
-    }
-    out
+    s.chunks(max).into_iter().skip(1).map(|c| c.1).collect()
 }
 
 fn haptic_section(cfg: &DaemonConfig, baked: &endobridge::scene::BakedScene) {

@@ -30,8 +30,21 @@ fn fixture(name: &str) -> PathBuf {
         .join(name)
 }
 
+/// The daemon's process, killed if a test fails before it is stopped (a panicking test must
+/// not leave a daemon running on the machine).
+struct Reaped(Child);
+
+impl Drop for Reaped {
+    fn drop(&mut self) {
+        if matches!(self.0.try_wait(), Ok(None)) {
+            let _ = self.0.kill();
+            let _ = self.0.wait();
+        }
+    }
+}
+
 struct Daemon {
-    child: Child,
+    child: Reaped,
     notes: Arc<Mutex<Vec<String>>>,
     dir: tempfile::TempDir,
     config: PathBuf,
@@ -94,7 +107,7 @@ impl Daemon {
             .spawn()
             .unwrap();
         let d = Daemon {
-            child,
+            child: Reaped(child),
             notes,
             dir,
             config,
@@ -142,13 +155,13 @@ impl Daemon {
         PathBuf,
     ) {
         let ok = Command::new("kill")
-            .args(["-TERM", &self.child.id().to_string()])
+            .args(["-TERM", &self.child.0.id().to_string()])
             .status()
             .unwrap();
         assert!(ok.success());
         let t = Instant::now();
         let status = loop {
-            if let Some(s) = self.child.try_wait().unwrap() {
+            if let Some(s) = self.child.0.try_wait().unwrap() {
                 break s;
             }
             assert!(
@@ -159,6 +172,7 @@ impl Daemon {
         };
         let mut out = String::new();
         self.child
+            .0
             .stdout
             .take()
             .unwrap()
@@ -264,7 +278,7 @@ fn a_recorded_session_gives_the_same_contacts_live_in_replay_and_from_the_record
     }
     std::thread::sleep(Duration::from_millis(300));
     // metrics on SIGUSR1 while running, and again at exit
-    let pid = d.child.id().to_string();
+    let pid = d.child.0.id().to_string();
     assert!(
         Command::new("kill")
             .args(["-USR1", &pid])

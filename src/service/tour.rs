@@ -6,7 +6,7 @@
 use super::config::DaemonConfig;
 use super::{RunOptions, RunReport, ServiceError};
 use crate::render::sheet::{SheetFrame, contact_sheet};
-use endobridge_protocol::{Decoder, MAX_FRAME, Message, Sequence, encode};
+use endobridge_protocol::{Decoder, Message};
 use endobridge_sim::LatencyHistogram;
 use std::io::{Read, Write};
 use std::path::{Path, PathBuf};
@@ -89,8 +89,6 @@ pub fn tour(
             (hist, answers)
         })
     };
-    let mut seq = Sequence::default();
-    let mut frame = [0u8; MAX_FRAME];
     let mut write = |bytes: &[u8]| {
         let mut b = bytes;
         let t = Instant::now();
@@ -101,28 +99,24 @@ pub fn tour(
             }
         }
     };
-    if let Ok(k) = encode(seq.next(), 0, &endobridge_sim::hello(), &mut frame) {
-        write(&frame[..k]);
-    }
+    // the scenario's clean stream: the Hello (sequence 0), then sample k with sequence k
+    let chunks = scenario.chunks(usize::MAX);
+    let Some((hello, samples)) = chunks.split_first() else {
+        return Err(ServiceError::Other(
+            "the tour scenario has no frames".into(),
+        ));
+    };
+    write(&hello.1);
     // the first sample well inside the stale limit after the handshake
     std::thread::sleep(Duration::from_millis(5));
-    let n = scenario.sample_count();
+    let n = samples.len();
     let t0 = Instant::now();
-    for i in 0..n {
-        let ts = scenario.time_of(i);
-        let s = seq.next();
-        if let Ok(k) = encode(
-            s,
-            (ts * 1e6) as u64,
-            &Message::RigSample(scenario.sample_at(ts)),
-            &mut frame,
-        ) {
-            sent_at.lock().unwrap()[s as usize] = Some(Instant::now());
-            write(&frame[..k]);
-        }
-        if let Some(wait) = Duration::from_secs_f64(ts).checked_sub(t0.elapsed()) {
+    for (k, (t_us, bytes)) in samples.iter().enumerate() {
+        if let Some(wait) = Duration::from_micros(*t_us).checked_sub(t0.elapsed()) {
             std::thread::sleep(wait);
         }
+        sent_at.lock().unwrap()[(k + 1) % 65536] = Some(Instant::now());
+        write(bytes);
     }
     std::thread::sleep(Duration::from_millis(200));
     stop.store(true, std::sync::atomic::Ordering::Relaxed);
