@@ -76,18 +76,7 @@ fn opts(w: u32, h: u32) -> RenderOptions {
 }
 
 fn pose(scene: &BakedScene, insertion_mm: f64, ud_deg: f64, lr_deg: f64) -> DAffine3 {
-    let mut s = Endoscope::new(
-        ScopeProfile::default(),
-        &scene.meta.centerline,
-        scene.meta.stats.zline_position_mm,
-    );
-    s.pose(&ScopeInput {
-        insertion_mm,
-        bend_ud_rad: ud_deg.to_radians(),
-        bend_lr_rad: lr_deg.to_radians(),
-        ..Default::default()
-    })
-    .world_from_tip
+    view(scene, insertion_mm, ud_deg, lr_deg).0
 }
 
 fn view(
