@@ -3,7 +3,9 @@
 // Z-line (§4.8), mucous (§4.5), Blinn-Phong (§3.2) with the normal map in tangent space
 // (§4.3.3) masked by the gloss map (§4.4), the light at the tip with inverse-square falloff,
 // and the §4.6 collision target. Each effect is an `override` constant fixed when the
-// pipeline is made: a disabled effect's branch is folded away, never taken per fragment.
+// pipeline is made: a disabled effect's branch is folded away, never taken per fragment;
+// and its texture is not even declared (src/render/shaders.rs composes this file after
+// shaders/common.wgsl and the pieces in shaders/effect/ the scene enables).
 // The CPU twins of the maths are in src/render/twin.rs.
 
 override LAPPED: bool = true;
@@ -12,25 +14,15 @@ override GLOSS: bool = true;
 override MUCOUS: bool = true;
 override ZLINE: bool = true;
 
-struct Frame {
-    clip_from_world: mat4x4<f32>,
-    // xyz: camera (= light) position in the world, mm; w: collision threshold, mm
-    camera: vec4<f32>,
-    // x: light intensity, y: near clamp (mm), z: falloff reference distance (mm), w: Z-line blend (mm)
-    light: vec4<f32>,
-    ambient: vec4<f32>,
-    diffuse: vec4<f32>,
-    // rgb: specular colour, a: shininess η
-    specular: vec4<f32>,
-};
+// What the frame shows instead of the shading, for the tests that hold the GPU to the CPU
+// twins (tests/render.rs): 0 the shading; 1 the §4.2.4 blend factor as interpolated; 2 the
+// §4.8 Z-line weight; 3 the light's falloff over its value at the near clamp.
+override DEBUG_VIEW: u32 = 0u;
 
-@group(0) @binding(0) var<uniform> frame: Frame;
 @group(0) @binding(1) var samp: sampler;
 @group(0) @binding(2) var t_oesophagus: texture_2d<f32>;
-@group(0) @binding(3) var t_stomach: texture_2d<f32>;
-@group(0) @binding(4) var t_mucous: texture_2d<f32>;
-@group(0) @binding(5) var t_normal: texture_2d<f32>;
-@group(0) @binding(6) var t_gloss: texture_2d<f32>;
+// the other textures (bindings 3 to 6) are declared by the effect pieces the scene enables:
+// shaders/effect/*.wgsl
 
 struct VertexIn {
     @location(0) position: vec3<f32>,
@@ -54,6 +46,32 @@ struct VertexOut {
     @location(6) mucous: f32,
     @location(7) zline_mm: f32,
 };
+
+// §5.1's two-pass layout: the triangles off the patch borders are drawn from slim vertices
+// without the second UV set and the blend factor (own patch only)
+struct VertexSlim {
+    @location(0) position: vec3<f32>,
+    @location(1) normal: vec3<f32>,
+    @location(2) tangent: vec4<f32>,
+    @location(3) uv0: vec2<f32>,
+    @location(6) mucous: f32,
+    @location(7) zline_mm: f32,
+};
+
+@vertex
+fn vs_slim(v: VertexSlim) -> VertexOut {
+    var o: VertexOut;
+    o.clip = frame.clip_from_world * vec4<f32>(v.position, 1.0);
+    o.world = v.position;
+    o.normal = v.normal;
+    o.tangent = v.tangent;
+    o.uv0 = v.uv0;
+    o.uv1 = v.uv0;
+    o.blend = 1.0;
+    o.mucous = v.mucous;
+    o.zline_mm = v.zline_mm;
+    return o;
+}
 
 @vertex
 fn vs_main(v: VertexIn) -> VertexOut {
@@ -79,18 +97,12 @@ fn zline_weight(coord_mm: f32, blend_mm: f32) -> f32 {
     return t * t * (3.0 - 2.0 * t);
 }
 
-// the light at the tip: inverse square, clamped near the lens; twin: render::twin::falloff
-fn falloff(d_mm: f32, near_mm: f32, ref_mm: f32) -> f32 {
-    let d = max(d_mm, near_mm);
-    return (ref_mm * ref_mm) / (d * d);
-}
-
 fn tissue(uv: vec2<f32>, w_stomach: f32) -> vec3<f32> {
     let oes = textureSample(t_oesophagus, samp, uv).rgb;
     if (!ZLINE) {
         return oes;
     }
-    let sto = textureSample(t_stomach, samp, uv).rgb;
+    let sto = sample_stomach(uv);
     return mix(oes, sto, w_stomach);
 }
 
@@ -107,7 +119,7 @@ fn shade(i: VertexOut) -> vec3<f32> {
     // §4.5: mucous patches half mucous (sampled everywhere: textureSample needs uniform
     // control flow, and the patch flag varies per fragment)
     if (MUCOUS) {
-        let m = textureSample(t_mucous, samp, i.uv0).rgb;
+        let m = sample_mucous(i.uv0);
         albedo = mix(albedo, m, select(0.0, 0.5, i.mucous > 0.5));
     }
     // §4.9 3(c)iii: N, T re-orthogonalised, B = N × T with the baked handedness
@@ -115,7 +127,7 @@ fn shade(i: VertexOut) -> vec3<f32> {
     if (NORMAL_MAP) {
         let t = normalize(i.tangent.xyz - n * dot(n, i.tangent.xyz));
         let b = cross(n, t) * i.tangent.w;
-        let m = textureSample(t_normal, samp, i.uv0).xyz * 2.0 - 1.0;
+        let m = sample_normal(i.uv0);
         n = normalize(t * m.x + b * m.y + n * m.z);
     }
     let to_light = frame.camera.xyz - i.world;
@@ -130,15 +142,39 @@ fn shade(i: VertexOut) -> vec3<f32> {
         spec = pow(max(dot(n, h), 0.0), frame.specular.a);
     }
     if (GLOSS) {
-        spec = spec * textureSample(t_gloss, samp, i.uv0).r;
+        spec = spec * sample_gloss(i.uv0);
     }
     return frame.ambient.rgb * albedo
         + atten * (frame.diffuse.rgb * albedo * diff + frame.specular.rgb * spec);
 }
 
+// DEBUG_VIEW's value in red (the target is sRGB: the tests decode it)
+fn debug_value(i: VertexOut) -> f32 {
+    switch DEBUG_VIEW {
+        case 1u: {
+            return i.blend;
+        }
+        case 2u: {
+            return zline_weight(i.zline_mm, frame.light.w);
+        }
+        default: {
+            let d = distance(frame.camera.xyz, i.world);
+            return falloff(d, frame.light.y, frame.light.z)
+                / falloff(frame.light.y, frame.light.y, frame.light.z);
+        }
+    }
+}
+
+fn colour(i: VertexOut) -> vec4<f32> {
+    if (DEBUG_VIEW != 0u) {
+        return vec4<f32>(debug_value(i), 0.0, 0.0, 1.0);
+    }
+    return vec4<f32>(shade(i), 1.0);
+}
+
 @fragment
 fn fs_main(i: VertexOut) -> @location(0) vec4<f32> {
-    return vec4<f32>(shade(i), 1.0);
+    return colour(i);
 }
 
 struct TwoTargets {
@@ -150,7 +186,7 @@ struct TwoTargets {
 @fragment
 fn fs_collision(i: VertexOut) -> TwoTargets {
     var o: TwoTargets;
-    o.colour = vec4<f32>(shade(i), 1.0);
+    o.colour = colour(i);
     let near = distance(frame.camera.xyz, i.world) < frame.camera.w;
     o.collision = select(vec4<f32>(1.0), vec4<f32>(0.0, 0.0, 0.0, 1.0), near);
     return o;

@@ -1,17 +1,6 @@
 // The endoscope's own tube (§4.7), swept along the scope model's tube curve and drawn in the
 // tissue pass's depth buffer: black plastic lit by the light at the tip, so a retroflexed
-// camera sees the shaft coming in through the cardia.
-
-struct Frame {
-    clip_from_world: mat4x4<f32>,
-    camera: vec4<f32>,
-    light: vec4<f32>,
-    ambient: vec4<f32>,
-    diffuse: vec4<f32>,
-    specular: vec4<f32>,
-};
-
-@group(0) @binding(0) var<uniform> frame: Frame;
+// camera sees the shaft coming in through the cardia. Composed after shaders/common.wgsl.
 
 struct VertexIn {
     @location(0) position: vec3<f32>,
@@ -31,11 +20,6 @@ fn vs_tube(v: VertexIn) -> VertexOut {
     o.world = v.position;
     o.normal = v.normal;
     return o;
-}
-
-fn falloff(d_mm: f32, near_mm: f32, ref_mm: f32) -> f32 {
-    let d = max(d_mm, near_mm);
-    return (ref_mm * ref_mm) / (d * d);
 }
 
 fn tube_colour(i: VertexOut) -> vec4<f32> {

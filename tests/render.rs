@@ -13,27 +13,70 @@ use glam::{DAffine3, DMat3, DVec3};
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
+fn validate(name: &str, src: &str) -> naga::Module {
+    let module = naga::front::wgsl::parse_str(src)
+        .unwrap_or_else(|e| panic!("{name}:\n{}", e.emit_to_string(src)));
+    naga::valid::Validator::new(
+        naga::valid::ValidationFlags::all(),
+        naga::valid::Capabilities::all(),
+    )
+    .validate(&module)
+    .unwrap_or_else(|e| panic!("{name}: {e:?}"));
+    module
+}
+
 #[test]
-fn every_wgsl_file_validates_with_naga() {
-    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("shaders");
-    let mut n = 0;
-    for e in std::fs::read_dir(&dir).unwrap() {
-        let p = e.unwrap().path();
-        if p.extension().is_none_or(|x| x != "wgsl") {
-            continue;
+fn every_wgsl_composition_validates_with_naga() {
+    use endobridge::render::shaders;
+    // every subset of the texture effects composes into a valid tissue shader, and a disabled
+    // effect's texture is not a global of the module (so nothing is bound for it)
+    let pieces = &shaders::TEXTURE_PIECES;
+    for mask in 0..1u32 << pieces.len() {
+        let enabled: Vec<Effect> = (0..pieces.len())
+            .filter(|k| mask & (1 << k) != 0)
+            .map(|k| pieces[k].effect)
+            .collect();
+        let effects = endobridge::config::Effects {
+            enabled: enabled.clone(),
+        };
+        let module = validate(&format!("scene {enabled:?}"), &shaders::scene(&effects));
+        let bindings: Vec<u32> = module
+            .global_variables
+            .iter()
+            .filter_map(|(_, g)| g.binding.as_ref().map(|b| b.binding))
+            .collect();
+        for p in pieces {
+            assert_eq!(
+                bindings.contains(&p.binding),
+                effects.has(p.effect),
+                "{enabled:?}: binding {} of {:?}",
+                p.binding,
+                p.effect
+            );
         }
-        let src = std::fs::read_to_string(&p).unwrap();
-        let module = naga::front::wgsl::parse_str(&src)
-            .unwrap_or_else(|e| panic!("{}:\n{}", p.display(), e.emit_to_string(&src)));
-        naga::valid::Validator::new(
-            naga::valid::ValidationFlags::all(),
-            naga::valid::Capabilities::all(),
-        )
-        .validate(&module)
-        .unwrap_or_else(|e| panic!("{}: {e:?}", p.display()));
-        n += 1;
     }
-    assert!(n >= 1, "no WGSL in {}", dir.display());
+    validate("tube", &shaders::tube());
+    validate("post", shaders::POST);
+    // no WGSL file in shaders/ is left out of the compositions above
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("shaders");
+    let mut found = Vec::new();
+    for sub in ["", "effect"] {
+        for e in std::fs::read_dir(dir.join(sub)).unwrap() {
+            let p = e.unwrap().path();
+            if p.extension().is_some_and(|x| x == "wgsl") {
+                let name = p.file_name().unwrap().to_string_lossy().to_string();
+                found.push(if sub.is_empty() {
+                    name
+                } else {
+                    format!("{sub}/{name}")
+                });
+            }
+        }
+    }
+    found.sort();
+    let mut listed: Vec<String> = shaders::FILES.iter().map(|s| s.to_string()).collect();
+    listed.sort();
+    assert_eq!(found, listed);
     // and the check is real: a broken shader is refused
     assert!(naga::front::wgsl::parse_str("fn f() -> f32 { return 1; ").is_err());
 }

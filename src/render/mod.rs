@@ -9,6 +9,7 @@
 //! the whole target or, as §5.2 does, only its 2×2 centre, or takes the CPU contact result.
 //! Any black pixel (or a CPU contact) turns the whole view red.
 
+pub mod shaders;
 pub mod sheet;
 pub mod tube;
 pub mod twin;
@@ -17,13 +18,6 @@ use crate::config::Effect;
 use crate::scene::BakedScene;
 use glam::{DAffine3, DMat4, DVec3};
 use std::time::Instant;
-
-/// The WGSL of the tissue pass.
-pub const SCENE_WGSL: &str = include_str!("../../shaders/scene.wgsl");
-/// The WGSL of the tube (§4.7).
-pub const TUBE_WGSL: &str = include_str!("../../shaders/tube.wgsl");
-/// The WGSL of the lens post pass (distortion, vignette).
-pub const POST_WGSL: &str = include_str!("../../shaders/post.wgsl");
 
 #[derive(Debug, thiserror::Error)]
 pub enum RenderError {
@@ -77,6 +71,21 @@ pub struct RenderOptions {
     /// Vignette radius and edge, in half-heights from the centre.
     pub vignette_radius: f32,
     pub vignette_edge: f32,
+    /// What the frame shows: the shading, or a value the tests compare with a CPU twin.
+    pub debug_view: DebugView,
+}
+
+/// shaders/scene.wgsl's DEBUG_VIEW: the value written to red instead of the shading.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum DebugView {
+    #[default]
+    Off = 0,
+    /// The §4.2.4 blend factor as the rasteriser interpolates it.
+    Blend = 1,
+    /// The §4.8 Z-line weight (`scene::zline::zline_weight`).
+    ZlineWeight = 2,
+    /// The light's falloff (`twin::falloff`) over its value at the near clamp.
+    Falloff = 3,
 }
 
 impl Default for RenderOptions {
@@ -95,6 +104,7 @@ impl Default for RenderOptions {
             distortion_k: 0.35,
             vignette_radius: 0.85,
             vignette_edge: 0.06,
+            debug_view: DebugView::Off,
         }
     }
 }
@@ -434,22 +444,30 @@ impl Renderer {
             ..Default::default()
         };
         let gloss = format!("gloss_{}", scene.meta.material.gloss_map);
-        let wanted: [(&str, bool, bool); 5] = [
-            ("tissue_oesophagus", true, true),
-            ("tissue_stomach", effects.has(Effect::Zline), true),
-            ("mucous", effects.has(Effect::Mucous), true),
-            ("normal_map", effects.has(Effect::NormalMap), false),
-            (gloss.as_str(), effects.has(Effect::Gloss), false),
-        ];
+        // (binding, texture, sRGB): the oesophagus's tissue always, the others only where the
+        // scene enables their effect (shaders::TEXTURE_PIECES); a disabled effect's texture is
+        // neither uploaded nor bound, and its shader piece declares none
+        let mut wanted: Vec<(u32, &str, bool)> = vec![(2, "tissue_oesophagus", true)];
+        for p in &shaders::TEXTURE_PIECES {
+            if effects.has(p.effect) {
+                wanted.push(match p.effect {
+                    Effect::Zline => (p.binding, "tissue_stomach", true),
+                    Effect::Mucous => (p.binding, "mucous", true),
+                    Effect::NormalMap => (p.binding, "normal_map", false),
+                    _ => (p.binding, gloss.as_str(), false),
+                });
+            }
+        }
         let mut views = Vec::new();
-        for (name, used, srgb) in wanted {
-            let tex = used.then(|| scene.texture(name)).flatten().filter(|t| {
+        for (binding, name, srgb) in wanted {
+            let tex = scene.texture(name).filter(|t| {
                 t.width > 0 && t.height > 0 && t.rgba.len() == (t.width * t.height * 4) as usize
             });
             let uploaded = tex.is_some();
             let (tw, th, data) = match tex {
                 Some(t) => (t.width, t.height, t.rgba),
-                // not enabled (or not baked): one white texel, never sampled by the pipeline
+                // not baked (a scene with no texture effect at all bakes no tissue texture):
+                // one white texel, so the tissue is the material's own colour
                 None => (1, 1, vec![255u8; 4]),
             };
             let format = if srgb {
@@ -481,7 +499,7 @@ impl Renderer {
             if uploaded {
                 bytes.textures.push((name.to_string(), data.len() as u64));
             }
-            views.push(t.create_view(&Default::default()));
+            views.push((binding, t.create_view(&Default::default())));
         }
         let sampler = device.create_sampler(&wgpu::SamplerDescriptor {
             label: Some("tissue"),
@@ -527,12 +545,10 @@ impl Renderer {
                     ty: wgpu::BindingType::Sampler(wgpu::SamplerBindingType::Filtering),
                     count: None,
                 },
-                tex_entry(2),
-                tex_entry(3),
-                tex_entry(4),
-                tex_entry(5),
-                tex_entry(6),
-            ],
+            ]
+            .into_iter()
+            .chain(views.iter().map(|(b, _)| tex_entry(*b)))
+            .collect::<Vec<_>>(),
         });
         let mut entries = vec![
             wgpu::BindGroupEntry {
@@ -544,9 +560,9 @@ impl Renderer {
                 resource: wgpu::BindingResource::Sampler(&sampler),
             },
         ];
-        for (k, v) in views.iter().enumerate() {
+        for (binding, v) in &views {
             entries.push(wgpu::BindGroupEntry {
-                binding: 2 + k as u32,
+                binding: *binding,
                 resource: wgpu::BindingResource::TextureView(v),
             });
         }
@@ -557,7 +573,7 @@ impl Renderer {
         });
         let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
             label: Some("scene.wgsl"),
-            source: wgpu::ShaderSource::Wgsl(SCENE_WGSL.into()),
+            source: wgpu::ShaderSource::Wgsl(shaders::scene(effects).into()),
         });
         let flag = |e: Effect| if effects.has(e) { 1.0 } else { 0.0 };
         let constants = [
@@ -566,6 +582,7 @@ impl Renderer {
             ("GLOSS", flag(Effect::Gloss)),
             ("MUCOUS", flag(Effect::Mucous)),
             ("ZLINE", flag(Effect::Zline)),
+            ("DEBUG_VIEW", options.debug_view as u32 as f64),
         ];
         let attrs = wgpu::vertex_attr_array![
             0 => Float32x3, 1 => Float32x3, 2 => Float32x4, 3 => Float32x2,
@@ -615,7 +632,7 @@ impl Renderer {
         let tube = effects.has(Effect::Tube).then(|| {
             let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
                 label: Some("tube.wgsl"),
-                source: wgpu::ShaderSource::Wgsl(TUBE_WGSL.into()),
+                source: wgpu::ShaderSource::Wgsl(shaders::tube().into()),
             });
             let attrs = wgpu::vertex_attr_array![0 => Float32x3, 1 => Float32x3];
             let p = mesh_pipeline(
@@ -683,7 +700,7 @@ impl Renderer {
             );
             let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
                 label: Some("post.wgsl"),
-                source: wgpu::ShaderSource::Wgsl(POST_WGSL.into()),
+                source: wgpu::ShaderSource::Wgsl(shaders::POST.into()),
             });
             let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
                 label: Some("post"),

@@ -1,0 +1,5 @@
+// The effect is off: no texture is declared, so none is bound (the pipeline's override
+// constant folds the branch that would call this away; it is never reached).
+fn sample_gloss(uv: vec2<f32>) -> f32 {
+    return 1.0;
+}

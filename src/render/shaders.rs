@@ -1,0 +1,112 @@
+//! The WGSL the renderer loads, composed from the files in shaders/ by concatenation (WGSL has
+//! no include). The tissue shader is the prelude (common.wgsl), one piece per texture effect
+//! (shaders/effect/: the effect's texture and its sampling function, or, when the scene does
+//! not enable it, a stub that declares no texture), then scene.wgsl. So a disabled effect has
+//! no texture bound and, with the pipeline's `override` constants, no branch per fragment.
+
+use crate::config::{Effect, Effects};
+
+const COMMON: &str = include_str!("../../shaders/common.wgsl");
+const SCENE: &str = include_str!("../../shaders/scene.wgsl");
+const TUBE: &str = include_str!("../../shaders/tube.wgsl");
+/// The lens post pass (distortion, vignette); stands alone.
+pub const POST: &str = include_str!("../../shaders/post.wgsl");
+
+/// An effect with a texture of its own: the effect, its texture's binding in group 0, the
+/// piece when enabled and when disabled.
+pub struct TexturePiece {
+    pub effect: Effect,
+    pub binding: u32,
+    pub on: &'static str,
+    pub off: &'static str,
+}
+
+/// The effects that bind a texture, in binding order (the oesophagus's tissue, binding 2, is
+/// always bound).
+pub const TEXTURE_PIECES: [TexturePiece; 4] = [
+    TexturePiece {
+        effect: Effect::Zline,
+        binding: 3,
+        on: include_str!("../../shaders/effect/zline.wgsl"),
+        off: include_str!("../../shaders/effect/zline_off.wgsl"),
+    },
+    TexturePiece {
+        effect: Effect::Mucous,
+        binding: 4,
+        on: include_str!("../../shaders/effect/mucous.wgsl"),
+        off: include_str!("../../shaders/effect/mucous_off.wgsl"),
+    },
+    TexturePiece {
+        effect: Effect::NormalMap,
+        binding: 5,
+        on: include_str!("../../shaders/effect/normal_map.wgsl"),
+        off: include_str!("../../shaders/effect/normal_map_off.wgsl"),
+    },
+    TexturePiece {
+        effect: Effect::Gloss,
+        binding: 6,
+        on: include_str!("../../shaders/effect/gloss.wgsl"),
+        off: include_str!("../../shaders/effect/gloss_off.wgsl"),
+    },
+];
+
+/// The tissue shader for a scene's effects.
+pub fn scene(effects: &Effects) -> String {
+    let mut s = String::from(COMMON);
+    for p in &TEXTURE_PIECES {
+        s.push_str(if effects.has(p.effect) { p.on } else { p.off });
+    }
+    s.push_str(SCENE);
+    s
+}
+
+/// The tube's shader (§4.7).
+pub fn tube() -> String {
+    format!("{COMMON}{TUBE}")
+}
+
+/// Every file of shaders/ that [`scene`], [`tube`] and [`POST`] use (for the test that no
+/// WGSL file is left out of the validation).
+pub const FILES: [&str; 12] = [
+    "common.wgsl",
+    "scene.wgsl",
+    "tube.wgsl",
+    "post.wgsl",
+    "effect/zline.wgsl",
+    "effect/zline_off.wgsl",
+    "effect/mucous.wgsl",
+    "effect/mucous_off.wgsl",
+    "effect/normal_map.wgsl",
+    "effect/normal_map_off.wgsl",
+    "effect/gloss.wgsl",
+    "effect/gloss_off.wgsl",
+];
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_disabled_effect_declares_no_texture() {
+        let none = Effects { enabled: vec![] };
+        let s = scene(&none);
+        for t in ["t_stomach", "t_mucous", "t_normal", "t_gloss"] {
+            assert!(!s.contains(t), "{t} declared with every effect off");
+        }
+        assert!(s.contains("t_oesophagus"));
+        let all = Effects {
+            enabled: Effect::ALL.to_vec(),
+        };
+        let s = scene(&all);
+        for (p, t) in TEXTURE_PIECES
+            .iter()
+            .zip(["t_stomach", "t_mucous", "t_normal", "t_gloss"])
+        {
+            assert!(
+                s.contains(&format!("@binding({}) var {t}", p.binding)),
+                "{t} at {}",
+                p.binding
+            );
+        }
+    }
+}
