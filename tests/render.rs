@@ -5,7 +5,9 @@
 //! target/golden-diff/. `UPDATE_GOLDEN=1` rewrites the goldens.
 
 use endobridge::config::{Effect, Scene};
-use endobridge::render::{REDOUT_RGBA, RedoutSource, RenderError, RenderOptions, Renderer};
+use endobridge::render::{
+    DebugView, REDOUT_RGBA, RedoutSource, RenderError, RenderOptions, Renderer,
+};
 use endobridge::rig::calibration::ScopeInput;
 use endobridge::scene::{self, BakedScene};
 use endobridge::scope::{Endoscope, ScopeProfile};
@@ -613,4 +615,124 @@ fn gloss_highlights_and_mucous_patches_are_where_their_effects_put_them() {
         changed > n / 200 && changed < n / 2,
         "mucous changes some of the view, not all: {changed}"
     );
+}
+
+/// sRGB encoding of a linear value, as the colour target stores it.
+fn srgb_byte(v: f32) -> u8 {
+    let v = v.clamp(0.0, 1.0);
+    let s = if v <= 0.003_130_8 {
+        12.92 * v
+    } else {
+        1.055 * v.powf(1.0 / 2.4) - 0.055
+    };
+    (s * 255.0).round() as u8
+}
+
+#[test]
+fn shader_maths_match_their_cpu_twins_at_sampled_pixels() {
+    use endobridge::contact::Wall;
+    use endobridge::render::twin;
+    use endobridge::scene::zline::zline_weight;
+    use parry3d::query::{Ray, RayCast};
+    // lapped blending and the Z-line on, no lens (the post pass would move the pixels)
+    let b = baked(Some(vec![Effect::LappedBlending, Effect::Zline]));
+    let wall = Wall::from_baked(&b).unwrap();
+    let z = b.meta.stats.zline_position_mm.unwrap();
+    let blend_mm = b.meta.zline.blend_mm as f32;
+    let (w, h) = (96u32, 96u32);
+    let o = opts(w, h);
+    let cases = [
+        ("blend factor", DebugView::Blend, 100.0, 0.0),
+        ("Z-line weight", DebugView::ZlineWeight, z - 8.0, 0.0),
+        // bent towards the wall, so the view spans the near clamp to the far lumen
+        ("falloff", DebugView::Falloff, 100.0, 35.0),
+    ];
+    for (name, view, insertion, ud) in cases {
+        let Some(mut r) = renderer(
+            &b,
+            RenderOptions {
+                debug_view: view,
+                ..o
+            },
+        ) else {
+            return;
+        };
+        let at = pose(&b, insertion, ud, 0.0);
+        let f = r.render(&at, false).unwrap();
+        let clip = r.clip_from_world(&at);
+        let inv = clip.inverse();
+        let cam = at.translation;
+        let (mut compared, mut agree, mut lo, mut hi) = (0, 0, f32::MAX, f32::MIN);
+        let mut worst = (0i32, 0, 0);
+        for y in (1..h).step_by(3) {
+            for x in (1..w).step_by(3) {
+                // the ray through the pixel's centre, unprojected with the GPU's own matrix
+                let ndc = |z: f64| {
+                    let p = inv
+                        * glam::DVec4::new(
+                            (x as f64 + 0.5) / w as f64 * 2.0 - 1.0,
+                            1.0 - (y as f64 + 0.5) / h as f64 * 2.0,
+                            z,
+                            1.0,
+                        );
+                    p.truncate() / p.w + r.origin()
+                };
+                let dir = (ndc(1.0) - ndc(0.0)).normalize();
+                let ray = Ray::new((cam - wall.origin()).as_vec3(), dir.as_vec3());
+                let Some(toi) = wall.mesh().cast_local_ray(&ray, 240.0, false) else {
+                    continue;
+                };
+                let p = cam + dir * toi as f64;
+                // the triangle hit (the ray's feature id is the triangle's own face, not its
+                // index in the mesh): the nearest one to the hit point
+                let Some(on) = wall.nearest(p, endobridge::contact::Method::Exact, 1.0) else {
+                    continue;
+                };
+                let tri = b.triangles[on.triangle as usize];
+                let v = tri.map(|i| &b.vertices[i as usize]);
+                let q = v.map(|v| glam::Vec3::from(v.position).as_dvec3());
+                // barycentric coordinates of the hit (perspective-correct interpolation)
+                let (e0, e1, ep) = (q[1] - q[0], q[2] - q[0], p - q[0]);
+                let (d00, d01, d11) = (e0.dot(e0), e0.dot(e1), e1.dot(e1));
+                let (d20, d21) = (ep.dot(e0), ep.dot(e1));
+                let den = d00 * d11 - d01 * d01;
+                let bv = (d11 * d20 - d01 * d21) / den;
+                let bw = (d00 * d21 - d01 * d20) / den;
+                let bary = [1.0 - bv - bw, bv, bw];
+                let lerp = |f: &dyn Fn(&endobridge::scene::BakedVertex) -> f32| {
+                    (0..3).map(|k| bary[k] * f(v[k]) as f64).sum::<f64>() as f32
+                };
+                let want = match view {
+                    DebugView::Blend => lerp(&|v| v.blend),
+                    DebugView::ZlineWeight => zline_weight(lerp(&|v| v.zline_mm), blend_mm),
+                    _ => {
+                        twin::falloff(toi, o.light_near_mm, o.light_ref_mm)
+                            / twin::falloff(o.light_near_mm, o.light_near_mm, o.light_ref_mm)
+                    }
+                };
+                let got = f.image.get_pixel(x, y)[0];
+                let off = got as i32 - srgb_byte(want) as i32;
+                compared += 1;
+                agree += (off.abs() <= 3) as u32;
+                if off.abs() > worst.0.abs() {
+                    worst = (off, x, y);
+                }
+                lo = lo.min(want);
+                hi = hi.max(want);
+            }
+        }
+        eprintln!(
+            "{name}: {agree}/{compared} sampled pixels within 3 sRGB steps of the CPU twin, \
+             twin values {lo:.3}..{hi:.3}, worst {worst:?}"
+        );
+        assert!(compared > 500, "{name}: {compared} pixels hit the wall");
+        // a pixel whose centre sits on a triangle edge may take the neighbour's values (the
+        // blend factor jumps across patch borders): a few are allowed to differ
+        assert!(
+            agree as f64 >= 0.97 * compared as f64,
+            "{name}: only {agree} of {compared} pixels agree with the CPU twin"
+        );
+        // and the views are not trivial: each spans a real range of its value
+        assert!(hi - lo > 0.3, "{name}: twin values only {lo}..{hi}");
+    }
 }

@@ -862,6 +862,11 @@ impl Renderer {
         })
     }
 
+    /// What [`Self::clip_from_world`] subtracts from world positions first (the scene's centre).
+    pub fn origin(&self) -> DVec3 {
+        self.origin
+    }
+
     /// Clip from world for a tip pose: the tip frame is x right, y down, z forward.
     pub fn clip_from_world(&self, world_from_tip: &DAffine3) -> DMat4 {
         let o = &self.options;
