@@ -4,10 +4,12 @@
 //! triangles; the median over many frames with the first excluded. Also the cost of the red-out
 //! read-backs (whole buffer, 2×2 centre, none: CPU contact) and the GPU memory of each effect.
 //! Prints the Markdown tables of docs/PERFORMANCE.md and draws docs/render.png.
-//! `cargo bench --bench render -- quick` runs 100k at 640×512 only.
+//! And §5.1's two vertex layouts (one pass of fat vertices, or two passes with the interior
+//! slim): vertex-buffer bytes and frame time. `cargo bench --bench render -- quick` runs 100k
+//! at 640×512 only; `-- layout` only the layout comparison.
 
 use endobridge::config::Effect;
-use endobridge::render::{RedoutSource, RenderOptions, Renderer};
+use endobridge::render::{RedoutSource, RenderOptions, Renderer, VertexLayout};
 use endobridge::rig::calibration::ScopeInput;
 use endobridge::scene::BakedScene;
 use endobridge::scope::{Endoscope, ScopeProfile};
@@ -50,8 +52,61 @@ fn frame_ms(
     median(times)
 }
 
+/// §5.1: both layouts with every effect on, and a scene without lapped blending (all slim).
+fn layouts(b: &BakedScene, view: &(glam::DAffine3, endobridge::scope::TubeCurve), w: u32, h: u32) {
+    let border = b.triangle_ring.iter().filter(|r| **r > 0).count();
+    println!(
+        "\n| layout ({} triangles, {:.0}% on patch borders, {w}×{h}, all effects) | vertices | vertex bytes | median ms | FPS |",
+        b.triangles.len(),
+        100.0 * border as f64 / b.triangles.len().max(1) as f64
+    );
+    println!("|---|---:|---:|---:|---:|");
+    let no_lapped: Vec<Effect> = Effect::ALL
+        .into_iter()
+        .filter(|e| *e != Effect::LappedBlending)
+        .collect();
+    let frames = if w >= 1280 { 12 } else { 20 };
+    for (name, layout, effects) in [
+        (
+            "one pass, every vertex 68 B",
+            VertexLayout::OnePass,
+            Effect::ALL.to_vec(),
+        ),
+        (
+            "two passes, border 68 B + interior 56 B",
+            VertexLayout::TwoPass,
+            Effect::ALL.to_vec(),
+        ),
+        (
+            "no lapped blending: one pass, 56 B",
+            VertexLayout::OnePass,
+            no_lapped,
+        ),
+    ] {
+        let scene = with(b, &effects);
+        let mut r = Renderer::new(
+            &scene,
+            RenderOptions {
+                width: w,
+                height: h,
+                layout,
+                ..Default::default()
+            },
+        )
+        .unwrap();
+        let ms = frame_ms(&mut r, view, frames);
+        println!(
+            "| {name} | {} | {:.2} MB | {ms:.1} | {:.1} |",
+            r.vertex_count,
+            r.bytes.vertices as f64 / 1e6,
+            1000.0 / ms
+        );
+    }
+}
+
 fn main() {
     let quick = std::env::args().any(|a| a == "quick");
+    let only_layout = std::env::args().any(|a| a == "layout");
     let sizes: &[usize] = if quick {
         &[100_000]
     } else {
@@ -81,6 +136,12 @@ fn main() {
             configs.push((format!("{e:?} alone"), vec![e]));
         }
         configs.push(("all".into(), Effect::ALL.to_vec()));
+        if only_layout {
+            for &(w, h) in res {
+                layouts(&b, &view, w, h);
+            }
+            continue;
+        }
         for &(w, h) in res {
             println!("\n### {} triangles at {w}×{h}\n", b.triangles.len());
             println!("| effects | median ms | FPS | GPU memory (MB) |");
@@ -147,6 +208,9 @@ fn main() {
                 );
             }
         }
+        for &(w, h) in res {
+            layouts(&b, &view, w, h);
+        }
         // draw distance: what the far plane costs and what it changes (accuracy against time)
         if n == 100_000 {
             println!(
@@ -194,7 +258,7 @@ fn main() {
         }
     }
     println!("\nadapter: {adapter}");
-    if !quick {
+    if !quick && !only_layout {
         plot(&rows_for_plot, &adapter);
     }
 }

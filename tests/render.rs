@@ -736,3 +736,102 @@ fn shader_maths_match_their_cpu_twins_at_sampled_pixels() {
         assert!(hi - lo > 0.3, "{name}: twin values only {lo}..{hi}");
     }
 }
+
+#[test]
+fn the_two_pass_layout_draws_the_same_frame_from_fewer_vertex_bytes() {
+    use endobridge::render::VertexLayout;
+    let b = phantom();
+    let border = b.triangle_ring.iter().filter(|r| **r > 0).count();
+    assert!(
+        border > 0 && border < b.triangles.len(),
+        "{border} border triangles"
+    );
+    let Some(mut one) = renderer(b, opts(256, 256)) else {
+        return;
+    };
+    let Some(mut two) = renderer(
+        b,
+        RenderOptions {
+            layout: VertexLayout::TwoPass,
+            ..opts(256, 256)
+        },
+    ) else {
+        return;
+    };
+    // §5.1: the interior's vertices lose the second UV set and the blend factor
+    assert!(
+        two.bytes.vertices < one.bytes.vertices,
+        "two-pass {} B vs one-pass {} B",
+        two.bytes.vertices,
+        one.bytes.vertices
+    );
+    assert_eq!(one.index_count, two.index_count);
+    for (insertion, ud) in [(100.0, 0.0), (250.0, 20.0), (380.0, 210.0)] {
+        let at = pose(b, insertion, ud, 0.0);
+        let a = one.render(&at, false).unwrap();
+        let c = two.render(&at, false).unwrap();
+        // the same shading: only where two triangles tie in depth may the other win
+        let off = a
+            .image
+            .pixels()
+            .zip(c.image.pixels())
+            .filter(|(p, q)| (0..3).any(|k| (p[k] as i32 - q[k] as i32).abs() > 2))
+            .count();
+        assert!(
+            off * 1000 < 256 * 256,
+            "at {insertion} mm, {ud}°: {off} pixels differ between the layouts"
+        );
+    }
+}
+
+#[test]
+fn drawing_onto_a_surface_format_gives_the_headless_frame_and_the_red_of_redout() {
+    let b = phantom();
+    let mut o = opts(200, 160);
+    o.redout = RedoutSource::Cpu;
+    let Some(mut r) = renderer(b, o) else {
+        return;
+    };
+    // what a window's surface usually is: BGRA, sRGB
+    let format = wgpu::TextureFormat::Bgra8UnormSrgb;
+    let blit = r.blit_to(format);
+    let target = r.device().0.create_texture(&wgpu::TextureDescriptor {
+        label: Some("surface stand-in"),
+        size: wgpu::Extent3d {
+            width: 200,
+            height: 160,
+            depth_or_array_layers: 1,
+        },
+        mip_level_count: 1,
+        sample_count: 1,
+        dimension: wgpu::TextureDimension::D2,
+        format,
+        usage: wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC,
+        view_formats: &[],
+    });
+    let (at, tube) = view(b, 120.0, 0.0, 0.0);
+    let headless = r.render_view(&at, Some(&tube), false).unwrap().image;
+    let (red, ms) = r.draw_to(&target, &blit, &at, Some(&tube), false).unwrap();
+    assert!(!red && ms > 0.0);
+    let shown = r.read_texture(&target).unwrap();
+    let worst = shown
+        .pixels()
+        .zip(headless.pixels())
+        .map(|(p, q)| {
+            (0..3)
+                .map(|k| (p[k] as i32 - q[k] as i32).abs())
+                .max()
+                .unwrap()
+        })
+        .max()
+        .unwrap();
+    assert!(worst <= 2, "the blit changed a pixel by {worst}");
+    let (red, _) = r.draw_to(&target, &blit, &at, Some(&tube), true).unwrap();
+    assert!(red, "CPU contact: red-out");
+    let shown = r.read_texture(&target).unwrap();
+    for p in shown.pixels() {
+        for k in 0..3 {
+            assert!((p[k] as i32 - REDOUT_RGBA[k] as i32).abs() <= 1, "{p:?}");
+        }
+    }
+}

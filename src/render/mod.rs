@@ -9,6 +9,7 @@
 //! the whole target or, as §5.2 does, only its 2×2 centre, or takes the CPU contact result.
 //! Any black pixel (or a CPU contact) turns the whole view red.
 
+pub mod layout;
 pub mod shaders;
 pub mod sheet;
 pub mod tube;
@@ -17,6 +18,7 @@ pub mod twin;
 use crate::config::Effect;
 use crate::scene::BakedScene;
 use glam::{DAffine3, DMat4, DVec3};
+pub use layout::VertexLayout;
 use std::time::Instant;
 
 #[derive(Debug, thiserror::Error)]
@@ -73,6 +75,8 @@ pub struct RenderOptions {
     pub vignette_edge: f32,
     /// What the frame shows: the shading, or a value the tests compare with a CPU twin.
     pub debug_view: DebugView,
+    /// §5.1: one pass of fat vertices, or the patch borders fat and the rest slim.
+    pub layout: VertexLayout,
 }
 
 /// shaders/scene.wgsl's DEBUG_VIEW: the value written to red instead of the shading.
@@ -105,6 +109,7 @@ impl Default for RenderOptions {
             vignette_radius: 0.85,
             vignette_edge: 0.06,
             debug_view: DebugView::Off,
+            layout: VertexLayout::OnePass,
         }
     }
 }
@@ -148,18 +153,26 @@ struct FrameUniform {
     specular: [f32; 4],
 }
 
+/// What one tissue pipeline draws (§5.1: one part, or the border and the interior).
+struct GpuPart {
+    pipeline: wgpu::RenderPipeline,
+    vertices: wgpu::Buffer,
+    indices: wgpu::Buffer,
+    /// (first index, index count, box min, box max) of each chunk, relative to `origin`.
+    chunks: Vec<Chunk>,
+}
+
 pub struct Renderer {
     device: wgpu::Device,
     queue: wgpu::Queue,
-    pipeline: wgpu::RenderPipeline,
+    /// The tissue's pipelines with their buffers, drawn in order into one depth buffer.
+    parts: Vec<GpuPart>,
     bind_group: wgpu::BindGroup,
     uniform: wgpu::Buffer,
-    vertices: wgpu::Buffer,
-    indices: wgpu::Buffer,
-    /// Indices in the scene (three a triangle).
+    /// Indices in the scene (three a triangle), over all parts.
     pub index_count: u32,
-    /// (first index, index count, box min, box max) of each chunk, relative to `origin`.
-    chunks: Vec<Chunk>,
+    /// Vertices uploaded, over all parts (§5.1's two passes duplicate those on a border).
+    pub vertex_count: usize,
     /// Triangles drawn in the last frame (after culling).
     pub last_drawn_triangles: u64,
     colour: wgpu::Texture,
@@ -169,6 +182,8 @@ pub struct Renderer {
     collision_readback: Option<wgpu::Buffer>,
     pub options: RenderOptions,
     pub adapter: String,
+    /// The adapter itself (a window configures its surface with it).
+    gpu: wgpu::Adapter,
     pub bytes: GpuBytes,
     redout_enabled: bool,
     /// §4.7, when the scene enables the tube: pipeline, vertex and index buffers.
@@ -267,6 +282,21 @@ fn mip_chain(w: u32, h: u32, rgba: &[u8]) -> (u32, Vec<u8>) {
     (levels, out)
 }
 
+/// The colour target copied onto a target of another format ([`Renderer::blit_to`]).
+pub struct Blit {
+    pipeline: wgpu::RenderPipeline,
+    bind_group: wgpu::BindGroup,
+    pub format: wgpu::TextureFormat,
+}
+
+fn srgb_to_linear(v: f64) -> f64 {
+    if v <= 0.04045 {
+        v / 12.92
+    } else {
+        ((v + 0.055) / 1.055).powf(2.4)
+    }
+}
+
 /// A culling chunk: first index, index count, box min and max (relative to the origin).
 type Chunk = (u32, u32, glam::Vec3, glam::Vec3);
 
@@ -274,11 +304,11 @@ type Chunk = (u32, u32, glam::Vec3, glam::Vec3);
 const CHUNK: usize = 256;
 
 /// Index list in Morton order of the triangles' centroids, cut into chunks with boxes.
-fn chunk_triangles(v: &[crate::scene::BakedVertex], tris: &[[u32; 3]]) -> (Vec<u32>, Vec<Chunk>) {
+fn chunk_triangles(v: &[[f32; 3]], tris: &[[u32; 3]]) -> (Vec<u32>, Vec<Chunk>) {
     use glam::Vec3;
     let pos = |i: u32| {
         v.get(i as usize)
-            .map(|v| Vec3::from(v.position))
+            .map(|v| Vec3::from(*v))
             .unwrap_or(Vec3::ZERO)
     };
     let cent: Vec<Vec3> = tris
@@ -361,6 +391,18 @@ impl Renderer {
     /// Open a GPU (WGPU_BACKEND and WGPU_ADAPTER_NAME are honoured), upload the scene, and
     /// make the pipeline for the scene's effects.
     pub fn new(scene: &BakedScene, options: RenderOptions) -> Result<Self, RenderError> {
+        let instance =
+            wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle_from_env());
+        Self::with_instance(&instance, None, scene, options)
+    }
+
+    /// [`Self::new`] on a given instance, with an adapter that can present to `surface`.
+    pub fn with_instance(
+        instance: &wgpu::Instance,
+        surface: Option<&wgpu::Surface<'_>>,
+        scene: &BakedScene,
+        options: RenderOptions,
+    ) -> Result<Self, RenderError> {
         let (w, h) = (options.width, options.height);
         if w == 0 || h == 0 || w > 8192 || h > 8192 {
             return Err(RenderError::Target {
@@ -369,15 +411,13 @@ impl Renderer {
                 msg: "each side must be 1 to 8192 pixels".into(),
             });
         }
-        let instance =
-            wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle_from_env());
         let adapter =
             pollster::block_on(
                 instance.request_adapter(&wgpu::RequestAdapterOptions {
                     power_preference: wgpu::PowerPreference::from_env()
                         .unwrap_or(wgpu::PowerPreference::HighPerformance),
                     force_fallback_adapter: false,
-                    compatible_surface: None,
+                    compatible_surface: surface,
                     apply_limit_buckets: false,
                 }),
             )
@@ -415,34 +455,50 @@ impl Renderer {
                 .as_vec3()
                 .to_array();
         }
-        let vertices = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
-            label: Some("vertices"),
-            contents: if shifted.is_empty() {
-                &[0u8; 72]
-            } else {
-                bytemuck::cast_slice(&shifted)
-            },
-            usage: wgpu::BufferUsages::VERTEX,
-        });
-        // triangles in Morton order of their centroids, in chunks with bounding boxes: each
-        // frame draws only the chunks in the view frustum (most of the tract is behind the
-        // camera or beside it)
-        let (idx, chunks) = chunk_triangles(&shifted, &scene.triangles);
-        let indices = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
-            label: Some("indices"),
-            contents: if idx.is_empty() {
-                &[0u8; 12]
-            } else {
-                bytemuck::cast_slice(&idx)
-            },
-            usage: wgpu::BufferUsages::INDEX,
-        });
-
-        let mut bytes = GpuBytes {
-            vertices: vertices.size(),
-            indices: indices.size(),
-            ..Default::default()
-        };
+        // §5.1: the parts to draw, each in Morton order of its triangles' centroids, cut into
+        // chunks with bounding boxes: each frame draws only the chunks in the view frustum
+        // (most of the tract is behind the camera or beside it)
+        let mesh_parts = layout::parts(
+            &shifted,
+            &scene.triangles,
+            &scene.triangle_ring,
+            effects.has(Effect::LappedBlending),
+            options.layout,
+        );
+        let mut bytes = GpuBytes::default();
+        let mut uploaded_parts = Vec::new();
+        let mut index_count = 0u32;
+        let mut vertex_count = 0usize;
+        for part in &mesh_parts {
+            let (idx, chunks) = chunk_triangles(&part.positions, &part.triangles);
+            let vertices = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                label: Some(if part.fat {
+                    "vertices (fat)"
+                } else {
+                    "vertices (slim)"
+                }),
+                contents: if part.bytes.is_empty() {
+                    &[0u8; 68]
+                } else {
+                    &part.bytes
+                },
+                usage: wgpu::BufferUsages::VERTEX,
+            });
+            let indices = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                label: Some("indices"),
+                contents: if idx.is_empty() {
+                    &[0u8; 12]
+                } else {
+                    bytemuck::cast_slice(&idx)
+                },
+                usage: wgpu::BufferUsages::INDEX,
+            });
+            bytes.vertices += vertices.size();
+            bytes.indices += indices.size();
+            index_count += idx.len() as u32;
+            vertex_count += part.vertex_count();
+            uploaded_parts.push((part.fat, part.stride, vertices, indices, chunks));
+        }
         let gloss = format!("gloss_{}", scene.meta.material.gloss_map);
         // (binding, texture, sRGB): the oesophagus's tissue always, the others only where the
         // scene enables their effect (shaders::TEXTURE_PIECES); a disabled effect's texture is
@@ -584,9 +640,13 @@ impl Renderer {
             ("ZLINE", flag(Effect::Zline)),
             ("DEBUG_VIEW", options.debug_view as u32 as f64),
         ];
-        let attrs = wgpu::vertex_attr_array![
+        let fat_attrs = wgpu::vertex_attr_array![
             0 => Float32x3, 1 => Float32x3, 2 => Float32x4, 3 => Float32x2,
             4 => Float32x2, 5 => Float32, 6 => Float32, 7 => Float32
+        ];
+        let slim_attrs = wgpu::vertex_attr_array![
+            0 => Float32x3, 1 => Float32x3, 2 => Float32x4, 3 => Float32x2,
+            6 => Float32, 7 => Float32
         ];
         let pipeline_layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
             label: Some("scene"),
@@ -611,24 +671,42 @@ impl Renderer {
         } else {
             &targets_one
         };
-        let pipeline = mesh_pipeline(
-            &device,
-            &pipeline_layout,
-            &module,
-            (
-                "tissue",
-                "vs_main",
-                if redout_enabled {
-                    "fs_collision"
+        let fs = if redout_enabled {
+            "fs_collision"
+        } else {
+            "fs_main"
+        };
+        let parts = uploaded_parts
+            .into_iter()
+            .map(|(fat, stride, vertices, indices, chunks)| {
+                // the slim part has no second UV set: its pipeline folds lapped blending away
+                let mut c = constants;
+                if !fat {
+                    c[0].1 = 0.0;
+                }
+                let (label, vs, attrs): (_, _, &[wgpu::VertexAttribute]) = if fat {
+                    ("tissue (fat vertices)", "vs_main", &fat_attrs)
                 } else {
-                    "fs_main"
-                },
-            ),
-            std::mem::size_of::<crate::scene::BakedVertex>() as u64,
-            &attrs,
-            &constants,
-            targets,
-        );
+                    ("tissue (slim vertices)", "vs_slim", &slim_attrs)
+                };
+                let pipeline = mesh_pipeline(
+                    &device,
+                    &pipeline_layout,
+                    &module,
+                    (label, vs, fs),
+                    stride as u64,
+                    attrs,
+                    &c,
+                    targets,
+                );
+                GpuPart {
+                    pipeline,
+                    vertices,
+                    indices,
+                    chunks,
+                }
+            })
+            .collect();
         let tube = effects.has(Effect::Tube).then(|| {
             let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
                 label: Some("tube.wgsl"),
@@ -690,7 +768,12 @@ impl Renderer {
             })
         };
         let rt = wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC;
-        let colour = target("colour", COLOUR_FORMAT, rt);
+        // (sampled too: a window blits it to its surface)
+        let colour = target(
+            "colour",
+            COLOUR_FORMAT,
+            rt | wgpu::TextureUsages::TEXTURE_BINDING,
+        );
         let lens = effects.has(Effect::LensDistortion) || effects.has(Effect::Vignette);
         let post = lens.then(|| {
             let scene_colour = target(
@@ -837,13 +920,11 @@ impl Renderer {
         Ok(Self {
             device,
             queue,
-            pipeline,
+            parts,
             bind_group,
             uniform,
-            vertices,
-            indices,
-            index_count: idx.len() as u32,
-            chunks,
+            index_count,
+            vertex_count,
             last_drawn_triangles: 0,
             colour,
             collision,
@@ -852,6 +933,7 @@ impl Renderer {
             collision_readback,
             options,
             adapter: adapter_name,
+            gpu: adapter,
             bytes,
             redout_enabled,
             tube,
@@ -879,6 +961,192 @@ impl Renderer {
         let mut local = *world_from_tip;
         local.translation -= self.origin;
         proj * flip * DMat4::from(local.inverse())
+    }
+
+    /// A pass that copies the colour target onto another target of `format` (a window's
+    /// surface): the lens post pass with both its effects off, scaling to the target's size.
+    pub fn blit_to(&self, format: wgpu::TextureFormat) -> Blit {
+        let d = &self.device;
+        let module = d.create_shader_module(wgpu::ShaderModuleDescriptor {
+            label: Some("post.wgsl (blit)"),
+            source: wgpu::ShaderSource::Wgsl(shaders::POST.into()),
+        });
+        let aspect = self.options.width as f32 / self.options.height as f32;
+        use wgpu::util::DeviceExt;
+        let ubuf = d.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some("blit"),
+            contents: bytemuck::cast_slice(&[0.0f32, aspect, 0.0, 0.0]),
+            usage: wgpu::BufferUsages::UNIFORM,
+        });
+        let sampler = d.create_sampler(&wgpu::SamplerDescriptor {
+            label: Some("blit"),
+            mag_filter: wgpu::FilterMode::Linear,
+            min_filter: wgpu::FilterMode::Linear,
+            ..Default::default()
+        });
+        let pipeline = d.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+            label: Some("blit"),
+            layout: None,
+            vertex: wgpu::VertexState {
+                module: &module,
+                entry_point: Some("vs_full"),
+                compilation_options: Default::default(),
+                buffers: &[],
+            },
+            primitive: Default::default(),
+            depth_stencil: None,
+            multisample: Default::default(),
+            fragment: Some(wgpu::FragmentState {
+                module: &module,
+                entry_point: Some("fs_post"),
+                compilation_options: wgpu::PipelineCompilationOptions {
+                    constants: &[("DISTORT", 0.0), ("VIGNETTE", 0.0)],
+                    zero_initialize_workgroup_memory: false,
+                },
+                targets: &[Some(wgpu::ColorTargetState {
+                    format,
+                    blend: None,
+                    write_mask: wgpu::ColorWrites::ALL,
+                })],
+            }),
+            multiview_mask: None,
+            cache: None,
+        });
+        let view = self.colour.create_view(&Default::default());
+        let bind_group = d.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some("blit"),
+            layout: &pipeline.get_bind_group_layout(0),
+            entries: &[
+                wgpu::BindGroupEntry {
+                    binding: 0,
+                    resource: ubuf.as_entire_binding(),
+                },
+                wgpu::BindGroupEntry {
+                    binding: 1,
+                    resource: wgpu::BindingResource::TextureView(&view),
+                },
+                wgpu::BindGroupEntry {
+                    binding: 2,
+                    resource: wgpu::BindingResource::Sampler(&sampler),
+                },
+            ],
+        });
+        Blit {
+            pipeline,
+            bind_group,
+            format,
+        }
+    }
+
+    /// Render one frame for a tip pose onto `target` (a window's surface texture, of the
+    /// blit's format) without reading the colour back: the frame is drawn as for
+    /// [`Self::render_view`], the collision region read back when red-out needs it, and the
+    /// target then either filled with the red of red-out or given the frame by the blit.
+    /// Returns whether the view went red and the wall time in ms.
+    pub fn draw_to(
+        &mut self,
+        target: &wgpu::Texture,
+        blit: &Blit,
+        world_from_tip: &DAffine3,
+        tube_curve: Option<&crate::scope::TubeCurve>,
+        cpu_contact: bool,
+    ) -> Result<(bool, f64), RenderError> {
+        let t0 = Instant::now();
+        let mut enc = self.encode_frame(world_from_tip, tube_curve);
+        self.copy_collision(&mut enc);
+        let collision = self.collision_region().is_some();
+        if collision {
+            // the red-out decision needs the collision pixels before the target is drawn
+            self.queue.submit([enc.finish()]);
+            enc = self.device.create_command_encoder(&Default::default());
+        }
+        let (_, redout) = if collision || self.redout_enabled {
+            self.read_collision(cpu_contact)?
+        } else {
+            (None, false)
+        };
+        let view = target.create_view(&Default::default());
+        {
+            let [r, g, b, _] = REDOUT_RGBA.map(|v| srgb_to_linear(v as f64 / 255.0));
+            let mut pass = enc.begin_render_pass(&wgpu::RenderPassDescriptor {
+                label: Some("blit"),
+                color_attachments: &[Some(wgpu::RenderPassColorAttachment {
+                    view: &view,
+                    depth_slice: None,
+                    resolve_target: None,
+                    ops: wgpu::Operations {
+                        load: wgpu::LoadOp::Clear(if redout {
+                            wgpu::Color { r, g, b, a: 1.0 }
+                        } else {
+                            wgpu::Color::BLACK
+                        }),
+                        store: wgpu::StoreOp::Store,
+                    },
+                })],
+                depth_stencil_attachment: None,
+                timestamp_writes: None,
+                occlusion_query_set: None,
+                multiview_mask: None,
+            });
+            if !redout {
+                pass.set_pipeline(&blit.pipeline);
+                pass.set_bind_group(0, &blit.bind_group, &[]);
+                pass.draw(0..3, 0..1);
+            }
+        }
+        self.queue.submit([enc.finish()]);
+        Ok((redout, t0.elapsed().as_secs_f64() * 1e3))
+    }
+
+    /// Read a whole texture of 4 bytes a pixel back as RGBA (BGRA formats are swizzled).
+    pub fn read_texture(&self, texture: &wgpu::Texture) -> Result<image::RgbaImage, RenderError> {
+        let (w, h) = (texture.width(), texture.height());
+        let row = padded_row(w, 4);
+        let buffer = self.device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("texture read-back"),
+            size: row as u64 * h as u64,
+            usage: wgpu::BufferUsages::COPY_DST | wgpu::BufferUsages::MAP_READ,
+            mapped_at_creation: false,
+        });
+        let mut enc = self.device.create_command_encoder(&Default::default());
+        enc.copy_texture_to_buffer(
+            texture.as_image_copy(),
+            wgpu::TexelCopyBufferInfo {
+                buffer: &buffer,
+                layout: wgpu::TexelCopyBufferLayout {
+                    offset: 0,
+                    bytes_per_row: Some(row),
+                    rows_per_image: Some(h),
+                },
+            },
+            texture.size(),
+        );
+        self.queue.submit([enc.finish()]);
+        let data = self.map(&buffer)?;
+        let bgra = matches!(
+            texture.format(),
+            wgpu::TextureFormat::Bgra8Unorm | wgpu::TextureFormat::Bgra8UnormSrgb
+        );
+        let mut image = image::RgbaImage::new(w, h);
+        for (y, line) in image.as_mut().chunks_exact_mut(w as usize * 4).enumerate() {
+            line.copy_from_slice(&data[y * row as usize..y * row as usize + w as usize * 4]);
+            if bgra {
+                for p in line.chunks_exact_mut(4) {
+                    p.swap(0, 2);
+                }
+            }
+        }
+        Ok(image)
+    }
+
+    /// The device and queue (a window makes its surface with them).
+    pub fn device(&self) -> (&wgpu::Device, &wgpu::Queue) {
+        (&self.device, &self.queue)
+    }
+
+    /// The adapter the renderer runs on.
+    pub fn gpu_adapter(&self) -> &wgpu::Adapter {
+        &self.gpu
     }
 
     fn map(&self, buffer: &wgpu::Buffer) -> Result<Vec<u8>, RenderError> {
@@ -910,14 +1178,12 @@ impl Renderer {
         self.render_view(world_from_tip, None, cpu_contact)
     }
 
-    /// [`Self::render`] with the scope's tube (§4.7) drawn where the scene enables it.
-    pub fn render_view(
+    /// The frame's passes (tissue, tube, lens) into the colour target, in a new encoder.
+    fn encode_frame(
         &mut self,
         world_from_tip: &DAffine3,
         tube_curve: Option<&crate::scope::TubeCurve>,
-        cpu_contact: bool,
-    ) -> Result<Frame, RenderError> {
-        let t0 = Instant::now();
+    ) -> wgpu::CommandEncoder {
         let mut tube_rings = 0;
         if let (Some((_, vb, _)), Some(curve)) = (&self.tube, tube_curve) {
             let v = tube::sweep(curve, self.origin, 8.0);
@@ -991,33 +1257,36 @@ impl Renderer {
                 occlusion_query_set: None,
                 multiview_mask: None,
             });
-            pass.set_pipeline(&self.pipeline);
             pass.set_bind_group(0, &self.bind_group, &[]);
-            pass.set_vertex_buffer(0, self.vertices.slice(..));
-            pass.set_index_buffer(self.indices.slice(..), wgpu::IndexFormat::Uint32);
-            // frustum culling by chunk, consecutive visible chunks drawn as one range
+            // frustum culling by chunk, consecutive visible chunks drawn as one range; the
+            // parts (§5.1's two passes) share the depth buffer
             let planes = frustum_planes(&clip_from_world);
             let mut drawn = 0u64;
-            let mut run: Option<(u32, u32)> = None;
-            for &(start, count, lo, hi) in &self.chunks {
-                if box_outside(&planes, lo, hi) {
-                    if let Some((a, b)) = run.take() {
-                        pass.draw_indexed(a..b, 0, 0..1);
+            for part in &self.parts {
+                pass.set_pipeline(&part.pipeline);
+                pass.set_vertex_buffer(0, part.vertices.slice(..));
+                pass.set_index_buffer(part.indices.slice(..), wgpu::IndexFormat::Uint32);
+                let mut run: Option<(u32, u32)> = None;
+                for &(start, count, lo, hi) in &part.chunks {
+                    if box_outside(&planes, lo, hi) {
+                        if let Some((a, b)) = run.take() {
+                            pass.draw_indexed(a..b, 0, 0..1);
+                        }
+                        continue;
                     }
-                    continue;
+                    drawn += count as u64 / 3;
+                    run = match run {
+                        Some((a, b)) if b == start => Some((a, start + count)),
+                        Some((a, b)) => {
+                            pass.draw_indexed(a..b, 0, 0..1);
+                            Some((start, start + count))
+                        }
+                        None => Some((start, start + count)),
+                    };
                 }
-                drawn += count as u64 / 3;
-                run = match run {
-                    Some((a, b)) if b == start => Some((a, start + count)),
-                    Some((a, b)) => {
-                        pass.draw_indexed(a..b, 0, 0..1);
-                        Some((start, start + count))
-                    }
-                    None => Some((start, start + count)),
-                };
-            }
-            if let Some((a, b)) = run {
-                pass.draw_indexed(a..b, 0, 0..1);
+                if let Some((a, b)) = run {
+                    pass.draw_indexed(a..b, 0, 0..1);
+                }
             }
             self.last_drawn_triangles = drawn;
             if let Some((p, vb, ib)) = &self.tube
@@ -1051,6 +1320,89 @@ impl Renderer {
             pass.set_bind_group(0, bg, &[]);
             pass.draw(0..3, 0..1);
         }
+        enc
+    }
+
+    /// §4.6 whole buffer, or §5.2's 2×2 centre: the collision target's region read back (x, y,
+    /// width, height), or None when red-out is off or comes from the CPU.
+    fn collision_region(&self) -> Option<(u32, u32, u32, u32)> {
+        let o = &self.options;
+        let (w, h) = (o.width, o.height);
+        (self.redout_enabled && o.redout != RedoutSource::Cpu).then(|| match o.redout {
+            RedoutSource::Centre2x2 => {
+                let (cw, ch) = (w.min(2), h.min(2));
+                ((w - cw) / 2, (h - ch) / 2, cw, ch)
+            }
+            _ => (0, 0, w, h),
+        })
+    }
+
+    fn copy_collision(&self, enc: &mut wgpu::CommandEncoder) {
+        if let (Some((cx, cy, cw, ch)), Some(t), Some(b)) = (
+            self.collision_region(),
+            &self.collision,
+            &self.collision_readback,
+        ) {
+            enc.copy_texture_to_buffer(
+                wgpu::TexelCopyTextureInfo {
+                    texture: t,
+                    mip_level: 0,
+                    origin: wgpu::Origin3d { x: cx, y: cy, z: 0 },
+                    aspect: wgpu::TextureAspect::All,
+                },
+                wgpu::TexelCopyBufferInfo {
+                    buffer: b,
+                    layout: wgpu::TexelCopyBufferLayout {
+                        offset: 0,
+                        bytes_per_row: Some(padded_row(cw, 1)),
+                        rows_per_image: Some(ch),
+                    },
+                },
+                wgpu::Extent3d {
+                    width: cw,
+                    height: ch,
+                    depth_or_array_layers: 1,
+                },
+            );
+        }
+    }
+
+    /// After the submit: the collision pixels read back (None: not read back), and whether
+    /// the view goes red.
+    fn read_collision(&self, cpu_contact: bool) -> Result<(Option<u64>, bool), RenderError> {
+        let pixels = match (self.collision_region(), &self.collision_readback) {
+            (Some((_, _, cw, ch)), Some(b)) => {
+                let data = self.map(b)?;
+                let prow = padded_row(cw, 1) as usize;
+                let mut n = 0u64;
+                for y in 0..ch as usize {
+                    n += data[y * prow..y * prow + cw as usize]
+                        .iter()
+                        .filter(|v| **v < 128)
+                        .count() as u64;
+                }
+                Some(n)
+            }
+            _ => None,
+        };
+        let redout = self.redout_enabled
+            && match self.options.redout {
+                RedoutSource::Cpu => cpu_contact,
+                _ => pixels.unwrap_or(0) > 0,
+            };
+        Ok((pixels, redout))
+    }
+
+    /// [`Self::render`] with the scope's tube (§4.7) drawn where the scene enables it.
+    pub fn render_view(
+        &mut self,
+        world_from_tip: &DAffine3,
+        tube_curve: Option<&crate::scope::TubeCurve>,
+        cpu_contact: bool,
+    ) -> Result<Frame, RenderError> {
+        let t0 = Instant::now();
+        let mut enc = self.encode_frame(world_from_tip, tube_curve);
+        let o = self.options;
         let (w, h) = (o.width, o.height);
         let row = padded_row(w, 4);
         enc.copy_texture_to_buffer(
@@ -1074,55 +1426,11 @@ impl Renderer {
                 depth_or_array_layers: 1,
             },
         );
-        // §4.6 whole buffer, or §5.2's 2×2 centre
-        let read_collision = self.redout_enabled && o.redout != RedoutSource::Cpu;
-        let (cx, cy, cw, ch) = match o.redout {
-            RedoutSource::Centre2x2 => {
-                let (cw, ch) = (w.min(2), h.min(2));
-                ((w - cw) / 2, (h - ch) / 2, cw, ch)
-            }
-            _ => (0, 0, w, h),
-        };
-        if read_collision && let (Some(t), Some(b)) = (&self.collision, &self.collision_readback) {
-            enc.copy_texture_to_buffer(
-                wgpu::TexelCopyTextureInfo {
-                    texture: t,
-                    mip_level: 0,
-                    origin: wgpu::Origin3d { x: cx, y: cy, z: 0 },
-                    aspect: wgpu::TextureAspect::All,
-                },
-                wgpu::TexelCopyBufferInfo {
-                    buffer: b,
-                    layout: wgpu::TexelCopyBufferLayout {
-                        offset: 0,
-                        bytes_per_row: Some(padded_row(cw, 1)),
-                        rows_per_image: Some(ch),
-                    },
-                },
-                wgpu::Extent3d {
-                    width: cw,
-                    height: ch,
-                    depth_or_array_layers: 1,
-                },
-            );
-        }
+        self.copy_collision(&mut enc);
         self.queue.submit([enc.finish()]);
         let tc = Instant::now();
-        let collision_pixels = match (&self.collision_readback, read_collision) {
-            (Some(b), true) => {
-                let data = self.map(b)?;
-                let prow = padded_row(cw, 1) as usize;
-                let mut n = 0u64;
-                for y in 0..ch as usize {
-                    n += data[y * prow..y * prow + cw as usize]
-                        .iter()
-                        .filter(|v| **v < 128)
-                        .count() as u64;
-                }
-                Some(n)
-            }
-            _ => None,
-        };
+        let read_collision = self.collision_region().is_some();
+        let (collision_pixels, redout) = self.read_collision(cpu_contact)?;
         let collision_ms = if read_collision {
             tc.elapsed().as_secs_f64() * 1e3
         } else {
@@ -1134,11 +1442,6 @@ impl Renderer {
             let src = &data[y * row as usize..y * row as usize + w as usize * 4];
             image.as_mut()[y * w as usize * 4..(y + 1) * w as usize * 4].copy_from_slice(src);
         }
-        let redout = self.redout_enabled
-            && match o.redout {
-                RedoutSource::Cpu => cpu_contact,
-                _ => collision_pixels.unwrap_or(0) > 0,
-            };
         if redout {
             // §4.6: "make the screen red"
             for p in image.pixels_mut() {
@@ -1200,11 +1503,8 @@ mod tests {
 
     #[test]
     fn chunks_cover_every_triangle_once() {
-        let v: Vec<crate::scene::BakedVertex> = (0..3000)
-            .map(|i| crate::scene::BakedVertex {
-                position: [i as f32, (i * 7 % 13) as f32, 0.0],
-                ..bytemuck::Zeroable::zeroed()
-            })
+        let v: Vec<[f32; 3]> = (0..3000)
+            .map(|i| [i as f32, (i * 7 % 13) as f32, 0.0])
             .collect();
         let tris: Vec<[u32; 3]> = (0..2998u32).map(|i| [i, i + 1, i + 2]).collect();
         let (idx, chunks) = chunk_triangles(&v, &tris);

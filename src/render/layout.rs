@@ -1,0 +1,246 @@
+//! Vertex layouts on the GPU (thesis §5.1), pure: what the renderer uploads.
+//!
+//! §5.1 weighs two layouts for the lapped textures' second UV set and blend factor, which only
+//! the border triangles of the patches need: **one pass**, every vertex carrying them ([`Fat`],
+//! 68 bytes), one pipeline; or **two passes**, the border triangles from fat vertices and the
+//! rest from [`Slim`] ones (56 bytes), two pipelines sharing the depth buffer. A scene without
+//! lapped blending needs neither attribute: all its vertices are slim, in one pass.
+//! The `patch` of the baked vertex is never uploaded (the shader does not read it).
+
+use crate::scene::BakedVertex;
+
+/// A vertex with the lapped textures' second UV set and blend factor (shader locations 0-7).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
+pub struct Fat {
+    pub position: [f32; 3],
+    pub normal: [f32; 3],
+    pub tangent: [f32; 4],
+    pub uv0: [f32; 2],
+    pub uv1: [f32; 2],
+    pub blend: f32,
+    pub mucous: f32,
+    pub zline_mm: f32,
+}
+
+/// A vertex of the own patch only (shader locations 0-3, 6, 7: `vs_slim`).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
+pub struct Slim {
+    pub position: [f32; 3],
+    pub normal: [f32; 3],
+    pub tangent: [f32; 4],
+    pub uv0: [f32; 2],
+    pub mucous: f32,
+    pub zline_mm: f32,
+}
+
+impl From<&BakedVertex> for Fat {
+    fn from(v: &BakedVertex) -> Self {
+        Self {
+            position: v.position,
+            normal: v.normal,
+            tangent: v.tangent,
+            uv0: v.uv0,
+            uv1: v.uv1,
+            blend: v.blend,
+            mucous: v.mucous,
+            zline_mm: v.zline_mm,
+        }
+    }
+}
+
+impl From<&BakedVertex> for Slim {
+    fn from(v: &BakedVertex) -> Self {
+        Self {
+            position: v.position,
+            normal: v.normal,
+            tangent: v.tangent,
+            uv0: v.uv0,
+            mucous: v.mucous,
+            zline_mm: v.zline_mm,
+        }
+    }
+}
+
+/// Which of §5.1's layouts the renderer uses when the scene enables lapped blending.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum VertexLayout {
+    /// Every vertex fat, one pipeline.
+    #[default]
+    OnePass,
+    /// Border triangles fat, the rest slim; two pipelines, one depth buffer.
+    TwoPass,
+}
+
+/// The vertices one pipeline draws, as bytes, with their triangles (indices into them) and
+/// positions (for culling).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Part {
+    /// Fat: the pipeline reads the second UV set and the blend factor.
+    pub fat: bool,
+    pub bytes: Vec<u8>,
+    pub stride: usize,
+    pub positions: Vec<[f32; 3]>,
+    pub triangles: Vec<[u32; 3]>,
+}
+
+impl Part {
+    /// The triangles `keep` selects, with only the vertices they use (renumbered).
+    fn of(vertices: &[BakedVertex], triangles: &[[u32; 3]], keep: &[bool], fat: bool) -> Self {
+        let mut new_index = vec![u32::MAX; vertices.len()];
+        let mut used = Vec::new();
+        let mut tris = Vec::new();
+        for (t, k) in triangles.iter().zip(keep) {
+            if !*k {
+                continue;
+            }
+            tris.push(t.map(|i| {
+                let slot = &mut new_index[i as usize];
+                if *slot == u32::MAX {
+                    *slot = used.len() as u32;
+                    used.push(i as usize);
+                }
+                *slot
+            }));
+        }
+        let bytes = if fat {
+            let v: Vec<Fat> = used.iter().map(|&i| Fat::from(&vertices[i])).collect();
+            bytemuck::cast_slice(&v).to_vec()
+        } else {
+            let v: Vec<Slim> = used.iter().map(|&i| Slim::from(&vertices[i])).collect();
+            bytemuck::cast_slice(&v).to_vec()
+        };
+        Self {
+            fat,
+            bytes,
+            stride: if fat {
+                std::mem::size_of::<Fat>()
+            } else {
+                std::mem::size_of::<Slim>()
+            },
+            positions: used.iter().map(|&i| vertices[i].position).collect(),
+            triangles: tris,
+        }
+    }
+
+    pub fn vertex_count(&self) -> usize {
+        self.positions.len()
+    }
+}
+
+/// The parts to draw: with lapped blending, one fat part ([`VertexLayout::OnePass`]) or the
+/// border triangles (`ring > 0`) fat and the others slim ([`VertexLayout::TwoPass`]); without
+/// it, one slim part. Triangles with an index out of range are dropped.
+pub fn parts(
+    vertices: &[BakedVertex],
+    triangles: &[[u32; 3]],
+    ring: &[u8],
+    lapped: bool,
+    layout: VertexLayout,
+) -> Vec<Part> {
+    let valid: Vec<[u32; 3]> = triangles
+        .iter()
+        .filter(|t| t.iter().all(|i| (*i as usize) < vertices.len()))
+        .copied()
+        .collect();
+    let border: Vec<bool> = triangles
+        .iter()
+        .enumerate()
+        .filter(|(_, t)| t.iter().all(|i| (*i as usize) < vertices.len()))
+        .map(|(k, _)| ring.get(k).is_some_and(|r| *r > 0))
+        .collect();
+    let all = vec![true; valid.len()];
+    match (lapped, layout) {
+        (false, _) => vec![Part::of(vertices, &valid, &all, false)],
+        (true, VertexLayout::OnePass) => vec![Part::of(vertices, &valid, &all, true)],
+        (true, VertexLayout::TwoPass) => {
+            let interior: Vec<bool> = border.iter().map(|b| !b).collect();
+            vec![
+                Part::of(vertices, &valid, &border, true),
+                Part::of(vertices, &valid, &interior, false),
+            ]
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    #[test]
+    fn the_gpu_vertices_are_68_and_56_bytes() {
+        assert_eq!(std::mem::size_of::<Fat>(), 68);
+        assert_eq!(std::mem::size_of::<Slim>(), 56);
+    }
+
+    fn vertex(k: u32) -> BakedVertex {
+        BakedVertex {
+            position: [k as f32, (k * 3 % 7) as f32, 1.0],
+            uv0: [k as f32 * 0.1, 0.0],
+            uv1: [0.0, k as f32 * 0.1],
+            blend: if k % 2 == 0 { 0.5 } else { 1.0 },
+            zline_mm: k as f32 - 3.0,
+            ..bytemuck::Zeroable::zeroed()
+        }
+    }
+
+    proptest! {
+        #[test]
+        fn two_pass_draws_every_triangle_once_with_the_same_corners(
+            tris in prop::collection::vec((0u32..40, 0u32..40, 0u32..40, 0u8..3), 0..120)
+        ) {
+            let v: Vec<BakedVertex> = (0..40).map(vertex).collect();
+            let t: Vec<[u32; 3]> = tris.iter().map(|x| [x.0, x.1, x.2]).collect();
+            let ring: Vec<u8> = tris.iter().map(|x| x.3).collect();
+            let parts = parts(&v, &t, &ring, true, VertexLayout::TwoPass);
+            prop_assert_eq!(parts.len(), 2);
+            let (fat, slim) = (&parts[0], &parts[1]);
+            prop_assert!(fat.fat && !slim.fat);
+            prop_assert_eq!(fat.bytes.len(), fat.vertex_count() * 68);
+            prop_assert_eq!(slim.bytes.len(), slim.vertex_count() * 56);
+            // the border part holds exactly the ringed triangles, the other the rest, in order,
+            // each corner at the same place
+            let corners = |p: &Part| -> Vec<[[f32; 3]; 3]> {
+                p.triangles.iter().map(|t| t.map(|i| p.positions[i as usize])).collect()
+            };
+            let want = |b: bool| -> Vec<[[f32; 3]; 3]> {
+                t.iter().zip(&ring).filter(|(_, r)| (**r > 0) == b)
+                    .map(|(t, _)| t.map(|i| v[i as usize].position)).collect()
+            };
+            prop_assert_eq!(corners(fat), want(true));
+            prop_assert_eq!(corners(slim), want(false));
+            // only used vertices are uploaded
+            for p in &parts {
+                let mut used = vec![false; p.vertex_count()];
+                for t in &p.triangles { for &i in t { used[i as usize] = true; } }
+                prop_assert!(used.iter().all(|u| *u));
+            }
+            // and the fat part carries the blend factors of its corners
+            let blends: Vec<Fat> = fat.bytes.chunks_exact(68).map(bytemuck::pod_read_unaligned).collect();
+            for (tri, src) in fat.triangles.iter().zip(t.iter().zip(&ring).filter(|(_, r)| **r > 0)) {
+                for k in 0..3 {
+                    prop_assert_eq!(blends[tri[k] as usize].blend, v[src.0[k] as usize].blend);
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn without_lapped_blending_every_vertex_is_slim_and_bad_indices_are_dropped() {
+        let v: Vec<BakedVertex> = (0..4).map(vertex).collect();
+        let t = vec![[0, 1, 2], [1, 2, 9], [1, 2, 3]];
+        let p = parts(&v, &t, &[1, 1, 0], false, VertexLayout::TwoPass);
+        assert_eq!(p.len(), 1);
+        assert!(!p[0].fat);
+        assert_eq!(p[0].triangles.len(), 2);
+        assert_eq!(p[0].bytes.len(), 4 * 56);
+        let one = parts(&v, &t, &[1, 1, 0], true, VertexLayout::OnePass);
+        assert_eq!((one.len(), one[0].bytes.len()), (1, 4 * 68));
+        // the ring of the dropped triangle does not shift onto the next one
+        let two = parts(&v, &t, &[1, 1, 0], true, VertexLayout::TwoPass);
+        assert_eq!((two[0].triangles.len(), two[1].triangles.len()), (1, 1));
+    }
+}
