@@ -14,6 +14,8 @@ pub mod shaders;
 pub mod sheet;
 pub mod tube;
 pub mod twin;
+#[cfg(feature = "window")]
+pub mod window;
 
 use crate::config::Effect;
 use crate::scene::BakedScene;
@@ -39,6 +41,8 @@ pub enum RenderError {
     },
     #[error("read-back: {0}")]
     Readback(String),
+    #[error("window: {0}")]
+    Window(String),
 }
 
 /// How red-out is decided.
@@ -1096,6 +1100,31 @@ impl Renderer {
         }
         self.queue.submit([enc.finish()]);
         Ok((redout, t0.elapsed().as_secs_f64() * 1e3))
+    }
+
+    /// Fill `target` with black (a window before the first pose). Returns as [`Self::draw_to`].
+    pub fn clear(&self, target: &wgpu::Texture) -> Result<(bool, f64), RenderError> {
+        let t0 = Instant::now();
+        let view = target.create_view(&Default::default());
+        let mut enc = self.device.create_command_encoder(&Default::default());
+        enc.begin_render_pass(&wgpu::RenderPassDescriptor {
+            label: Some("black"),
+            color_attachments: &[Some(wgpu::RenderPassColorAttachment {
+                view: &view,
+                depth_slice: None,
+                resolve_target: None,
+                ops: wgpu::Operations {
+                    load: wgpu::LoadOp::Clear(wgpu::Color::BLACK),
+                    store: wgpu::StoreOp::Store,
+                },
+            })],
+            depth_stencil_attachment: None,
+            timestamp_writes: None,
+            occlusion_query_set: None,
+            multiview_mask: None,
+        });
+        self.queue.submit([enc.finish()]);
+        Ok((false, t0.elapsed().as_secs_f64() * 1e3))
     }
 
     /// Read a whole texture of 4 bytes a pixel back as RGBA (BGRA formats are swizzled).

@@ -1,0 +1,125 @@
+//! The cabinet's window (cargo feature `window`), on a real display server: CI runs it under
+//! Xvfb (`xvfb-run -s "-screen 0 320x240x24" cargo test --features window --test window`)
+//! with lavapipe presenting to the X server, and sets ENDOBRIDGE_REQUIRE_WINDOW=1 so that it
+//! cannot be skipped there. winit lets a process run one event loop: one test.
+
+use endobridge::config::Scene;
+use endobridge::render::window::{self, FrameInput, WindowOptions};
+use endobridge::render::{RenderOptions, Renderer};
+use endobridge::rig::calibration::ScopeInput;
+use endobridge::scope::{Endoscope, ScopeProfile};
+use std::sync::Arc;
+use std::sync::atomic::AtomicBool;
+
+#[test]
+fn a_fullscreen_window_presents_the_frames_the_headless_renderer_draws() {
+    if std::env::var_os("DISPLAY").is_none() && std::env::var_os("WAYLAND_DISPLAY").is_none() {
+        assert!(
+            std::env::var_os("ENDOBRIDGE_REQUIRE_WINDOW").is_none(),
+            "no display, and ENDOBRIDGE_REQUIRE_WINDOW is set"
+        );
+        eprintln!("no display: window test skipped (run it under xvfb-run)");
+        return;
+    }
+    let mut s = Scene::builtin();
+    s.file
+        .phantom
+        .get_or_insert_with(Default::default)
+        .triangles = 20_000;
+    let b = endobridge::scene::bake(&s, &endobridge::scene::Silent).unwrap();
+    let mut scope = Endoscope::new(
+        ScopeProfile::default(),
+        &b.meta.centerline,
+        b.meta.stats.zline_position_mm,
+    );
+    let p = scope.pose(&ScopeInput {
+        insertion_mm: 120.0,
+        ..Default::default()
+    });
+    let input = FrameInput {
+        world_from_tip: p.world_from_tip,
+        tube: Some(scope.tube(&p, 2.0)),
+        cpu_contact: false,
+    };
+    let frames = 24;
+    let mut asked = 0;
+    let mut shown = Vec::new();
+    let report = window::run(
+        &b,
+        RenderOptions::default(),
+        WindowOptions {
+            monitor: Some("0".into()),
+            fullscreen: true,
+            max_frames: Some(frames),
+            capture_last: true,
+        },
+        || {
+            asked += 1;
+            Some(input.clone())
+        },
+        |f| shown.push(*f),
+        Arc::new(AtomicBool::new(false)),
+    )
+    .unwrap();
+    eprintln!(
+        "monitors {:?}; chose {}; {} Hz; adapter {}",
+        report.monitors, report.monitor, report.refresh_hz.unwrap_or(0.0), report.adapter
+    );
+    assert_eq!(report.frames, frames);
+    assert_eq!(shown.len() as u64, frames);
+    assert!(asked as u64 >= frames, "a pose taken for every frame");
+    assert_eq!(report.present_mode, "Fifo", "presents at the display's rate");
+    assert!(!report.monitors.is_empty());
+    // fullscreen: the surface is the monitor's size (CI's Xvfb screen is 320×240)
+    if let Ok(want) = std::env::var("ENDOBRIDGE_TEST_SCREEN") {
+        let (w, h) = want.split_once('x').unwrap();
+        assert_eq!(
+            report.surface_size,
+            (w.parse().unwrap(), h.parse().unwrap()),
+            "{:?}",
+            report.monitors
+        );
+    }
+    let intervals = &report.intervals_ms;
+    let mut sorted = intervals.clone();
+    sorted.sort_by(|a, b| a.total_cmp(b));
+    eprintln!(
+        "presented {} frames at {}×{}, {}; median interval {:.1} ms",
+        report.frames,
+        report.surface_size.0,
+        report.surface_size.1,
+        report.format,
+        sorted[sorted.len() / 2]
+    );
+    // what was presented is the headless frame of the same pose at the same size
+    let Some(last) = &report.last_frame else {
+        eprintln!("the surface does not allow copies: presented pixels not checked");
+        return;
+    };
+    let (w, h) = report.surface_size;
+    let mut r = Renderer::new(
+        &b,
+        RenderOptions {
+            width: w,
+            height: h,
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    let want = r
+        .render_view(&input.world_from_tip, input.tube.as_ref(), false)
+        .unwrap()
+        .image;
+    assert_eq!(last.dimensions(), want.dimensions());
+    let off = last
+        .pixels()
+        .zip(want.pixels())
+        .filter(|(p, q)| (0..3).any(|k| (p[k] as i32 - q[k] as i32).abs() > 2))
+        .count();
+    assert!(
+        off * 100 < (w * h) as usize,
+        "{off} of {} presented pixels differ from the headless frame",
+        w * h
+    );
+    assert!(last.pixels().any(|p| p[0] > 40), "the view is not black");
+}
