@@ -122,6 +122,13 @@ enum Command {
         /// Phantom size in triangles.
         #[arg(long, default_value_t = 100_000)]
         triangles: usize,
+        /// Show the tour in a fullscreen window instead of rendering it headless (a build
+        /// with `--features window`, and a display).
+        #[arg(long)]
+        window: bool,
+        /// The window's monitor, by name or index (with --window).
+        #[arg(long)]
+        monitor: Option<String>,
     },
     /// Bake a scene (TOML), a mesh (OFF, OBJ, STL, ESFF) or `phantom` into a scene cache.
     Bake {
@@ -650,9 +657,18 @@ fn render_one(
 }
 
 /// The demo's last act: the daemon over an internal pty, the `tour` scenario, frames.
-fn demo_tour(triangles: usize, cache: &Path, out: &Path) -> Result<()> {
+fn demo_tour(
+    triangles: usize,
+    cache: &Path,
+    out: &Path,
+    window: Option<Option<String>>,
+) -> Result<()> {
     use endobridge::service::{config::DaemonConfig, tour};
     let mut cfg = DaemonConfig::builtin();
+    if let Some(monitor) = window {
+        cfg.file.service.window = true;
+        cfg.file.service.window_monitor = monitor;
+    }
     cfg.file.scene.triangles = Some(triangles);
     cfg.file.scene.cache = Some(cache.display().to_string());
     cfg.file.service.render_width = 480;
@@ -692,11 +708,15 @@ fn demo_tour(triangles: usize, cache: &Path, out: &Path) -> Result<()> {
         "  motion to photon {}",
         f.motion_to_photon.summary().replace("answers", "frames")
     );
-    println!(
-        "  contact sheet   {} ({} frames, every 0.5 s; red frames: in contact)",
-        r.sheet.display(),
-        r.sheet_frames
-    );
+    if cfg.file.service.window {
+        println!("  contact sheet   none (the frames went to the window)");
+    } else {
+        println!(
+            "  contact sheet   {} ({} frames, every 0.5 s; red frames: in contact)",
+            r.sheet.display(),
+            r.sheet_frames
+        );
+    }
     Ok(())
 }
 
@@ -847,7 +867,18 @@ fn main() -> Result<()> {
             print_summary(&baked);
             println!("wrote             {}", out.display());
         }
-        Command::Demo { out, triangles } => {
+        Command::Demo {
+            out,
+            triangles,
+            window,
+            monitor,
+        } => {
+            if window && !cfg!(feature = "window") {
+                bail!(
+                    "--window: this endobridge was built without the window feature \
+                     (cargo run --release --features window -- demo --window)"
+                );
+            }
             std::fs::create_dir_all(&out)
                 .with_context(|| format!("{}: cannot create", out.display()))?;
             let scene = scene_for("phantom", Some(triangles))?;
@@ -892,7 +923,12 @@ fn main() -> Result<()> {
                     .join(", ")
             );
             demo_sessions(&baked, &out, view)?;
-            demo_tour(triangles, &cache_path, &out)?;
+            demo_tour(
+                triangles,
+                &cache_path,
+                &out,
+                window.then(|| monitor.clone()),
+            )?;
         }
     }
     Ok(())

@@ -63,12 +63,18 @@ fn a_fullscreen_window_presents_the_frames_the_headless_renderer_draws() {
     .unwrap();
     eprintln!(
         "monitors {:?}; chose {}; {} Hz; adapter {}",
-        report.monitors, report.monitor, report.refresh_hz.unwrap_or(0.0), report.adapter
+        report.monitors,
+        report.monitor,
+        report.refresh_hz.unwrap_or(0.0),
+        report.adapter
     );
     assert_eq!(report.frames, frames);
     assert_eq!(shown.len() as u64, frames);
     assert!(asked as u64 >= frames, "a pose taken for every frame");
-    assert_eq!(report.present_mode, "Fifo", "presents at the display's rate");
+    assert_eq!(
+        report.present_mode, "Fifo",
+        "presents at the display's rate"
+    );
     assert!(!report.monitors.is_empty());
     // fullscreen: the surface is the monitor's size (CI's Xvfb screen is 320×240)
     if let Ok(want) = std::env::var("ENDOBRIDGE_TEST_SCREEN") {
@@ -122,4 +128,40 @@ fn a_fullscreen_window_presents_the_frames_the_headless_renderer_draws() {
         w * h
     );
     assert!(last.pixels().any(|p| p[0] > 40), "the view is not black");
+}
+
+/// The demo's tour through the real daemon with `--window`: the frames go to a fullscreen
+/// window (another process: its own event loop).
+#[test]
+fn the_demo_tour_shows_its_frames_in_the_window() {
+    if std::env::var_os("DISPLAY").is_none() && std::env::var_os("WAYLAND_DISPLAY").is_none() {
+        assert!(std::env::var_os("ENDOBRIDGE_REQUIRE_WINDOW").is_none());
+        return;
+    }
+    let out = tempfile::tempdir().unwrap();
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_endobridge"))
+        .args(["demo", "--window", "--monitor", "0", "--triangles", "20000", "--out"])
+        .arg(out.path())
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        o.status.success(),
+        "{text}\n{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let line = |key: &str| {
+        text.lines()
+            .find(|l| l.trim_start().starts_with(key))
+            .unwrap_or_else(|| panic!("no {key} line in\n{text}"))
+            .to_string()
+    };
+    let frames = line("frames");
+    assert!(frames.contains("on window on monitor 0"), "{frames}");
+    let n: u64 = frames.split_whitespace().nth(1).unwrap().parse().unwrap();
+    assert!(n > 30, "{frames}");
+    let m2p = line("motion to photon");
+    assert!(!m2p.contains(" 0 frames"), "{m2p}");
+    assert!(line("contact sheet").contains("window"));
+    eprintln!("{frames}\n{m2p}");
 }

@@ -47,6 +47,8 @@ pub struct FrameInput {
 #[derive(Clone, Copy, Debug)]
 pub struct Presented {
     pub index: u64,
+    /// A pose was drawn (false: black, no pose yet).
+    pub posed: bool,
     pub redout: bool,
     /// Wall time of drawing the frame (not of waiting for the display).
     pub draw_ms: f64,
@@ -229,7 +231,8 @@ where
             self.last_input = Some(i);
         }
         let frame = match o.surface.get_current_texture() {
-            wgpu::CurrentSurfaceTexture::Success(t) | wgpu::CurrentSurfaceTexture::Suboptimal(t) => t,
+            wgpu::CurrentSurfaceTexture::Success(t)
+            | wgpu::CurrentSurfaceTexture::Suboptimal(t) => t,
             wgpu::CurrentSurfaceTexture::Timeout | wgpu::CurrentSurfaceTexture::Occluded => {
                 o.window.request_redraw();
                 return Ok(());
@@ -240,7 +243,9 @@ where
                 return Ok(());
             }
             wgpu::CurrentSurfaceTexture::Validation => {
-                return Err(RenderError::Window("the surface refused its texture".into()));
+                return Err(RenderError::Window(
+                    "the surface refused its texture".into(),
+                ));
             }
         };
         let (redout, draw_ms) = match &self.last_input {
@@ -267,6 +272,7 @@ where
         self.last_present = Some(now);
         (self.presented)(&Presented {
             index: self.report.frames,
+            posed: self.last_input.is_some(),
             redout,
             draw_ms,
             at: now,

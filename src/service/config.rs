@@ -118,6 +118,15 @@ pub struct ServiceSection {
     /// How red-out is decided: `cpu` (the haptic path's contact), `whole-buffer` (§4.6) or
     /// `centre2x2` (§5.2).
     pub redout: crate::render::RedoutSource,
+    /// §5.1's vertex layout: `one-pass` or `two-pass` (docs/PERFORMANCE.md measures both).
+    pub vertex_layout: crate::render::VertexLayout,
+    /// Present the frames on a monitor (a build with `--features window`); the frame loop
+    /// then runs at the display's rate, not `frame_hz`, and renders at the window's size.
+    pub window: bool,
+    /// The monitor, by name (e.g. "HDMI-1") or index; absent: the first.
+    pub window_monitor: Option<String>,
+    /// Borderless fullscreen on that monitor (else a window of the render size).
+    pub window_fullscreen: bool,
 }
 
 impl Default for ServiceSection {
@@ -130,6 +139,10 @@ impl Default for ServiceSection {
             render_width: 640,
             render_height: 512,
             redout: crate::render::RedoutSource::Cpu,
+            vertex_layout: crate::render::VertexLayout::OnePass,
+            window: false,
+            window_monitor: None,
+            window_fullscreen: true,
         }
     }
 }
@@ -209,6 +222,18 @@ impl DaemonConfig {
                 "[service] frame_hz = {} must be in (0, 1000]",
                 s.frame_hz
             )));
+        }
+        if s.window && !cfg!(feature = "window") {
+            return Err(invalid(
+                "[service] window = true: this endobridge was built without the window \
+                 feature (cargo build --release --features window)"
+                    .into(),
+            ));
+        }
+        if s.window && !s.render {
+            return Err(invalid(
+                "[service] window = true needs render = true".into(),
+            ));
         }
         if !(1..=8192).contains(&s.render_width) || !(1..=8192).contains(&s.render_height) {
             return Err(invalid(format!(

@@ -390,6 +390,66 @@ fn frame_loop(
     }
 }
 
+/// The frame loop of a window: the newest pose at each of the display's refreshes, presented
+/// fullscreen; motion to photon is pose published → frame presented. Returns when the window
+/// closes or fails (logged) or at the stop.
+#[cfg(feature = "window")]
+#[allow(clippy::too_many_arguments)]
+fn window_loop(
+    scene: &crate::scene::BakedScene,
+    options: crate::render::RenderOptions,
+    win: crate::render::window::WindowOptions,
+    rx: &tokio::sync::watch::Receiver<Option<(FramePose, Instant)>>,
+    scope: &Endoscope,
+    frames: &AtomicU64,
+    stats: &Mutex<FrameStats>,
+    stop: &Arc<AtomicBool>,
+) {
+    use crate::render::window::{FrameInput, run};
+    let published = std::cell::Cell::new(None::<Instant>);
+    let mut last: Option<Instant> = None;
+    let result = run(
+        scene,
+        options,
+        win,
+        || {
+            let pose = *rx.borrow();
+            let (p, t) = pose.filter(|(_, t)| last != Some(*t))?;
+            last = Some(t);
+            published.set(Some(t));
+            Some(FrameInput {
+                world_from_tip: p.pose.world_from_tip,
+                tube: Some(scope.tube(&p.pose, 2.0)),
+                cpu_contact: p.contact.in_contact,
+            })
+        },
+        |f| {
+            frames.fetch_add(1, Relaxed);
+            if let Ok(mut s) = stats.lock() {
+                if let Some(t) = published.take() {
+                    s.motion_to_photon.record(t.elapsed().as_micros() as u64);
+                }
+                s.redout_frames += f.redout as u64;
+                s.rendered += f.posed as u64;
+            }
+        },
+        stop.clone(),
+    );
+    match result {
+        Ok(r) => tracing::info!(
+            "window closed after {} frames on {} ({}×{}, {}, {:?} Hz; monitors: {})",
+            r.frames,
+            r.monitor,
+            r.surface_size.0,
+            r.surface_size.1,
+            r.adapter,
+            r.refresh_hz,
+            r.monitors.join("; ")
+        ),
+        Err(e) => tracing::error!("{e}; frames stop, the haptic path goes on"),
+    }
+}
+
 /// Run the daemon until SIGTERM/SIGINT (or `opts.seconds`). Returns what it measured.
 pub fn run(cfg: &DaemonConfig, opts: &RunOptions) -> Result<RunReport, ServiceError> {
     let started = Instant::now();
@@ -409,17 +469,19 @@ pub fn run(cfg: &DaemonConfig, opts: &RunOptions) -> Result<RunReport, ServiceEr
     let frame_scope = haptic.scope.clone();
     let scene_hash = format!("{:016x}", baked.meta.input_hash);
     let sv = &cfg.file.service;
-    let renderer = if sv.render {
-        match crate::render::Renderer::new(
-            &baked,
-            crate::render::RenderOptions {
-                width: sv.render_width,
-                height: sv.render_height,
-                redout: sv.redout,
-                collision_mm: cfg.file.scope.radius_mm as f32,
-                ..Default::default()
-            },
-        ) {
+    let render_options = crate::render::RenderOptions {
+        width: sv.render_width,
+        height: sv.render_height,
+        redout: sv.redout,
+        collision_mm: cfg.file.scope.radius_mm as f32,
+        layout: sv.vertex_layout,
+        ..Default::default()
+    };
+    // a window opens its renderer on its own thread, with an adapter that can present
+    #[cfg(feature = "window")]
+    let window_scene = (sv.render && sv.window).then(|| baked.clone());
+    let renderer = if sv.render && !sv.window {
+        match crate::render::Renderer::new(&baked, render_options) {
             Ok(r) => {
                 tracing::info!(
                     "renderer on {} at {}×{}",
@@ -439,6 +501,10 @@ pub fn run(cfg: &DaemonConfig, opts: &RunOptions) -> Result<RunReport, ServiceEr
     };
     let frame_stats = Arc::new(Mutex::new(FrameStats {
         renderer: match &renderer {
+            _ if sv.window => format!(
+                "window on monitor {}",
+                sv.window_monitor.as_deref().unwrap_or("0")
+            ),
             Some(r) => r.adapter.clone(),
             None if sv.render => "none (no adapter: see the log)".into(),
             None => "off ([service] render = false)".into(),
@@ -532,7 +598,36 @@ pub fn run(cfg: &DaemonConfig, opts: &RunOptions) -> Result<RunReport, ServiceEr
                     .frames_out
                     .clone()
                     .map(|tx| (tx, opts.sheet_every_ms.max(1)));
-                move || frame_loop(pose_rx, frame_scope, renderer, hz, frames, fs, stop, sheet)
+                #[cfg(feature = "window")]
+                let window = window_scene.map(|scene| {
+                    (
+                        scene,
+                        crate::render::window::WindowOptions {
+                            monitor: sv.window_monitor.clone(),
+                            fullscreen: sv.window_fullscreen,
+                            ..Default::default()
+                        },
+                    )
+                });
+                move || {
+                    #[cfg(feature = "window")]
+                    if let Some((scene, win)) = window {
+                        window_loop(
+                            &scene,
+                            render_options,
+                            win,
+                            &pose_rx,
+                            &frame_scope,
+                            &frames,
+                            &fs,
+                            &stop,
+                        );
+                        drop(scene);
+                    }
+                    // headless (or after the window closed: the haptic path goes on, and
+                    // the frames go on counting for the watchdog)
+                    frame_loop(pose_rx, frame_scope, renderer, hz, frames, fs, stop, sheet)
+                }
             })
             .map_err(|e| ServiceError::Other(format!("frame thread: {e}")))?
     };

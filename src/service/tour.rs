@@ -127,10 +127,12 @@ pub fn tour(
         .join()
         .map_err(|_| ServiceError::Other("the daemon thread panicked".into()))??;
     let frames: Vec<SheetFrame> = rx.try_iter().collect();
-    let sheet = contact_sheet(&frames, 6, 240);
-    sheet
-        .save(sheet_path)
-        .map_err(|e| ServiceError::Other(format!("{}: {e}", sheet_path.display())))?;
+    // (a window shows the frames: none come back for a sheet)
+    if !cfg.file.service.window {
+        contact_sheet(&frames, 6, 240)
+            .save(sheet_path)
+            .map_err(|e| ServiceError::Other(format!("{}: {e}", sheet_path.display())))?;
+    }
     Ok(TourReport {
         run,
         round_trip,
