@@ -86,6 +86,9 @@ enum Command {
         /// How red-out is decided: whole-buffer (§4.6), centre2x2 (§5.2) or cpu (contact).
         #[arg(long, default_value = "whole-buffer")]
         redout: String,
+        /// §5.1's vertex layout: one-pass or two-pass.
+        #[arg(long, default_value = "one-pass")]
+        layout: String,
         #[arg(long, default_value = "frame.png")]
         out: PathBuf,
     },
@@ -608,12 +611,14 @@ fn render_one(
     triangles: Option<usize>,
     input: endobridge::rig::calibration::ScopeInput,
     (width, height): (u32, u32),
-    redout: &str,
+    (redout, layout): (&str, &str),
     out: &Path,
 ) -> Result<()> {
-    use endobridge::render::{RedoutSource, RenderOptions, Renderer};
+    use endobridge::render::{RedoutSource, RenderOptions, Renderer, VertexLayout};
     let redout: RedoutSource = serde_json::from_value(serde_json::Value::String(redout.into()))
         .map_err(|_| anyhow::anyhow!("--redout {redout}: give whole-buffer, centre2x2 or cpu"))?;
+    let layout: VertexLayout = serde_json::from_value(serde_json::Value::String(layout.into()))
+        .map_err(|_| anyhow::anyhow!("--layout {layout}: give one-pass or two-pass"))?;
     let baked = if scene.ends_with(".ebscene") {
         cache::load(Path::new(scene), None)?
     } else {
@@ -633,6 +638,7 @@ fn render_one(
             width,
             height,
             redout,
+            layout,
             ..Default::default()
         },
     )?;
@@ -642,10 +648,12 @@ fn render_one(
         .save(out)
         .with_context(|| format!("{}: cannot write", out.display()))?;
     println!(
-        "rendered {width}×{height} on {} in {:.1} ms{}; tip at {:.1} mm, {} ; wrote {}",
+        "rendered {width}×{height} on {} in {:.1} ms{} ({} vertices, {:.2} MB of vertex buffers, {layout:?}); tip at {:.1} mm, {} ; wrote {}",
         r.adapter,
         f.ms,
         if f.redout { " (red-out)" } else { "" },
+        r.vertex_count,
+        r.bytes.vertices as f64 / 1e6,
         pose.insertion_mm,
         match contact.tip_distance_mm {
             Some(d) => format!("wall {d:.1} mm from the tip centre"),
@@ -813,6 +821,7 @@ fn main() -> Result<()> {
             width,
             height,
             redout,
+            layout,
             out,
         } => render_one(
             &scene,
@@ -825,7 +834,7 @@ fn main() -> Result<()> {
                 buttons: 0,
             },
             (width, height),
-            &redout,
+            (&redout, &layout),
             &out,
         )?,
         Command::Bake {

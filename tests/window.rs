@@ -140,7 +140,15 @@ fn the_demo_tour_shows_its_frames_in_the_window() {
     }
     let out = tempfile::tempdir().unwrap();
     let o = std::process::Command::new(env!("CARGO_BIN_EXE_endobridge"))
-        .args(["demo", "--window", "--monitor", "0", "--triangles", "20000", "--out"])
+        .args([
+            "demo",
+            "--window",
+            "--monitor",
+            "0",
+            "--triangles",
+            "20000",
+            "--out",
+        ])
         .arg(out.path())
         .output()
         .unwrap();

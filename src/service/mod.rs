@@ -482,14 +482,25 @@ pub fn run(cfg: &DaemonConfig, opts: &RunOptions) -> Result<RunReport, ServiceEr
     let window_scene = (sv.render && sv.window).then(|| baked.clone());
     let renderer = if sv.render && !sv.window {
         match crate::render::Renderer::new(&baked, render_options) {
-            Ok(r) => {
+            Ok(mut r) => {
+                // one frame before READY=1: drivers compile the pipelines' shaders at their
+                // first draw (lavapipe: hundreds of ms), which must not fall into the session
+                let mut scope = haptic.scope.clone();
+                let p = scope.pose(&crate::rig::calibration::ScopeInput::default());
+                let t = Instant::now();
+                let warm = r.render_view(&p.world_from_tip, Some(&scope.tube(&p, 2.0)), false);
                 tracing::info!(
-                    "renderer on {} at {}×{}",
+                    "renderer on {} at {}×{} (first frame {:.0} ms{})",
                     r.adapter,
                     sv.render_width,
-                    sv.render_height
+                    sv.render_height,
+                    t.elapsed().as_secs_f64() * 1e3,
+                    match &warm {
+                        Ok(_) => String::new(),
+                        Err(e) => format!(", failed: {e}"),
+                    }
                 );
-                Some(r)
+                warm.is_ok().then_some(r)
             }
             Err(e) => {
                 tracing::warn!("{e}");
