@@ -6,7 +6,8 @@
 //! Prints the Markdown tables of docs/PERFORMANCE.md and draws docs/render.png.
 //! And §5.1's two vertex layouts (one pass of fat vertices, or two passes with the interior
 //! slim): vertex-buffer bytes and frame time. `cargo bench --bench render -- quick` runs 100k
-//! at 640×512 only; `-- layout` only the layout comparison.
+//! at 640×512 only; `-- layout` only the layout comparison (`-- layout window` with the
+//! window's path: no read-back, blitted onto a 1280×1024 surface, at reduced render scales).
 
 use endobridge::config::Effect;
 use endobridge::render::{RedoutSource, RenderOptions, Renderer, VertexLayout};
@@ -104,6 +105,61 @@ fn layouts(b: &BakedScene, view: &(glam::DAffine3, endobridge::scope::TubeCurve)
     }
 }
 
+/// The window's path (no colour read-back): the frame drawn and blitted onto a surface-like
+/// 1280×1024 BGRA target, waited for; the renderer at full and at reduced size.
+fn window_path(b: &BakedScene, view: &(glam::DAffine3, endobridge::scope::TubeCurve)) {
+    let (sw, sh) = (1280u32, 1024u32);
+    println!(
+        "\n| window's path onto {sw}×{sh} ({} triangles, all effects, no read-back) | rendered at | median ms | FPS |",
+        b.triangles.len()
+    );
+    println!("|---|---:|---:|---:|");
+    for scale in [1.0f32, 0.75, 0.5] {
+        let (w, h) = (
+            (sw as f32 * scale).round() as u32,
+            (sh as f32 * scale).round() as u32,
+        );
+        let mut r = Renderer::new(
+            b,
+            RenderOptions {
+                width: w,
+                height: h,
+                ..Default::default()
+            },
+        )
+        .unwrap();
+        let format = wgpu::TextureFormat::Bgra8UnormSrgb;
+        let blit = r.blit_to(format);
+        let target = r.device().0.create_texture(&wgpu::TextureDescriptor {
+            label: Some("surface stand-in"),
+            size: wgpu::Extent3d {
+                width: sw,
+                height: sh,
+                depth_or_array_layers: 1,
+            },
+            mip_level_count: 1,
+            sample_count: 1,
+            dimension: wgpu::TextureDimension::D2,
+            format,
+            usage: wgpu::TextureUsages::RENDER_ATTACHMENT,
+            view_formats: &[],
+        });
+        let mut once = || {
+            let t = Instant::now();
+            r.draw_to(&target, &blit, &view.0, Some(&view.1), false)
+                .unwrap();
+            r.wait().unwrap();
+            t.elapsed().as_secs_f64() * 1e3
+        };
+        once();
+        let ms = median((0..12).map(|_| once()).collect());
+        println!(
+            "| render scale {scale} | {w}×{h} | {ms:.1} | {:.1} |",
+            1000.0 / ms
+        );
+    }
+}
+
 fn main() {
     let quick = std::env::args().any(|a| a == "quick");
     let only_layout = std::env::args().any(|a| a == "layout");
@@ -139,6 +195,9 @@ fn main() {
         if only_layout {
             for &(w, h) in res {
                 layouts(&b, &view, w, h);
+            }
+            if std::env::args().any(|a| a == "window") {
+                window_path(&b, &view);
             }
             continue;
         }
@@ -210,6 +269,9 @@ fn main() {
         }
         for &(w, h) in res {
             layouts(&b, &view, w, h);
+        }
+        if !quick {
+            window_path(&b, &view);
         }
         // draw distance: what the far plane costs and what it changes (accuracy against time)
         if n == 100_000 {

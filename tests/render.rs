@@ -826,6 +826,45 @@ fn drawing_onto_a_surface_format_gives_the_headless_frame_and_the_red_of_redout(
         .max()
         .unwrap();
     assert!(worst <= 2, "the blit changed a pixel by {worst}");
+    // a renderer at half the target's size (a window's render_scale 0.5): the blit scales up
+    let Some(mut half) = renderer(b, opts(100, 80)) else {
+        return;
+    };
+    let small = half.render_view(&at, Some(&tube), false).unwrap().image;
+    let half_blit = half.blit_to(format);
+    let big = half.device().0.create_texture(&wgpu::TextureDescriptor {
+        label: Some("surface stand-in, twice the size"),
+        size: wgpu::Extent3d {
+            width: 200,
+            height: 160,
+            depth_or_array_layers: 1,
+        },
+        mip_level_count: 1,
+        sample_count: 1,
+        dimension: wgpu::TextureDimension::D2,
+        format,
+        usage: wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC,
+        view_formats: &[],
+    });
+    half.draw_to(&big, &half_blit, &at, Some(&tube), false)
+        .unwrap();
+    let up = half.read_texture(&big).unwrap();
+    let down = image::imageops::resize(&up, 100, 80, image::imageops::FilterType::Triangle);
+    let mean = down
+        .pixels()
+        .zip(small.pixels())
+        .map(|(p, q)| {
+            (0..3)
+                .map(|k| (p[k] as f64 - q[k] as f64).abs())
+                .sum::<f64>()
+                / 3.0
+        })
+        .sum::<f64>()
+        / (100.0 * 80.0);
+    assert!(
+        mean < 6.0,
+        "scaled up and down again, mean difference {mean:.2}"
+    );
     let (red, _) = r.draw_to(&target, &blit, &at, Some(&tube), true).unwrap();
     assert!(red, "CPU contact: red-out");
     let shown = r.read_texture(&target).unwrap();

@@ -52,6 +52,7 @@ fn a_fullscreen_window_presents_the_frames_the_headless_renderer_draws() {
             fullscreen: true,
             max_frames: Some(frames),
             capture_last: true,
+            render_scale: 1.0,
         },
         || {
             asked += 1;
@@ -86,6 +87,7 @@ fn a_fullscreen_window_presents_the_frames_the_headless_renderer_draws() {
             report.monitors
         );
     }
+    assert_eq!(report.render_size, report.surface_size, "render scale 1");
     let intervals = &report.intervals_ms;
     let mut sorted = intervals.clone();
     sorted.sort_by(|a, b| a.total_cmp(b));

@@ -81,6 +81,8 @@ pub struct RenderOptions {
     pub debug_view: DebugView,
     /// §5.1: one pass of fat vertices, or the patch borders fat and the rest slim.
     pub layout: VertexLayout,
+    /// Draw the visible chunks nearest first (fewer fragments shaded only to be hidden).
+    pub front_to_back: bool,
 }
 
 /// shaders/scene.wgsl's DEBUG_VIEW: the value written to red instead of the shading.
@@ -114,6 +116,7 @@ impl Default for RenderOptions {
             vignette_edge: 0.06,
             debug_view: DebugView::Off,
             layout: VertexLayout::OnePass,
+            front_to_back: true,
         }
     }
 }
@@ -1168,6 +1171,14 @@ impl Renderer {
         Ok(image)
     }
 
+    /// Wait until the GPU has finished everything submitted (benches of [`Self::draw_to`]).
+    pub fn wait(&self) -> Result<(), RenderError> {
+        self.device
+            .poll(wgpu::PollType::wait_indefinitely())
+            .map(|_| ())
+            .map_err(|e| RenderError::Readback(e.to_string()))
+    }
+
     /// The device and queue (a window makes its surface with them).
     pub fn device(&self) -> (&wgpu::Device, &wgpu::Queue) {
         (&self.device, &self.queue)
@@ -1290,19 +1301,33 @@ impl Renderer {
             // frustum culling by chunk, consecutive visible chunks drawn as one range; the
             // parts (§5.1's two passes) share the depth buffer
             let planes = frustum_planes(&clip_from_world);
+            let cam_f = cam.as_vec3();
             let mut drawn = 0u64;
             for part in &self.parts {
                 pass.set_pipeline(&part.pipeline);
                 pass.set_vertex_buffer(0, part.vertices.slice(..));
                 pass.set_index_buffer(part.indices.slice(..), wgpu::IndexFormat::Uint32);
+                // the visible chunks, nearest first when asked: the early depth test then
+                // rejects what lies behind the near wall before it is shaded
+                let mut visible: Vec<(f32, u32, u32)> = part
+                    .chunks
+                    .iter()
+                    .filter(|(_, _, lo, hi)| !box_outside(&planes, *lo, *hi))
+                    .map(|&(start, count, lo, hi)| {
+                        let d = if self.options.front_to_back {
+                            (cam_f - cam_f.clamp(lo, hi)).length_squared()
+                        } else {
+                            0.0
+                        };
+                        (d, start, count)
+                    })
+                    .collect();
+                if self.options.front_to_back {
+                    visible.sort_by(|a, b| a.0.total_cmp(&b.0));
+                }
+                // consecutive ranges drawn as one
                 let mut run: Option<(u32, u32)> = None;
-                for &(start, count, lo, hi) in &part.chunks {
-                    if box_outside(&planes, lo, hi) {
-                        if let Some((a, b)) = run.take() {
-                            pass.draw_indexed(a..b, 0, 0..1);
-                        }
-                        continue;
-                    }
+                for &(_, start, count) in &visible {
                     drawn += count as u64 / 3;
                     run = match run {
                         Some((a, b)) if b == start => Some((a, start + count)),

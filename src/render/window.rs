@@ -33,6 +33,9 @@ pub struct WindowOptions {
     pub max_frames: Option<u64>,
     /// Read the last presented frame back (tests; the surface must allow copies).
     pub capture_last: bool,
+    /// Render at this fraction of the window's size (0.1 to 1; 0 counts as 1), scaled up
+    /// onto the surface by the blit: a slow adapter keeps the display's rate.
+    pub render_scale: f32,
 }
 
 /// What the next frame shows.
@@ -64,6 +67,8 @@ pub struct WindowReport {
     /// The display's refresh rate, where the display server reports one.
     pub refresh_hz: Option<f64>,
     pub surface_size: (u32, u32),
+    /// The size the renderer draws at ([`WindowOptions::render_scale`] of the surface).
+    pub render_size: (u32, u32),
     pub format: String,
     pub present_mode: String,
     pub adapter: String,
@@ -175,7 +180,15 @@ where
         );
         window.set_cursor_visible(false);
         let size = window.inner_size();
-        let (w, h) = (size.width.clamp(1, 8192), size.height.clamp(1, 8192));
+        let (sw, sh) = (size.width.clamp(1, 8192), size.height.clamp(1, 8192));
+        let scale = match self.win.render_scale {
+            s if s > 0.0 => s.clamp(0.1, 1.0),
+            _ => 1.0,
+        };
+        let (w, h) = (
+            ((sw as f32 * scale).round() as u32).max(1),
+            ((sh as f32 * scale).round() as u32).max(1),
+        );
         let instance =
             wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle_from_env());
         let surface = instance
@@ -193,7 +206,7 @@ where
         )?;
         let caps = surface.get_capabilities(renderer.gpu_adapter());
         let mut config = surface
-            .get_default_config(renderer.gpu_adapter(), w, h)
+            .get_default_config(renderer.gpu_adapter(), sw, sh)
             .ok_or_else(|| {
                 RenderError::Window("the adapter cannot present to this window".into())
             })?;
@@ -210,7 +223,8 @@ where
         }
         surface.configure(renderer.device().0, &config);
         let blit = renderer.blit_to(config.format);
-        self.report.surface_size = (w, h);
+        self.report.surface_size = (sw, sh);
+        self.report.render_size = (w, h);
         self.report.format = format!("{:?}", config.format);
         self.report.present_mode = format!("{:?}", config.present_mode);
         self.report.adapter = renderer.adapter.clone();

@@ -127,6 +127,8 @@ pub struct ServiceSection {
     pub window_monitor: Option<String>,
     /// Borderless fullscreen on that monitor (else a window of the render size).
     pub window_fullscreen: bool,
+    /// Render at this fraction of the window's size (0.1 to 1), scaled up onto it.
+    pub window_render_scale: f32,
 }
 
 impl Default for ServiceSection {
@@ -143,6 +145,7 @@ impl Default for ServiceSection {
             window: false,
             window_monitor: None,
             window_fullscreen: true,
+            window_render_scale: 1.0,
         }
     }
 }
@@ -223,16 +226,22 @@ impl DaemonConfig {
                 s.frame_hz
             )));
         }
+        if !(0.1..=1.0).contains(&s.window_render_scale) {
+            return Err(invalid(format!(
+                "[service] window_render_scale = {} must be between 0.1 and 1",
+                s.window_render_scale
+            )));
+        }
+        if s.window && !s.render {
+            return Err(invalid(
+                "[service] window = true needs render = true".into(),
+            ));
+        }
         if s.window && !cfg!(feature = "window") {
             return Err(invalid(
                 "[service] window = true: this endobridge was built without the window \
                  feature (cargo build --release --features window)"
                     .into(),
-            ));
-        }
-        if s.window && !s.render {
-            return Err(invalid(
-                "[service] window = true needs render = true".into(),
             ));
         }
         if !(1..=8192).contains(&s.render_width) || !(1..=8192).contains(&s.render_height) {
@@ -323,5 +332,31 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(e.contains("bending_length_mm"), "{e}");
+    }
+
+    #[test]
+    fn the_window_keys_are_checked() {
+        let parse = |t: &str| DaemonConfig::parse("w.toml", t, Path::new("."));
+        let e = parse("[service]\nwindow_render_scale = 2.0\n")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("window_render_scale"), "{e}");
+        let e = parse("[service]\nwindow = true\nrender = false\n")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("window") && e.contains("render"), "{e}");
+        let windowed = parse("[service]\nwindow = true\nwindow_monitor = \"HDMI-1\"\n");
+        if cfg!(feature = "window") {
+            let c = windowed.unwrap();
+            assert_eq!(c.file.service.window_monitor.as_deref(), Some("HDMI-1"));
+        } else {
+            let e = windowed.unwrap_err().to_string();
+            assert!(e.contains("--features window"), "{e}");
+        }
+        let c = parse("[service]\nvertex_layout = \"two-pass\"\n").unwrap();
+        assert_eq!(
+            c.file.service.vertex_layout,
+            crate::render::VertexLayout::TwoPass
+        );
     }
 }

@@ -437,11 +437,13 @@ fn window_loop(
     );
     match result {
         Ok(r) => tracing::info!(
-            "window closed after {} frames on {} ({}×{}, {}, {:?} Hz; monitors: {})",
+            "window closed after {} frames on {} ({}×{} drawn at {}×{}, {}, {:?} Hz; monitors: {})",
             r.frames,
             r.monitor,
             r.surface_size.0,
             r.surface_size.1,
+            r.render_size.0,
+            r.render_size.1,
             r.adapter,
             r.refresh_hz,
             r.monitors.join("; ")
@@ -616,6 +618,7 @@ pub fn run(cfg: &DaemonConfig, opts: &RunOptions) -> Result<RunReport, ServiceEr
                         crate::render::window::WindowOptions {
                             monitor: sv.window_monitor.clone(),
                             fullscreen: sv.window_fullscreen,
+                            render_scale: sv.window_render_scale,
                             ..Default::default()
                         },
                     )
