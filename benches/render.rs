@@ -106,11 +106,12 @@ fn layouts(b: &BakedScene, view: &(glam::DAffine3, endobridge::scope::TubeCurve)
 }
 
 /// The window's path (no colour read-back): the frame drawn and blitted onto a surface-like
-/// 1280×1024 BGRA target, waited for; the renderer at full and at reduced size.
+/// 1280×1024 BGRA target, waited for; the renderer at full and at reduced size; red-out from
+/// the contact model, as the daemon does by default (no collision read-back either).
 fn window_path(b: &BakedScene, view: &(glam::DAffine3, endobridge::scope::TubeCurve)) {
     let (sw, sh) = (1280u32, 1024u32);
     println!(
-        "\n| window's path onto {sw}×{sh} ({} triangles, all effects, no read-back) | rendered at | median ms | FPS |",
+        "\n| window's path onto {sw}×{sh} ({} triangles, all effects, no read-back, red-out from the contact model) | rendered at | median ms | FPS |",
         b.triangles.len()
     );
     println!("|---|---:|---:|---:|");
@@ -124,6 +125,7 @@ fn window_path(b: &BakedScene, view: &(glam::DAffine3, endobridge::scope::TubeCu
             RenderOptions {
                 width: w,
                 height: h,
+                redout: RedoutSource::Cpu,
                 ..Default::default()
             },
         )
