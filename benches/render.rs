@@ -132,20 +132,7 @@ fn window_path(b: &BakedScene, view: &(glam::DAffine3, endobridge::scope::TubeCu
         .unwrap();
         let format = wgpu::TextureFormat::Bgra8UnormSrgb;
         let blit = r.blit_to(format);
-        let target = r.device().0.create_texture(&wgpu::TextureDescriptor {
-            label: Some("surface stand-in"),
-            size: wgpu::Extent3d {
-                width: sw,
-                height: sh,
-                depth_or_array_layers: 1,
-            },
-            mip_level_count: 1,
-            sample_count: 1,
-            dimension: wgpu::TextureDimension::D2,
-            format,
-            usage: wgpu::TextureUsages::RENDER_ATTACHMENT,
-            view_formats: &[],
-        });
+        let target = r.surface_stand_in(sw, sh, format);
         let mut once = || {
             let t = Instant::now();
             r.draw_to(&target, &blit, &view.0, Some(&view.1), false)

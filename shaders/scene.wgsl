@@ -58,34 +58,38 @@ struct VertexSlim {
     @location(7) zline_mm: f32,
 };
 
+fn vertex_out(
+    position: vec3<f32>,
+    normal: vec3<f32>,
+    tangent: vec4<f32>,
+    uv0: vec2<f32>,
+    uv1: vec2<f32>,
+    blend: f32,
+    mucous: f32,
+    zline_mm: f32,
+) -> VertexOut {
+    var o: VertexOut;
+    o.clip = frame.clip_from_world * vec4<f32>(position, 1.0);
+    o.world = position;
+    o.normal = normal;
+    o.tangent = tangent;
+    o.uv0 = uv0;
+    o.uv1 = uv1;
+    o.blend = blend;
+    o.mucous = mucous;
+    o.zline_mm = zline_mm;
+    return o;
+}
+
+// the own patch only: the second UV set is the first, weighted 0
 @vertex
 fn vs_slim(v: VertexSlim) -> VertexOut {
-    var o: VertexOut;
-    o.clip = frame.clip_from_world * vec4<f32>(v.position, 1.0);
-    o.world = v.position;
-    o.normal = v.normal;
-    o.tangent = v.tangent;
-    o.uv0 = v.uv0;
-    o.uv1 = v.uv0;
-    o.blend = 1.0;
-    o.mucous = v.mucous;
-    o.zline_mm = v.zline_mm;
-    return o;
+    return vertex_out(v.position, v.normal, v.tangent, v.uv0, v.uv0, 1.0, v.mucous, v.zline_mm);
 }
 
 @vertex
 fn vs_main(v: VertexIn) -> VertexOut {
-    var o: VertexOut;
-    o.clip = frame.clip_from_world * vec4<f32>(v.position, 1.0);
-    o.world = v.position;
-    o.normal = v.normal;
-    o.tangent = v.tangent;
-    o.uv0 = v.uv0;
-    o.uv1 = v.uv1;
-    o.blend = v.blend;
-    o.mucous = v.mucous;
-    o.zline_mm = v.zline_mm;
-    return o;
+    return vertex_out(v.position, v.normal, v.tangent, v.uv0, v.uv1, v.blend, v.mucous, v.zline_mm);
 }
 
 // §4.8: weight of the stomach texture; twin: scene::zline::zline_weight

@@ -795,20 +795,7 @@ fn drawing_onto_a_surface_format_gives_the_headless_frame_and_the_red_of_redout(
     // what a window's surface usually is: BGRA, sRGB
     let format = wgpu::TextureFormat::Bgra8UnormSrgb;
     let blit = r.blit_to(format);
-    let target = r.device().0.create_texture(&wgpu::TextureDescriptor {
-        label: Some("surface stand-in"),
-        size: wgpu::Extent3d {
-            width: 200,
-            height: 160,
-            depth_or_array_layers: 1,
-        },
-        mip_level_count: 1,
-        sample_count: 1,
-        dimension: wgpu::TextureDimension::D2,
-        format,
-        usage: wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC,
-        view_formats: &[],
-    });
+    let target = r.surface_stand_in(200, 160, format);
     let (at, tube) = view(b, 120.0, 0.0, 0.0);
     let headless = r.render_view(&at, Some(&tube), false).unwrap().image;
     let (red, ms) = r.draw_to(&target, &blit, &at, Some(&tube), false).unwrap();
@@ -832,20 +819,7 @@ fn drawing_onto_a_surface_format_gives_the_headless_frame_and_the_red_of_redout(
     };
     let small = half.render_view(&at, Some(&tube), false).unwrap().image;
     let half_blit = half.blit_to(format);
-    let big = half.device().0.create_texture(&wgpu::TextureDescriptor {
-        label: Some("surface stand-in, twice the size"),
-        size: wgpu::Extent3d {
-            width: 200,
-            height: 160,
-            depth_or_array_layers: 1,
-        },
-        mip_level_count: 1,
-        sample_count: 1,
-        dimension: wgpu::TextureDimension::D2,
-        format,
-        usage: wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC,
-        view_formats: &[],
-    });
+    let big = half.surface_stand_in(200, 160, format);
     half.draw_to(&big, &half_blit, &at, Some(&tube), false)
         .unwrap();
     let up = half.read_texture(&big).unwrap();

@@ -181,7 +181,7 @@ mod tests {
             position: [k as f32, (k * 3 % 7) as f32, 1.0],
             uv0: [k as f32 * 0.1, 0.0],
             uv1: [0.0, k as f32 * 0.1],
-            blend: if k % 2 == 0 { 0.5 } else { 1.0 },
+            blend: if k.is_multiple_of(2) { 0.5 } else { 1.0 },
             zline_mm: k as f32 - 3.0,
             ..bytemuck::Zeroable::zeroed()
         }

@@ -259,6 +259,45 @@ fn mesh_pipeline(
     })
 }
 
+/// shaders/post.wgsl's pass over the whole target (the lens, or with both its effects off a
+/// blit) into one target of `format`.
+fn post_pipeline(
+    device: &wgpu::Device,
+    layout: Option<&wgpu::PipelineLayout>,
+    module: &wgpu::ShaderModule,
+    constants: &[(&str, f64)],
+    format: wgpu::TextureFormat,
+) -> wgpu::RenderPipeline {
+    device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+        label: Some("post"),
+        layout,
+        vertex: wgpu::VertexState {
+            module,
+            entry_point: Some("vs_full"),
+            compilation_options: Default::default(),
+            buffers: &[],
+        },
+        primitive: Default::default(),
+        depth_stencil: None,
+        multisample: Default::default(),
+        fragment: Some(wgpu::FragmentState {
+            module,
+            entry_point: Some("fs_post"),
+            compilation_options: wgpu::PipelineCompilationOptions {
+                constants,
+                zero_initialize_workgroup_memory: false,
+            },
+            targets: &[Some(wgpu::ColorTargetState {
+                format,
+                blend: None,
+                write_mask: wgpu::ColorWrites::ALL,
+            })],
+        }),
+        multiview_mask: None,
+        cache: None,
+    })
+}
+
 /// The levels of a mip chain down to 1×1 by 2×2 box filtering (the textures tile, so the
 /// box wraps at odd sizes), concatenated level by level: the count and the bytes.
 fn mip_chain(w: u32, h: u32, rgba: &[u8]) -> (u32, Vec<u8>) {
@@ -874,30 +913,7 @@ impl Renderer {
                     },
                 ),
             ];
-            let pipeline = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
-                label: Some("lens"),
-                layout: Some(&pl),
-                vertex: wgpu::VertexState {
-                    module: &module,
-                    entry_point: Some("vs_full"),
-                    compilation_options: Default::default(),
-                    buffers: &[],
-                },
-                primitive: Default::default(),
-                depth_stencil: None,
-                multisample: Default::default(),
-                fragment: Some(wgpu::FragmentState {
-                    module: &module,
-                    entry_point: Some("fs_post"),
-                    compilation_options: wgpu::PipelineCompilationOptions {
-                        constants: &constants,
-                        zero_initialize_workgroup_memory: false,
-                    },
-                    targets: &targets_one,
-                }),
-                multiview_mask: None,
-                cache: None,
-            });
+            let pipeline = post_pipeline(&device, Some(&pl), &module, &constants, COLOUR_FORMAT);
             (pipeline, bg, scene_colour)
         });
         let depth = target(
@@ -991,34 +1007,13 @@ impl Renderer {
             min_filter: wgpu::FilterMode::Linear,
             ..Default::default()
         });
-        let pipeline = d.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
-            label: Some("blit"),
-            layout: None,
-            vertex: wgpu::VertexState {
-                module: &module,
-                entry_point: Some("vs_full"),
-                compilation_options: Default::default(),
-                buffers: &[],
-            },
-            primitive: Default::default(),
-            depth_stencil: None,
-            multisample: Default::default(),
-            fragment: Some(wgpu::FragmentState {
-                module: &module,
-                entry_point: Some("fs_post"),
-                compilation_options: wgpu::PipelineCompilationOptions {
-                    constants: &[("DISTORT", 0.0), ("VIGNETTE", 0.0)],
-                    zero_initialize_workgroup_memory: false,
-                },
-                targets: &[Some(wgpu::ColorTargetState {
-                    format,
-                    blend: None,
-                    write_mask: wgpu::ColorWrites::ALL,
-                })],
-            }),
-            multiview_mask: None,
-            cache: None,
-        });
+        let pipeline = post_pipeline(
+            d,
+            None,
+            &module,
+            &[("DISTORT", 0.0), ("VIGNETTE", 0.0)],
+            format,
+        );
         let view = self.colour.create_view(&Default::default());
         let bind_group = d.create_bind_group(&wgpu::BindGroupDescriptor {
             label: Some("blit"),
@@ -1103,6 +1098,30 @@ impl Renderer {
         }
         self.queue.submit([enc.finish()]);
         Ok((redout, t0.elapsed().as_secs_f64() * 1e3))
+    }
+
+    /// An offscreen texture like a window's surface texture (render target, copyable): for
+    /// tests and benches of [`Self::draw_to`] without a display.
+    pub fn surface_stand_in(
+        &self,
+        width: u32,
+        height: u32,
+        format: wgpu::TextureFormat,
+    ) -> wgpu::Texture {
+        self.device.create_texture(&wgpu::TextureDescriptor {
+            label: Some("surface stand-in"),
+            size: wgpu::Extent3d {
+                width,
+                height,
+                depth_or_array_layers: 1,
+            },
+            mip_level_count: 1,
+            sample_count: 1,
+            dimension: wgpu::TextureDimension::D2,
+            format,
+            usage: wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC,
+            view_formats: &[],
+        })
     }
 
     /// Fill `target` with black (a window before the first pose). Returns as [`Self::draw_to`].
