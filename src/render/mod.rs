@@ -1,8 +1,10 @@
 //! The wgpu renderer (IO: it owns a GPU device): what the scope camera sees, headless into an
-//! offscreen target read back as an image. It takes a [`BakedScene`] once (vertex and index
-//! buffers, textures) and a tip pose per frame (`scope::ScopePose::world_from_tip`); the
-//! shading is shaders/scene.wgsl (thesis §4.9 step 3), with each effect the scene does not
-//! enable folded away by `override` constants when the pipeline is made.
+//! offscreen target read back as an image, or drawn onto a window's surface
+//! ([`Renderer::draw_to`], `window.rs`). It takes a [`BakedScene`] once (vertex and index
+//! buffers in §5.1's one- or two-pass layout, `layout.rs`; textures) and a tip pose per frame
+//! (`scope::ScopePose::world_from_tip`); the shading is shaders/scene.wgsl (thesis §4.9 step
+//! 3), with each effect the scene does not enable folded away by `override` constants when
+//! the pipeline is made, and its texture neither declared (`shaders.rs`) nor bound.
 //!
 //! Red-out (§4.6): with the effect on, the fragment stage also writes a collision target,
 //! black where the wall is nearer the lens than the threshold; the frame reads back either
