@@ -173,5 +173,9 @@ fn the_demo_tour_shows_its_frames_in_the_window() {
     let m2p = line("motion to photon");
     assert!(!m2p.contains(" 0 frames"), "{m2p}");
     assert!(line("contact sheet").contains("window"));
+    // READY=1 waits for the window's first frame: the watchdog never sees a frame loop that
+    // has not started (the daemon warned once, before)
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!err.contains("made no progress"), "{err}");
     eprintln!("{frames}\n{m2p}");
 }

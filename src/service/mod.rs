@@ -401,9 +401,9 @@ fn window_loop(
     win: crate::render::window::WindowOptions,
     rx: &tokio::sync::watch::Receiver<Option<(FramePose, Instant)>>,
     scope: &Endoscope,
-    frames: &AtomicU64,
-    stats: &Mutex<FrameStats>,
-    stop: &Arc<AtomicBool>,
+    (frames, stats, stop): (&AtomicU64, &Mutex<FrameStats>, &Arc<AtomicBool>),
+    // dropped when the window is gone: a window that fails never keeps READY=1 waiting
+    shown: std::sync::mpsc::Sender<()>,
 ) {
     use crate::render::window::{FrameInput, run};
     let published = std::cell::Cell::new(None::<Instant>);
@@ -424,6 +424,9 @@ fn window_loop(
             })
         },
         |f| {
+            if f.index == 0 {
+                let _ = shown.send(());
+            }
             frames.fetch_add(1, Relaxed);
             if let Ok(mut s) = stats.lock() {
                 if let Some(t) = published.take() {
@@ -597,6 +600,9 @@ pub fn run(cfg: &DaemonConfig, opts: &RunOptions) -> Result<RunReport, ServiceEr
 
     let frames = Arc::new(AtomicU64::new(0));
     let frame_stop = Arc::new(AtomicBool::new(false));
+    // a window says when its first frame is on the screen (or that it failed): READY=1 waits
+    // for that, so the watchdog never sees a frame loop that has not started yet
+    let (shown_tx, shown_rx) = std::sync::mpsc::channel::<()>();
     let frame_thread = {
         let (frames, stop, hz) = (
             frames.clone(),
@@ -632,9 +638,8 @@ pub fn run(cfg: &DaemonConfig, opts: &RunOptions) -> Result<RunReport, ServiceEr
                             win,
                             &pose_rx,
                             &frame_scope,
-                            &frames,
-                            &fs,
-                            &stop,
+                            (&frames, &fs, &stop),
+                            shown_tx,
                         );
                         drop(scene);
                     }
@@ -646,6 +651,18 @@ pub fn run(cfg: &DaemonConfig, opts: &RunOptions) -> Result<RunReport, ServiceEr
             .map_err(|e| ServiceError::Other(format!("frame thread: {e}")))?
     };
 
+    #[cfg(not(feature = "window"))]
+    drop(shown_tx);
+    if sv.render && sv.window {
+        notifier.status("opening the window");
+        match shown_rx.recv_timeout(Duration::from_secs(60)) {
+            Ok(()) => tracing::info!("the window shows its first frame"),
+            Err(std::sync::mpsc::RecvTimeoutError::Disconnected) => {}
+            Err(std::sync::mpsc::RecvTimeoutError::Timeout) => {
+                tracing::warn!("the window has shown no frame after 60 s; going on")
+            }
+        }
+    }
     notifier.ready(&format!("{how}; rig link starting"));
     let metrics_every = cfg.file.service.metrics_every_s;
     let deadline = opts
@@ -678,7 +695,8 @@ pub fn run(cfg: &DaemonConfig, opts: &RunOptions) -> Result<RunReport, ServiceEr
         };
         // the watchdog is fed only while both loops move; STATUS= is refreshed with it
         let beat = watchdog.map(|w| w / 2).unwrap_or(Duration::from_secs(1)).min(Duration::from_secs(1));
-        let mut tick = tokio::time::interval(beat);
+        // the first look one beat after the baseline (an interval's first tick is immediate)
+        let mut tick = tokio::time::interval_at(tokio::time::Instant::now() + beat, beat);
         let mut liveness = Liveness::default();
         liveness.check(probe.ticks.load(Relaxed), frames.load(Relaxed));
         let mut link_died: Option<Result<LinkReport, tokio::task::JoinError>> = None;
