@@ -149,6 +149,46 @@ fn window_path(b: &BakedScene, view: &(glam::DAffine3, endobridge::scope::TubeCu
     }
 }
 
+/// Level of detail (accuracy against time): chunks beyond a distance drawn from their
+/// simplified copies; frame time, triangles drawn and pixels changed against no LOD.
+fn lod_rows(b: &BakedScene, view: &(glam::DAffine3, endobridge::scope::TubeCurve), w: u32, h: u32) {
+    println!(
+        "\n| LOD ({} triangles, {w}×{h}, all effects) | median ms | triangles drawn | pixels changed vs none |",
+        b.triangles.len()
+    );
+    println!("|---|---:|---:|---:|");
+    let frames = if w >= 1280 { 12 } else { 20 };
+    let render_at = |lod: Option<f32>| {
+        let mut r = Renderer::new(
+            b,
+            RenderOptions {
+                width: w,
+                height: h,
+                lod_beyond_mm: lod,
+                ..Default::default()
+            },
+        )
+        .unwrap();
+        let ms = frame_ms(&mut r, view, frames);
+        let img = r.render_view(&view.0, Some(&view.1), false).unwrap().image;
+        (ms, r.last_drawn_triangles, img)
+    };
+    let (ms, tris, reference) = render_at(None);
+    println!("| none | {ms:.1} | {tris} | 0.00% |");
+    for lod in [100.0f32, 60.0, 40.0, 25.0] {
+        let (ms, tris, img) = render_at(Some(lod));
+        let changed = img
+            .pixels()
+            .zip(reference.pixels())
+            .filter(|(p, q)| (0..3).any(|c| (p[c] as i32 - q[c] as i32).abs() > 8))
+            .count();
+        println!(
+            "| beyond {lod} mm | {ms:.1} | {tris} | {:.2}% |",
+            100.0 * changed as f64 / (w * h) as f64
+        );
+    }
+}
+
 fn main() {
     let quick = std::env::args().any(|a| a == "quick");
     let only_layout = std::env::args().any(|a| a == "layout");
@@ -187,6 +227,11 @@ fn main() {
             }
             if std::env::args().any(|a| a == "window") {
                 window_path(&b, &view);
+            }
+            if std::env::args().any(|a| a == "lod") {
+                for &(w, h) in res {
+                    lod_rows(&b, &view, w, h);
+                }
             }
             continue;
         }
@@ -261,6 +306,9 @@ fn main() {
         }
         if !quick {
             window_path(&b, &view);
+            for &(w, h) in res {
+                lod_rows(&b, &view, w, h);
+            }
         }
         // draw distance: what the far plane costs and what it changes (accuracy against time)
         if n == 100_000 {

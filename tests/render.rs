@@ -848,3 +848,56 @@ fn drawing_onto_a_surface_format_gives_the_headless_frame_and_the_red_of_redout(
         }
     }
 }
+
+#[test]
+fn level_of_detail_draws_fewer_triangles_and_opens_no_crack() {
+    let b = phantom();
+    let Some(mut full) = renderer(b, opts(256, 256)) else {
+        return;
+    };
+    // nearly every chunk coarse (beyond 5 mm), simplified within 1 mm (the 20k test phantom's
+    // triangles are large: within the default 0.25 mm few collapse)
+    let Some(mut lod) = renderer(
+        b,
+        RenderOptions {
+            lod_beyond_mm: Some(5.0),
+            lod_error_mm: 1.0,
+            ..opts(256, 256)
+        },
+    ) else {
+        return;
+    };
+    for (insertion, ud) in [(100.0, 0.0), (300.0, 60.0)] {
+        let at = pose(b, insertion, ud, 0.0);
+        let a = full.render(&at, false).unwrap().image;
+        let c = lod.render(&at, false).unwrap().image;
+        assert!(
+            lod.last_drawn_triangles < full.last_drawn_triangles,
+            "{} against {}",
+            lod.last_drawn_triangles,
+            full.last_drawn_triangles
+        );
+        // (few on the 20k phantom: its chunks are small and the patch seams, split vertices,
+        // are borders that stay; the bench measures the 100k and 1M ones)
+        // a crack would show the black clear colour through the wall
+        let lit = |p: &image::Rgba<u8>| p[0] as u32 + p[1] as u32 + p[2] as u32 > 30;
+        let cracks = a
+            .pixels()
+            .zip(c.pixels())
+            .filter(|(p, q)| lit(p) && !lit(q))
+            .count();
+        let off = a
+            .pixels()
+            .zip(c.pixels())
+            .filter(|(p, q)| (0..3).any(|k| (p[k] as i32 - q[k] as i32).abs() > 24))
+            .count();
+        assert!(
+            cracks <= 3,
+            "at {insertion} mm: {cracks} pixels see through the wall"
+        );
+        assert!(
+            off * 100 < 256 * 256,
+            "at {insertion} mm: {off} pixels changed"
+        );
+    }
+}

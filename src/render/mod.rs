@@ -85,6 +85,11 @@ pub struct RenderOptions {
     pub layout: VertexLayout,
     /// Draw the visible chunks nearest first (fewer fragments shaded only to be hidden).
     pub front_to_back: bool,
+    /// Level of detail: chunks wholly farther than this from the camera are drawn from a
+    /// simplified copy (meshoptimizer, chunk borders locked so no cracks open); None: off.
+    pub lod_beyond_mm: Option<f32>,
+    /// The simplifier's largest allowed move of the surface, mm.
+    pub lod_error_mm: f32,
 }
 
 /// shaders/scene.wgsl's DEBUG_VIEW: the value written to red instead of the shading.
@@ -119,6 +124,8 @@ impl Default for RenderOptions {
             debug_view: DebugView::Off,
             layout: VertexLayout::OnePass,
             front_to_back: true,
+            lod_beyond_mm: None,
+            lod_error_mm: 0.25,
         }
     }
 }
@@ -169,6 +176,8 @@ struct GpuPart {
     indices: wgpu::Buffer,
     /// (first index, index count, box min, box max) of each chunk, relative to `origin`.
     chunks: Vec<Chunk>,
+    /// (first index, index count) of each chunk's coarse copy (empty: no level of detail).
+    lods: Vec<(u32, u32)>,
 }
 
 pub struct Renderer {
@@ -404,6 +413,39 @@ fn chunk_triangles(v: &[[f32; 3]], tris: &[[u32; 3]]) -> (Vec<u32>, Vec<Chunk>) 
     (idx, chunks)
 }
 
+/// A coarse copy of each chunk (meshoptimizer's simplifier to a quarter of its triangles,
+/// within `error_mm`, its border locked so that it meets its neighbours without cracks),
+/// appended to `idx`; returns each chunk's (first index, index count) in it.
+fn lod_chunks(
+    positions: &[[f32; 3]],
+    idx: &mut Vec<u32>,
+    chunks: &[Chunk],
+    error_mm: f32,
+) -> Vec<(u32, u32)> {
+    use meshopt::SimplifyOptions as O;
+    let bytes: &[u8] = bytemuck::cast_slice(positions);
+    let Ok(adapter) = meshopt::VertexDataAdapter::new(bytes, 12, 0) else {
+        return Vec::new();
+    };
+    let mut out = Vec::with_capacity(chunks.len());
+    for &(start, count, _, _) in chunks {
+        let src = idx[start as usize..(start + count) as usize].to_vec();
+        let target = (src.len() / 4 / 3 * 3).max(3);
+        let coarse = meshopt::simplify(
+            &src,
+            &adapter,
+            target,
+            error_mm,
+            O::LockBorder | O::Sparse | O::ErrorAbsolute,
+            None,
+        );
+        let keep = if coarse.is_empty() { &src } else { &coarse };
+        out.push((idx.len() as u32, keep.len() as u32));
+        idx.extend_from_slice(keep);
+    }
+    out
+}
+
 /// The six planes (a, b, c, d with a·x + b·y + c·z + d ≥ 0 inside) of a clip matrix with
 /// depth 0..1 (Gribb and Hartmann).
 fn frustum_planes(m: &glam::Mat4) -> [glam::Vec4; 6] {
@@ -518,7 +560,14 @@ impl Renderer {
         let mut index_count = 0u32;
         let mut vertex_count = 0usize;
         for part in &mesh_parts {
-            let (idx, chunks) = chunk_triangles(&part.positions, &part.triangles);
+            let (mut idx, chunks) = chunk_triangles(&part.positions, &part.triangles);
+            let full_indices = idx.len() as u32;
+            // a coarser copy of each chunk for the distance (only when asked: off, it costs
+            // nothing), appended after the full index list
+            let lods = match options.lod_beyond_mm {
+                Some(_) => lod_chunks(&part.positions, &mut idx, &chunks, options.lod_error_mm),
+                None => Vec::new(),
+            };
             let vertices = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
                 label: Some(if part.fat {
                     "vertices (fat)"
@@ -543,9 +592,9 @@ impl Renderer {
             });
             bytes.vertices += vertices.size();
             bytes.indices += indices.size();
-            index_count += idx.len() as u32;
+            index_count += full_indices;
             vertex_count += part.vertex_count();
-            uploaded_parts.push((part.fat, part.stride, vertices, indices, chunks));
+            uploaded_parts.push((part.fat, part.stride, vertices, indices, (chunks, lods)));
         }
         let gloss = format!("gloss_{}", scene.meta.material.gloss_map);
         // (binding, texture, sRGB): the oesophagus's tissue always, the others only where the
@@ -726,7 +775,7 @@ impl Renderer {
         };
         let parts = uploaded_parts
             .into_iter()
-            .map(|(fat, stride, vertices, indices, chunks)| {
+            .map(|(fat, stride, vertices, indices, (chunks, lods))| {
                 // the slim part has no second UV set: its pipeline folds lapped blending away
                 let mut c = constants;
                 if !fat {
@@ -752,6 +801,7 @@ impl Renderer {
                     vertices,
                     indices,
                     chunks,
+                    lods,
                 }
             })
             .collect();
@@ -1330,17 +1380,24 @@ impl Renderer {
                 pass.set_index_buffer(part.indices.slice(..), wgpu::IndexFormat::Uint32);
                 // the visible chunks, nearest first when asked: the early depth test then
                 // rejects what lies behind the near wall before it is shaded
+                let lod2 = self.options.lod_beyond_mm.map(|d| d * d);
                 let mut visible: Vec<(f32, u32, u32)> = part
                     .chunks
                     .iter()
-                    .filter(|(_, _, lo, hi)| !box_outside(&planes, *lo, *hi))
-                    .map(|&(start, count, lo, hi)| {
-                        let d = if self.options.front_to_back {
-                            (cam_f - cam_f.clamp(lo, hi)).length_squared()
-                        } else {
-                            0.0
+                    .enumerate()
+                    .filter(|(_, (_, _, lo, hi))| !box_outside(&planes, *lo, *hi))
+                    .map(|(k, &(start, count, lo, hi))| {
+                        let d = (cam_f - cam_f.clamp(lo, hi)).length_squared();
+                        // a chunk wholly beyond the distance is drawn from its coarse copy
+                        let (start, count) = match (lod2, part.lods.get(k)) {
+                            (Some(l), Some(&coarse)) if d > l => coarse,
+                            _ => (start, count),
                         };
-                        (d, start, count)
+                        (
+                            if self.options.front_to_back { d } else { 0.0 },
+                            start,
+                            count,
+                        )
                     })
                     .collect();
                 if self.options.front_to_back {
@@ -1574,6 +1631,63 @@ mod tests {
         let (l, d) = mip_chain(2, 2, &checker);
         assert_eq!((l, &d[16..20]), (2, &[100u8, 100, 100, 100][..]));
         assert_eq!(mip_chain(1, 1, &[1, 2, 3, 4]), (1, vec![1, 2, 3, 4]));
+    }
+
+    /// Edges used by one triangle only: a chunk's border.
+    fn border_edges(tris: &[u32]) -> Vec<(u32, u32)> {
+        let mut count = std::collections::HashMap::new();
+        for t in tris.chunks(3) {
+            for (a, b) in [(t[0], t[1]), (t[1], t[2]), (t[2], t[0])] {
+                *count.entry((a.min(b), a.max(b))).or_insert(0) += 1;
+            }
+        }
+        let mut e: Vec<_> = count
+            .into_iter()
+            .filter(|(_, n)| *n == 1)
+            .map(|(e, _)| e)
+            .collect();
+        e.sort();
+        e
+    }
+
+    #[test]
+    fn level_of_detail_keeps_every_chunk_border_so_no_crack_opens() {
+        // a gently curved 60×60 grid, cut into chunks
+        let n = 60u32;
+        let pos: Vec<[f32; 3]> = (0..n * n)
+            .map(|k| {
+                let (x, y) = ((k % n) as f32, (k / n) as f32);
+                [x, y, 0.02 * (x * 0.3).sin() * (y * 0.2).cos()]
+            })
+            .collect();
+        let mut tris = Vec::new();
+        for y in 0..n - 1 {
+            for x in 0..n - 1 {
+                let k = y * n + x;
+                tris.push([k, k + 1, k + n]);
+                tris.push([k + 1, k + n + 1, k + n]);
+            }
+        }
+        let (mut idx, chunks) = chunk_triangles(&pos, &tris);
+        let full = idx.len();
+        let lods = lod_chunks(&pos, &mut idx, &chunks, 0.25);
+        assert_eq!(lods.len(), chunks.len());
+        let mut fewer = 0;
+        for (&(start, count, _, _), &(ls, lc)) in chunks.iter().zip(&lods) {
+            assert!(ls as usize >= full && lc <= count && lc % 3 == 0 && lc > 0);
+            let src = &idx[start as usize..(start + count) as usize];
+            let coarse = &idx[ls as usize..(ls + lc) as usize];
+            assert!(coarse.iter().all(|i| (*i as usize) < pos.len()));
+            // the border of the coarse copy is the border of the chunk: the neighbours
+            // (coarse or not) meet it without a gap
+            assert_eq!(border_edges(src), border_edges(coarse));
+            fewer += (lc < count) as usize;
+        }
+        assert!(
+            fewer * 2 > chunks.len(),
+            "most chunks simplified: {fewer} of {}",
+            chunks.len()
+        );
     }
 
     #[test]

@@ -129,6 +129,8 @@ pub struct ServiceSection {
     pub window_fullscreen: bool,
     /// Render at this fraction of the window's size (0.1 to 1), scaled up onto it.
     pub window_render_scale: f32,
+    /// Level of detail: wall chunks farther than this are drawn simplified (absent: off).
+    pub lod_beyond_mm: Option<f32>,
 }
 
 impl Default for ServiceSection {
@@ -146,6 +148,7 @@ impl Default for ServiceSection {
             window_monitor: None,
             window_fullscreen: true,
             window_render_scale: 1.0,
+            lod_beyond_mm: None,
         }
     }
 }
@@ -224,6 +227,13 @@ impl DaemonConfig {
             return Err(invalid(format!(
                 "[service] frame_hz = {} must be in (0, 1000]",
                 s.frame_hz
+            )));
+        }
+        if let Some(d) = s.lod_beyond_mm
+            && !(d.is_finite() && d > 0.0)
+        {
+            return Err(invalid(format!(
+                "[service] lod_beyond_mm = {d} must be a positive distance"
             )));
         }
         if !(0.1..=1.0).contains(&s.window_render_scale) {
@@ -353,6 +363,10 @@ mod tests {
             let e = windowed.unwrap_err().to_string();
             assert!(e.contains("--features window"), "{e}");
         }
+        let e = parse("[service]\nlod_beyond_mm = -1.0\n")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("lod_beyond_mm"), "{e}");
         let c = parse("[service]\nvertex_layout = \"two-pass\"\n").unwrap();
         assert_eq!(
             c.file.service.vertex_layout,

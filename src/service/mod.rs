@@ -480,6 +480,7 @@ pub fn run(cfg: &DaemonConfig, opts: &RunOptions) -> Result<RunReport, ServiceEr
         redout: sv.redout,
         collision_mm: cfg.file.scope.radius_mm as f32,
         layout: sv.vertex_layout,
+        lod_beyond_mm: sv.lod_beyond_mm,
         ..Default::default()
     };
     // a window opens its renderer on its own thread, with an adapter that can present
