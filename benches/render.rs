@@ -31,6 +31,16 @@ fn with(b: &BakedScene, effects: &[Effect]) -> BakedScene {
     c
 }
 
+/// Percent of pixels whose colour moved by more than 8 in any channel.
+fn changed_percent(img: &image::RgbaImage, reference: &image::RgbaImage) -> f64 {
+    let changed = img
+        .pixels()
+        .zip(reference.pixels())
+        .filter(|(p, q)| (0..3).any(|c| (p[c] as i32 - q[c] as i32).abs() > 8))
+        .count();
+    100.0 * changed as f64 / (img.width() * img.height()).max(1) as f64
+}
+
 fn median(mut v: Vec<f64>) -> f64 {
     v.sort_by(|a, b| a.total_cmp(b));
     v[v.len() / 2]
@@ -177,14 +187,9 @@ fn lod_rows(b: &BakedScene, view: &(glam::DAffine3, endobridge::scope::TubeCurve
     println!("| none | {ms:.1} | {tris} | 0.00% |");
     for lod in [100.0f32, 60.0, 40.0, 25.0] {
         let (ms, tris, img) = render_at(Some(lod));
-        let changed = img
-            .pixels()
-            .zip(reference.pixels())
-            .filter(|(p, q)| (0..3).any(|c| (p[c] as i32 - q[c] as i32).abs() > 8))
-            .count();
         println!(
             "| beyond {lod} mm | {ms:.1} | {tris} | {:.2}% |",
-            100.0 * changed as f64 / (w * h) as f64
+            changed_percent(&img, &reference)
         );
     }
 }
@@ -332,14 +337,9 @@ fn main() {
             let (_, _, reference) = render_at(2000.0);
             for far in [100.0, 150.0, 250.0, 400.0, 2000.0] {
                 let (ms, tris, img) = render_at(far);
-                let changed = img
-                    .pixels()
-                    .zip(reference.pixels())
-                    .filter(|(p, q)| (0..3).any(|c| (p[c] as i32 - q[c] as i32).abs() > 8))
-                    .count();
                 println!(
                     "| {far} mm | {ms:.1} | {tris} | {:.2}% |",
-                    100.0 * changed as f64 / (img.width() * img.height()) as f64
+                    changed_percent(&img, &reference)
                 );
             }
         }
