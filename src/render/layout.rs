@@ -140,17 +140,13 @@ pub fn parts(
     lapped: bool,
     layout: VertexLayout,
 ) -> Vec<Part> {
-    let valid: Vec<[u32; 3]> = triangles
+    // the valid triangles, each with whether it is on a patch border
+    let (valid, border): (Vec<[u32; 3]>, Vec<bool>) = triangles
         .iter()
-        .filter(|t| t.iter().all(|i| (*i as usize) < vertices.len()))
-        .copied()
-        .collect();
-    let border: Vec<bool> = triangles
-        .iter()
-        .enumerate()
-        .filter(|(_, t)| t.iter().all(|i| (*i as usize) < vertices.len()))
-        .map(|(k, _)| ring.get(k).is_some_and(|r| *r > 0))
-        .collect();
+        .zip(0..)
+        .filter(|(t, _)| t.iter().all(|i| (*i as usize) < vertices.len()))
+        .map(|(t, k)| (*t, ring.get(k).is_some_and(|r| *r > 0)))
+        .unzip();
     let all = vec![true; valid.len()];
     match (lapped, layout) {
         (false, _) => vec![Part::of(vertices, &valid, &all, false)],

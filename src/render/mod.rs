@@ -208,7 +208,7 @@ pub struct Renderer {
     tube: Option<(wgpu::RenderPipeline, wgpu::Buffer, wgpu::Buffer)>,
     /// The lens post pass, when the scene enables distortion or vignette: the tissue pass
     /// then draws into `scene_colour`, and the post pass from it into `colour`.
-    post: Option<(wgpu::RenderPipeline, wgpu::BindGroup, wgpu::Texture)>,
+    post: Option<(PostPass, wgpu::Texture)>,
     material: crate::config::Material,
     zline_blend_mm: f32,
     /// World positions are sent relative to this, so f32 keeps its digits.
@@ -270,20 +270,37 @@ fn mesh_pipeline(
     })
 }
 
-/// shaders/post.wgsl's pass over the whole target (the lens, or with both its effects off a
-/// blit) into one target of `format`.
-fn post_pipeline(
+/// shaders/post.wgsl's pass over the whole target, from `source` into one target of `format`:
+/// the lens (distortion and vignette as its constants say), or with both off a blit.
+/// `uniform`: barrel k, aspect, vignette radius, vignette edge.
+fn post_pass(
     device: &wgpu::Device,
-    layout: Option<&wgpu::PipelineLayout>,
-    module: &wgpu::ShaderModule,
+    source: &wgpu::Texture,
+    uniform: [f32; 4],
     constants: &[(&str, f64)],
     format: wgpu::TextureFormat,
-) -> wgpu::RenderPipeline {
-    device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+) -> PostPass {
+    use wgpu::util::DeviceExt;
+    let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
+        label: Some("post.wgsl"),
+        source: wgpu::ShaderSource::Wgsl(shaders::POST.into()),
+    });
+    let ubuf = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
         label: Some("post"),
-        layout,
+        contents: bytemuck::cast_slice(&uniform),
+        usage: wgpu::BufferUsages::UNIFORM,
+    });
+    let sampler = device.create_sampler(&wgpu::SamplerDescriptor {
+        label: Some("post"),
+        mag_filter: wgpu::FilterMode::Linear,
+        min_filter: wgpu::FilterMode::Linear,
+        ..Default::default()
+    });
+    let pipeline = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+        label: Some("post"),
+        layout: None,
         vertex: wgpu::VertexState {
-            module,
+            module: &module,
             entry_point: Some("vs_full"),
             compilation_options: Default::default(),
             buffers: &[],
@@ -292,7 +309,7 @@ fn post_pipeline(
         depth_stencil: None,
         multisample: Default::default(),
         fragment: Some(wgpu::FragmentState {
-            module,
+            module: &module,
             entry_point: Some("fs_post"),
             compilation_options: wgpu::PipelineCompilationOptions {
                 constants,
@@ -306,7 +323,69 @@ fn post_pipeline(
         }),
         multiview_mask: None,
         cache: None,
+    });
+    let view = source.create_view(&Default::default());
+    let bind_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
+        label: Some("post"),
+        layout: &pipeline.get_bind_group_layout(0),
+        entries: &[
+            wgpu::BindGroupEntry {
+                binding: 0,
+                resource: ubuf.as_entire_binding(),
+            },
+            wgpu::BindGroupEntry {
+                binding: 1,
+                resource: wgpu::BindingResource::TextureView(&view),
+            },
+            wgpu::BindGroupEntry {
+                binding: 2,
+                resource: wgpu::BindingResource::Sampler(&sampler),
+            },
+        ],
+    });
+    PostPass {
+        pipeline,
+        bind_group,
+    }
+}
+
+/// A render pass into one colour target, cleared to `clear`, without depth.
+fn colour_pass<'e>(
+    enc: &'e mut wgpu::CommandEncoder,
+    view: &wgpu::TextureView,
+    label: &str,
+    clear: wgpu::Color,
+) -> wgpu::RenderPass<'e> {
+    enc.begin_render_pass(&wgpu::RenderPassDescriptor {
+        label: Some(label),
+        color_attachments: &[Some(wgpu::RenderPassColorAttachment {
+            view,
+            depth_slice: None,
+            resolve_target: None,
+            ops: wgpu::Operations {
+                load: wgpu::LoadOp::Clear(clear),
+                store: wgpu::StoreOp::Store,
+            },
+        })],
+        depth_stencil_attachment: None,
+        timestamp_writes: None,
+        occlusion_query_set: None,
+        multiview_mask: None,
     })
+}
+
+/// A full-target pass of post.wgsl, ready to draw ([`post_pass`]).
+struct PostPass {
+    pipeline: wgpu::RenderPipeline,
+    bind_group: wgpu::BindGroup,
+}
+
+impl PostPass {
+    fn draw(&self, pass: &mut wgpu::RenderPass<'_>) {
+        pass.set_pipeline(&self.pipeline);
+        pass.set_bind_group(0, &self.bind_group, &[]);
+        pass.draw(0..3, 0..1);
+    }
 }
 
 /// The levels of a mip chain down to 1×1 by 2×2 box filtering (the textures tile, so the
@@ -341,8 +420,7 @@ fn mip_chain(w: u32, h: u32, rgba: &[u8]) -> (u32, Vec<u8>) {
 
 /// The colour target copied onto a target of another format ([`Renderer::blit_to`]).
 pub struct Blit {
-    pipeline: wgpu::RenderPipeline,
-    bind_group: wgpu::BindGroup,
+    pass: PostPass,
     pub format: wgpu::TextureFormat,
 }
 
@@ -879,94 +957,23 @@ impl Renderer {
                 COLOUR_FORMAT,
                 wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::TEXTURE_BINDING,
             );
-            let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
-                label: Some("post.wgsl"),
-                source: wgpu::ShaderSource::Wgsl(shaders::POST.into()),
-            });
-            let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
-                label: Some("post"),
-                entries: &[
-                    wgpu::BindGroupLayoutEntry {
-                        binding: 0,
-                        visibility: wgpu::ShaderStages::FRAGMENT,
-                        ty: wgpu::BindingType::Buffer {
-                            ty: wgpu::BufferBindingType::Uniform,
-                            has_dynamic_offset: false,
-                            min_binding_size: None,
-                        },
-                        count: None,
-                    },
-                    tex_entry(1),
-                    wgpu::BindGroupLayoutEntry {
-                        binding: 2,
-                        visibility: wgpu::ShaderStages::FRAGMENT,
-                        ty: wgpu::BindingType::Sampler(wgpu::SamplerBindingType::Filtering),
-                        count: None,
-                    },
-                ],
-            });
             let o = &options;
-            let u = [
-                o.distortion_k,
-                w as f32 / h as f32,
-                o.vignette_radius,
-                o.vignette_edge,
-            ];
-            let ubuf = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
-                label: Some("post"),
-                contents: bytemuck::cast_slice(&u),
-                usage: wgpu::BufferUsages::UNIFORM,
-            });
-            let clamp_sampler = device.create_sampler(&wgpu::SamplerDescriptor {
-                label: Some("post"),
-                mag_filter: wgpu::FilterMode::Linear,
-                min_filter: wgpu::FilterMode::Linear,
-                ..Default::default()
-            });
-            let view = scene_colour.create_view(&Default::default());
-            let bg = device.create_bind_group(&wgpu::BindGroupDescriptor {
-                label: Some("post"),
-                layout: &layout,
-                entries: &[
-                    wgpu::BindGroupEntry {
-                        binding: 0,
-                        resource: ubuf.as_entire_binding(),
-                    },
-                    wgpu::BindGroupEntry {
-                        binding: 1,
-                        resource: wgpu::BindingResource::TextureView(&view),
-                    },
-                    wgpu::BindGroupEntry {
-                        binding: 2,
-                        resource: wgpu::BindingResource::Sampler(&clamp_sampler),
-                    },
+            let pass = post_pass(
+                &device,
+                &scene_colour,
+                [
+                    o.distortion_k,
+                    w as f32 / h as f32,
+                    o.vignette_radius,
+                    o.vignette_edge,
                 ],
-            });
-            let pl = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
-                label: Some("post"),
-                bind_group_layouts: &[Some(&layout)],
-                immediate_size: 0,
-            });
-            let constants = [
-                (
-                    "DISTORT",
-                    if effects.has(Effect::LensDistortion) {
-                        1.0
-                    } else {
-                        0.0
-                    },
-                ),
-                (
-                    "VIGNETTE",
-                    if effects.has(Effect::Vignette) {
-                        1.0
-                    } else {
-                        0.0
-                    },
-                ),
-            ];
-            let pipeline = post_pipeline(&device, Some(&pl), &module, &constants, COLOUR_FORMAT);
-            (pipeline, bg, scene_colour)
+                &[
+                    ("DISTORT", flag(Effect::LensDistortion)),
+                    ("VIGNETTE", flag(Effect::Vignette)),
+                ],
+                COLOUR_FORMAT,
+            );
+            (pass, scene_colour)
         });
         let depth = target(
             "depth",
@@ -1041,53 +1048,15 @@ impl Renderer {
     /// A pass that copies the colour target onto another target of `format` (a window's
     /// surface): the lens post pass with both its effects off, scaling to the target's size.
     pub fn blit_to(&self, format: wgpu::TextureFormat) -> Blit {
-        let d = &self.device;
-        let module = d.create_shader_module(wgpu::ShaderModuleDescriptor {
-            label: Some("post.wgsl (blit)"),
-            source: wgpu::ShaderSource::Wgsl(shaders::POST.into()),
-        });
         let aspect = self.options.width as f32 / self.options.height as f32;
-        use wgpu::util::DeviceExt;
-        let ubuf = d.create_buffer_init(&wgpu::util::BufferInitDescriptor {
-            label: Some("blit"),
-            contents: bytemuck::cast_slice(&[0.0f32, aspect, 0.0, 0.0]),
-            usage: wgpu::BufferUsages::UNIFORM,
-        });
-        let sampler = d.create_sampler(&wgpu::SamplerDescriptor {
-            label: Some("blit"),
-            mag_filter: wgpu::FilterMode::Linear,
-            min_filter: wgpu::FilterMode::Linear,
-            ..Default::default()
-        });
-        let pipeline = post_pipeline(
-            d,
-            None,
-            &module,
-            &[("DISTORT", 0.0), ("VIGNETTE", 0.0)],
-            format,
-        );
-        let view = self.colour.create_view(&Default::default());
-        let bind_group = d.create_bind_group(&wgpu::BindGroupDescriptor {
-            label: Some("blit"),
-            layout: &pipeline.get_bind_group_layout(0),
-            entries: &[
-                wgpu::BindGroupEntry {
-                    binding: 0,
-                    resource: ubuf.as_entire_binding(),
-                },
-                wgpu::BindGroupEntry {
-                    binding: 1,
-                    resource: wgpu::BindingResource::TextureView(&view),
-                },
-                wgpu::BindGroupEntry {
-                    binding: 2,
-                    resource: wgpu::BindingResource::Sampler(&sampler),
-                },
-            ],
-        });
         Blit {
-            pipeline,
-            bind_group,
+            pass: post_pass(
+                &self.device,
+                &self.colour,
+                [0.0, aspect, 0.0, 0.0],
+                &[("DISTORT", 0.0), ("VIGNETTE", 0.0)],
+                format,
+            ),
             format,
         }
     }
@@ -1114,38 +1083,18 @@ impl Renderer {
             self.queue.submit([enc.finish()]);
             enc = self.device.create_command_encoder(&Default::default());
         }
-        let (_, redout) = if collision || self.redout_enabled {
-            self.read_collision(cpu_contact)?
-        } else {
-            (None, false)
-        };
+        let (_, redout) = self.read_collision(cpu_contact)?;
         let view = target.create_view(&Default::default());
         {
             let [r, g, b, _] = REDOUT_RGBA.map(|v| srgb_to_linear(v as f64 / 255.0));
-            let mut pass = enc.begin_render_pass(&wgpu::RenderPassDescriptor {
-                label: Some("blit"),
-                color_attachments: &[Some(wgpu::RenderPassColorAttachment {
-                    view: &view,
-                    depth_slice: None,
-                    resolve_target: None,
-                    ops: wgpu::Operations {
-                        load: wgpu::LoadOp::Clear(if redout {
-                            wgpu::Color { r, g, b, a: 1.0 }
-                        } else {
-                            wgpu::Color::BLACK
-                        }),
-                        store: wgpu::StoreOp::Store,
-                    },
-                })],
-                depth_stencil_attachment: None,
-                timestamp_writes: None,
-                occlusion_query_set: None,
-                multiview_mask: None,
-            });
+            let clear = if redout {
+                wgpu::Color { r, g, b, a: 1.0 }
+            } else {
+                wgpu::Color::BLACK
+            };
+            let mut pass = colour_pass(&mut enc, &view, "blit", clear);
             if !redout {
-                pass.set_pipeline(&blit.pipeline);
-                pass.set_bind_group(0, &blit.bind_group, &[]);
-                pass.draw(0..3, 0..1);
+                blit.pass.draw(&mut pass);
             }
         }
         self.queue.submit([enc.finish()]);
@@ -1181,22 +1130,7 @@ impl Renderer {
         let t0 = Instant::now();
         let view = target.create_view(&Default::default());
         let mut enc = self.device.create_command_encoder(&Default::default());
-        enc.begin_render_pass(&wgpu::RenderPassDescriptor {
-            label: Some("black"),
-            color_attachments: &[Some(wgpu::RenderPassColorAttachment {
-                view: &view,
-                depth_slice: None,
-                resolve_target: None,
-                ops: wgpu::Operations {
-                    load: wgpu::LoadOp::Clear(wgpu::Color::BLACK),
-                    store: wgpu::StoreOp::Store,
-                },
-            })],
-            depth_stencil_attachment: None,
-            timestamp_writes: None,
-            occlusion_query_set: None,
-            multiview_mask: None,
-        });
+        colour_pass(&mut enc, &view, "black", wgpu::Color::BLACK);
         self.queue.submit([enc.finish()]);
         Ok((false, t0.elapsed().as_secs_f64() * 1e3))
     }
@@ -1323,7 +1257,7 @@ impl Renderer {
         self.queue
             .write_buffer(&self.uniform, 0, bytemuck::bytes_of(&u));
         let colour_view = match &self.post {
-            Some((_, _, scene_colour)) => scene_colour.create_view(&Default::default()),
+            Some((_, scene_colour)) => scene_colour.create_view(&Default::default()),
             None => self.colour.create_view(&Default::default()),
         };
         let depth_view = self.depth.create_view(&Default::default());
@@ -1430,27 +1364,10 @@ impl Renderer {
                 pass.draw_indexed(0..tube::index_count(tube_rings), 0, 0..1);
             }
         }
-        if let Some((pipeline, bg, _)) = &self.post {
+        if let Some((post, _)) = &self.post {
             let out = self.colour.create_view(&Default::default());
-            let mut pass = enc.begin_render_pass(&wgpu::RenderPassDescriptor {
-                label: Some("lens"),
-                color_attachments: &[Some(wgpu::RenderPassColorAttachment {
-                    view: &out,
-                    depth_slice: None,
-                    resolve_target: None,
-                    ops: wgpu::Operations {
-                        load: wgpu::LoadOp::Clear(wgpu::Color::BLACK),
-                        store: wgpu::StoreOp::Store,
-                    },
-                })],
-                depth_stencil_attachment: None,
-                timestamp_writes: None,
-                occlusion_query_set: None,
-                multiview_mask: None,
-            });
-            pass.set_pipeline(pipeline);
-            pass.set_bind_group(0, bg, &[]);
-            pass.draw(0..3, 0..1);
+            let mut pass = colour_pass(&mut enc, &out, "lens", wgpu::Color::BLACK);
+            post.draw(&mut pass);
         }
         enc
     }
