@@ -17,15 +17,18 @@ pub use messages::*;
 /// Protocol major version this crate speaks. A frame with another major is refused.
 pub const PROTOCOL_MAJOR: u8 = 1;
 /// Protocol minor version this crate writes. Minors only append payload fields.
-pub const PROTOCOL_MINOR: u8 = 0;
+pub const PROTOCOL_MINOR: u8 = 1;
 /// Bytes of the frame header.
 pub const HEADER_LEN: usize = 16;
 /// Largest payload a frame may carry.
 pub const MAX_PAYLOAD: usize = 240;
 /// Largest frame body (header, payload, CRC) before COBS.
 pub const MAX_BODY: usize = HEADER_LEN + MAX_PAYLOAD + 4;
-/// Largest frame on the wire: COBS adds at most one byte per 254 plus the delimiter.
+/// Largest frame on the wire, delimiter included: COBS adds at most one byte per 254 (and
+/// one at the start), plus the 0x00 that ends it: 263.
 pub const MAX_FRAME: usize = cobs::max_encoding_length(MAX_BODY) + 1;
+/// Most COBS bytes between two delimiters (262): one more and the frame is discarded.
+pub const MAX_COBS: usize = MAX_FRAME - 1;
 
 /// CRC-32C (iSCSI, Castagnoli): poly 0x1EDC6F41, init 0xFFFFFFFF, reflected in and out,
 /// xorout 0xFFFFFFFF, check("123456789") = 0xE3069283.
@@ -104,7 +107,10 @@ pub enum DecodeError {
 impl core::fmt::Display for DecodeError {
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
         match self {
-            Self::Overlong => write!(f, "frame longer than {MAX_FRAME} bytes without a delimiter"),
+            Self::Overlong => write!(
+                f,
+                "more than {MAX_COBS} bytes without a delimiter (a frame is at most {MAX_FRAME} with it)"
+            ),
             Self::Cobs => write!(f, "invalid COBS encoding"),
             Self::Truncated { len } => {
                 write!(f, "frame of {len} bytes is shorter than a header and CRC")
@@ -172,7 +178,8 @@ pub fn decode_body(body: &[u8]) -> Result<Frame, DecodeError> {
         });
     }
     let payload = &data[HEADER_LEN..];
-    if payload.len() != header.len as usize {
+    // len > 240 is a discard rule of its own (SPEC.md §2), even with a matching CRC
+    if payload.len() != header.len as usize || header.len as usize > MAX_PAYLOAD {
         return Err(DecodeError::Length {
             declared: header.len,
             actual: payload.len(),
@@ -242,7 +249,7 @@ pub struct DecoderStats {
 /// Streaming decoder: feed it bytes as they arrive, in any split; each delimiter yields a
 /// frame or an error, and decoding picks up again at the next frame.
 pub struct Decoder {
-    raw: [u8; MAX_FRAME],
+    raw: [u8; MAX_COBS],
     len: usize,
     overlong: bool,
     pub stats: DecoderStats,
@@ -257,7 +264,7 @@ impl Default for Decoder {
 impl Decoder {
     pub const fn new() -> Self {
         Self {
-            raw: [0; MAX_FRAME],
+            raw: [0; MAX_COBS],
             len: 0,
             overlong: false,
             stats: DecoderStats {
@@ -289,7 +296,7 @@ impl Decoder {
             self.stats.discarded_bytes += self.len as u64;
             Err(DecodeError::Overlong)
         } else {
-            let mut body = [0u8; MAX_FRAME];
+            let mut body = [0u8; MAX_COBS];
             match cobs::decode(&self.raw[..self.len], &mut body) {
                 Ok(r) => decode_body(&body[..r.frame_size()]),
                 Err(_) => Err(DecodeError::Cobs),

@@ -6,6 +6,8 @@ use crate::{DecodeError, MAX_PAYLOAD};
 
 pub const ID_HELLO: u8 = 0x01;
 pub const ID_HELLO_ACK: u8 = 0x02;
+/// Host → device (1.1): "send me your Hello" (SPEC.md §4.2a).
+pub const ID_HELLO_REQUEST: u8 = 0x03;
 pub const ID_RIG_SAMPLE: u8 = 0x10;
 pub const ID_CONTACT: u8 = 0x20;
 pub const ID_HEARTBEAT: u8 = 0x30;
@@ -67,6 +69,9 @@ pub struct HelloAck {
     pub host_version: u32,
     pub accepted_capabilities: u32,
     pub sample_rate_hz: u16,
+    /// 1.1: the host declares the link stale after this long without a valid frame (0 from a
+    /// 1.0 host: not stated, assume 50 ms).
+    pub stale_after_ms: u16,
 }
 
 /// One reading of the rig, in raw encoder counts (SPEC.md §4.3 says why counts).
@@ -162,6 +167,9 @@ impl ErrorMsg {
 pub enum Message {
     Hello(Hello),
     HelloAck(HelloAck),
+    /// 1.1, host → device: answer with a Hello now (a host that restarted while the device
+    /// kept streaming has no handshake).
+    HelloRequest,
     RigSample(RigSample),
     Contact(Contact),
     Heartbeat(Heartbeat),
@@ -222,6 +230,7 @@ impl Message {
         match self {
             Self::Hello(_) => ID_HELLO,
             Self::HelloAck(_) => ID_HELLO_ACK,
+            Self::HelloRequest => ID_HELLO_REQUEST,
             Self::RigSample(_) => ID_RIG_SAMPLE,
             Self::Contact(_) => ID_CONTACT,
             Self::Heartbeat(_) => ID_HEARTBEAT,
@@ -231,11 +240,12 @@ impl Message {
         }
     }
 
-    /// Payload length in protocol 1.0.
+    /// Payload length in protocol 1.0 (HelloRequest: 1.1).
     pub fn len_v1_0(id: u8) -> Option<usize> {
         Some(match id {
             ID_HELLO => 16,
             ID_HELLO_ACK => 12,
+            ID_HELLO_REQUEST => 0,
             ID_RIG_SAMPLE => 20,
             ID_CONTACT => 20,
             ID_HEARTBEAT => 4,
@@ -261,8 +271,9 @@ impl Message {
                 w.put(&m.host_version.to_le_bytes());
                 w.put(&m.accepted_capabilities.to_le_bytes());
                 w.put(&m.sample_rate_hz.to_le_bytes());
-                w.put(&[0, 0]);
+                w.put(&m.stale_after_ms.to_le_bytes());
             }
+            Self::HelloRequest => {}
             Self::RigSample(m) => {
                 w.put(&m.insertion_counts.to_le_bytes());
                 w.put(&m.roll_counts.to_le_bytes());
@@ -315,7 +326,9 @@ impl Message {
                 host_version: r.u32(),
                 accepted_capabilities: r.u32(),
                 sample_rate_hz: r.u16(),
+                stale_after_ms: r.u16(),
             }),
+            ID_HELLO_REQUEST => Self::HelloRequest,
             ID_RIG_SAMPLE => Self::RigSample(RigSample {
                 insertion_counts: r.i32(),
                 roll_counts: r.i32(),

@@ -14,13 +14,15 @@ fn message() -> impl Strategy<Value = Message> {
                 max_rate_hz: d,
             })
         }),
-        (any::<u32>(), any::<u32>(), any::<u16>()).prop_map(|(a, b, c)| Message::HelloAck(
-            HelloAck {
+        (any::<u32>(), any::<u32>(), any::<u16>(), any::<u16>()).prop_map(|(a, b, c, d)| {
+            Message::HelloAck(HelloAck {
                 host_version: a,
                 accepted_capabilities: b,
-                sample_rate_hz: c
-            }
-        )),
+                sample_rate_hz: c,
+                stale_after_ms: d,
+            })
+        }),
+        Just(Message::HelloRequest),
         (any::<[i32; 4]>(), any::<u16>(), any::<u16>()).prop_map(|(c, b, s)| Message::RigSample(
             RigSample {
                 insertion_counts: c[0],

@@ -30,6 +30,7 @@ pub fn frame_json(f: &Frame) -> Value {
             "HelloAck",
             json!({"host_version": m.host_version, "accepted_capabilities": m.accepted_capabilities, "sample_rate_hz": m.sample_rate_hz}),
         ),
+        Message::HelloRequest => ("HelloRequest", json!({})),
         Message::RigSample(m) => (
             "RigSample",
             json!({"insertion_counts": m.insertion_counts, "roll_counts": m.roll_counts, "knob_ud_counts": m.knob_ud_counts, "knob_lr_counts": m.knob_lr_counts, "buttons": m.buttons, "status": m.status}),
