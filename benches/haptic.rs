@@ -6,7 +6,12 @@
 //! 2. contact accuracy against time: each method and parry3d's own `project_point` (the
 //!    peer) on a set of known contacts in front of, beside and behind the camera, with the
 //!    CPU twin of the thesis's GPU test (§4.6 whole buffer, §5.2 2×2 centre) for its misses;
-//! 3. the One-Euro filter: jitter removed against lag added.
+//! 3. the One-Euro filter: jitter removed against lag added;
+//! 4. the force against time during a ramp at a deep push (clamp, then ramp; against the old
+//!    law that ramped the raw spring force before clamping), plotted to docs/ramp.png;
+//! 5. heap allocations per sample on the daemon's frame path (`LinkCore::on_bytes` with the
+//!    haptic callback, encode into the reused queue), after warm-up, counted by a counting
+//!    global allocator.
 //!
 //! `cargo bench --bench haptic -- quick` runs on a 100k phantom (seconds, for a smoke test).
 
@@ -16,7 +21,28 @@ use endobridge::service::config::DaemonConfig;
 use endobridge_protocol::{Decoder, Frame, MAX_FRAME, encode};
 use glam::{DAffine3, DMat3, DVec3};
 use rand::{RngExt, SeedableRng};
+use std::sync::atomic::{AtomicU64, Ordering::Relaxed};
 use std::time::Instant;
+
+/// Counts every allocation (the figure of section 5).
+struct Counting;
+static ALLOCATIONS: AtomicU64 = AtomicU64::new(0);
+// SAFETY: forwards to the system allocator; the counter has no effect on memory
+unsafe impl std::alloc::GlobalAlloc for Counting {
+    unsafe fn alloc(&self, l: std::alloc::Layout) -> *mut u8 {
+        ALLOCATIONS.fetch_add(1, Relaxed);
+        unsafe { std::alloc::System.alloc(l) }
+    }
+    unsafe fn dealloc(&self, p: *mut u8, l: std::alloc::Layout) {
+        unsafe { std::alloc::System.dealloc(p, l) }
+    }
+    unsafe fn realloc(&self, p: *mut u8, l: std::alloc::Layout, n: usize) -> *mut u8 {
+        ALLOCATIONS.fetch_add(1, Relaxed);
+        unsafe { std::alloc::System.realloc(p, l, n) }
+    }
+}
+#[global_allocator]
+static GLOBAL: Counting = Counting;
 
 fn quantiles(mut v: Vec<f64>) -> (f64, f64, f64, f64) {
     v.sort_by(|a, b| a.total_cmp(b));
@@ -364,6 +390,134 @@ fn filter_section(plot: bool) {
     }
 }
 
+/// §4: a scope already 15 mm into the wall when the link comes up (the spring asks 9 N of a
+/// 3 N maximum), 1 kHz, 500 ms ramp: the force now and under the old law.
+fn ramp_section(plot: bool) {
+    use endobridge::contact::{ForceModel, ForceParams};
+    let p = ForceParams::default();
+    let mut m = ForceModel::new(p);
+    let depth = 15.0;
+    let mut rows = Vec::new();
+    for k in 0..=800u64 {
+        let t_us = k * 1000;
+        let f = m.force_n(t_us, depth, true);
+        let frac = (t_us as f64 / (p.ramp_ms * 1e3)).min(1.0);
+        let old = (p.stiffness_n_per_mm * depth * frac).clamp(0.0, p.max_force_n);
+        rows.push((t_us as f64 / 1e3, f, old, frac * p.max_force_n));
+    }
+    let reach = |col: fn(&(f64, f64, f64, f64)) -> f64, v: f64| {
+        rows.iter().find(|r| col(r) >= v - 1e-9).map(|r| r.0).unwrap_or(f64::NAN)
+    };
+    let over = rows.iter().filter(|r| r.1 > r.3 + 1e-9).count();
+    println!(
+        "\n### Force against time during a ramp: 15 mm deep when the link comes up (spring 9 N, max {} N, ramp {} ms, 1 kHz)\n",
+        p.max_force_n, p.ramp_ms
+    );
+    println!("| law | 1 N reached at | 3 N reached at | samples above ramp_fraction × max |");
+    println!("|---|---:|---:|---:|");
+    println!(
+        "| clamp, then ramp (now) | {:.0} ms | {:.0} ms | {over} |",
+        reach(|r| r.1, 1.0),
+        reach(|r| r.1, 3.0)
+    );
+    let over_old = rows.iter().filter(|r| r.2 > r.3 + 1e-9).count();
+    println!(
+        "| ramp, then clamp (before) | {:.0} ms | {:.0} ms | {over_old} |",
+        reach(|r| r.2, 1.0),
+        reach(|r| r.2, 3.0)
+    );
+    if plot {
+        use plotters::prelude::*;
+        let path = concat!(env!("CARGO_MANIFEST_DIR"), "/docs/ramp.png");
+        let root = BitMapBackend::new(path, (900, 520)).into_drawing_area();
+        root.fill(&WHITE).unwrap();
+        let mut chart = ChartBuilder::on(&root)
+            .caption(
+                "Force after the link comes up, scope 15 mm into the wall",
+                ("sans-serif", 20),
+            )
+            .margin(20)
+            .x_label_area_size(45)
+            .y_label_area_size(60)
+            .build_cartesian_2d(0.0f64..800.0, 0.0f64..3.4)
+            .unwrap();
+        chart
+            .configure_mesh()
+            .x_desc("time since the link came up (ms)")
+            .y_desc("commanded force (N)")
+            .label_style(("sans-serif", 14))
+            .draw()
+            .unwrap();
+        let red = RGBColor(200, 40, 40);
+        let grey = RGBColor(150, 150, 150);
+        chart
+            .draw_series(LineSeries::new(rows.iter().map(|r| (r.0, r.2)), red.stroke_width(2)))
+            .unwrap()
+            .label("before: ramp × spring, then clamp (3 N at 167 ms)")
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], red.stroke_width(2)));
+        chart
+            .draw_series(LineSeries::new(rows.iter().map(|r| (r.0, r.1)), BLUE.stroke_width(3)))
+            .unwrap()
+            .label("now: clamp, then ramp (3 N at 500 ms)")
+            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLUE.stroke_width(3)));
+        chart
+            .draw_series(LineSeries::new(rows.iter().map(|r| (r.0, r.3)), grey.stroke_width(1)))
+            .unwrap()
+            .label("envelope: ramp_fraction × max_force_n")
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], grey.stroke_width(1)));
+        chart
+            .configure_series_labels()
+            .position(SeriesLabelPosition::LowerRight)
+            .background_style(WHITE.mix(0.9))
+            .border_style(BLACK)
+            .label_font(("sans-serif", 14))
+            .draw()
+            .unwrap();
+        root.present().unwrap();
+        println!("\n(plot: docs/ramp.png)");
+    }
+}
+
+/// §5: allocations per sample on the frame path, after a warm-up of 2000 samples.
+fn allocation_section(cfg: &DaemonConfig, baked: &endobridge::scene::BakedScene) {
+    use endobridge::rig::link::LinkConfig;
+    use endobridge::rig::transport::LinkCore;
+    let mut h = endobridge::service::haptic_path(
+        cfg,
+        baked,
+        endobridge::rig::calibration::Calibration::example(),
+    )
+    .unwrap();
+    println!("\n### Heap allocations per sample (after 2000 samples of warm-up)\n");
+    println!("| scenario | samples | allocations | per sample |");
+    println!("|---|---:|---:|---:|");
+    for sc in ["wall-push", "retroflexion"] {
+        let chunks = endobridge_sim::builtin(sc).unwrap().chunks(12_000);
+        let mut core = LinkCore::new(LinkConfig::default(), None);
+        let mut queue: Vec<u8> = Vec::with_capacity(4096);
+        let mut answer = |ctx: endobridge::rig::transport::FrameContext| h.answer(&ctx);
+        let mut run = |core: &mut LinkCore, queue: &mut Vec<u8>, part: &[(u64, Vec<u8>)]| {
+            for (t, bytes) in part {
+                queue.clear();
+                core.on_bytes(*t, bytes, &mut answer, &|| *t, |w| {
+                    queue.extend_from_slice(w);
+                    true
+                });
+                std::hint::black_box(&queue);
+            }
+        };
+        run(&mut core, &mut queue, &chunks[..2000]);
+        let before = ALLOCATIONS.load(Relaxed);
+        run(&mut core, &mut queue, &chunks[2000..]);
+        let n = ALLOCATIONS.load(Relaxed) - before;
+        let samples = chunks.len() - 2000;
+        println!(
+            "| {sc} | {samples} | {n} | {:.3} |",
+            n as f64 / samples as f64
+        );
+    }
+}
+
 fn main() {
     let quick = std::env::args().any(|a| a == "quick");
     if !quick {
@@ -394,6 +548,8 @@ fn main() {
         baked.triangles.len(),
         t.elapsed().as_secs_f64() * 1e3
     );
+    ramp_section(!quick);
+    allocation_section(&cfg, &baked);
     haptic_section(&cfg, &baked);
     contact_section(&baked, if quick { 50 } else { 300 }, !quick);
     filter_section(!quick);

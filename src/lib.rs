@@ -1,15 +1,22 @@
 //! endobridge: the hardware-in-the-loop core of an endoscopy training simulator.
 //!
-//! The map (see DESIGN.md in the project's shared folder and `README.md`):
+//! The map (docs/ARCHITECTURE.md draws the data flow and the threads; README.md says how to
+//! run it):
 //! - [`config`]: scene files (TOML).
 //! - [`scene`] (pure): meshes in, baked scenes out: topology, normals, lapped-texture
 //!   patches, tangents, centre line, Z-line, textures, the binary cache.
+//! - [`scope`] (pure): endoscope kinematics, [`scope::ScopeInput`] in, the tip's pose and the
+//!   tube's curve out; the One-Euro input filter.
+//! - [`contact`] (pure): distance queries against the lumen wall, contact events, the force
+//!   law and its safety rules (clamp, ramp, inhibit).
 //! - [`preview`]: CPU pictures of a baked scene for people (patches, tissues, centre line).
-//! - [`rig`] (IO): transports, link supervision, calibration; the protocol itself is the
+//! - [`rig`] (IO): transports behind one trait, the link runner (its own real-time thread
+//!   in the daemon), link supervision (pure), calibration; the protocol itself is the
 //!   `endobridge-protocol` crate.
 //! - [`session`] (IO): MCAP recording of rig sessions, beside the haptic path, and replay.
-//!
-//! Kinematics, contact, renderer and service arrive with their issues.
+//! - [`render`] (IO, wgpu): the scope camera's frame, headless or in the cabinet's window.
+//! - [`service`] (IO): the daemon: the haptic path per sample, the rig thread, the frame
+//!   loop, systemd's notify protocol, metrics; replay on a virtual clock; the demo's tour.
 
 pub mod config;
 pub mod contact;

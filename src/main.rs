@@ -269,8 +269,7 @@ fn serve_rig(
     };
     let handle = recorder.as_ref().map(|r| r.handle.clone());
     let calibrator = std::sync::Arc::new(std::sync::Mutex::new(Calibrator::new(cal)));
-    let rt = tokio::runtime::Builder::new_multi_thread()
-        .worker_threads(1)
+    let rt = tokio::runtime::Builder::new_current_thread()
         .enable_all()
         .build()?;
     let (stop_tx, stop_rx) = tokio::sync::watch::channel(false);
@@ -287,15 +286,24 @@ fn serve_rig(
         }
         _ => None,
     };
-    rt.spawn(async move {
-        match seconds {
-            Some(s) => tokio::time::sleep(std::time::Duration::from_secs_f64(s)).await,
-            None => {
-                let _ = tokio::signal::ctrl_c().await;
+    // Ctrl-C (and SIGTERM) stop it cleanly with or without --seconds: counters printed, a
+    // zero-force Contact sent
+    let stopper = async move {
+        use tokio::signal::unix::{SignalKind, signal};
+        let mut term = signal(SignalKind::terminate()).ok();
+        let until = async {
+            match seconds {
+                Some(s) => tokio::time::sleep(std::time::Duration::from_secs_f64(s)).await,
+                None => std::future::pending().await,
             }
+        };
+        tokio::select! {
+            _ = until => {}
+            _ = tokio::signal::ctrl_c() => eprintln!("SIGINT: stopping"),
+            _ = async { match term.as_mut() { Some(t) => { t.recv().await; } None => std::future::pending().await } } => eprintln!("SIGTERM: stopping"),
         }
         let _ = stop_tx.send(true);
-    });
+    };
     use endobridge::service::config::{RigSection, TransportKind};
     let mut rig = RigSection::default();
     match (serial, udp, peer, can) {
@@ -313,8 +321,7 @@ fn serve_rig(
         }
         _ => bail!("say where the rig is: --serial PATH, --udp ADDR --peer ADDR, or --can IFACE"),
     }
-    let link = endobridge::service::spawn_link(
-        &rt,
+    let mut link = endobridge::service::spawn_link(
         &rig,
         None,
         endobridge::service::LinkParts {
@@ -326,7 +333,14 @@ fn serve_rig(
             probe: Default::default(),
         },
     )?;
-    let report = rt.block_on(link)?;
+    // the signal handlers are installed before the rig thread can print anything
+    rt.block_on(async {
+        tokio::select! {
+            _ = stopper => {}
+            _ = &mut link.done => {}
+        }
+    });
+    let report = link.finish()?;
     if let (Some(r), Some(p)) = (recorder, &record) {
         let dropped = r.handle.dropped();
         let written = r.finish().map_err(anyhow::Error::msg)?;
@@ -543,7 +557,7 @@ fn demo_sessions(baked: &BakedScene, out: &Path, view: glam::Vec3) -> Result<()>
         };
         let chunks = sc.chunks(usize::MAX);
         haptic.stats = Default::default();
-        let mut times = endobridge_sim::LatencyHistogram::default();
+        let mut times = endobridge_stats::LatencyHistogram::default();
         let mut deepest: Option<endobridge::service::haptic::FramePose> = None;
         let mut touches: Vec<glam::DVec3> = Vec::new();
         let link = endobridge::rig::link::LinkConfig::default();

@@ -586,4 +586,47 @@ fn check_config_names_every_problem_and_exits_non_zero() {
     let (code, out) = run("[rig]\ncalibration = \"cal.toml\"\n");
     assert_eq!(code, Some(1), "{out}");
     assert!(out.contains("cal.toml"), "{out}");
+    // values that would make the daemon spin, wait for ever or fail in a restart loop: each
+    // refused, naming its key
+    for (text, key) in [
+        ("[rig]\nreconnect_initial_ms = 0\n", "reconnect_initial_ms"),
+        ("[rig]\nreconnect_max_ms = 0\n", "reconnect_max_ms"),
+        ("[rig]\ndevice = \"\"\n", "device"),
+        ("[rig]\nrealtime_priority = 120\n", "realtime_priority"),
+    ] {
+        let (code, out) = run(text);
+        assert_eq!(code, Some(1), "{text}: {out}");
+        assert!(out.contains(&format!("[rig] {key}")), "{text}: {out}");
+    }
+    std::fs::write(dir.path().join("a-file"), "").unwrap();
+    let (code, out) = run("[service]\nrecord_dir = \"a-file\"\n");
+    assert_eq!(code, Some(1), "{out}");
+    assert!(out.contains("record_dir") && out.contains("not a directory"), "{out}");
+    let (code, out) = run("[service]\nrecord_dir = \"a-file/sessions\"\n");
+    assert_eq!(code, Some(1), "{out}");
+    assert!(out.contains("record_dir") && out.contains("is a file"), "{out}");
+}
+
+/// `run` with a record_dir that is a file fails at once, naming the key (no restart loop of
+/// an error that does not say where to look).
+#[test]
+fn run_refuses_a_record_dir_that_is_a_file_and_names_it() {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(dir.path().join("a-file"), "").unwrap();
+    let p = dir.path().join("c.toml");
+    std::fs::write(
+        &p,
+        "[scene]\ntriangles = 20000\n[service]\nrender = false\nrecord_dir = \"a-file\"\n",
+    )
+    .unwrap();
+    let o = Command::new(env!("CARGO_BIN_EXE_endobridge"))
+        .args(["run", "--config"])
+        .arg(&p)
+        .args(["--seconds", "1"])
+        .env_remove("RUST_BACKTRACE")
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(err.contains("record_dir"), "{err}");
 }

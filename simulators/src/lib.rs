@@ -7,13 +7,12 @@
 //! Pure except [`pty`]: no async runtime, so it builds in seconds.
 
 pub mod faults;
-pub mod latency;
 pub mod pty;
 pub mod recording;
 pub mod scenario;
 
 pub use faults::{FaultConfig, FaultCounters, FaultInjector};
-pub use latency::LatencyHistogram;
+pub use endobridge_stats::LatencyHistogram;
 pub use scenario::{Keyframe, Scenario};
 
 /// The scenarios shipped with the simulator, by name.

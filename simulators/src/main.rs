@@ -231,13 +231,29 @@ fn open_pty(link: Option<std::path::PathBuf>) -> Result<Out> {
     Ok(Out::Pty { master, link })
 }
 
-/// Read answers and record the latency of each Contact against its sample's send time.
+/// What the host told the simulated device (SPEC.md §4.1, §4.2, §4.6): the main loop reads it
+/// between samples, as firmware would in its main loop.
+#[derive(Default)]
+struct DeviceState {
+    /// A HelloAck arrived (until the next HelloRequest or reconnect).
+    acked: std::sync::atomic::AtomicBool,
+    /// A HelloRequest arrived: send a Hello now.
+    hello_wanted: std::sync::atomic::AtomicBool,
+    /// The rate HelloAck asked for (0: none yet).
+    rate_hz: std::sync::atomic::AtomicU32,
+    /// TimePings waiting for their TimePong, with when they arrived.
+    pings: Mutex<Vec<(u64, Instant)>>,
+}
+
+/// Read answers and record the latency of each Contact against its sample's send time; note
+/// what the host asks of the device in `device`.
 fn spawn_reader(
     mut r: Box<dyn Read + Send>,
     sent: Arc<Mutex<Vec<Option<Instant>>>>,
     hist: Arc<Mutex<LatencyHistogram>>,
     errors: Arc<Mutex<Vec<String>>>,
     stop: Arc<std::sync::atomic::AtomicBool>,
+    device: Arc<DeviceState>,
 ) {
     std::thread::spawn(move || {
         let mut dec = Decoder::new();
@@ -278,6 +294,26 @@ fn spawn_reader(
                     message: Message::Error(e),
                     ..
                 }) => errors.lock().unwrap().push(e.text().to_string()),
+                Ok(Frame {
+                    message: Message::HelloAck(a),
+                    ..
+                }) => {
+                    use std::sync::atomic::Ordering::Relaxed;
+                    device.rate_hz.store(a.sample_rate_hz as u32, Relaxed);
+                    device.acked.store(true, Relaxed);
+                }
+                Ok(Frame {
+                    message: Message::HelloRequest,
+                    ..
+                }) => {
+                    use std::sync::atomic::Ordering::Relaxed;
+                    device.acked.store(false, Relaxed);
+                    device.hello_wanted.store(true, Relaxed);
+                }
+                Ok(Frame {
+                    message: Message::TimePing(p),
+                    ..
+                }) => device.pings.lock().unwrap().push((p.host_t0_us, now)),
                 _ => {}
             });
         }
@@ -432,12 +468,14 @@ fn main() -> Result<()> {
     let hist = Arc::new(Mutex::new(LatencyHistogram::default()));
     let errors = Arc::new(Mutex::new(Vec::new()));
     let mut stop = Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let device = Arc::new(DeviceState::default());
     spawn_reader(
         out.reader()?,
         sent.clone(),
         hist.clone(),
         errors.clone(),
         stop.clone(),
+        device.clone(),
     );
     std::thread::sleep(Duration::from_millis(start_delay_ms));
 
@@ -486,9 +524,48 @@ fn main() -> Result<()> {
     let mut disconnects: Vec<f64> = sc.faults.disconnect_at_s.clone();
     disconnects.sort_by(|a, b| a.total_cmp(b));
     let mut stall_offset = Duration::ZERO;
-    let total = sc.sample_count();
-    for i in 0..total {
-        let t = sc.time_of(i);
+    let mut last_hello = Instant::now();
+    let mut total = 0usize;
+    let mut t = 0.0f64;
+    let end_s = sc.duration_s();
+    let mut announced_rate = 0u32;
+    while t <= end_s + 1e-9 {
+        use std::sync::atomic::Ordering::Relaxed;
+        // §4.1: Hello again on a HelloRequest, and every second until a HelloAck
+        if device.hello_wanted.swap(false, Relaxed)
+            || (!device.acked.load(Relaxed) && last_hello.elapsed() >= Duration::from_secs(1))
+        {
+            let n = encode(seq.next(), (t * 1e6) as u64, &hello, &mut buf)?;
+            if out.write(&buf[..n]).is_err() {
+                eprintln!("endobridge-sim: the other side went away at {t:.3} s");
+                break;
+            }
+            last_hello = Instant::now();
+        }
+        // §4.6: each TimePing answered with the device's clock at receipt and at send (the
+        // device clock is the samples' time_us: scenario time, stalls excluded)
+        let pings: Vec<(u64, Instant)> = std::mem::take(&mut *device.pings.lock().unwrap());
+        for (host_t0_us, rx) in pings {
+            let device_us = |at: Instant| {
+                at.saturating_duration_since(start + stall_offset).as_micros() as u64
+            };
+            let m = Message::TimePong(TimePong {
+                host_t0_us,
+                device_rx_us: device_us(rx),
+                device_tx_us: device_us(Instant::now()),
+            });
+            let n = encode(seq.next(), device_us(Instant::now()), &m, &mut buf)?;
+            let _ = out.write(&buf[..n]);
+        }
+        // §4.2: the rate HelloAck asked for (never above what this device announced)
+        let asked = device.rate_hz.load(Relaxed);
+        let rate = if asked > 0 { asked.min(4000) } else { sc.rate_hz };
+        if asked > 0 && asked != announced_rate && asked != sc.rate_hz {
+            eprintln!("endobridge-sim: the host asks for {asked} samples/s");
+        }
+        announced_rate = asked;
+        let period = 1.0 / rate.max(1) as f64;
+        total += 1;
         if t >= next_stall {
             inj.counters.stalls += 1;
             std::thread::sleep(Duration::from_millis(sc.faults.stall_ms));
@@ -510,15 +587,18 @@ fn main() -> Result<()> {
                 stall_offset += Duration::from_millis(sc.faults.reconnect_ms);
                 out = open_pty(link)?;
                 stop = Arc::new(std::sync::atomic::AtomicBool::new(false));
+                device.acked.store(false, std::sync::atomic::Ordering::Relaxed);
                 spawn_reader(
                     out.reader()?,
                     sent.clone(),
                     hist.clone(),
                     errors.clone(),
                     stop.clone(),
+                    device.clone(),
                 );
                 let n = encode(seq.next(), (t * 1e6) as u64, &hello, &mut buf)?;
                 out.write(&buf[..n])?;
+                last_hello = Instant::now();
             }
         }
         // absolute schedule: no drift however long a write took
@@ -544,6 +624,7 @@ fn main() -> Result<()> {
                 bytes.len() as f64 * 10.0 / b as f64,
             ));
         }
+        t += period;
     }
     let tail = inj.flush();
     if !tail.is_empty() {
@@ -551,11 +632,12 @@ fn main() -> Result<()> {
     }
     std::thread::sleep(Duration::from_millis(300));
     let c = inj.counters;
+    let asked = device.rate_hz.load(std::sync::atomic::Ordering::Relaxed);
     println!(
         "played {} ({} samples at {} Hz in {:.2} s)",
         sc.name,
         total,
-        sc.rate_hz,
+        if asked > 0 { asked.min(4000) } else { sc.rate_hz },
         start.elapsed().as_secs_f64()
     );
     println!("latency {}", hist.lock().unwrap().summary());

@@ -88,15 +88,11 @@ impl ForceModel {
         } else {
             0.0
         };
-        let from = match self.ramp_from_us {
-            // a device clock that went back (a firmware restart) starts the ramp over
-            Some(f) if t_us >= f => f,
-            _ => {
-                self.ramp_from_us = Some(t_us);
-                self.last = None;
-                t_us
-            }
-        };
+        // a device clock that went back (a firmware restart) starts the ramp over
+        if self.ramp_from_us.is_none_or(|f| t_us < f) {
+            self.ramp_from_us = Some(t_us);
+            self.last = None;
+        }
         let p = &self.params;
         let speed = match self.last {
             Some((t0, d0)) if t_us > t0 => (depth - d0) / ((t_us - t0) as f64 * 1e-6),
@@ -107,13 +103,29 @@ impl ForceModel {
             return 0.0;
         }
         let raw = p.stiffness_n_per_mm * depth + p.damping_n_s_per_mm * speed.max(0.0);
-        let ramp = if p.ramp_ms > 0.0 {
-            ((t_us - from) as f64 / (p.ramp_ms * 1e3)).clamp(0.0, 1.0)
+        // clamp first, then ramp: during the ramp the force never exceeds
+        // `ramp_fraction × max_force_n`, however deep the scope already is (ramping the raw
+        // spring force first let 15 mm reach 3 N after a third of the ramp)
+        let clamped = if raw.is_finite() {
+            raw.clamp(0.0, p.max_force_n)
+        } else {
+            0.0
+        };
+        clamped * self.ramp_fraction(t_us)
+    }
+
+    /// How far up the ramp the force is at `t_us`: 0 before the first allowed sample, then
+    /// rising linearly to 1 over `ramp_ms`. The commanded force never exceeds this times
+    /// `max_force_n`.
+    pub fn ramp_fraction(&self, t_us: u64) -> f64 {
+        let Some(from) = self.ramp_from_us else {
+            return 0.0;
+        };
+        if self.params.ramp_ms > 0.0 {
+            (t_us.saturating_sub(from) as f64 / (self.params.ramp_ms * 1e3)).clamp(0.0, 1.0)
         } else {
             1.0
-        };
-        let f = (raw * ramp).clamp(0.0, p.max_force_n);
-        if f.is_finite() { f } else { 0.0 }
+        }
     }
 }
 
@@ -204,6 +216,64 @@ mod tests {
         // the device restarted its clock: ramp again from zero
         assert_eq!(m.force_n(1000, 1.0, true), 0.0);
         assert!(m.force_n(126_000, 1.0, true) < 0.2);
+    }
+
+    /// The case: 15 mm deep when the link comes up asks 9 N of the spring; with
+    /// `max_force_n` 3 N and a 500 ms ramp, 1 N after 167 ms (not 3 N), 3 N only at 500 ms.
+    #[test]
+    fn a_deep_push_ramps_in_over_the_whole_ramp_not_a_third_of_it() {
+        let mut m = model();
+        assert_eq!(m.force_n(0, 15.0, true), 0.0);
+        let f = m.force_n(167_000, 15.0, true);
+        assert!((f - 3.0 * 0.167).abs() < 1e-9, "{f}");
+        let f = m.force_n(250_000, 15.0, true);
+        assert!((f - 1.5).abs() < 1e-9, "half way: {f}");
+        assert!(m.force_n(499_000, 15.0, true) < 3.0);
+        assert_eq!(m.force_n(500_000, 15.0, true), 3.0);
+    }
+
+    proptest::proptest! {
+        /// The envelope: whatever the depth, its speed, `ramp_ms` and `max_force_n`, the force
+        /// during a ramp never exceeds `ramp_fraction × max_force_n` (nor `max_force_n` ever),
+        /// it is finite, and a link that drops starts the ramp over from zero.
+        #[test]
+        fn the_force_stays_inside_the_ramp_envelope(
+            ramp_ms in 0.0f64..2000.0,
+            max_force_n in 0.0f64..20.0,
+            stiffness in 0.0f64..5.0,
+            damping in 0.0f64..0.1,
+            steps in proptest::collection::vec((0.0f64..60.0, 100u64..20_000, proptest::bool::weighted(0.97)), 1..400),
+        ) {
+            let mut m = ForceModel::new(ForceParams {
+                stiffness_n_per_mm: stiffness,
+                damping_n_s_per_mm: damping,
+                max_force_n,
+                ramp_ms,
+            });
+            let mut t = 1_000_000u64;
+            let mut from: Option<u64> = None;
+            for (depth, dt, allowed) in steps {
+                t += dt;
+                let f = m.force_n(t, depth, allowed);
+                proptest::prop_assert!(f.is_finite() && f >= 0.0);
+                if !allowed {
+                    proptest::prop_assert_eq!(f, 0.0);
+                    from = None;
+                    continue;
+                }
+                let start = *from.get_or_insert(t);
+                let fraction = if ramp_ms > 0.0 {
+                    ((t - start) as f64 / (ramp_ms * 1e3)).min(1.0)
+                } else {
+                    1.0
+                };
+                proptest::prop_assert!(
+                    f <= fraction * max_force_n + 1e-9,
+                    "{f} N at {} µs into a {ramp_ms} ms ramp (max {max_force_n} N)", t - start
+                );
+                proptest::prop_assert!((m.ramp_fraction(t) - fraction).abs() < 1e-12);
+            }
+        }
     }
 
     #[test]

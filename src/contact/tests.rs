@@ -3,7 +3,7 @@
 
 use super::gpu_twin::{TwinCamera, centre_2x2_sees, whole_buffer_sees};
 use super::*;
-use crate::rig::calibration::ScopeInput;
+use crate::scope::ScopeInput;
 use crate::scope::{Endoscope, ScopeProfile};
 use glam::{DAffine3, DMat3};
 use proptest::prelude::*;

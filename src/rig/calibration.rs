@@ -42,15 +42,8 @@ pub struct Calibration {
     pub bend_lr_rad: Channel,
 }
 
-/// What the scope model receives.
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
-pub struct ScopeInput {
-    pub insertion_mm: f64,
-    pub roll_rad: f64,
-    pub bend_ud_rad: f64,
-    pub bend_lr_rad: f64,
-    pub buttons: u16,
-}
+/// What calibration produces is the pure scope model's input; it is defined there.
+pub use crate::scope::ScopeInput;
 
 /// Warnings counted per channel (insertion, roll, up/down, left/right).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]

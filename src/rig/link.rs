@@ -1,7 +1,9 @@
-//! Link supervision, pure (no IO, time passed in): the Hello handshake with its version check,
-//! staleness (no valid frame for `stale_after_us` means the daemon must command zero force),
-//! counters for frames, CRC and other decode errors, sequence gaps and duplicates, and
-//! logging once per burst instead of once per bad frame. The async runner in
+//! Link supervision, pure (no IO, time passed in): the Hello handshake with its version check
+//! (and, protocol 1.1, a HelloRequest to a device that streams without one: a daemon that
+//! restarted), staleness (no valid frame for `stale_after_us` means the daemon must command
+//! zero force), counters for frames, CRC and other decode errors, sequence gaps and
+//! duplicates (a repeated or older RigSample is counted and not answered, SPEC.md §3), Error
+//! replies at most once per second, and logging once per burst instead of once per bad frame. The async runner in
 //! [`super::transport`] feeds it; tests feed it directly.
 
 use endobridge_protocol::{
@@ -20,15 +22,28 @@ pub struct LinkConfig {
     pub burst_quiet_us: u64,
 }
 
+/// Error replies (SPEC.md §4.7) and HelloRequests go out at most this often.
+pub const ERROR_REPLY_EVERY_US: u64 = 1_000_000;
+pub const HELLO_REQUEST_EVERY_US: u64 = 100_000;
+
 impl Default for LinkConfig {
     fn default() -> Self {
         Self {
             stale_after_us: 50_000,
             sample_rate_hz: 1000,
-            host_version: 0x0000_0100,
+            host_version: host_version(),
             burst_quiet_us: 1_000_000,
         }
     }
+}
+
+/// This build's version as HelloAck's `host_version`, 0x00MMmmpp (the software's, SPEC.md
+/// §4.2; the protocol's version is in every header).
+pub fn host_version() -> u32 {
+    let part = |s: &str| s.parse::<u32>().unwrap_or(0) & 0xff;
+    (part(env!("CARGO_PKG_VERSION_MAJOR")) << 16)
+        | (part(env!("CARGO_PKG_VERSION_MINOR")) << 8)
+        | part(env!("CARGO_PKG_VERSION_PATCH"))
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -55,10 +70,33 @@ pub struct LinkCounters {
     pub unknown_messages: u64,
     /// Frames missing by sequence number.
     pub sequence_gaps: u64,
-    /// Frames whose sequence number repeated or went backwards.
+    /// Frames whose sequence number repeated or went backwards (RigSamples among them are
+    /// not answered).
     pub duplicates: u64,
     pub stale_events: u64,
     pub reconnects: u64,
+    /// HelloRequests sent to a device streaming without a handshake.
+    pub hello_requests: u64,
+    /// Error frames sent (at most one a second).
+    pub errors_sent: u64,
+}
+
+/// At most once per `period_us`: true when the thing may happen now (and it is taken).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Every {
+    last_us: Option<u64>,
+}
+
+impl Every {
+    pub fn ready(&mut self, now_us: u64, period_us: u64) -> bool {
+        let ok = self
+            .last_us
+            .is_none_or(|t| now_us.saturating_sub(t) >= period_us || now_us < t);
+        if ok {
+            self.last_us = Some(now_us);
+        }
+        ok
+    }
 }
 
 /// Decides when a repeated problem is worth a log line: the first of a burst, and then only
@@ -90,6 +128,9 @@ pub struct Reaction {
     pub reply: Option<Message>,
     /// A line for the log (at most once per burst).
     pub log: Option<String>,
+    /// A RigSample whose sequence number repeated or went back: do not answer it, do not
+    /// use it (the pose must not go back).
+    pub discard: bool,
 }
 
 #[derive(Clone, Debug)]
@@ -101,6 +142,8 @@ pub struct Supervisor {
     last_valid_us: Option<u64>,
     last_seq: Option<u16>,
     error_burst: Burst,
+    error_reply: Every,
+    hello_request: Every,
 }
 
 impl Supervisor {
@@ -113,6 +156,8 @@ impl Supervisor {
             last_valid_us: None,
             last_seq: None,
             error_burst: Burst::default(),
+            error_reply: Every::default(),
+            hello_request: Every::default(),
         }
     }
 
@@ -132,26 +177,42 @@ impl Supervisor {
     pub fn on_frame(&mut self, now_us: u64, f: &Frame) -> Reaction {
         self.counters.frames += 1;
         self.last_valid_us = Some(now_us);
-        if let Some(prev) = self.last_seq {
-            let d = f.header.seq.wrapping_sub(prev);
-            if d == 0 || d > 0x8000 {
-                self.counters.duplicates += 1;
-            } else {
-                self.counters.sequence_gaps += sequence_gap(prev, f.header.seq) as u64;
-            }
+        if matches!(f.message, Message::Hello(_)) {
+            // a Hello begins a new sequence (a device that restarted counts from 0 again)
+            self.last_seq = None;
         }
-        self.last_seq = Some(f.header.seq);
-        let mut reply = None;
-        let mut log = None;
+        // SPEC.md §3: d = seq − prev (mod 65536); 1..=32768 is forward (d − 1 missing), 0 a
+        // duplicate, 32769.. an older frame; prev never moves back
+        let mut older = false;
+        match self.last_seq {
+            Some(prev) => {
+                let d = f.header.seq.wrapping_sub(prev);
+                if d == 0 || d > 0x8000 {
+                    self.counters.duplicates += 1;
+                    older = true;
+                } else {
+                    self.counters.sequence_gaps += sequence_gap(prev, f.header.seq) as u64;
+                    self.last_seq = Some(f.header.seq);
+                }
+            }
+            None => self.last_seq = Some(f.header.seq),
+        }
+        let mut reaction = Reaction {
+            reply: None,
+            log: None,
+            discard: false,
+        };
         match f.message {
             Message::Hello(h) => {
                 self.device = Some(h);
-                reply = Some(Message::HelloAck(HelloAck {
+                reaction.reply = Some(Message::HelloAck(HelloAck {
                     host_version: self.config.host_version,
                     accepted_capabilities: h.capabilities,
                     sample_rate_hz: self.config.sample_rate_hz.min(h.max_rate_hz.max(1)),
+                    stale_after_ms: (self.config.stale_after_us / 1000).min(u16::MAX as u64)
+                        as u16,
                 }));
-                log = Some(format!(
+                reaction.log = Some(format!(
                     "rig {:#010x} firmware {}.{}.{} (protocol {}.{}) connected",
                     h.device_id,
                     (h.firmware_version >> 16) & 0xff,
@@ -162,45 +223,93 @@ impl Supervisor {
                 ));
                 self.state = LinkState::Up;
             }
-            Message::RigSample(_) => {
-                self.counters.samples += 1;
-                if self.state == LinkState::Stale {
-                    self.state = LinkState::Up;
-                    log = Some("rig link recovered".into());
+            Message::RigSample(_) if older => reaction.discard = true,
+            Message::RigSample(_) | Message::Heartbeat(_) => {
+                let sample = matches!(f.message, Message::RigSample(_));
+                self.counters.samples += sample as u64;
+                match self.state {
+                    LinkState::Stale if sample => {
+                        self.state = LinkState::Up;
+                        reaction.log = Some("rig link recovered".into());
+                    }
+                    // a device streaming without a handshake (this daemon restarted while
+                    // the rig kept its port open): ask it for its Hello (1.1)
+                    LinkState::WaitingForHello
+                        if self.hello_request.ready(now_us, HELLO_REQUEST_EVERY_US) =>
+                    {
+                        self.counters.hello_requests += 1;
+                        reaction.reply = Some(Message::HelloRequest);
+                        if self.counters.hello_requests == 1 {
+                            reaction.log = Some(
+                                "rig streams without a handshake: asking for its Hello".into(),
+                            );
+                        }
+                    }
+                    _ => {}
                 }
             }
             _ => {}
         }
-        Reaction { reply, log }
+        reaction
     }
 
     pub fn on_error(&mut self, now_us: u64, e: &DecodeError) -> Reaction {
         self.counters.decode_errors += 1;
         self.counters.resyncs += 1;
-        let mut reply = None;
-        match e {
-            DecodeError::Crc { .. } => self.counters.crc_errors += 1,
-            DecodeError::UnknownMessage { .. } => self.counters.unknown_messages += 1,
+        let error = match e {
+            DecodeError::Crc { .. } => {
+                self.counters.crc_errors += 1;
+                None
+            }
+            DecodeError::UnknownMessage { id, .. } => {
+                self.counters.unknown_messages += 1;
+                Some((
+                    error_codes::UNKNOWN_MESSAGE,
+                    format!("unknown message id {id:#04x}: ignored"),
+                ))
+            }
             DecodeError::Version { major, minor } => {
                 self.counters.version_errors += 1;
-                let text = format!(
-                    "protocol {major}.{minor} not supported: host speaks {}.x",
-                    endobridge_protocol::PROTOCOL_MAJOR
-                );
-                reply = Some(Message::Error(ErrorMsg::new(
+                Some((
                     error_codes::UNSUPPORTED_VERSION,
-                    &text,
-                )));
+                    format!(
+                        "protocol {major}.{minor} not supported: host speaks {}.x",
+                        endobridge_protocol::PROTOCOL_MAJOR
+                    ),
+                ))
             }
-            _ => {}
-        }
+            DecodeError::BadPayload { id } => Some((
+                error_codes::BAD_PAYLOAD,
+                format!("malformed payload for message id {id:#04x}"),
+            )),
+            _ => None,
+        };
+        // an Error answers a frame, not every frame: at most one a second (SPEC.md §4.7)
+        let reply = error
+            .filter(|_| self.error_reply.ready(now_us, ERROR_REPLY_EVERY_US))
+            .map(|(code, text)| {
+                self.counters.errors_sent += 1;
+                Message::Error(ErrorMsg::new(code, &text))
+            });
         let log = self
             .error_burst
             .hit(now_us, self.config.burst_quiet_us)
             .then(|| {
                 format!("rig link: {e} (further errors in this burst are counted, not logged)")
             });
-        Reaction { reply, log }
+        Reaction {
+            reply,
+            log,
+            discard: false,
+        }
+    }
+
+    /// Would [`Self::tick`] at `now_us` declare the link stale?
+    pub fn stale_due(&self, now_us: u64) -> bool {
+        self.state == LinkState::Up
+            && self
+                .last_valid_us
+                .is_some_and(|t| now_us.saturating_sub(t) > self.config.stale_after_us)
     }
 
     /// Advance time: a link with no valid frame for too long becomes stale.
@@ -234,8 +343,13 @@ pub struct Backoff {
     next_ms: u64,
 }
 
+/// No backoff is shorter: whatever a configuration says, a runtime never spins.
+pub const MIN_BACKOFF_MS: u64 = 10;
+
 impl Backoff {
     pub fn new(initial_ms: u64, max_ms: u64) -> Self {
+        let initial_ms = initial_ms.max(MIN_BACKOFF_MS);
+        let max_ms = max_ms.max(initial_ms);
         Self {
             initial_ms,
             max_ms,
@@ -342,6 +456,106 @@ mod tests {
         );
         assert_eq!(s.counters.crc_errors, 100);
         assert_eq!(s.counters.decode_errors, 101);
+    }
+
+    #[test]
+    fn a_device_streaming_without_a_handshake_is_asked_for_its_hello_at_most_every_100_ms() {
+        let mut s = Supervisor::new(LinkConfig::default());
+        let asked: Vec<bool> = (0..250u64)
+            .map(|k| {
+                let r = s.on_frame(k * 1000, &frame(k as u16, sample()));
+                assert!(!r.discard);
+                r.reply == Some(Message::HelloRequest)
+            })
+            .collect();
+        let at: Vec<usize> = (0..asked.len()).filter(|&i| asked[i]).collect();
+        assert_eq!(at, [0, 100, 200], "one HelloRequest per 100 ms");
+        assert_eq!(s.counters.hello_requests, 3);
+        assert!(!s.force_allowed(250_000), "no force without a handshake");
+        // a heartbeat before the handshake is answered the same way, never brings it up
+        let r = s.on_frame(400_000, &frame(300, Message::Heartbeat(Default::default())));
+        assert_eq!(r.reply, Some(Message::HelloRequest));
+        assert_eq!(s.state, LinkState::WaitingForHello);
+        // the Hello: up, and no more requests
+        let r = s.on_frame(401_000, &frame(0, hello()));
+        let Some(Message::HelloAck(a)) = r.reply else {
+            panic!("{r:?}")
+        };
+        assert_eq!(a.stale_after_ms, 50);
+        assert_eq!(a.host_version, host_version());
+        assert!(s.force_allowed(401_500));
+        let r = s.on_frame(600_000, &frame(1, sample()));
+        assert_eq!(r.reply, None);
+    }
+
+    #[test]
+    fn repeated_and_older_samples_are_counted_and_not_answered_and_prev_never_moves_back() {
+        let mut s = Supervisor::new(LinkConfig::default());
+        s.on_frame(0, &frame(0, hello()));
+        let mut discarded = vec![];
+        // 0x8003 − 3 = 32768: forward; 4 − 0x8003 = 32769 (mod 65536): older
+        for seq in [1u16, 2, 2, 1, 3, 0x8003, 4] {
+            discarded.push(s.on_frame(10, &frame(seq, sample())).discard);
+        }
+        assert_eq!(discarded, [false, false, true, true, false, false, true]);
+        assert_eq!(s.counters.duplicates, 3);
+        assert_eq!(s.counters.sequence_gaps, 32767);
+        assert_eq!(s.last_seq(), Some(0x8003), "an older frame does not move prev back");
+        assert_eq!(s.counters.samples, 4, "discarded samples are not samples");
+        // a Hello starts a new sequence: seq 0 again is not a duplicate
+        s.on_frame(20, &frame(0, hello()));
+        assert!(!s.on_frame(21, &frame(1, sample())).discard);
+    }
+
+    #[test]
+    fn error_replies_go_out_at_most_once_a_second_and_name_the_problem() {
+        let mut s = Supervisor::new(LinkConfig::default());
+        let v = DecodeError::Version { major: 2, minor: 0 };
+        let replies: usize = (0..3000u64)
+            .map(|k| s.on_error(k * 1000, &v).reply.is_some() as usize)
+            .sum();
+        assert_eq!(replies, 3, "3 s of wrong-major frames at 1 kHz: 3 Errors");
+        assert_eq!(s.counters.version_errors, 3000);
+        let r = s.on_error(
+            10_000_000,
+            &DecodeError::UnknownMessage { id: 0x55, seq: 9 },
+        );
+        let Some(Message::Error(e)) = r.reply else {
+            panic!("{r:?}")
+        };
+        assert_eq!(e.code, error_codes::UNKNOWN_MESSAGE);
+        assert!(e.text().contains("0x55"), "{}", e.text());
+        let r = s.on_error(12_000_000, &DecodeError::BadPayload { id: 0x7f });
+        assert!(matches!(r.reply, Some(Message::Error(e)) if e.code == error_codes::BAD_PAYLOAD));
+        let crc = DecodeError::Crc {
+            expected: 1,
+            found: 2,
+        };
+        assert_eq!(s.on_error(20_000_000, &crc).reply, None, "a CRC error is not answered");
+        assert_eq!(s.counters.errors_sent, 5);
+    }
+
+    #[test]
+    fn stale_due_says_what_tick_would_do() {
+        let mut s = Supervisor::new(LinkConfig::default());
+        s.on_frame(0, &frame(0, hello()));
+        assert!(!s.stale_due(50_000));
+        assert!(s.stale_due(50_001));
+        assert!(s.tick(50_001).is_some());
+        assert!(!s.stale_due(90_000), "already stale");
+        // a heartbeat keeps a link up but does not bring a stale one back
+        s.on_frame(95_000, &frame(1, Message::Heartbeat(Default::default())));
+        assert_eq!(s.state, LinkState::Stale);
+        s.on_frame(96_000, &frame(2, sample()));
+        assert_eq!(s.state, LinkState::Up);
+    }
+
+    #[test]
+    fn no_backoff_is_shorter_than_10_ms_whatever_the_configuration() {
+        let mut b = Backoff::new(0, 0);
+        assert_eq!([b.next_delay_ms(), b.next_delay_ms()], [10, 10]);
+        let mut b = Backoff::new(100, 0);
+        assert_eq!([b.next_delay_ms(), b.next_delay_ms()], [100, 100]);
     }
 
     #[test]

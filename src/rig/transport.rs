@@ -10,7 +10,7 @@
 use super::link::{Backoff, LinkConfig, LinkCounters, Supervisor};
 use crate::session::{Event, RecorderHandle};
 use endobridge_protocol::{Decoder, Frame, MAX_FRAME, Message, Sequence, encode};
-use endobridge_sim::LatencyHistogram;
+use endobridge_stats::LatencyHistogram;
 use std::io;
 use std::time::{Duration, Instant};
 use tokio::io::{AsyncReadExt, AsyncWriteExt};
@@ -24,6 +24,20 @@ pub trait Transport {
     async fn write_frame(&mut self, frame: &[u8]) -> io::Result<()>;
     /// For log lines: `/dev/ttyUSB0 @ 921600`, `udp 127.0.0.1:9000`.
     fn describe(&self) -> String;
+    /// Bytes that have arrived and wait to be read (0 where the transport cannot tell): the
+    /// runner looks before it declares a link stale, so that a daemon that was not scheduled
+    /// for a while does not blame the device.
+    fn pending(&self) -> usize {
+        0
+    }
+}
+
+/// FIONREAD on a descriptor: bytes waiting in a tty, the next datagram's size on a socket.
+fn fionread(fd: std::os::fd::RawFd) -> usize {
+    let mut n: libc::c_int = 0;
+    // SAFETY: FIONREAD writes one c_int through the pointer, which lives on this frame
+    let r = unsafe { libc::ioctl(fd, libc::FIONREAD, &mut n) };
+    if r == 0 { n.max(0) as usize } else { 0 }
 }
 
 pub struct SerialTransport {
@@ -69,6 +83,10 @@ impl Transport for SerialTransport {
     fn describe(&self) -> String {
         self.name.clone()
     }
+    fn pending(&self) -> usize {
+        use std::os::fd::AsRawFd;
+        fionread(self.port.as_raw_fd())
+    }
 }
 
 pub struct UdpTransport {
@@ -110,6 +128,10 @@ impl Transport for UdpTransport {
     fn describe(&self) -> String {
         format!("udp {}", self.peer)
     }
+    fn pending(&self) -> usize {
+        use std::os::fd::AsRawFd;
+        fionread(self.socket.as_raw_fd())
+    }
 }
 
 /// What the runner gives the haptic path for each valid frame.
@@ -133,6 +155,10 @@ pub struct LinkReport {
     /// Host-side added latency per answered frame: from the read that completed the frame
     /// returning to the answer's write starting, µs.
     pub host_latency: LatencyHistogram,
+    /// TimePing → TimePong round trips, µs (the device's clock against the host's).
+    pub time_round_trip: LatencyHistogram,
+    /// The newest clock offset, device − host, µs.
+    pub clock_offset_us: Option<i64>,
 }
 
 /// The synchronous heart of a link: bytes in, replies out, at a given host time. The async
@@ -142,9 +168,23 @@ pub struct LinkCore {
     pub decoder: Decoder,
     pub supervisor: Supervisor,
     pub host_latency: LatencyHistogram,
+    /// TimePing → TimePong round trips (SPEC.md §4.6), µs.
+    pub time_round_trip: LatencyHistogram,
+    /// The newest clock offset, device − host, µs: `device_us − offset` is host time.
+    pub clock_offset_us: Option<i64>,
     seq: Sequence,
     recorder: Option<RecorderHandle>,
+    /// The last Contact sent: the unsolicited ones repeat its depth, normal and contact bit.
+    last_contact: Option<endobridge_protocol::Contact>,
+    last_tx_us: Option<u64>,
+    time_ping: super::link::Every,
+    replies: Vec<Message>,
 }
+
+/// The host sends a TimePing this often after the handshake, and a Heartbeat when it has
+/// sent nothing else for `HEARTBEAT_US` (SPEC.md §4.5, §4.6).
+pub const TIME_PING_US: u64 = 1_000_000;
+pub const HEARTBEAT_US: u64 = 100_000;
 
 impl LinkCore {
     pub fn new(config: LinkConfig, recorder: Option<RecorderHandle>) -> Self {
@@ -152,9 +192,28 @@ impl LinkCore {
             decoder: Decoder::new(),
             supervisor: Supervisor::new(config),
             host_latency: LatencyHistogram::default(),
+            time_round_trip: LatencyHistogram::default(),
+            clock_offset_us: None,
             seq: Sequence::default(),
             recorder,
+            last_contact: None,
+            last_tx_us: None,
+            time_ping: Default::default(),
+            replies: Vec::with_capacity(4),
         }
+    }
+
+    /// Encode `m` at host time `t_us` into `out`, and record it.
+    fn emit(&mut self, t_us: u64, m: &Message, out: &mut [u8; MAX_FRAME]) -> Option<usize> {
+        let k = encode(self.seq.next(), t_us, m, out).ok()?;
+        self.last_tx_us = Some(t_us);
+        if let Some(r) = &self.recorder {
+            r.record(Event::Tx {
+                host_us: t_us,
+                bytes: out[..k].to_vec(),
+            });
+        }
+        Some(k)
     }
 
     /// Advance time without bytes. When the link turns stale this returns a zero-force
@@ -162,27 +221,55 @@ impl LinkCore {
     /// arrives to compute a new one.
     pub fn tick(&mut self, now_us: u64) -> Option<Vec<u8>> {
         let log = self.supervisor.tick(now_us)?;
-        tracing::warn!("{log}");
+        tracing::warn!(
+            stale_after_ms = self.supervisor.config.stale_after_us / 1000,
+            last_seq = self.supervisor.last_seq(),
+            "{log}"
+        );
         self.zero_force_frame(now_us)
     }
 
-    /// Zero force, inhibited, answering the last sample: for a link gone stale and for the
-    /// last word before the host stops.
+    /// What the host sends on its own once the handshake is done (live links only): a
+    /// TimePing every second, and a Heartbeat after 100 ms with nothing else sent.
+    pub fn housekeeping(&mut self, now_us: u64, mut send: impl FnMut(&[u8]) -> bool) {
+        if self.supervisor.device.is_none()
+            || self.supervisor.state == super::link::LinkState::WaitingForHello
+        {
+            return;
+        }
+        let mut out = [0u8; MAX_FRAME];
+        let m = if self.time_ping.ready(now_us, TIME_PING_US) {
+            Message::TimePing(endobridge_protocol::TimePing { host_t0_us: now_us })
+        } else if self
+            .last_tx_us
+            .is_none_or(|t| now_us.saturating_sub(t) >= HEARTBEAT_US)
+        {
+            Message::Heartbeat(endobridge_protocol::Heartbeat {
+                uptime_ms: (now_us / 1000) as u32,
+            })
+        } else {
+            return;
+        };
+        if let Some(k) = self.emit(now_us, &m, &mut out) {
+            send(&out[..k]);
+        }
+    }
+
+    /// Zero force, inhibited, answering the last sample with the last answer's depth, normal
+    /// and contact bit (SPEC.md §4.4): for a link gone stale and for the last word before the
+    /// host stops.
     pub fn zero_force_frame(&mut self, now_us: u64) -> Option<Vec<u8>> {
         self.supervisor.device?;
+        let last = self.last_contact.unwrap_or_default();
         let m = Message::Contact(endobridge_protocol::Contact {
-            answers_seq: self.supervisor.last_seq().unwrap_or(0),
-            flags: endobridge_protocol::contact_flags::FORCE_INHIBITED,
-            ..Default::default()
+            answers_seq: self.supervisor.last_seq().unwrap_or(last.answers_seq),
+            flags: (last.flags & endobridge_protocol::contact_flags::IN_CONTACT)
+                | endobridge_protocol::contact_flags::FORCE_INHIBITED,
+            force_mn: 0,
+            ..last
         });
         let mut out = [0u8; MAX_FRAME];
-        let k = encode(self.seq.next(), now_us, &m, &mut out).ok()?;
-        if let Some(r) = &self.recorder {
-            r.record(Event::Tx {
-                host_us: now_us,
-                bytes: out[..k].to_vec(),
-            });
-        }
+        let k = self.emit(now_us, &m, &mut out)?;
         Some(out[..k].to_vec())
     }
 
@@ -212,7 +299,7 @@ impl LinkCore {
             });
         }
         let mut out = [0u8; MAX_FRAME];
-        let mut replies: Vec<Message> = Vec::with_capacity(4);
+        let mut replies = std::mem::take(&mut self.replies);
         for &b in bytes {
             let Some(result) = self.decoder.push(b) else {
                 continue;
@@ -222,25 +309,35 @@ impl LinkCore {
                 Ok(frame) => {
                     let reaction = self.supervisor.on_frame(now_us, &frame);
                     if let Some(l) = reaction.log {
-                        tracing::info!("{l}");
+                        tracing::info!(seq = frame.header.seq, "{l}");
                     }
                     replies.extend(reaction.reply);
-                    if let (Some(r), Message::RigSample(s)) = (&self.recorder, frame.message) {
-                        r.record(Event::Sample {
-                            host_us: now_us,
-                            device_us: frame.header.time_us,
-                            seq: frame.header.seq,
-                            sample: s,
-                        });
+                    if let Message::TimePong(p) = frame.message {
+                        let (offset, rtt) = p.offset_and_round_trip(now_us);
+                        if rtt >= 0 && p.host_t0_us <= now_us {
+                            self.time_round_trip.record(rtt as u64);
+                            self.clock_offset_us = Some(offset);
+                        }
                     }
-                    let force_allowed = self.supervisor.force_allowed(now_us);
-                    let c = &self.supervisor.counters;
-                    replies.extend(on_frame(FrameContext {
-                        frame: &frame,
-                        now_us,
-                        force_allowed,
-                        epoch: c.stale_events + c.reconnects,
-                    }));
+                    if !reaction.discard {
+                        if let (Some(r), Message::RigSample(s)) = (&self.recorder, frame.message)
+                        {
+                            r.record(Event::Sample {
+                                host_us: now_us,
+                                device_us: frame.header.time_us,
+                                seq: frame.header.seq,
+                                sample: s,
+                            });
+                        }
+                        let force_allowed = self.supervisor.force_allowed(now_us);
+                        let c = &self.supervisor.counters;
+                        replies.extend(on_frame(FrameContext {
+                            frame: &frame,
+                            now_us,
+                            force_allowed,
+                            epoch: c.stale_events + c.reconnects,
+                        }));
+                    }
                 }
                 Err(e) => {
                     let reaction = self.supervisor.on_error(now_us, &e);
@@ -252,10 +349,11 @@ impl LinkCore {
             }
             for m in &replies {
                 let t = clock();
-                let Ok(k) = encode(self.seq.next(), t, m, &mut out) else {
+                let Some(k) = self.emit(t, m, &mut out) else {
                     continue;
                 };
                 if let Message::Contact(c) = m {
+                    self.last_contact = Some(*c);
                     self.host_latency.record(t.saturating_sub(now_us));
                     if let Some(r) = &self.recorder {
                         r.record(Event::Contact {
@@ -264,17 +362,13 @@ impl LinkCore {
                         });
                     }
                 }
-                if let Some(r) = &self.recorder {
-                    r.record(Event::Tx {
-                        host_us: t,
-                        bytes: out[..k].to_vec(),
-                    });
-                }
                 if !send(&out[..k]) {
+                    self.replies = replies;
                     return;
                 }
             }
         }
+        self.replies = replies;
     }
 }
 
@@ -299,6 +393,8 @@ impl LinkProbe {
         if let Ok(mut s) = self.snapshot.try_lock() {
             s.counters = core.supervisor.counters;
             s.host_latency = core.host_latency.clone();
+            s.time_round_trip = core.time_round_trip.clone();
+            s.clock_offset_us = core.clock_offset_us;
         }
     }
 }
@@ -322,10 +418,90 @@ where
     H: FnMut(FrameContext) -> Option<Message>,
 {
     let probe = std::sync::Arc::new(LinkProbe::default());
-    run_link_probed(open, config, backoff, on_frame, shutdown, recorder, probe).await
+    run_link_probed(open, config, backoff, on_frame, shutdown, recorder, probe, None).await
+}
+
+/// Where a device node may appear: the backoff is cut short when it does.
+#[derive(Clone, Debug)]
+pub struct PathWatch {
+    path: std::path::PathBuf,
+    seen: Option<(u64, u64)>,
+}
+
+impl PathWatch {
+    pub fn new(path: impl Into<std::path::PathBuf>) -> Self {
+        let path = path.into();
+        let seen = Self::identity(&path);
+        Self { path, seen }
+    }
+    fn identity(path: &std::path::Path) -> Option<(u64, u64)> {
+        use std::os::unix::fs::MetadataExt;
+        std::fs::metadata(path).ok().map(|m| (m.dev(), m.ino()))
+    }
+    /// Remember what is there now (after a failed open).
+    pub fn mark(&mut self) {
+        self.seen = Self::identity(&self.path);
+    }
+    /// True when a node appeared, or another one replaced it, since [`Self::mark`].
+    pub fn changed(&mut self) -> bool {
+        let now = Self::identity(&self.path);
+        let changed = now.is_some() && now != self.seen;
+        self.seen = now;
+        changed
+    }
+}
+
+/// One turn of the runner's loop.
+enum Turn {
+    Read(io::Result<usize>),
+    Tick,
+    Stop,
+}
+
+/// A write queue reused for every sample: no allocation per frame after warm-up.
+#[derive(Default)]
+struct TxQueue {
+    bytes: Vec<u8>,
+    ends: Vec<usize>,
+}
+
+impl TxQueue {
+    fn clear(&mut self) {
+        self.bytes.clear();
+        self.ends.clear();
+    }
+    fn push(&mut self, frame: &[u8]) -> bool {
+        self.bytes.extend_from_slice(frame);
+        self.ends.push(self.bytes.len());
+        true
+    }
+    fn frames(&self) -> impl Iterator<Item = &[u8]> {
+        let mut start = 0;
+        self.ends.iter().map(move |&e| {
+            let f = &self.bytes[start..e];
+            start = e;
+            f
+        })
+    }
+}
+
+/// Write what the queue holds; false when the device stopped taking bytes.
+async fn flush<T: Transport>(t: &mut T, q: &TxQueue) -> bool {
+    for w in q.frames() {
+        if !matches!(
+            tokio::time::timeout(WRITE_TIMEOUT, t.write_frame(w)).await,
+            Ok(Ok(()))
+        ) {
+            return false;
+        }
+    }
+    true
 }
 
 /// [`run_link`] that also keeps `probe` current; on shutdown the device is told zero force.
+/// `watch` names the device node of a serial rig: while the runner waits to reconnect, a node
+/// that appears there is opened at once instead of after the backoff.
+#[allow(clippy::too_many_arguments)]
 pub async fn run_link_probed<T, O, Fut, H>(
     mut open: O,
     config: LinkConfig,
@@ -334,6 +510,7 @@ pub async fn run_link_probed<T, O, Fut, H>(
     mut shutdown: tokio::sync::watch::Receiver<bool>,
     recorder: Option<RecorderHandle>,
     probe: std::sync::Arc<LinkProbe>,
+    mut watch: Option<PathWatch>,
 ) -> LinkReport
 where
     T: Transport,
@@ -347,15 +524,26 @@ where
     let mut core = LinkCore::new(config, recorder);
     let mut first = true;
     let mut last_publish = 0u64;
+    let mut queue = TxQueue::default();
     'outer: while !*shutdown.borrow() {
         if !first {
             let delay = backoff.next_delay_ms();
             let until = tokio::time::Instant::now() + Duration::from_millis(delay);
-            // keep ticking while waiting: a rig that is away is not a hung daemon
+            if let Some(w) = watch.as_mut() {
+                w.mark();
+            }
+            // keep ticking while waiting: a rig that is away is not a hung daemon; and a
+            // device node that appears ends the wait (a replugged rig is back within ms)
             loop {
                 tokio::select! {
                     _ = tokio::time::sleep_until(until) => break,
-                    _ = tokio::time::sleep(Duration::from_millis(5)) => { probe.ticks.fetch_add(1, Relaxed); }
+                    _ = tokio::time::sleep(Duration::from_millis(5)) => {
+                        probe.ticks.fetch_add(1, Relaxed);
+                        if watch.as_mut().is_some_and(|w| w.changed()) {
+                            tracing::info!("the rig's device node appeared: opening it now");
+                            break;
+                        }
+                    }
                     _ = shutdown.changed() => break 'outer,
                 }
             }
@@ -365,7 +553,7 @@ where
         let mut t = match open().await {
             Ok(t) => t,
             Err(e) => {
-                tracing::warn!("rig link: cannot open: {e}; retrying");
+                tracing::warn!(error = %e, "rig link: cannot open: {e}; retrying");
                 if let Ok(mut d) = probe.describe.lock() {
                     *d = format!("waiting for the rig ({e})");
                 }
@@ -373,13 +561,14 @@ where
             }
         };
         backoff.reset();
-        tracing::info!("rig link open on {}", t.describe());
+        tracing::info!(link = %t.describe(), "rig link open on {}", t.describe());
         if let Ok(mut d) = probe.describe.lock() {
             *d = t.describe();
         }
         let mut buf = [0u8; 4096];
-        let mut pending: Vec<Vec<u8>> = Vec::with_capacity(8);
         let mut last_tick = now_us();
+        // when the runner first saw bytes waiting at a moment the link was due to turn stale
+        let mut deferred_since: Option<u64> = None;
         loop {
             let now = now_us();
             probe.ticks.fetch_add(1, Relaxed);
@@ -395,42 +584,57 @@ where
                 probe.publish(&core);
                 last_publish = now;
             }
-            tokio::select! {
-                r = t.read(&mut buf) => {
+            // bytes first: a late wake-up must read what waits before it judges the device
+            let mut turn = tokio::select! {
+                biased;
+                _ = shutdown.changed() => Turn::Stop,
+                r = t.read(&mut buf) => Turn::Read(r),
+                _ = tokio::time::sleep(Duration::from_millis(5)) => Turn::Tick,
+            };
+            if matches!(turn, Turn::Tick) && core.supervisor.stale_due(now_us()) && t.pending() > 0 {
+                // the device spoke; this task was late. Read it (a bounded number of times:
+                // bytes that never make a valid frame do not keep a link up)
+                let since = *deferred_since.get_or_insert(now_us());
+                if now_us().saturating_sub(since) < core.supervisor.config.stale_after_us {
+                    if let Ok(r) = tokio::time::timeout(Duration::from_millis(1), t.read(&mut buf)).await {
+                        turn = Turn::Read(r);
+                    }
+                }
+            }
+            match turn {
+                Turn::Read(r) => {
                     let n = match r {
                         Ok(0) | Err(_) => {
-                            tracing::warn!("rig link on {} lost; reconnecting", t.describe());
+                            tracing::warn!(link = %t.describe(), "rig link on {} lost; reconnecting", t.describe());
                             core.reset();
                             break;
                         }
                         Ok(n) => n,
                     };
-                    pending.clear();
-                    core.on_bytes(now_us(), &buf[..n], &mut on_frame, &now_us, |w| { pending.push(w.to_vec()); true });
+                    deferred_since = None;
+                    queue.clear();
+                    core.on_bytes(now_us(), &buf[..n], &mut on_frame, &now_us, |w| queue.push(w));
                     // a device that stops taking bytes must not stall the haptic path: after
                     // WRITE_TIMEOUT the link counts as lost
-                    let mut failed = false;
-                    for w in &pending {
-                        if !matches!(tokio::time::timeout(WRITE_TIMEOUT, t.write_frame(w)).await, Ok(Ok(()))) {
-                            failed = true;
-                            break;
-                        }
-                    }
-                    if failed {
-                        tracing::warn!("rig link on {}: the device stopped taking bytes; reconnecting", t.describe());
+                    if !flush(&mut t, &queue).await {
+                        tracing::warn!(link = %t.describe(), "rig link on {}: the device stopped taking bytes; reconnecting", t.describe());
                         core.reset();
                         break;
                     }
                 }
-                _ = tokio::time::sleep(Duration::from_millis(5)) => {
-                    if let Some(w) = core.tick(now_us()) {
-                        let _ = tokio::time::timeout(WRITE_TIMEOUT, t.write_frame(&w)).await;
+                Turn::Tick => {
+                    let now = now_us();
+                    queue.clear();
+                    if let Some(w) = core.tick(now) {
+                        queue.push(&w);
                     }
+                    core.housekeeping(now, |w| queue.push(w));
+                    let _ = flush(&mut t, &queue).await;
                 }
-                _ = shutdown.changed() => {
+                Turn::Stop => {
                     if let Some(w) = core.zero_force_frame(now_us()) {
                         let _ = tokio::time::timeout(WRITE_TIMEOUT, t.write_frame(&w)).await;
-                        tracing::info!("rig link on {}: zero force commanded; closing", t.describe());
+                        tracing::info!(link = %t.describe(), "rig link on {}: zero force commanded; closing", t.describe());
                     }
                     break 'outer;
                 }
@@ -442,5 +646,7 @@ where
     LinkReport {
         counters: core.supervisor.counters,
         host_latency: core.host_latency,
+        time_round_trip: core.time_round_trip,
+        clock_offset_us: core.clock_offset_us,
     }
 }

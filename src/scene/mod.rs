@@ -163,6 +163,8 @@ struct Clock<'a> {
     started: Instant,
     at: Instant,
     index: usize,
+    /// A tracing span per stage (`bake_stage{stage=…}`), so a log line says where it was.
+    span: Option<tracing::span::EnteredSpan>,
 }
 
 impl<'a> Clock<'a> {
@@ -175,6 +177,7 @@ impl<'a> Clock<'a> {
             started: now,
             at: now,
             index: 0,
+            span: Some(tracing::info_span!("bake_stage", stage = STAGES[0]).entered()),
         }
     }
     /// Close the current stage (which must be `name`) and open the next.
@@ -182,10 +185,12 @@ impl<'a> Clock<'a> {
         debug_assert_eq!(STAGES[self.index], name);
         let ms = self.at.elapsed().as_secs_f64() * 1e3;
         self.stats.push((name.to_string(), ms));
+        self.span = None;
         self.progress.done(self.index, name, ms);
         self.index += 1;
         if let Some(next) = STAGES.get(self.index) {
             self.progress.stage(self.index, next);
+            self.span = Some(tracing::info_span!("bake_stage", stage = *next).entered());
         }
         self.at = Instant::now();
     }

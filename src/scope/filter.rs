@@ -5,7 +5,7 @@
 //! The trade of jitter removed against lag added is measured by `examples/filter_report.rs`
 //! (docs/PERFORMANCE.md).
 
-use crate::rig::calibration::ScopeInput;
+use super::ScopeInput;
 use serde::{Deserialize, Serialize};
 
 /// Filter settings; `min_cutoff_hz` sets the smoothing at rest, `beta` how fast the cut-off

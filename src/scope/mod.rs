@@ -13,7 +13,16 @@
 pub mod filter;
 pub mod frames;
 
-use crate::rig::calibration::ScopeInput;
+/// What the scope model receives: the rig's reading in physical units (the calibration in
+/// `rig::calibration` makes it from encoder counts; replays and tests make it directly).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct ScopeInput {
+    pub insertion_mm: f64,
+    pub roll_rad: f64,
+    pub bend_ud_rad: f64,
+    pub bend_lr_rad: f64,
+    pub buttons: u16,
+}
 use crate::scene::centerline::{Centerline, bspline};
 use glam::{DAffine3, DMat3, DQuat, DVec3};
 use serde::{Deserialize, Serialize};

@@ -46,7 +46,8 @@ pub struct RigSection {
     /// Serial device (`/dev/endobridge-rig` with the shipped udev rule).
     pub device: String,
     pub baud: u32,
-    /// UDP: local address to bind and the rig's address.
+    /// UDP: local address to bind (loopback unless an interface's address is named: a rig on
+    /// a network should use the authenticated mode) and the rig's address.
     pub udp_bind: String,
     pub udp_peer: String,
     /// CAN interface.
@@ -59,9 +60,14 @@ pub struct RigSection {
     /// No valid frame for this long and force goes to zero.
     pub stale_after_ms: u64,
     pub sample_rate_hz: u16,
-    /// Reconnect backoff.
+    /// Reconnect backoff (10 ms to 60 s; a serial rig's device node that reappears is
+    /// opened at once, whatever the backoff).
     pub reconnect_initial_ms: u64,
     pub reconnect_max_ms: u64,
+    /// SCHED_FIFO priority of the rig thread (1-99; 0: normal scheduling). Refused without
+    /// the right (`LimitRTPRIO=` in the unit, `ulimit -r`): logged once, and it runs at
+    /// normal priority.
+    pub realtime_priority: u8,
 }
 
 impl Default for RigSection {
@@ -70,7 +76,7 @@ impl Default for RigSection {
             transport: TransportKind::Serial,
             device: "/dev/endobridge-rig".into(),
             baud: 921_600,
-            udp_bind: "0.0.0.0:9000".into(),
+            udp_bind: "127.0.0.1:9000".into(),
             udp_peer: "127.0.0.1:9001".into(),
             can: "can0".into(),
             hid_vendor: 0x1209,
@@ -80,6 +86,7 @@ impl Default for RigSection {
             sample_rate_hz: 1000,
             reconnect_initial_ms: 50,
             reconnect_max_ms: 2000,
+            realtime_priority: 50,
         }
     }
 }
@@ -104,7 +111,7 @@ impl Default for ContactSection {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct ServiceSection {
-    /// Rate of the frame loop (the renderer's, a stub until it exists).
+    /// Rate of the frame loop (headless renders; a window presents at the display's rate).
     pub frame_hz: f64,
     /// Record every run as an MCAP session here (one file per start).
     pub record_dir: Option<String>,
@@ -208,6 +215,32 @@ impl DaemonConfig {
         }
         if r.baud == 0 {
             return Err(invalid("[rig] baud must be positive".into()));
+        }
+        // a backoff of 0 retried every millisecond with the rig away: a log flood, and a
+        // watchdog starved
+        if !(10..=60_000).contains(&r.reconnect_initial_ms) {
+            return Err(invalid(format!(
+                "[rig] reconnect_initial_ms = {} must be between 10 and 60000",
+                r.reconnect_initial_ms
+            )));
+        }
+        if !(r.reconnect_initial_ms..=600_000).contains(&r.reconnect_max_ms) {
+            return Err(invalid(format!(
+                "[rig] reconnect_max_ms = {} must be between reconnect_initial_ms ({}) and 600000",
+                r.reconnect_max_ms, r.reconnect_initial_ms
+            )));
+        }
+        if r.transport == TransportKind::Serial && r.device.trim().is_empty() {
+            return Err(invalid(
+                "[rig] device = \"\": name the rig's serial device (e.g. /dev/endobridge-rig)"
+                    .into(),
+            ));
+        }
+        if r.realtime_priority > 99 {
+            return Err(invalid(format!(
+                "[rig] realtime_priority = {} must be 0 (off) or 1 to 99",
+                r.realtime_priority
+            )));
         }
         if r.transport == TransportKind::Udp {
             for (k, v) in [("udp_bind", &r.udp_bind), ("udp_peer", &r.udp_peer)] {

@@ -30,7 +30,7 @@ pub struct HapticStats {
     pub touches: u64,
     /// Samples answered with force inhibited (link starting or stale, or a rig fault).
     pub inhibited: u64,
-    /// Samples whose status reported an emergency stop or motor fault.
+    /// Samples whose status reported an emergency stop, a motor fault or an encoder fault.
     pub rig_faults: u64,
     pub max_force_n: f64,
     pub max_depth_mm: f64,
@@ -85,7 +85,9 @@ impl HapticPath {
         let input = self.filter.apply(device_us, raw);
         let pose = self.scope.pose(&input);
         let contact = self.probe.contact(&pose);
-        let fault = s.status & (status::EMERGENCY_STOP | status::MOTOR_FAULT) != 0;
+        // a broken encoder means a wrong pose: no force on it (SPEC.md §4.3, 1.1)
+        let fault =
+            s.status & (status::ENCODER_FAULT | status::EMERGENCY_STOP | status::MOTOR_FAULT) != 0;
         let allowed = link_allows_force && !fault;
         let force_n = self.force.force_n(device_us, contact.depth_mm, allowed);
         let st = &mut self.stats;
@@ -235,12 +237,12 @@ mod tests {
             contact_flags::IN_CONTACT | contact_flags::FORCE_INHIBITED
         );
         assert!(c.depth_um > 0, "the contact is still reported");
-        for st in [status::EMERGENCY_STOP, status::MOTOR_FAULT] {
+        for st in [status::EMERGENCY_STOP, status::MOTOR_FAULT, status::ENCODER_FAULT] {
             let (c, _) = h.sample(901, 900_000, &sample(700, st), true);
             assert_eq!(c.force_mn, 0);
             assert!(c.flags & contact_flags::FORCE_INHIBITED != 0);
         }
-        assert_eq!(h.stats.rig_faults, 2);
+        assert_eq!(h.stats.rig_faults, 3);
         // and back: from zero, up the ramp again
         let (c, _) = h.sample(902, 1_000_000, &sample(700, 0), true);
         assert_eq!(c.force_mn, 0);

@@ -3,11 +3,13 @@
 //! notify protocol, metrics, and a graceful stop. Everything here is IO and wiring; what it
 //! computes lives in the pure modules.
 //!
-//! Threads: one tokio worker runs the rig task (decode → kinematics → contact → encode →
-//! write, no await in between but the write); the frame loop owns one OS thread and reads the
-//! newest [`haptic::FramePose`] from a `watch` channel. Without the renderer (the renderer
-//! issue) the frame loop is a stub that consumes poses and builds the tube curve the
-//! renderer will sweep.
+//! Threads: the rig link has its own OS thread and single-threaded tokio runtime, at
+//! SCHED_FIFO where the system grants it ([`spawn_link`]): decode → kinematics → contact →
+//! encode → write, no await in between but the write, never queued behind anything else. The
+//! frame loop owns one OS thread and reads the newest [`haptic::FramePose`] from a `watch`
+//! channel; it renders headless, presents in a window (the `window` feature), or, without a
+//! renderer, only consumes the poses. The main thread runs signals, the watchdog, STATUS= and
+//! the metrics. The recorder writes on its own thread behind a bounded queue.
 
 pub mod config;
 pub mod haptic;
@@ -20,12 +22,12 @@ use crate::contact::{Probe, Wall};
 use crate::rig::calibration::Calibration;
 use crate::rig::link::{Backoff, LinkConfig};
 use crate::rig::transport::{
-    LinkProbe, LinkReport, SerialTransport, UdpTransport, run_link_probed,
+    LinkProbe, LinkReport, PathWatch, SerialTransport, UdpTransport, run_link_probed,
 };
 use crate::scene::{self, BakedScene, cache};
 use crate::scope::Endoscope;
 use config::{DaemonConfig, TransportKind};
-use endobridge_sim::LatencyHistogram;
+use endobridge_stats::LatencyHistogram;
 use haptic::{FramePose, HapticPath, HapticStats};
 use notify::Notifier;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering::Relaxed};
@@ -48,10 +50,19 @@ pub enum ServiceError {
     Other(String),
 }
 
-/// Start logging: to journald when systemd connected our output to it, else to stderr.
+/// Start logging: to journald when systemd connected our output to it (the fields, such as
+/// `seq` or `stale_after_ms`, become journal fields), to stderr otherwise. `RUST_LOG`
+/// (e.g. `RUST_LOG=endobridge::rig=debug`) filters; without it, `level` and above.
 pub fn init_logs(level: tracing::Level) {
     use tracing_subscriber::prelude::*;
-    let filter = tracing_subscriber::filter::LevelFilter::from_level(level);
+    let filter = match std::env::var("RUST_LOG") {
+        Ok(v) if !v.trim().is_empty() => tracing_subscriber::EnvFilter::try_new(&v)
+            .unwrap_or_else(|e| {
+                eprintln!("RUST_LOG={v:?}: {e}; logging at {level}");
+                tracing_subscriber::EnvFilter::new(level.as_str())
+            }),
+        _ => tracing_subscriber::EnvFilter::new(level.as_str()),
+    };
     if std::env::var_os("JOURNAL_STREAM").is_some()
         && let Ok(j) = tracing_journald::layer()
     {
@@ -64,7 +75,7 @@ pub fn init_logs(level: tracing::Level) {
     let _ = tracing_subscriber::fmt()
         .with_writer(std::io::stderr)
         .with_target(false)
-        .with_max_level(filter)
+        .with_env_filter(filter)
         .try_init();
 }
 
@@ -200,6 +211,17 @@ pub fn metrics_lines(
         ),
         format!("metrics: host latency {}", link.host_latency.summary()),
         format!(
+            "metrics: rig clock {}; time round trip {}; {} duplicates or older (not answered), {} HelloRequests, {} Errors sent",
+            match link.clock_offset_us {
+                Some(o) => format!("offset {o} µs (device − host)"),
+                None => "offset unknown (no TimePong yet)".into(),
+            },
+            link.time_round_trip.summary().replace("answers", "pongs"),
+            c.duplicates,
+            c.hello_requests,
+            c.errors_sent
+        ),
+        format!(
             "metrics: contacts {} samples in contact ({} touches), deepest {:.2} mm, strongest {:.2} N, {} answers with force inhibited, {} rig faults",
             h.in_contact, h.touches, h.max_depth_mm, h.max_force_n, h.inhibited, h.rig_faults
         ),
@@ -256,59 +278,122 @@ pub struct LinkParts<H> {
     pub probe: Arc<LinkProbe>,
 }
 
-/// Spawn the rig link task on the transport `rig` names (`device` overrides the serial
-/// device): the daemon's and `endobridge rig`'s one way to open a rig.
+/// The rig link's own OS thread (its own single-threaded tokio runtime, SCHED_FIFO where the
+/// system grants it): the haptic path is never queued behind the frame loop, the signal and
+/// watchdog loop, the recorder or the logger.
+pub struct RigThread {
+    pub join: std::thread::JoinHandle<LinkReport>,
+    /// Resolves (with an error if the thread panicked) when the link task ends.
+    pub done: tokio::sync::oneshot::Receiver<()>,
+}
+
+impl RigThread {
+    /// Wait for the thread: its report, or why there is none.
+    pub fn finish(self) -> Result<LinkReport, ServiceError> {
+        self.join
+            .join()
+            .map_err(|_| ServiceError::Other("the rig thread panicked".into()))
+    }
+}
+
+/// Ask for SCHED_FIFO at `priority` for the calling thread; one log line either way.
+fn request_realtime(priority: u8) {
+    if priority == 0 {
+        tracing::info!("rig thread at normal priority ([rig] realtime_priority = 0)");
+        return;
+    }
+    let param = libc::sched_param {
+        sched_priority: priority as libc::c_int,
+    };
+    // SAFETY: pthread_self() is the calling thread; param lives on this frame
+    let r = unsafe { libc::pthread_setschedparam(libc::pthread_self(), libc::SCHED_FIFO, &param) };
+    if r == 0 {
+        tracing::info!(priority, "rig thread runs at real-time priority (SCHED_FIFO {priority})");
+    } else {
+        let e = std::io::Error::from_raw_os_error(r);
+        tracing::warn!(
+            priority,
+            "rig thread: real-time priority {priority} refused ({e}); it runs at normal priority \
+             (grant it with LimitRTPRIO={priority} in the unit, or `ulimit -r {priority}`)"
+        );
+    }
+}
+
+/// Start the rig link on its own thread on the transport `rig` names (`device` overrides the
+/// serial device): the daemon's and `endobridge rig`'s one way to open a rig.
 pub fn spawn_link<H>(
-    rt: &tokio::runtime::Runtime,
     rig: &config::RigSection,
     device: Option<String>,
     p: LinkParts<H>,
-) -> Result<tokio::task::JoinHandle<LinkReport>, ServiceError>
+) -> Result<RigThread, ServiceError>
 where
     H: FnMut(crate::rig::transport::FrameContext) -> Option<endobridge_protocol::Message>
         + Send
         + 'static,
 {
-    // one spawn per transport type (the trait's futures are Send only per concrete type)
-    macro_rules! spawn {
-        ($open:expr) => {
-            rt.spawn(run_link_probed(
-                $open, p.config, p.backoff, p.answer, p.stop, p.recorder, p.probe,
-            ))
-        };
-    }
     let addr = |k: &str, v: &str| -> Result<std::net::SocketAddr, ServiceError> {
         v.parse()
             .map_err(|e| ServiceError::Other(format!("[rig] {k} = {v:?}: {e} (want ip:port)")))
     };
-    Ok(match rig.transport {
-        TransportKind::Serial => {
-            let path = device.unwrap_or_else(|| rig.device.clone());
-            let baud = rig.baud;
-            spawn!(move || {
-                let p = path.clone();
-                async move { SerialTransport::open(&p, baud) }
-            })
-        }
-        TransportKind::Udp => {
-            let (bind, peer) = (
-                addr("udp_bind", &rig.udp_bind)?,
-                addr("udp_peer", &rig.udp_peer)?,
-            );
-            spawn!(move || UdpTransport::connect(bind, peer))
-        }
-        TransportKind::Hid => {
-            let (vid, pid) = (rig.hid_vendor, rig.hid_product);
-            spawn!(move || async move { crate::rig::hid::HidTransport::open(vid, pid) })
-        }
-        TransportKind::Can => {
-            let iface = rig.can.clone();
-            spawn!(move || {
-                let i = iface.clone();
-                async move { crate::rig::can::CanTransport::open(&i) }
-            })
-        }
-    })
+    let udp = match rig.transport {
+        TransportKind::Udp => Some((addr("udp_bind", &rig.udp_bind)?, addr("udp_peer", &rig.udp_peer)?)),
+        _ => None,
+    };
+    let rig = rig.clone();
+    let (done_tx, done) = tokio::sync::oneshot::channel();
+    let rt = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .map_err(|e| ServiceError::Other(format!("tokio runtime: {e}")))?;
+    let join = std::thread::Builder::new()
+        .name("endobridge-rig".into())
+        .spawn(move || {
+            request_realtime(rig.realtime_priority);
+            // one block per transport type (the trait's futures differ per concrete type)
+            macro_rules! run {
+                ($open:expr, $watch:expr) => {
+                    rt.block_on(run_link_probed(
+                        $open, p.config, p.backoff, p.answer, p.stop, p.recorder, p.probe, $watch,
+                    ))
+                };
+            }
+            let report = match rig.transport {
+                TransportKind::Serial => {
+                    let path = device.unwrap_or_else(|| rig.device.clone());
+                    let baud = rig.baud;
+                    let watch = Some(PathWatch::new(&path));
+                    run!(
+                        move || {
+                            let p = path.clone();
+                            async move { SerialTransport::open(&p, baud) }
+                        },
+                        watch
+                    )
+                }
+                TransportKind::Udp => {
+                    let (bind, peer) = udp.expect("checked above");
+                    run!(move || UdpTransport::connect(bind, peer), None)
+                }
+                TransportKind::Hid => {
+                    let (vid, pid) = (rig.hid_vendor, rig.hid_product);
+                    run!(move || async move { crate::rig::hid::HidTransport::open(vid, pid) }, None)
+                }
+                TransportKind::Can => {
+                    let iface = rig.can.clone();
+                    run!(
+                        move || {
+                            let i = iface.clone();
+                            async move { crate::rig::can::CanTransport::open(&i) }
+                        },
+                        None
+                    )
+                }
+            };
+            let _ = done_tx.send(());
+            report
+        })
+        .map_err(|e| ServiceError::Other(format!("rig thread: {e}")))?;
+    Ok(RigThread { join, done })
 }
 
 /// What the frame loop measured.
@@ -459,6 +544,12 @@ fn window_loop(
 pub fn run(cfg: &DaemonConfig, opts: &RunOptions) -> Result<RunReport, ServiceError> {
     let started = Instant::now();
     let notifier = Notifier::from_env();
+    // what cannot work is said before the scene is loaded, naming the key
+    if let Some(d) = &cfg.file.service.record_dir
+        && let Some(Err(e)) = record_dir_problem(&cfg.resolve(d))
+    {
+        return Err(ServiceError::Other(e));
+    }
     notifier.status("loading the scene");
     let calibration = calibration_of(cfg)?;
     let (baked, how) = load_scene(cfg, &notifier)?;
@@ -534,7 +625,10 @@ pub fn run(cfg: &DaemonConfig, opts: &RunOptions) -> Result<RunReport, ServiceEr
         Some(dir) => {
             let dir = cfg.resolve(dir);
             std::fs::create_dir_all(&dir).map_err(|e| {
-                ServiceError::Other(format!("{}: cannot create: {e}", dir.display()))
+                ServiceError::Other(format!(
+                    "[service] record_dir = {}: cannot create: {e}",
+                    dir.display()
+                ))
             })?;
             let stamp = std::time::SystemTime::now()
                 .duration_since(std::time::UNIX_EPOCH)
@@ -576,9 +670,8 @@ pub fn run(cfg: &DaemonConfig, opts: &RunOptions) -> Result<RunReport, ServiceEr
         reply
     };
 
-    let rt = tokio::runtime::Builder::new_multi_thread()
-        .worker_threads(1)
-        .thread_name("endobridge-rig")
+    // signals, the watchdog and STATUS= on the main thread; the rig on its own
+    let rt = tokio::runtime::Builder::new_current_thread()
         .enable_all()
         .build()
         .map_err(|e| ServiceError::Other(format!("tokio runtime: {e}")))?;
@@ -586,7 +679,6 @@ pub fn run(cfg: &DaemonConfig, opts: &RunOptions) -> Result<RunReport, ServiceEr
     let probe = Arc::new(LinkProbe::default());
     let p2 = probe.clone();
     let link = spawn_link(
-        &rt,
         rig,
         opts.device.clone(),
         LinkParts {
@@ -683,7 +775,7 @@ pub fn run(cfg: &DaemonConfig, opts: &RunOptions) -> Result<RunReport, ServiceEr
             uptime,
         )
     };
-    let mut link = link;
+    let RigThread { join: link_thread, done: mut link_done } = link;
     let link_died = rt.block_on(async {
         use tokio::signal::unix::{SignalKind, signal};
         let (Ok(mut term), Ok(mut int), Ok(mut usr1)) = (
@@ -692,7 +784,7 @@ pub fn run(cfg: &DaemonConfig, opts: &RunOptions) -> Result<RunReport, ServiceEr
             signal(SignalKind::user_defined1()),
         ) else {
             tracing::error!("cannot install signal handlers; stopping");
-            return None;
+            return false;
         };
         // the watchdog is fed only while both loops move; STATUS= is refreshed with it
         let beat = watchdog.map(|w| w / 2).unwrap_or(Duration::from_secs(1)).min(Duration::from_secs(1));
@@ -700,7 +792,7 @@ pub fn run(cfg: &DaemonConfig, opts: &RunOptions) -> Result<RunReport, ServiceEr
         let mut tick = tokio::time::interval_at(tokio::time::Instant::now() + beat, beat);
         let mut liveness = Liveness::default();
         liveness.check(probe.ticks.load(Relaxed), frames.load(Relaxed));
-        let mut link_died: Option<Result<LinkReport, tokio::task::JoinError>> = None;
+        let mut link_died = false;
         let mut last_metrics = Instant::now();
         let mut last_samples = (0u64, Instant::now());
         loop {
@@ -714,10 +806,10 @@ pub fn run(cfg: &DaemonConfig, opts: &RunOptions) -> Result<RunReport, ServiceEr
                 _ = term.recv() => { tracing::info!("SIGTERM: stopping"); break; }
                 _ = int.recv() => { tracing::info!("SIGINT: stopping"); break; }
                 _ = until_deadline => break,
-                r = &mut link, if link_died.is_none() => {
-                    // the rig task ended on its own: only a panic does that
+                _ = &mut link_done => {
+                    // the rig thread ended on its own: only a panic does that
                     tracing::error!("the rig task stopped; stopping");
-                    link_died = Some(r);
+                    link_died = true;
                     break;
                 }
                 _ = usr1.recv() => {
@@ -749,16 +841,19 @@ pub fn run(cfg: &DaemonConfig, opts: &RunOptions) -> Result<RunReport, ServiceEr
     notifier.stopping();
     let _ = stop_tx.send(true);
     frame_stop.store(true, Relaxed);
-    if let Some(r) = link_died {
+    let link_report = RigThread {
+        join: link_thread,
+        done: tokio::sync::oneshot::channel().1,
+    }
+    .finish();
+    if link_died {
         let _ = frame_thread.join();
-        return Err(ServiceError::Other(match r {
+        return Err(ServiceError::Other(match link_report {
             Err(e) => format!("the rig task failed: {e}"),
             Ok(_) => "the rig task stopped on its own".into(),
         }));
     }
-    let link_report = rt
-        .block_on(link)
-        .map_err(|e| ServiceError::Other(format!("the rig task failed: {e}")))?;
+    let link_report = link_report?;
     let _ = frame_thread.join();
     let recorded = match recorder {
         Some((r, path)) => {
@@ -868,15 +963,50 @@ pub fn check_config(path: &std::path::Path) -> CheckReport {
         )),
     }
     if let Some(d) = &cfg.file.service.record_dir {
-        let d = cfg.resolve(d);
-        if !d.exists() {
-            r.warnings.push(format!(
-                "record_dir {}: does not exist; the daemon creates it",
-                d.display()
-            ));
+        match record_dir_problem(&cfg.resolve(d)) {
+            Some(Ok(w)) => r.warnings.push(w),
+            Some(Err(e)) => r.errors.push(e),
+            None => {}
         }
     }
     r
+}
+
+/// What is wrong with a `record_dir`: Err when the daemon cannot record there, Ok(warning)
+/// when it will create it, None when it is a directory.
+fn record_dir_problem(d: &std::path::Path) -> Option<Result<String, String>> {
+    match std::fs::metadata(d) {
+        Ok(m) if m.is_dir() => None,
+        Ok(_) => Some(Err(format!(
+            "[service] record_dir = {}: is a file, not a directory: name a directory to record into",
+            d.display()
+        ))),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
+            // the nearest existing ancestor must be a directory too
+            let mut up = d.parent();
+            while let Some(p) = up {
+                if let Ok(m) = std::fs::metadata(p) {
+                    if !m.is_dir() {
+                        return Some(Err(format!(
+                            "[service] record_dir = {}: {} is a file, so the directory cannot be created",
+                            d.display(),
+                            p.display()
+                        )));
+                    }
+                    break;
+                }
+                up = p.parent();
+            }
+            Some(Ok(format!(
+                "record_dir {}: does not exist; the daemon creates it",
+                d.display()
+            )))
+        }
+        Err(e) => Some(Err(format!(
+            "[service] record_dir = {}: {e}",
+            d.display()
+        ))),
+    }
 }
 
 #[cfg(test)]

@@ -7,7 +7,7 @@ use super::config::DaemonConfig;
 use super::{RunOptions, RunReport, ServiceError};
 use crate::render::sheet::{SheetFrame, contact_sheet};
 use endobridge_protocol::{Decoder, Message};
-use endobridge_sim::LatencyHistogram;
+use endobridge_stats::LatencyHistogram;
 use std::io::{Read, Write};
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};

@@ -1,5 +1,7 @@
-//! Latency of the host's answers, from the sequence number each Contact echoes: the time
-//! between sending a RigSample and receiving its Contact, summarised as p50/p99/max.
+//! endobridge-stats: latency histograms, shared by the daemon (host-side latency, TimePing
+//! round trips, motion to photon) and the rig simulator (the round trip of each RigSample to
+//! its Contact, from the sequence number the Contact echoes), summarised as p50/p99/max. A
+//! crate of its own so that the product does not depend on its test rig.
 
 /// Latencies in µs, in an HDR histogram: exact below 2048 µs, three significant digits
 /// above, up to an hour; bounded memory (a daemon answering 4000 samples a second for weeks
