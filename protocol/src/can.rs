@@ -25,13 +25,16 @@ pub fn segments(body: &[u8], chunk: usize) -> impl Iterator<Item = ([u8; MAX_FIE
 }
 
 /// Why segments were thrown away.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, thiserror::Error)]
 pub enum SegmentError {
     /// A continuation without a first segment, or out of order (a lost CAN frame).
+    #[error("segment out of order: the body in progress was dropped (a CAN frame was lost)")]
     OutOfOrder,
-    /// The header announces more than a body can hold.
+    /// The header announces more than a body can hold (len over 240: SPEC.md §6).
+    #[error("the header announces a payload over {MAX_PAYLOAD} bytes: body dropped")]
     TooLong,
     /// The body was complete but did not decode.
+    #[error("{0}")]
     Frame(DecodeError),
 }
 

@@ -5,8 +5,10 @@
 //! In the data flow this is the first and the last step of the haptic path: rig bytes go
 //! through [`Decoder`] into [`Frame`]s; [`encode`] turns the answer back into bytes.
 //!
-//! Framing: `COBS(header | payload | CRC-32C) 0x00`. COBS is the `cobs` crate and CRC-32C
-//! (Castagnoli, check value 0xE3069283) the `crc` crate.
+//! Framing: `COBS(header | payload | CRC-32C) 0x00`. COBS is the `cobs` crate (it writes
+//! Cheshire & Baker's encoding: nothing after a final 0xFF block, which SPEC.md §2 requires)
+//! and CRC-32C (Castagnoli, check value 0xE3069283) the `crc` crate. Sequence numbers are
+//! classified by [`sequence_step`] (SPEC.md §3.1).
 #![no_std]
 
 pub mod can;
@@ -83,76 +85,40 @@ pub struct Frame {
 }
 
 /// Why a frame was refused. Every variant is survivable: the decoder resynchronises at the
-/// next delimiter.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+/// next delimiter, and the link counts the discard (SPEC.md §2, "Receiving").
+#[derive(Clone, Copy, Debug, PartialEq, Eq, thiserror::Error)]
 pub enum DecodeError {
-    /// More than [`MAX_FRAME`] bytes without a delimiter (garbage or a lost delimiter).
+    /// More than [`MAX_COBS`] bytes without a delimiter (garbage or a lost delimiter).
+    #[error("more than {MAX_COBS} bytes without a delimiter (a frame is at most {MAX_FRAME} with it)")]
     Overlong,
     /// Not valid COBS.
+    #[error("invalid COBS encoding")]
     Cobs,
     /// Shorter than a header and a CRC.
+    #[error("frame of {len} bytes is shorter than a header and CRC")]
     Truncated { len: usize },
     /// The CRC does not match.
+    #[error("CRC mismatch: computed {expected:#010x}, frame says {found:#010x}")]
     Crc { expected: u32, found: u32 },
-    /// The header's length disagrees with the bytes received.
+    /// The header's length disagrees with the bytes received, or is over [`MAX_PAYLOAD`].
+    #[error("header declares {declared} payload bytes, frame has {actual} (at most {MAX_PAYLOAD})")]
     Length { declared: u16, actual: usize },
     /// Another protocol major version: answer with an `Error` saying what we speak.
+    #[error("protocol version {major}.{minor} is not supported: this side speaks {PROTOCOL_MAJOR}.x")]
     Version { major: u8, minor: u8 },
     /// A message id this version does not know.
+    #[error("unknown message id {id:#04x} (seq {seq})")]
     UnknownMessage { id: u8, seq: u16 },
     /// A field is out of its range (e.g. an Error text longer than its array).
+    #[error("malformed payload for message id {id:#04x}")]
     BadPayload { id: u8 },
 }
 
-impl core::fmt::Display for DecodeError {
-    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
-        match self {
-            Self::Overlong => write!(
-                f,
-                "more than {MAX_COBS} bytes without a delimiter (a frame is at most {MAX_FRAME} with it)"
-            ),
-            Self::Cobs => write!(f, "invalid COBS encoding"),
-            Self::Truncated { len } => {
-                write!(f, "frame of {len} bytes is shorter than a header and CRC")
-            }
-            Self::Crc { expected, found } => write!(
-                f,
-                "CRC mismatch: computed {expected:#010x}, frame says {found:#010x}"
-            ),
-            Self::Length { declared, actual } => write!(
-                f,
-                "header declares {declared} payload bytes, frame has {actual}"
-            ),
-            Self::Version { major, minor } => write!(
-                f,
-                "protocol version {major}.{minor} is not supported: this side speaks {PROTOCOL_MAJOR}.x"
-            ),
-            Self::UnknownMessage { id, seq } => {
-                write!(f, "unknown message id {id:#04x} (seq {seq})")
-            }
-            Self::BadPayload { id } => write!(f, "malformed payload for message id {id:#04x}"),
-        }
-    }
-}
-
-impl core::error::Error for DecodeError {}
-
-impl core::fmt::Display for EncodeError {
-    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
-        match self {
-            Self::BufferTooSmall { needed } => {
-                write!(f, "output buffer too small: {needed} bytes needed")
-            }
-        }
-    }
-}
-
-impl core::error::Error for EncodeError {}
-
 /// Why a frame could not be encoded.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, thiserror::Error)]
 pub enum EncodeError {
-    /// The output buffer is smaller than [`MAX_FRAME`] needs for this frame.
+    /// The output buffer is smaller than this frame needs ([`MAX_FRAME`] always suffices).
+    #[error("output buffer too small: {needed} bytes needed")]
     BufferTooSmall { needed: usize },
 }
 
@@ -345,11 +311,46 @@ impl Sequence {
     }
 }
 
+/// How a received sequence number relates to the previous one (SPEC.md §3.1), from
+/// d = (seq − prev) mod 65536.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum SeqStep {
+    /// d = 1.
+    InOrder,
+    /// 2 ≤ d ≤ 32768: `missing` = d − 1 numbers never arrived (lost, or discarded as
+    /// damaged); the receiver moves on to `seq`.
+    Gap { missing: u16 },
+    /// d = 0: the same number again.
+    Duplicate,
+    /// 32769 ≤ d ≤ 65535: an older frame (reordered or replayed); the receiver keeps `prev`.
+    Older,
+}
+
+impl SeqStep {
+    /// Whether the receiver's `prev` becomes `seq` (in order or after a gap).
+    pub fn advances(self) -> bool {
+        matches!(self, Self::InOrder | Self::Gap { .. })
+    }
+}
+
+/// Classify `seq` against the previous accepted sequence number (SPEC.md §3.1).
+pub fn sequence_step(prev: u16, seq: u16) -> SeqStep {
+    match seq.wrapping_sub(prev) {
+        0 => SeqStep::Duplicate,
+        1 => SeqStep::InOrder,
+        d @ 2..=0x8000 => SeqStep::Gap { missing: d - 1 },
+        _ => SeqStep::Older,
+    }
+}
+
 /// Frames missing between two received sequence numbers (0 for consecutive ones, wrap
-/// included; a repeat or an older frame counts as 0 missing).
+/// included; a repeat or an older frame counts as 0 missing). [`sequence_step`] tells the
+/// cases apart.
 pub fn sequence_gap(previous: u16, current: u16) -> u16 {
-    let d = current.wrapping_sub(previous);
-    if d == 0 || d > 0x8000 { 0 } else { d - 1 }
+    match sequence_step(previous, current) {
+        SeqStep::Gap { missing } => missing,
+        _ => 0,
+    }
 }
 
 #[cfg(test)]
@@ -369,5 +370,9 @@ mod tests {
         assert_eq!(sequence_gap(65534, 1), 2);
         assert_eq!(sequence_gap(10, 10), 0);
         assert_eq!(sequence_gap(10, 9), 0);
+        assert_eq!(sequence_step(0, 0x8000), SeqStep::Gap { missing: 0x7FFF });
+        assert_eq!(sequence_step(0, 0x8001), SeqStep::Older);
+        assert_eq!(sequence_step(0, 0xFFFF), SeqStep::Older);
+        assert!(!SeqStep::Older.advances() && SeqStep::Gap { missing: 1 }.advances());
     }
 }

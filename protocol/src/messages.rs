@@ -6,7 +6,7 @@ use crate::{DecodeError, MAX_PAYLOAD};
 
 pub const ID_HELLO: u8 = 0x01;
 pub const ID_HELLO_ACK: u8 = 0x02;
-/// Host → device (1.1): "send me your Hello" (SPEC.md §4.2a).
+/// Host → device (1.1): "send me your Hello" (SPEC.md §4.8).
 pub const ID_HELLO_REQUEST: u8 = 0x03;
 pub const ID_RIG_SAMPLE: u8 = 0x10;
 pub const ID_CONTACT: u8 = 0x20;
@@ -31,18 +31,22 @@ pub mod buttons {
     pub const SUCTION: u16 = 1 << 2;
 }
 
-/// Status bits of `RigSample`.
+/// Status bits of `RigSample`. While any of [`status::INHIBITS_FORCE`] is set the host answers
+/// with zero force and `FORCE_INHIBITED` (SPEC.md §4.3).
 pub mod status {
     pub const ENCODER_FAULT: u16 = 1 << 0;
     pub const MOTOR_FAULT: u16 = 1 << 1;
     pub const EMERGENCY_STOP: u16 = 1 << 2;
     pub const HOMED: u16 = 1 << 3;
+    /// Encoder fault (a wrong pose), motor fault, emergency stop.
+    pub const INHIBITS_FORCE: u16 = ENCODER_FAULT | MOTOR_FAULT | EMERGENCY_STOP;
 }
 
 /// Flag bits of `Contact`.
 pub mod contact_flags {
     pub const IN_CONTACT: u8 = 1 << 0;
-    /// The host commands zero force because the link was stale or is starting.
+    /// The host commands zero force on purpose (no handshake, stale link, a fault or
+    /// emergency-stop status bit, the host stopping: SPEC.md §4.4).
     pub const FORCE_INHIBITED: u8 = 1 << 1;
 }
 
@@ -65,7 +69,8 @@ pub struct Hello {
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
 pub struct HelloAck {
-    /// 0x00MMmmpp of the host software.
+    /// 0x00MMmmpp of the host *software* (informational: the protocol version is the
+    /// header's major and minor).
     pub host_version: u32,
     pub accepted_capabilities: u32,
     pub sample_rate_hz: u16,
@@ -118,7 +123,8 @@ pub struct TimePong {
 
 impl TimePong {
     /// Clock offset (device − host) and round trip, in µs, given the host's receive time
-    /// (NTP's formulas: offset = ((t1 − t0) + (t2 − t3)) / 2, delay = (t3 − t0) − (t2 − t1)).
+    /// (NTP's formulas: offset = ((t1 − t0) + (t2 − t3)) / 2 rounded toward zero, as C's
+    /// integer division does; round trip = (t3 − t0) − (t2 − t1); SPEC.md §4.6).
     pub fn offset_and_round_trip(&self, host_t3_us: u64) -> (i64, i64) {
         let (t0, t1, t2, t3) = (
             self.host_t0_us as i128,
@@ -240,7 +246,8 @@ impl Message {
         }
     }
 
-    /// Payload length in protocol 1.0 (HelloRequest: 1.1).
+    /// Payload length in protocol 1.0 (HelloRequest: 1.1). The encoder writes these lengths
+    /// (plus the text of an Error).
     pub fn len_v1_0(id: u8) -> Option<usize> {
         Some(match id {
             ID_HELLO => 16,

@@ -1,5 +1,6 @@
 //! Property tests of the codec: round trip, garbage never panics and the decoder always
-//! resynchronises, any split of the input decodes the same.
+//! resynchronises, any split of the input decodes the same, the framing limits (262 COBS
+//! bytes, len ≤ 240) hold whatever the content, and the sequence rule is one formula.
 
 use endobridge_protocol::*;
 use proptest::prelude::*;
@@ -129,6 +130,63 @@ proptest! {
             if let Ok(f) = r {
                 prop_assert_eq!(f.message, m, "corruption went undetected");
             }
+        }
+    }
+
+    #[test]
+    fn more_than_262_cobs_bytes_is_overlong_and_the_next_frame_decodes(
+        run in proptest::collection::vec(1u8..=255, 263..900),
+        m in message(),
+    ) {
+        let mut bytes = run.clone();
+        bytes.push(0);
+        bytes.extend(wire(3, 4, &m));
+        let got = decode_all(&bytes);
+        prop_assert_eq!(got.len(), 2);
+        prop_assert_eq!(got[0], Err(DecodeError::Overlong));
+        prop_assert_eq!(got[1].unwrap().message, m);
+    }
+
+    #[test]
+    fn at_most_262_cobs_bytes_is_never_overlong(run in proptest::collection::vec(1u8..=255, 1..=262)) {
+        let mut bytes = run.clone();
+        bytes.push(0);
+        let got = decode_all(&bytes);
+        prop_assert_eq!(got.len(), 1);
+        prop_assert!(got[0] != Err(DecodeError::Overlong));
+    }
+
+    #[test]
+    fn len_over_240_is_refused_even_with_a_valid_crc(len in 241usize..=300, fill in any::<u8>(), seq in any::<u16>()) {
+        // a body whose header, payload and CRC all agree: only the limit refuses it
+        let mut body = vec![fill; HEADER_LEN + len + 4];
+        body[..HEADER_LEN].copy_from_slice(&Header { major: 1, minor: 1, id: ID_RIG_SAMPLE, flags: 0, seq, len: len as u16, time_us: 9 }.to_bytes());
+        let crc = CRC.checksum(&body[..HEADER_LEN + len]);
+        body[HEADER_LEN + len..].copy_from_slice(&crc.to_le_bytes());
+        prop_assert!(matches!(decode_body(&body), Err(DecodeError::Length { .. })), "{:?}", decode_body(&body));
+    }
+
+    #[test]
+    fn cobs_never_writes_an_empty_block_after_a_final_ff_block(data in proptest::collection::vec(1u8..=255, 1..700)) {
+        // zero-free data of n bytes: ceil(n / 254) blocks, no trailing 0x01
+        let mut out = vec![0u8; cobs::max_encoding_length(data.len())];
+        let n = cobs::encode(&data, &mut out);
+        prop_assert_eq!(n, data.len() + data.len().div_ceil(254));
+    }
+
+    #[test]
+    fn sequence_rule_is_one_formula(prev in any::<u16>(), seq in any::<u16>()) {
+        let d = seq.wrapping_sub(prev);
+        let step = sequence_step(prev, seq);
+        match d {
+            0 => prop_assert_eq!(step, SeqStep::Duplicate),
+            1 => prop_assert_eq!(step, SeqStep::InOrder),
+            2..=32768 => prop_assert_eq!(step, SeqStep::Gap { missing: d - 1 }),
+            _ => prop_assert_eq!(step, SeqStep::Older),
+        }
+        // the missing count plus the frame itself is exactly the distance moved
+        if step.advances() {
+            prop_assert_eq!(prev.wrapping_add(sequence_gap(prev, seq)).wrapping_add(1), seq);
         }
     }
 }

@@ -1,21 +1,31 @@
-//! The golden vectors of SPEC.md §5 through the Rust decoder, byte by byte, and through the
-//! encoder where the vector is a valid frame of this minor (the encoder must reproduce the
-//! exact bytes).
+//! The golden vectors of SPEC.md §5 through the Rust codec: the wire vectors through the
+//! streaming decoder byte by byte and through the encoder where the vector is a valid frame of
+//! this minor (the encoder must reproduce the exact bytes); the bodies through `decode_body`;
+//! the COBS cases through the `cobs` crate the codec uses; the sequence and time-sync cases
+//! through `sequence_step` and `TimePong::offset_and_round_trip`.
 
 use endobridge_protocol::*;
 use serde_json::{Value, json};
 
-fn vectors() -> Vec<Value> {
+fn root() -> Value {
     let text = include_str!("../vectors/vectors.json");
-    let v: Value = serde_json::from_str(text).unwrap();
+    let v: Value = serde_json::from_str(text).expect("vectors.json is JSON");
     assert_eq!(v["crc32c_check"], "e3069283");
-    v["vectors"].as_array().unwrap().clone()
+    assert_eq!(v["spec"], "endobridge rig protocol 1.1");
+    v
+}
+
+fn section(name: &str) -> Vec<Value> {
+    root()[name]
+        .as_array()
+        .unwrap_or_else(|| panic!("vectors.json has no section {name}"))
+        .clone()
 }
 
 fn hex(s: &str) -> Vec<u8> {
     (0..s.len())
         .step_by(2)
-        .map(|i| u8::from_str_radix(&s[i..i + 2], 16).unwrap())
+        .map(|i| u8::from_str_radix(&s[i..i + 2], 16).expect("hex"))
         .collect()
 }
 
@@ -28,7 +38,7 @@ pub fn frame_json(f: &Frame) -> Value {
         ),
         Message::HelloAck(m) => (
             "HelloAck",
-            json!({"host_version": m.host_version, "accepted_capabilities": m.accepted_capabilities, "sample_rate_hz": m.sample_rate_hz}),
+            json!({"host_version": m.host_version, "accepted_capabilities": m.accepted_capabilities, "sample_rate_hz": m.sample_rate_hz, "stale_after_ms": m.stale_after_ms}),
         ),
         Message::HelloRequest => ("HelloRequest", json!({})),
         Message::RigSample(m) => (
@@ -48,9 +58,9 @@ pub fn frame_json(f: &Frame) -> Value {
         Message::Error(m) => ("Error", json!({"code": m.code, "text": m.text()})),
     };
     let mut v = json!({"type": kind, "seq": f.header.seq, "time_us": f.header.time_us, "minor": f.header.minor});
-    v.as_object_mut()
-        .unwrap()
-        .extend(fields.as_object().unwrap().clone());
+    if let (Some(v), Some(fields)) = (v.as_object_mut(), fields.as_object()) {
+        v.extend(fields.clone());
+    }
     json!({ "ok": v })
 }
 
@@ -58,6 +68,7 @@ fn matches(result: &Result<Frame, DecodeError>, expect: &Value) -> bool {
     match (result, expect.get("error").and_then(Value::as_str)) {
         (Ok(f), None) => frame_json(f) == *expect,
         (Err(e), Some(kind)) => match (e, kind) {
+            (DecodeError::Overlong, "overlong") => true,
             (DecodeError::Crc { .. }, "crc") => true,
             (DecodeError::Cobs, "cobs") => true,
             (
@@ -81,8 +92,8 @@ fn matches(result: &Result<Frame, DecodeError>, expect: &Value) -> bool {
 
 #[test]
 fn every_vector_decodes_as_the_spec_says() {
-    let all = vectors();
-    assert!(all.len() >= 20);
+    let all = section("vectors");
+    assert!(all.len() >= 30);
     for v in &all {
         let name = v["name"].as_str().unwrap();
         let bytes = hex(v["hex"].as_str().unwrap());
@@ -99,9 +110,25 @@ fn every_vector_decodes_as_the_spec_says() {
 }
 
 #[test]
+fn the_error_kinds_the_spec_lists_all_occur() {
+    let all = section("vectors");
+    for kind in [
+        "overlong", "cobs_or_crc", "crc", "truncated", "length", "version", "unknown",
+        "bad_payload",
+    ] {
+        assert!(
+            all.iter()
+                .flat_map(|v| v["results"].as_array().unwrap())
+                .any(|r| r["error"] == kind),
+            "no vector for {kind}"
+        );
+    }
+}
+
+#[test]
 fn encoder_reproduces_the_valid_vectors_byte_for_byte() {
-    let mut checked = 0;
-    for v in vectors() {
+    let mut checked = Vec::new();
+    for v in section("vectors") {
         let bytes = hex(v["hex"].as_str().unwrap());
         let mut d = Decoder::new();
         let mut frames = Vec::new();
@@ -126,19 +153,95 @@ fn encoder_reproduces_the_valid_vectors_byte_for_byte() {
         let mut out = [0u8; MAX_FRAME];
         let n = encode(f.header.seq, f.header.time_us, &f.message, &mut out).unwrap();
         assert_eq!(out[..n], bytes[..], "{}", v["name"]);
-        checked += 1;
+        checked.push(v["name"].as_str().unwrap().to_string());
     }
-    assert!(checked >= 8, "only {checked} vectors re-encoded");
+    for name in ["hello", "hello_ack", "hello_request", "contact_stale", "error"] {
+        assert!(checked.iter().any(|c| c == name), "{name} was not re-encoded: {checked:?}");
+    }
+    assert!(checked.len() >= 10, "only {checked:?} re-encoded");
+}
+
+#[test]
+fn bodies_decode_as_the_spec_says() {
+    let all = section("bodies");
+    assert!(all.len() >= 3);
+    for v in all {
+        let name = v["name"].as_str().unwrap();
+        let got = decode_body(&hex(v["hex"].as_str().unwrap()));
+        assert!(matches(&got, &v["result"]), "{name}: got {got:?}, want {}", v["result"]);
+    }
+}
+
+#[test]
+fn cobs_is_cheshire_and_baker() {
+    for v in section("cobs") {
+        let name = v["name"].as_str().unwrap();
+        let raw = hex(v["raw"].as_str().unwrap());
+        let want = hex(v["encoded"].as_str().unwrap());
+        let mut out = vec![0u8; cobs::max_encoding_length(raw.len())];
+        let n = cobs::encode(&raw, &mut out);
+        assert_eq!(out[..n], want[..], "{name}: encoding");
+        let also: Vec<Vec<u8>> = v["also_decodes"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|a| hex(a.as_str().unwrap()))
+            .collect();
+        for enc in std::iter::once(&want).chain(&also) {
+            let mut dec = vec![0u8; enc.len()];
+            let r = cobs::decode(enc, &mut dec).unwrap_or_else(|e| panic!("{name}: {e:?}"));
+            assert_eq!(dec[..r.frame_size()], raw[..], "{name}: decoding {enc:02x?}");
+        }
+    }
+}
+
+#[test]
+fn sequence_numbers_are_classified_as_the_spec_says() {
+    let all = section("sequence");
+    assert!(all.len() >= 8);
+    for v in all {
+        let (prev, seq) = (v["prev"].as_u64().unwrap() as u16, v["seq"].as_u64().unwrap() as u16);
+        let step = sequence_step(prev, seq);
+        let (kind, missing) = match step {
+            SeqStep::InOrder => ("in_order", 0),
+            SeqStep::Gap { missing } => ("gap", missing),
+            SeqStep::Duplicate => ("duplicate", 0),
+            SeqStep::Older => ("older", 0),
+        };
+        assert_eq!((kind, missing as u64), (v["kind"].as_str().unwrap(), v["missing"].as_u64().unwrap()), "{v}");
+        assert_eq!(sequence_gap(prev, seq), missing);
+    }
+}
+
+#[test]
+fn time_sync_offset_and_round_trip() {
+    for v in section("time_sync") {
+        let name = v["name"].as_str().unwrap();
+        let decode_one = |key: &str| {
+            let mut d = Decoder::new();
+            let mut got = Vec::new();
+            d.push_slice(&hex(v[key].as_str().unwrap()), |r| got.push(r));
+            assert_eq!(got.len(), 1, "{name}");
+            got[0].unwrap_or_else(|e| panic!("{name}: {e}"))
+        };
+        let Message::TimePing(ping) = decode_one("ping_hex").message else { panic!("{name}: not a ping") };
+        let Message::TimePong(pong) = decode_one("pong_hex").message else { panic!("{name}: not a pong") };
+        assert_eq!(pong.host_t0_us, ping.host_t0_us, "{name}: the pong echoes t0");
+        let (offset, rtt) = pong.offset_and_round_trip(v["host_t3_us"].as_u64().unwrap());
+        assert_eq!(offset, v["offset_us"].as_i64().unwrap(), "{name}: offset");
+        assert_eq!(rtt, v["round_trip_us"].as_i64().unwrap(), "{name}: round trip");
+    }
 }
 
 #[test]
 fn version_error_reads_for_a_person() {
     let e = DecodeError::Version { major: 2, minor: 0 };
-    let mut s = String::new();
-    use std::fmt::Write;
-    write!(s, "{e}").unwrap();
     assert_eq!(
-        s,
+        e.to_string(),
         "protocol version 2.0 is not supported: this side speaks 1.x"
+    );
+    assert_eq!(
+        DecodeError::Overlong.to_string(),
+        "more than 262 bytes without a delimiter (a frame is at most 263 with it)"
     );
 }

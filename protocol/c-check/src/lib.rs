@@ -1,9 +1,14 @@
 //! FFI to the C reference of the rig protocol (`protocol/c/`), for tests only: the C code is
-//! held to the same golden vectors as the Rust codec and checked against it both ways.
+//! held to the same golden vectors as the Rust codec and checked against it both ways. The
+//! `#[repr(C)]` types mirror `endobridge_protocol.h` field for field.
 
 use std::os::raw::c_int;
 
-pub const EBP_MAX_FRAME: usize = 260 + 260 / 254 + 2;
+/// `EBP_MAX_COBS`: most COBS bytes between two delimiters.
+pub const EBP_MAX_COBS: usize = 262;
+/// `EBP_MAX_FRAME`: the largest wire frame, delimiter included.
+pub const EBP_MAX_FRAME: usize = EBP_MAX_COBS + 1;
+pub const EBP_ERROR_TEXT_MAX: usize = 64;
 
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
@@ -25,13 +30,38 @@ pub const ERR_CRC: c_int = 3;
 pub const ERR_LENGTH: c_int = 4;
 pub const ERR_VERSION: c_int = 5;
 pub const ERR_OVERLONG: c_int = 6;
+pub const ERR_BAD_PAYLOAD: c_int = 7;
+
+/// `ebp_seq_step`.
+pub const SEQ_IN_ORDER: c_int = 0;
+pub const SEQ_GAP: c_int = 1;
+pub const SEQ_DUPLICATE: c_int = 2;
+pub const SEQ_OLDER: c_int = 3;
 
 #[repr(C)]
 pub struct Decoder {
-    raw: [u8; EBP_MAX_FRAME],
-    body: [u8; EBP_MAX_FRAME],
+    raw: [u8; EBP_MAX_COBS],
+    body: [u8; EBP_MAX_COBS],
     len: usize,
     overlong: c_int,
+}
+
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Hello {
+    pub device_id: u32,
+    pub firmware_version: u32,
+    pub capabilities: u32,
+    pub max_rate_hz: u16,
+}
+
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct HelloAck {
+    pub host_version: u32,
+    pub accepted_capabilities: u32,
+    pub sample_rate_hz: u16,
+    pub stale_after_ms: u16,
 }
 
 #[repr(C)]
@@ -55,8 +85,42 @@ pub struct Contact {
     pub force_mn: u32,
 }
 
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct TimePong {
+    pub host_t0_us: u64,
+    pub device_rx_us: u64,
+    pub device_tx_us: u64,
+}
+
+#[repr(C)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct ErrorMsg {
+    pub code: u16,
+    pub text_len: u8,
+    pub text: [u8; EBP_ERROR_TEXT_MAX],
+}
+
+impl Default for ErrorMsg {
+    fn default() -> Self {
+        Self {
+            code: 0,
+            text_len: 0,
+            text: [0; EBP_ERROR_TEXT_MAX],
+        }
+    }
+}
+
 unsafe extern "C" {
     pub fn ebp_crc32c(data: *const u8, len: usize) -> u32;
+    pub fn ebp_cobs_encode(input: *const u8, len: usize, out: *mut u8) -> usize;
+    pub fn ebp_cobs_decode(
+        input: *const u8,
+        len: usize,
+        out: *mut u8,
+        cap: usize,
+        out_len: *mut usize,
+    ) -> c_int;
     pub fn ebp_encode_frame(
         id: u8,
         seq: u16,
@@ -66,6 +130,13 @@ unsafe extern "C" {
         out: *mut u8,
         cap: usize,
     ) -> usize;
+    pub fn ebp_decode_body(
+        body: *const u8,
+        len: usize,
+        h: *mut Header,
+        payload: *mut *const u8,
+    ) -> c_int;
+    pub fn ebp_known_id(id: u8) -> c_int;
     pub fn ebp_decoder_init(d: *mut Decoder);
     pub fn ebp_decoder_push(
         d: *mut Decoder,
@@ -74,10 +145,24 @@ unsafe extern "C" {
         h: *mut Header,
         payload: *mut *const u8,
     ) -> c_int;
+    pub fn ebp_sequence_step(prev: u16, seq: u16, missing: *mut u16) -> c_int;
+    pub fn ebp_time_offset(t0: u64, t1: u64, t2: u64, t3: u64, offset: *mut i64, rtt: *mut i64);
+    pub fn ebp_pack_hello(m: *const Hello, out: *mut u8);
+    pub fn ebp_unpack_hello(p: *const u8, len: u16, m: *mut Hello);
+    pub fn ebp_pack_hello_ack(m: *const HelloAck, out: *mut u8);
+    pub fn ebp_unpack_hello_ack(p: *const u8, len: u16, m: *mut HelloAck);
     pub fn ebp_pack_rig_sample(s: *const RigSample, out: *mut u8);
     pub fn ebp_unpack_rig_sample(p: *const u8, len: u16, s: *mut RigSample);
     pub fn ebp_pack_contact(c: *const Contact, out: *mut u8);
     pub fn ebp_unpack_contact(p: *const u8, len: u16, c: *mut Contact);
+    pub fn ebp_pack_heartbeat(uptime_ms: u32, out: *mut u8);
+    pub fn ebp_unpack_heartbeat(p: *const u8, len: u16) -> u32;
+    pub fn ebp_pack_time_ping(host_t0_us: u64, out: *mut u8);
+    pub fn ebp_unpack_time_ping(p: *const u8, len: u16) -> u64;
+    pub fn ebp_pack_time_pong(m: *const TimePong, out: *mut u8);
+    pub fn ebp_unpack_time_pong(p: *const u8, len: u16, m: *mut TimePong);
+    pub fn ebp_pack_error(m: *const ErrorMsg, out: *mut u8) -> u16;
+    pub fn ebp_unpack_error(p: *const u8, len: u16, m: *mut ErrorMsg) -> c_int;
 }
 
 /// One decoded frame as the C decoder reports it.
@@ -87,24 +172,26 @@ pub enum CResult {
     Err(c_int),
 }
 
-/// Run bytes through the C streaming decoder.
-pub fn c_decode_all(bytes: &[u8]) -> Vec<CResult> {
-    let mut d: Box<Decoder> = Box::new(Decoder {
-        raw: [0; EBP_MAX_FRAME],
-        body: [0; EBP_MAX_FRAME],
+fn new_decoder() -> Box<Decoder> {
+    let mut d = Box::new(Decoder {
+        raw: [0; EBP_MAX_COBS],
+        body: [0; EBP_MAX_COBS],
         len: 0,
         overlong: 0,
     });
     unsafe { ebp_decoder_init(&mut *d) };
+    d
+}
+
+/// Run bytes through the C streaming decoder.
+pub fn c_decode_all(bytes: &[u8]) -> Vec<CResult> {
+    let mut d = new_decoder();
     let mut out = Vec::new();
     for &b in bytes {
         let (mut st, mut h, mut p) = (0, Header::default(), std::ptr::null());
         if unsafe { ebp_decoder_push(&mut *d, b, &mut st, &mut h, &mut p) } == 1 {
             out.push(if st == OK {
-                CResult::Ok(
-                    h,
-                    unsafe { std::slice::from_raw_parts(p, h.len as usize) }.to_vec(),
-                )
+                CResult::Ok(h, unsafe { std::slice::from_raw_parts(p, h.len as usize) }.to_vec())
             } else {
                 CResult::Err(st)
             });
@@ -113,9 +200,20 @@ pub fn c_decode_all(bytes: &[u8]) -> Vec<CResult> {
     out
 }
 
-/// Encode a frame with the C reference.
+/// Check one frame body with the C reference.
+pub fn c_decode_body(body: &[u8]) -> CResult {
+    let (mut h, mut p) = (Header::default(), std::ptr::null());
+    let st = unsafe { ebp_decode_body(body.as_ptr(), body.len(), &mut h, &mut p) };
+    if st == OK {
+        CResult::Ok(h, unsafe { std::slice::from_raw_parts(p, h.len as usize) }.to_vec())
+    } else {
+        CResult::Err(st)
+    }
+}
+
+/// Encode a frame with the C reference (empty when C refuses).
 pub fn c_encode(id: u8, seq: u16, time_us: u64, payload: &[u8]) -> Vec<u8> {
-    let mut out = vec![0u8; EBP_MAX_FRAME + 8];
+    let mut out = vec![0u8; EBP_MAX_FRAME];
     let n = unsafe {
         ebp_encode_frame(
             id,
@@ -129,4 +227,191 @@ pub fn c_encode(id: u8, seq: u16, time_us: u64, payload: &[u8]) -> Vec<u8> {
     };
     out.truncate(n);
     out
+}
+
+/// COBS with the C reference.
+pub fn c_cobs_encode(raw: &[u8]) -> Vec<u8> {
+    let mut out = vec![0u8; raw.len() + raw.len().div_ceil(254) + 1];
+    let n = unsafe { ebp_cobs_encode(raw.as_ptr(), raw.len(), out.as_mut_ptr()) };
+    out.truncate(n);
+    out
+}
+
+/// COBS decoding with the C reference (`None` for invalid COBS).
+pub fn c_cobs_decode(enc: &[u8]) -> Option<Vec<u8>> {
+    let mut out = vec![0u8; enc.len()];
+    let mut n = 0;
+    let r = unsafe { ebp_cobs_decode(enc.as_ptr(), enc.len(), out.as_mut_ptr(), out.len(), &mut n) };
+    (r == 0).then(|| {
+        out.truncate(n);
+        out
+    })
+}
+
+/// The payload of a message as the C reference packs it, from the Rust message (the test's
+/// way of asking "what would the firmware write for this?").
+pub fn c_pack(m: &endobridge_protocol::Message) -> Vec<u8> {
+    use endobridge_protocol::Message as M;
+    let mut out = vec![0u8; 4 + EBP_ERROR_TEXT_MAX];
+    let n = unsafe {
+        match m {
+            M::Hello(h) => {
+                let c = Hello {
+                    device_id: h.device_id,
+                    firmware_version: h.firmware_version,
+                    capabilities: h.capabilities,
+                    max_rate_hz: h.max_rate_hz,
+                };
+                ebp_pack_hello(&c, out.as_mut_ptr());
+                16
+            }
+            M::HelloAck(a) => {
+                let c = HelloAck {
+                    host_version: a.host_version,
+                    accepted_capabilities: a.accepted_capabilities,
+                    sample_rate_hz: a.sample_rate_hz,
+                    stale_after_ms: a.stale_after_ms,
+                };
+                ebp_pack_hello_ack(&c, out.as_mut_ptr());
+                12
+            }
+            M::HelloRequest => 0,
+            M::RigSample(s) => {
+                let c = RigSample {
+                    insertion_counts: s.insertion_counts,
+                    roll_counts: s.roll_counts,
+                    knob_ud_counts: s.knob_ud_counts,
+                    knob_lr_counts: s.knob_lr_counts,
+                    buttons: s.buttons,
+                    status: s.status,
+                };
+                ebp_pack_rig_sample(&c, out.as_mut_ptr());
+                20
+            }
+            M::Contact(k) => {
+                let c = Contact {
+                    answers_seq: k.answers_seq,
+                    flags: k.flags,
+                    depth_um: k.depth_um,
+                    normal_q15: k.normal_q15,
+                    force_mn: k.force_mn,
+                };
+                ebp_pack_contact(&c, out.as_mut_ptr());
+                20
+            }
+            M::Heartbeat(h) => {
+                ebp_pack_heartbeat(h.uptime_ms, out.as_mut_ptr());
+                4
+            }
+            M::TimePing(t) => {
+                ebp_pack_time_ping(t.host_t0_us, out.as_mut_ptr());
+                8
+            }
+            M::TimePong(t) => {
+                let c = TimePong {
+                    host_t0_us: t.host_t0_us,
+                    device_rx_us: t.device_rx_us,
+                    device_tx_us: t.device_tx_us,
+                };
+                ebp_pack_time_pong(&c, out.as_mut_ptr());
+                24
+            }
+            M::Error(e) => {
+                let c = ErrorMsg {
+                    code: e.code,
+                    text_len: e.len,
+                    text: e.text,
+                };
+                ebp_pack_error(&c, out.as_mut_ptr()) as usize
+            }
+        }
+    };
+    out.truncate(n);
+    out
+}
+
+/// Read a payload with the C reference into the Rust message type (`None` for an id C does
+/// not know, or a payload C refuses).
+pub fn c_unpack(id: u8, p: &[u8]) -> Option<endobridge_protocol::Message> {
+    use endobridge_protocol as ebp;
+    let len = p.len() as u16;
+    let ptr = p.as_ptr();
+    if unsafe { ebp_known_id(id) } == 0 {
+        return None;
+    }
+    Some(unsafe {
+        match id {
+            ebp::ID_HELLO => {
+                let mut c = Hello::default();
+                ebp_unpack_hello(ptr, len, &mut c);
+                ebp::Message::Hello(ebp::Hello {
+                    device_id: c.device_id,
+                    firmware_version: c.firmware_version,
+                    capabilities: c.capabilities,
+                    max_rate_hz: c.max_rate_hz,
+                })
+            }
+            ebp::ID_HELLO_ACK => {
+                let mut c = HelloAck::default();
+                ebp_unpack_hello_ack(ptr, len, &mut c);
+                ebp::Message::HelloAck(ebp::HelloAck {
+                    host_version: c.host_version,
+                    accepted_capabilities: c.accepted_capabilities,
+                    sample_rate_hz: c.sample_rate_hz,
+                    stale_after_ms: c.stale_after_ms,
+                })
+            }
+            ebp::ID_HELLO_REQUEST => ebp::Message::HelloRequest,
+            ebp::ID_RIG_SAMPLE => {
+                let mut c = RigSample::default();
+                ebp_unpack_rig_sample(ptr, len, &mut c);
+                ebp::Message::RigSample(ebp::RigSample {
+                    insertion_counts: c.insertion_counts,
+                    roll_counts: c.roll_counts,
+                    knob_ud_counts: c.knob_ud_counts,
+                    knob_lr_counts: c.knob_lr_counts,
+                    buttons: c.buttons,
+                    status: c.status,
+                })
+            }
+            ebp::ID_CONTACT => {
+                let mut c = Contact::default();
+                ebp_unpack_contact(ptr, len, &mut c);
+                ebp::Message::Contact(ebp::Contact {
+                    answers_seq: c.answers_seq,
+                    flags: c.flags,
+                    depth_um: c.depth_um,
+                    normal_q15: c.normal_q15,
+                    force_mn: c.force_mn,
+                })
+            }
+            ebp::ID_HEARTBEAT => ebp::Message::Heartbeat(ebp::Heartbeat {
+                uptime_ms: ebp_unpack_heartbeat(ptr, len),
+            }),
+            ebp::ID_TIME_PING => ebp::Message::TimePing(ebp::TimePing {
+                host_t0_us: ebp_unpack_time_ping(ptr, len),
+            }),
+            ebp::ID_TIME_PONG => {
+                let mut c = TimePong::default();
+                ebp_unpack_time_pong(ptr, len, &mut c);
+                ebp::Message::TimePong(ebp::TimePong {
+                    host_t0_us: c.host_t0_us,
+                    device_rx_us: c.device_rx_us,
+                    device_tx_us: c.device_tx_us,
+                })
+            }
+            ebp::ID_ERROR => {
+                let mut c = ErrorMsg::default();
+                if ebp_unpack_error(ptr, len, &mut c) != OK {
+                    return None;
+                }
+                ebp::Message::Error(ebp::ErrorMsg {
+                    code: c.code,
+                    len: c.text_len,
+                    text: c.text,
+                })
+            }
+            _ => return None,
+        }
+    })
 }

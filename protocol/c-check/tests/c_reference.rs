@@ -1,4 +1,5 @@
-//! The C reference against the golden vectors and against the Rust codec, both ways.
+//! The C reference against the golden vectors (every section of vectors.json) and against the
+//! Rust codec, both ways, for every message.
 
 use endobridge_protocol as ebp;
 use endobridge_protocol_c_check::*;
@@ -8,8 +9,78 @@ use serde_json::Value;
 fn hex(s: &str) -> Vec<u8> {
     (0..s.len())
         .step_by(2)
-        .map(|i| u8::from_str_radix(&s[i..i + 2], 16).unwrap())
+        .map(|i| u8::from_str_radix(&s[i..i + 2], 16).expect("hex"))
         .collect()
+}
+
+fn root() -> Value {
+    serde_json::from_str(include_str!("../../vectors/vectors.json")).expect("vectors.json is JSON")
+}
+
+fn section(name: &str) -> Vec<Value> {
+    root()[name].as_array().unwrap_or_else(|| panic!("no section {name}")).clone()
+}
+
+/// The same JSON shape as protocol/tests/vectors.rs, from what C decoded.
+fn c_frame_json(h: &Header, p: &[u8]) -> Option<Value> {
+    let m = c_unpack(h.id, p)?;
+    let f = ebp::Frame {
+        header: ebp::Header {
+            major: h.major,
+            minor: h.minor,
+            id: h.id,
+            flags: h.flags,
+            seq: h.seq,
+            len: h.len,
+            time_us: h.time_us,
+        },
+        message: m,
+    };
+    Some(frame_json(&f))
+}
+
+fn frame_json(f: &ebp::Frame) -> Value {
+    use serde_json::json;
+    let (kind, fields) = match f.message {
+        ebp::Message::Hello(m) => ("Hello", json!({"device_id": m.device_id, "firmware_version": m.firmware_version, "capabilities": m.capabilities, "max_rate_hz": m.max_rate_hz})),
+        ebp::Message::HelloAck(m) => ("HelloAck", json!({"host_version": m.host_version, "accepted_capabilities": m.accepted_capabilities, "sample_rate_hz": m.sample_rate_hz, "stale_after_ms": m.stale_after_ms})),
+        ebp::Message::HelloRequest => ("HelloRequest", json!({})),
+        ebp::Message::RigSample(m) => ("RigSample", json!({"insertion_counts": m.insertion_counts, "roll_counts": m.roll_counts, "knob_ud_counts": m.knob_ud_counts, "knob_lr_counts": m.knob_lr_counts, "buttons": m.buttons, "status": m.status})),
+        ebp::Message::Contact(m) => ("Contact", json!({"answers_seq": m.answers_seq, "flags": m.flags, "depth_um": m.depth_um, "normal_q15": m.normal_q15, "force_mn": m.force_mn})),
+        ebp::Message::Heartbeat(m) => ("Heartbeat", json!({"uptime_ms": m.uptime_ms})),
+        ebp::Message::TimePing(m) => ("TimePing", json!({"host_t0_us": m.host_t0_us})),
+        ebp::Message::TimePong(m) => ("TimePong", json!({"host_t0_us": m.host_t0_us, "device_rx_us": m.device_rx_us, "device_tx_us": m.device_tx_us})),
+        ebp::Message::Error(m) => ("Error", json!({"code": m.code, "text": m.text()})),
+    };
+    let mut v = json!({"type": kind, "seq": f.header.seq, "time_us": f.header.time_us, "minor": f.header.minor});
+    if let (Some(v), Some(fields)) = (v.as_object_mut(), fields.as_object()) {
+        v.extend(fields.clone());
+    }
+    json!({ "ok": v })
+}
+
+/// Whether what C made of a frame is what the vector says.
+fn c_agrees(g: &CResult, w: &Value) -> bool {
+    match (g, w.get("error").and_then(Value::as_str)) {
+        (CResult::Ok(h, p), None) => c_frame_json(h, p).as_ref() == Some(w),
+        // the C decoder leaves message ids and payload contents to the application: it must
+        // pass such frames up, and the application's check must refuse them
+        (CResult::Ok(h, _), Some("unknown")) => {
+            (unsafe { ebp_known_id(h.id) }) == 0 && w["id"] == h.id as u64 && w["seq"] == h.seq as u64
+        }
+        (CResult::Ok(h, p), Some("bad_payload")) => c_unpack(h.id, p).is_none(),
+        (CResult::Err(e), Some(kind)) => matches!(
+            (*e, kind),
+            (ERR_OVERLONG, "overlong")
+                | (ERR_CRC, "crc")
+                | (ERR_COBS, "cobs")
+                | (ERR_TRUNCATED, "truncated")
+                | (ERR_LENGTH, "length")
+                | (ERR_VERSION, "version")
+                | (ERR_COBS | ERR_CRC | ERR_TRUNCATED, "cobs_or_crc")
+        ),
+        _ => false,
+    }
 }
 
 #[test]
@@ -19,116 +90,208 @@ fn crc_check_value() {
 
 #[test]
 fn c_decoder_agrees_with_every_vector() {
-    let v: Value = serde_json::from_str(include_str!("../../vectors/vectors.json")).unwrap();
-    for case in v["vectors"].as_array().unwrap() {
+    let all = section("vectors");
+    assert!(all.len() >= 30);
+    for case in all {
         let name = case["name"].as_str().unwrap();
         let bytes = hex(case["hex"].as_str().unwrap());
         let got = c_decode_all(&bytes);
         let want = case["results"].as_array().unwrap();
         assert_eq!(got.len(), want.len(), "{name}: {got:?}");
         for (g, w) in got.iter().zip(want) {
-            let ok = match (g, w.get("error").and_then(Value::as_str)) {
-                (CResult::Ok(h, p), None) => {
-                    let o = &w["ok"];
-                    let mut fine = o["seq"] == h.seq as u64
-                        && o["time_us"] == h.time_us
-                        && o["minor"] == h.minor as u64;
-                    if o["type"] == "RigSample" {
-                        let mut s = RigSample::default();
-                        unsafe { ebp_unpack_rig_sample(p.as_ptr(), p.len() as u16, &mut s) };
-                        fine &= o["insertion_counts"] == s.insertion_counts as i64
-                            && o["roll_counts"] == s.roll_counts as i64
-                            && o["knob_ud_counts"] == s.knob_ud_counts as i64
-                            && o["knob_lr_counts"] == s.knob_lr_counts as i64
-                            && o["buttons"] == s.buttons as u64
-                            && o["status"] == s.status as u64;
-                    }
-                    if o["type"] == "Contact" {
-                        let mut c = Contact::default();
-                        unsafe { ebp_unpack_contact(p.as_ptr(), p.len() as u16, &mut c) };
-                        fine &= o["answers_seq"] == c.answers_seq as u64
-                            && o["depth_um"] == c.depth_um as i64
-                            && o["force_mn"] == c.force_mn as u64
-                            && o["normal_q15"] == serde_json::json!(c.normal_q15);
-                    }
-                    fine
-                }
-                // the C decoder leaves message ids and payload contents to the application
-                (CResult::Ok(_, _), Some("unknown" | "bad_payload")) => true,
-                (CResult::Err(e), Some(kind)) => matches!(
-                    (*e, kind),
-                    (ERR_CRC, "crc")
-                        | (ERR_COBS, "cobs")
-                        | (ERR_TRUNCATED, "truncated")
-                        | (ERR_LENGTH, "length")
-                        | (ERR_VERSION, "version")
-                        | (ERR_COBS | ERR_CRC | ERR_TRUNCATED, "cobs_or_crc")
-                ),
-                _ => false,
-            };
-            assert!(ok, "{name}: C gave {g:?}, the vector says {w}");
+            assert!(c_agrees(g, w), "{name}: C gave {g:?}, the vector says {w}");
         }
     }
 }
 
-fn sample() -> impl Strategy<Value = ebp::RigSample> {
-    (any::<[i32; 4]>(), any::<u16>(), any::<u16>()).prop_map(|(c, b, s)| ebp::RigSample {
-        insertion_counts: c[0],
-        roll_counts: c[1],
-        knob_ud_counts: c[2],
-        knob_lr_counts: c[3],
-        buttons: b,
-        status: s,
-    })
+#[test]
+fn c_encoder_reproduces_the_valid_vectors() {
+    let mut checked = 0;
+    for case in section("vectors") {
+        let bytes = hex(case["hex"].as_str().unwrap());
+        let got = c_decode_all(&bytes);
+        let [CResult::Ok(h, p)] = &got[..] else { continue };
+        if h.minor != ebp::PROTOCOL_MINOR || c_unpack(h.id, p).is_none() {
+            continue;
+        }
+        // re-pack from the decoded fields (not the payload bytes): only full-length payloads
+        // of this minor come out the same
+        let m = c_unpack(h.id, p).unwrap();
+        let packed = c_pack(&m);
+        if packed != *p {
+            continue;
+        }
+        assert_eq!(c_encode(h.id, h.seq, h.time_us, &packed), bytes, "{}", case["name"]);
+        checked += 1;
+    }
+    assert!(checked >= 10, "only {checked} vectors re-encoded by C");
+}
+
+#[test]
+fn c_decode_body_agrees_with_the_bodies() {
+    for case in section("bodies") {
+        let name = case["name"].as_str().unwrap();
+        let g = c_decode_body(&hex(case["hex"].as_str().unwrap()));
+        assert!(c_agrees(&g, &case["result"]), "{name}: C gave {g:?}, the vector says {}", case["result"]);
+    }
+}
+
+#[test]
+fn c_cobs_is_cheshire_and_baker() {
+    for case in section("cobs") {
+        let name = case["name"].as_str().unwrap();
+        let raw = hex(case["raw"].as_str().unwrap());
+        let enc = hex(case["encoded"].as_str().unwrap());
+        assert_eq!(c_cobs_encode(&raw), enc, "{name}: C encoding");
+        assert_eq!(c_cobs_decode(&enc).as_deref(), Some(&raw[..]), "{name}: C decoding");
+        for a in case["also_decodes"].as_array().unwrap() {
+            assert_eq!(c_cobs_decode(&hex(a.as_str().unwrap())).as_deref(), Some(&raw[..]), "{name}: C decoding {a}");
+        }
+    }
+}
+
+#[test]
+fn c_sequence_rule() {
+    for case in section("sequence") {
+        let mut missing = 0u16;
+        let step = unsafe {
+            ebp_sequence_step(case["prev"].as_u64().unwrap() as u16, case["seq"].as_u64().unwrap() as u16, &mut missing)
+        };
+        let kind = match step {
+            SEQ_IN_ORDER => "in_order",
+            SEQ_GAP => "gap",
+            SEQ_DUPLICATE => "duplicate",
+            SEQ_OLDER => "older",
+            _ => "?",
+        };
+        assert_eq!((kind, missing as u64), (case["kind"].as_str().unwrap(), case["missing"].as_u64().unwrap()), "{case}");
+    }
+}
+
+#[test]
+fn c_time_sync() {
+    for case in section("time_sync") {
+        let name = case["name"].as_str().unwrap();
+        let [CResult::Ok(hp, ping)] = &c_decode_all(&hex(case["ping_hex"].as_str().unwrap()))[..] else { panic!("{name}: ping") };
+        let [CResult::Ok(hq, pong)] = &c_decode_all(&hex(case["pong_hex"].as_str().unwrap()))[..] else { panic!("{name}: pong") };
+        assert_eq!((hp.id, hq.id), (ebp::ID_TIME_PING, ebp::ID_TIME_PONG));
+        let t0 = unsafe { ebp_unpack_time_ping(ping.as_ptr(), ping.len() as u16) };
+        let mut m = TimePong::default();
+        unsafe { ebp_unpack_time_pong(pong.as_ptr(), pong.len() as u16, &mut m) };
+        assert_eq!(m.host_t0_us, t0);
+        let (mut off, mut rtt) = (0i64, 0i64);
+        unsafe { ebp_time_offset(m.host_t0_us, m.device_rx_us, m.device_tx_us, case["host_t3_us"].as_u64().unwrap(), &mut off, &mut rtt) };
+        assert_eq!((off, rtt), (case["offset_us"].as_i64().unwrap(), case["round_trip_us"].as_i64().unwrap()), "{name}");
+    }
+}
+
+fn message() -> impl Strategy<Value = ebp::Message> {
+    use ebp::Message as M;
+    prop_oneof![
+        (any::<u32>(), any::<u32>(), any::<u32>(), any::<u16>()).prop_map(|(a, b, c, d)| M::Hello(ebp::Hello { device_id: a, firmware_version: b, capabilities: c, max_rate_hz: d })),
+        (any::<u32>(), any::<u32>(), any::<u16>(), any::<u16>()).prop_map(|(a, b, c, d)| M::HelloAck(ebp::HelloAck { host_version: a, accepted_capabilities: b, sample_rate_hz: c, stale_after_ms: d })),
+        Just(M::HelloRequest),
+        (any::<[i32; 4]>(), any::<u16>(), any::<u16>()).prop_map(|(c, b, s)| M::RigSample(ebp::RigSample { insertion_counts: c[0], roll_counts: c[1], knob_ud_counts: c[2], knob_lr_counts: c[3], buttons: b, status: s })),
+        (any::<u16>(), any::<u8>(), any::<i32>(), any::<[i16; 3]>(), any::<u32>()).prop_map(|(a, f, d, n, m)| M::Contact(ebp::Contact { answers_seq: a, flags: f, depth_um: d, normal_q15: n, force_mn: m })),
+        any::<u32>().prop_map(|u| M::Heartbeat(ebp::Heartbeat { uptime_ms: u })),
+        any::<u64>().prop_map(|t| M::TimePing(ebp::TimePing { host_t0_us: t })),
+        any::<[u64; 3]>().prop_map(|t| M::TimePong(ebp::TimePong { host_t0_us: t[0], device_rx_us: t[1], device_tx_us: t[2] })),
+        (any::<u16>(), "[a-z0-9 ]{0,80}").prop_map(|(c, t)| M::Error(ebp::ErrorMsg::new(c, &t))),
+    ]
+}
+
+fn rust_decode_all(bytes: &[u8]) -> Vec<Result<ebp::Frame, ebp::DecodeError>> {
+    let mut d = ebp::Decoder::new();
+    let mut got = Vec::new();
+    d.push_slice(bytes, |r| got.push(r));
+    got
 }
 
 proptest! {
     #![proptest_config(ProptestConfig::with_cases(256))]
 
-    /// Firmware encodes a sample in C; the daemon decodes it in Rust.
+    /// Firmware packs and encodes in C; the daemon decodes in Rust; both write the same bytes.
     #[test]
-    fn c_to_rust(s in sample(), seq in any::<u16>(), t in any::<u64>()) {
-        let cs = RigSample { insertion_counts: s.insertion_counts, roll_counts: s.roll_counts, knob_ud_counts: s.knob_ud_counts, knob_lr_counts: s.knob_lr_counts, buttons: s.buttons, status: s.status };
-        let mut payload = [0u8; 20];
-        unsafe { ebp_pack_rig_sample(&cs, payload.as_mut_ptr()) };
-        let wire = c_encode(ebp::ID_RIG_SAMPLE, seq, t, &payload);
+    fn c_to_rust(m in message(), seq in any::<u16>(), t in any::<u64>()) {
+        let wire = c_encode(m.id(), seq, t, &c_pack(&m));
         let mut rust_wire = [0u8; ebp::MAX_FRAME];
-        let n = ebp::encode(seq, t, &ebp::Message::RigSample(s), &mut rust_wire).unwrap();
+        let n = ebp::encode(seq, t, &m, &mut rust_wire).unwrap();
         prop_assert_eq!(&wire[..], &rust_wire[..n], "C and Rust write different bytes");
-        let mut d = ebp::Decoder::new();
-        let mut got = Vec::new();
-        d.push_slice(&wire, |r| got.push(r));
+        let got = rust_decode_all(&wire);
         prop_assert_eq!(got.len(), 1);
-        prop_assert_eq!(got[0].unwrap().message, ebp::Message::RigSample(s));
+        let f = got[0].unwrap();
+        prop_assert_eq!(f.message, m);
+        prop_assert_eq!((f.header.seq, f.header.time_us), (seq, t));
     }
 
-    /// The daemon answers with a Contact in Rust; the firmware decodes it in C.
+    /// The daemon encodes in Rust; the firmware decodes and unpacks in C.
     #[test]
-    fn rust_to_c(answers in any::<u16>(), flags in any::<u8>(), depth in any::<i32>(), n in any::<[i16; 3]>(), force in any::<u32>(), seq in any::<u16>(), t in any::<u64>()) {
-        let c = ebp::Contact { answers_seq: answers, flags, depth_um: depth, normal_q15: n, force_mn: force };
+    fn rust_to_c(m in message(), seq in any::<u16>(), t in any::<u64>()) {
         let mut wire = [0u8; ebp::MAX_FRAME];
-        let len = ebp::encode(seq, t, &ebp::Message::Contact(c), &mut wire).unwrap();
+        let len = ebp::encode(seq, t, &m, &mut wire).unwrap();
         let got = c_decode_all(&wire[..len]);
         prop_assert_eq!(got.len(), 1);
         let CResult::Ok(h, p) = &got[0] else { panic!("C refused a Rust frame: {:?}", got[0]) };
-        prop_assert_eq!((h.id, h.seq, h.time_us), (ebp::ID_CONTACT, seq, t));
-        let mut cc = Contact::default();
-        unsafe { ebp_unpack_contact(p.as_ptr(), p.len() as u16, &mut cc) };
-        prop_assert_eq!((cc.answers_seq, cc.flags, cc.depth_um, cc.normal_q15, cc.force_mn), (answers, flags, depth, n, force));
+        prop_assert_eq!((h.id, h.seq, h.time_us, h.minor), (m.id(), seq, t, ebp::PROTOCOL_MINOR));
+        prop_assert_eq!(c_unpack(h.id, p), Some(m));
+    }
+
+    /// COBS: C and the `cobs` crate (through the Rust codec's framing) write the same bytes for
+    /// any data, with long zero-free runs likely, and C decodes them back.
+    #[test]
+    fn c_and_rust_cobs_agree(parts in proptest::collection::vec((proptest::collection::vec(1u8..=255, 0..300), any::<bool>()), 1..4)) {
+        let mut raw = Vec::new();
+        for (run, zero) in parts {
+            raw.extend(run);
+            if zero { raw.push(0); }
+        }
+        let c = c_cobs_encode(&raw);
+        let mut r = vec![0u8; raw.len() + raw.len().div_ceil(254) + 1];
+        let n = cobs_crate_encode(&raw, &mut r);
+        if !raw.is_empty() {
+            prop_assert_eq!(&c[..], &r[..n]);
+        }
+        prop_assert_eq!(c_cobs_decode(&c), Some(raw));
     }
 
     /// Garbage: both decoders see the same frame boundaries and accept the same frames.
     #[test]
-    fn same_verdicts_on_noise(noise in proptest::collection::vec(any::<u8>(), 0..600)) {
+    fn same_verdicts_on_noise(noise in proptest::collection::vec(any::<u8>(), 0..900)) {
         let c = c_decode_all(&noise);
-        let mut d = ebp::Decoder::new();
-        let mut r = Vec::new();
-        d.push_slice(&noise, |x| r.push(x));
+        let r = rust_decode_all(&noise);
         prop_assert_eq!(c.len(), r.len());
         for (a, b) in c.iter().zip(&r) {
             let c_ok = matches!(a, CResult::Ok(..));
             let r_ok = b.is_ok() || matches!(b, Err(ebp::DecodeError::UnknownMessage { .. } | ebp::DecodeError::BadPayload { .. }));
             prop_assert_eq!(c_ok, r_ok, "C {:?} vs Rust {:?}", a, b);
+            if matches!(b, Err(ebp::DecodeError::Overlong)) {
+                prop_assert_eq!(a, &CResult::Err(ERR_OVERLONG));
+            }
         }
     }
+
+    /// The sequence rule and the time offset: C and Rust agree on every input.
+    #[test]
+    fn c_and_rust_agree_on_sequence_and_time(prev in any::<u16>(), seq in any::<u16>(), t in any::<[u32; 4]>(), base in 0u64..(1 << 60)) {
+        let mut missing = 0u16;
+        let step = unsafe { ebp_sequence_step(prev, seq, &mut missing) };
+        let want = match ebp::sequence_step(prev, seq) {
+            ebp::SeqStep::InOrder => (SEQ_IN_ORDER, 0),
+            ebp::SeqStep::Gap { missing } => (SEQ_GAP, missing),
+            ebp::SeqStep::Duplicate => (SEQ_DUPLICATE, 0),
+            ebp::SeqStep::Older => (SEQ_OLDER, 0),
+        };
+        prop_assert_eq!((step, missing), want);
+        let [t0, t1, t2, t3] = t.map(|x| base + x as u64);
+        let pong = ebp::TimePong { host_t0_us: t0, device_rx_us: t1, device_tx_us: t2 };
+        let (mut off, mut rtt) = (0, 0);
+        unsafe { ebp_time_offset(t0, t1, t2, t3, &mut off, &mut rtt) };
+        prop_assert_eq!((off, rtt), pong.offset_and_round_trip(t3));
+    }
+}
+
+/// The codec's COBS is the `cobs` crate; the Rust encoder's output is `cobs(body) 0x00`, so
+/// the crate itself is what C must match.
+fn cobs_crate_encode(raw: &[u8], out: &mut [u8]) -> usize {
+    cobs::encode(raw, out)
 }
