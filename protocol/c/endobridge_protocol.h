@@ -1,7 +1,8 @@
 /* endobridge rig protocol 1.1: reference encoder/decoder in C99 for firmware.
  *
  * Normative description: ../SPEC.md. Test vectors: ../vectors/vectors.json.
- * No allocation, no global state; one ebp_decoder per byte stream.
+ * No allocation, no global state; one ebp_decoder per byte stream. The authenticated mode
+ * (SPEC.md §9) brings its own SHA-256 and HMAC-SHA256: no dependencies.
  */
 #ifndef ENDOBRIDGE_PROTOCOL_H
 #define ENDOBRIDGE_PROTOCOL_H
@@ -28,6 +29,15 @@
 #define EBP_ID_TIME_PING 0x40
 #define EBP_ID_TIME_PONG 0x41
 #define EBP_ID_ERROR 0x7F
+
+/* Header flags (SPEC.md §3, §9) */
+#define EBP_FLAG_SIGNED 0x01u
+#define EBP_FLAG_FROM_HOST 0x02u
+
+/* Authenticated mode (SPEC.md §9) */
+#define EBP_KEY_LEN 32
+#define EBP_TAG_LEN 16
+#define EBP_MAX_SIGNED_PAYLOAD (EBP_MAX_PAYLOAD - EBP_TAG_LEN)
 
 /* RigSample status bits; any of EBP_STATUS_INHIBITS_FORCE makes the host answer zero force */
 #define EBP_STATUS_ENCODER_FAULT 0x0001u
@@ -63,7 +73,10 @@ typedef enum {
     EBP_ERR_LENGTH,
     EBP_ERR_VERSION,
     EBP_ERR_OVERLONG,
-    EBP_ERR_BAD_PAYLOAD
+    EBP_ERR_BAD_PAYLOAD,
+    EBP_ERR_AUTH,            /* unsigned on a keyed link, bad tag, no session yet, reflected */
+    EBP_ERR_AUTH_UNEXPECTED, /* a signed frame on a link without a key */
+    EBP_ERR_REPLAY           /* a valid tag, but time_us not after the last accepted frame's */
 } ebp_status;
 
 /* CRC-32C (Castagnoli): check value 0xE3069283 for "123456789". */
@@ -82,9 +95,52 @@ size_t ebp_encode_frame(uint8_t id, uint16_t seq, uint64_t time_us, const uint8_
                         uint16_t len, uint8_t *out, size_t cap);
 
 /* Check a decoded body (header, payload, CRC), in the order of SPEC.md §2: truncated, CRC,
- * version, length. On EBP_OK, *h is filled and *payload points at h->len payload bytes
- * inside `body`. On EBP_ERR_VERSION *h is filled too (to answer with an Error). */
+ * version, length; a signed body (flags bit 0) is EBP_ERR_AUTH_UNEXPECTED here, on a link
+ * without a key. On EBP_OK, *h is filled and *payload points at h->len payload bytes inside
+ * `body`. On EBP_ERR_VERSION *h is filled too (to answer with an Error). */
 ebp_status ebp_decode_body(const uint8_t *body, size_t len, ebp_header *h, const uint8_t **payload);
+
+/* SHA-256 (FIPS 180-4) and HMAC-SHA256 (RFC 2104), one call each. */
+void ebp_sha256(const uint8_t *data, size_t len, uint8_t out[32]);
+void ebp_hmac_sha256(const uint8_t *key, size_t key_len, const uint8_t *data, size_t len,
+                     uint8_t out[32]);
+/* The tag of a signed body: the first 16 bytes of
+ * HMAC-SHA256(key, nonce_u64_le | header | payload | crc32c); `covered` is header to CRC. */
+void ebp_tag(const uint8_t key[EBP_KEY_LEN], uint64_t nonce, const uint8_t *covered, size_t len,
+             uint8_t out[EBP_TAG_LEN]);
+
+typedef enum { EBP_SIDE_HOST = 0, EBP_SIDE_DEVICE = 1 } ebp_side;
+
+/* One end's authentication state for one link (SPEC.md §9): the key, this end's side, the
+ * session nonce (from the HelloAck this host sent or this device accepted), the device's
+ * current hello_nonce, and the replay guard for what the other side sends. */
+typedef struct {
+    uint8_t key[EBP_KEY_LEN];
+    ebp_side side;
+    int has_session;
+    uint64_t session_nonce;
+    uint64_t hello_nonce;
+    int has_last;
+    uint64_t last_time_us;
+} ebp_auth;
+
+/* No session, hello_nonce 0. */
+void ebp_auth_init(ebp_auth *a, const uint8_t key[EBP_KEY_LEN], ebp_side side);
+/* A new session: the replay guard starts over. */
+void ebp_auth_start_session(ebp_auth *a, uint64_t session_nonce);
+/* The nonce a frame of message `id` is signed with: 0 for Hello and HelloRequest, the
+ * hello_nonce for HelloAck, the session nonce otherwise. Returns 0 (and sets nothing) when
+ * that needs a session and there is none, 1 otherwise. */
+int ebp_nonce_for(const ebp_auth *a, uint8_t id, uint64_t *nonce);
+/* A whole signed wire frame from this side; returns its length, or 0 if the payload is over
+ * 224 bytes, `cap` too small, or the message needs a session that is not there yet. */
+size_t ebp_encode_frame_signed(const ebp_auth *a, uint8_t id, uint16_t seq, uint64_t time_us,
+                               const uint8_t *payload, uint16_t len, uint8_t *out, size_t cap);
+/* The whole receive check of SPEC.md §9.4 on one body, as ebp_decode_body plus: signed, not
+ * reflected, the tag, and for session frames time_us after the last accepted one (which it
+ * then remembers). */
+ebp_status ebp_verify_body(ebp_auth *a, const uint8_t *body, size_t len, ebp_header *h,
+                           const uint8_t **payload);
 
 /* 1 for the message ids of 1.1; a frame with another id is discarded and counted. */
 int ebp_known_id(uint8_t id);
@@ -92,15 +148,18 @@ int ebp_known_id(uint8_t id);
 /* Streaming decoder: push bytes as they arrive. Returns 1 when a delimiter ended a non-empty
  * frame (then *st says how it went and, on EBP_OK, *h and *payload are valid until the next
  * push), 0 otherwise. More than EBP_MAX_COBS bytes before a delimiter is EBP_ERR_OVERLONG.
- * Resynchronises at every delimiter. */
+ * Resynchronises at every delimiter. With an ebp_auth (ebp_decoder_set_auth) every body goes
+ * through ebp_verify_body; without one (NULL, the default) through ebp_decode_body. */
 typedef struct {
     uint8_t raw[EBP_MAX_COBS];
     uint8_t body[EBP_MAX_COBS];
     size_t len;
     int overlong;
+    ebp_auth *auth;
 } ebp_decoder;
 
 void ebp_decoder_init(ebp_decoder *d);
+void ebp_decoder_set_auth(ebp_decoder *d, ebp_auth *auth);
 int ebp_decoder_push(ebp_decoder *d, uint8_t byte, ebp_status *st, ebp_header *h,
                      const uint8_t **payload);
 
@@ -123,12 +182,14 @@ void ebp_time_offset(uint64_t t0, uint64_t t1, uint64_t t2, uint64_t t3, int64_t
 typedef struct {
     uint32_t device_id, firmware_version, capabilities;
     uint16_t max_rate_hz;
+    uint64_t hello_nonce; /* 1.1, authenticated mode: never used before with this key; else 0 */
 } ebp_hello;
 
 typedef struct {
     uint32_t host_version, accepted_capabilities;
     uint16_t sample_rate_hz;
     uint16_t stale_after_ms; /* 1.1; 0 from a 1.0 host: assume 50 */
+    uint64_t session_nonce;  /* 1.1, authenticated mode; else 0 */
 } ebp_hello_ack;
 
 typedef struct {
@@ -154,8 +215,8 @@ typedef struct {
     uint8_t text[EBP_ERROR_TEXT_MAX];
 } ebp_error;
 
-#define EBP_HELLO_LEN 16
-#define EBP_HELLO_ACK_LEN 12
+#define EBP_HELLO_LEN 24
+#define EBP_HELLO_ACK_LEN 20
 #define EBP_RIG_SAMPLE_LEN 20
 #define EBP_CONTACT_LEN 20
 #define EBP_HEARTBEAT_LEN 4

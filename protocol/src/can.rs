@@ -1,8 +1,12 @@
 //! The segmentation of SPEC.md §6 (CAN) and §7 (HID), without allocation: a frame body is
 //! cut into data fields of a segment byte (0x80 first, then 1, 2, … mod 128) and up to
-//! `chunk` body bytes; the receiver reassembles by the header's length and checks the CRC.
+//! `chunk` body bytes; the receiver reassembles by the header's length and checks the CRC
+//! (and, given a [`LinkAuth`], the tag of a signed body: SPEC.md §9).
 
-use crate::{DecodeError, Frame, HEADER_LEN, MAX_BODY, MAX_PAYLOAD, decode_body};
+use crate::{
+    DecodeError, Frame, HEADER_LEN, LinkAuth, MAX_BODY, MAX_PAYLOAD, MAX_SIGNED_PAYLOAD, TAG_LEN,
+    decode_body_with, header_flags,
+};
 
 pub const DEVICE_TO_HOST_ID: u32 = 0x510;
 pub const HOST_TO_DEVICE_ID: u32 = 0x520;
@@ -30,8 +34,8 @@ pub enum SegmentError {
     /// A continuation without a first segment, or out of order (a lost CAN frame).
     #[error("segment out of order: the body in progress was dropped (a CAN frame was lost)")]
     OutOfOrder,
-    /// The header announces more than a body can hold (len over 240: SPEC.md §6).
-    #[error("the header announces a payload over {MAX_PAYLOAD} bytes: body dropped")]
+    /// The header announces more than a body can hold (len over 240, or 224 signed: SPEC.md §6).
+    #[error("the header announces a payload over {MAX_PAYLOAD} bytes (224 signed): body dropped")]
     TooLong,
     /// The body was complete but did not decode.
     #[error("{0}")]
@@ -45,6 +49,7 @@ pub struct Reassembler {
     len: usize,
     next_index: Option<u8>,
     last_len: usize,
+    auth: Option<LinkAuth>,
 }
 
 impl Default for Reassembler {
@@ -60,7 +65,17 @@ impl Reassembler {
             len: 0,
             next_index: None,
             last_len: 0,
+            auth: None,
         }
+    }
+
+    /// Authenticated mode on (`Some`) or off (`None`), as [`crate::Decoder::set_auth`].
+    pub fn set_auth(&mut self, auth: Option<LinkAuth>) {
+        self.auth = auth;
+    }
+
+    pub fn auth_mut(&mut self) -> Option<&mut LinkAuth> {
+        self.auth.as_mut()
     }
 
     /// Feed one data field; returns a frame (or why one was lost) when a body completes.
@@ -83,16 +98,22 @@ impl Reassembler {
             return None;
         }
         let len = u16::from_le_bytes([self.buf[6], self.buf[7]]) as usize;
-        if len > MAX_PAYLOAD {
+        let signed = self.buf[3] & header_flags::SIGNED != 0;
+        let (tag_len, max) = if signed {
+            (TAG_LEN, MAX_SIGNED_PAYLOAD)
+        } else {
+            (0, MAX_PAYLOAD)
+        };
+        if len > max {
             self.len = 0;
             self.next_index = None;
             return Some(Err(SegmentError::TooLong));
         }
-        let total = HEADER_LEN + len + 4;
+        let total = HEADER_LEN + len + 4 + tag_len;
         if self.len < total {
             return None;
         }
-        let r = decode_body(&self.buf[..total]).map_err(SegmentError::Frame);
+        let r = decode_body_with(&self.buf[..total], self.auth.as_mut()).map_err(SegmentError::Frame);
         self.last_len = total;
         self.len = 0;
         self.next_index = None;

@@ -9,11 +9,19 @@
 //! Cheshire & Baker's encoding: nothing after a final 0xFF block, which SPEC.md §2 requires)
 //! and CRC-32C (Castagnoli, check value 0xE3069283) the `crc` crate. Sequence numbers are
 //! classified by [`sequence_step`] (SPEC.md §3.1).
+//!
+//! Links on a network may run the authenticated mode of SPEC.md §9 ([`auth`]): the same
+//! frames with a 16-byte HMAC-SHA256 tag, refused unless signed with the shared key.
 #![no_std]
 
+pub mod auth;
 pub mod can;
 pub mod messages;
 
+pub use auth::{
+    AuthError, KeyError, LinkAuth, MAX_SIGNED_PAYLOAD, ReplayGuard, Side, SigningKey, TAG_LEN,
+    decode_body_signed, encode_body_signed, encode_signed, nonce_for,
+};
 pub use messages::*;
 
 /// Protocol major version this crate speaks. A frame with another major is refused.
@@ -36,13 +44,22 @@ pub const MAX_COBS: usize = MAX_FRAME - 1;
 /// xorout 0xFFFFFFFF, check("123456789") = 0xE3069283.
 pub const CRC: crc::Crc<u32> = crc::Crc::<u32>::new(&crc::CRC_32_ISCSI);
 
+/// Bits of the header's `flags` (SPEC.md §3, §9).
+pub mod header_flags {
+    /// The body ends with a 16-byte tag after the CRC (authenticated mode).
+    pub const SIGNED: u8 = 1 << 0;
+    /// Set by the host on what it signs, clear on what a device signs: a reflected frame is
+    /// refused.
+    pub const FROM_HOST: u8 = 1 << 1;
+}
+
 /// The 16-byte frame header (little-endian).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
 pub struct Header {
     pub major: u8,
     pub minor: u8,
     pub id: u8,
-    /// Reserved, zero in 1.0; receivers ignore it.
+    /// [`header_flags`]: 0 on an unsigned link.
     pub flags: u8,
     /// Per direction, wraps from 65535 to 0.
     pub seq: u16,
@@ -112,6 +129,10 @@ pub enum DecodeError {
     /// A field is out of its range (e.g. an Error text longer than its array).
     #[error("malformed payload for message id {id:#04x}")]
     BadPayload { id: u8 },
+    /// Authenticated mode (SPEC.md §9): unsigned on a keyed link, forged, reflected,
+    /// replayed, or signed on a link without a key.
+    #[error("{0}")]
+    Auth(AuthError),
 }
 
 /// Why a frame could not be encoded.
@@ -120,15 +141,42 @@ pub enum EncodeError {
     /// The output buffer is smaller than this frame needs ([`MAX_FRAME`] always suffices).
     #[error("output buffer too small: {needed} bytes needed")]
     BufferTooSmall { needed: usize },
+    /// The payload is longer than the frame may carry (224 bytes when signed).
+    #[error("payload of {len} bytes is over the {max} a frame may carry")]
+    PayloadTooLong { len: usize, max: usize },
+    /// A signed frame other than Hello, HelloRequest or HelloAck needs a session nonce.
+    #[error("no session nonce yet: only Hello, HelloRequest and HelloAck can be signed")]
+    NoSession,
 }
 
-/// Decode one frame body (after COBS): header, payload, CRC. Shared by every transport
-/// (serial and UDP carry COBS frames, CAN and HID carry bodies).
-pub fn decode_body(body: &[u8]) -> Result<Frame, DecodeError> {
+/// A body split into its parts after the checks every receiver makes (SPEC.md §2 steps 3–6):
+/// long enough, CRC, major version, length. Signed or not is read from the flags; the tag is
+/// not checked here.
+pub(crate) struct Parsed<'a> {
+    pub header: Header,
+    pub payload: &'a [u8],
+    /// header | payload | crc: what the tag covers.
+    pub signed: &'a [u8],
+    pub tag: Option<&'a [u8]>,
+}
+
+pub(crate) fn parse_body(body: &[u8]) -> Result<Parsed<'_>, DecodeError> {
     if body.len() < HEADER_LEN + 4 {
         return Err(DecodeError::Truncated { len: body.len() });
     }
-    let (data, crc_bytes) = body.split_at(body.len() - 4);
+    // the flags are not yet covered by the CRC: a damaged SIGNED bit moves where the CRC is
+    // looked for, and the CRC then fails
+    let signed = body[3] & header_flags::SIGNED != 0;
+    let (tag_len, max_payload) = if signed {
+        (TAG_LEN, MAX_SIGNED_PAYLOAD)
+    } else {
+        (0, MAX_PAYLOAD)
+    };
+    if body.len() < HEADER_LEN + 4 + tag_len {
+        return Err(DecodeError::Truncated { len: body.len() });
+    }
+    let (covered, tag) = body.split_at(body.len() - tag_len);
+    let (data, crc_bytes) = covered.split_at(covered.len() - 4);
     let found = u32::from_le_bytes([crc_bytes[0], crc_bytes[1], crc_bytes[2], crc_bytes[3]]);
     let expected = CRC.checksum(data);
     if expected != found {
@@ -144,26 +192,61 @@ pub fn decode_body(body: &[u8]) -> Result<Frame, DecodeError> {
         });
     }
     let payload = &data[HEADER_LEN..];
-    // len > 240 is a discard rule of its own (SPEC.md §2), even with a matching CRC
-    if payload.len() != header.len as usize || header.len as usize > MAX_PAYLOAD {
+    // len > 240 (224 signed) is a discard rule of its own (SPEC.md §2), even with a matching CRC
+    if payload.len() != header.len as usize || header.len as usize > max_payload {
         return Err(DecodeError::Length {
             declared: header.len,
             actual: payload.len(),
         });
     }
-    let message = Message::decode(header.id, header.seq, payload)?;
-    Ok(Frame { header, message })
+    Ok(Parsed {
+        header,
+        payload,
+        signed: covered,
+        tag: signed.then_some(tag),
+    })
 }
 
-/// Write a frame body (header, payload, CRC) into `out`; returns its length.
-pub fn encode_body(
+/// Decode one unsigned frame body (after COBS): header, payload, CRC. Shared by every
+/// transport (serial and UDP carry COBS frames, CAN and HID carry bodies). A signed body is
+/// refused with [`AuthError::Unexpected`]: a link with a key uses [`LinkAuth::verify`].
+pub fn decode_body(body: &[u8]) -> Result<Frame, DecodeError> {
+    let p = parse_body(body)?;
+    if p.tag.is_some() {
+        return Err(DecodeError::Auth(AuthError::Unexpected));
+    }
+    let message = Message::decode(p.header.id, p.header.seq, p.payload)?;
+    Ok(Frame {
+        header: p.header,
+        message,
+    })
+}
+
+/// Decode a body as a link with `auth` (or without a key, `None`) must.
+pub fn decode_body_with(body: &[u8], auth: Option<&mut LinkAuth>) -> Result<Frame, DecodeError> {
+    match auth {
+        Some(a) => a.verify(body),
+        None => decode_body(body),
+    }
+}
+
+/// Header, payload and CRC with the given flags; the payload at most `max_payload`.
+pub(crate) fn encode_body_with_flags(
     seq: u16,
     time_us: u64,
     message: &Message,
+    flags: u8,
+    max_payload: usize,
     out: &mut [u8],
 ) -> Result<usize, EncodeError> {
     let mut payload = [0u8; MAX_PAYLOAD];
     let n = message.encode(&mut payload);
+    if n > max_payload {
+        return Err(EncodeError::PayloadTooLong {
+            len: n,
+            max: max_payload,
+        });
+    }
     let total = HEADER_LEN + n + 4;
     if out.len() < total {
         return Err(EncodeError::BufferTooSmall { needed: total });
@@ -172,7 +255,7 @@ pub fn encode_body(
         major: PROTOCOL_MAJOR,
         minor: PROTOCOL_MINOR,
         id: message.id(),
-        flags: 0,
+        flags,
         seq,
         len: n as u16,
         time_us,
@@ -184,7 +267,29 @@ pub fn encode_body(
     Ok(total)
 }
 
-/// Encode a whole wire frame, `COBS(body) 0x00`, into `out`; returns its length.
+/// Write an unsigned frame body (header, payload, CRC) into `out`; returns its length.
+pub fn encode_body(
+    seq: u16,
+    time_us: u64,
+    message: &Message,
+    out: &mut [u8],
+) -> Result<usize, EncodeError> {
+    encode_body_with_flags(seq, time_us, message, 0, MAX_PAYLOAD, out)
+}
+
+/// `COBS(body) 0x00` into `out`.
+pub(crate) fn cobs_frame(body: &[u8], out: &mut [u8]) -> Result<usize, EncodeError> {
+    let needed = cobs::max_encoding_length(body.len()) + 1;
+    if out.len() < needed {
+        return Err(EncodeError::BufferTooSmall { needed });
+    }
+    let k = cobs::encode(body, out);
+    out[k] = 0;
+    Ok(k + 1)
+}
+
+/// Encode a whole unsigned wire frame, `COBS(body) 0x00`, into `out`; returns its length
+/// ([`MAX_FRAME`] always suffices).
 pub fn encode(
     seq: u16,
     time_us: u64,
@@ -193,13 +298,7 @@ pub fn encode(
 ) -> Result<usize, EncodeError> {
     let mut body = [0u8; MAX_BODY];
     let n = encode_body(seq, time_us, message, &mut body)?;
-    let needed = cobs::max_encoding_length(n) + 1;
-    if out.len() < needed {
-        return Err(EncodeError::BufferTooSmall { needed });
-    }
-    let k = cobs::encode(&body[..n], out);
-    out[k] = 0;
-    Ok(k + 1)
+    cobs_frame(&body[..n], out)
 }
 
 /// Counters a decoder keeps (the link supervisor reports them).
@@ -208,16 +307,21 @@ pub struct DecoderStats {
     pub frames: u64,
     pub errors: u64,
     pub crc_errors: u64,
+    /// Frames refused by the authenticated mode (every [`DecodeError::Auth`]).
+    pub auth_errors: u64,
     /// Bytes thrown away while looking for the next delimiter.
     pub discarded_bytes: u64,
 }
 
 /// Streaming decoder: feed it bytes as they arrive, in any split; each delimiter yields a
-/// frame or an error, and decoding picks up again at the next frame.
+/// frame or an error, and decoding picks up again at the next frame. Without a key it
+/// decodes unsigned frames (and refuses signed ones); with [`Decoder::set_auth`] it accepts
+/// only frames that [`LinkAuth::verify`] accepts.
 pub struct Decoder {
     raw: [u8; MAX_COBS],
     len: usize,
     overlong: bool,
+    auth: Option<LinkAuth>,
     pub stats: DecoderStats,
 }
 
@@ -233,13 +337,29 @@ impl Decoder {
             raw: [0; MAX_COBS],
             len: 0,
             overlong: false,
+            auth: None,
             stats: DecoderStats {
                 frames: 0,
                 errors: 0,
                 crc_errors: 0,
+                auth_errors: 0,
                 discarded_bytes: 0,
             },
         }
+    }
+
+    /// Authenticated mode on (`Some`) or off (`None`). The session nonce, the hello nonce and
+    /// the replay guard live in the [`LinkAuth`]; change them through [`Decoder::auth_mut`].
+    pub fn set_auth(&mut self, auth: Option<LinkAuth>) {
+        self.auth = auth;
+    }
+
+    pub fn auth(&self) -> Option<&LinkAuth> {
+        self.auth.as_ref()
+    }
+
+    pub fn auth_mut(&mut self) -> Option<&mut LinkAuth> {
+        self.auth.as_mut()
     }
 
     /// Feed one byte. Returns `Some` at a delimiter that ends a non-empty frame.
@@ -264,7 +384,7 @@ impl Decoder {
         } else {
             let mut body = [0u8; MAX_COBS];
             match cobs::decode(&self.raw[..self.len], &mut body) {
-                Ok(r) => decode_body(&body[..r.frame_size()]),
+                Ok(r) => decode_body_with(&body[..r.frame_size()], self.auth.as_mut()),
                 Err(_) => Err(DecodeError::Cobs),
             }
         };
@@ -274,8 +394,10 @@ impl Decoder {
             Ok(_) => self.stats.frames += 1,
             Err(e) => {
                 self.stats.errors += 1;
-                if matches!(e, DecodeError::Crc { .. }) {
-                    self.stats.crc_errors += 1;
+                match e {
+                    DecodeError::Crc { .. } => self.stats.crc_errors += 1,
+                    DecodeError::Auth(_) => self.stats.auth_errors += 1,
+                    _ => {}
                 }
             }
         }

@@ -65,6 +65,9 @@ pub struct Hello {
     pub firmware_version: u32,
     pub capabilities: u32,
     pub max_rate_hz: u16,
+    /// 1.1, authenticated mode (SPEC.md §9.3): a value this device has not used before with
+    /// its key; the HelloAck that answers is signed with it. 0 on an unsigned link.
+    pub hello_nonce: u64,
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
@@ -77,6 +80,9 @@ pub struct HelloAck {
     /// 1.1: the host declares the link stale after this long without a valid frame (0 from a
     /// 1.0 host: not stated, assume 50 ms).
     pub stale_after_ms: u16,
+    /// 1.1, authenticated mode (SPEC.md §9.3): the nonce every later frame of this session is
+    /// signed with, both ways. 0 on an unsigned link.
+    pub session_nonce: u64,
 }
 
 /// One reading of the rig, in raw encoder counts (SPEC.md §4.3 says why counts).
@@ -246,8 +252,17 @@ impl Message {
         }
     }
 
-    /// Payload length in protocol 1.0 (HelloRequest: 1.1). The encoder writes these lengths
-    /// (plus the text of an Error).
+    /// Payload length in protocol 1.1, the lengths the encoder writes (an Error adds its
+    /// text): 1.1 appended `hello_nonce` to Hello and `session_nonce` to HelloAck.
+    pub fn len_v1_1(id: u8) -> Option<usize> {
+        Some(match id {
+            ID_HELLO => 24,
+            ID_HELLO_ACK => 20,
+            other => return Self::len_v1_0(other),
+        })
+    }
+
+    /// Payload length in protocol 1.0 (HelloRequest, which 1.0 lacks: 0).
     pub fn len_v1_0(id: u8) -> Option<usize> {
         Some(match id {
             ID_HELLO => 16,
@@ -273,12 +288,14 @@ impl Message {
                 w.put(&m.capabilities.to_le_bytes());
                 w.put(&m.max_rate_hz.to_le_bytes());
                 w.put(&[0, 0]);
+                w.put(&m.hello_nonce.to_le_bytes());
             }
             Self::HelloAck(m) => {
                 w.put(&m.host_version.to_le_bytes());
                 w.put(&m.accepted_capabilities.to_le_bytes());
                 w.put(&m.sample_rate_hz.to_le_bytes());
                 w.put(&m.stale_after_ms.to_le_bytes());
+                w.put(&m.session_nonce.to_le_bytes());
             }
             Self::HelloRequest => {}
             Self::RigSample(m) => {
@@ -321,19 +338,25 @@ impl Message {
         let mut r = Reader { b: payload, at: 0 };
         Ok(match id {
             ID_HELLO => {
-                let m = Hello {
-                    device_id: r.u32(),
-                    firmware_version: r.u32(),
-                    capabilities: r.u32(),
-                    max_rate_hz: r.u16(),
-                };
-                Self::Hello(m)
+                let device_id = r.u32();
+                let firmware_version = r.u32();
+                let capabilities = r.u32();
+                let max_rate_hz = r.u16();
+                let _reserved = r.u16();
+                Self::Hello(Hello {
+                    device_id,
+                    firmware_version,
+                    capabilities,
+                    max_rate_hz,
+                    hello_nonce: r.u64(),
+                })
             }
             ID_HELLO_ACK => Self::HelloAck(HelloAck {
                 host_version: r.u32(),
                 accepted_capabilities: r.u32(),
                 sample_rate_hz: r.u16(),
                 stale_after_ms: r.u16(),
+                session_nonce: r.u64(),
             }),
             ID_HELLO_REQUEST => Self::HelloRequest,
             ID_RIG_SAMPLE => Self::RigSample(RigSample {

@@ -2,7 +2,8 @@
 //! streaming decoder byte by byte and through the encoder where the vector is a valid frame of
 //! this minor (the encoder must reproduce the exact bytes); the bodies through `decode_body`;
 //! the COBS cases through the `cobs` crate the codec uses; the sequence and time-sync cases
-//! through `sequence_step` and `TimePong::offset_and_round_trip`.
+//! through `sequence_step` and `TimePong::offset_and_round_trip`; the signed vectors through
+//! a decoder given the receiver's key, side and nonces, and through the signing encoder.
 
 use endobridge_protocol::*;
 use serde_json::{Value, json};
@@ -34,11 +35,11 @@ pub fn frame_json(f: &Frame) -> Value {
     let (kind, fields) = match f.message {
         Message::Hello(m) => (
             "Hello",
-            json!({"device_id": m.device_id, "firmware_version": m.firmware_version, "capabilities": m.capabilities, "max_rate_hz": m.max_rate_hz}),
+            json!({"device_id": m.device_id, "firmware_version": m.firmware_version, "capabilities": m.capabilities, "max_rate_hz": m.max_rate_hz, "hello_nonce": m.hello_nonce}),
         ),
         Message::HelloAck(m) => (
             "HelloAck",
-            json!({"host_version": m.host_version, "accepted_capabilities": m.accepted_capabilities, "sample_rate_hz": m.sample_rate_hz, "stale_after_ms": m.stale_after_ms}),
+            json!({"host_version": m.host_version, "accepted_capabilities": m.accepted_capabilities, "sample_rate_hz": m.sample_rate_hz, "stale_after_ms": m.stale_after_ms, "session_nonce": m.session_nonce}),
         ),
         Message::HelloRequest => ("HelloRequest", json!({})),
         Message::RigSample(m) => (
@@ -57,7 +58,7 @@ pub fn frame_json(f: &Frame) -> Value {
         ),
         Message::Error(m) => ("Error", json!({"code": m.code, "text": m.text()})),
     };
-    let mut v = json!({"type": kind, "seq": f.header.seq, "time_us": f.header.time_us, "minor": f.header.minor});
+    let mut v = json!({"type": kind, "seq": f.header.seq, "time_us": f.header.time_us, "minor": f.header.minor, "flags": f.header.flags});
     if let (Some(v), Some(fields)) = (v.as_object_mut(), fields.as_object()) {
         v.extend(fields.clone());
     }
@@ -84,20 +85,49 @@ fn matches(result: &Result<Frame, DecodeError>, expect: &Value) -> bool {
             (DecodeError::UnknownMessage { id, seq }, "unknown") => {
                 expect["id"] == *id as u64 && expect["seq"] == *seq as u64
             }
+            (DecodeError::Auth(AuthError::Unexpected), "auth_unexpected") => true,
+            (DecodeError::Auth(AuthError::Replay { .. }), "replay") => true,
+            (
+                DecodeError::Auth(
+                    AuthError::Unsigned
+                    | AuthError::BadTag
+                    | AuthError::NoSession
+                    | AuthError::Reflected,
+                ),
+                "auth",
+            ) => true,
             _ => false,
         },
         _ => false,
     }
 }
 
+/// The receiver a vector asks for: no key, or a key, a side and nonces.
+fn receiver(v: &Value) -> Option<LinkAuth> {
+    let r = v.get("receiver")?;
+    let key = SigningKey::from_hex(r["key"].as_str().unwrap()).unwrap();
+    let side = match r["side"].as_str().unwrap() {
+        "host" => Side::Host,
+        "device" => Side::Device,
+        other => panic!("side {other}"),
+    };
+    let mut a = LinkAuth::new(key, side);
+    if let Some(n) = r["session_nonce"].as_u64() {
+        a.start_session(n);
+    }
+    a.set_hello_nonce(r["hello_nonce"].as_u64().unwrap());
+    Some(a)
+}
+
 #[test]
 fn every_vector_decodes_as_the_spec_says() {
     let all = section("vectors");
-    assert!(all.len() >= 30);
+    assert!(all.len() >= 50);
     for v in &all {
         let name = v["name"].as_str().unwrap();
         let bytes = hex(v["hex"].as_str().unwrap());
         let mut d = Decoder::new();
+        d.set_auth(receiver(v));
         let mut got = Vec::new();
         d.push_slice(&bytes, |r| got.push(r));
         let want = v["results"].as_array().unwrap();
@@ -114,7 +144,7 @@ fn the_error_kinds_the_spec_lists_all_occur() {
     let all = section("vectors");
     for kind in [
         "overlong", "cobs_or_crc", "crc", "truncated", "length", "version", "unknown",
-        "bad_payload",
+        "bad_payload", "auth", "auth_unexpected", "replay",
     ] {
         assert!(
             all.iter()
@@ -130,7 +160,9 @@ fn encoder_reproduces_the_valid_vectors_byte_for_byte() {
     let mut checked = Vec::new();
     for v in section("vectors") {
         let bytes = hex(v["hex"].as_str().unwrap());
+        let auth = receiver(&v);
         let mut d = Decoder::new();
+        d.set_auth(auth.clone());
         let mut frames = Vec::new();
         d.push_slice(&bytes, |r| frames.push(r));
         // only single, current-minor, full-length frames can be re-encoded identically
@@ -140,7 +172,7 @@ fn encoder_reproduces_the_valid_vectors_byte_for_byte() {
         let Ok(f) = frames[0] else { continue };
         if f.header.minor != PROTOCOL_MINOR
             || Some(f.header.len as usize)
-                != Message::len_v1_0(f.header.id).map(|n| {
+                != Message::len_v1_1(f.header.id).map(|n| {
                     if let Message::Error(e) = f.message {
                         n + e.len as usize
                     } else {
@@ -151,11 +183,29 @@ fn encoder_reproduces_the_valid_vectors_byte_for_byte() {
             continue;
         }
         let mut out = [0u8; MAX_FRAME];
-        let n = encode(f.header.seq, f.header.time_us, &f.message, &mut out).unwrap();
+        let n = match &auth {
+            None => encode(f.header.seq, f.header.time_us, &f.message, &mut out).unwrap(),
+            // the sender: the other side, with the same key and nonces
+            Some(a) => {
+                let from = if a.side() == Side::Host { Side::Device } else { Side::Host };
+                let mut sender = LinkAuth::new(a.key().clone(), from);
+                if let Some(s) = a.session_nonce() {
+                    sender.start_session(s);
+                }
+                sender.set_hello_nonce(a.hello_nonce());
+                let nonce = nonce_for(f.message.id(), a.session_nonce(), a.hello_nonce()).unwrap();
+                let k = encode_signed(f.header.seq, f.header.time_us, &f.message, a.key(), nonce, from, &mut out).unwrap();
+                assert_eq!(sender.encode(f.header.seq, f.header.time_us, &f.message, &mut [0u8; MAX_FRAME]), Ok(k));
+                k
+            }
+        };
         assert_eq!(out[..n], bytes[..], "{}", v["name"]);
         checked.push(v["name"].as_str().unwrap().to_string());
     }
-    for name in ["hello", "hello_ack", "hello_request", "contact_stale", "error"] {
+    for name in [
+        "hello", "hello_ack", "hello_request", "contact_stale", "error", "signed_hello",
+        "signed_hello_ack", "signed_hello_request", "signed_rig_sample", "signed_contact",
+    ] {
         assert!(checked.iter().any(|c| c == name), "{name} was not re-encoded: {checked:?}");
     }
     assert!(checked.len() >= 10, "only {checked:?} re-encoded");
@@ -231,6 +281,29 @@ fn time_sync_offset_and_round_trip() {
         assert_eq!(offset, v["offset_us"].as_i64().unwrap(), "{name}: offset");
         assert_eq!(rtt, v["round_trip_us"].as_i64().unwrap(), "{name}: round trip");
     }
+}
+
+#[test]
+fn the_auth_check_values() {
+    let a = &root()["auth"];
+    let key = SigningKey::from_hex(a["key"].as_str().unwrap()).unwrap();
+    let signed = section("vectors")
+        .into_iter()
+        .find(|v| v["name"] == "signed_rig_sample")
+        .unwrap();
+    let wire = hex(signed["hex"].as_str().unwrap());
+    let mut body = vec![0u8; wire.len()];
+    let n = cobs::decode(&wire[..wire.len() - 1], &mut body).unwrap().frame_size();
+    let tag_hex: String = body[n - TAG_LEN..n].iter().map(|b| format!("{b:02x}")).collect();
+    assert_eq!(tag_hex, a["signed_rig_sample_tag"].as_str().unwrap());
+    let t = endobridge_protocol::auth::tag(&key, a["session_nonce"].as_u64().unwrap(), &body[..n - TAG_LEN]);
+    assert_eq!(t[..], body[n - TAG_LEN..n]);
+    let f = decode_body_signed(&body[..n], &key, a["session_nonce"].as_u64().unwrap()).unwrap();
+    assert_eq!(f.header.flags, header_flags::SIGNED);
+    assert_eq!(
+        decode_body_signed(&body[..n], &key, 1),
+        Err(DecodeError::Auth(AuthError::BadTag))
+    );
 }
 
 #[test]

@@ -2,11 +2,14 @@
 """Golden vectors for the endobridge rig protocol 1.1, written from SPEC.md alone.
 
 This is a second implementation of the spec, deliberately independent of the Rust codec and
-the C reference: its own bitwise CRC-32C and its own COBS (Cheshire & Baker: no 0x01 code
-byte after a final 0xFF block). It writes vectors.json with these sections:
+the C reference: its own bitwise CRC-32C, its own COBS (Cheshire & Baker: no 0x01 code byte
+after a final 0xFF block), and the authenticated mode (§9) from the standard library's hmac
+and hashlib. It writes vectors.json with these sections:
 
   vectors    wire bytes (hex) and what a receiver must make of them, one result per delimiter
-             that ends a non-empty frame (SPEC.md §5)
+             that ends a non-empty frame (SPEC.md §5); an entry with "receiver" is decoded by
+             a receiver with that key, side and nonces (authenticated mode), one without by a
+             receiver without a key
   bodies     frame bodies without COBS, as CAN and HID carry them (§6, §7)
   cobs       raw bytes and their COBS encoding (exact), with other encodings a decoder must
              also accept
@@ -16,6 +19,8 @@ byte after a final 0xFF block). It writes vectors.json with these sections:
 
 Run it from anywhere: python3 make_vectors.py > vectors.json
 """
+import hashlib
+import hmac
 import json
 import struct
 
@@ -85,12 +90,24 @@ def wire(b):
     return cobs(b) + b"\x00"
 
 
-def hello(device_id, fw, caps, rate):
-    return struct.pack("<IIIHH", device_id, fw, caps, rate, 0)
+def hello(device_id, fw, caps, rate, hello_nonce=0, v1_0=False):
+    p = struct.pack("<IIIHH", device_id, fw, caps, rate, 0)
+    return p if v1_0 else p + struct.pack("<Q", hello_nonce)
 
 
-def hello_ack(host_version, caps, rate, stale_after_ms):
-    return struct.pack("<IIHH", host_version, caps, rate, stale_after_ms)
+def hello_ack(host_version, caps, rate, stale_after_ms, session_nonce=0, v1_0=False):
+    p = struct.pack("<IIHH", host_version, caps, rate, stale_after_ms)
+    return p if v1_0 else p + struct.pack("<Q", session_nonce)
+
+
+# authenticated mode (§9)
+SIGNED, FROM_HOST = 0x01, 0x02
+
+
+def signed_body(key, nonce, msg_id, payload, from_host, seq=0, time_us=0, minor=MINOR, declared_len=None):
+    b = body(msg_id, payload, seq=seq, time_us=time_us, minor=minor,
+             flags=SIGNED | (FROM_HOST if from_host else 0), declared_len=declared_len)
+    return b + hmac.new(key, struct.pack("<Q", nonce) + b, hashlib.sha256).digest()[:16]
 
 
 def sample(ins, roll, ud, lr, buttons, status):
@@ -104,24 +121,31 @@ def contact(seq, flags, depth, n, force):
 vectors = []
 
 
-def case(name, meaning, raw, results):
-    vectors.append({"name": name, "meaning": meaning, "hex": raw.hex(), "results": results})
+def case(name, meaning, raw, results, receiver=None):
+    v = {"name": name, "meaning": meaning, "hex": raw.hex(), "results": results}
+    if receiver is not None:
+        v["receiver"] = receiver
+    vectors.append(v)
 
 
-def ok(kind, seq, time_us, fields, minor=MINOR):
-    return {"ok": {"type": kind, "seq": seq, "time_us": time_us, "minor": minor, **fields}}
+def ok(kind, seq, time_us, fields, minor=MINOR, flags=0):
+    return {"ok": {"type": kind, "seq": seq, "time_us": time_us, "minor": minor, "flags": flags, **fields}}
 
 
-H = {"device_id": 0x00C0FFEE, "firmware_version": 0x00010203, "capabilities": 0b11001, "max_rate_hz": 4000}
-case("hello", "Hello from device 0xC0FFEE, firmware 1.2.3, serial+FF+buttons, up to 4 kHz",
+H = {"device_id": 0x00C0FFEE, "firmware_version": 0x00010203, "capabilities": 0b11001, "max_rate_hz": 4000, "hello_nonce": 0}
+case("hello", "Hello from device 0xC0FFEE, firmware 1.2.3, serial+FF+buttons, up to 4 kHz (1.1: 24 bytes, "
+     "hello_nonce 0 on an unsigned link)",
      wire(body(0x01, hello(*H.values()), seq=0, time_us=1_000)), [ok("Hello", 0, 1000, H)])
-A = {"host_version": 0x00000100, "accepted_capabilities": 0b11001, "sample_rate_hz": 1000, "stale_after_ms": 50}
-case("hello_ack", "HelloAck from host software 0.1.0 asking for 1 kHz, stale after 50 ms",
+case("hello_1_0", "the same Hello from a 1.0 device: 16 bytes, hello_nonce read as 0",
+     wire(body(0x01, hello(*H.values(), v1_0=True), seq=0, time_us=1_000, minor=0)), [ok("Hello", 0, 1000, H, minor=0)])
+A = {"host_version": 0x00000100, "accepted_capabilities": 0b11001, "sample_rate_hz": 1000, "stale_after_ms": 50, "session_nonce": 0}
+case("hello_ack", "HelloAck from host software 0.1.0 asking for 1 kHz, stale after 50 ms (1.1: 20 bytes, "
+     "session_nonce 0 on an unsigned link)",
      wire(body(0x02, hello_ack(*A.values()), seq=0, time_us=5)), [ok("HelloAck", 0, 5, A)])
 A0 = {**A, "stale_after_ms": 0}
-case("hello_ack_1_0", "HelloAck from a 1.0 host: the reserved u16 is 0, read as stale_after_ms 0 "
+case("hello_ack_1_0", "HelloAck from a 1.0 host: 12 bytes, the reserved u16 is 0, read as stale_after_ms 0 "
      "(not stated: the device assumes 50 ms)",
-     wire(body(0x02, hello_ack(*A0.values()), seq=0, time_us=5, minor=0)), [ok("HelloAck", 0, 5, A0, minor=0)])
+     wire(body(0x02, hello_ack(*A0.values(), v1_0=True), seq=0, time_us=5, minor=0)), [ok("HelloAck", 0, 5, A0, minor=0)])
 case("hello_request", "HelloRequest (1.1): empty payload, the device answers with a Hello",
      wire(body(0x03, b"", seq=12, time_us=250_000)), [ok("HelloRequest", 12, 250000, {})])
 S = {"insertion_counts": 123456, "roll_counts": -4096, "knob_ud_counts": 700, "knob_lr_counts": -1, "buttons": 0b101, "status": 0b1000}
@@ -242,6 +266,92 @@ case("garbage_between_frames", "a heartbeat, 5 bytes of line noise ending in a d
      wire(body(0x30, struct.pack("<I", 10), seq=1, time_us=1)) + garbage + b"\x00\x00\x00" + wire(body(0x30, struct.pack("<I", 11), seq=2, time_us=2)),
      [ok("Heartbeat", 1, 1, {"uptime_ms": 10}), {"error": "cobs_or_crc"}, ok("Heartbeat", 2, 2, {"uptime_ms": 11})])
 
+# authenticated mode (§9): one key, one session; every frame below is signed unless said
+KEY = bytes(((i * 37) + 11) % 256 for i in range(32))
+SESSION = 0x8A3F21C4D5E6F708
+HELLO_NONCE = 0x1122334455667788
+assert len(KEY) == 32
+
+
+def recv(side, session=SESSION, hello_nonce=HELLO_NONCE, key=KEY):
+    return {"key": key.hex(), "side": side, "session_nonce": session, "hello_nonce": hello_nonce}
+
+
+SF = SIGNED  # flags of what a device signs
+SFH = SIGNED | FROM_HOST  # flags of what the host signs
+HS = {**H, "hello_nonce": HELLO_NONCE}
+sh = signed_body(KEY, 0, 0x01, hello(*HS.values()), False, seq=0, time_us=1_000)
+case("signed_hello", "a signed Hello (nonce 0) carrying the device's hello_nonce, to a host with the key and no "
+     "session yet", wire(sh), [ok("Hello", 0, 1000, HS, flags=SF)], receiver=recv("host", session=None, hello_nonce=0))
+case("signed_hello_twice", "the same signed Hello twice: handshake frames are not time-checked, both are accepted "
+     "(a replayed Hello can only start a handshake)", wire(sh) + wire(sh),
+     [ok("Hello", 0, 1000, HS, flags=SF)] * 2, receiver=recv("host", session=None, hello_nonce=0))
+case("signed_hello_request", "a signed HelloRequest (nonce 0, FROM_HOST) to a device, whatever its session",
+     wire(signed_body(KEY, 0, 0x03, b"", True, seq=40, time_us=900)), [ok("HelloRequest", 40, 900, {}, flags=SFH)],
+     receiver=recv("device"))
+AS = {**A, "session_nonce": SESSION}
+case("signed_hello_ack", "the HelloAck answering it: session_nonce in the payload, signed with the Hello's "
+     "hello_nonce, to the device that sent that Hello (no session yet)",
+     wire(signed_body(KEY, HELLO_NONCE, 0x02, hello_ack(*AS.values()), True, seq=0, time_us=5)),
+     [ok("HelloAck", 0, 5, AS, flags=SFH)], receiver=recv("device", session=None))
+case("signed_hello_ack_stale", "a HelloAck signed with an earlier hello_nonce (recorded from an earlier handshake "
+     "and replayed): refused", wire(signed_body(KEY, HELLO_NONCE - 1, 0x02, hello_ack(*AS.values()), True, seq=0, time_us=5)),
+     [{"error": "auth"}], receiver=recv("device", session=None))
+ss = signed_body(KEY, SESSION, 0x10, sample(*S.values()), False, seq=7, time_us=123_456_789)
+case("signed_rig_sample", "a signed RigSample (session nonce) to the host of that session",
+     wire(ss), [ok("RigSample", 7, 123456789, S, flags=SF)], receiver=recv("host"))
+CSg = {**C}
+sc = signed_body(KEY, SESSION, 0x20, contact(7, 1, 1500, C["normal_q15"], 2500), True, seq=3, time_us=42)
+case("signed_contact", "a signed Contact (session nonce, FROM_HOST) to the device of that session",
+     wire(sc), [ok("Contact", 3, 42, CSg, flags=SFH)], receiver=recv("device"))
+case("signed_replay", "the same signed RigSample twice: the second is a replay (time_us not after the last)",
+     wire(ss) + wire(ss), [ok("RigSample", 7, 123456789, S, flags=SF), {"error": "replay"}], receiver=recv("host"))
+s2 = signed_body(KEY, SESSION, 0x10, sample(*S.values()), False, seq=8, time_us=123_457_789)
+s_old = signed_body(KEY, SESSION, 0x10, sample(*S.values()), False, seq=9, time_us=123_457_000)
+case("signed_time_goes_back", "three signed RigSamples; the third's time_us is before the second's: refused",
+     wire(ss) + wire(s2) + wire(s_old),
+     [ok("RigSample", 7, 123456789, S, flags=SF), ok("RigSample", 8, 123457789, S, flags=SF), {"error": "replay"}],
+     receiver=recv("host"))
+case("signed_other_nonce", "a RigSample signed with another session's nonce (recorded earlier): refused",
+     wire(signed_body(KEY, SESSION ^ 1, 0x10, sample(*S.values()), False, seq=7, time_us=123_456_789)),
+     [{"error": "auth"}], receiver=recv("host"))
+case("signed_other_key", "a RigSample signed with another key: refused",
+     wire(signed_body(bytes(32), SESSION, 0x10, sample(*S.values()), False, seq=7, time_us=123_456_789)),
+     [{"error": "auth"}], receiver=recv("host"))
+forged = bytearray(sc[:-20])
+forged[16 + 16] ^= 0x40  # force_mn low byte: 2500 mN becomes 2436 mN
+forged = bytes(forged) + struct.pack("<I", crc32c(bytes(forged))) + sc[-16:]
+case("signed_forged_force", "the signed Contact with its force changed and the CRC recomputed, the tag kept: refused",
+     wire(forged), [{"error": "auth"}], receiver=recv("device"))
+flip = bytearray(sc)
+flip[-3] ^= 0x08
+case("signed_tag_flip", "the signed Contact with one bit of its tag flipped (the CRC does not cover the tag): refused",
+     wire(bytes(flip)), [{"error": "auth"}], receiver=recv("device"))
+flip = bytearray(sc)
+flip[20] ^= 0x01
+case("signed_payload_flip", "the signed Contact with one payload bit flipped: the CRC fails first",
+     wire(bytes(flip)), [{"error": "crc"}], receiver=recv("device"))
+case("signed_reflected", "a Heartbeat the host signed, sent back to the host (FROM_HOST set): refused",
+     wire(signed_body(KEY, SESSION, 0x30, struct.pack("<I", 7), True, seq=1, time_us=200_000_000)),
+     [{"error": "auth"}], receiver=recv("host"))
+case("signed_before_session", "a signed RigSample to a host that has no session yet (no nonce to check it with): refused",
+     wire(signed_body(KEY, 0, 0x10, sample(*S.values()), False, seq=7, time_us=1)),
+     [{"error": "auth"}], receiver=recv("host", session=None, hello_nonce=0))
+case("unsigned_on_keyed", "an unsigned RigSample to a host with a key: refused",
+     wire(good), [{"error": "auth"}], receiver=recv("host"))
+case("signed_on_keyless", "a signed RigSample to a host without a key: refused",
+     wire(ss), [{"error": "auth_unexpected"}])
+big_s = sample(*S.values()) + bytes((i % 251) + 1 for i in range(204))
+case("signed_max_payload", "the longest signed frame: a RigSample of minor 2 with 224 payload bytes, body 260, "
+     "262 bytes on the wire", wire(signed_body(KEY, SESSION, 0x10, big_s, False, seq=10, time_us=3, minor=2)),
+     [ok("RigSample", 10, 3, S, minor=2, flags=SF)], receiver=recv("host"))
+assert len(wire(signed_body(KEY, SESSION, 0x10, big_s, False, minor=2))) == 262
+case("signed_len_225", "a signed RigSample with len 225, valid CRC and tag: over the 224 a signed frame may carry",
+     wire(signed_body(KEY, SESSION, 0x10, sample(*S.values()) + bytes(205), False, seq=11, time_us=4)),
+     [{"error": "length"}], receiver=recv("host"))
+case("signed_truncated", "a body that says SIGNED but is too short to hold a tag after header and CRC",
+     wire(body(0x30, struct.pack("<I", 1), flags=SIGNED)), [{"error": "truncated"}], receiver=recv("host"))
+
 # bodies as CAN and HID carry them (no COBS, no delimiter): decode_body's verdict
 bodies = []
 
@@ -255,6 +365,8 @@ for n in (241, 242):
     body_case(f"len_{n}", f"a RigSample body with len {n} and a valid CRC: refused for its length, len is at most 240",
               body(0x10, sample(*S.values()) + bytes(n - 20), seq=11, time_us=4), {"error": "length"})
 body_case("bad_crc", "the RigSample body with a payload bit flipped", bytes(bad), {"error": "crc"})
+body_case("signed_on_keyless", "a signed RigSample body to a receiver without a key (bodies are decoded keyless)",
+          ss, {"error": "auth_unexpected"})
 
 # COBS alone: raw bytes, their one encoding, and encodings a decoder must also accept
 cobs_cases = []
@@ -323,5 +435,14 @@ for name, t0, t1, t2, t3, seqs in [
 assert time_sync[0]["offset_us"] == 3_999_985 and time_sync[0]["round_trip_us"] == 230
 assert time_sync[1]["offset_us"] == -7_999_984 and time_sync[1]["round_trip_us"] == 91
 
+# HMAC-SHA256 check values: RFC 4231 test case 2, and the tag of signed_rig_sample
+assert hmac.new(b"Jefe", b"what do ya want for nothing?", hashlib.sha256).hexdigest() == \
+    "5bdcc146bf60754e6a042426089575c75a003f089d2739839dec58b964ec3843"
+auth = {"key": KEY.hex(), "session_nonce": SESSION, "hello_nonce": HELLO_NONCE,
+        "sha256_abc": hashlib.sha256(b"abc").hexdigest(),
+        "hmac_rfc4231_2": hmac.new(b"Jefe", b"what do ya want for nothing?", hashlib.sha256).hexdigest(),
+        "signed_rig_sample_tag": ss[-16:].hex()}
+
 print(json.dumps({"spec": "endobridge rig protocol 1.1", "crc32c_check": "e3069283", "vectors": vectors,
+                  "auth": auth,
                   "bodies": bodies, "cobs": cobs_cases, "sequence": sequence, "time_sync": time_sync}, indent=1))

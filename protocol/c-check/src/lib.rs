@@ -31,6 +31,41 @@ pub const ERR_LENGTH: c_int = 4;
 pub const ERR_VERSION: c_int = 5;
 pub const ERR_OVERLONG: c_int = 6;
 pub const ERR_BAD_PAYLOAD: c_int = 7;
+pub const ERR_AUTH: c_int = 8;
+pub const ERR_AUTH_UNEXPECTED: c_int = 9;
+pub const ERR_REPLAY: c_int = 10;
+
+/// `ebp_side`.
+pub const SIDE_HOST: c_int = 0;
+pub const SIDE_DEVICE: c_int = 1;
+
+/// `ebp_auth`.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Auth {
+    pub key: [u8; 32],
+    pub side: c_int,
+    pub has_session: c_int,
+    pub session_nonce: u64,
+    pub hello_nonce: u64,
+    pub has_last: c_int,
+    pub last_time_us: u64,
+}
+
+impl Auth {
+    /// A C `ebp_auth` for `side` with `key`, a session when given, and `hello_nonce`.
+    pub fn new(key: &[u8; 32], side: c_int, session: Option<u64>, hello_nonce: u64) -> Self {
+        let mut a = Auth::default();
+        unsafe {
+            ebp_auth_init(&mut a, key.as_ptr(), side);
+            if let Some(n) = session {
+                ebp_auth_start_session(&mut a, n);
+            }
+        }
+        a.hello_nonce = hello_nonce;
+        a
+    }
+}
 
 /// `ebp_seq_step`.
 pub const SEQ_IN_ORDER: c_int = 0;
@@ -44,6 +79,7 @@ pub struct Decoder {
     body: [u8; EBP_MAX_COBS],
     len: usize,
     overlong: c_int,
+    auth: *mut Auth,
 }
 
 #[repr(C)]
@@ -53,6 +89,7 @@ pub struct Hello {
     pub firmware_version: u32,
     pub capabilities: u32,
     pub max_rate_hz: u16,
+    pub hello_nonce: u64,
 }
 
 #[repr(C)]
@@ -62,6 +99,7 @@ pub struct HelloAck {
     pub accepted_capabilities: u32,
     pub sample_rate_hz: u16,
     pub stale_after_ms: u16,
+    pub session_nonce: u64,
 }
 
 #[repr(C)]
@@ -137,6 +175,30 @@ unsafe extern "C" {
         payload: *mut *const u8,
     ) -> c_int;
     pub fn ebp_known_id(id: u8) -> c_int;
+    pub fn ebp_sha256(data: *const u8, len: usize, out: *mut u8);
+    pub fn ebp_hmac_sha256(key: *const u8, key_len: usize, data: *const u8, len: usize, out: *mut u8);
+    pub fn ebp_tag(key: *const u8, nonce: u64, covered: *const u8, len: usize, out: *mut u8);
+    pub fn ebp_auth_init(a: *mut Auth, key: *const u8, side: c_int);
+    pub fn ebp_auth_start_session(a: *mut Auth, session_nonce: u64);
+    pub fn ebp_nonce_for(a: *const Auth, id: u8, nonce: *mut u64) -> c_int;
+    pub fn ebp_encode_frame_signed(
+        a: *const Auth,
+        id: u8,
+        seq: u16,
+        time_us: u64,
+        payload: *const u8,
+        len: u16,
+        out: *mut u8,
+        cap: usize,
+    ) -> usize;
+    pub fn ebp_verify_body(
+        a: *mut Auth,
+        body: *const u8,
+        len: usize,
+        h: *mut Header,
+        payload: *mut *const u8,
+    ) -> c_int;
+    pub fn ebp_decoder_set_auth(d: *mut Decoder, auth: *mut Auth);
     pub fn ebp_decoder_init(d: *mut Decoder);
     pub fn ebp_decoder_push(
         d: *mut Decoder,
@@ -178,6 +240,7 @@ fn new_decoder() -> Box<Decoder> {
         body: [0; EBP_MAX_COBS],
         len: 0,
         overlong: 0,
+        auth: std::ptr::null_mut(),
     });
     unsafe { ebp_decoder_init(&mut *d) };
     d
@@ -185,7 +248,15 @@ fn new_decoder() -> Box<Decoder> {
 
 /// Run bytes through the C streaming decoder.
 pub fn c_decode_all(bytes: &[u8]) -> Vec<CResult> {
+    c_decode_all_with(None, bytes)
+}
+
+/// Run bytes through the C streaming decoder of a link with `auth` (or without a key).
+pub fn c_decode_all_with(auth: Option<&mut Auth>, bytes: &[u8]) -> Vec<CResult> {
     let mut d = new_decoder();
+    if let Some(a) = auth {
+        unsafe { ebp_decoder_set_auth(&mut *d, a) };
+    }
     let mut out = Vec::new();
     for &b in bytes {
         let (mut st, mut h, mut p) = (0, Header::default(), std::ptr::null());
@@ -216,6 +287,25 @@ pub fn c_encode(id: u8, seq: u16, time_us: u64, payload: &[u8]) -> Vec<u8> {
     let mut out = vec![0u8; EBP_MAX_FRAME];
     let n = unsafe {
         ebp_encode_frame(
+            id,
+            seq,
+            time_us,
+            payload.as_ptr(),
+            payload.len() as u16,
+            out.as_mut_ptr(),
+            out.len(),
+        )
+    };
+    out.truncate(n);
+    out
+}
+
+/// Encode a signed frame with the C reference from `auth`'s side (empty when C refuses).
+pub fn c_encode_signed(auth: &Auth, id: u8, seq: u16, time_us: u64, payload: &[u8]) -> Vec<u8> {
+    let mut out = vec![0u8; EBP_MAX_FRAME];
+    let n = unsafe {
+        ebp_encode_frame_signed(
+            auth,
             id,
             seq,
             time_us,
@@ -261,9 +351,10 @@ pub fn c_pack(m: &endobridge_protocol::Message) -> Vec<u8> {
                     firmware_version: h.firmware_version,
                     capabilities: h.capabilities,
                     max_rate_hz: h.max_rate_hz,
+                    hello_nonce: h.hello_nonce,
                 };
                 ebp_pack_hello(&c, out.as_mut_ptr());
-                16
+                24
             }
             M::HelloAck(a) => {
                 let c = HelloAck {
@@ -271,9 +362,10 @@ pub fn c_pack(m: &endobridge_protocol::Message) -> Vec<u8> {
                     accepted_capabilities: a.accepted_capabilities,
                     sample_rate_hz: a.sample_rate_hz,
                     stale_after_ms: a.stale_after_ms,
+                    session_nonce: a.session_nonce,
                 };
                 ebp_pack_hello_ack(&c, out.as_mut_ptr());
-                12
+                20
             }
             M::HelloRequest => 0,
             M::RigSample(s) => {
@@ -349,6 +441,7 @@ pub fn c_unpack(id: u8, p: &[u8]) -> Option<endobridge_protocol::Message> {
                     firmware_version: c.firmware_version,
                     capabilities: c.capabilities,
                     max_rate_hz: c.max_rate_hz,
+                    hello_nonce: c.hello_nonce,
                 })
             }
             ebp::ID_HELLO_ACK => {
@@ -359,6 +452,7 @@ pub fn c_unpack(id: u8, p: &[u8]) -> Option<endobridge_protocol::Message> {
                     accepted_capabilities: c.accepted_capabilities,
                     sample_rate_hz: c.sample_rate_hz,
                     stale_after_ms: c.stale_after_ms,
+                    session_nonce: c.session_nonce,
                 })
             }
             ebp::ID_HELLO_REQUEST => ebp::Message::HelloRequest,

@@ -1,5 +1,5 @@
 //! The C reference against the golden vectors (every section of vectors.json) and against the
-//! Rust codec, both ways, for every message.
+//! Rust codec, both ways, for every message, unsigned and signed (SPEC.md §9).
 
 use endobridge_protocol as ebp;
 use endobridge_protocol_c_check::*;
@@ -42,8 +42,8 @@ fn c_frame_json(h: &Header, p: &[u8]) -> Option<Value> {
 fn frame_json(f: &ebp::Frame) -> Value {
     use serde_json::json;
     let (kind, fields) = match f.message {
-        ebp::Message::Hello(m) => ("Hello", json!({"device_id": m.device_id, "firmware_version": m.firmware_version, "capabilities": m.capabilities, "max_rate_hz": m.max_rate_hz})),
-        ebp::Message::HelloAck(m) => ("HelloAck", json!({"host_version": m.host_version, "accepted_capabilities": m.accepted_capabilities, "sample_rate_hz": m.sample_rate_hz, "stale_after_ms": m.stale_after_ms})),
+        ebp::Message::Hello(m) => ("Hello", json!({"device_id": m.device_id, "firmware_version": m.firmware_version, "capabilities": m.capabilities, "max_rate_hz": m.max_rate_hz, "hello_nonce": m.hello_nonce})),
+        ebp::Message::HelloAck(m) => ("HelloAck", json!({"host_version": m.host_version, "accepted_capabilities": m.accepted_capabilities, "sample_rate_hz": m.sample_rate_hz, "stale_after_ms": m.stale_after_ms, "session_nonce": m.session_nonce})),
         ebp::Message::HelloRequest => ("HelloRequest", json!({})),
         ebp::Message::RigSample(m) => ("RigSample", json!({"insertion_counts": m.insertion_counts, "roll_counts": m.roll_counts, "knob_ud_counts": m.knob_ud_counts, "knob_lr_counts": m.knob_lr_counts, "buttons": m.buttons, "status": m.status})),
         ebp::Message::Contact(m) => ("Contact", json!({"answers_seq": m.answers_seq, "flags": m.flags, "depth_um": m.depth_um, "normal_q15": m.normal_q15, "force_mn": m.force_mn})),
@@ -52,7 +52,7 @@ fn frame_json(f: &ebp::Frame) -> Value {
         ebp::Message::TimePong(m) => ("TimePong", json!({"host_t0_us": m.host_t0_us, "device_rx_us": m.device_rx_us, "device_tx_us": m.device_tx_us})),
         ebp::Message::Error(m) => ("Error", json!({"code": m.code, "text": m.text()})),
     };
-    let mut v = json!({"type": kind, "seq": f.header.seq, "time_us": f.header.time_us, "minor": f.header.minor});
+    let mut v = json!({"type": kind, "seq": f.header.seq, "time_us": f.header.time_us, "minor": f.header.minor, "flags": f.header.flags});
     if let (Some(v), Some(fields)) = (v.as_object_mut(), fields.as_object()) {
         v.extend(fields.clone());
     }
@@ -78,6 +78,9 @@ fn c_agrees(g: &CResult, w: &Value) -> bool {
                 | (ERR_LENGTH, "length")
                 | (ERR_VERSION, "version")
                 | (ERR_COBS | ERR_CRC | ERR_TRUNCATED, "cobs_or_crc")
+                | (ERR_AUTH, "auth")
+                | (ERR_AUTH_UNEXPECTED, "auth_unexpected")
+                | (ERR_REPLAY, "replay")
         ),
         _ => false,
     }
@@ -88,14 +91,82 @@ fn crc_check_value() {
     assert_eq!(unsafe { ebp_crc32c(b"123456789".as_ptr(), 9) }, 0xE306_9283);
 }
 
+fn to_hex(b: &[u8]) -> String {
+    b.iter().map(|x| format!("{x:02x}")).collect()
+}
+
+#[test]
+fn c_sha256_and_hmac_check_values() {
+    let a = &root()["auth"];
+    let mut out = [0u8; 32];
+    unsafe { ebp_sha256(b"abc".as_ptr(), 3, out.as_mut_ptr()) };
+    assert_eq!(to_hex(&out), a["sha256_abc"].as_str().unwrap());
+    unsafe { ebp_sha256(std::ptr::null(), 0, out.as_mut_ptr()) };
+    assert_eq!(to_hex(&out), "e3b0c44298fc1c149afbf4c8996fb92427ae41e4649b934ca495991b7852b855");
+    let data = b"what do ya want for nothing?";
+    unsafe { ebp_hmac_sha256(b"Jefe".as_ptr(), 4, data.as_ptr(), data.len(), out.as_mut_ptr()) };
+    assert_eq!(to_hex(&out), a["hmac_rfc4231_2"].as_str().unwrap());
+    // RFC 4231 case 6: a key longer than the block (131 bytes of 0xaa) is hashed first
+    let key = [0xaau8; 131];
+    let data = b"Test Using Larger Than Block-Size Key - Hash Key First";
+    unsafe { ebp_hmac_sha256(key.as_ptr(), key.len(), data.as_ptr(), data.len(), out.as_mut_ptr()) };
+    assert_eq!(to_hex(&out), "60e431591ee0b67f0d8a26aacbf5b77f8e0bc6213728c5140546040f0ee37f54");
+}
+
+#[test]
+fn c_sha256_agrees_with_rust_on_every_length_across_blocks() {
+    use sha2::Digest;
+    let data: Vec<u8> = (0..300u32).map(|i| (i * 31 + 7) as u8).collect();
+    for n in 0..data.len() {
+        let mut out = [0u8; 32];
+        unsafe { ebp_sha256(data.as_ptr(), n, out.as_mut_ptr()) };
+        assert_eq!(out[..], sha2::Sha256::digest(&data[..n])[..], "length {n}");
+    }
+}
+
+#[test]
+fn c_auth_layout_matches() {
+    let key: [u8; 32] = std::array::from_fn(|i| i as u8 + 1);
+    let a = Auth::new(&key, SIDE_DEVICE, Some(0x0102_0304_0506_0708), 9);
+    assert_eq!((a.key, a.side, a.has_session, a.session_nonce, a.has_last), (key, SIDE_DEVICE, 1, 0x0102_0304_0506_0708, 0));
+    let mut n = 0u64;
+    assert_eq!(unsafe { ebp_nonce_for(&a, ebp::ID_HELLO_ACK, &mut n) }, 1);
+    assert_eq!(n, 9, "C reads hello_nonce where Rust wrote it");
+    assert_eq!(unsafe { ebp_nonce_for(&a, ebp::ID_CONTACT, &mut n) }, 1);
+    assert_eq!(n, 0x0102_0304_0506_0708);
+    let none = Auth::new(&key, SIDE_DEVICE, None, 0);
+    assert_eq!(unsafe { ebp_nonce_for(&none, ebp::ID_CONTACT, &mut n) }, 0);
+}
+
+#[test]
+fn c_auth_tag_check_value() {
+    let a = &root()["auth"];
+    let key: [u8; 32] = hex(a["key"].as_str().unwrap()).try_into().unwrap();
+    let v = section("vectors").into_iter().find(|v| v["name"] == "signed_rig_sample").unwrap();
+    let wire = hex(v["hex"].as_str().unwrap());
+    let body = c_cobs_decode(&wire[..wire.len() - 1]).unwrap();
+    let mut t = [0u8; 16];
+    unsafe { ebp_tag(key.as_ptr(), a["session_nonce"].as_u64().unwrap(), body.as_ptr(), body.len() - 16, t.as_mut_ptr()) };
+    assert_eq!(to_hex(&t), a["signed_rig_sample_tag"].as_str().unwrap());
+}
+
+/// The C `ebp_auth` of a vector's receiver (`None`: no key).
+fn receiver(case: &Value) -> Option<Auth> {
+    let r = case.get("receiver")?;
+    let key: [u8; 32] = hex(r["key"].as_str().unwrap()).try_into().unwrap();
+    let side = if r["side"] == "host" { SIDE_HOST } else { SIDE_DEVICE };
+    Some(Auth::new(&key, side, r["session_nonce"].as_u64(), r["hello_nonce"].as_u64().unwrap()))
+}
+
 #[test]
 fn c_decoder_agrees_with_every_vector() {
     let all = section("vectors");
-    assert!(all.len() >= 30);
+    assert!(all.len() >= 50);
     for case in all {
         let name = case["name"].as_str().unwrap();
         let bytes = hex(case["hex"].as_str().unwrap());
-        let got = c_decode_all(&bytes);
+        let mut auth = receiver(&case);
+        let got = c_decode_all_with(auth.as_mut(), &bytes);
         let want = case["results"].as_array().unwrap();
         assert_eq!(got.len(), want.len(), "{name}: {got:?}");
         for (g, w) in got.iter().zip(want) {
@@ -106,10 +177,11 @@ fn c_decoder_agrees_with_every_vector() {
 
 #[test]
 fn c_encoder_reproduces_the_valid_vectors() {
-    let mut checked = 0;
+    let (mut checked, mut signed) = (0, 0);
     for case in section("vectors") {
         let bytes = hex(case["hex"].as_str().unwrap());
-        let got = c_decode_all(&bytes);
+        let mut auth = receiver(&case);
+        let got = c_decode_all_with(auth.as_mut(), &bytes);
         let [CResult::Ok(h, p)] = &got[..] else { continue };
         if h.minor != ebp::PROTOCOL_MINOR || c_unpack(h.id, p).is_none() {
             continue;
@@ -121,10 +193,21 @@ fn c_encoder_reproduces_the_valid_vectors() {
         if packed != *p {
             continue;
         }
-        assert_eq!(c_encode(h.id, h.seq, h.time_us, &packed), bytes, "{}", case["name"]);
+        let wire = match &auth {
+            None => c_encode(h.id, h.seq, h.time_us, &packed),
+            // the sender: the other side, same key and nonces
+            Some(a) => {
+                let mut tx = *a;
+                tx.side = if a.side == SIDE_HOST { SIDE_DEVICE } else { SIDE_HOST };
+                signed += 1;
+                c_encode_signed(&tx, h.id, h.seq, h.time_us, &packed)
+            }
+        };
+        assert_eq!(wire, bytes, "{}", case["name"]);
         checked += 1;
     }
-    assert!(checked >= 10, "only {checked} vectors re-encoded by C");
+    assert!(checked >= 15, "only {checked} vectors re-encoded by C");
+    assert!(signed >= 5, "only {signed} signed vectors re-encoded by C");
 }
 
 #[test]
@@ -188,8 +271,8 @@ fn c_time_sync() {
 fn message() -> impl Strategy<Value = ebp::Message> {
     use ebp::Message as M;
     prop_oneof![
-        (any::<u32>(), any::<u32>(), any::<u32>(), any::<u16>()).prop_map(|(a, b, c, d)| M::Hello(ebp::Hello { device_id: a, firmware_version: b, capabilities: c, max_rate_hz: d })),
-        (any::<u32>(), any::<u32>(), any::<u16>(), any::<u16>()).prop_map(|(a, b, c, d)| M::HelloAck(ebp::HelloAck { host_version: a, accepted_capabilities: b, sample_rate_hz: c, stale_after_ms: d })),
+        (any::<u32>(), any::<u32>(), any::<u32>(), any::<u16>(), any::<u64>()).prop_map(|(a, b, c, d, n)| M::Hello(ebp::Hello { device_id: a, firmware_version: b, capabilities: c, max_rate_hz: d, hello_nonce: n })),
+        (any::<u32>(), any::<u32>(), any::<u16>(), any::<u16>(), any::<u64>()).prop_map(|(a, b, c, d, n)| M::HelloAck(ebp::HelloAck { host_version: a, accepted_capabilities: b, sample_rate_hz: c, stale_after_ms: d, session_nonce: n })),
         Just(M::HelloRequest),
         (any::<[i32; 4]>(), any::<u16>(), any::<u16>()).prop_map(|(c, b, s)| M::RigSample(ebp::RigSample { insertion_counts: c[0], roll_counts: c[1], knob_ud_counts: c[2], knob_lr_counts: c[3], buttons: b, status: s })),
         (any::<u16>(), any::<u8>(), any::<i32>(), any::<[i16; 3]>(), any::<u32>()).prop_map(|(a, f, d, n, m)| M::Contact(ebp::Contact { answers_seq: a, flags: f, depth_um: d, normal_q15: n, force_mn: m })),
@@ -252,6 +335,64 @@ proptest! {
             prop_assert_eq!(&c[..], &r[..n]);
         }
         prop_assert_eq!(c_cobs_decode(&c), Some(raw));
+    }
+
+    /// Signed, C to Rust: the firmware signs in C, the daemon verifies in Rust; both write the
+    /// same bytes.
+    #[test]
+    fn signed_c_to_rust(m in message(), key in any::<[u8; 32]>(), session in 1u64.., hello in any::<u64>(), seq in any::<u16>(), t in any::<u64>(), device_sends in any::<bool>()) {
+        let (c_side, r_from, r_to) = if device_sends {
+            (SIDE_DEVICE, ebp::Side::Device, ebp::Side::Host)
+        } else {
+            (SIDE_HOST, ebp::Side::Host, ebp::Side::Device)
+        };
+        let tx = Auth::new(&key, c_side, Some(session), hello);
+        let wire = c_encode_signed(&tx, m.id(), seq, t, &c_pack(&m));
+        let k = ebp::SigningKey::from_bytes(key);
+        let nonce = ebp::nonce_for(m.id(), Some(session), hello).unwrap();
+        let mut rust_wire = [0u8; ebp::MAX_FRAME];
+        let n = ebp::encode_signed(seq, t, &m, &k, nonce, r_from, &mut rust_wire).unwrap();
+        prop_assert_eq!(&wire[..], &rust_wire[..n], "C and Rust sign differently");
+        let mut rx = ebp::LinkAuth::new(k, r_to);
+        rx.start_session(session);
+        rx.set_hello_nonce(hello);
+        let mut d = ebp::Decoder::new();
+        d.set_auth(Some(rx));
+        let mut got = Vec::new();
+        d.push_slice(&wire, |r| got.push(r));
+        prop_assert_eq!(got.len(), 1);
+        prop_assert_eq!(got[0].unwrap().message, m);
+    }
+
+    /// Signed, Rust to C: the daemon signs in Rust, the firmware verifies in C; a replay of
+    /// the same frame is refused by C too, and a flipped bit anywhere.
+    #[test]
+    fn signed_rust_to_c(m in message(), key in any::<[u8; 32]>(), session in 1u64.., hello in any::<u64>(), seq in any::<u16>(), t in any::<u64>(), bit in any::<prop::sample::Index>()) {
+        let mut tx = ebp::LinkAuth::new(ebp::SigningKey::from_bytes(key), ebp::Side::Host);
+        tx.start_session(session);
+        tx.set_hello_nonce(hello);
+        let mut wire = [0u8; ebp::MAX_FRAME];
+        let n = tx.encode(seq, t, &m, &mut wire).unwrap();
+        let mut rx = Auth::new(&key, SIDE_DEVICE, Some(session), hello);
+        let twice = [&wire[..n], &wire[..n]].concat();
+        let got = c_decode_all_with(Some(&mut rx), &twice);
+        prop_assert_eq!(got.len(), 2);
+        let CResult::Ok(h, p) = &got[0] else { panic!("C refused a signed Rust frame: {:?}", got[0]) };
+        prop_assert_eq!((h.id, h.seq, h.time_us, h.flags), (m.id(), seq, t, 0x03));
+        prop_assert_eq!(c_unpack(h.id, p), Some(m));
+        let handshake = matches!(m, ebp::Message::Hello(_) | ebp::Message::HelloRequest | ebp::Message::HelloAck(_));
+        if handshake {
+            prop_assert!(matches!(got[1], CResult::Ok(..)), "handshake frames are not time-checked");
+        } else {
+            prop_assert_eq!(&got[1], &CResult::Err(ERR_REPLAY));
+        }
+        let mut bad = wire[..n].to_vec();
+        let i = bit.index(n * 8);
+        bad[i / 8] ^= 1 << (i % 8);
+        let mut rx = Auth::new(&key, SIDE_DEVICE, Some(session), hello);
+        for r in c_decode_all_with(Some(&mut rx), &bad) {
+            prop_assert!(!matches!(r, CResult::Ok(..)), "bit {} flipped, C accepted it", i);
+        }
     }
 
     /// Garbage: both decoders see the same frame boundaries and accept the same frames.
