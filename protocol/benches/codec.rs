@@ -1,5 +1,6 @@
 //! Encoder and decoder throughput (`cargo bench -p endobridge-protocol`): frames/s and MB/s
-//! for the RigSample (device → host) and Contact (host → device) frames of the haptic path.
+//! for the RigSample (device → host) and Contact (host → device) frames of the haptic path,
+//! unsigned and in the authenticated mode (SPEC.md §9: one HMAC-SHA256 per frame).
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use endobridge_protocol::*;
@@ -46,6 +47,34 @@ fn codec(c: &mut Criterion) {
             })
         });
     }
+    // authenticated mode: the device signs its samples, the host verifies them
+    let key = SigningKey::from_bytes([0x5A; 32]);
+    let mut tx = LinkAuth::new(key.clone(), Side::Device);
+    tx.start_session(0x8A3F_21C4_D5E6_F708);
+    let mut out = [0u8; MAX_FRAME];
+    let n = tx.encode(1, 2, &sample, &mut out).unwrap();
+    g.throughput(Throughput::Bytes(n as u64));
+    g.bench_function("encode_signed_rig_sample", |b| {
+        b.iter(|| tx.encode(black_box(1), 2, black_box(&sample), &mut out).unwrap())
+    });
+    let mut stream = Vec::new();
+    for i in 0..1000u16 {
+        let k = tx.encode(i, i as u64, &sample, &mut out).unwrap();
+        stream.extend_from_slice(&out[..k]);
+    }
+    g.throughput(Throughput::Bytes(stream.len() as u64));
+    g.bench_function("decode_1000_signed_rig_sample", |b| {
+        b.iter(|| {
+            let mut rx = LinkAuth::new(key.clone(), Side::Host);
+            rx.start_session(0x8A3F_21C4_D5E6_F708);
+            let mut d = Decoder::new();
+            d.set_auth(Some(rx));
+            let mut frames = 0u32;
+            d.push_slice(black_box(&stream), |r| frames += r.is_ok() as u32);
+            assert_eq!(frames, 1000);
+            frames
+        })
+    });
     g.finish();
 }
 

@@ -128,10 +128,8 @@ proptest! {
         bad[k / 8] ^= 1 << (k % 8);
         // a flipped bit may create a delimiter and split the frame: no result may be a
         // different valid message
-        for r in decode_all(&bad) {
-            if let Ok(f) = r {
-                prop_assert_eq!(f.message, m, "corruption went undetected");
-            }
+        for f in decode_all(&bad).into_iter().flatten() {
+            prop_assert_eq!(f.message, m, "corruption went undetected");
         }
     }
 
