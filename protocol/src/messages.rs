@@ -6,7 +6,7 @@ use crate::{DecodeError, MAX_PAYLOAD};
 
 pub const ID_HELLO: u8 = 0x01;
 pub const ID_HELLO_ACK: u8 = 0x02;
-/// Host → device (1.1): "send me your Hello" (SPEC.md §4.2a).
+/// Host → device (1.1): "send me your Hello" (SPEC.md §4.8).
 pub const ID_HELLO_REQUEST: u8 = 0x03;
 pub const ID_RIG_SAMPLE: u8 = 0x10;
 pub const ID_CONTACT: u8 = 0x20;
@@ -31,18 +31,22 @@ pub mod buttons {
     pub const SUCTION: u16 = 1 << 2;
 }
 
-/// Status bits of `RigSample`.
+/// Status bits of `RigSample`. While any of [`status::INHIBITS_FORCE`] is set the host answers
+/// with zero force and `FORCE_INHIBITED` (SPEC.md §4.3).
 pub mod status {
     pub const ENCODER_FAULT: u16 = 1 << 0;
     pub const MOTOR_FAULT: u16 = 1 << 1;
     pub const EMERGENCY_STOP: u16 = 1 << 2;
     pub const HOMED: u16 = 1 << 3;
+    /// Encoder fault (a wrong pose), motor fault, emergency stop.
+    pub const INHIBITS_FORCE: u16 = ENCODER_FAULT | MOTOR_FAULT | EMERGENCY_STOP;
 }
 
 /// Flag bits of `Contact`.
 pub mod contact_flags {
     pub const IN_CONTACT: u8 = 1 << 0;
-    /// The host commands zero force because the link was stale or is starting.
+    /// The host commands zero force on purpose (no handshake, stale link, a fault or
+    /// emergency-stop status bit, the host stopping: SPEC.md §4.4).
     pub const FORCE_INHIBITED: u8 = 1 << 1;
 }
 
@@ -61,17 +65,24 @@ pub struct Hello {
     pub firmware_version: u32,
     pub capabilities: u32,
     pub max_rate_hz: u16,
+    /// 1.1, authenticated mode (SPEC.md §9.3): a value this device has not used before with
+    /// its key; the HelloAck that answers is signed with it. 0 on an unsigned link.
+    pub hello_nonce: u64,
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
 pub struct HelloAck {
-    /// 0x00MMmmpp of the host software.
+    /// 0x00MMmmpp of the host *software* (informational: the protocol version is the
+    /// header's major and minor).
     pub host_version: u32,
     pub accepted_capabilities: u32,
     pub sample_rate_hz: u16,
     /// 1.1: the host declares the link stale after this long without a valid frame (0 from a
     /// 1.0 host: not stated, assume 50 ms).
     pub stale_after_ms: u16,
+    /// 1.1, authenticated mode (SPEC.md §9.3): the nonce every later frame of this session is
+    /// signed with, both ways. 0 on an unsigned link.
+    pub session_nonce: u64,
 }
 
 /// One reading of the rig, in raw encoder counts (SPEC.md §4.3 says why counts).
@@ -118,7 +129,8 @@ pub struct TimePong {
 
 impl TimePong {
     /// Clock offset (device − host) and round trip, in µs, given the host's receive time
-    /// (NTP's formulas: offset = ((t1 − t0) + (t2 − t3)) / 2, delay = (t3 − t0) − (t2 − t1)).
+    /// (NTP's formulas: offset = ((t1 − t0) + (t2 − t3)) / 2 rounded toward zero, as C's
+    /// integer division does; round trip = (t3 − t0) − (t2 − t1); SPEC.md §4.6).
     pub fn offset_and_round_trip(&self, host_t3_us: u64) -> (i64, i64) {
         let (t0, t1, t2, t3) = (
             self.host_t0_us as i128,
@@ -240,7 +252,17 @@ impl Message {
         }
     }
 
-    /// Payload length in protocol 1.0 (HelloRequest: 1.1).
+    /// Payload length in protocol 1.1, the lengths the encoder writes (an Error adds its
+    /// text): 1.1 appended `hello_nonce` to Hello and `session_nonce` to HelloAck.
+    pub fn len_v1_1(id: u8) -> Option<usize> {
+        Some(match id {
+            ID_HELLO => 24,
+            ID_HELLO_ACK => 20,
+            other => return Self::len_v1_0(other),
+        })
+    }
+
+    /// Payload length in protocol 1.0 (HelloRequest, which 1.0 lacks: 0).
     pub fn len_v1_0(id: u8) -> Option<usize> {
         Some(match id {
             ID_HELLO => 16,
@@ -266,12 +288,14 @@ impl Message {
                 w.put(&m.capabilities.to_le_bytes());
                 w.put(&m.max_rate_hz.to_le_bytes());
                 w.put(&[0, 0]);
+                w.put(&m.hello_nonce.to_le_bytes());
             }
             Self::HelloAck(m) => {
                 w.put(&m.host_version.to_le_bytes());
                 w.put(&m.accepted_capabilities.to_le_bytes());
                 w.put(&m.sample_rate_hz.to_le_bytes());
                 w.put(&m.stale_after_ms.to_le_bytes());
+                w.put(&m.session_nonce.to_le_bytes());
             }
             Self::HelloRequest => {}
             Self::RigSample(m) => {
@@ -314,19 +338,25 @@ impl Message {
         let mut r = Reader { b: payload, at: 0 };
         Ok(match id {
             ID_HELLO => {
-                let m = Hello {
-                    device_id: r.u32(),
-                    firmware_version: r.u32(),
-                    capabilities: r.u32(),
-                    max_rate_hz: r.u16(),
-                };
-                Self::Hello(m)
+                let device_id = r.u32();
+                let firmware_version = r.u32();
+                let capabilities = r.u32();
+                let max_rate_hz = r.u16();
+                let _reserved = r.u16();
+                Self::Hello(Hello {
+                    device_id,
+                    firmware_version,
+                    capabilities,
+                    max_rate_hz,
+                    hello_nonce: r.u64(),
+                })
             }
             ID_HELLO_ACK => Self::HelloAck(HelloAck {
                 host_version: r.u32(),
                 accepted_capabilities: r.u32(),
                 sample_rate_hz: r.u16(),
                 stale_after_ms: r.u16(),
+                session_nonce: r.u64(),
             }),
             ID_HELLO_REQUEST => Self::HelloRequest,
             ID_RIG_SAMPLE => Self::RigSample(RigSample {
