@@ -426,6 +426,7 @@ fn a_rough_session_counts_every_fault_and_commands_zero_force_while_stale() {
         firmware_version: 0x010000,
         capabilities: caps::SERIAL | caps::FORCE_FEEDBACK,
         max_rate_hz: 1000,
+        hello_nonce: 0,
     });
     let n = encode(seq.next(), 0, &hello, &mut buf).unwrap();
     send(&mut w, &buf[..n]);

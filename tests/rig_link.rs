@@ -31,6 +31,7 @@ fn hello() -> Message {
         firmware_version: 0x010000,
         capabilities: caps::SERIAL | caps::FORCE_FEEDBACK,
         max_rate_hz: 4000,
+        hello_nonce: 0,
     })
 }
 

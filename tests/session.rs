@@ -58,6 +58,7 @@ fn record_then_read_back_and_replay_deterministically() {
                 firmware_version: 0x010000,
                 capabilities: 0,
                 max_rate_hz: 1000,
+                hello_nonce: 0,
             })
         } else {
             Message::RigSample(RigSample {

@@ -35,6 +35,7 @@ pub fn hello() -> endobridge_protocol::Message {
         firmware_version: 0x0001_0000,
         capabilities: caps::SERIAL | caps::FORCE_FEEDBACK | caps::BUTTONS,
         max_rate_hz: 4000,
+        hello_nonce: 0,
     })
 }
 

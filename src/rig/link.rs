@@ -211,6 +211,7 @@ impl Supervisor {
                     sample_rate_hz: self.config.sample_rate_hz.min(h.max_rate_hz.max(1)),
                     stale_after_ms: (self.config.stale_after_us / 1000).min(u16::MAX as u64)
                         as u16,
+                    session_nonce: 0,
                 }));
                 reaction.log = Some(format!(
                     "rig {:#010x} firmware {}.{}.{} (protocol {}.{}) connected",
@@ -391,6 +392,7 @@ mod tests {
             firmware_version: 0x010203,
             capabilities: 0b1001,
             max_rate_hz: 500,
+            hello_nonce: 0,
         })
     }
     fn sample() -> Message {
