@@ -617,7 +617,7 @@ fn run_refuses_a_record_dir_that_is_a_file_and_names_it() {
     let p = dir.path().join("c.toml");
     std::fs::write(
         &p,
-        "[scene]\ntriangles = 20000\n[service]\nrender = false\nrecord_dir = \"a-file\"\n",
+        "[scene]\nsource = \"phantom\"\ntriangles = 20000\n[service]\nrender = false\nrecord_dir = \"a-file\"\n",
     )
     .unwrap();
     let o = Command::new(env!("CARGO_BIN_EXE_endobridge"))

@@ -252,6 +252,12 @@ fn a_daemon_killed_and_restarted_while_the_rig_streams_gets_force_back_ramped_wi
     let back = rig.wait_force_after(started, Duration::from_secs(1), "after the restart", &log2);
     let took = back.at.duration_since(started);
     let requests = *rig.hello_requests.lock().unwrap();
+    println!(
+        "restart: first force {} ms after the daemon was started ({requests} HelloRequests answered)",
+        took.as_millis()
+    );
+    // the whole ramp, and some
+    std::thread::sleep(Duration::from_millis(RAMP_MS as u64 + 300));
     drop(second);
     let seen = rig.unplug();
     assert!(requests >= 1, "the restarted daemon asked for the Hello");
@@ -297,7 +303,12 @@ fn a_rig_away_for_4_s_is_answered_within_1_s_of_coming_back() {
         }
     };
     let took = first.at.duration_since(back);
+    println!(
+        "replug after 4 s away: first Contact {} ms after the device node reappeared",
+        took.as_millis()
+    );
     let force = rig.wait_force_after(back, Duration::from_secs(2), "after the replug", &log);
+    std::thread::sleep(Duration::from_millis(RAMP_MS as u64 + 300));
     let seen = rig.unplug();
     assert!(
         took < Duration::from_secs(1),

@@ -195,7 +195,7 @@ fn udp_link_on_loopback() {
     let Message::Error(e) = frames[51].message else {
         panic!("{:?}", frames[51])
     };
-    assert_eq!(e.text(), "protocol 2.0 not supported: host speaks 1.x");
+    assert_eq!(e.text(), "protocol 2.1 not supported: host speaks 1.x");
     assert_eq!(counters.version_errors, 1);
     assert_eq!(counters.samples, 50);
 }

@@ -49,6 +49,9 @@ pub fn open_pair() -> std::io::Result<(std::fs::File, String)> {
         libc::cfmakeraw(&mut t);
         libc::tcsetattr(slave, libc::TCSANOW, &t);
         libc::close(slave);
+        // openpty's fds are inherited by child processes: a daemon started after this would
+        // hold the master open, and an unplugged rig (the master closed) would never hang up
+        libc::fcntl(master, libc::F_SETFD, libc::FD_CLOEXEC);
         Ok((std::fs::File::from_raw_fd(master), name))
     }
 }

@@ -225,7 +225,7 @@ mod tests {
         let mut m = model();
         assert_eq!(m.force_n(0, 15.0, true), 0.0);
         let f = m.force_n(167_000, 15.0, true);
-        assert!((f - 3.0 * 0.167).abs() < 1e-9, "{f}");
+        assert!((f - 3.0 * 167.0 / 500.0).abs() < 1e-9, "{f}");
         let f = m.force_n(250_000, 15.0, true);
         assert!((f - 1.5).abs() < 1e-9, "half way: {f}");
         assert!(m.force_n(499_000, 15.0, true) < 3.0);

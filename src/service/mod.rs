@@ -981,7 +981,12 @@ fn record_dir_problem(d: &std::path::Path) -> Option<Result<String, String>> {
             "[service] record_dir = {}: is a file, not a directory: name a directory to record into",
             d.display()
         ))),
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
+        Err(e)
+            if matches!(
+                e.kind(),
+                std::io::ErrorKind::NotFound | std::io::ErrorKind::NotADirectory
+            ) =>
+        {
             // the nearest existing ancestor must be a directory too
             let mut up = d.parent();
             while let Some(p) = up {
