@@ -150,7 +150,9 @@ fn recorded_fixtures_replay_as_recorded() {
     // 42-byte reads as a serial port would deliver them; *.expect holds the counters. The
     // clean one is counted by hand (Hello + 400 samples); the rough one was checked by hand
     // against the simulator's fault counts (801 frames + 4 duplicates − 4 bit flips − 2 dropped
-    // bytes − 1 wrong version = 798) and pins the error count; hard_cases.bin is every golden
+    // bytes − 1 wrong version = 798) and pins the error count (of its 797 samples, the 4
+    // duplicates and the 6 that a reorder made arrive late are not answered: 787);
+    // hard_cases.bin is every golden
     // vector of protocol/vectors in a row, its counts taken from the vectors' own results.
     let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures");
     let mut checked = 0;
