@@ -540,16 +540,14 @@ fn window_loop(
     }
 }
 
-/// Run the daemon until SIGTERM/SIGINT (or `opts.seconds`). Returns what it measured.
+/// Run the daemon until SIGTERM/SIGINT (or `opts.seconds`). Returns what it measured. The
+/// steps, in order: check what cannot work, load the scene and build the haptic path, open the
+/// renderer, start the recorder, start the rig thread, start the frame thread, READY=1, then
+/// supervise (signals, watchdog, STATUS=, metrics) until asked to stop, and stop in order.
 pub fn run(cfg: &DaemonConfig, opts: &RunOptions) -> Result<RunReport, ServiceError> {
     let started = Instant::now();
     let notifier = Notifier::from_env();
-    // what cannot work is said before the scene is loaded, naming the key
-    if let Some(d) = &cfg.file.service.record_dir
-        && let Some(Err(e)) = record_dir_problem(&cfg.resolve(d))
-    {
-        return Err(ServiceError::Other(e));
-    }
+    preflight(cfg)?;
     notifier.status("loading the scene");
     let calibration = calibration_of(cfg)?;
     let (baked, how) = load_scene(cfg, &notifier)?;
@@ -557,15 +555,101 @@ pub fn run(cfg: &DaemonConfig, opts: &RunOptions) -> Result<RunReport, ServiceEr
     let t = Instant::now();
     let haptic = haptic_path(cfg, &baked, calibration.clone())?;
     tracing::info!(
+        triangles = haptic.probe.wall.triangles(),
         "collision BVH over {} triangles built in {:.0} ms; contact by {:?}",
         haptic.probe.wall.triangles(),
         t.elapsed().as_secs_f64() * 1e3,
         cfg.file.contact.method
     );
-    let frame_scope = haptic.scope.clone();
+    let scope = haptic.scope.clone();
+    let frames = start_renderer(cfg, &baked, &scope);
     let scene_hash = format!("{:016x}", baked.meta.input_hash);
+    drop(baked);
+    let recorder = start_recorder(cfg, &calibration, scene_hash)?;
+    let rig = start_rig(cfg, opts, haptic, recorder.as_ref().map(|(r, _)| r.handle.clone()))?;
+    let frame = start_frame_thread(cfg, opts, frames, scope, rig.pose_rx.clone(), &notifier)?;
+    notifier.ready(&format!("{how}; rig link starting"));
+    let rt = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .map_err(|e| ServiceError::Other(format!("tokio runtime: {e}")))?;
+    let Running {
+        stop_tx,
+        thread,
+        probe,
+        haptic,
+        pose_rx: _,
+    } = rig;
+    let RigThread { join, mut done } = thread;
+    let link_died = rt.block_on(supervise(
+        cfg,
+        opts,
+        &notifier,
+        started,
+        &probe,
+        &haptic,
+        &frame,
+        &mut done,
+    ));
+    // stop in order: the rig commands zero force and closes, the frames stop, the
+    // recording is finished
+    notifier.stopping();
+    let _ = stop_tx.send(true);
+    frame.stop.store(true, Relaxed);
+    let link_report = RigThread { join, done }.finish();
+    let _ = frame.thread.join();
+    if link_died {
+        return Err(ServiceError::Other(match link_report {
+            Err(e) => format!("the rig task failed: {e}"),
+            Ok(_) => "the rig task stopped on its own".into(),
+        }));
+    }
+    let link_report = link_report?;
+    let recorded = match recorder {
+        Some((r, path)) => {
+            let n = r.finish().map_err(ServiceError::Other)?;
+            tracing::info!("recorded {n} events to {}", path.display());
+            Some((path, n))
+        }
+        None => None,
+    };
+    Ok(RunReport {
+        haptic: haptic.lock().map(|h| *h).unwrap_or_default(),
+        link: link_report,
+        frames: frame.turns.load(Relaxed),
+        frame: frame.stats.lock().map(|s| s.clone()).unwrap_or_default(),
+        stale_ms: probe.stale_us.load(Relaxed) / 1000,
+        uptime_s: started.elapsed().as_secs_f64(),
+        recorded,
+    })
+}
+
+/// What cannot work is said before the scene is loaded, naming the key.
+fn preflight(cfg: &DaemonConfig) -> Result<(), ServiceError> {
+    if let Some(d) = &cfg.file.service.record_dir
+        && let Some(Err(e)) = record_dir_problem(&cfg.resolve(d))
+    {
+        return Err(ServiceError::Other(e));
+    }
+    Ok(())
+}
+
+/// The renderer the frame thread will own (or why there is none), with its options.
+struct Frames {
+    renderer: Option<crate::render::Renderer>,
+    options: crate::render::RenderOptions,
+    stats: Arc<Mutex<FrameStats>>,
+    /// A window opens its renderer on its own thread, with an adapter that can present.
+    #[cfg(feature = "window")]
+    window_scene: Option<BakedScene>,
+}
+
+/// Open the headless renderer and draw one frame before READY=1: drivers compile the
+/// pipelines' shaders at their first draw (lavapipe: hundreds of ms), which must not fall into
+/// the session. Without an adapter the haptic path goes on alone.
+fn start_renderer(cfg: &DaemonConfig, baked: &BakedScene, scope: &Endoscope) -> Frames {
     let sv = &cfg.file.service;
-    let render_options = crate::render::RenderOptions {
+    let options = crate::render::RenderOptions {
         width: sv.render_width,
         height: sv.render_height,
         redout: sv.redout,
@@ -574,16 +658,11 @@ pub fn run(cfg: &DaemonConfig, opts: &RunOptions) -> Result<RunReport, ServiceEr
         lod_beyond_mm: sv.lod_beyond_mm,
         ..Default::default()
     };
-    // a window opens its renderer on its own thread, with an adapter that can present
-    #[cfg(feature = "window")]
-    let window_scene = (sv.render && sv.window).then(|| baked.clone());
     let renderer = if sv.render && !sv.window {
-        match crate::render::Renderer::new(&baked, render_options) {
+        match crate::render::Renderer::new(baked, options) {
             Ok(mut r) => {
-                // one frame before READY=1: drivers compile the pipelines' shaders at their
-                // first draw (lavapipe: hundreds of ms), which must not fall into the session
-                let mut scope = haptic.scope.clone();
-                let p = scope.pose(&crate::rig::calibration::ScopeInput::default());
+                let mut scope = scope.clone();
+                let p = scope.pose(&crate::scope::ScopeInput::default());
                 let t = Instant::now();
                 let warm = r.render_view(&p.world_from_tip, Some(&scope.tube(&p, 2.0)), false);
                 tracing::info!(
@@ -607,7 +686,7 @@ pub fn run(cfg: &DaemonConfig, opts: &RunOptions) -> Result<RunReport, ServiceEr
     } else {
         None
     };
-    let frame_stats = Arc::new(Mutex::new(FrameStats {
+    let stats = Arc::new(Mutex::new(FrameStats {
         renderer: match &renderer {
             _ if sv.window => format!(
                 "window on monitor {}",
@@ -619,133 +698,202 @@ pub fn run(cfg: &DaemonConfig, opts: &RunOptions) -> Result<RunReport, ServiceEr
         },
         ..Default::default()
     }));
-    drop(baked);
+    Frames {
+        renderer,
+        options,
+        stats,
+        #[cfg(feature = "window")]
+        window_scene: (sv.render && sv.window).then(|| baked.clone()),
+    }
+}
 
-    let recorder = match &cfg.file.service.record_dir {
-        Some(dir) => {
-            let dir = cfg.resolve(dir);
-            std::fs::create_dir_all(&dir).map_err(|e| {
-                ServiceError::Other(format!(
-                    "[service] record_dir = {}: cannot create: {e}",
-                    dir.display()
-                ))
-            })?;
-            let stamp = std::time::SystemTime::now()
-                .duration_since(std::time::UNIX_EPOCH)
-                .map(|d| d.as_secs())
-                .unwrap_or(0);
-            let path = dir.join(format!("session-{stamp}-{}.mcap", std::process::id()));
-            let r = crate::session::Recorder::start(
-                &path,
-                &crate::session::SessionInfo {
-                    calibration_toml: toml::to_string(&calibration).unwrap_or_default(),
-                    scene_hash,
-                },
-                65_536,
-            )
-            .map_err(|e| ServiceError::Other(e.to_string()))?;
-            tracing::info!("recording the session to {}", path.display());
-            Some((r, path))
-        }
-        None => None,
+/// One MCAP file per start in `record_dir`, when configured.
+fn start_recorder(
+    cfg: &DaemonConfig,
+    calibration: &Calibration,
+    scene_hash: String,
+) -> Result<Option<(crate::session::Recorder, std::path::PathBuf)>, ServiceError> {
+    let Some(dir) = &cfg.file.service.record_dir else {
+        return Ok(None);
     };
-    let rec_handle = recorder.as_ref().map(|(r, _)| r.handle.clone());
+    let dir = cfg.resolve(dir);
+    std::fs::create_dir_all(&dir).map_err(|e| {
+        ServiceError::Other(format!(
+            "[service] record_dir = {}: cannot create: {e}",
+            dir.display()
+        ))
+    })?;
+    let stamp = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_secs())
+        .unwrap_or(0);
+    let path = dir.join(format!("session-{stamp}-{}.mcap", std::process::id()));
+    let r = crate::session::Recorder::start(
+        &path,
+        &crate::session::SessionInfo {
+            calibration_toml: toml::to_string(calibration).unwrap_or_default(),
+            scene_hash,
+        },
+        65_536,
+    )
+    .map_err(|e| ServiceError::Other(e.to_string()))?;
+    tracing::info!(path = %path.display(), "recording the session to {}", path.display());
+    Ok(Some((r, path)))
+}
 
+/// The rig thread and what the rest of the daemon sees of it.
+struct Running {
+    stop_tx: tokio::sync::watch::Sender<bool>,
+    thread: RigThread,
+    probe: Arc<LinkProbe>,
+    /// The haptic path's counters, copied out by the rig thread (with `try_lock`, every 32
+    /// samples and at its end): the rig thread owns the haptic path and never waits for a
+    /// lock the main thread holds.
+    haptic: Arc<Mutex<HapticStats>>,
+    pose_rx: tokio::sync::watch::Receiver<Option<(FramePose, Instant)>>,
+}
+
+/// The haptic path as the rig thread owns it; its counters published on the way.
+struct Owned {
+    path: HapticPath,
+    pose_tx: tokio::sync::watch::Sender<Option<(FramePose, Instant)>>,
+    stats: Arc<Mutex<HapticStats>>,
+}
+
+impl Owned {
+    fn answer(
+        &mut self,
+        ctx: &crate::rig::transport::FrameContext,
+    ) -> Option<endobridge_protocol::Message> {
+        let reply = self.path.answer(ctx);
+        if let (Some(_), Some(p)) = (&reply, self.path.last) {
+            self.pose_tx.send_replace(Some((p, Instant::now())));
+            if self.path.stats.samples % 32 == 0
+                && let Ok(mut s) = self.stats.try_lock()
+            {
+                *s = self.path.stats;
+            }
+        }
+        reply
+    }
+}
+
+impl Drop for Owned {
+    fn drop(&mut self) {
+        if let Ok(mut s) = self.stats.lock() {
+            *s = self.path.stats;
+        }
+    }
+}
+
+fn start_rig(
+    cfg: &DaemonConfig,
+    opts: &RunOptions,
+    haptic: HapticPath,
+    recorder: Option<crate::session::RecorderHandle>,
+) -> Result<Running, ServiceError> {
     let rig = &cfg.file.rig;
-    let link_cfg = LinkConfig {
+    let config = LinkConfig {
         stale_after_us: rig.stale_after_ms * 1000,
         sample_rate_hz: rig.sample_rate_hz,
         ..LinkConfig::default()
     };
-    let backoff = Backoff::new(rig.reconnect_initial_ms, rig.reconnect_max_ms);
     let (pose_tx, pose_rx) = tokio::sync::watch::channel(None::<(FramePose, Instant)>);
-    let haptic = Arc::new(Mutex::new(haptic));
-    let h2 = haptic.clone();
-    let answer = move |ctx: crate::rig::transport::FrameContext| {
-        let mut h = h2.lock().unwrap_or_else(|e| e.into_inner());
-        let reply = h.answer(&ctx);
-        if let (Some(_), Some(p)) = (&reply, h.last) {
-            pose_tx.send_replace(Some((p, Instant::now())));
-        }
-        reply
+    let stats = Arc::new(Mutex::new(HapticStats::default()));
+    let mut owned = Owned {
+        path: haptic,
+        pose_tx,
+        stats: stats.clone(),
     };
-
-    // signals, the watchdog and STATUS= on the main thread; the rig on its own
-    let rt = tokio::runtime::Builder::new_current_thread()
-        .enable_all()
-        .build()
-        .map_err(|e| ServiceError::Other(format!("tokio runtime: {e}")))?;
-    let (stop_tx, stop_rx) = tokio::sync::watch::channel(false);
+    let (stop_tx, stop) = tokio::sync::watch::channel(false);
     let probe = Arc::new(LinkProbe::default());
-    let p2 = probe.clone();
-    let link = spawn_link(
+    let thread = spawn_link(
         rig,
         opts.device.clone(),
         LinkParts {
-            config: link_cfg,
-            backoff,
-            answer,
-            stop: stop_rx,
-            recorder: rec_handle,
-            probe: p2,
+            config,
+            backoff: Backoff::new(rig.reconnect_initial_ms, rig.reconnect_max_ms),
+            answer: move |ctx: crate::rig::transport::FrameContext| owned.answer(&ctx),
+            stop,
+            recorder,
+            probe: probe.clone(),
         },
     )?;
+    Ok(Running {
+        stop_tx,
+        thread,
+        probe,
+        haptic: stats,
+        pose_rx,
+    })
+}
 
-    let frames = Arc::new(AtomicU64::new(0));
-    let frame_stop = Arc::new(AtomicBool::new(false));
-    // a window says when its first frame is on the screen (or that it failed): READY=1 waits
-    // for that, so the watchdog never sees a frame loop that has not started yet
+/// The frame thread and what the watchdog and the metrics read of it.
+struct FrameThread {
+    thread: std::thread::JoinHandle<()>,
+    stop: Arc<AtomicBool>,
+    /// Turns of the frame loop (the watchdog's evidence that it lives).
+    turns: Arc<AtomicU64>,
+    stats: Arc<Mutex<FrameStats>>,
+}
+
+/// Start the frame loop on its own thread; with a window, wait (at most 60 s) until it shows
+/// its first frame, so the watchdog never sees a frame loop that has not started yet.
+fn start_frame_thread(
+    cfg: &DaemonConfig,
+    opts: &RunOptions,
+    frames: Frames,
+    scope: Endoscope,
+    pose_rx: tokio::sync::watch::Receiver<Option<(FramePose, Instant)>>,
+    notifier: &Notifier,
+) -> Result<FrameThread, ServiceError> {
+    let sv = &cfg.file.service;
+    let turns = Arc::new(AtomicU64::new(0));
+    let stop = Arc::new(AtomicBool::new(false));
+    let stats = frames.stats.clone();
+    // a window says when its first frame is on the screen (or that it failed)
     let (shown_tx, shown_rx) = std::sync::mpsc::channel::<()>();
-    let frame_thread = {
-        let (frames, stop, hz) = (
-            frames.clone(),
-            frame_stop.clone(),
-            cfg.file.service.frame_hz,
-        );
-        std::thread::Builder::new()
-            .name("endobridge-frame".into())
-            .spawn({
-                let fs = frame_stats.clone();
-                let sheet = opts
-                    .frames_out
-                    .clone()
-                    .map(|tx| (tx, opts.sheet_every_ms.max(1)));
-                #[cfg(feature = "window")]
-                let window = window_scene.map(|scene| {
-                    (
-                        scene,
-                        crate::render::window::WindowOptions {
-                            monitor: sv.window_monitor.clone(),
-                            fullscreen: sv.window_fullscreen,
-                            render_scale: sv.window_render_scale,
-                            ..Default::default()
-                        },
-                    )
-                });
-                move || {
-                    #[cfg(feature = "window")]
-                    if let Some((scene, win)) = window {
-                        window_loop(
-                            &scene,
-                            render_options,
-                            win,
-                            &pose_rx,
-                            &frame_scope,
-                            (&frames, &fs, &stop),
-                            shown_tx,
-                        );
-                        drop(scene);
-                    }
-                    // headless (or after the window closed: the haptic path goes on, and
-                    // the frames go on counting for the watchdog)
-                    frame_loop(pose_rx, frame_scope, renderer, hz, frames, fs, stop, sheet)
-                }
-            })
-            .map_err(|e| ServiceError::Other(format!("frame thread: {e}")))?
-    };
-
-    #[cfg(not(feature = "window"))]
-    drop(shown_tx);
+    let sheet = opts
+        .frames_out
+        .clone()
+        .map(|tx| (tx, opts.sheet_every_ms.max(1)));
+    #[cfg(feature = "window")]
+    let window = frames.window_scene.map(|scene| {
+        (
+            scene,
+            crate::render::window::WindowOptions {
+                monitor: sv.window_monitor.clone(),
+                fullscreen: sv.window_fullscreen,
+                render_scale: sv.window_render_scale,
+                ..Default::default()
+            },
+        )
+    });
+    let (t2, s2, fs, hz) = (turns.clone(), stop.clone(), stats.clone(), sv.frame_hz);
+    let (renderer, _options) = (frames.renderer, frames.options);
+    let thread = std::thread::Builder::new()
+        .name("endobridge-frame".into())
+        .spawn(move || {
+            #[cfg(feature = "window")]
+            if let Some((scene, win)) = window {
+                window_loop(
+                    &scene,
+                    _options,
+                    win,
+                    &pose_rx,
+                    &scope,
+                    (&t2, &fs, &s2),
+                    shown_tx,
+                );
+                drop(scene);
+            }
+            #[cfg(not(feature = "window"))]
+            drop(shown_tx);
+            // headless (or after the window closed: the haptic path goes on, and the frames
+            // go on counting for the watchdog)
+            frame_loop(pose_rx, scope, renderer, hz, t2, fs, s2, sheet)
+        })
+        .map_err(|e| ServiceError::Other(format!("frame thread: {e}")))?;
     if sv.render && sv.window {
         notifier.status("opening the window");
         match shown_rx.recv_timeout(Duration::from_secs(60)) {
@@ -756,123 +904,105 @@ pub fn run(cfg: &DaemonConfig, opts: &RunOptions) -> Result<RunReport, ServiceEr
             }
         }
     }
-    notifier.ready(&format!("{how}; rig link starting"));
-    let metrics_every = cfg.file.service.metrics_every_s;
-    let deadline = opts
-        .seconds
-        .map(|s| tokio::time::Instant::now() + Duration::from_secs_f64(s));
-    let watchdog = notifier.watchdog_period();
+    Ok(FrameThread {
+        thread,
+        stop,
+        turns,
+        stats,
+    })
+}
+
+/// The main thread's loop until SIGTERM, SIGINT, the deadline or the rig thread's end (true:
+/// it ended on its own): the watchdog fed only while both loops move, STATUS= refreshed with
+/// it, metrics every `metrics_every_s` and on SIGUSR1.
+#[allow(clippy::too_many_arguments)]
+async fn supervise(
+    cfg: &DaemonConfig,
+    opts: &RunOptions,
+    notifier: &Notifier,
+    started: Instant,
+    probe: &LinkProbe,
+    haptic: &Mutex<HapticStats>,
+    frame: &FrameThread,
+    rig_done: &mut tokio::sync::oneshot::Receiver<()>,
+) -> bool {
+    use tokio::signal::unix::{SignalKind, signal};
     let snapshot = |uptime: f64| {
         let link = probe.snapshot.lock().map(|s| s.clone()).unwrap_or_default();
-        let h = haptic.lock().map(|h| h.stats).unwrap_or_default();
-        let fs = frame_stats.lock().map(|s| s.clone()).unwrap_or_default();
+        let h = haptic.lock().map(|h| *h).unwrap_or_default();
+        let fs = frame.stats.lock().map(|s| s.clone()).unwrap_or_default();
         metrics_lines(
             &link,
             &h,
-            frames.load(Relaxed),
+            frame.turns.load(Relaxed),
             &fs,
             probe.stale_us.load(Relaxed) / 1000,
             uptime,
         )
     };
-    let RigThread { join: link_thread, done: mut link_done } = link;
-    let link_died = rt.block_on(async {
-        use tokio::signal::unix::{SignalKind, signal};
-        let (Ok(mut term), Ok(mut int), Ok(mut usr1)) = (
-            signal(SignalKind::terminate()),
-            signal(SignalKind::interrupt()),
-            signal(SignalKind::user_defined1()),
-        ) else {
-            tracing::error!("cannot install signal handlers; stopping");
-            return false;
+    let (Ok(mut term), Ok(mut int), Ok(mut usr1)) = (
+        signal(SignalKind::terminate()),
+        signal(SignalKind::interrupt()),
+        signal(SignalKind::user_defined1()),
+    ) else {
+        tracing::error!("cannot install signal handlers; stopping");
+        return false;
+    };
+    let metrics_every = cfg.file.service.metrics_every_s;
+    let deadline = opts
+        .seconds
+        .map(|s| tokio::time::Instant::now() + Duration::from_secs_f64(s));
+    let beat = notifier
+        .watchdog_period()
+        .map(|w| w / 2)
+        .unwrap_or(Duration::from_secs(1))
+        .min(Duration::from_secs(1));
+    // the first look one beat after the baseline (an interval's first tick is immediate)
+    let mut tick = tokio::time::interval_at(tokio::time::Instant::now() + beat, beat);
+    let mut liveness = Liveness::default();
+    liveness.check(probe.ticks.load(Relaxed), frame.turns.load(Relaxed));
+    let mut last_metrics = Instant::now();
+    let mut last_samples = (0u64, Instant::now());
+    loop {
+        let until_deadline = async {
+            match deadline {
+                Some(d) => tokio::time::sleep_until(d).await,
+                None => std::future::pending().await,
+            }
         };
-        // the watchdog is fed only while both loops move; STATUS= is refreshed with it
-        let beat = watchdog.map(|w| w / 2).unwrap_or(Duration::from_secs(1)).min(Duration::from_secs(1));
-        // the first look one beat after the baseline (an interval's first tick is immediate)
-        let mut tick = tokio::time::interval_at(tokio::time::Instant::now() + beat, beat);
-        let mut liveness = Liveness::default();
-        liveness.check(probe.ticks.load(Relaxed), frames.load(Relaxed));
-        let mut link_died = false;
-        let mut last_metrics = Instant::now();
-        let mut last_samples = (0u64, Instant::now());
-        loop {
-            let until_deadline = async {
-                match deadline {
-                    Some(d) => tokio::time::sleep_until(d).await,
-                    None => std::future::pending().await,
+        tokio::select! {
+            _ = term.recv() => { tracing::info!("SIGTERM: stopping"); return false; }
+            _ = int.recv() => { tracing::info!("SIGINT: stopping"); return false; }
+            _ = until_deadline => return false,
+            _ = &mut *rig_done => {
+                // the rig thread ended on its own: only a panic does that
+                tracing::error!("the rig task stopped; stopping");
+                return true;
+            }
+            _ = usr1.recv() => {
+                for l in snapshot(started.elapsed().as_secs_f64()) { println!("{l}"); }
+            }
+            _ = tick.tick() => {
+                let (ticks, f) = (probe.ticks.load(Relaxed), frame.turns.load(Relaxed));
+                if liveness.check(ticks, f) {
+                    notifier.watchdog();
+                } else {
+                    tracing::warn!(rig_ticks = ticks, frames = f, "a loop made no progress (rig ticks {ticks}, frames {f}): the watchdog is not fed");
                 }
-            };
-            tokio::select! {
-                _ = term.recv() => { tracing::info!("SIGTERM: stopping"); break; }
-                _ = int.recv() => { tracing::info!("SIGINT: stopping"); break; }
-                _ = until_deadline => break,
-                _ = &mut link_done => {
-                    // the rig thread ended on its own: only a panic does that
-                    tracing::error!("the rig task stopped; stopping");
-                    link_died = true;
-                    break;
-                }
-                _ = usr1.recv() => {
-                    for l in snapshot(started.elapsed().as_secs_f64()) { println!("{l}"); }
-                }
-                _ = tick.tick() => {
-                    let (ticks, f) = (probe.ticks.load(Relaxed), frames.load(Relaxed));
-                    if liveness.check(ticks, f) {
-                        notifier.watchdog();
-                    } else {
-                        tracing::warn!("a loop made no progress (rig ticks {ticks}, frames {f}): the watchdog is not fed");
-                    }
-                    let samples = probe.snapshot.lock().map(|s| s.counters.samples).unwrap_or(0);
-                    let rate = (samples.saturating_sub(last_samples.0)) as f64 / last_samples.1.elapsed().as_secs_f64().max(1e-3);
-                    last_samples = (samples, Instant::now());
-                    let link = probe.describe.lock().map(|d| d.clone()).unwrap_or_default();
-                    let h = haptic.lock().map(|h| h.stats).unwrap_or_default();
-                    let state = if probe.up.load(Relaxed) { "up" } else { "not up" };
-                    notifier.status(&format!("rig {state} on {link}: {rate:.0} samples/s, {} touches, {} samples in contact", h.touches, h.in_contact));
-                    if metrics_every > 0.0 && last_metrics.elapsed().as_secs_f64() >= metrics_every {
-                        last_metrics = Instant::now();
-                        for l in snapshot(started.elapsed().as_secs_f64()) { tracing::info!("{l}"); }
-                    }
+                let samples = probe.snapshot.lock().map(|s| s.counters.samples).unwrap_or(0);
+                let rate = (samples.saturating_sub(last_samples.0)) as f64 / last_samples.1.elapsed().as_secs_f64().max(1e-3);
+                last_samples = (samples, Instant::now());
+                let link = probe.describe.lock().map(|d| d.clone()).unwrap_or_default();
+                let h = haptic.lock().map(|h| *h).unwrap_or_default();
+                let state = if probe.up.load(Relaxed) { "up" } else { "not up" };
+                notifier.status(&format!("rig {state} on {link}: {rate:.0} samples/s, {} touches, {} samples in contact", h.touches, h.in_contact));
+                if metrics_every > 0.0 && last_metrics.elapsed().as_secs_f64() >= metrics_every {
+                    last_metrics = Instant::now();
+                    for l in snapshot(started.elapsed().as_secs_f64()) { tracing::info!("{l}"); }
                 }
             }
         }
-        link_died
-    });
-    notifier.stopping();
-    let _ = stop_tx.send(true);
-    frame_stop.store(true, Relaxed);
-    let link_report = RigThread {
-        join: link_thread,
-        done: tokio::sync::oneshot::channel().1,
     }
-    .finish();
-    if link_died {
-        let _ = frame_thread.join();
-        return Err(ServiceError::Other(match link_report {
-            Err(e) => format!("the rig task failed: {e}"),
-            Ok(_) => "the rig task stopped on its own".into(),
-        }));
-    }
-    let link_report = link_report?;
-    let _ = frame_thread.join();
-    let recorded = match recorder {
-        Some((r, path)) => {
-            let n = r.finish().map_err(ServiceError::Other)?;
-            tracing::info!("recorded {n} events to {}", path.display());
-            Some((path, n))
-        }
-        None => None,
-    };
-    let report = RunReport {
-        haptic: haptic.lock().map(|h| h.stats).unwrap_or_default(),
-        link: link_report,
-        frames: frames.load(Relaxed),
-        frame: frame_stats.lock().map(|s| s.clone()).unwrap_or_default(),
-        stale_ms: probe.stale_us.load(Relaxed) / 1000,
-        uptime_s: started.elapsed().as_secs_f64(),
-        recorded,
-    };
-    Ok(report)
 }
 
 /// What `check-config` found: facts, warnings (the daemon will run) and errors (it will not).
