@@ -115,6 +115,8 @@ fn main() {
         let n = encode(s, t_us, &sample, &mut out).unwrap();
         let clean = out[..n].to_vec();
         wire.clear();
+        // a splice may be exactly the other frame (cut where both are still equal)
+        let mut other_frame: Option<Message> = None;
         match kind {
             Kind::Clean => wire.extend_from_slice(&clean),
             Kind::BitFlip | Kind::MultiFlip => {
@@ -138,6 +140,7 @@ fn main() {
                     insertion_counts: rng.random(),
                     ..Default::default()
                 });
+                other_frame = Some(other);
                 let m = encode(s, t_us, &other, &mut out).unwrap();
                 let a = rng.random_range(1..clean.len() - 1);
                 let b = rng.random_range(1..m - 1);
@@ -190,7 +193,7 @@ fn main() {
                 let same = (kind == Kind::Clean || kind == Kind::DoubledDelimiter)
                     && out[..m] == clean[..];
                 let edge = matches!(kind, Kind::LengthEdge);
-                if !same && !edge && f.message != sample {
+                if !same && !edge && f.message != sample && Some(f.message) != other_frame {
                     false_accepts += 1;
                 }
             }

@@ -746,8 +746,8 @@ struct Running {
     stop_tx: tokio::sync::watch::Sender<bool>,
     thread: RigThread,
     probe: Arc<LinkProbe>,
-    /// The haptic path's counters, copied out by the rig thread (with `try_lock`, every 32
-    /// samples and at its end): the rig thread owns the haptic path and never waits for a
+    /// The haptic path's counters, copied out by the rig thread (with `try_lock` after each
+    /// sample, and at its end): the rig thread owns the haptic path and never waits for a
     /// lock the main thread holds.
     haptic: Arc<Mutex<HapticStats>>,
     pose_rx: tokio::sync::watch::Receiver<Option<(FramePose, Instant)>>,
@@ -768,9 +768,9 @@ impl Owned {
         let reply = self.path.answer(ctx);
         if let (Some(_), Some(p)) = (&reply, self.path.last) {
             self.pose_tx.send_replace(Some((p, Instant::now())));
-            if self.path.stats.samples % 32 == 0
-                && let Ok(mut s) = self.stats.try_lock()
-            {
+            // an uncontended try_lock costs tens of ns; a contended one is skipped (the
+            // next sample publishes)
+            if let Ok(mut s) = self.stats.try_lock() {
                 *s = self.path.stats;
             }
         }
