@@ -13,7 +13,8 @@
 //!    haptic callback, encode into the reused queue), after warm-up, counted by a counting
 //!    global allocator.
 //!
-//! `cargo bench --bench haptic -- quick` runs on a 100k phantom (seconds, for a smoke test).
+//! `cargo bench --bench haptic -- quick` runs on a 100k phantom (seconds, for a smoke test);
+//! `-- safety` runs only sections 4 and 5 (with the ramp's plot).
 
 use endobridge::contact::gpu_twin::{TwinCamera, centre_2x2_sees, whole_buffer_sees};
 use endobridge::contact::{Method, Probe, Wall};
@@ -520,6 +521,8 @@ fn allocation_section(cfg: &DaemonConfig, baked: &endobridge::scene::BakedScene)
 
 fn main() {
     let quick = std::env::args().any(|a| a == "quick");
+    // `-- safety`: only the ramp and the allocations (100k phantom), with the ramp's plot
+    let safety = std::env::args().any(|a| a == "safety");
     if !quick {
         const FONT: &str = "/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf";
         let font: &'static [u8] = Box::leak(
@@ -530,7 +533,7 @@ fn main() {
         plotters::style::register_font("sans-serif", plotters::style::FontStyle::Normal, font)
             .unwrap_or_else(|_| panic!("{FONT}: not a usable font"));
     }
-    let triangles = if quick { 100_000 } else { 1_000_000 };
+    let triangles = if quick || safety { 100_000 } else { 1_000_000 };
     let mut cfg = DaemonConfig::builtin();
     cfg.file.scene.triangles = Some(triangles);
     let t = Instant::now();
@@ -550,6 +553,9 @@ fn main() {
     );
     ramp_section(!quick);
     allocation_section(&cfg, &baked);
+    if safety {
+        return;
+    }
     haptic_section(&cfg, &baked);
     contact_section(&baked, if quick { 50 } else { 300 }, !quick);
     filter_section(!quick);
