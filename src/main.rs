@@ -789,7 +789,7 @@ fn check_config(file: &Path) -> Result<()> {
 fn main() -> Result<()> {
     let cli = Cli::parse();
     // the demo's table is for people: only warnings in between
-    endobridge::service::init_logs(if matches!(cli.command, Command::Demo { .. }) {
+    let _logs = endobridge::service::init_logs(if matches!(cli.command, Command::Demo { .. }) {
         tracing::Level::WARN
     } else {
         tracing::Level::INFO

@@ -51,9 +51,11 @@ pub enum ServiceError {
 }
 
 /// Start logging: to journald when systemd connected our output to it (the fields, such as
-/// `seq` or `stale_after_ms`, become journal fields), to stderr otherwise. `RUST_LOG`
-/// (e.g. `RUST_LOG=endobridge::rig=debug`) filters; without it, `level` and above.
-pub fn init_logs(level: tracing::Level) {
+/// `seq` or `stale_after_ms`, become journal fields), to stderr otherwise, through a
+/// non-blocking writer (a slow terminal or pipe never holds up the rig thread: a line is
+/// dropped first). `RUST_LOG` (e.g. `RUST_LOG=endobridge::rig=debug`) filters; without it,
+/// `level` and above. Keep the returned guard until exit: it flushes what is queued.
+pub fn init_logs(level: tracing::Level) -> Option<tracing_appender::non_blocking::WorkerGuard> {
     use tracing_subscriber::prelude::*;
     let filter = match std::env::var("RUST_LOG") {
         Ok(v) if !v.trim().is_empty() => tracing_subscriber::EnvFilter::try_new(&v)
@@ -70,13 +72,18 @@ pub fn init_logs(level: tracing::Level) {
             .with(j.with_syslog_identifier("endobridge".into()))
             .with(filter)
             .try_init();
-        return;
+        return None;
     }
+    let (writer, guard) = tracing_appender::non_blocking::NonBlockingBuilder::default()
+        .lossy(true)
+        .finish(std::io::stderr());
     let _ = tracing_subscriber::fmt()
-        .with_writer(std::io::stderr)
+        .with_writer(writer)
+        .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
         .with_target(false)
         .with_env_filter(filter)
         .try_init();
+    Some(guard)
 }
 
 /// The scene a configuration names (not yet baked).
