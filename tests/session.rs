@@ -73,7 +73,7 @@ fn record_then_read_back_and_replay_deterministically() {
         sent.push((1_000 * i as u64, w));
     }
     assert_eq!(rec.handle.dropped(), 0);
-    let written = rec.finish().unwrap();
+    let written = rec.finish().written;
     assert_eq!(written, 500);
     let (chunks, meta) = read_rx(&path).unwrap();
     assert_eq!(chunks, sent);
@@ -101,7 +101,7 @@ fn a_recording_cut_short_keeps_what_was_flushed() {
             ),
         });
     }
-    rec.finish().unwrap();
+    assert!(!rec.finish().failed());
     let full = std::fs::read(&path).unwrap();
     // kill -9 in the middle: only a prefix of the file exists
     let cut = dir.path().join("cut.mcap");
@@ -140,7 +140,7 @@ fn a_full_queue_drops_and_counts_instead_of_blocking() {
         rec.handle.dropped() > 0,
         "the writer cannot keep up with 200 MB at once"
     );
-    rec.finish().unwrap();
+    assert!(!rec.finish().failed());
 }
 
 #[test]

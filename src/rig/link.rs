@@ -150,6 +150,8 @@ impl Supervisor {
                     host_version: self.config.host_version,
                     accepted_capabilities: h.capabilities,
                     sample_rate_hz: self.config.sample_rate_hz.min(h.max_rate_hz.max(1)),
+                    stale_after_ms: (self.config.stale_after_us / 1000).min(u16::MAX as u64)
+                        as u16,
                 }));
                 log = Some(format!(
                     "rig {:#010x} firmware {}.{}.{} (protocol {}.{}) connected",

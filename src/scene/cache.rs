@@ -10,6 +10,13 @@
 //! ```
 //! The CRC-32 (IEEE, crc32fast) covers the payload. A cache whose `input_hash` differs from
 //! that of the scene being run is stale and is refused with a message saying to re-bake.
+//!
+//! The temporary file of an atomic write is named `.<file>.tmp-<pid>-<6 random>` beside its
+//! target. A writer killed (`kill -9`, power loss) before its rename leaves it behind; the
+//! next load or write of the same file removes such leftovers when their writer process is
+//! gone or they have not been written to for a minute ([`remove_stale_temporaries`]). Files
+//! of other programs are never touched: only names of that exact form for that file, and
+//! `.tmpXXXXXX` files (the name older builds used) that begin with this format's magic.
 
 use super::{BakedScene, BakedVertex, SceneMeta};
 use std::io::Write;
@@ -201,18 +208,127 @@ pub fn from_bytes(
     })
 }
 
-/// Write `bytes` to `path` atomically: a temporary file beside it, then a rename.
+/// A temporary this long untouched is stale even if a process with its writer's pid lives
+/// (a pid can be reused; a live writer keeps writing, so its file stays fresh).
+pub const STALE_AFTER: std::time::Duration = std::time::Duration::from_secs(60);
+
+fn dir_of(path: &Path) -> &Path {
+    match path.parent() {
+        Some(d) if !d.as_os_str().is_empty() => d,
+        _ => Path::new("."),
+    }
+}
+
+fn temp_prefix(path: &Path) -> Option<String> {
+    Some(format!(".{}.tmp-", path.file_name()?.to_str()?))
+}
+
+/// The writer's pid, if `name` is one of our temporaries for the file whose prefix is given.
+fn our_temporary(name: &str, prefix: &str) -> Option<u32> {
+    let rest = name.strip_prefix(prefix)?;
+    let (pid, rand) = rest.split_once('-')?;
+    let pid_ok = !pid.is_empty() && pid.len() <= 10 && pid.bytes().all(|b| b.is_ascii_digit());
+    let rand_ok = rand.len() == 6 && rand.bytes().all(|b| b.is_ascii_alphanumeric());
+    if pid_ok && rand_ok {
+        pid.parse().ok()
+    } else {
+        None
+    }
+}
+
+/// A `.tmpXXXXXX` name, the one `tempfile`'s default gives (and older builds used).
+fn legacy_temporary(name: &str) -> bool {
+    name.strip_prefix(".tmp")
+        .is_some_and(|r| r.len() == 6 && r.bytes().all(|b| b.is_ascii_alphanumeric()))
+}
+
+/// Is there a process with this pid? (Unknown counts as alive: the age rule decides.)
+fn process_alive(pid: u32) -> bool {
+    let Ok(p) = libc::pid_t::try_from(pid) else {
+        return true;
+    };
+    if p <= 0 {
+        return true;
+    }
+    // SAFETY: signal 0 sends nothing; it only asks whether the pid exists. p > 0, so it
+    // names one process, never a process group.
+    let r = unsafe { libc::kill(p, 0) };
+    r == 0 || std::io::Error::last_os_error().raw_os_error() != Some(libc::ESRCH)
+}
+
+/// Remove the temporaries that interrupted atomic writes of `path` left beside it (see the
+/// module's docs for which); returns what was removed. Errors (a folder that cannot be
+/// listed, a file that vanished meanwhile) are not errors of the load or write that asks.
+pub fn remove_stale_temporaries(path: &Path) -> Vec<std::path::PathBuf> {
+    let mut removed = Vec::new();
+    let Some(prefix) = temp_prefix(path) else {
+        return removed;
+    };
+    let Ok(entries) = std::fs::read_dir(dir_of(path)) else {
+        return removed;
+    };
+    for e in entries.flatten() {
+        let name = e.file_name();
+        let Some(name) = name.to_str() else { continue };
+        let ours = our_temporary(name, &prefix);
+        let legacy = ours.is_none() && legacy_temporary(name);
+        if ours.is_none() && !legacy {
+            continue;
+        }
+        let Ok(meta) = e.metadata() else { continue };
+        if !meta.is_file() {
+            continue;
+        }
+        let old = meta
+            .modified()
+            .ok()
+            .and_then(|t| t.elapsed().ok())
+            .is_some_and(|age| age >= STALE_AFTER);
+        let stale = match ours {
+            Some(pid) => old || (pid != std::process::id() && !process_alive(pid)),
+            // a legacy name is only ours if the file holds a cache's start
+            None => old && starts_with_magic(&e.path()),
+        };
+        if stale && std::fs::remove_file(e.path()).is_ok() {
+            tracing::info!(
+                "removed {}, left by an interrupted write of {}",
+                e.path().display(),
+                path.display()
+            );
+            removed.push(e.path());
+        }
+    }
+    removed
+}
+
+fn starts_with_magic(p: &Path) -> bool {
+    use std::io::Read;
+    let mut head = [0u8; 8];
+    std::fs::File::open(p)
+        .and_then(|mut f| f.read_exact(&mut head))
+        .is_ok()
+        && &head == MAGIC
+}
+
+/// Write `bytes` to `path` atomically: a temporary file beside it, then a rename. Stale
+/// temporaries of earlier, interrupted writes of `path` are removed first.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), CacheError> {
     let file = path.display().to_string();
     let io = |source| CacheError::Io {
         file: file.clone(),
         source,
     };
-    let dir = match path.parent() {
-        Some(d) if !d.as_os_str().is_empty() => d,
-        _ => Path::new("."),
-    };
-    let mut tmp = tempfile::NamedTempFile::new_in(dir).map_err(io)?;
+    remove_stale_temporaries(path);
+    let prefix = format!(
+        "{}{}-",
+        temp_prefix(path).unwrap_or_else(|| ".tmp-".into()),
+        std::process::id()
+    );
+    let mut tmp = tempfile::Builder::new()
+        .prefix(&prefix)
+        .rand_bytes(6)
+        .tempfile_in(dir_of(path))
+        .map_err(io)?;
     tmp.write_all(bytes).map_err(io)?;
     tmp.as_file().sync_all().map_err(io)?;
     tmp.persist(path).map_err(|e| io(e.error))?;
@@ -223,11 +339,102 @@ pub fn save(path: &Path, scene: &BakedScene) -> Result<(), CacheError> {
     write_atomic(path, &to_bytes(scene))
 }
 
+/// Read a cache (and remove stale temporaries of interrupted writes beside it).
 pub fn load(path: &Path, expected_hash: Option<u64>) -> Result<BakedScene, CacheError> {
+    remove_stale_temporaries(path);
     let file = path.display().to_string();
     let bytes = std::fs::read(path).map_err(|source| CacheError::Io {
         file: file.clone(),
         source,
     })?;
     from_bytes(&file, &bytes, expected_hash)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::time::{Duration, SystemTime};
+
+    fn touch(p: &Path, bytes: &[u8], age: Duration) {
+        std::fs::write(p, bytes).unwrap();
+        let f = std::fs::File::options().write(true).open(p).unwrap();
+        f.set_modified(SystemTime::now() - age).unwrap();
+    }
+
+    /// A pid that no process has now: a child that has exited and been reaped.
+    fn dead_pid() -> u32 {
+        let mut c = std::process::Command::new("true").spawn().unwrap();
+        let pid = c.id();
+        c.wait().unwrap();
+        assert!(!process_alive(pid), "pid {pid} was reused at once");
+        pid
+    }
+
+    #[test]
+    fn only_our_stale_temporaries_are_removed() {
+        let dir = tempfile::tempdir().unwrap();
+        let cache = dir.path().join("c.ebscene");
+        let me = std::process::id();
+        let dead = dead_pid();
+        let fresh = Duration::ZERO;
+        let old = Duration::from_secs(120);
+        let p = |n: &str| dir.path().join(n);
+        // (name, contents, age, removed?)
+        let cases: [(String, &[u8], Duration, bool); 10] = [
+            (format!(".c.ebscene.tmp-{dead}-aB3xY9"), b"", fresh, true),
+            (format!(".c.ebscene.tmp-{me}-aB3xY9"), b"EBSCENE\0..", fresh, false),
+            (format!(".c.ebscene.tmp-{me}-Qw2e4R"), b"EBSCENE\0..", old, true),
+            (format!(".other.ebscene.tmp-{dead}-aB3xY9"), b"", old, false),
+            (format!(".c.ebscene.tmp-{dead}-aB3xY9.txt"), b"", old, false),
+            (".tmpAb12Cd".into(), b"EBSCENE\0 an old build's", old, true),
+            (".tmpZz99Yy".into(), b"EBSCENE\0 being written", fresh, false),
+            (".tmpQq11Ww".into(), b"another program's", old, false),
+            (".tmpshort".into(), b"EBSCENE\0", old, false),
+            ("notes.txt".into(), b"EBSCENE\0", old, false),
+        ];
+        for (name, bytes, age, _) in &cases {
+            touch(&p(name), bytes, *age);
+        }
+        let removed = remove_stale_temporaries(&cache);
+        for (name, _, _, gone) in &cases {
+            assert_eq!(!p(name).exists(), *gone, "{name}");
+        }
+        assert_eq!(removed.len(), cases.iter().filter(|c| c.3).count());
+        // and a load (of a cache that is not there) or a write does the same
+        touch(&p(&format!(".c.ebscene.tmp-{dead}-zzzzzz")), b"", fresh);
+        assert!(load(&cache, None).is_err());
+        assert!(!p(&format!(".c.ebscene.tmp-{dead}-zzzzzz")).exists());
+        touch(&p(&format!(".c.ebscene.tmp-{dead}-yyyyyy")), b"", fresh);
+        write_atomic(&cache, b"x").unwrap();
+        assert!(!p(&format!(".c.ebscene.tmp-{dead}-yyyyyy")).exists());
+        let left: Vec<String> = std::fs::read_dir(dir.path())
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .filter(|n| n.starts_with(".c.ebscene.tmp-"))
+            .collect();
+        assert_eq!(left, vec![format!(".c.ebscene.tmp-{me}-aB3xY9")], "the write's own temporary was renamed");
+    }
+
+    #[test]
+    fn a_write_names_its_temporary_by_file_and_pid() {
+        let dir = tempfile::tempdir().unwrap();
+        let cache = dir.path().join("x.ebscene");
+        let prefix = temp_prefix(&cache).unwrap();
+        assert_eq!(prefix, ".x.ebscene.tmp-");
+        let me = std::process::id();
+        assert_eq!(our_temporary(&format!(".x.ebscene.tmp-{me}-a1B2c3"), &prefix), Some(me));
+        assert_eq!(our_temporary(".x.ebscene.tmp--a1B2c3", &prefix), None);
+        assert_eq!(our_temporary(".x.ebscene.tmp-12-a1B2c", &prefix), None);
+        assert_eq!(our_temporary(".y.ebscene.tmp-12-a1B2c3", &prefix), None);
+        // a write in progress has exactly that name: hold one open and look
+        let tmp = tempfile::Builder::new()
+            .prefix(&format!("{prefix}{me}-"))
+            .rand_bytes(6)
+            .tempfile_in(dir.path())
+            .unwrap();
+        let name = tmp.path().file_name().unwrap().to_str().unwrap().to_string();
+        assert_eq!(our_temporary(&name, &prefix), Some(me), "{name}");
+        assert!(remove_stale_temporaries(&cache).is_empty(), "a live write is left alone");
+        assert!(tmp.path().exists());
+    }
 }

@@ -762,7 +762,7 @@ pub fn run(cfg: &DaemonConfig, opts: &RunOptions) -> Result<RunReport, ServiceEr
     let _ = frame_thread.join();
     let recorded = match recorder {
         Some((r, path)) => {
-            let n = r.finish().map_err(ServiceError::Other)?;
+            let n = r.finish().warn_on_failure();
             tracing::info!("recorded {n} events to {}", path.display());
             Some((path, n))
         }

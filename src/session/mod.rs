@@ -9,17 +9,42 @@
 //! - `/rig/sample`: decoded RigSamples with the device time as publish time.
 //! - `/rig/contact`: the Contacts sent.
 //!
-//! A metadata record `endobridge` holds the protocol version, the calibration (TOML) and the
-//! scene hash. The writer finishes a chunk at least once a second (and every 64 KiB), so a
-//! recording cut short by `kill -9` keeps all but its last second (read back with MCAP's
-//! `IgnoreEndMagic`).
+//! A metadata record `endobridge` holds the protocol version, the calibration (TOML), the
+//! scene hash and the channel table (`channels`: `1=/rig/rx,2=/rig/tx,...`); the header
+//! record's library field starts with `endobridge`. `/rig/rx` is channel [`RX_CHANNEL`]. The
+//! writer finishes a chunk at least once a second (and every 64 KiB), so a recording cut
+//! short by `kill -9` keeps all but its last second.
+//!
+//! A write that fails (a full disk, a device gone) stops the recording, not the session: the
+//! writer thread logs one line with the file and the error, later events are counted as not
+//! recorded, [`RecorderHandle::status`] and [`Recorder::finish`] report it, and the file keeps
+//! what reached it (it reads back as a recording cut short).
+//!
+//! Reading back ([`read_recording`], [`read::parse`]) survives damage: see [`read`]. Raw
+//! `.bin` streams are read by [`raw`].
+
+pub mod raw;
+pub mod read;
+
+pub use read::{Damage, Health, Recording};
 
 use endobridge_protocol::{Contact, RigSample};
 use std::collections::BTreeMap;
+use std::io::{Seek, Write};
 use std::path::Path;
-use std::sync::Arc;
-use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::{Arc, OnceLock};
 use std::time::{Duration, Instant};
+
+/// The channel id of `/rig/rx` in endobridge's recordings (the first channel the writer
+/// adds): what a reader falls back to when every channel record of a recording is lost.
+pub const RX_CHANNEL: u16 = 1;
+
+/// `endobridge replay`'s exit status for a recording replayed with damaged parts skipped.
+pub const EXIT_DAMAGED: i32 = 3;
+/// `endobridge replay`'s exit status for a recording cut short (its end missing, nothing
+/// inside it damaged), replayed up to its last complete chunk.
+pub const EXIT_CUT_SHORT: i32 = 4;
 
 /// What the rig task records.
 #[derive(Clone, Debug, PartialEq)]
@@ -51,29 +76,123 @@ pub struct SessionInfo {
     pub scene_hash: String,
 }
 
+/// What the writer thread and the handles share.
+#[derive(Default)]
+struct Shared {
+    /// Events dropped because the queue was full.
+    dropped: AtomicU64,
+    /// Events not recorded because the recording had stopped on an error.
+    unrecorded: AtomicU64,
+    /// Events handed to the MCAP writer.
+    written: AtomicU64,
+    failed: AtomicBool,
+    failure: OnceLock<String>,
+    /// `finish` was called: drain the queue and end the file even if handles are alive.
+    stop: AtomicBool,
+}
+
 /// The rig task's end of the recorder: never blocks.
 #[derive(Clone)]
 pub struct RecorderHandle {
     tx: std::sync::mpsc::SyncSender<Event>,
-    dropped: Arc<AtomicU64>,
+    shared: Arc<Shared>,
+    file: Arc<str>,
 }
 
 impl RecorderHandle {
-    /// Queue an event; if the queue is full the event is dropped and counted.
+    /// Queue an event; if the queue is full the event is dropped and counted, and once the
+    /// recording has failed it is only counted.
     pub fn record(&self, e: Event) {
-        if self.tx.try_send(e).is_err() {
-            self.dropped.fetch_add(1, Ordering::Relaxed);
+        if self.shared.failed.load(Ordering::Relaxed) {
+            self.shared.unrecorded.fetch_add(1, Ordering::Relaxed);
+            return;
+        }
+        match self.tx.try_send(e) {
+            Ok(()) => {}
+            Err(std::sync::mpsc::TrySendError::Full(_)) => {
+                self.shared.dropped.fetch_add(1, Ordering::Relaxed);
+            }
+            Err(std::sync::mpsc::TrySendError::Disconnected(_)) => {
+                self.shared.unrecorded.fetch_add(1, Ordering::Relaxed);
+            }
         }
     }
+    /// Events dropped because the queue was full.
     pub fn dropped(&self) -> u64 {
-        self.dropped.load(Ordering::Relaxed)
+        self.shared.dropped.load(Ordering::Relaxed)
+    }
+    /// Why the recording stopped (the file and the error), once a write has failed.
+    pub fn failed(&self) -> Option<String> {
+        self.shared.failure.get().map(|e| format!("{}: {e}", self.file))
+    }
+    /// The recording's state now: what the daemon shows in its metrics and STATUS=.
+    pub fn status(&self) -> RecordingReport {
+        RecordingReport {
+            file: self.file.to_string(),
+            written: self.shared.written.load(Ordering::Relaxed),
+            dropped: self.shared.dropped.load(Ordering::Relaxed),
+            unrecorded: self.shared.unrecorded.load(Ordering::Relaxed),
+            failure: self.shared.failure.get().cloned(),
+        }
+    }
+}
+
+/// How a recording went: live from [`RecorderHandle::status`], final from
+/// [`Recorder::finish`].
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub struct RecordingReport {
+    pub file: String,
+    /// Events handed to the MCAP writer (after a failure, those of its last unfinished chunk
+    /// may not be in the file).
+    pub written: u64,
+    /// Dropped because the queue was full (the writer could not keep up).
+    pub dropped: u64,
+    /// Not recorded because the recording had stopped on an error.
+    pub unrecorded: u64,
+    /// The error that stopped the recording (the OS's words: "No space left on device (os
+    /// error 28)").
+    pub failure: Option<String>,
+}
+
+impl RecordingReport {
+    pub fn failed(&self) -> bool {
+        self.failure.is_some()
+    }
+    /// Log a failed recording's report (one warning line) and return the events written:
+    /// where a caller logged the count before, it can go on doing so.
+    pub fn warn_on_failure(&self) -> u64 {
+        if self.failed() {
+            tracing::warn!("{self}");
+        }
+        self.written
+    }
+    /// One line for the daemon's metrics.
+    pub fn metrics_line(&self) -> String {
+        format!("metrics: {self}")
+    }
+}
+
+impl std::fmt::Display for RecordingReport {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match &self.failure {
+            None => write!(
+                f,
+                "recording {}: {} events written, {} dropped (queue full)",
+                self.file, self.written, self.dropped
+            ),
+            Some(e) => write!(
+                f,
+                "recording {} stopped: {e}; {} events written before, {} not recorded since, {} dropped (queue full); the file keeps what reached it and replays as a recording cut short",
+                self.file, self.written, self.unrecorded, self.dropped
+            ),
+        }
     }
 }
 
 /// The writer thread; `finish` (or dropping every handle) ends the file properly.
 pub struct Recorder {
     pub handle: RecorderHandle,
-    thread: Option<std::thread::JoinHandle<Result<u64, String>>>,
+    thread: Option<std::thread::JoinHandle<()>>,
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -85,203 +204,269 @@ pub struct SessionError {
 
 const RAW: &str = "application/octet-stream";
 
-impl Recorder {
-    /// Start recording to `path` with a queue of `capacity` events.
-    pub fn start(path: &Path, info: &SessionInfo, capacity: usize) -> Result<Self, SessionError> {
-        let file = path.display().to_string();
-        let err = |e: &dyn std::fmt::Display| SessionError {
-            file: file.clone(),
-            msg: e.to_string(),
-        };
-        let f = std::fs::File::create(path).map_err(|e| err(&e))?;
-        // small chunks as well as a flush a second: a burst cannot pile up a large unfinished
-        // chunk that a crash would lose
-        let mut w = mcap::WriteOptions::new()
-            .chunk_size(Some(64 * 1024))
-            .create(std::io::BufWriter::new(f))
-            .map_err(|e| err(&e))?;
-        let none = BTreeMap::new();
-        let rx = w
-            .add_channel(0, "/rig/rx", RAW, &none)
-            .map_err(|e| err(&e))?;
-        let txc = w
-            .add_channel(0, "/rig/tx", RAW, &none)
-            .map_err(|e| err(&e))?;
-        let sample_schema = w
-            .add_schema("endobridge.RigSample", "jsonschema", br#"{"type":"object","properties":{"seq":{"type":"integer"},"insertion_counts":{"type":"integer"},"roll_counts":{"type":"integer"},"knob_ud_counts":{"type":"integer"},"knob_lr_counts":{"type":"integer"},"buttons":{"type":"integer"},"status":{"type":"integer"}}}"#)
-            .map_err(|e| err(&e))?;
-        let contact_schema = w
-            .add_schema("endobridge.Contact", "jsonschema", br#"{"type":"object","properties":{"answers_seq":{"type":"integer"},"in_contact":{"type":"boolean"},"depth_um":{"type":"integer"},"force_mn":{"type":"integer"},"normal_q15":{"type":"array"}}}"#)
-            .map_err(|e| err(&e))?;
-        let sc = w
-            .add_channel(sample_schema, "/rig/sample", "json", &none)
-            .map_err(|e| err(&e))?;
-        let cc = w
-            .add_channel(contact_schema, "/rig/contact", "json", &none)
-            .map_err(|e| err(&e))?;
-        let mut meta = BTreeMap::new();
-        meta.insert(
-            "protocol".to_string(),
-            format!(
-                "{}.{}",
-                endobridge_protocol::PROTOCOL_MAJOR,
-                endobridge_protocol::PROTOCOL_MINOR
-            ),
-        );
-        meta.insert("calibration".to_string(), info.calibration_toml.clone());
-        meta.insert("scene_hash".to_string(), info.scene_hash.clone());
-        meta.insert(
-            "endobridge".to_string(),
-            env!("CARGO_PKG_VERSION").to_string(),
-        );
-        w.write_metadata(&mcap::records::Metadata {
-            name: "endobridge".into(),
-            metadata: meta,
-        })
-        .map_err(|e| err(&e))?;
-        w.flush().map_err(|e| err(&e))?;
-        let (tx, rx_q) = std::sync::mpsc::sync_channel::<Event>(capacity.max(1));
-        let thread = std::thread::spawn(move || -> Result<u64, String> {
-            let mut seq = [0u32; 4];
-            let mut written = 0u64;
-            let mut last_flush = Instant::now();
-            let mut put =
-                |w: &mut mcap::Writer<_>, ch: u16, k: usize, t: u64, p: u64, data: &[u8]| {
-                    seq[k] += 1;
-                    w.write_to_known_channel(
-                        &mcap::records::MessageHeader {
-                            channel_id: ch,
-                            sequence: seq[k],
-                            log_time: t * 1000,
-                            publish_time: p * 1000,
-                        },
-                        data,
-                    )
-                };
-            loop {
-                let ev = match rx_q.recv_timeout(Duration::from_millis(200)) {
-                    Ok(e) => Some(e),
-                    Err(std::sync::mpsc::RecvTimeoutError::Timeout) => None,
-                    Err(std::sync::mpsc::RecvTimeoutError::Disconnected) => break,
-                };
-                if let Some(ev) = ev {
-                    let r = match &ev {
-                        Event::Rx { host_us, bytes } => {
-                            put(&mut w, rx, 0, *host_us, *host_us, bytes)
-                        }
-                        Event::Tx { host_us, bytes } => {
-                            put(&mut w, txc, 1, *host_us, *host_us, bytes)
-                        }
-                        Event::Sample {
-                            host_us,
-                            device_us,
-                            seq: s,
-                            sample: m,
-                        } => {
-                            let j = format!(
-                                r#"{{"seq":{s},"insertion_counts":{},"roll_counts":{},"knob_ud_counts":{},"knob_lr_counts":{},"buttons":{},"status":{}}}"#,
-                                m.insertion_counts,
-                                m.roll_counts,
-                                m.knob_ud_counts,
-                                m.knob_lr_counts,
-                                m.buttons,
-                                m.status
-                            );
-                            put(&mut w, sc, 2, *host_us, *device_us, j.as_bytes())
-                        }
-                        Event::Contact {
-                            host_us,
-                            contact: c,
-                        } => {
-                            let j = format!(
-                                r#"{{"answers_seq":{},"in_contact":{},"depth_um":{},"force_mn":{},"normal_q15":[{},{},{}]}}"#,
-                                c.answers_seq,
-                                c.flags & endobridge_protocol::contact_flags::IN_CONTACT != 0,
-                                c.depth_um,
-                                c.force_mn,
-                                c.normal_q15[0],
-                                c.normal_q15[1],
-                                c.normal_q15[2]
-                            );
-                            put(&mut w, cc, 3, *host_us, *host_us, j.as_bytes())
-                        }
-                    };
-                    r.map_err(|e| e.to_string())?;
-                    written += 1;
-                }
-                if last_flush.elapsed() >= Duration::from_secs(1) {
-                    w.flush().map_err(|e| e.to_string())?;
-                    last_flush = Instant::now();
-                }
-            }
-            w.finish().map_err(|e| e.to_string())?;
-            Ok(written)
-        });
-        Ok(Self {
-            handle: RecorderHandle {
-                tx,
-                dropped: Arc::new(AtomicU64::new(0)),
-            },
-            thread: Some(thread),
-        })
+/// An error with its sources, the way a user reads it (the mcap crate's I/O error says only
+/// "I/O error from writing": the OS's reason is its source).
+fn chain(e: &dyn std::error::Error) -> String {
+    let mut s = e.to_string();
+    let mut src = e.source();
+    while let Some(x) = src {
+        s = format!("{s}: {x}");
+        src = x.source();
     }
+    s
+}
 
-    /// Close the queue, write the summary and footer; returns the events written.
-    pub fn finish(mut self) -> Result<u64, String> {
-        let Self { handle, thread } = &mut self;
-        let (dummy, _) = std::sync::mpsc::sync_channel(1);
-        drop(std::mem::replace(&mut handle.tx, dummy));
-        thread
-            .take()
-            .map(|t| {
-                t.join()
-                    .map_err(|_| "recorder thread panicked".to_string())?
-            })
-            .unwrap_or(Ok(0))
+fn describe(e: &mcap::McapError) -> String {
+    match e {
+        mcap::McapError::Io(io) => io.to_string(),
+        other => chain(other),
     }
 }
 
-/// Raw received bytes of a recording, with host times in µs, in order; the recording may be
-/// cut short (its end is not required).
+impl Recorder {
+    /// Start recording to `path` with a queue of `capacity` events. Fails only when the file
+    /// cannot be created; a write that fails later (even the first) stops the recording and
+    /// is reported, the caller goes on.
+    pub fn start(path: &Path, info: &SessionInfo, capacity: usize) -> Result<Self, SessionError> {
+        let file = path.display().to_string();
+        let f = std::fs::File::create(path).map_err(|e| SessionError {
+            file: file.clone(),
+            msg: format!("cannot create the recording: {e}"),
+        })?;
+        Ok(Self::start_with_writer(
+            std::io::BufWriter::new(f),
+            &file,
+            info,
+            capacity,
+        ))
+    }
+
+    /// Record into any seekable writer; `file` names it in the log and the reports.
+    pub fn start_with_writer<W: Write + Seek + Send + 'static>(
+        w: W,
+        file: &str,
+        info: &SessionInfo,
+        capacity: usize,
+    ) -> Self {
+        let capacity = capacity.max(1);
+        let (tx, rx_q) = std::sync::mpsc::sync_channel::<Event>(capacity);
+        let shared = Arc::new(Shared::default());
+        let s2 = shared.clone();
+        let info = info.clone();
+        let name = file.to_string();
+        let thread = std::thread::spawn(move || {
+            if let Err(e) = write_session(w, &info, &rx_q, capacity, &s2) {
+                let e = describe(&e);
+                tracing::error!(
+                    "recording to {name} stopped: {e}; the session goes on without recording"
+                );
+                // handles count from now on; what was queued will not be written either
+                s2.failed.store(true, Ordering::Relaxed);
+                let mut n = 0u64;
+                while rx_q.try_recv().is_ok() {
+                    n += 1;
+                }
+                s2.unrecorded.fetch_add(n, Ordering::Relaxed);
+                let _ = s2.failure.set(e);
+            }
+        });
+        Self {
+            handle: RecorderHandle {
+                tx,
+                shared,
+                file: file.into(),
+            },
+            thread: Some(thread),
+        }
+    }
+
+    /// Close the queue, write the summary and footer; the report says how it went (a failed
+    /// recording is a report, not an error: the session it recorded went well).
+    pub fn finish(mut self) -> RecordingReport {
+        self.handle.shared.stop.store(true, Ordering::Relaxed);
+        let (dummy, _) = std::sync::mpsc::sync_channel(1);
+        drop(std::mem::replace(&mut self.handle.tx, dummy));
+        if let Some(t) = self.thread.take()
+            && t.join().is_err()
+        {
+            self.handle.shared.failed.store(true, Ordering::Relaxed);
+            let _ = self
+                .handle
+                .shared
+                .failure
+                .set("the recorder thread panicked".into());
+        }
+        self.handle.status()
+    }
+}
+
+fn write_session<W: Write + Seek>(
+    w: W,
+    info: &SessionInfo,
+    rx_q: &std::sync::mpsc::Receiver<Event>,
+    capacity: usize,
+    shared: &Shared,
+) -> Result<(), mcap::McapError> {
+    // small chunks as well as a flush a second: a burst cannot pile up a large unfinished
+    // chunk that a crash would lose
+    let mut w = mcap::WriteOptions::new()
+        .chunk_size(Some(64 * 1024))
+        .library(format!("endobridge {}", env!("CARGO_PKG_VERSION")))
+        .create(w)?;
+    let none = BTreeMap::new();
+    let rx = w.add_channel(0, "/rig/rx", RAW, &none)?;
+    let txc = w.add_channel(0, "/rig/tx", RAW, &none)?;
+    let sample_schema = w.add_schema("endobridge.RigSample", "jsonschema", br#"{"type":"object","properties":{"seq":{"type":"integer"},"insertion_counts":{"type":"integer"},"roll_counts":{"type":"integer"},"knob_ud_counts":{"type":"integer"},"knob_lr_counts":{"type":"integer"},"buttons":{"type":"integer"},"status":{"type":"integer"}}}"#)?;
+    let contact_schema = w.add_schema("endobridge.Contact", "jsonschema", br#"{"type":"object","properties":{"answers_seq":{"type":"integer"},"in_contact":{"type":"boolean"},"depth_um":{"type":"integer"},"force_mn":{"type":"integer"},"normal_q15":{"type":"array"}}}"#)?;
+    let sc = w.add_channel(sample_schema, "/rig/sample", "json", &none)?;
+    let cc = w.add_channel(contact_schema, "/rig/contact", "json", &none)?;
+    let mut meta = BTreeMap::new();
+    meta.insert(
+        "protocol".to_string(),
+        format!(
+            "{}.{}",
+            endobridge_protocol::PROTOCOL_MAJOR,
+            endobridge_protocol::PROTOCOL_MINOR
+        ),
+    );
+    meta.insert("calibration".to_string(), info.calibration_toml.clone());
+    meta.insert("scene_hash".to_string(), info.scene_hash.clone());
+    meta.insert(
+        "endobridge".to_string(),
+        env!("CARGO_PKG_VERSION").to_string(),
+    );
+    // a second copy of the channel table, outside the chunk that holds the channel records
+    meta.insert(
+        "channels".to_string(),
+        format!("{rx}=/rig/rx,{txc}=/rig/tx,{sc}=/rig/sample,{cc}=/rig/contact"),
+    );
+    w.write_metadata(&mcap::records::Metadata {
+        name: "endobridge".into(),
+        metadata: meta,
+    })?;
+    w.flush()?;
+    let mut seq = [0u32; 4];
+    let mut last_flush = Instant::now();
+    let mut put = |w: &mut mcap::Writer<W>, ch: u16, k: usize, t: u64, p: u64, data: &[u8]| {
+        seq[k] += 1;
+        w.write_to_known_channel(
+            &mcap::records::MessageHeader {
+                channel_id: ch,
+                sequence: seq[k],
+                log_time: t * 1000,
+                publish_time: p * 1000,
+            },
+            data,
+        )
+    };
+    // after `finish`, what is queued is written (at most a queue's worth, in case a handle
+    // still records) and the file is ended
+    let mut after_stop = 0usize;
+    loop {
+        let ev = if shared.stop.load(Ordering::Relaxed) {
+            after_stop += 1;
+            match rx_q.try_recv() {
+                Ok(e) if after_stop <= capacity => Some(e),
+                _ => break,
+            }
+        } else {
+            match rx_q.recv_timeout(Duration::from_millis(200)) {
+                Ok(e) => Some(e),
+                Err(std::sync::mpsc::RecvTimeoutError::Timeout) => None,
+                Err(std::sync::mpsc::RecvTimeoutError::Disconnected) => break,
+            }
+        };
+        if let Some(ev) = ev {
+            match &ev {
+                Event::Rx { host_us, bytes } => put(&mut w, rx, 0, *host_us, *host_us, bytes)?,
+                Event::Tx { host_us, bytes } => put(&mut w, txc, 1, *host_us, *host_us, bytes)?,
+                Event::Sample {
+                    host_us,
+                    device_us,
+                    seq: s,
+                    sample: m,
+                } => {
+                    let j = format!(
+                        r#"{{"seq":{s},"insertion_counts":{},"roll_counts":{},"knob_ud_counts":{},"knob_lr_counts":{},"buttons":{},"status":{}}}"#,
+                        m.insertion_counts,
+                        m.roll_counts,
+                        m.knob_ud_counts,
+                        m.knob_lr_counts,
+                        m.buttons,
+                        m.status
+                    );
+                    put(&mut w, sc, 2, *host_us, *device_us, j.as_bytes())?
+                }
+                Event::Contact {
+                    host_us,
+                    contact: c,
+                } => {
+                    let j = format!(
+                        r#"{{"answers_seq":{},"in_contact":{},"depth_um":{},"force_mn":{},"normal_q15":[{},{},{}]}}"#,
+                        c.answers_seq,
+                        c.flags & endobridge_protocol::contact_flags::IN_CONTACT != 0,
+                        c.depth_um,
+                        c.force_mn,
+                        c.normal_q15[0],
+                        c.normal_q15[1],
+                        c.normal_q15[2]
+                    );
+                    put(&mut w, cc, 3, *host_us, *host_us, j.as_bytes())?
+                }
+            }
+            shared.written.fetch_add(1, Ordering::Relaxed);
+        }
+        if last_flush.elapsed() >= Duration::from_secs(1) {
+            w.flush()?;
+            last_flush = Instant::now();
+        }
+    }
+    w.finish()?;
+    Ok(())
+}
+
+/// Read a whole file whose size the filesystem states, refusing what is no regular file (a
+/// directory, a device such as /dev/zero, a pipe) and asking for the memory first, so that
+/// a file too large for memory is an error and not an abort.
+pub(crate) fn read_file(path: &Path) -> Result<Vec<u8>, SessionError> {
+    use std::io::Read;
+    let file = path.display().to_string();
+    let err = |msg: String| SessionError {
+        file: file.clone(),
+        msg,
+    };
+    let f = std::fs::File::open(path).map_err(|e| err(format!("cannot read: {e}")))?;
+    let m = f.metadata().map_err(|e| err(format!("cannot read: {e}")))?;
+    if !m.is_file() {
+        return Err(err(
+            "not a regular file (a directory, a device or a pipe cannot be replayed)".into(),
+        ));
+    }
+    let len = usize::try_from(m.len()).map_err(|_| err("too large for this machine".into()))?;
+    let mut bytes = Vec::new();
+    bytes.try_reserve_exact(len).map_err(|_| {
+        err(format!(
+            "the file is {len} bytes, more than this machine can hold in memory"
+        ))
+    })?;
+    f.take(len as u64)
+        .read_to_end(&mut bytes)
+        .map_err(|e| err(format!("cannot read: {e}")))?;
+    Ok(bytes)
+}
+
+/// A recording read back, damaged parts skipped and reported in [`Recording::health`]. Fails
+/// when the file cannot be read or holds nothing of an MCAP recording.
+pub fn read_recording(path: &Path) -> Result<Recording, SessionError> {
+    let bytes = read_file(path)?;
+    read::parse(&path.display().to_string(), &bytes)
+}
+
+/// Raw received bytes of a recording, with host times in µs, in order, and its metadata;
+/// the recording may be cut short or damaged (see [`read_recording`] for what was lost).
 pub fn read_rx(
     path: &Path,
 ) -> Result<(Vec<(u64, Vec<u8>)>, BTreeMap<String, String>), SessionError> {
-    let file = path.display().to_string();
-    let bytes = std::fs::read(path).map_err(|e| SessionError {
-        file: file.clone(),
-        msg: e.to_string(),
-    })?;
-    if !bytes.starts_with(mcap::MAGIC) {
-        return Err(SessionError {
-            file,
-            msg: "not an MCAP recording (bad magic)".into(),
-        });
-    }
-    let opts = enumset::EnumSet::only(mcap::read::Options::IgnoreEndMagic);
-    let stream = mcap::MessageStream::new_with_options(&bytes, opts).map_err(|e| SessionError {
-        file: file.clone(),
-        msg: format!("not an MCAP recording: {e}"),
-    })?;
-    let mut out = Vec::new();
-    for m in stream {
-        match m {
-            Ok(m) if m.channel.topic == "/rig/rx" => {
-                out.push((m.log_time / 1000, m.data.into_owned()))
-            }
-            Ok(_) => {}
-            Err(_) => break, // a recording cut short ends in a partial record
-        }
-    }
-    let mut meta = BTreeMap::new();
-    // metadata records precede the data: scan them linearly, up to the first damaged record
-    if let Ok(reader) = mcap::read::LinearReader::new_with_options(&bytes, opts) {
-        for rec in reader.map_while(Result::ok) {
-            if let mcap::records::Record::Metadata(m) = rec
-                && m.name == "endobridge"
-            {
-                meta = m.metadata;
-            }
-        }
-    }
-    Ok((out, meta))
+    let r = read_recording(path)?;
+    Ok((r.rx, r.metadata))
 }
