@@ -78,7 +78,8 @@ fn record_then_read_back_and_replay_deterministically() {
     let (chunks, meta) = read_rx(&path).unwrap();
     assert_eq!(chunks, sent);
     assert_eq!(meta.get("scene_hash").map(String::as_str), Some("abc"));
-    assert_eq!(meta.get("protocol").map(String::as_str), Some("1.0"));
+    let protocol = format!("{PROTOCOL_MAJOR}.{PROTOCOL_MINOR}");
+    assert_eq!(meta.get("protocol"), Some(&protocol));
     let (a, ca) = replay(&chunks);
     let (b, _) = replay(&chunks);
     assert_eq!(a, b, "same input bytes, same contact bytes");

@@ -410,7 +410,7 @@ mod tests {
         let left: Vec<String> = std::fs::read_dir(dir.path())
             .unwrap()
             .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
-            .filter(|n| n.starts_with(".c.ebscene.tmp-"))
+            .filter(|n| our_temporary(n, ".c.ebscene.tmp-").is_some())
             .collect();
         assert_eq!(left, vec![format!(".c.ebscene.tmp-{me}-aB3xY9")], "the write's own temporary was renamed");
     }

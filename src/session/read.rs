@@ -156,9 +156,11 @@ pub fn parse(file: &str, bytes: &[u8]) -> Result<Recording, SessionError> {
 
 const OP_HEADER: u8 = 0x01;
 const OP_FOOTER: u8 = 0x02;
+const OP_SCHEMA: u8 = 0x03;
 const OP_CHANNEL: u8 = 0x04;
 const OP_MESSAGE: u8 = 0x05;
 const OP_CHUNK: u8 = 0x06;
+const OP_MESSAGE_INDEX: u8 = 0x07;
 const OP_METADATA: u8 = 0x0C;
 const OP_DATA_END: u8 = 0x0F;
 /// opcode u8 + length u64
@@ -401,6 +403,19 @@ impl<'a> Walker<'a> {
         }
     }
 
+    /// Why no record starts at `pos`, in words.
+    fn what_is_at(&self, pos: usize) -> String {
+        let b = self.b;
+        match (b.get(pos), u64_at(b, pos + 1)) {
+            (Some(&op), Some(n)) if known_opcode(op) => format!(
+                "a {} record (opcode {op:#04x}) at byte {pos} declares {n} bytes, more than the file holds",
+                opcode_name(op)
+            ),
+            (Some(&op), _) => format!("opcode {op:#04x} at byte {pos} is no MCAP record"),
+            (None, _) => format!("the file ends at byte {pos}"),
+        }
+    }
+
     /// The next offset after `from` where the walk can go on: an intact chunk (proved by its
     /// CRC), a data-end record, or a footer followed by the end magic.
     fn resync(&mut self, from: usize) -> Option<(usize, Option<ChunkContent>)> {
@@ -467,21 +482,30 @@ impl<'a> Walker<'a> {
         let mut pending_chunk: Option<ChunkContent> = None;
         while pos < b.len() {
             if self.footer_seen {
-                self.end_magic(pos);
-                return;
+                if self.b[pos..].starts_with(mcap::MAGIC) || mcap::MAGIC.starts_with(&b[pos..]) {
+                    self.end_magic(pos);
+                    return;
+                }
+                // no end magic after the footer: chunks may still follow (a file appended to)
+                match self.resync(pos) {
+                    Some((q, c)) => {
+                        self.damage(pos..q, "no end magic after the footer".into());
+                        self.footer_seen = false;
+                        pos = q;
+                        pending_chunk = c;
+                        continue;
+                    }
+                    None => {
+                        self.end_magic(pos);
+                        return;
+                    }
+                }
             }
             let Some((op, body)) = self.record_at(pos) else {
                 // the declared length runs past the end: damage, or a file cut short
                 match self.resync(pos + 1) {
                     Some((q, c)) => {
-                        let what = match u64_at(b, pos + 1) {
-                            Some(n) => format!(
-                                "a {} record (opcode {:#04x}) declares {n} bytes, more than the file holds",
-                                opcode_name(b[pos]),
-                                b[pos]
-                            ),
-                            None => "a record's header is cut off".into(),
-                        };
+                        let what = self.what_is_at(pos);
                         self.damage(pos..q, what);
                         pos = q;
                         pending_chunk = c;
@@ -598,30 +622,21 @@ impl<'a> Walker<'a> {
             match result {
                 Ok(()) if self.plausible_at(next) => pos = next,
                 Ok(()) => {
-                    // what follows is no record: the length of this one may be what is
-                    // damaged (unless a checksum proved it), or the next record's start
-                    let verified = op == OP_CHUNK || op == OP_DATA_END || op == OP_FOOTER;
-                    let from = if verified { next } else { pos + 1 };
-                    match self.resync(from) {
+                    // what follows is no record: the damage is there, if this record's
+                    // length is proved (by a checksum, or by its fields filling it exactly),
+                    // else the length of this one may be what is damaged
+                    let verified = op == OP_CHUNK || exact(op, body_bytes);
+                    let start = if verified { next } else { pos };
+                    let what = self.what_is_at(next);
+                    match self.resync(if verified { next } else { pos + 1 }) {
                         Some((q, c)) => {
-                            let start = if verified { next } else { pos };
-                            self.damage(
-                                start..q,
-                                format!("no MCAP record at byte {next}, after a {} record", opcode_name(op)),
-                            );
+                            self.damage(start..q, what);
                             pos = q;
                             pending_chunk = c;
                         }
+                        None if self.footer_seen => pos = next,
                         None => {
-                            let start = if verified { next } else { pos };
-                            if self.footer_seen {
-                                pos = next;
-                                continue;
-                            }
-                            self.damage(
-                                start..b.len(),
-                                format!("no MCAP record at byte {next}, and no intact chunk after it"),
-                            );
+                            self.damage(start..b.len(), format!("{what}; no intact chunk follows"));
                             return;
                         }
                     }
@@ -955,6 +970,49 @@ impl<'a> Walker<'a> {
             health: self.health,
         })
     }
+}
+
+/// Do the record's fields fill its body exactly? (Where they do, its length is right.)
+fn exact(op: u8, body: &[u8]) -> bool {
+    let mut c = Cur::new(body);
+    let parsed = match op {
+        OP_HEADER => c.string().and(c.string()).is_some(),
+        OP_SCHEMA => (|| {
+            c.u16()?;
+            c.string()?;
+            c.string()?;
+            let n = c.u32()? as usize;
+            c.take(n)
+        })()
+        .is_some(),
+        OP_CHANNEL => parse_channel(body).is_some_and(|_| {
+            // parse_channel reads to the end of the map; the map is the last field
+            true
+        }) && channel_len(body) == Some(body.len()),
+        OP_MESSAGE_INDEX => (|| {
+            c.u16()?;
+            let n = c.u32()? as usize;
+            (n % 16 == 0).then_some(())?;
+            c.take(n)
+        })()
+        .is_some(),
+        OP_METADATA => return parse_metadata(body).is_some(),
+        OP_DATA_END => return body.len() == 4,
+        OP_FOOTER => return body.len() == 20,
+        _ => return false,
+    };
+    parsed && c.at == body.len()
+}
+
+/// The length a channel record's fields take.
+fn channel_len(b: &[u8]) -> Option<usize> {
+    let mut c = Cur::new(b);
+    c.u16()?;
+    c.u16()?;
+    c.string()?;
+    c.string()?;
+    c.map()?;
+    Some(c.at)
 }
 
 /// A metadata record, parsed to its last byte: (name, map).
