@@ -133,7 +133,7 @@ struct Fixture {
     /// Top-level records: (opcode, byte range with the opcode and length).
     records: Vec<(u8, std::ops::Range<usize>)>,
     /// Per chunk (in file order): the index into `records`, and its rx messages.
-    chunks: Vec<(usize, Vec<(u64, Vec<u8>)>)>,
+    chunks: Vec<(usize, session::RxBytes)>,
     /// The chunk that holds the channel records.
     channel_chunk: usize,
 }
@@ -185,10 +185,10 @@ fn fixture() -> &'static Fixture {
                         channel_chunk.get_or_insert(chunks.len());
                         topics.insert(c.id, c.topic);
                     }
-                    mcap::records::Record::Message { header, data } => {
-                        if topics.get(&header.channel_id).map(String::as_str) == Some("/rig/rx") {
-                            rx.push((header.log_time / 1000, data.into_owned()));
-                        }
+                    mcap::records::Record::Message { header, data }
+                        if topics.get(&header.channel_id).map(String::as_str) == Some("/rig/rx") =>
+                    {
+                        rx.push((header.log_time / 1000, data.into_owned()));
                     }
                     _ => {}
                 }
@@ -690,9 +690,14 @@ fn samples_in(out: &str) -> u64 {
 fn the_cli_replays_damaged_files_says_where_and_exits_3_or_4() {
     let f = fixture();
     let dir = tempfile::tempdir().unwrap();
+    // ENDOBRIDGE_KEEP_DAMAGED=DIR keeps the damaged files, to try them on other builds
+    let keep = std::env::var_os("ENDOBRIDGE_KEEP_DAMAGED").map(PathBuf::from);
     let write = |name: &str, b: &[u8]| {
         let p = dir.path().join(name);
         std::fs::write(&p, b).unwrap();
+        if let Some(k) = &keep {
+            std::fs::write(k.join(name), b).unwrap();
+        }
         p
     };
     // intact

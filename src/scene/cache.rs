@@ -172,7 +172,6 @@ pub fn from_bytes(
     }
     let triangle_patch: Vec<u32> = bytemuck::pod_collect_to_vec(pb);
     let triangle_ring = next("triangle_ring")?.to_vec();
-    drop(next);
     let ntex = payload
         .get(at..at + 8)
         .map(|b| u64::from_le_bytes(b.try_into().unwrap()) as usize)

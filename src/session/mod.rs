@@ -455,6 +455,9 @@ pub(crate) fn read_file(path: &Path) -> Result<Vec<u8>, SessionError> {
     Ok(bytes)
 }
 
+/// Received bytes: (host µs, bytes), in time order.
+pub type RxBytes = Vec<(u64, Vec<u8>)>;
+
 /// A recording read back, damaged parts skipped and reported in [`Recording::health`]. Fails
 /// when the file cannot be read or holds nothing of an MCAP recording.
 pub fn read_recording(path: &Path) -> Result<Recording, SessionError> {
@@ -464,9 +467,7 @@ pub fn read_recording(path: &Path) -> Result<Recording, SessionError> {
 
 /// Raw received bytes of a recording, with host times in µs, in order, and its metadata;
 /// the recording may be cut short or damaged (see [`read_recording`] for what was lost).
-pub fn read_rx(
-    path: &Path,
-) -> Result<(Vec<(u64, Vec<u8>)>, BTreeMap<String, String>), SessionError> {
+pub fn read_rx(path: &Path) -> Result<(RxBytes, BTreeMap<String, String>), SessionError> {
     let r = read_recording(path)?;
     Ok((r.rx, r.metadata))
 }

@@ -31,7 +31,7 @@ pub const CHUNK_LIMIT: u64 = 64 << 20;
 pub const MAX_CHUNK_RATIO: u64 = 128;
 
 /// All chunks together may decompress to at most this many times the file's size (plus
-/// one [`CHUNK_LIMIT`]): endobridge's recordings compress about 5 to 8 times, and a file
+/// one [`CHUNK_LIMIT`]): endobridge's recordings compress about 5 times, and a file
 /// that claims far more is damaged or hostile, not a recording to hold in memory.
 pub const MAX_EXPANSION: u64 = 64;
 
@@ -140,7 +140,7 @@ impl Health {
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct Recording {
     /// `/rig/rx`: host µs and bytes, in time order, each message once.
-    pub rx: Vec<(u64, Vec<u8>)>,
+    pub rx: super::RxBytes,
     /// The `endobridge` metadata record (protocol, calibration, scene_hash, channels).
     pub metadata: BTreeMap<String, String>,
     pub health: Health,
@@ -434,10 +434,10 @@ impl<'a> Walker<'a> {
                         return Some((q, Some(c)));
                     }
                 }
-                OP_DATA_END => {
-                    if u64_at(b, q + 1) == Some(4) && self.plausible_at(q + PREFIX + 4) {
-                        return Some((q, None));
-                    }
+                OP_DATA_END
+                    if u64_at(b, q + 1) == Some(4) && self.plausible_at(q + PREFIX + 4) =>
+                {
+                    return Some((q, None));
                 }
                 OP_METADATA => {
                     // no checksum: taken when it parses to its last byte and a record follows
@@ -899,8 +899,7 @@ impl<'a> Walker<'a> {
                 "{n} messages on channel {ch}, whose channel record is lost, are not replayed"
             ));
         }
-        self.rx
-            .sort_by(|a, b| (a.log_time, a.sequence).cmp(&(b.log_time, b.sequence)));
+        self.rx.sort_by_key(|m| (m.log_time, m.sequence));
         let before = self.rx.len();
         self.rx.dedup_by(|a, b| {
             a.log_time == b.log_time && a.sequence == b.sequence && a.data == b.data
@@ -992,7 +991,7 @@ fn exact(op: u8, body: &[u8]) -> bool {
         OP_MESSAGE_INDEX => (|| {
             c.u16()?;
             let n = c.u32()? as usize;
-            (n % 16 == 0).then_some(())?;
+            n.is_multiple_of(16).then_some(())?;
             c.take(n)
         })()
         .is_some(),
