@@ -300,6 +300,22 @@ fn a_length_that_claims_exabytes_is_damage_not_an_allocation() {
             .collect();
         assert_eq!(r.rx, want, "{what}");
     }
+    // one byte of a chunk's compressed records (found by fuzzing 0.1.0's replay, which
+    // aborted with "memory allocation of 7310305785735160445 bytes failed": the chunk was
+    // decompressed before its CRC was checked, and a record length in it believed)
+    let chunk = f.record_of_chunk(2);
+    let at = chunk.start + 7661;
+    if f.bytes[at] == 10 {
+        let mut bytes = f.bytes.clone();
+        bytes[at] ^= 243;
+        let (r, largest, _) = measured(|| parse(&bytes));
+        let r = r.unwrap();
+        assert!(largest < 4 << 20, "an allocation of {largest} bytes");
+        assert_eq!(r.health.damage.len(), 1);
+        assert_eq!(r.health.damage[0].bytes, chunk.start as u64..chunk.end as u64);
+    } else {
+        eprintln!("the fixture's chunk 2 differs from the one the abort was found in: skipped");
+    }
     // a chunk that declares a huge decompressed size (its uncompressed_size field)
     let chunk = f.record_of_chunk(2);
     let mut bytes = f.bytes.clone();
