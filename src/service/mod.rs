@@ -588,14 +588,12 @@ pub fn run(cfg: &DaemonConfig, opts: &RunOptions) -> Result<RunReport, ServiceEr
         pose_rx: _,
     } = rig;
     let RigThread { join, mut done } = thread;
+    let recording = recorder.as_ref().map(|(r, _)| r.handle.clone());
     let link_died = rt.block_on(supervise(
         cfg,
         opts,
         &notifier,
-        started,
-        &probe,
-        &haptic,
-        &frame,
+        (started, &probe, &haptic, &frame, recording.as_ref()),
         &mut done,
     ));
     // stop in order: the rig commands zero force and closes, the frames stop, the
@@ -614,7 +612,7 @@ pub fn run(cfg: &DaemonConfig, opts: &RunOptions) -> Result<RunReport, ServiceEr
     let link_report = link_report?;
     let recorded = match recorder {
         Some((r, path)) => {
-            let n = r.finish().map_err(ServiceError::Other)?;
+            let n = r.finish().warn_on_failure();
             tracing::info!("recorded {n} events to {}", path.display());
             Some((path, n))
         }
@@ -921,16 +919,19 @@ fn start_frame_thread(
 
 /// The main thread's loop until SIGTERM, SIGINT, the deadline or the rig thread's end (true:
 /// it ended on its own): the watchdog fed only while both loops move, STATUS= refreshed with
-/// it, metrics every `metrics_every_s` and on SIGUSR1.
-#[allow(clippy::too_many_arguments)]
+/// it (a recording that stopped on a write error says so there), metrics every
+/// `metrics_every_s` and on SIGUSR1.
 async fn supervise(
     cfg: &DaemonConfig,
     opts: &RunOptions,
     notifier: &Notifier,
-    started: Instant,
-    probe: &LinkProbe,
-    haptic: &Mutex<HapticStats>,
-    frame: &FrameThread,
+    (started, probe, haptic, frame, recording): (
+        Instant,
+        &LinkProbe,
+        &Mutex<HapticStats>,
+        &FrameThread,
+        Option<&crate::session::RecorderHandle>,
+    ),
     rig_done: &mut tokio::sync::oneshot::Receiver<()>,
 ) -> bool {
     use tokio::signal::unix::{SignalKind, signal};
@@ -938,14 +939,18 @@ async fn supervise(
         let link = probe.snapshot.lock().map(|s| s.clone()).unwrap_or_default();
         let h = haptic.lock().map(|h| *h).unwrap_or_default();
         let fs = frame.stats.lock().map(|s| s.clone()).unwrap_or_default();
-        metrics_lines(
+        let mut lines = metrics_lines(
             &link,
             &h,
             frame.turns.load(Relaxed),
             &fs,
             probe.stale_us.load(Relaxed) / 1000,
             uptime,
-        )
+        );
+        if let Some(r) = recording {
+            lines.push(r.status().metrics_line());
+        }
+        lines
     };
     let (Ok(mut term), Ok(mut int), Ok(mut usr1)) = (
         signal(SignalKind::terminate()),
@@ -1002,7 +1007,11 @@ async fn supervise(
                 let link = probe.describe.lock().map(|d| d.clone()).unwrap_or_default();
                 let h = haptic.lock().map(|h| *h).unwrap_or_default();
                 let state = if probe.up.load(Relaxed) { "up" } else { "not up" };
-                notifier.status(&format!("rig {state} on {link}: {rate:.0} samples/s, {} touches, {} samples in contact", h.touches, h.in_contact));
+                let rec = recording
+                    .and_then(|r| r.failed())
+                    .map(|e| format!("; recording stopped: {e}"))
+                    .unwrap_or_default();
+                notifier.status(&format!("rig {state} on {link}: {rate:.0} samples/s, {} touches, {} samples in contact{rec}", h.touches, h.in_contact));
                 if metrics_every > 0.0 && last_metrics.elapsed().as_secs_f64() >= metrics_every {
                     last_metrics = Instant::now();
                     for l in snapshot(started.elapsed().as_secs_f64()) { tracing::info!("{l}"); }
