@@ -22,23 +22,31 @@ use endobridge::service::config::DaemonConfig;
 use endobridge_protocol::{Decoder, Frame, MAX_FRAME, encode};
 use glam::{DAffine3, DMat3, DVec3};
 use rand::{RngExt, SeedableRng};
-use std::sync::atomic::{AtomicU64, Ordering::Relaxed};
 use std::time::Instant;
 
-/// Counts every allocation (the figure of section 5).
+/// Counts the allocations of each thread (the figure of section 5 is the rig path's own
+/// thread, not the recorder's writer thread).
 struct Counting;
-static ALLOCATIONS: AtomicU64 = AtomicU64::new(0);
+thread_local! {
+    static ALLOCATIONS: std::cell::Cell<u64> = const { std::cell::Cell::new(0) };
+}
+fn allocations() -> u64 {
+    ALLOCATIONS.with(|c| c.get())
+}
+fn count_one() {
+    let _ = ALLOCATIONS.try_with(|c| c.set(c.get() + 1));
+}
 // SAFETY: forwards to the system allocator; the counter has no effect on memory
 unsafe impl std::alloc::GlobalAlloc for Counting {
     unsafe fn alloc(&self, l: std::alloc::Layout) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Relaxed);
+        count_one();
         unsafe { std::alloc::System.alloc(l) }
     }
     unsafe fn dealloc(&self, p: *mut u8, l: std::alloc::Layout) {
         unsafe { std::alloc::System.dealloc(p, l) }
     }
     unsafe fn realloc(&self, p: *mut u8, l: std::alloc::Layout, n: usize) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Relaxed);
+        count_one();
         unsafe { std::alloc::System.realloc(p, l, n) }
     }
 }
@@ -479,43 +487,63 @@ fn ramp_section(plot: bool) {
     }
 }
 
-/// §5: allocations per sample on the frame path, after a warm-up of 2000 samples.
+/// §5: allocations per sample on the frame path, after a warm-up of 2000 samples, without
+/// and with a recorder (its writer thread's own allocations are not the rig thread's).
 fn allocation_section(cfg: &DaemonConfig, baked: &endobridge::scene::BakedScene) {
     use endobridge::rig::link::LinkConfig;
     use endobridge::rig::transport::LinkCore;
+    use endobridge::session::{Recorder, SessionInfo};
     let mut h = endobridge::service::haptic_path(
         cfg,
         baked,
         endobridge::rig::calibration::Calibration::example(),
     )
     .unwrap();
-    println!("\n### Heap allocations per sample (after 2000 samples of warm-up)\n");
-    println!("| scenario | samples | allocations | per sample |");
-    println!("|---|---:|---:|---:|");
+    println!("\n### Heap allocations per sample on the rig thread (after 2000 samples of warm-up)\n");
+    println!("| scenario | recorder | samples | allocations | per sample |");
+    println!("|---|---|---:|---:|---:|");
     for sc in ["wall-push", "retroflexion"] {
-        let chunks = endobridge_sim::builtin(sc).unwrap().chunks(12_000);
-        let mut core = LinkCore::new(LinkConfig::default(), None);
-        let mut queue: Vec<u8> = Vec::with_capacity(4096);
-        let mut answer = |ctx: endobridge::rig::transport::FrameContext| h.answer(&ctx);
-        let mut run = |core: &mut LinkCore, queue: &mut Vec<u8>, part: &[(u64, Vec<u8>)]| {
-            for (t, bytes) in part {
-                queue.clear();
-                core.on_bytes(*t, bytes, &mut answer, &|| *t, |w| {
-                    queue.extend_from_slice(w);
-                    true
-                });
-                std::hint::black_box(&queue);
+        for record in [false, true] {
+            let chunks = endobridge_sim::builtin(sc).unwrap().chunks(12_000);
+            let recorder = record.then(|| {
+                Recorder::start_with_writer(
+                    std::io::Cursor::new(Vec::new()),
+                    "memory",
+                    &SessionInfo::default(),
+                    1 << 16,
+                )
+            });
+            let mut core = LinkCore::new(
+                LinkConfig::default(),
+                recorder.as_ref().map(|r| r.handle.clone()),
+            );
+            let mut queue: Vec<u8> = Vec::with_capacity(4096);
+            let mut answer = |ctx: endobridge::rig::transport::FrameContext| h.answer(&ctx);
+            let mut run = |core: &mut LinkCore, queue: &mut Vec<u8>, part: &[(u64, Vec<u8>)]| {
+                for (t, bytes) in part {
+                    queue.clear();
+                    core.on_bytes(*t, bytes, &mut answer, &|| *t, |w| {
+                        queue.extend_from_slice(w);
+                        true
+                    });
+                    std::hint::black_box(&queue);
+                }
+            };
+            run(&mut core, &mut queue, &chunks[..2000]);
+            let before = allocations();
+            run(&mut core, &mut queue, &chunks[2000..]);
+            let n = allocations() - before;
+            let samples = chunks.len() - 2000;
+            drop(core);
+            if let Some(r) = recorder {
+                let _ = r.finish();
             }
-        };
-        run(&mut core, &mut queue, &chunks[..2000]);
-        let before = ALLOCATIONS.load(Relaxed);
-        run(&mut core, &mut queue, &chunks[2000..]);
-        let n = ALLOCATIONS.load(Relaxed) - before;
-        let samples = chunks.len() - 2000;
-        println!(
-            "| {sc} | {samples} | {n} | {:.3} |",
-            n as f64 / samples as f64
-        );
+            println!(
+                "| {sc} | {} | {samples} | {n} | {:.3} |",
+                if record { "on" } else { "off" },
+                n as f64 / samples as f64
+            );
+        }
     }
 }
 

@@ -86,6 +86,7 @@ fn record_session(path: &Path, samples: u16) {
                 firmware_version: 0x010000,
                 capabilities: 0,
                 max_rate_hz: 1000,
+                hello_nonce: 0,
             })
         } else {
             Message::RigSample(RigSample {
@@ -97,7 +98,7 @@ fn record_session(path: &Path, samples: u16) {
         };
         rec.handle.record(Event::Rx {
             host_us: t,
-            bytes: wire(i, &m),
+            bytes: wire(i, &m).into(),
         });
         if let Message::RigSample(s) = m {
             rec.handle.record(Event::Sample {
@@ -118,7 +119,7 @@ fn record_session(path: &Path, samples: u16) {
             });
             rec.handle.record(Event::Tx {
                 host_us: t + 20,
-                bytes: wire(i, &Message::Contact(c)),
+                bytes: wire(i, &Message::Contact(c)).into(),
             });
         }
     }

@@ -104,7 +104,7 @@ fn sample(i: u16) -> Event {
                 roll_counts: (i as i32 * 7919) % 65536,
                 ..Default::default()
             }),
-        ),
+        ).into(),
     }
 }
 
@@ -317,6 +317,7 @@ fn the_daemon_on_a_full_disk_answers_every_sample_and_exits_0_on_sigterm() {
             firmware_version: 0x010000,
             capabilities: 0,
             max_rate_hz: 1000,
+            hello_nonce: 0,
         }),
     ));
     let samples = 3000u16;

@@ -69,7 +69,7 @@ fn record_then_read_back_and_replay_deterministically() {
         let w = wire(i, &m);
         rec.handle.record(Event::Rx {
             host_us: 1_000 * i as u64,
-            bytes: w.clone(),
+            bytes: w.clone().into(),
         });
         sent.push((1_000 * i as u64, w));
     }
@@ -100,7 +100,7 @@ fn a_recording_cut_short_keeps_what_was_flushed() {
                 &Message::Heartbeat(Heartbeat {
                     uptime_ms: i as u32,
                 }),
-            ),
+            ).into(),
         });
     }
     assert!(!rec.finish().failed());
@@ -135,7 +135,7 @@ fn a_full_queue_drops_and_counts_instead_of_blocking() {
     for i in 0..2000u64 {
         rec.handle.record(Event::Rx {
             host_us: i,
-            bytes: big.clone(),
+            bytes: big.clone().into(),
         });
     }
     assert!(

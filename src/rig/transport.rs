@@ -179,7 +179,13 @@ pub struct LinkCore {
     last_tx_us: Option<u64>,
     time_ping: super::link::Every,
     replies: Vec<Message>,
+    /// What the recorder is handed is cut from this buffer: a view, not a new allocation
+    /// (a new block only when the recorder still holds the whole of the last one).
+    arena: bytes::BytesMut,
 }
+
+/// The recorder's byte arena grows in blocks of this size.
+const ARENA_BLOCK: usize = 64 * 1024;
 
 /// The host sends a TimePing this often after the handshake, and a Heartbeat when it has
 /// sent nothing else for `HEARTBEAT_US` (SPEC.md §4.5, §4.6).
@@ -200,18 +206,31 @@ impl LinkCore {
             last_tx_us: None,
             time_ping: Default::default(),
             replies: Vec::with_capacity(4),
+            arena: bytes::BytesMut::new(),
         }
+    }
+
+    /// `bytes` as a view into the arena, for the recorder.
+    fn own(&mut self, bytes: &[u8]) -> bytes::Bytes {
+        if self.arena.capacity() - self.arena.len() < bytes.len() {
+            self.arena.reserve(ARENA_BLOCK.max(bytes.len()));
+        }
+        self.arena.extend_from_slice(bytes);
+        self.arena.split().freeze()
     }
 
     /// Encode `m` at host time `t_us` into `out`, and record it.
     fn emit(&mut self, t_us: u64, m: &Message, out: &mut [u8; MAX_FRAME]) -> Option<usize> {
         let k = encode(self.seq.next(), t_us, m, out).ok()?;
         self.last_tx_us = Some(t_us);
-        if let Some(r) = &self.recorder {
-            r.record(Event::Tx {
-                host_us: t_us,
-                bytes: out[..k].to_vec(),
-            });
+        if self.recorder.is_some() {
+            let bytes = self.own(&out[..k]);
+            if let Some(r) = &self.recorder {
+                r.record(Event::Tx {
+                    host_us: t_us,
+                    bytes,
+                });
+            }
         }
         Some(k)
     }
@@ -292,11 +311,14 @@ impl LinkCore {
     ) where
         H: FnMut(FrameContext) -> Option<Message>,
     {
-        if let Some(r) = &self.recorder {
-            r.record(Event::Rx {
-                host_us: now_us,
-                bytes: bytes.to_vec(),
-            });
+        if self.recorder.is_some() {
+            let owned = self.own(bytes);
+            if let Some(r) = &self.recorder {
+                r.record(Event::Rx {
+                    host_us: now_us,
+                    bytes: owned,
+                });
+            }
         }
         let mut out = [0u8; MAX_FRAME];
         let mut replies = std::mem::take(&mut self.replies);

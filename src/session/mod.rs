@@ -49,13 +49,15 @@ pub const EXIT_CUT_SHORT: i32 = 4;
 /// What the rig task records.
 #[derive(Clone, Debug, PartialEq)]
 pub enum Event {
+    /// Received bytes as one read delivered them. `Bytes`, so that the link can hand them
+    /// over as views into one reused buffer (no allocation per sample).
     Rx {
         host_us: u64,
-        bytes: Vec<u8>,
+        bytes: bytes::Bytes,
     },
     Tx {
         host_us: u64,
-        bytes: Vec<u8>,
+        bytes: bytes::Bytes,
     },
     Sample {
         host_us: u64,
