@@ -34,6 +34,9 @@ enum Command {
         /// The rig's UDP address.
         #[arg(long)]
         peer: Option<String>,
+        /// Sign and check every UDP frame with this key (64 hex digits, the rig's; SPEC.md §9).
+        #[arg(long, requires = "udp")]
+        key_file: Option<PathBuf>,
         /// CAN interface (e.g. can0, vcan0): frames as SPEC.md §6 maps them.
         #[arg(long, conflicts_with_all = ["serial", "udp"])]
         can: Option<String>,
@@ -243,6 +246,7 @@ fn serve_rig(
     baud: u32,
     udp: Option<String>,
     peer: Option<String>,
+    key_file: Option<PathBuf>,
     can: Option<String>,
     calibration: Option<PathBuf>,
     seconds: Option<f64>,
@@ -321,6 +325,13 @@ fn serve_rig(
         }
         _ => bail!("say where the rig is: --serial PATH, --udp ADDR --peer ADDR, or --can IFACE"),
     }
+    if let Some(k) = &key_file {
+        use endobridge::service::config::{key_file_mode_warning, read_key_file};
+        rig.udp_key = Some(read_key_file("--key-file", k)?);
+        if let Some(w) = key_file_mode_warning("--key-file", k) {
+            eprintln!("warning: {w}");
+        }
+    }
     let mut link = endobridge::service::spawn_link(
         &rig,
         None,
@@ -351,8 +362,8 @@ fn serve_rig(
     }
     let c = report.counters;
     println!(
-        "frames {} (samples {}), decode errors {} (CRC {}; each a resync), version errors {}, unknown {}",
-        c.frames, c.samples, c.decode_errors, c.crc_errors, c.version_errors, c.unknown_messages
+        "frames {} (samples {}), decode errors {} (CRC {}; each a resync), version errors {}, unknown {}, auth failures {}",
+        c.frames, c.samples, c.decode_errors, c.crc_errors, c.version_errors, c.unknown_messages, c.auth_failures
     );
     println!(
         "sequence gaps {}, duplicates {}, stale events {}, reconnects {}",
@@ -800,11 +811,12 @@ fn main() -> Result<()> {
             baud,
             udp,
             peer,
+            key_file,
             can,
             calibration,
             seconds,
             record,
-        } => serve_rig(serial, baud, udp, peer, can, calibration, seconds, record)?,
+        } => serve_rig(serial, baud, udp, peer, key_file, can, calibration, seconds, record)?,
         Command::Replay {
             file,
             config,

@@ -1,5 +1,7 @@
 //! `endobridge-sim`: play a scenario as a rig would, over a pseudo-terminal, a serial device
-//! or UDP, with faults on request, and report the latency of the answers.
+//! or UDP, with faults on request, and report the latency of the answers. On UDP with
+//! `--key-file` it is a device of the authenticated mode (SPEC.md §9): it signs what it sends,
+//! checks what the host sends, and streams only once a verified HelloAck gave it a session.
 
 use anyhow::{Context, Result, bail};
 use clap::{Parser, Subcommand};
@@ -7,6 +9,7 @@ use endobridge_protocol::can;
 use endobridge_protocol::*;
 use endobridge_sim::{FaultConfig, FaultInjector, LatencyHistogram, Scenario, builtin, pty};
 use std::io::{Read, Write};
+use std::sync::atomic::{AtomicU64, Ordering::SeqCst};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
@@ -52,6 +55,10 @@ enum Cmd {
         /// Send datagrams to this address (e.g. 127.0.0.1:9000).
         #[arg(long)]
         udp: Option<String>,
+        /// The local UDP address to send from (default 127.0.0.1 on any free port): the
+        /// host's `--peer` or `[rig] udp_peer`.
+        #[arg(long, requires = "udp")]
+        udp_bind: Option<String>,
         /// Play on this CAN interface (e.g. vcan0): bodies in classic CAN frames, SPEC.md §6.
         #[arg(long)]
         can: Option<String>,
@@ -89,6 +96,10 @@ enum Cmd {
         /// Fault RNG seed.
         #[arg(long)]
         seed: Option<u64>,
+        /// Sign every frame and check the host's with this key (64 hex digits, the host's
+        /// `[rig] udp_key_file`; SPEC.md §9). UDP only.
+        #[arg(long)]
+        key_file: Option<std::path::PathBuf>,
     },
 }
 
@@ -243,6 +254,86 @@ struct DeviceState {
     rate_hz: std::sync::atomic::AtomicU32,
     /// TimePings waiting for their TimePong, with when they arrived.
     pings: Mutex<Vec<(u64, Instant)>>,
+    /// Authenticated mode (SPEC.md §9): the hello_nonce of the handshake under way (0: none
+    /// drawn yet). The reader checks HelloAcks with it and draws the next one as soon as it
+    /// has accepted one, so that a HelloAck replayed later fails.
+    hello_nonce: AtomicU64,
+    /// The session nonce of the last HelloAck accepted (0: none; a host never picks 0).
+    session_nonce: AtomicU64,
+    /// Frames from the host the reader refused for authentication.
+    auth_refused: AtomicU64,
+}
+
+/// A fresh hello_nonce (SPEC.md §9.3: never used before with this key; 64 random bits from
+/// the OS-seeded CSPRNG, never 0, which stands for none).
+fn fresh_nonce() -> u64 {
+    loop {
+        let n = rand::random::<u64>();
+        if n != 0 {
+            return n;
+        }
+    }
+}
+
+/// Encodes what the main loop sends: plain frames, or signed ones with a strictly increasing
+/// `time_us` (SPEC.md §9.4: the host refuses a signed frame whose time is not after the last
+/// one's, and samples and TimePongs read different clocks).
+struct Signer {
+    auth: Option<LinkAuth>,
+    last_us: Option<u64>,
+}
+
+impl Signer {
+    fn encode(
+        &mut self,
+        seq: u16,
+        time_us: u64,
+        m: &Message,
+        out: &mut [u8],
+    ) -> Result<usize, EncodeError> {
+        let Some(a) = &self.auth else {
+            return encode(seq, time_us, m, out);
+        };
+        let t = match self.last_us {
+            Some(last) if time_us <= last => last + 1,
+            _ => time_us,
+        };
+        let n = a.encode(seq, t, m, out)?;
+        self.last_us = Some(t);
+        Ok(n)
+    }
+
+    /// The Hello to send now: on a keyed link it carries the current handshake's
+    /// hello_nonce (drawn here for the first one).
+    fn hello(&mut self, device: &DeviceState) -> Message {
+        let mut m = hello();
+        if let (Some(a), Message::Hello(h)) = (self.auth.as_mut(), &mut m) {
+            let mut n = device.hello_nonce.load(SeqCst);
+            if n == 0 {
+                n = fresh_nonce();
+                device.hello_nonce.store(n, SeqCst);
+            }
+            a.set_hello_nonce(n);
+            h.hello_nonce = n;
+        }
+        m
+    }
+
+    /// On a keyed link: whether the handshake gave a session (taken into this signer's
+    /// LinkAuth); samples wait until it has. Always true without a key.
+    fn session_ready(&mut self, device: &DeviceState) -> bool {
+        let Some(a) = self.auth.as_mut() else {
+            return true;
+        };
+        let n = device.session_nonce.load(SeqCst);
+        if n == 0 || !device.acked.load(SeqCst) {
+            return false;
+        }
+        if a.session_nonce() != Some(n) {
+            a.start_session(n);
+        }
+        true
+    }
 }
 
 /// Read answers and record the latency of each Contact against its sample's send time; note
@@ -254,9 +345,11 @@ fn spawn_reader(
     errors: Arc<Mutex<Vec<String>>>,
     stop: Arc<std::sync::atomic::AtomicBool>,
     device: Arc<DeviceState>,
+    auth: Option<LinkAuth>,
 ) {
     std::thread::spawn(move || {
         let mut dec = Decoder::new();
+        dec.set_auth(auth);
         let mut buf = [0u8; 1024];
         let mut idle_errors = 0;
         loop {
@@ -279,7 +372,16 @@ fn spawn_reader(
                 Err(_) => break,
             };
             let now = Instant::now();
-            dec.push_slice(&buf[..n], |res| match res {
+            for &b in &buf[..n] {
+                // the HelloAck is checked against the hello_nonce the main loop last sent
+                if let Some(a) = dec.auth_mut() {
+                    a.set_hello_nonce(device.hello_nonce.load(SeqCst));
+                }
+                let Some(res) = dec.push(b) else { continue };
+                if let Err(DecodeError::Auth(_)) = res {
+                    device.auth_refused.fetch_add(1, SeqCst);
+                }
+                match res {
                 Ok(Frame {
                     message: Message::Contact(c),
                     ..
@@ -299,8 +401,17 @@ fn spawn_reader(
                     ..
                 }) => {
                     use std::sync::atomic::Ordering::Relaxed;
+                    // verified (keyed): its session from now on, both ways; the next Hello
+                    // gets a new hello_nonce, so this HelloAck cannot be accepted again
+                    if let Some(auth) = dec.auth_mut() {
+                        auth.start_session(a.session_nonce);
+                        let next = fresh_nonce();
+                        auth.set_hello_nonce(next);
+                        device.hello_nonce.store(next, SeqCst);
+                        device.session_nonce.store(a.session_nonce, SeqCst);
+                    }
                     device.rate_hz.store(a.sample_rate_hz as u32, Relaxed);
-                    device.acked.store(true, Relaxed);
+                    device.acked.store(true, SeqCst);
                 }
                 Ok(Frame {
                     message: Message::HelloRequest,
@@ -315,7 +426,8 @@ fn spawn_reader(
                     ..
                 }) => device.pings.lock().unwrap().push((p.host_t0_us, now)),
                 _ => {}
-            });
+                }
+            }
         }
     });
 }
@@ -391,6 +503,8 @@ fn main() -> Result<()> {
         disconnect_at_s,
         reconnect_ms,
         seed,
+        key_file,
+        udp_bind,
     } = cli.command
     else {
         for (name, text) in endobridge_sim::SCENARIOS {
@@ -405,6 +519,22 @@ fn main() -> Result<()> {
         return Ok(());
     };
     let recorded = scenario.ends_with(".mcap") || scenario.ends_with(".bin");
+    let key = match &key_file {
+        None => None,
+        Some(_) if udp.is_none() || can.is_some() => {
+            bail!("--key-file signs UDP links only (SPEC.md §9): play with --udp HOST:PORT, or drop --key-file")
+        }
+        Some(_) if recorded => bail!(
+            "--key-file plays scenarios, not recordings: a recording's frames are not signed for this session"
+        ),
+        Some(p) => {
+            let text = std::fs::read(p)
+                .with_context(|| format!("--key-file {}: cannot read", p.display()))?;
+            let key = SigningKey::from_hex(&String::from_utf8_lossy(&text))
+                .map_err(|e| anyhow::anyhow!("--key-file {}: {e}", p.display()))?;
+            Some(key)
+        }
+    };
     let mut sc = match builtin(&scenario) {
         Some(s) => s,
         None if recorded => Scenario::parse(&scenario, "[[key]]\nt_s = 0\n")?,
@@ -457,7 +587,9 @@ fn main() -> Result<()> {
                 .with_context(|| format!("{p}: cannot open"))?,
         ),
         (_, _, Some(a)) => {
-            let s = std::net::UdpSocket::bind("127.0.0.1:0")?;
+            let bind = udp_bind.as_deref().unwrap_or("127.0.0.1:0");
+            let s = std::net::UdpSocket::bind(bind)
+                .with_context(|| format!("--udp-bind {bind}: cannot bind"))?;
             s.connect(&a)
                 .with_context(|| format!("{a}: cannot reach"))?;
             Out::Udp(s)
@@ -469,6 +601,7 @@ fn main() -> Result<()> {
     let errors = Arc::new(Mutex::new(Vec::new()));
     let mut stop = Arc::new(std::sync::atomic::AtomicBool::new(false));
     let device = Arc::new(DeviceState::default());
+    let reader_auth = || key.clone().map(|k| LinkAuth::new(k, Side::Device));
     spawn_reader(
         out.reader()?,
         sent.clone(),
@@ -476,6 +609,7 @@ fn main() -> Result<()> {
         errors.clone(),
         stop.clone(),
         device.clone(),
+        reader_auth(),
     );
     std::thread::sleep(Duration::from_millis(start_delay_ms));
 
@@ -483,8 +617,12 @@ fn main() -> Result<()> {
     let mut seq = Sequence::default();
     let start = Instant::now();
     let mut buf = [0u8; MAX_FRAME];
-    let hello = hello();
-    let n = encode(seq.next(), 0, &hello, &mut buf)?;
+    let mut signer = Signer {
+        auth: reader_auth(),
+        last_us: None,
+    };
+    let hello = signer.hello(&device);
+    let n = signer.encode(seq.next(), 0, &hello, &mut buf)?;
     out.write(&buf[..n])?;
     if recorded {
         let chunks = endobridge_sim::recording::chunks(&scenario, sc.rate_hz)?;
@@ -526,6 +664,7 @@ fn main() -> Result<()> {
     let mut stall_offset = Duration::ZERO;
     let mut last_hello = Instant::now();
     let mut total = 0usize;
+    let mut held_back = 0usize;
     let mut t = 0.0f64;
     let end_s = sc.duration_s();
     let mut announced_rate = 0u32;
@@ -535,7 +674,8 @@ fn main() -> Result<()> {
         if device.hello_wanted.swap(false, Relaxed)
             || (!device.acked.load(Relaxed) && last_hello.elapsed() >= Duration::from_secs(1))
         {
-            let n = encode(seq.next(), (t * 1e6) as u64, &hello, &mut buf)?;
+            let hello = signer.hello(&device);
+            let n = signer.encode(seq.next(), (t * 1e6) as u64, &hello, &mut buf)?;
             if out.write(&buf[..n]).is_err() {
                 eprintln!("endobridge-sim: the other side went away at {t:.3} s");
                 break;
@@ -554,8 +694,10 @@ fn main() -> Result<()> {
                 device_rx_us: device_us(rx),
                 device_tx_us: device_us(Instant::now()),
             });
-            let n = encode(seq.next(), device_us(Instant::now()), &m, &mut buf)?;
-            let _ = out.write(&buf[..n]);
+            // signed: only within a session (a ping comes after the HelloAck)
+            if let Ok(n) = signer.encode(seq.next(), device_us(Instant::now()), &m, &mut buf) {
+                let _ = out.write(&buf[..n]);
+            }
         }
         // §4.2: the rate HelloAck asked for (never above what this device announced)
         let asked = device.rate_hz.load(Relaxed);
@@ -595,8 +737,10 @@ fn main() -> Result<()> {
                     errors.clone(),
                     stop.clone(),
                     device.clone(),
+                    reader_auth(),
                 );
-                let n = encode(seq.next(), (t * 1e6) as u64, &hello, &mut buf)?;
+                let hello = signer.hello(&device);
+                let n = signer.encode(seq.next(), (t * 1e6) as u64, &hello, &mut buf)?;
                 out.write(&buf[..n])?;
                 last_hello = Instant::now();
             }
@@ -606,8 +750,14 @@ fn main() -> Result<()> {
         if let Some(wait) = due.checked_duration_since(Instant::now()) {
             std::thread::sleep(wait);
         }
+        // SPEC.md §9.3: a keyed device sends only Hellos until a HelloAck gives it a session
+        if !signer.session_ready(&device) {
+            held_back += 1;
+            t += period;
+            continue;
+        }
         let s = seq.next();
-        let n = encode(
+        let n = signer.encode(
             s,
             (t * 1e6) as u64,
             &Message::RigSample(sc.sample_at(t)),
@@ -652,6 +802,13 @@ fn main() -> Result<()> {
             c.wrong_versions,
             c.stalls,
             c.disconnects
+        );
+    }
+    let refused = device.auth_refused.load(SeqCst);
+    if signer.auth.is_some() || refused > 0 {
+        println!(
+            "auth    {refused} frames from the host refused for authentication, {held_back} samples held back until a HelloAck{}",
+            if signer.auth.is_some() { "" } else { " (the host signs: give this simulator its key with --key-file)" }
         );
     }
     for e in errors.lock().unwrap().iter().take(3) {

@@ -3,14 +3,18 @@
 //! restarted), staleness (no valid frame for `stale_after_us` means the daemon must command
 //! zero force), counters for frames, CRC and other decode errors, sequence gaps and
 //! duplicates (a repeated or older RigSample is counted and not answered, SPEC.md §3), Error
-//! replies at most once per second, and logging once per burst instead of once per bad frame. The async runner in
+//! replies at most once per second, and logging once per burst instead of once per bad frame.
+//! On a link with a key (SPEC.md §9) it counts the frames refused for authentication, answers
+//! none of them, nor a version error (that frame was not authenticated), and asks a device
+//! whose frames fail without a session for its Hello. The async runner in
 //! [`super::transport`] feeds it; tests feed it directly.
 
 use endobridge_protocol::{
-    DecodeError, ErrorMsg, Frame, Hello, HelloAck, Message, error_codes, sequence_gap,
+    AuthError, DecodeError, ErrorMsg, Frame, Hello, HelloAck, Message, SigningKey, error_codes,
+    sequence_gap,
 };
 
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Debug, PartialEq, Eq)]
 pub struct LinkConfig {
     /// No valid frame for this long and the link is stale.
     pub stale_after_us: u64,
@@ -20,6 +24,9 @@ pub struct LinkConfig {
     pub host_version: u32,
     /// A burst of errors ends after this much quiet; the next error starts a new burst.
     pub burst_quiet_us: u64,
+    /// The authenticated mode's key (SPEC.md §9): every frame received is verified, every
+    /// frame sent is signed. None: plain frames, and signed ones are refused.
+    pub auth: Option<SigningKey>,
 }
 
 /// Error replies (SPEC.md §4.7) and HelloRequests go out at most this often.
@@ -33,6 +40,7 @@ impl Default for LinkConfig {
             sample_rate_hz: 1000,
             host_version: host_version(),
             burst_quiet_us: 1_000_000,
+            auth: None,
         }
     }
 }
@@ -79,6 +87,11 @@ pub struct LinkCounters {
     pub hello_requests: u64,
     /// Error frames sent (at most one a second).
     pub errors_sent: u64,
+    /// Frames refused by the authenticated mode (SPEC.md §9): unsigned, forged, reflected,
+    /// replayed, or signed on a link without a key. Never answered, never a force.
+    pub auth_failures: u64,
+    /// Among them, signed frames on a link without a key: the rig has a key, the host none.
+    pub auth_unexpected: u64,
 }
 
 /// At most once per `period_us`: true when the thing may happen now (and it is taken).
@@ -142,6 +155,8 @@ pub struct Supervisor {
     last_valid_us: Option<u64>,
     last_seq: Option<u16>,
     error_burst: Burst,
+    /// Refused frames log on their own bursts: a forged frame is not lost in CRC noise.
+    auth_burst: Burst,
     error_reply: Every,
     hello_request: Every,
 }
@@ -156,6 +171,7 @@ impl Supervisor {
             last_valid_us: None,
             last_seq: None,
             error_burst: Burst::default(),
+            auth_burst: Burst::default(),
             error_reply: Every::default(),
             hello_request: Every::default(),
         }
@@ -257,6 +273,10 @@ impl Supervisor {
     pub fn on_error(&mut self, now_us: u64, e: &DecodeError) -> Reaction {
         self.counters.decode_errors += 1;
         self.counters.resyncs += 1;
+        if let DecodeError::Auth(a) = e {
+            return self.on_auth_failure(now_us, a);
+        }
+        let keyed = self.config.auth.is_some();
         let error = match e {
             DecodeError::Crc { .. } => {
                 self.counters.crc_errors += 1;
@@ -268,6 +288,11 @@ impl Supervisor {
                     error_codes::UNKNOWN_MESSAGE,
                     format!("unknown message id {id:#04x}: ignored"),
                 ))
+            }
+            DecodeError::Version { .. } if keyed => {
+                // SPEC.md §9.4: checked before the tag, so not authenticated: not answered
+                self.counters.version_errors += 1;
+                None
             }
             DecodeError::Version { major, minor } => {
                 self.counters.version_errors += 1;
@@ -298,6 +323,42 @@ impl Supervisor {
             .then(|| {
                 format!("rig link: {e} (further errors in this burst are counted, not logged)")
             });
+        Reaction {
+            reply,
+            log,
+            discard: false,
+        }
+    }
+
+    /// A frame refused by the authenticated mode: counted, logged once per burst, never
+    /// answered but, on a keyed link without a working session (none yet: this host
+    /// restarted; or stale: the device holds another one), by a HelloRequest at most every
+    /// 100 ms, so that a device of the right key comes back with a Hello.
+    fn on_auth_failure(&mut self, now_us: u64, a: &AuthError) -> Reaction {
+        self.counters.auth_failures += 1;
+        let unexpected = matches!(a, AuthError::Unexpected);
+        self.counters.auth_unexpected += unexpected as u64;
+        let log = self.auth_burst.hit(now_us, self.config.burst_quiet_us).then(|| {
+            if unexpected {
+                format!(
+                    "rig link: {a}: the rig signs its frames and this host has no key; give it \
+                     the rig's ([rig] udp_key_file, or --key-file) (further ones in this burst \
+                     are counted, not logged)"
+                )
+            } else {
+                format!(
+                    "rig link: frame refused, {a} (SPEC.md §9: it moves no motor; further \
+                     refusals in this burst are counted, not logged)"
+                )
+            }
+        });
+        let reply = (self.config.auth.is_some()
+            && self.state != LinkState::Up
+            && self.hello_request.ready(now_us, HELLO_REQUEST_EVERY_US))
+        .then(|| {
+            self.counters.hello_requests += 1;
+            Message::HelloRequest
+        });
         Reaction {
             reply,
             log,
@@ -567,6 +628,52 @@ mod tests {
         assert_eq!(v, [50, 100, 200, 400, 400, 400]);
         b.reset();
         assert_eq!(b.next_delay_ms(), 50);
+    }
+
+    #[test]
+    fn keyed_links_count_refusals_answer_no_version_error_and_ask_a_sessionless_device_for_its_hello()
+    {
+        let mut s = Supervisor::new(LinkConfig {
+            auth: Some(SigningKey::from_bytes([1; 32])),
+            ..LinkConfig::default()
+        });
+        let unsigned = DecodeError::Auth(AuthError::Unsigned);
+        let r = s.on_error(0, &unsigned);
+        assert_eq!(r.reply, Some(Message::HelloRequest), "no session: ask for the Hello");
+        assert!(r.log.as_deref().is_some_and(|l| l.contains("unsigned")), "{r:?}");
+        let r = s.on_error(50_000, &DecodeError::Auth(AuthError::BadTag));
+        assert_eq!(r.reply, None, "at most one HelloRequest per 100 ms");
+        assert_eq!(r.log, None, "one log line per burst");
+        assert_eq!(s.on_error(150_000, &unsigned).reply, Some(Message::HelloRequest));
+        // a session: refusals are counted and not answered at all
+        s.on_frame(200_000, &frame(0, hello()));
+        let replay = DecodeError::Auth(AuthError::Replay {
+            time_us: 5,
+            last_us: 9,
+        });
+        assert_eq!(s.on_error(210_000, &replay).reply, None);
+        assert!(s.force_allowed(210_001), "a refused frame neither helps nor harms the link");
+        // the version check comes before the tag: not authenticated, so not answered
+        let r = s.on_error(220_000, &DecodeError::Version { major: 2, minor: 0 });
+        assert_eq!(r.reply, None);
+        assert_eq!(s.counters.version_errors, 1);
+        assert_eq!(s.counters.errors_sent, 0);
+        // stale (the device holds another session): ask again
+        assert!(!s.force_allowed(400_000));
+        assert_eq!(s.on_error(400_000, &replay).reply, Some(Message::HelloRequest));
+        assert_eq!(s.counters.auth_failures, 5);
+        assert_eq!(s.counters.hello_requests, 3);
+        assert_eq!(s.counters.auth_unexpected, 0);
+        assert_eq!(s.counters.decode_errors, 6);
+    }
+
+    #[test]
+    fn a_link_without_a_key_counts_signed_frames_apart_and_says_what_to_configure() {
+        let mut s = Supervisor::new(LinkConfig::default());
+        let r = s.on_error(0, &DecodeError::Auth(AuthError::Unexpected));
+        assert_eq!(r.reply, None, "a host without a key does not ask for anything");
+        assert!(r.log.as_deref().is_some_and(|l| l.contains("udp_key_file")), "{r:?}");
+        assert_eq!((s.counters.auth_failures, s.counters.auth_unexpected), (1, 1));
     }
 
     #[test]

@@ -6,10 +6,16 @@
 //! - [`UdpTransport`]: one datagram per wire frame, for the haptics team's tools and tests.
 //!
 //! CAN and HID carry frame bodies in their own units; see [`super::can`] and [`super::hid`].
+//!
+//! With a key ([`LinkConfig::auth`], SPEC.md §9) [`LinkCore`] verifies every frame in its
+//! decoder before the supervisor or the haptic callback sees it, signs every frame it sends,
+//! and runs the host's half of the handshake: a session nonce per Hello, ended on disconnect.
 
 use super::link::{Backoff, LinkConfig, LinkCounters, Supervisor};
 use crate::session::{Event, RecorderHandle};
-use endobridge_protocol::{Decoder, Frame, MAX_FRAME, Message, Sequence, encode};
+use endobridge_protocol::{
+    Decoder, Frame, Hello, LinkAuth, MAX_FRAME, Message, Sequence, Side, encode,
+};
 use endobridge_stats::LatencyHistogram;
 use std::io;
 use std::time::{Duration, Instant};
@@ -188,8 +194,10 @@ pub const HEARTBEAT_US: u64 = 100_000;
 
 impl LinkCore {
     pub fn new(config: LinkConfig, recorder: Option<RecorderHandle>) -> Self {
+        let mut decoder = Decoder::new();
+        decoder.set_auth(config.auth.clone().map(|k| LinkAuth::new(k, Side::Host)));
         Self {
-            decoder: Decoder::new(),
+            decoder,
             supervisor: Supervisor::new(config),
             host_latency: LatencyHistogram::default(),
             time_round_trip: LatencyHistogram::default(),
@@ -203,10 +211,29 @@ impl LinkCore {
         }
     }
 
-    /// Encode `m` at host time `t_us` into `out`, and record it.
+    /// Encode `m` at host time `t_us` into `out` (signed on a keyed link), and record it.
+    /// A frame that cannot be signed yet (no session) is not sent and takes no sequence number.
     fn emit(&mut self, t_us: u64, m: &Message, out: &mut [u8; MAX_FRAME]) -> Option<usize> {
-        let k = encode(self.seq.next(), t_us, m, out).ok()?;
-        self.last_tx_us = Some(t_us);
+        let mut seq = self.seq;
+        let k = match self.decoder.auth() {
+            Some(a) => {
+                // SPEC.md §9.4: the device accepts a signed frame only if its time is after
+                // the one before; two replies in the same microsecond must not collide
+                let t = match self.last_tx_us {
+                    Some(last) if t_us <= last => last + 1,
+                    _ => t_us,
+                };
+                let k = a.encode(seq.next(), t, m, out).ok()?;
+                self.last_tx_us = Some(t);
+                k
+            }
+            None => {
+                let k = encode(seq.next(), t_us, m, out).ok()?;
+                self.last_tx_us = Some(t_us);
+                k
+            }
+        };
+        self.seq = seq;
         if let Some(r) = &self.recorder {
             r.record(Event::Tx {
                 host_us: t_us,
@@ -273,10 +300,46 @@ impl LinkCore {
         Some(out[..k].to_vec())
     }
 
-    /// The device went away: a new decoder, and the handshake again.
+    /// The device went away: a new decoder, and the handshake again (on a keyed link the
+    /// session ends: only a new Hello's handshake brings one).
     pub fn reset(&mut self) {
+        let auth = self.decoder.auth().cloned().map(|mut a| {
+            a.end_session();
+            a
+        });
         self.decoder = Decoder::new();
+        self.decoder.set_auth(auth);
         self.supervisor.on_disconnect();
+    }
+
+    /// The host's half of a keyed handshake (SPEC.md §9.3), for a verified Hello: the
+    /// HelloAck is signed with its `hello_nonce` and carries the session nonce returned here.
+    /// A repeat of the Hello of the current session (its HelloAck lost or crossed) keeps that
+    /// session and its replay guard: were the guard reset, a replayed Hello would let recorded
+    /// frames of this session through again. Any other Hello starts a new session with a
+    /// fresh random nonce (never 0). None on a link without a key.
+    fn session_for_hello(&mut self, h: &Hello) -> Option<u64> {
+        let a = self.decoder.auth_mut()?;
+        if let Some(n) = a.session_nonce()
+            && a.hello_nonce() == h.hello_nonce
+        {
+            return Some(n);
+        }
+        let n = loop {
+            // ThreadRng: a CSPRNG seeded from the OS
+            let n = rand::random::<u64>();
+            if n != 0 {
+                break n;
+            }
+        };
+        a.set_hello_nonce(h.hello_nonce);
+        a.start_session(n);
+        Some(n)
+    }
+
+    /// The session nonce of a keyed link (None: no key, or no handshake yet).
+    pub fn session_nonce(&self) -> Option<u64> {
+        self.decoder.auth().and_then(|a| a.session_nonce())
     }
 
     /// Feed received bytes; every reply (handshake, version error, the callback's answer) is
@@ -307,7 +370,14 @@ impl LinkCore {
             replies.clear();
             match result {
                 Ok(frame) => {
-                    let reaction = self.supervisor.on_frame(now_us, &frame);
+                    let session = match &frame.message {
+                        Message::Hello(h) => self.session_for_hello(h),
+                        _ => None,
+                    };
+                    let mut reaction = self.supervisor.on_frame(now_us, &frame);
+                    if let (Some(n), Some(Message::HelloAck(a))) = (session, &mut reaction.reply) {
+                        a.session_nonce = n;
+                    }
                     if let Some(l) = reaction.log {
                         tracing::info!(seq = frame.header.seq, "{l}");
                     }
@@ -648,5 +718,129 @@ where
         host_latency: core.host_latency,
         time_round_trip: core.time_round_trip,
         clock_offset_us: core.clock_offset_us,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use endobridge_protocol::{Contact, RigSample, SigningKey};
+
+    const KEY: [u8; 32] = [3; 32];
+
+    fn keyed_core() -> LinkCore {
+        LinkCore::new(
+            LinkConfig {
+                auth: Some(SigningKey::from_bytes(KEY)),
+                ..LinkConfig::default()
+            },
+            None,
+        )
+    }
+
+    fn device() -> LinkAuth {
+        LinkAuth::new(SigningKey::from_bytes(KEY), Side::Device)
+    }
+
+    fn hello(nonce: u64) -> Message {
+        Message::Hello(Hello {
+            device_id: 1,
+            firmware_version: 0x010000,
+            capabilities: 0,
+            max_rate_hz: 1000,
+            hello_nonce: nonce,
+        })
+    }
+
+    fn signed(a: &LinkAuth, seq: u16, time_us: u64, m: &Message) -> Vec<u8> {
+        let mut out = [0u8; MAX_FRAME];
+        let n = a.encode(seq, time_us, m, &mut out).unwrap();
+        out[..n].to_vec()
+    }
+
+    /// Feed `bytes` at `now_us` (replies sent at that same time, as in replay) and decode the
+    /// replies with `dev` (which checks them as the device would).
+    fn feed(core: &mut LinkCore, now_us: u64, bytes: &[u8], dev: &mut LinkAuth) -> Vec<Message> {
+        let mut on_frame = |ctx: FrameContext| match ctx.frame.message {
+            Message::RigSample(_) => Some(Message::Contact(Contact {
+                answers_seq: ctx.frame.header.seq,
+                ..Default::default()
+            })),
+            _ => None,
+        };
+        let mut sent = Vec::new();
+        core.on_bytes(now_us, bytes, &mut on_frame, &|| now_us, |w| {
+            sent.push(w.to_vec());
+            true
+        });
+        let mut dec = Decoder::new();
+        dec.set_auth(Some(dev.clone()));
+        let mut out = Vec::new();
+        for w in &sent {
+            dec.push_slice(w, |r| out.push(r.expect("every host frame verifies").message));
+        }
+        *dev = dec.auth().cloned().unwrap();
+        out
+    }
+
+    fn session_of(replies: &[Message]) -> u64 {
+        match replies {
+            [Message::HelloAck(a)] => a.session_nonce,
+            r => panic!("one HelloAck: {r:?}"),
+        }
+    }
+
+    #[test]
+    fn a_keyed_core_runs_the_hosts_half_of_the_handshake_and_signs_every_answer() {
+        let mut core = keyed_core();
+        let mut dev = device();
+        dev.set_hello_nonce(11);
+        let s1 = session_of(&feed(&mut core, 10, &signed(&dev, 0, 1, &hello(11)), &mut dev));
+        assert_ne!(s1, 0);
+        assert_eq!(core.session_nonce(), Some(s1));
+        // the same Hello again (its HelloAck lost): the same session
+        let again = session_of(&feed(&mut core, 20, &signed(&dev, 1, 2, &hello(11)), &mut dev));
+        assert_eq!(again, s1);
+        dev.start_session(s1);
+        // two samples in one read, answered within the same microsecond: both answers verify
+        // (the second's time is moved on by 1 µs, or the device would take it for a replay)
+        let mut two = signed(&dev, 2, 1000, &Message::RigSample(RigSample::default()));
+        two.extend(signed(&dev, 3, 2000, &Message::RigSample(RigSample::default())));
+        let r = feed(&mut core, 3000, &two, &mut dev);
+        assert!(
+            matches!(r[..], [Message::Contact(a), Message::Contact(b)] if a.answers_seq == 2 && b.answers_seq == 3),
+            "{r:?}"
+        );
+        // a new hello_nonce: a new session; a sample of the old one is refused
+        dev.set_hello_nonce(12);
+        let s2 = session_of(&feed(&mut core, 4000, &signed(&dev, 0, 3, &hello(12)), &mut dev));
+        assert_ne!(s2, s1);
+        let old = signed(&dev, 1, 5000, &Message::RigSample(RigSample::default()));
+        assert_eq!(feed(&mut core, 5000, &old, &mut dev), []);
+        assert_eq!(core.supervisor.counters.auth_failures, 1);
+        // disconnect: the session ends; the same Hello then gets a new one
+        dev.start_session(s2);
+        core.reset();
+        assert_eq!(core.session_nonce(), None);
+        let late = signed(&dev, 2, 6000, &Message::RigSample(RigSample::default()));
+        assert_eq!(
+            feed(&mut core, 6000, &late, &mut dev),
+            [Message::HelloRequest],
+            "no session: the device is asked for its Hello, and no Contact"
+        );
+        let s3 = session_of(&feed(&mut core, 7000, &signed(&dev, 0, 4, &hello(12)), &mut dev));
+        assert!(s3 != s2 && s3 != 0);
+        assert_eq!(core.supervisor.counters.samples, 2);
+        assert_eq!(core.supervisor.counters.auth_failures, 2);
+    }
+
+    #[test]
+    fn a_core_without_a_key_refuses_signed_frames_as_unexpected() {
+        let mut core = LinkCore::new(LinkConfig::default(), None);
+        let mut dev = device();
+        assert_eq!(feed(&mut core, 10, &signed(&dev, 0, 1, &hello(5)), &mut dev), []);
+        let c = core.supervisor.counters;
+        assert_eq!((c.auth_failures, c.auth_unexpected, c.frames), (1, 1, 0));
+        assert_eq!(core.supervisor.device, None, "a signed Hello does not connect it");
     }
 }

@@ -1,11 +1,13 @@
 //! The daemon's configuration file (`/etc/endobridge/endobridge.toml`, example in
 //! `systemd/endobridge.toml`): which scene, which rig transport, the scope's profile, the
 //! force law, the input filter, and where sessions are recorded. Unknown keys are errors;
-//! relative paths are relative to the file.
+//! relative paths are relative to the file. A UDP rig's signing key (`[rig] udp_key_file`,
+//! SPEC.md §9) is read and checked here, at load, and kept out of everything serialised.
 
 use crate::contact::{ForceParams, Method};
 use crate::scope::ScopeProfile;
 use crate::scope::filter::OneEuroParams;
+use endobridge_protocol::SigningKey;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
@@ -50,6 +52,14 @@ pub struct RigSection {
     /// a network should use the authenticated mode) and the rig's address.
     pub udp_bind: String,
     pub udp_peer: String,
+    /// UDP: the authenticated mode's key (SPEC.md §9), a file of 64 hex digits readable by
+    /// the daemon alone. Every frame is then signed and checked: forged, replayed or
+    /// reflected frames are refused and move no motor.
+    pub udp_key_file: Option<String>,
+    /// The key read from `udp_key_file` when the configuration was loaded (never written
+    /// out: not in `check-config` output, not in recordings).
+    #[serde(skip)]
+    pub udp_key: Option<SigningKey>,
     /// CAN interface.
     pub can: String,
     /// USB HID vendor and product id of the rig (the udev rule's).
@@ -78,6 +88,8 @@ impl Default for RigSection {
             baud: 921_600,
             udp_bind: "127.0.0.1:9000".into(),
             udp_peer: "127.0.0.1:9001".into(),
+            udp_key_file: None,
+            udp_key: None,
             can: "can0".into(),
             hid_vendor: 0x1209,
             hid_product: 0x0001,
@@ -192,13 +204,71 @@ pub enum DaemonConfigError {
     Invalid { file: String, msg: String },
 }
 
+/// How to make a key, for the messages that ask for one.
+pub const MAKE_A_KEY: &str =
+    "make one with `head -c 32 /dev/urandom | xxd -p -c 64 > rig.key` and `chmod 600 rig.key`";
+
+/// Why a signing key file could not be used. `key` names where it was configured
+/// (`[rig] udp_key_file`, `--key-file`). The message is whole: the cause is in it, not
+/// chained (an error report would print it twice).
+#[derive(Debug, thiserror::Error)]
+pub enum KeyFileError {
+    #[error("{key} = {}: cannot read: {error} ({MAKE_A_KEY})", path.display())]
+    Io {
+        key: String,
+        path: PathBuf,
+        error: std::io::Error,
+    },
+    #[error("{key} = {}: {error} ({MAKE_A_KEY})", path.display())]
+    Bad {
+        key: String,
+        path: PathBuf,
+        error: endobridge_protocol::KeyError,
+    },
+}
+
+/// Read a signing key file (64 hex digits, surrounding whitespace ignored).
+pub fn read_key_file(key: &str, path: &Path) -> Result<SigningKey, KeyFileError> {
+    let bytes = std::fs::read(path).map_err(|error| KeyFileError::Io {
+        key: key.into(),
+        path: path.to_path_buf(),
+        error,
+    })?;
+    // not UTF-8 is not hex either: from_hex names the first bad character
+    SigningKey::from_hex(&String::from_utf8_lossy(&bytes)).map_err(|error| KeyFileError::Bad {
+        key: key.into(),
+        path: path.to_path_buf(),
+        error,
+    })
+}
+
+/// A warning when group or others may read the key file (anyone who reads it can move the
+/// motors); None when only its owner can, or when it cannot be looked at.
+pub fn key_file_mode_warning(key: &str, path: &Path) -> Option<String> {
+    use std::os::unix::fs::PermissionsExt;
+    let mode = std::fs::metadata(path).ok()?.permissions().mode() & 0o777;
+    (mode & 0o044 != 0).then(|| {
+        format!(
+            "{key} = {}: readable by {} (mode {mode:03o}): whoever reads the key can move the \
+             motors; chmod 600 {}",
+            path.display(),
+            match (mode & 0o040 != 0, mode & 0o004 != 0) {
+                (true, true) => "group and others",
+                (true, false) => "group",
+                _ => "others",
+            },
+            path.display()
+        )
+    })
+}
+
 impl DaemonConfig {
     pub fn parse(name: &str, text: &str, base_dir: &Path) -> Result<Self, DaemonConfigError> {
         let invalid = |msg: String| DaemonConfigError::Invalid {
             file: name.into(),
             msg,
         };
-        let file: DaemonFile =
+        let mut file: DaemonFile =
             toml::from_str(text).map_err(|e| invalid(e.to_string().trim_end().into()))?;
         file.scope.validate().map_err(invalid)?;
         file.force.validate().map_err(invalid)?;
@@ -247,6 +317,11 @@ impl DaemonConfig {
                 v.parse::<std::net::SocketAddr>()
                     .map_err(|e| invalid(format!("[rig] {k} = {v:?}: {e} (want ip:port)")))?;
             }
+        }
+        if let Some(k) = &file.rig.udp_key_file {
+            let path = resolve(base_dir, k);
+            let key = read_key_file("[rig] udp_key_file", &path).map_err(|e| invalid(e.to_string()))?;
+            file.rig.udp_key = Some(key);
         }
         let c = &file.contact;
         if !(c.margin_mm.is_finite() && c.margin_mm >= 0.0) {
@@ -325,12 +400,16 @@ impl DaemonConfig {
     }
 
     pub fn resolve(&self, p: &str) -> PathBuf {
-        let p = Path::new(p);
-        if p.is_absolute() {
-            p.to_path_buf()
-        } else {
-            self.base_dir.join(p)
-        }
+        resolve(&self.base_dir, p)
+    }
+}
+
+fn resolve(base_dir: &Path, p: &str) -> PathBuf {
+    let p = Path::new(p);
+    if p.is_absolute() {
+        p.to_path_buf()
+    } else {
+        base_dir.join(p)
     }
 }
 

@@ -198,13 +198,14 @@ pub fn metrics_lines(
     let c = &link.counters;
     vec![
         format!(
-            "metrics: uptime {uptime_s:.1} s; rig {} samples ({:.0}/s), {} frames, {} decode errors ({} CRC), {} version errors, {} sequence gaps, {} stale events, {} reconnects, {stale_ms} ms not up",
+            "metrics: uptime {uptime_s:.1} s; rig {} samples ({:.0}/s), {} frames, {} decode errors ({} CRC), {} version errors, {} auth failures, {} sequence gaps, {} stale events, {} reconnects, {stale_ms} ms not up",
             c.samples,
             c.samples as f64 / uptime_s.max(1e-9),
             c.frames,
             c.decode_errors,
             c.crc_errors,
             c.version_errors,
+            c.auth_failures,
             c.sequence_gaps,
             c.stale_events,
             c.reconnects
@@ -324,7 +325,7 @@ fn request_realtime(priority: u8) {
 pub fn spawn_link<H>(
     rig: &config::RigSection,
     device: Option<String>,
-    p: LinkParts<H>,
+    mut p: LinkParts<H>,
 ) -> Result<RigThread, ServiceError>
 where
     H: FnMut(crate::rig::transport::FrameContext) -> Option<endobridge_protocol::Message>
@@ -339,6 +340,11 @@ where
         TransportKind::Udp => Some((addr("udp_bind", &rig.udp_bind)?, addr("udp_peer", &rig.udp_peer)?)),
         _ => None,
     };
+    // [rig] udp_key_file signs the UDP link (SPEC.md §9); the other transports keep the
+    // caller's LinkConfig
+    if let (TransportKind::Udp, Some(k)) = (rig.transport, &rig.udp_key) {
+        p.config.auth = Some(k.clone());
+    }
     let rig = rig.clone();
     let (done_tx, done) = tokio::sync::oneshot::channel();
     let rt = tokio::runtime::Builder::new_current_thread()
@@ -954,13 +960,39 @@ pub fn check_config(path: &std::path::Path) -> CheckReport {
             }
         }
         TransportKind::Udp => {
-            r.ok.push(format!("rig: udp {} ↔ {}", rig.udp_bind, rig.udp_peer))
+            let signed = if rig.udp_key.is_some() { ", signed (SPEC.md §9)" } else { "" };
+            r.ok.push(format!("rig: udp {} ↔ {}{signed}", rig.udp_bind, rig.udp_peer));
+            let open = rig
+                .udp_bind
+                .parse::<std::net::SocketAddr>()
+                .is_ok_and(|a| !a.ip().is_loopback());
+            if open && rig.udp_key.is_none() {
+                r.warnings.push(format!(
+                    "[rig] udp_bind = {:?} is not a loopback address and no udp_key_file is set: \
+                     anyone on that network can send samples and move the motors (set \
+                     [rig] udp_key_file, SPEC.md §9; {})",
+                    rig.udp_bind,
+                    config::MAKE_A_KEY
+                ));
+            }
         }
         TransportKind::Can => r.ok.push(format!("rig: CAN {}", rig.can)),
         TransportKind::Hid => r.ok.push(format!(
             "rig: USB HID {:04x}:{:04x}",
             rig.hid_vendor, rig.hid_product
         )),
+    }
+    if let Some(k) = &rig.udp_key_file {
+        let path = cfg.resolve(k);
+        r.warnings
+            .extend(config::key_file_mode_warning("[rig] udp_key_file", &path));
+        if rig.transport != TransportKind::Udp {
+            r.warnings.push(format!(
+                "[rig] udp_key_file = {}: unused, the rig's transport is {} (only UDP links are signed)",
+                path.display(),
+                format!("{:?}", rig.transport).to_lowercase()
+            ));
+        }
     }
     if let Some(d) = &cfg.file.service.record_dir {
         match record_dir_problem(&cfg.resolve(d)) {
