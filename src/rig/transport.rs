@@ -811,13 +811,19 @@ mod tests {
             matches!(r[..], [Message::Contact(a), Message::Contact(b)] if a.answers_seq == 2 && b.answers_seq == 3),
             "{r:?}"
         );
+        // a replayed Hello of this session keeps the session and its replay guard: the
+        // samples recorded after it stay refused
+        let again = session_of(&feed(&mut core, 3500, &signed(&dev, 1, 2, &hello(11)), &mut dev));
+        assert_eq!(again, s1);
+        assert_eq!(feed(&mut core, 3600, &two, &mut dev), [], "replayed samples: no Contact");
+        assert_eq!(core.supervisor.counters.auth_failures, 2);
         // a new hello_nonce: a new session; a sample of the old one is refused
         dev.set_hello_nonce(12);
         let s2 = session_of(&feed(&mut core, 4000, &signed(&dev, 0, 3, &hello(12)), &mut dev));
         assert_ne!(s2, s1);
         let old = signed(&dev, 1, 5000, &Message::RigSample(RigSample::default()));
         assert_eq!(feed(&mut core, 5000, &old, &mut dev), []);
-        assert_eq!(core.supervisor.counters.auth_failures, 1);
+        assert_eq!(core.supervisor.counters.auth_failures, 3);
         // disconnect: the session ends; the same Hello then gets a new one
         dev.start_session(s2);
         core.reset();
@@ -831,7 +837,7 @@ mod tests {
         let s3 = session_of(&feed(&mut core, 7000, &signed(&dev, 0, 4, &hello(12)), &mut dev));
         assert!(s3 != s2 && s3 != 0);
         assert_eq!(core.supervisor.counters.samples, 2);
-        assert_eq!(core.supervisor.counters.auth_failures, 2);
+        assert_eq!(core.supervisor.counters.auth_failures, 4);
     }
 
     #[test]
