@@ -415,7 +415,10 @@ fn ramp_section(plot: bool) {
         rows.push((t_us as f64 / 1e3, f, old, frac * p.max_force_n));
     }
     let reach = |col: fn(&(f64, f64, f64, f64)) -> f64, v: f64| {
-        rows.iter().find(|r| col(r) >= v - 1e-9).map(|r| r.0).unwrap_or(f64::NAN)
+        rows.iter()
+            .find(|r| col(r) >= v - 1e-9)
+            .map(|r| r.0)
+            .unwrap_or(f64::NAN)
     };
     let over = rows.iter().filter(|r| r.1 > r.3 + 1e-9).count();
     println!(
@@ -460,20 +463,31 @@ fn ramp_section(plot: bool) {
         let red = RGBColor(200, 40, 40);
         let grey = RGBColor(150, 150, 150);
         chart
-            .draw_series(LineSeries::new(rows.iter().map(|r| (r.0, r.2)), red.stroke_width(2)))
+            .draw_series(LineSeries::new(
+                rows.iter().map(|r| (r.0, r.2)),
+                red.stroke_width(2),
+            ))
             .unwrap()
             .label("before: ramp × spring, then clamp (3 N at 167 ms)")
             .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], red.stroke_width(2)));
         chart
-            .draw_series(LineSeries::new(rows.iter().map(|r| (r.0, r.1)), BLUE.stroke_width(3)))
+            .draw_series(LineSeries::new(
+                rows.iter().map(|r| (r.0, r.1)),
+                BLUE.stroke_width(3),
+            ))
             .unwrap()
             .label("now: clamp, then ramp (3 N at 500 ms)")
             .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLUE.stroke_width(3)));
         chart
-            .draw_series(LineSeries::new(rows.iter().map(|r| (r.0, r.3)), grey.stroke_width(1)))
+            .draw_series(LineSeries::new(
+                rows.iter().map(|r| (r.0, r.3)),
+                grey.stroke_width(1),
+            ))
             .unwrap()
             .label("envelope: ramp_fraction × max_force_n")
-            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], grey.stroke_width(1)));
+            .legend(move |(x, y)| {
+                PathElement::new(vec![(x, y), (x + 20, y)], grey.stroke_width(1))
+            });
         chart
             .configure_series_labels()
             .position(SeriesLabelPosition::LowerRight)
@@ -499,7 +513,9 @@ fn allocation_section(cfg: &DaemonConfig, baked: &endobridge::scene::BakedScene)
         endobridge::rig::calibration::Calibration::example(),
     )
     .unwrap();
-    println!("\n### Heap allocations per sample on the rig thread (after 2000 samples of warm-up)\n");
+    println!(
+        "\n### Heap allocations per sample on the rig thread (after 2000 samples of warm-up)\n"
+    );
     println!("| scenario | recorder | samples | allocations | per sample |");
     println!("|---|---|---:|---:|---:|");
     for sc in ["wall-push", "retroflexion"] {

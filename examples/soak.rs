@@ -66,7 +66,10 @@ fn raw_frame(major: u8, id: u8, seq: u16, payload: &[u8]) -> Vec<u8> {
 
 fn main() {
     let mut args = std::env::args().skip(1);
-    let frames: u64 = args.next().and_then(|a| a.parse().ok()).unwrap_or(10_000_000);
+    let frames: u64 = args
+        .next()
+        .and_then(|a| a.parse().ok())
+        .unwrap_or(10_000_000);
     let seed: u64 = args.next().and_then(|a| a.parse().ok()).unwrap_or(2015);
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
     let mut decoder = Decoder::new();
@@ -121,7 +124,11 @@ fn main() {
             Kind::Clean => wire.extend_from_slice(&clean),
             Kind::BitFlip | Kind::MultiFlip => {
                 wire.extend_from_slice(&clean);
-                let flips = if kind == Kind::BitFlip { 1 } else { rng.random_range(2..9) };
+                let flips = if kind == Kind::BitFlip {
+                    1
+                } else {
+                    rng.random_range(2..9)
+                };
                 for _ in 0..flips {
                     let at = rng.random_range(0..wire.len());
                     wire[at] ^= 1 << rng.random_range(0..8);
@@ -152,7 +159,11 @@ fn main() {
                 // an Error's text), 241+ is refused however good its CRC
                 let len = rng.random_range(236..=244usize);
                 let payload: Vec<u8> = (0..len).map(|_| rng.random_range(1..=255)).collect();
-                let id = if rng.random_bool(0.5) { 0x55 } else { ID_RIG_SAMPLE };
+                let id = if rng.random_bool(0.5) {
+                    0x55
+                } else {
+                    ID_RIG_SAMPLE
+                };
                 wire.extend_from_slice(&raw_frame(1, id, s, &payload));
             }
             Kind::CobsEdge => {
@@ -187,7 +198,11 @@ fn main() {
         decoder.push_slice(&wire, |r| match r {
             Ok(f) => {
                 accepted += 1;
-                assert!(f.header.len as usize <= MAX_PAYLOAD, "len {} accepted", f.header.len);
+                assert!(
+                    f.header.len as usize <= MAX_PAYLOAD,
+                    "len {} accepted",
+                    f.header.len
+                );
                 // accepted: it must be exactly what some encoder wrote
                 let m = encode(f.header.seq, f.header.time_us, &f.message, &mut out).unwrap();
                 let same = (kind == Kind::Clean || kind == Kind::DoubledDelimiter)
@@ -233,7 +248,10 @@ fn main() {
     }
     println!(
         "outcome: no panic; false accepts {false_accepts}; decoder {} frames, {} errors ({} CRC), {} bytes discarded",
-        decoder.stats.frames, decoder.stats.errors, decoder.stats.crc_errors, decoder.stats.discarded_bytes
+        decoder.stats.frames,
+        decoder.stats.errors,
+        decoder.stats.crc_errors,
+        decoder.stats.discarded_bytes
     );
     println!(
         "link core: {} frames, {} samples answered ({answers}), {} decode errors, {} version errors, {} unknown, {} duplicates, {} gaps, {} Error replies, {} HelloRequests",

@@ -55,5 +55,9 @@ fn the_next_bake_removes_what_a_killed_cache_write_left_and_nothing_else() {
         .collect();
     let mut left = left;
     left.sort();
-    assert_eq!(left, vec![".tmpQ9w8E7", "c.ebscene"], "nothing else beside the cache");
+    assert_eq!(
+        left,
+        vec![".tmpQ9w8E7", "c.ebscene"],
+        "nothing else beside the cache"
+    );
 }

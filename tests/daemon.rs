@@ -602,10 +602,16 @@ fn check_config_names_every_problem_and_exits_non_zero() {
     std::fs::write(dir.path().join("a-file"), "").unwrap();
     let (code, out) = run("[service]\nrecord_dir = \"a-file\"\n");
     assert_eq!(code, Some(1), "{out}");
-    assert!(out.contains("record_dir") && out.contains("not a directory"), "{out}");
+    assert!(
+        out.contains("record_dir") && out.contains("not a directory"),
+        "{out}"
+    );
     let (code, out) = run("[service]\nrecord_dir = \"a-file/sessions\"\n");
     assert_eq!(code, Some(1), "{out}");
-    assert!(out.contains("record_dir") && out.contains("is a file"), "{out}");
+    assert!(
+        out.contains("record_dir") && out.contains("is a file"),
+        "{out}"
+    );
 }
 
 /// `run` with a record_dir that is a file fails at once, naming the key (no restart loop of

@@ -187,7 +187,8 @@ fn fixture() -> &'static Fixture {
                         topics.insert(c.id, c.topic);
                     }
                     mcap::records::Record::Message { header, data }
-                        if topics.get(&header.channel_id).map(String::as_str) == Some("/rig/rx") =>
+                        if topics.get(&header.channel_id).map(String::as_str)
+                            == Some("/rig/rx") =>
                     {
                         rx.push((header.log_time / 1000, data.into_owned()));
                     }
@@ -225,7 +226,10 @@ fn an_intact_recording_reads_clean_and_whole() {
     assert!(r.health.is_clean(), "{:?}", r.health);
     assert_eq!(r.rx, f.all_rx());
     assert_eq!(r.health.chunks, f.chunks.len());
-    assert_eq!(r.metadata.get("scene_hash").map(String::as_str), Some("test"));
+    assert_eq!(
+        r.metadata.get("scene_hash").map(String::as_str),
+        Some("test")
+    );
     assert_eq!(
         r.metadata.get("channels").map(String::as_str),
         Some("1=/rig/rx,2=/rig/tx,3=/rig/sample,4=/rig/contact")
@@ -260,7 +264,10 @@ fn a_damaged_chunk_in_the_middle_is_named_and_the_rest_is_replayed() {
     let before = f.chunks[k - 1].1.last().unwrap().0;
     let after = f.chunks[k + 1].1.first().unwrap().0;
     assert!(s(before) <= a && a < s(lost[0].0), "{a} after {before} µs");
-    assert!(s(lost.last().unwrap().0) < b && b <= s(after), "{b} before {after} µs");
+    assert!(
+        s(lost.last().unwrap().0) < b && b <= s(after),
+        "{b} before {after} µs"
+    );
     let want: Vec<_> = f
         .chunks
         .iter()
@@ -271,7 +278,10 @@ fn a_damaged_chunk_in_the_middle_is_named_and_the_rest_is_replayed() {
     assert_eq!(r.rx, want, "every other chunk, the ones after it too");
     assert_eq!(r.rx.len(), 1501 - lost.len());
     let text = r.health.lines("s.mcap").join("\n");
-    assert!(text.contains(&format!("bytes {}..{}", chunk.start, chunk.end)), "{text}");
+    assert!(
+        text.contains(&format!("bytes {}..{}", chunk.start, chunk.end)),
+        "{text}"
+    );
     assert!(text.contains("the replay jumps from"), "{text}");
 }
 
@@ -282,10 +292,14 @@ fn a_length_that_claims_exabytes_is_damage_not_an_allocation() {
     for (k, what) in [(1usize, "chunk"), (f.chunks.len() - 1, "last chunk")] {
         let chunk = f.record_of_chunk(k);
         let mut bytes = f.bytes.clone();
-        bytes[chunk.start + 1..chunk.start + 9].copy_from_slice(&7957419012188434043u64.to_le_bytes());
+        bytes[chunk.start + 1..chunk.start + 9]
+            .copy_from_slice(&7957419012188434043u64.to_le_bytes());
         let (r, largest, _) = measured(|| parse(&bytes));
         let r = r.unwrap();
-        assert!(largest < 4 << 20, "{what}: an allocation of {largest} bytes");
+        assert!(
+            largest < 4 << 20,
+            "{what}: an allocation of {largest} bytes"
+        );
         assert!(!r.health.damage.is_empty(), "{what}: {:?}", r.health);
         assert!(
             r.health.damage[0].what.contains("more than the file holds"),
@@ -313,18 +327,26 @@ fn a_length_that_claims_exabytes_is_damage_not_an_allocation() {
         let r = r.unwrap();
         assert!(largest < 4 << 20, "an allocation of {largest} bytes");
         assert_eq!(r.health.damage.len(), 1);
-        assert_eq!(r.health.damage[0].bytes, chunk.start as u64..chunk.end as u64);
+        assert_eq!(
+            r.health.damage[0].bytes,
+            chunk.start as u64..chunk.end as u64
+        );
     } else {
         eprintln!("the fixture's chunk 2 differs from the one the abort was found in: skipped");
     }
     // a chunk that declares a huge decompressed size (its uncompressed_size field)
     let chunk = f.record_of_chunk(2);
     let mut bytes = f.bytes.clone();
-    bytes[chunk.start + 9 + 16..chunk.start + 9 + 24].copy_from_slice(&(u64::MAX / 3).to_le_bytes());
+    bytes[chunk.start + 9 + 16..chunk.start + 9 + 24]
+        .copy_from_slice(&(u64::MAX / 3).to_le_bytes());
     let (r, largest, _) = measured(|| parse(&bytes));
     let r = r.unwrap();
     assert!(largest < 4 << 20, "an allocation of {largest} bytes");
-    assert!(r.health.damage[0].what.contains("decompressed"), "{:?}", r.health);
+    assert!(
+        r.health.damage[0].what.contains("decompressed"),
+        "{:?}",
+        r.health
+    );
 }
 
 #[test]
@@ -343,7 +365,11 @@ fn a_recording_cut_short_replays_to_its_last_complete_chunk() {
     // cut exactly after a chunk and its message index: nothing partial
     let idx = f.chunks[k].0;
     let end = f.records[idx + 1].1.end;
-    assert_eq!(f.records[idx + 1].0, 0x07, "a message index follows a chunk");
+    assert_eq!(
+        f.records[idx + 1].0,
+        0x07,
+        "a message index follows a chunk"
+    );
     let r = parse(&f.bytes[..end]).unwrap();
     assert_eq!(r.health.cut_short.as_ref().unwrap().partial, None);
     assert!(r.health.damage.is_empty());
@@ -380,8 +406,15 @@ fn swapped_and_repeated_chunks_replay_once_in_time_order_and_are_reported() {
     assert_eq!(bytes.len(), f.bytes.len());
     let r = parse(&bytes).unwrap();
     assert_eq!(r.rx, f.all_rx());
-    assert!(!r.health.damage.is_empty(), "the data section's checksum catches the move");
-    assert!(r.health.damage.iter().all(|d| d.skipped == 0), "{:?}", r.health.damage);
+    assert!(
+        !r.health.damage.is_empty(),
+        "the data section's checksum catches the move"
+    );
+    assert!(
+        r.health.damage.iter().all(|d| d.skipped == 0),
+        "{:?}",
+        r.health.damage
+    );
 
     let mut bytes = f.bytes[..b.end].to_vec();
     bytes.extend_from_slice(&f.bytes[a.clone()]);
@@ -390,12 +423,23 @@ fn swapped_and_repeated_chunks_replay_once_in_time_order_and_are_reported() {
     assert_eq!(r.rx, f.all_rx());
     let d = &r.health.damage[0];
     assert_eq!(d.bytes, b.end as u64..(b.end + a.len()) as u64);
-    assert!(d.what.contains(&format!("repeats the chunk at byte {}", a.start)), "{}", d.what);
+    assert!(
+        d.what
+            .contains(&format!("repeats the chunk at byte {}", a.start)),
+        "{}",
+        d.what
+    );
 }
 
 #[test]
 fn what_is_not_a_recording_is_an_error_that_says_so() {
-    for junk in [&b""[..], b"not mcap", b"\x89MCA", &[0u8; 5000][..], &[0x06u8; 300][..]] {
+    for junk in [
+        &b""[..],
+        b"not mcap",
+        b"\x89MCA",
+        &[0u8; 5000][..],
+        &[0x06u8; 300][..],
+    ] {
         match parse(junk) {
             Err(e) => assert!(e.to_string().contains("not an MCAP"), "{e}"),
             Ok(r) => panic!("{junk:?} read as {:?}", r.health),
@@ -483,7 +527,10 @@ fn apply(f: &Fixture, segs: &mut Vec<Seg>, h: &Harm) {
             }
             off -= s.bytes.len();
         }
-        (segs.len() - 1, segs[segs.len() - 1].bytes.len().saturating_sub(1))
+        (
+            segs.len() - 1,
+            segs[segs.len() - 1].bytes.len().saturating_sub(1),
+        )
     };
     let chunk_segs = |segs: &Vec<Seg>| -> Vec<usize> {
         segs.iter()
@@ -505,7 +552,9 @@ fn apply(f: &Fixture, segs: &mut Vec<Seg>, h: &Harm) {
             let mut left = n as usize;
             while left > 0 && at < total {
                 let (i, o) = locate(segs, at);
-                let Some(b) = segs[i].bytes.get_mut(o) else { break };
+                let Some(b) = segs[i].bytes.get_mut(o) else {
+                    break;
+                };
                 if *b != 0 {
                     *b = 0;
                     segs[i].intact = false;
@@ -556,8 +605,14 @@ fn check_corrupted(harms: &[Harm]) -> Result<(), TestCaseError> {
     let (r, largest, total) = measured(|| parse(&bytes));
     // never more memory than the file warrants: no single allocation past the 1 MiB a chunk
     // may claim without proof, and all of them together a bounded multiple of the file
-    prop_assert!(largest <= (1 << 20) + 2 * bytes.len(), "an allocation of {largest} bytes");
-    prop_assert!(total <= 64 * f.bytes.len() + (16 << 20), "{total} bytes allocated in all");
+    prop_assert!(
+        largest <= (1 << 20) + 2 * bytes.len(),
+        "an allocation of {largest} bytes"
+    );
+    prop_assert!(
+        total <= 64 * f.bytes.len() + (16 << 20),
+        "{total} bytes allocated in all"
+    );
 
     let intact_chunks: BTreeSet<usize> = segs
         .iter()
@@ -569,9 +624,8 @@ fn check_corrupted(harms: &[Harm]) -> Result<(), TestCaseError> {
         segs.iter()
             .any(|s| s.intact && s.record.is_some_and(|r| f.records[r].0 == op))
     };
-    let channels_known = intact_chunks.contains(&f.channel_chunk)
-        || intact_record(0x01)
-        || intact_record(0x0C);
+    let channels_known =
+        intact_chunks.contains(&f.channel_chunk) || intact_record(0x01) || intact_record(0x0C);
     let all: BTreeMap<u64, Vec<u8>> = f.all_rx().into_iter().collect();
     let r = match r {
         Ok(r) => r,
@@ -585,20 +639,35 @@ fn check_corrupted(harms: &[Harm]) -> Result<(), TestCaseError> {
     };
     // nothing made up, nothing twice, in time order
     for (t, b) in &r.rx {
-        prop_assert_eq!(all.get(t), Some(b), "a message at {} µs that was never recorded", t);
+        prop_assert_eq!(
+            all.get(t),
+            Some(b),
+            "a message at {} µs that was never recorded",
+            t
+        );
     }
-    prop_assert!(r.rx.windows(2).all(|w| w[0].0 < w[1].0), "in time order, once each");
+    prop_assert!(
+        r.rx.windows(2).all(|w| w[0].0 < w[1].0),
+        "in time order, once each"
+    );
     // every intact chunk's messages are replayed
     if channels_known {
         let got: BTreeSet<u64> = r.rx.iter().map(|m| m.0).collect();
         for &k in &intact_chunks {
             for (t, _) in &f.chunks[k].1 {
-                prop_assert!(got.contains(t), "chunk {} is intact but {} µs is missing: {:?}", k, t, r.health);
+                prop_assert!(
+                    got.contains(t),
+                    "chunk {} is intact but {} µs is missing: {:?}",
+                    k,
+                    t,
+                    r.health
+                );
             }
         }
     }
     // a lost chunk is never silent
-    let lost = (0..f.chunks.len()).any(|k| !f.chunks[k].1.is_empty() && !intact_chunks.contains(&k));
+    let lost =
+        (0..f.chunks.len()).any(|k| !f.chunks[k].1.is_empty() && !intact_chunks.contains(&k));
     if lost {
         prop_assert!(!r.health.is_clean(), "chunks lost, but the report is clean");
     }
@@ -690,7 +759,10 @@ fn replay_cli(file: &Path) -> (i32, String, String) {
         .unwrap();
     let out = String::from_utf8_lossy(&o.stdout).into_owned();
     let err = String::from_utf8_lossy(&o.stderr).into_owned();
-    assert!(!err.contains("panicked") && !err.contains("memory allocation"), "{err}");
+    assert!(
+        !err.contains("panicked") && !err.contains("memory allocation"),
+        "{err}"
+    );
     (o.status.code().unwrap_or(-1), out, err)
 }
 
@@ -731,7 +803,10 @@ fn the_cli_replays_damaged_files_says_where_and_exits_3_or_4() {
     let (code, out, err) = replay_cli(&write("mid.mcap", &b));
     assert_eq!(code, session::EXIT_DAMAGED, "{out}{err}");
     assert_eq!(samples_in(&out), 1500 - f.chunks[k].1.len() as u64, "{out}");
-    assert!(err.contains(&format!("bytes {}..{}", chunk.start, chunk.end)), "{err}");
+    assert!(
+        err.contains(&format!("bytes {}..{}", chunk.start, chunk.end)),
+        "{err}"
+    );
     assert!(err.contains("the replay jumps from"), "{err}");
     assert!(out.contains("exit status 3"), "{out}");
 
@@ -767,7 +842,13 @@ fn the_cli_replays_a_damaged_raw_stream_and_places_its_bad_frames() {
     assert_eq!(samples_in(&out), 400);
     // one byte flipped in frame 100 (a delimiter-free byte, so the framing stays)
     let starts: Vec<usize> = std::iter::once(0)
-        .chain(clean.iter().enumerate().filter(|(_, b)| **b == 0).map(|(i, _)| i + 1))
+        .chain(
+            clean
+                .iter()
+                .enumerate()
+                .filter(|(_, b)| **b == 0)
+                .map(|(i, _)| i + 1),
+        )
         .collect();
     let mut b = clean.clone();
     let at = starts[100] + 5;
@@ -779,10 +860,16 @@ fn the_cli_replays_a_damaged_raw_stream_and_places_its_bad_frames() {
     assert_eq!(samples_in(&out), 399, "{out}");
     assert!(err.contains(&format!("at byte {}", starts[100])), "{err}");
     // a stream of nothing but delimiters, and one without any
-    for (name, bytes) in [("zeros.bin", vec![0u8; 100_000]), ("ones.bin", vec![1u8; 100_000])] {
+    for (name, bytes) in [
+        ("zeros.bin", vec![0u8; 100_000]),
+        ("ones.bin", vec![1u8; 100_000]),
+    ] {
         let p = dir.path().join(name);
         std::fs::write(&p, &bytes).unwrap();
         let (code, out, err) = replay_cli(&p);
-        assert!(code == 0 || code == session::EXIT_DAMAGED, "{name}: {out}{err}");
+        assert!(
+            code == 0 || code == session::EXIT_DAMAGED,
+            "{name}: {out}{err}"
+        );
     }
 }

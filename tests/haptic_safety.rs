@@ -242,7 +242,12 @@ fn a_daemon_killed_and_restarted_while_the_rig_streams_gets_force_back_ramped_wi
     let log1 = dir.path().join("first.log");
     let mut first = daemon(&cfg, &log1);
     // the first start bakes the 20k phantom and writes the cache
-    rig.wait_force_after(Instant::now(), Duration::from_secs(120), "from the first daemon", &log1);
+    rig.wait_force_after(
+        Instant::now(),
+        Duration::from_secs(120),
+        "from the first daemon",
+        &log1,
+    );
     first.0.kill().unwrap(); // SIGKILL: no zero-force goodbye, no port closed politely
     first.0.wait().unwrap();
     std::thread::sleep(Duration::from_millis(300));

@@ -12,7 +12,9 @@ fn rendering_without_xdg_runtime_dir_prints_no_error() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("f.png");
     let o = Command::new(env!("CARGO_BIN_EXE_endobridge"))
-        .args(["render", "--scene", "phantom", "--width", "64", "--height", "48", "--out"])
+        .args([
+            "render", "--scene", "phantom", "--width", "64", "--height", "48", "--out",
+        ])
         .arg(&out)
         .env("WGPU_BACKEND", "vulkan")
         .env_remove("XDG_RUNTIME_DIR")
@@ -26,7 +28,10 @@ fn rendering_without_xdg_runtime_dir_prints_no_error() {
             std::env::var_os("ENDOBRIDGE_REQUIRE_GPU").is_none(),
             "render failed where a GPU is required:\n{err}"
         );
-        eprintln!("skipped: no Vulkan adapter here ({})", err.lines().last().unwrap_or(""));
+        eprintln!(
+            "skipped: no Vulkan adapter here ({})",
+            err.lines().last().unwrap_or("")
+        );
         return;
     }
     assert!(out.exists());

@@ -104,7 +104,8 @@ fn sample(i: u16) -> Event {
                 roll_counts: (i as i32 * 7919) % 65536,
                 ..Default::default()
             }),
-        ).into(),
+        )
+        .into(),
     }
 }
 
@@ -124,7 +125,12 @@ fn a_full_disk_stops_the_recording_with_one_line_and_a_report() {
         pos: 0,
         room: 30_000,
     };
-    let rec = Recorder::start_with_writer(disk.clone(), "small-disk.mcap", &SessionInfo::default(), 100_000);
+    let rec = Recorder::start_with_writer(
+        disk.clone(),
+        "small-disk.mcap",
+        &SessionInfo::default(),
+        100_000,
+    );
     let mut i = 0u16;
     // a rig at full rate until the disk is full (64 KiB chunks: a few of them fit)
     while rec.handle.failed().is_none() {
@@ -149,9 +155,9 @@ fn a_full_disk_stops_the_recording_with_one_line_and_a_report() {
     assert_eq!(after.written, before.written, "{after}");
     assert!(after.to_string().contains("stopped"), "{after}");
     assert!(
-        after
-            .metrics_line()
-            .starts_with("metrics: recording small-disk.mcap stopped: No space left on device (os error 28); "),
+        after.metrics_line().starts_with(
+            "metrics: recording small-disk.mcap stopped: No space left on device (os error 28); "
+        ),
         "{}",
         after.metrics_line()
     );
@@ -162,9 +168,16 @@ fn a_full_disk_stops_the_recording_with_one_line_and_a_report() {
     assert_eq!(report.warn_on_failure(), report.written);
     let stopped = log_lines("recording to small-disk.mcap stopped");
     assert_eq!(stopped.len(), 1, "one line, not one per event: {stopped:?}");
-    assert!(stopped[0].contains("No space left on device"), "{stopped:?}");
+    assert!(
+        stopped[0].contains("No space left on device"),
+        "{stopped:?}"
+    );
     assert!(stopped[0].contains("ERROR"), "{stopped:?}");
-    assert_eq!(log_lines("recording small-disk.mcap stopped").len(), 1, "finish's warning");
+    assert_eq!(
+        log_lines("recording small-disk.mcap stopped").len(),
+        1,
+        "finish's warning"
+    );
 
     // what reached the disk reads back as a recording cut short, every message true
     let bytes = disk.data.lock().unwrap().clone();
@@ -175,7 +188,9 @@ fn a_full_disk_stops_the_recording_with_one_line_and_a_report() {
     assert!(!r.rx.is_empty() && (r.rx.len() as u64) <= report.written);
     for (k, (t, b)) in r.rx.iter().enumerate() {
         assert_eq!(*t, k as u64 * 1000);
-        let Event::Rx { bytes, .. } = sample(k as u16) else { unreachable!() };
+        let Event::Rx { bytes, .. } = sample(k as u16) else {
+            unreachable!()
+        };
         assert_eq!(b, &bytes);
     }
 }
@@ -183,8 +198,12 @@ fn a_full_disk_stops_the_recording_with_one_line_and_a_report() {
 #[test]
 fn dev_full_at_the_start_is_a_failed_recording_not_an_error() {
     log();
-    let rec = Recorder::start(std::path::Path::new("/dev/full"), &SessionInfo::default(), 16)
-        .expect("the file opens; only its writes fail");
+    let rec = Recorder::start(
+        std::path::Path::new("/dev/full"),
+        &SessionInfo::default(),
+        16,
+    )
+    .expect("the file opens; only its writes fail");
     wait_for("failure", || rec.handle.failed().is_some());
     rec.handle.record(sample(1));
     let r = rec.finish();
@@ -196,11 +215,18 @@ fn dev_full_at_the_start_is_a_failed_recording_not_an_error() {
     );
     assert_eq!(log_lines("recording to /dev/full stopped").len(), 1);
     // a file that cannot be created is still an error, with the path
-    let e = Recorder::start(std::path::Path::new("/nonexistent/dir/s.mcap"), &SessionInfo::default(), 16)
-        .err()
-        .unwrap()
-        .to_string();
-    assert!(e.starts_with("/nonexistent/dir/s.mcap: cannot create"), "{e}");
+    let e = Recorder::start(
+        std::path::Path::new("/nonexistent/dir/s.mcap"),
+        &SessionInfo::default(),
+        16,
+    )
+    .err()
+    .unwrap()
+    .to_string();
+    assert!(
+        e.starts_with("/nonexistent/dir/s.mcap: cannot create"),
+        "{e}"
+    );
 }
 
 /// The process is killed if a test fails before it stops.
@@ -235,7 +261,11 @@ fn the_daemon_on_a_full_disk_answers_every_sample_and_exits_0_on_sigterm() {
         .arg(dir.path().join("scene.ebscene"))
         .output()
         .unwrap();
-    assert!(bake.status.success(), "{}", String::from_utf8_lossy(&bake.stderr));
+    assert!(
+        bake.status.success(),
+        "{}",
+        String::from_utf8_lossy(&bake.stderr)
+    );
     let (master, pty) = endobridge_sim::pty::open_pair().unwrap();
     let mut cmd = Command::new(env!("CARGO_BIN_EXE_endobridge"));
     cmd.args(["run", "--config"])
@@ -273,10 +303,14 @@ fn the_daemon_on_a_full_disk_answers_every_sample_and_exits_0_on_sigterm() {
             if n == 0 {
                 break;
             }
-            e2.lock().unwrap().push_str(&String::from_utf8_lossy(&buf[..n]));
+            e2.lock()
+                .unwrap()
+                .push_str(&String::from_utf8_lossy(&buf[..n]));
         }
     });
-    wait_for("the rig link opened", || err_text.lock().unwrap().contains(&pty));
+    wait_for("the rig link opened", || {
+        err_text.lock().unwrap().contains(&pty)
+    });
     // read the answers while the samples go in
     endobridge_sim::pty::set_nonblocking(&master);
     let stop = Arc::new(std::sync::atomic::AtomicBool::new(false));
@@ -288,7 +322,11 @@ fn the_daemon_on_a_full_disk_answers_every_sample_and_exits_0_on_sigterm() {
         while !s2.load(std::sync::atomic::Ordering::Relaxed) {
             match rd.read(&mut buf) {
                 Ok(k) if k > 0 => dec.push_slice(&buf[..k], |r| {
-                    if let Ok(Frame { message: Message::Contact(_), .. }) = r {
+                    if let Ok(Frame {
+                        message: Message::Contact(_),
+                        ..
+                    }) = r
+                    {
                         n += 1;
                     }
                 }),
@@ -323,7 +361,9 @@ fn the_daemon_on_a_full_disk_answers_every_sample_and_exits_0_on_sigterm() {
     let samples = 3000u16;
     let t0 = Instant::now();
     for i in 1..=samples {
-        let Event::Rx { bytes, .. } = sample(i) else { unreachable!() };
+        let Event::Rx { bytes, .. } = sample(i) else {
+            unreachable!()
+        };
         send(&bytes);
         if let Some(wait) = Duration::from_micros(i as u64 * 500).checked_sub(t0.elapsed()) {
             std::thread::sleep(wait);
@@ -350,10 +390,26 @@ fn the_daemon_on_a_full_disk_answers_every_sample_and_exits_0_on_sigterm() {
     err_thread.join().unwrap();
     let err = err_text.lock().unwrap().clone();
     let mut out = String::new();
-    child.0.stdout.take().unwrap().read_to_string(&mut out).unwrap();
+    child
+        .0
+        .stdout
+        .take()
+        .unwrap()
+        .read_to_string(&mut out)
+        .unwrap();
     assert!(status.success(), "exit {status:?}\n{out}\n{err}");
-    let stopped: Vec<&str> = err.lines().filter(|l| l.contains("stopped: File too large")).collect();
-    assert_eq!(stopped.len(), 2, "the failure's line and finish's report:\n{err}");
+    let stopped: Vec<&str> = err
+        .lines()
+        .filter(|l| l.contains("stopped: File too large"))
+        .collect();
+    assert_eq!(
+        stopped.len(),
+        2,
+        "the failure's line and finish's report:\n{err}"
+    );
     assert!(stopped[0].contains("sessions/session-"), "{err}");
-    assert!(answered > samples as usize, "every sample answered (and the goodbye): {answered}\n{err}");
+    assert!(
+        answered > samples as usize,
+        "every sample answered (and the goodbye): {answered}\n{err}"
+    );
 }

@@ -60,6 +60,8 @@ fn answer(ctx: endobridge::rig::transport::FrameContext) -> Option<Message> {
 }
 
 /// Read frames from `src` until `want` have arrived or the deadline passes.
+/// The answers a device gets, without the host's own housekeeping (TimePing every second,
+/// Heartbeat after 100 ms of silence, SPEC.md §4.5-4.6), which a device answers or ignores.
 fn collect(mut src: impl Read, want: usize, deadline: Duration) -> Vec<Frame> {
     let mut dec = Decoder::new();
     let mut frames = Vec::new();
@@ -68,7 +70,11 @@ fn collect(mut src: impl Read, want: usize, deadline: Duration) -> Vec<Frame> {
     while frames.len() < want && t.elapsed() < deadline {
         match src.read(&mut buf) {
             Ok(0) => break,
-            Ok(n) => dec.push_slice(&buf[..n], |r| frames.extend(r.ok())),
+            Ok(n) => dec.push_slice(&buf[..n], |r| {
+                frames.extend(r.ok().filter(|f| {
+                    !matches!(f.message, Message::TimePing(_) | Message::Heartbeat(_))
+                }))
+            }),
             Err(e)
                 if e.kind() == std::io::ErrorKind::WouldBlock
                     || e.kind() == std::io::ErrorKind::TimedOut => {}
@@ -356,16 +362,21 @@ fn signed_udp_session_answers_signed_samples_and_refuses_unsigned_forged_replaye
 {
     let rt = tokio::runtime::Runtime::new().unwrap();
     let device = udp_device();
-    let (host, stop_tx, link) = spawn_udp_host(&rt, device.local_addr().unwrap(), keyed_config(KEY));
+    let (host, stop_tx, link) =
+        spawn_udp_host(&rt, device.local_addr().unwrap(), keyed_config(KEY));
     device.connect(host).unwrap();
 
     // the device's half of the handshake, written with the protocol crate alone
     let mut auth = LinkAuth::new(SigningKey::from_bytes(KEY), Side::Device);
     let hello_nonce = 0x0123_4567_89ab_cdef;
     auth.set_hello_nonce(hello_nonce);
-    let Message::Hello(mut h) = hello() else { unreachable!() };
+    let Message::Hello(mut h) = hello() else {
+        unreachable!()
+    };
     h.hello_nonce = hello_nonce;
-    device.send(&signed(&auth, 0, 1, &Message::Hello(h))).unwrap();
+    device
+        .send(&signed(&auth, 0, 1, &Message::Hello(h)))
+        .unwrap();
     let mut dec = Decoder::new();
     dec.set_auth(Some(auth.clone()));
     let got = receive(&device, &mut dec, Duration::from_secs(5), |g| !g.is_empty());
@@ -387,27 +398,39 @@ fn signed_udp_session_answers_signed_samples_and_refuses_unsigned_forged_replaye
         device.send(&w).unwrap();
         sent.push(w);
     }
-    let got = receive(&device, &mut dec, Duration::from_secs(5), |g| contacts(g).len() >= 20);
+    let got = receive(&device, &mut dec, Duration::from_secs(5), |g| {
+        contacts(g).len() >= 20
+    });
     assert_eq!(
-        contacts(&got).iter().map(|c| c.answers_seq).collect::<Vec<_>>(),
+        contacts(&got)
+            .iter()
+            .map(|c| c.answers_seq)
+            .collect::<Vec<_>>(),
         (1..=20).collect::<Vec<u16>>(),
         "{got:?}"
     );
-    assert!(got.iter().all(|r| r.is_ok()), "every host frame verifies: {got:?}");
+    assert!(
+        got.iter().all(|r| r.is_ok()),
+        "every host frame verifies: {got:?}"
+    );
 
     // (a) unsigned
     device.send(&wire(21, &sample(21))).unwrap();
     // (b) signed with another key, same session nonce
     let mut other = LinkAuth::new(SigningKey::from_bytes(OTHER_KEY), Side::Device);
     other.start_session(ack.session_nonce);
-    device.send(&signed(&other, 22, 22_000, &sample(22))).unwrap();
+    device
+        .send(&signed(&other, 22, 22_000, &sample(22)))
+        .unwrap();
     // (c) an earlier signed sample again (its seq 5 and time 5 ms are in the past)
     device.send(&sent[4]).unwrap();
     // (d) a valid signed sample with one payload bit flipped after signing, CRC recomputed
     let flipped = {
         let w = signed(&auth, 24, 24_000, &sample(24));
         let mut body = [0u8; MAX_BODY];
-        let n = cobs::decode(&w[..w.len() - 1], &mut body).unwrap().frame_size();
+        let n = cobs::decode(&w[..w.len() - 1], &mut body)
+            .unwrap()
+            .frame_size();
         body[HEADER_LEN] ^= 0x01;
         let crc_at = n - TAG_LEN - 4;
         let crc = CRC.checksum(&body[..crc_at]);
@@ -420,14 +443,20 @@ fn signed_udp_session_answers_signed_samples_and_refuses_unsigned_forged_replaye
     };
     device.send(&flipped).unwrap();
     // and a good one after them: its answer says the host has read everything before it
-    device.send(&signed(&auth, 25, 25_000, &sample(25))).unwrap();
+    device
+        .send(&signed(&auth, 25, 25_000, &sample(25)))
+        .unwrap();
     let got = receive(&device, &mut dec, Duration::from_secs(5), |g| {
         contacts(g).iter().any(|c| c.answers_seq == 25)
     });
     stop_tx.send(true).unwrap();
     let counters = rt.block_on(link).unwrap().counters;
     let answered: Vec<u16> = contacts(&got).iter().map(|c| c.answers_seq).collect();
-    assert_eq!(answered, [25], "none of the four refused samples is answered: {got:?}");
+    assert_eq!(
+        answered,
+        [25],
+        "none of the four refused samples is answered: {got:?}"
+    );
     assert_eq!(counters.auth_failures, 4);
     assert_eq!(counters.auth_unexpected, 0);
     assert_eq!(counters.samples, 21);
@@ -437,7 +466,8 @@ fn signed_udp_session_answers_signed_samples_and_refuses_unsigned_forged_replaye
 fn a_keyed_host_never_answers_a_device_without_the_key() {
     let rt = tokio::runtime::Runtime::new().unwrap();
     let device = udp_device();
-    let (host, stop_tx, link) = spawn_udp_host(&rt, device.local_addr().unwrap(), keyed_config(KEY));
+    let (host, stop_tx, link) =
+        spawn_udp_host(&rt, device.local_addr().unwrap(), keyed_config(KEY));
     device.connect(host).unwrap();
     device.send(&wire(0, &hello())).unwrap();
     for i in 1..=50u16 {
@@ -449,12 +479,19 @@ fn a_keyed_host_never_answers_a_device_without_the_key() {
     let got = receive(&device, &mut dec, Duration::from_millis(500), |_| false);
     stop_tx.send(true).unwrap();
     let counters = rt.block_on(link).unwrap().counters;
-    assert!(contacts(&got).is_empty(), "no Contact, so no force: {got:?}");
     assert!(
-        got.iter().all(|r| *r == Err(DecodeError::Auth(AuthError::Unexpected))),
+        contacts(&got).is_empty(),
+        "no Contact, so no force: {got:?}"
+    );
+    assert!(
+        got.iter()
+            .all(|r| *r == Err(DecodeError::Auth(AuthError::Unexpected))),
         "the host sends only signed frames (HelloRequests): {got:?}"
     );
-    assert!(!got.is_empty(), "the host asks the sessionless device for its Hello");
+    assert!(
+        !got.is_empty(),
+        "the host asks the sessionless device for its Hello"
+    );
     assert_eq!(counters.auth_failures, 51);
     assert_eq!(counters.samples, 0);
     assert_eq!(counters.frames, 0);
@@ -511,7 +548,16 @@ fn rig_and_sim(
     let host_addr = format!("127.0.0.1:{host_port}");
     let sim_addr = format!("127.0.0.1:{sim_port}");
     let rig = Command::new(env!("CARGO_BIN_EXE_endobridge"))
-        .args(["rig", "--udp", &host_addr, "--peer", &sim_addr, "--seconds", "4", "--key-file"])
+        .args([
+            "rig",
+            "--udp",
+            &host_addr,
+            "--peer",
+            &sim_addr,
+            "--seconds",
+            "4",
+            "--key-file",
+        ])
         .arg(host_key)
         .env_remove("RUST_BACKTRACE")
         .stdout(Stdio::piped())
@@ -573,7 +619,10 @@ fn the_simulator_and_the_rig_command_run_a_signed_udp_session_and_refuse_another
 
     let (rig, sim_out) = rig_and_sim(&sim, &scenario, &k1, &k1);
     let both = format!("rig:\n{rig}\nsimulator:\n{sim_out}");
-    assert!(count_after(&rig, "(samples") > 1500, "2 s at 1 kHz answered: {both}");
+    assert!(
+        count_after(&rig, "(samples") > 1500,
+        "2 s at 1 kHz answered: {both}"
+    );
     assert_eq!(count_after(&rig, "auth failures"), 0, "{both}");
     // the simulator's Contacts verified with the key and matched its samples
     assert!(count_after(&sim_out, "latency") > 1500, "{both}");
@@ -581,10 +630,20 @@ fn the_simulator_and_the_rig_command_run_a_signed_udp_session_and_refuse_another
 
     let (rig, sim_out) = rig_and_sim(&sim, &scenario, &k1, &k2);
     let both = format!("rig:\n{rig}\nsimulator:\n{sim_out}");
-    assert_eq!(count_after(&rig, "(samples"), 0, "another key: no sample taken: {both}");
-    assert!(count_after(&rig, "auth failures") > 0, "its Hellos are refused: {both}");
+    assert_eq!(
+        count_after(&rig, "(samples"),
+        0,
+        "another key: no sample taken: {both}"
+    );
+    assert!(
+        count_after(&rig, "auth failures") > 0,
+        "its Hellos are refused: {both}"
+    );
     assert!(sim_out.contains("latency no answers"), "{both}");
-    assert!(count_after(&sim_out, "\nauth") > 0, "the host's HelloRequests are refused: {both}");
+    assert!(
+        count_after(&sim_out, "\nauth") > 0,
+        "the host's HelloRequests are refused: {both}"
+    );
 }
 
 #[test]
@@ -605,11 +664,18 @@ fn udp_key_file_is_read_by_the_loader_and_checked_by_check_config() {
     let text = format!("{udp}udp_key_file = \"rig.key\"\n");
     let r = check(&text);
     assert!(r.errors.is_empty() && r.warnings.is_empty(), "{r:?}");
-    assert!(r.ok.iter().any(|l| l.contains("udp") && l.contains("signed")), "{r:?}");
+    assert!(
+        r.ok.iter()
+            .any(|l| l.contains("udp") && l.contains("signed")),
+        "{r:?}"
+    );
     let loaded = DaemonConfig::load(&cfg).unwrap();
     assert_eq!(loaded.file.rig.udp_key, Some(SigningKey::from_bytes(KEY)));
     let written = toml::to_string(&loaded.file).unwrap();
-    assert!(!written.contains(&key_hex) && !written.contains("udp_key ="), "{written}");
+    assert!(
+        !written.contains(&key_hex) && !written.contains("udp_key ="),
+        "{written}"
+    );
 
     // readable by others: a warning that says how to fix it
     std::fs::set_permissions(&key, std::fs::Permissions::from_mode(0o644)).unwrap();
@@ -629,13 +695,18 @@ fn udp_key_file_is_read_by_the_loader_and_checked_by_check_config() {
     let missing = dir.path().join("missing.key");
     let bad = dir.path().join("bad.key");
     std::fs::write(&bad, format!("{}g\n", &key_hex[..63])).unwrap();
-    for (file, why) in [(&missing, "cannot read"), (&bad, "character 63 of the signing key is not a hex digit")] {
+    for (file, why) in [
+        (&missing, "cannot read"),
+        (&bad, "character 63 of the signing key is not a hex digit"),
+    ] {
         let text = format!("{udp}udp_key_file = \"{}\"\n", file.display());
         let r = check(&text);
         assert_eq!(r.errors.len(), 1, "{r:?}");
         let e = &r.errors[0];
         assert!(
-            e.contains("[rig] udp_key_file") && e.contains(&file.display().to_string()) && e.contains(why),
+            e.contains("[rig] udp_key_file")
+                && e.contains(&file.display().to_string())
+                && e.contains(why),
             "{e}"
         );
         let e = DaemonConfig::load(&cfg).unwrap_err().to_string();
@@ -646,14 +717,24 @@ fn udp_key_file_is_read_by_the_loader_and_checked_by_check_config() {
     let open = format!("{udp}udp_bind = \"0.0.0.0:9000\"\n");
     let r = check(&open);
     assert!(
-        r.warnings.iter().any(|w| w.contains("udp_bind") && w.contains("move the motors")),
+        r.warnings
+            .iter()
+            .any(|w| w.contains("udp_bind") && w.contains("move the motors")),
         "{r:?}"
     );
     let r = check(&format!("{open}udp_key_file = \"rig.key\"\n"));
     assert!(r.warnings.is_empty(), "with a key, no warning: {r:?}");
     let r = check(udp);
-    assert!(r.warnings.is_empty(), "loopback without a key is fine: {r:?}");
+    assert!(
+        r.warnings.is_empty(),
+        "loopback without a key is fine: {r:?}"
+    );
     // a key on a link that is not UDP is not used: said so
     let r = check("[rig]\ntransport = \"can\"\nudp_key_file = \"rig.key\"\n");
-    assert!(r.warnings.iter().any(|w| w.contains("unused") && w.contains("can")), "{r:?}");
+    assert!(
+        r.warnings
+            .iter()
+            .any(|w| w.contains("unused") && w.contains("can")),
+        "{r:?}"
+    );
 }

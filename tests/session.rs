@@ -100,7 +100,8 @@ fn a_recording_cut_short_keeps_what_was_flushed() {
                 &Message::Heartbeat(Heartbeat {
                     uptime_ms: i as u32,
                 }),
-            ).into(),
+            )
+            .into(),
         });
     }
     assert!(!rec.finish().failed());

@@ -55,7 +55,10 @@ fn codec(c: &mut Criterion) {
     let n = tx.encode(1, 2, &sample, &mut out).unwrap();
     g.throughput(Throughput::Bytes(n as u64));
     g.bench_function("encode_signed_rig_sample", |b| {
-        b.iter(|| tx.encode(black_box(1), 2, black_box(&sample), &mut out).unwrap())
+        b.iter(|| {
+            tx.encode(black_box(1), 2, black_box(&sample), &mut out)
+                .unwrap()
+        })
     });
     let mut stream = Vec::new();
     for i in 0..1000u16 {

@@ -11,9 +11,7 @@
 use hmac::{Hmac, Mac};
 use sha2::Sha256;
 
-use crate::{
-    DecodeError, EncodeError, Frame, Message, header_flags, messages, parse_body,
-};
+use crate::{DecodeError, EncodeError, Frame, Message, header_flags, messages, parse_body};
 
 /// Bytes of the tag that ends a signed body.
 pub const TAG_LEN: usize = 16;
@@ -44,7 +42,9 @@ impl SigningKey {
     pub fn from_hex(text: &str) -> Result<Self, KeyError> {
         let t = text.trim();
         if t.len() != 64 {
-            return Err(KeyError::Length { found: t.chars().count() });
+            return Err(KeyError::Length {
+                found: t.chars().count(),
+            });
         }
         let mut k = [0u8; 32];
         let digit = |i: usize| -> Result<u8, KeyError> {
@@ -152,7 +152,9 @@ pub fn encode_body_signed(
         };
     let n = crate::encode_body_with_flags(seq, time_us, message, flags, MAX_SIGNED_PAYLOAD, out)?;
     if out.len() < n + TAG_LEN {
-        return Err(EncodeError::BufferTooSmall { needed: n + TAG_LEN });
+        return Err(EncodeError::BufferTooSmall {
+            needed: n + TAG_LEN,
+        });
     }
     let t = tag(key, nonce, &out[..n]);
     out[n..n + TAG_LEN].copy_from_slice(&t);
@@ -297,7 +299,9 @@ impl LinkAuth {
     pub fn verify(&mut self, body: &[u8]) -> Result<Frame, DecodeError> {
         let p = parse_body(body)?;
         let auth = |e| Err(DecodeError::Auth(e));
-        let Some(t) = p.tag else { return auth(AuthError::Unsigned) };
+        let Some(t) = p.tag else {
+            return auth(AuthError::Unsigned);
+        };
         let from_host = p.header.flags & header_flags::FROM_HOST != 0;
         if from_host == (self.side == Side::Host) {
             return auth(AuthError::Reflected);
@@ -305,13 +309,18 @@ impl LinkAuth {
         let Some(nonce) = nonce_for(p.header.id, self.session_nonce, self.hello_nonce) else {
             return auth(AuthError::NoSession);
         };
-        if mac(&self.key, nonce, p.signed).verify_truncated_left(t).is_err() {
+        if mac(&self.key, nonce, p.signed)
+            .verify_truncated_left(t)
+            .is_err()
+        {
             return auth(AuthError::BadTag);
         }
         // handshake frames are not time-checked: replaying one can only start a handshake
         // (a HelloAck is bound to its Hello's nonce instead)
         if !is_handshake(p.header.id) {
-            self.guard.check(p.header.time_us).map_err(DecodeError::Auth)?;
+            self.guard
+                .check(p.header.time_us)
+                .map_err(DecodeError::Auth)?;
         }
         let message = Message::decode(p.header.id, p.header.seq, p.payload)?;
         Ok(Frame {
@@ -354,10 +363,7 @@ mod tests {
         };
         m.update(b"what do ya want for nothing?");
         let out = m.finalize().into_bytes();
-        assert_eq!(
-            out[..8],
-            [0x5b, 0xdc, 0xc1, 0x46, 0xbf, 0x60, 0x75, 0x4e]
-        );
+        assert_eq!(out[..8], [0x5b, 0xdc, 0xc1, 0x46, 0xbf, 0x60, 0x75, 0x4e]);
     }
 
     #[test]
@@ -365,7 +371,10 @@ mod tests {
         let hex = "000102030405060708090a0b0c0d0e0f101112131415161718191A1B1C1D1E1F\n";
         let k = SigningKey::from_hex(hex).unwrap();
         assert_eq!(k.as_bytes()[31], 0x1f);
-        assert_eq!(SigningKey::from_hex("abc"), Err(KeyError::Length { found: 3 }));
+        assert_eq!(
+            SigningKey::from_hex("abc"),
+            Err(KeyError::Length { found: 3 })
+        );
         let mut bad = [0u8; 64];
         bad.copy_from_slice(hex.trim().as_bytes());
         bad[10] = b'g';
@@ -382,7 +391,10 @@ mod tests {
     impl core::fmt::Write for Buf {
         fn write_str(&mut self, s: &str) -> core::fmt::Result {
             let b = s.as_bytes();
-            self.0.get_mut(self.1..self.1 + b.len()).ok_or(core::fmt::Error)?.copy_from_slice(b);
+            self.0
+                .get_mut(self.1..self.1 + b.len())
+                .ok_or(core::fmt::Error)?
+                .copy_from_slice(b);
             self.1 += b.len();
             Ok(())
         }
@@ -400,8 +412,20 @@ mod tests {
     fn replay_guard_wants_time_to_increase() {
         let mut g = ReplayGuard::new();
         assert_eq!(g.check(5), Ok(()));
-        assert_eq!(g.check(5), Err(AuthError::Replay { time_us: 5, last_us: 5 }));
-        assert_eq!(g.check(4), Err(AuthError::Replay { time_us: 4, last_us: 5 }));
+        assert_eq!(
+            g.check(5),
+            Err(AuthError::Replay {
+                time_us: 5,
+                last_us: 5
+            })
+        );
+        assert_eq!(
+            g.check(4),
+            Err(AuthError::Replay {
+                time_us: 4,
+                last_us: 5
+            })
+        );
         assert_eq!(g.check(6), Ok(()));
         g.reset();
         assert_eq!(g.check(1), Ok(()));

@@ -113,7 +113,8 @@ impl Reassembler {
         if self.len < total {
             return None;
         }
-        let r = decode_body_with(&self.buf[..total], self.auth.as_mut()).map_err(SegmentError::Frame);
+        let r =
+            decode_body_with(&self.buf[..total], self.auth.as_mut()).map_err(SegmentError::Frame);
         self.last_len = total;
         self.len = 0;
         self.next_index = None;

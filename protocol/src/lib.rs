@@ -106,7 +106,9 @@ pub struct Frame {
 #[derive(Clone, Copy, Debug, PartialEq, Eq, thiserror::Error)]
 pub enum DecodeError {
     /// More than [`MAX_COBS`] bytes without a delimiter (garbage or a lost delimiter).
-    #[error("more than {MAX_COBS} bytes without a delimiter (a frame is at most {MAX_FRAME} with it)")]
+    #[error(
+        "more than {MAX_COBS} bytes without a delimiter (a frame is at most {MAX_FRAME} with it)"
+    )]
     Overlong,
     /// Not valid COBS.
     #[error("invalid COBS encoding")]
@@ -121,7 +123,9 @@ pub enum DecodeError {
     #[error("header declares {declared} payload bytes, frame has {actual} (at most {MAX_PAYLOAD})")]
     Length { declared: u16, actual: usize },
     /// Another protocol major version: answer with an `Error` saying what we speak.
-    #[error("protocol version {major}.{minor} is not supported: this side speaks {PROTOCOL_MAJOR}.x")]
+    #[error(
+        "protocol version {major}.{minor} is not supported: this side speaks {PROTOCOL_MAJOR}.x"
+    )]
     Version { major: u8, minor: u8 },
     /// A message id this version does not know.
     #[error("unknown message id {id:#04x} (seq {seq})")]

@@ -7,24 +7,38 @@ use proptest::prelude::*;
 
 fn message() -> impl Strategy<Value = Message> {
     prop_oneof![
-        (any::<u32>(), any::<u32>(), any::<u32>(), any::<u16>(), any::<u64>()).prop_map(|(a, b, c, d, n)| {
-            Message::Hello(Hello {
-                device_id: a,
-                firmware_version: b,
-                capabilities: c,
-                max_rate_hz: d,
-                hello_nonce: n,
-            })
-        }),
-        (any::<u32>(), any::<u32>(), any::<u16>(), any::<u16>(), any::<u64>()).prop_map(|(a, b, c, d, n)| {
-            Message::HelloAck(HelloAck {
-                host_version: a,
-                accepted_capabilities: b,
-                sample_rate_hz: c,
-                stale_after_ms: d,
-                session_nonce: n,
-            })
-        }),
+        (
+            any::<u32>(),
+            any::<u32>(),
+            any::<u32>(),
+            any::<u16>(),
+            any::<u64>()
+        )
+            .prop_map(|(a, b, c, d, n)| {
+                Message::Hello(Hello {
+                    device_id: a,
+                    firmware_version: b,
+                    capabilities: c,
+                    max_rate_hz: d,
+                    hello_nonce: n,
+                })
+            }),
+        (
+            any::<u32>(),
+            any::<u32>(),
+            any::<u16>(),
+            any::<u16>(),
+            any::<u64>()
+        )
+            .prop_map(|(a, b, c, d, n)| {
+                Message::HelloAck(HelloAck {
+                    host_version: a,
+                    accepted_capabilities: b,
+                    sample_rate_hz: c,
+                    stale_after_ms: d,
+                    session_nonce: n,
+                })
+            }),
         Just(Message::HelloRequest),
         (any::<[i32; 4]>(), any::<u16>(), any::<u16>()).prop_map(|(c, b, s)| Message::RigSample(
             RigSample {

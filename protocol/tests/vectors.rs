@@ -143,8 +143,17 @@ fn every_vector_decodes_as_the_spec_says() {
 fn the_error_kinds_the_spec_lists_all_occur() {
     let all = section("vectors");
     for kind in [
-        "overlong", "cobs_or_crc", "crc", "truncated", "length", "version", "unknown",
-        "bad_payload", "auth", "auth_unexpected", "replay",
+        "overlong",
+        "cobs_or_crc",
+        "crc",
+        "truncated",
+        "length",
+        "version",
+        "unknown",
+        "bad_payload",
+        "auth",
+        "auth_unexpected",
+        "replay",
     ] {
         assert!(
             all.iter()
@@ -187,15 +196,36 @@ fn encoder_reproduces_the_valid_vectors_byte_for_byte() {
             None => encode(f.header.seq, f.header.time_us, &f.message, &mut out).unwrap(),
             // the sender: the other side, with the same key and nonces
             Some(a) => {
-                let from = if a.side() == Side::Host { Side::Device } else { Side::Host };
+                let from = if a.side() == Side::Host {
+                    Side::Device
+                } else {
+                    Side::Host
+                };
                 let mut sender = LinkAuth::new(a.key().clone(), from);
                 if let Some(s) = a.session_nonce() {
                     sender.start_session(s);
                 }
                 sender.set_hello_nonce(a.hello_nonce());
                 let nonce = nonce_for(f.message.id(), a.session_nonce(), a.hello_nonce()).unwrap();
-                let k = encode_signed(f.header.seq, f.header.time_us, &f.message, a.key(), nonce, from, &mut out).unwrap();
-                assert_eq!(sender.encode(f.header.seq, f.header.time_us, &f.message, &mut [0u8; MAX_FRAME]), Ok(k));
+                let k = encode_signed(
+                    f.header.seq,
+                    f.header.time_us,
+                    &f.message,
+                    a.key(),
+                    nonce,
+                    from,
+                    &mut out,
+                )
+                .unwrap();
+                assert_eq!(
+                    sender.encode(
+                        f.header.seq,
+                        f.header.time_us,
+                        &f.message,
+                        &mut [0u8; MAX_FRAME]
+                    ),
+                    Ok(k)
+                );
                 k
             }
         };
@@ -203,10 +233,21 @@ fn encoder_reproduces_the_valid_vectors_byte_for_byte() {
         checked.push(v["name"].as_str().unwrap().to_string());
     }
     for name in [
-        "hello", "hello_ack", "hello_request", "contact_stale", "error", "signed_hello",
-        "signed_hello_ack", "signed_hello_request", "signed_rig_sample", "signed_contact",
+        "hello",
+        "hello_ack",
+        "hello_request",
+        "contact_stale",
+        "error",
+        "signed_hello",
+        "signed_hello_ack",
+        "signed_hello_request",
+        "signed_rig_sample",
+        "signed_contact",
     ] {
-        assert!(checked.iter().any(|c| c == name), "{name} was not re-encoded: {checked:?}");
+        assert!(
+            checked.iter().any(|c| c == name),
+            "{name} was not re-encoded: {checked:?}"
+        );
     }
     assert!(checked.len() >= 10, "only {checked:?} re-encoded");
 }
@@ -218,7 +259,11 @@ fn bodies_decode_as_the_spec_says() {
     for v in all {
         let name = v["name"].as_str().unwrap();
         let got = decode_body(&hex(v["hex"].as_str().unwrap()));
-        assert!(matches(&got, &v["result"]), "{name}: got {got:?}, want {}", v["result"]);
+        assert!(
+            matches(&got, &v["result"]),
+            "{name}: got {got:?}, want {}",
+            v["result"]
+        );
     }
 }
 
@@ -240,7 +285,11 @@ fn cobs_is_cheshire_and_baker() {
         for enc in std::iter::once(&want).chain(&also) {
             let mut dec = vec![0u8; enc.len()];
             let r = cobs::decode(enc, &mut dec).unwrap_or_else(|e| panic!("{name}: {e:?}"));
-            assert_eq!(dec[..r.frame_size()], raw[..], "{name}: decoding {enc:02x?}");
+            assert_eq!(
+                dec[..r.frame_size()],
+                raw[..],
+                "{name}: decoding {enc:02x?}"
+            );
         }
     }
 }
@@ -250,7 +299,10 @@ fn sequence_numbers_are_classified_as_the_spec_says() {
     let all = section("sequence");
     assert!(all.len() >= 8);
     for v in all {
-        let (prev, seq) = (v["prev"].as_u64().unwrap() as u16, v["seq"].as_u64().unwrap() as u16);
+        let (prev, seq) = (
+            v["prev"].as_u64().unwrap() as u16,
+            v["seq"].as_u64().unwrap() as u16,
+        );
         let step = sequence_step(prev, seq);
         let (kind, missing) = match step {
             SeqStep::InOrder => ("in_order", 0),
@@ -258,7 +310,11 @@ fn sequence_numbers_are_classified_as_the_spec_says() {
             SeqStep::Duplicate => ("duplicate", 0),
             SeqStep::Older => ("older", 0),
         };
-        assert_eq!((kind, missing as u64), (v["kind"].as_str().unwrap(), v["missing"].as_u64().unwrap()), "{v}");
+        assert_eq!(
+            (kind, missing as u64),
+            (v["kind"].as_str().unwrap(), v["missing"].as_u64().unwrap()),
+            "{v}"
+        );
         assert_eq!(sequence_gap(prev, seq), missing);
     }
 }
@@ -274,12 +330,23 @@ fn time_sync_offset_and_round_trip() {
             assert_eq!(got.len(), 1, "{name}");
             got[0].unwrap_or_else(|e| panic!("{name}: {e}"))
         };
-        let Message::TimePing(ping) = decode_one("ping_hex").message else { panic!("{name}: not a ping") };
-        let Message::TimePong(pong) = decode_one("pong_hex").message else { panic!("{name}: not a pong") };
-        assert_eq!(pong.host_t0_us, ping.host_t0_us, "{name}: the pong echoes t0");
+        let Message::TimePing(ping) = decode_one("ping_hex").message else {
+            panic!("{name}: not a ping")
+        };
+        let Message::TimePong(pong) = decode_one("pong_hex").message else {
+            panic!("{name}: not a pong")
+        };
+        assert_eq!(
+            pong.host_t0_us, ping.host_t0_us,
+            "{name}: the pong echoes t0"
+        );
         let (offset, rtt) = pong.offset_and_round_trip(v["host_t3_us"].as_u64().unwrap());
         assert_eq!(offset, v["offset_us"].as_i64().unwrap(), "{name}: offset");
-        assert_eq!(rtt, v["round_trip_us"].as_i64().unwrap(), "{name}: round trip");
+        assert_eq!(
+            rtt,
+            v["round_trip_us"].as_i64().unwrap(),
+            "{name}: round trip"
+        );
     }
 }
 
@@ -293,10 +360,19 @@ fn the_auth_check_values() {
         .unwrap();
     let wire = hex(signed["hex"].as_str().unwrap());
     let mut body = vec![0u8; wire.len()];
-    let n = cobs::decode(&wire[..wire.len() - 1], &mut body).unwrap().frame_size();
-    let tag_hex: String = body[n - TAG_LEN..n].iter().map(|b| format!("{b:02x}")).collect();
+    let n = cobs::decode(&wire[..wire.len() - 1], &mut body)
+        .unwrap()
+        .frame_size();
+    let tag_hex: String = body[n - TAG_LEN..n]
+        .iter()
+        .map(|b| format!("{b:02x}"))
+        .collect();
     assert_eq!(tag_hex, a["signed_rig_sample_tag"].as_str().unwrap());
-    let t = endobridge_protocol::auth::tag(&key, a["session_nonce"].as_u64().unwrap(), &body[..n - TAG_LEN]);
+    let t = endobridge_protocol::auth::tag(
+        &key,
+        a["session_nonce"].as_u64().unwrap(),
+        &body[..n - TAG_LEN],
+    );
     assert_eq!(t[..], body[n - TAG_LEN..n]);
     let f = decode_body_signed(&body[..n], &key, a["session_nonce"].as_u64().unwrap()).unwrap();
     assert_eq!(f.header.flags, header_flags::SIGNED);

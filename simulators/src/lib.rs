@@ -11,8 +11,8 @@ pub mod pty;
 pub mod recording;
 pub mod scenario;
 
-pub use faults::{FaultConfig, FaultCounters, FaultInjector};
 pub use endobridge_stats::LatencyHistogram;
+pub use faults::{FaultConfig, FaultCounters, FaultInjector};
 pub use scenario::{Keyframe, Scenario};
 
 /// The scenarios shipped with the simulator, by name.

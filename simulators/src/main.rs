@@ -382,50 +382,50 @@ fn spawn_reader(
                     device.auth_refused.fetch_add(1, SeqCst);
                 }
                 match res {
-                Ok(Frame {
-                    message: Message::Contact(c),
-                    ..
-                }) => {
-                    if let Some(t) = sent.lock().unwrap()[c.answers_seq as usize].take() {
-                        hist.lock()
-                            .unwrap()
-                            .record(now.duration_since(t).as_micros() as u64);
+                    Ok(Frame {
+                        message: Message::Contact(c),
+                        ..
+                    }) => {
+                        if let Some(t) = sent.lock().unwrap()[c.answers_seq as usize].take() {
+                            hist.lock()
+                                .unwrap()
+                                .record(now.duration_since(t).as_micros() as u64);
+                        }
                     }
-                }
-                Ok(Frame {
-                    message: Message::Error(e),
-                    ..
-                }) => errors.lock().unwrap().push(e.text().to_string()),
-                Ok(Frame {
-                    message: Message::HelloAck(a),
-                    ..
-                }) => {
-                    use std::sync::atomic::Ordering::Relaxed;
-                    // verified (keyed): its session from now on, both ways; the next Hello
-                    // gets a new hello_nonce, so this HelloAck cannot be accepted again
-                    if let Some(auth) = dec.auth_mut() {
-                        auth.start_session(a.session_nonce);
-                        let next = fresh_nonce();
-                        auth.set_hello_nonce(next);
-                        device.hello_nonce.store(next, SeqCst);
-                        device.session_nonce.store(a.session_nonce, SeqCst);
+                    Ok(Frame {
+                        message: Message::Error(e),
+                        ..
+                    }) => errors.lock().unwrap().push(e.text().to_string()),
+                    Ok(Frame {
+                        message: Message::HelloAck(a),
+                        ..
+                    }) => {
+                        use std::sync::atomic::Ordering::Relaxed;
+                        // verified (keyed): its session from now on, both ways; the next Hello
+                        // gets a new hello_nonce, so this HelloAck cannot be accepted again
+                        if let Some(auth) = dec.auth_mut() {
+                            auth.start_session(a.session_nonce);
+                            let next = fresh_nonce();
+                            auth.set_hello_nonce(next);
+                            device.hello_nonce.store(next, SeqCst);
+                            device.session_nonce.store(a.session_nonce, SeqCst);
+                        }
+                        device.rate_hz.store(a.sample_rate_hz as u32, Relaxed);
+                        device.acked.store(true, SeqCst);
                     }
-                    device.rate_hz.store(a.sample_rate_hz as u32, Relaxed);
-                    device.acked.store(true, SeqCst);
-                }
-                Ok(Frame {
-                    message: Message::HelloRequest,
-                    ..
-                }) => {
-                    use std::sync::atomic::Ordering::Relaxed;
-                    device.acked.store(false, Relaxed);
-                    device.hello_wanted.store(true, Relaxed);
-                }
-                Ok(Frame {
-                    message: Message::TimePing(p),
-                    ..
-                }) => device.pings.lock().unwrap().push((p.host_t0_us, now)),
-                _ => {}
+                    Ok(Frame {
+                        message: Message::HelloRequest,
+                        ..
+                    }) => {
+                        use std::sync::atomic::Ordering::Relaxed;
+                        device.acked.store(false, Relaxed);
+                        device.hello_wanted.store(true, Relaxed);
+                    }
+                    Ok(Frame {
+                        message: Message::TimePing(p),
+                        ..
+                    }) => device.pings.lock().unwrap().push((p.host_t0_us, now)),
+                    _ => {}
                 }
             }
         }
@@ -522,7 +522,9 @@ fn main() -> Result<()> {
     let key = match &key_file {
         None => None,
         Some(_) if udp.is_none() || can.is_some() => {
-            bail!("--key-file signs UDP links only (SPEC.md §9): play with --udp HOST:PORT, or drop --key-file")
+            bail!(
+                "--key-file signs UDP links only (SPEC.md §9): play with --udp HOST:PORT, or drop --key-file"
+            )
         }
         Some(_) if recorded => bail!(
             "--key-file plays scenarios, not recordings: a recording's frames are not signed for this session"
@@ -687,7 +689,8 @@ fn main() -> Result<()> {
         let pings: Vec<(u64, Instant)> = std::mem::take(&mut *device.pings.lock().unwrap());
         for (host_t0_us, rx) in pings {
             let device_us = |at: Instant| {
-                at.saturating_duration_since(start + stall_offset).as_micros() as u64
+                at.saturating_duration_since(start + stall_offset)
+                    .as_micros() as u64
             };
             let m = Message::TimePong(TimePong {
                 host_t0_us,
@@ -701,7 +704,11 @@ fn main() -> Result<()> {
         }
         // §4.2: the rate HelloAck asked for (never above what this device announced)
         let asked = device.rate_hz.load(Relaxed);
-        let rate = if asked > 0 { asked.min(4000) } else { sc.rate_hz };
+        let rate = if asked > 0 {
+            asked.min(4000)
+        } else {
+            sc.rate_hz
+        };
         if asked > 0 && asked != announced_rate && asked != sc.rate_hz {
             eprintln!("endobridge-sim: the host asks for {asked} samples/s");
         }
@@ -729,7 +736,9 @@ fn main() -> Result<()> {
                 stall_offset += Duration::from_millis(sc.faults.reconnect_ms);
                 out = open_pty(link)?;
                 stop = Arc::new(std::sync::atomic::AtomicBool::new(false));
-                device.acked.store(false, std::sync::atomic::Ordering::Relaxed);
+                device
+                    .acked
+                    .store(false, std::sync::atomic::Ordering::Relaxed);
                 spawn_reader(
                     out.reader()?,
                     sent.clone(),
@@ -787,7 +796,11 @@ fn main() -> Result<()> {
         "played {} ({} samples at {} Hz in {:.2} s)",
         sc.name,
         total,
-        if asked > 0 { asked.min(4000) } else { sc.rate_hz },
+        if asked > 0 {
+            asked.min(4000)
+        } else {
+            sc.rate_hz
+        },
         start.elapsed().as_secs_f64()
     );
     println!("latency {}", hist.lock().unwrap().summary());
@@ -808,7 +821,11 @@ fn main() -> Result<()> {
     if signer.auth.is_some() || refused > 0 {
         println!(
             "auth    {refused} frames from the host refused for authentication, {held_back} samples held back until a HelloAck{}",
-            if signer.auth.is_some() { "" } else { " (the host signs: give this simulator its key with --key-file)" }
+            if signer.auth.is_some() {
+                ""
+            } else {
+                " (the host signs: give this simulator its key with --key-file)"
+            }
         );
     }
     for e in errors.lock().unwrap().iter().take(3) {

@@ -592,8 +592,9 @@ fn headless_instance() -> wgpu::Instance {
     // `_xcb`, `_xlib` return an error when they are missing) and uses them nowhere else, and
     // no surface is ever made on this instance. The hal instance is valid and handed over
     // whole to `from_hal`, which owns it from then on.
-    let vulkan = unsafe { wgpu::hal::vulkan::Instance::init_with_callback(&hal_desc, Some(no_wsi)) }
-        .map(|hal| unsafe { wgpu::Instance::from_hal::<wgpu::hal::api::Vulkan>(hal) });
+    let vulkan =
+        unsafe { wgpu::hal::vulkan::Instance::init_with_callback(&hal_desc, Some(no_wsi)) }
+            .map(|hal| unsafe { wgpu::Instance::from_hal::<wgpu::hal::api::Vulkan>(hal) });
     let Ok(vulkan) = vulkan else {
         return wgpu::Instance::new(desc);
     };

@@ -225,8 +225,7 @@ impl Supervisor {
                     host_version: self.config.host_version,
                     accepted_capabilities: h.capabilities,
                     sample_rate_hz: self.config.sample_rate_hz.min(h.max_rate_hz.max(1)),
-                    stale_after_ms: (self.config.stale_after_us / 1000).min(u16::MAX as u64)
-                        as u16,
+                    stale_after_ms: (self.config.stale_after_us / 1000).min(u16::MAX as u64) as u16,
                     session_nonce: 0,
                 }));
                 reaction.log = Some(format!(
@@ -338,20 +337,23 @@ impl Supervisor {
         self.counters.auth_failures += 1;
         let unexpected = matches!(a, AuthError::Unexpected);
         self.counters.auth_unexpected += unexpected as u64;
-        let log = self.auth_burst.hit(now_us, self.config.burst_quiet_us).then(|| {
-            if unexpected {
-                format!(
-                    "rig link: {a}: the rig signs its frames and this host has no key; give it \
+        let log = self
+            .auth_burst
+            .hit(now_us, self.config.burst_quiet_us)
+            .then(|| {
+                if unexpected {
+                    format!(
+                        "rig link: {a}: the rig signs its frames and this host has no key; give it \
                      the rig's ([rig] udp_key_file, or --key-file) (further ones in this burst \
                      are counted, not logged)"
-                )
-            } else {
-                format!(
-                    "rig link: frame refused, {a} (SPEC.md §9: it moves no motor; further \
+                    )
+                } else {
+                    format!(
+                        "rig link: frame refused, {a} (SPEC.md §9: it moves no motor; further \
                      refusals in this burst are counted, not logged)"
-                )
-            }
-        });
+                    )
+                }
+            });
         let reply = (self.config.auth.is_some()
             && self.state != LinkState::Up
             && self.hello_request.ready(now_us, HELLO_REQUEST_EVERY_US))
@@ -563,7 +565,11 @@ mod tests {
         assert_eq!(discarded, [false, false, true, true, false, false, true]);
         assert_eq!(s.counters.duplicates, 3);
         assert_eq!(s.counters.sequence_gaps, 32767);
-        assert_eq!(s.last_seq(), Some(0x8003), "an older frame does not move prev back");
+        assert_eq!(
+            s.last_seq(),
+            Some(0x8003),
+            "an older frame does not move prev back"
+        );
         assert_eq!(s.counters.samples, 4, "discarded samples are not samples");
         // a Hello starts a new sequence: seq 0 again is not a duplicate
         s.on_frame(20, &frame(0, hello()));
@@ -594,7 +600,11 @@ mod tests {
             expected: 1,
             found: 2,
         };
-        assert_eq!(s.on_error(20_000_000, &crc).reply, None, "a CRC error is not answered");
+        assert_eq!(
+            s.on_error(20_000_000, &crc).reply,
+            None,
+            "a CRC error is not answered"
+        );
         assert_eq!(s.counters.errors_sent, 5);
     }
 
@@ -632,19 +642,29 @@ mod tests {
 
     #[test]
     fn keyed_links_count_refusals_answer_no_version_error_and_ask_a_sessionless_device_for_its_hello()
-    {
+     {
         let mut s = Supervisor::new(LinkConfig {
             auth: Some(SigningKey::from_bytes([1; 32])),
             ..LinkConfig::default()
         });
         let unsigned = DecodeError::Auth(AuthError::Unsigned);
         let r = s.on_error(0, &unsigned);
-        assert_eq!(r.reply, Some(Message::HelloRequest), "no session: ask for the Hello");
-        assert!(r.log.as_deref().is_some_and(|l| l.contains("unsigned")), "{r:?}");
+        assert_eq!(
+            r.reply,
+            Some(Message::HelloRequest),
+            "no session: ask for the Hello"
+        );
+        assert!(
+            r.log.as_deref().is_some_and(|l| l.contains("unsigned")),
+            "{r:?}"
+        );
         let r = s.on_error(50_000, &DecodeError::Auth(AuthError::BadTag));
         assert_eq!(r.reply, None, "at most one HelloRequest per 100 ms");
         assert_eq!(r.log, None, "one log line per burst");
-        assert_eq!(s.on_error(150_000, &unsigned).reply, Some(Message::HelloRequest));
+        assert_eq!(
+            s.on_error(150_000, &unsigned).reply,
+            Some(Message::HelloRequest)
+        );
         // a session: refusals are counted and not answered at all
         s.on_frame(200_000, &frame(0, hello()));
         let replay = DecodeError::Auth(AuthError::Replay {
@@ -652,7 +672,10 @@ mod tests {
             last_us: 9,
         });
         assert_eq!(s.on_error(210_000, &replay).reply, None);
-        assert!(s.force_allowed(210_001), "a refused frame neither helps nor harms the link");
+        assert!(
+            s.force_allowed(210_001),
+            "a refused frame neither helps nor harms the link"
+        );
         // the version check comes before the tag: not authenticated, so not answered
         let r = s.on_error(220_000, &DecodeError::Version { major: 2, minor: 0 });
         assert_eq!(r.reply, None);
@@ -660,7 +683,10 @@ mod tests {
         assert_eq!(s.counters.errors_sent, 0);
         // stale (the device holds another session): ask again
         assert!(!s.force_allowed(400_000));
-        assert_eq!(s.on_error(400_000, &replay).reply, Some(Message::HelloRequest));
+        assert_eq!(
+            s.on_error(400_000, &replay).reply,
+            Some(Message::HelloRequest)
+        );
         assert_eq!(s.counters.auth_failures, 5);
         assert_eq!(s.counters.hello_requests, 3);
         assert_eq!(s.counters.auth_unexpected, 0);
@@ -671,9 +697,18 @@ mod tests {
     fn a_link_without_a_key_counts_signed_frames_apart_and_says_what_to_configure() {
         let mut s = Supervisor::new(LinkConfig::default());
         let r = s.on_error(0, &DecodeError::Auth(AuthError::Unexpected));
-        assert_eq!(r.reply, None, "a host without a key does not ask for anything");
-        assert!(r.log.as_deref().is_some_and(|l| l.contains("udp_key_file")), "{r:?}");
-        assert_eq!((s.counters.auth_failures, s.counters.auth_unexpected), (1, 1));
+        assert_eq!(
+            r.reply, None,
+            "a host without a key does not ask for anything"
+        );
+        assert!(
+            r.log.as_deref().is_some_and(|l| l.contains("udp_key_file")),
+            "{r:?}"
+        );
+        assert_eq!(
+            (s.counters.auth_failures, s.counters.auth_unexpected),
+            (1, 1)
+        );
     }
 
     #[test]

@@ -412,8 +412,7 @@ impl LinkCore {
                         }
                     }
                     if !reaction.discard {
-                        if let (Some(r), Message::RigSample(s)) = (&self.recorder, frame.message)
-                        {
+                        if let (Some(r), Message::RigSample(s)) = (&self.recorder, frame.message) {
                             r.record(Event::Sample {
                                 host_us: now_us,
                                 device_us: frame.header.time_us,
@@ -510,7 +509,10 @@ where
     H: FnMut(FrameContext) -> Option<Message>,
 {
     let probe = std::sync::Arc::new(LinkProbe::default());
-    run_link_probed(open, config, backoff, on_frame, shutdown, recorder, probe, None).await
+    run_link_probed(
+        open, config, backoff, on_frame, shutdown, recorder, probe, None,
+    )
+    .await
 }
 
 /// Where a device node may appear: the backoff is cut short when it does.
@@ -683,14 +685,16 @@ where
                 r = t.read(&mut buf) => Turn::Read(r),
                 _ = tokio::time::sleep(Duration::from_millis(5)) => Turn::Tick,
             };
-            if matches!(turn, Turn::Tick) && core.supervisor.stale_due(now_us()) && t.pending() > 0 {
+            if matches!(turn, Turn::Tick) && core.supervisor.stale_due(now_us()) && t.pending() > 0
+            {
                 // the device spoke; this task was late. Read it (a bounded number of times:
                 // bytes that never make a valid frame do not keep a link up)
                 let since = *deferred_since.get_or_insert(now_us());
-                if now_us().saturating_sub(since) < core.supervisor.config.stale_after_us {
-                    if let Ok(r) = tokio::time::timeout(Duration::from_millis(1), t.read(&mut buf)).await {
-                        turn = Turn::Read(r);
-                    }
+                if now_us().saturating_sub(since) < core.supervisor.config.stale_after_us
+                    && let Ok(r) =
+                        tokio::time::timeout(Duration::from_millis(1), t.read(&mut buf)).await
+                {
+                    turn = Turn::Read(r);
                 }
             }
             match turn {
@@ -705,7 +709,9 @@ where
                     };
                     deferred_since = None;
                     queue.clear();
-                    core.on_bytes(now_us(), &buf[..n], &mut on_frame, &now_us, |w| queue.push(w));
+                    core.on_bytes(now_us(), &buf[..n], &mut on_frame, &now_us, |w| {
+                        queue.push(w)
+                    });
                     // a TimePing every second while the rig streams, too (the tick branch
                     // runs only when nothing arrived for 5 ms)
                     core.housekeeping(now_us(), |w| queue.push(w));
@@ -802,7 +808,9 @@ mod tests {
         dec.set_auth(Some(dev.clone()));
         let mut out = Vec::new();
         for w in &sent {
-            dec.push_slice(w, |r| out.push(r.expect("every host frame verifies").message));
+            dec.push_slice(w, |r| {
+                out.push(r.expect("every host frame verifies").message)
+            });
         }
         *dev = dec.auth().cloned().unwrap();
         out
@@ -820,17 +828,32 @@ mod tests {
         let mut core = keyed_core();
         let mut dev = device();
         dev.set_hello_nonce(11);
-        let s1 = session_of(&feed(&mut core, 10, &signed(&dev, 0, 1, &hello(11)), &mut dev));
+        let s1 = session_of(&feed(
+            &mut core,
+            10,
+            &signed(&dev, 0, 1, &hello(11)),
+            &mut dev,
+        ));
         assert_ne!(s1, 0);
         assert_eq!(core.session_nonce(), Some(s1));
         // the same Hello again (its HelloAck lost): the same session
-        let again = session_of(&feed(&mut core, 20, &signed(&dev, 1, 2, &hello(11)), &mut dev));
+        let again = session_of(&feed(
+            &mut core,
+            20,
+            &signed(&dev, 1, 2, &hello(11)),
+            &mut dev,
+        ));
         assert_eq!(again, s1);
         dev.start_session(s1);
         // two samples in one read, answered within the same microsecond: both answers verify
         // (the second's time is moved on by 1 µs, or the device would take it for a replay)
         let mut two = signed(&dev, 2, 1000, &Message::RigSample(RigSample::default()));
-        two.extend(signed(&dev, 3, 2000, &Message::RigSample(RigSample::default())));
+        two.extend(signed(
+            &dev,
+            3,
+            2000,
+            &Message::RigSample(RigSample::default()),
+        ));
         let r = feed(&mut core, 3000, &two, &mut dev);
         assert!(
             matches!(r[..], [Message::Contact(a), Message::Contact(b)] if a.answers_seq == 2 && b.answers_seq == 3),
@@ -838,13 +861,27 @@ mod tests {
         );
         // a replayed Hello of this session keeps the session and its replay guard: the
         // samples recorded after it stay refused
-        let again = session_of(&feed(&mut core, 3500, &signed(&dev, 1, 2, &hello(11)), &mut dev));
+        let again = session_of(&feed(
+            &mut core,
+            3500,
+            &signed(&dev, 1, 2, &hello(11)),
+            &mut dev,
+        ));
         assert_eq!(again, s1);
-        assert_eq!(feed(&mut core, 3600, &two, &mut dev), [], "replayed samples: no Contact");
+        assert_eq!(
+            feed(&mut core, 3600, &two, &mut dev),
+            [],
+            "replayed samples: no Contact"
+        );
         assert_eq!(core.supervisor.counters.auth_failures, 2);
         // a new hello_nonce: a new session; a sample of the old one is refused
         dev.set_hello_nonce(12);
-        let s2 = session_of(&feed(&mut core, 4000, &signed(&dev, 0, 3, &hello(12)), &mut dev));
+        let s2 = session_of(&feed(
+            &mut core,
+            4000,
+            &signed(&dev, 0, 3, &hello(12)),
+            &mut dev,
+        ));
         assert_ne!(s2, s1);
         let old = signed(&dev, 1, 5000, &Message::RigSample(RigSample::default()));
         assert_eq!(feed(&mut core, 5000, &old, &mut dev), []);
@@ -859,7 +896,12 @@ mod tests {
             [Message::HelloRequest],
             "no session: the device is asked for its Hello, and no Contact"
         );
-        let s3 = session_of(&feed(&mut core, 7000, &signed(&dev, 0, 4, &hello(12)), &mut dev));
+        let s3 = session_of(&feed(
+            &mut core,
+            7000,
+            &signed(&dev, 0, 4, &hello(12)),
+            &mut dev,
+        ));
         assert!(s3 != s2 && s3 != 0);
         assert_eq!(core.supervisor.counters.samples, 2);
         assert_eq!(core.supervisor.counters.auth_failures, 4);
@@ -869,9 +911,15 @@ mod tests {
     fn a_core_without_a_key_refuses_signed_frames_as_unexpected() {
         let mut core = LinkCore::new(LinkConfig::default(), None);
         let mut dev = device();
-        assert_eq!(feed(&mut core, 10, &signed(&dev, 0, 1, &hello(5)), &mut dev), []);
+        assert_eq!(
+            feed(&mut core, 10, &signed(&dev, 0, 1, &hello(5)), &mut dev),
+            []
+        );
         let c = core.supervisor.counters;
         assert_eq!((c.auth_failures, c.auth_unexpected, c.frames), (1, 1, 0));
-        assert_eq!(core.supervisor.device, None, "a signed Hello does not connect it");
+        assert_eq!(
+            core.supervisor.device, None,
+            "a signed Hello does not connect it"
+        );
     }
 }

@@ -381,12 +381,27 @@ mod tests {
         // (name, contents, age, removed?)
         let cases: [(String, &[u8], Duration, bool); 10] = [
             (format!(".c.ebscene.tmp-{dead}-aB3xY9"), b"", fresh, true),
-            (format!(".c.ebscene.tmp-{me}-aB3xY9"), b"EBSCENE\0..", fresh, false),
-            (format!(".c.ebscene.tmp-{me}-Qw2e4R"), b"EBSCENE\0..", old, true),
+            (
+                format!(".c.ebscene.tmp-{me}-aB3xY9"),
+                b"EBSCENE\0..",
+                fresh,
+                false,
+            ),
+            (
+                format!(".c.ebscene.tmp-{me}-Qw2e4R"),
+                b"EBSCENE\0..",
+                old,
+                true,
+            ),
             (format!(".other.ebscene.tmp-{dead}-aB3xY9"), b"", old, false),
             (format!(".c.ebscene.tmp-{dead}-aB3xY9.txt"), b"", old, false),
             (".tmpAb12Cd".into(), b"EBSCENE\0 an old build's", old, true),
-            (".tmpZz99Yy".into(), b"EBSCENE\0 being written", fresh, false),
+            (
+                ".tmpZz99Yy".into(),
+                b"EBSCENE\0 being written",
+                fresh,
+                false,
+            ),
             (".tmpQq11Ww".into(), b"another program's", old, false),
             (".tmpshort".into(), b"EBSCENE\0", old, false),
             ("notes.txt".into(), b"EBSCENE\0", old, false),
@@ -411,7 +426,11 @@ mod tests {
             .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
             .filter(|n| our_temporary(n, ".c.ebscene.tmp-").is_some())
             .collect();
-        assert_eq!(left, vec![format!(".c.ebscene.tmp-{me}-aB3xY9")], "the write's own temporary was renamed");
+        assert_eq!(
+            left,
+            vec![format!(".c.ebscene.tmp-{me}-aB3xY9")],
+            "the write's own temporary was renamed"
+        );
     }
 
     #[test]
@@ -421,7 +440,10 @@ mod tests {
         let prefix = temp_prefix(&cache).unwrap();
         assert_eq!(prefix, ".x.ebscene.tmp-");
         let me = std::process::id();
-        assert_eq!(our_temporary(&format!(".x.ebscene.tmp-{me}-a1B2c3"), &prefix), Some(me));
+        assert_eq!(
+            our_temporary(&format!(".x.ebscene.tmp-{me}-a1B2c3"), &prefix),
+            Some(me)
+        );
         assert_eq!(our_temporary(".x.ebscene.tmp--a1B2c3", &prefix), None);
         assert_eq!(our_temporary(".x.ebscene.tmp-12-a1B2c", &prefix), None);
         assert_eq!(our_temporary(".y.ebscene.tmp-12-a1B2c3", &prefix), None);
@@ -431,9 +453,18 @@ mod tests {
             .rand_bytes(6)
             .tempfile_in(dir.path())
             .unwrap();
-        let name = tmp.path().file_name().unwrap().to_str().unwrap().to_string();
+        let name = tmp
+            .path()
+            .file_name()
+            .unwrap()
+            .to_str()
+            .unwrap()
+            .to_string();
         assert_eq!(our_temporary(&name, &prefix), Some(me), "{name}");
-        assert!(remove_stale_temporaries(&cache).is_empty(), "a live write is left alone");
+        assert!(
+            remove_stale_temporaries(&cache).is_empty(),
+            "a live write is left alone"
+        );
         assert!(tmp.path().exists());
     }
 }

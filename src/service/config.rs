@@ -320,7 +320,8 @@ impl DaemonConfig {
         }
         if let Some(k) = &file.rig.udp_key_file {
             let path = resolve(base_dir, k);
-            let key = read_key_file("[rig] udp_key_file", &path).map_err(|e| invalid(e.to_string()))?;
+            let key =
+                read_key_file("[rig] udp_key_file", &path).map_err(|e| invalid(e.to_string()))?;
             file.rig.udp_key = Some(key);
         }
         let c = &file.contact;

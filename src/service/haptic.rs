@@ -237,7 +237,11 @@ mod tests {
             contact_flags::IN_CONTACT | contact_flags::FORCE_INHIBITED
         );
         assert!(c.depth_um > 0, "the contact is still reported");
-        for st in [status::EMERGENCY_STOP, status::MOTOR_FAULT, status::ENCODER_FAULT] {
+        for st in [
+            status::EMERGENCY_STOP,
+            status::MOTOR_FAULT,
+            status::ENCODER_FAULT,
+        ] {
             let (c, _) = h.sample(901, 900_000, &sample(700, st), true);
             assert_eq!(c.force_mn, 0);
             assert!(c.flags & contact_flags::FORCE_INHIBITED != 0);

@@ -58,11 +58,12 @@ pub enum ServiceError {
 pub fn init_logs(level: tracing::Level) -> Option<tracing_appender::non_blocking::WorkerGuard> {
     use tracing_subscriber::prelude::*;
     let filter = match std::env::var("RUST_LOG") {
-        Ok(v) if !v.trim().is_empty() => tracing_subscriber::EnvFilter::try_new(&v)
-            .unwrap_or_else(|e| {
+        Ok(v) if !v.trim().is_empty() => {
+            tracing_subscriber::EnvFilter::try_new(&v).unwrap_or_else(|e| {
                 eprintln!("RUST_LOG={v:?}: {e}; logging at {level}");
                 tracing_subscriber::EnvFilter::new(level.as_str())
-            }),
+            })
+        }
         _ => tracing_subscriber::EnvFilter::new(level.as_str()),
     };
     if std::env::var_os("JOURNAL_STREAM").is_some()
@@ -316,7 +317,10 @@ fn request_realtime(priority: u8) {
     // SAFETY: pthread_self() is the calling thread; param lives on this frame
     let r = unsafe { libc::pthread_setschedparam(libc::pthread_self(), libc::SCHED_FIFO, &param) };
     if r == 0 {
-        tracing::info!(priority, "rig thread runs at real-time priority (SCHED_FIFO {priority})");
+        tracing::info!(
+            priority,
+            "rig thread runs at real-time priority (SCHED_FIFO {priority})"
+        );
     } else {
         let e = std::io::Error::from_raw_os_error(r);
         tracing::warn!(
@@ -344,7 +348,10 @@ where
             .map_err(|e| ServiceError::Other(format!("[rig] {k} = {v:?}: {e} (want ip:port)")))
     };
     let udp = match rig.transport {
-        TransportKind::Udp => Some((addr("udp_bind", &rig.udp_bind)?, addr("udp_peer", &rig.udp_peer)?)),
+        TransportKind::Udp => Some((
+            addr("udp_bind", &rig.udp_bind)?,
+            addr("udp_peer", &rig.udp_peer)?,
+        )),
         _ => None,
     };
     // [rig] udp_key_file signs the UDP link (SPEC.md §9); the other transports keep the
@@ -389,7 +396,10 @@ where
                 }
                 TransportKind::Hid => {
                     let (vid, pid) = (rig.hid_vendor, rig.hid_product);
-                    run!(move || async move { crate::rig::hid::HidTransport::open(vid, pid) }, None)
+                    run!(
+                        move || async move { crate::rig::hid::HidTransport::open(vid, pid) },
+                        None
+                    )
                 }
                 TransportKind::Can => {
                     let iface = rig.can.clone();
@@ -579,7 +589,12 @@ pub fn run(cfg: &DaemonConfig, opts: &RunOptions) -> Result<RunReport, ServiceEr
     let scene_hash = format!("{:016x}", baked.meta.input_hash);
     drop(baked);
     let recorder = start_recorder(cfg, &calibration, scene_hash)?;
-    let rig = start_rig(cfg, opts, haptic, recorder.as_ref().map(|(r, _)| r.handle.clone()))?;
+    let rig = start_rig(
+        cfg,
+        opts,
+        haptic,
+        recorder.as_ref().map(|(r, _)| r.handle.clone()),
+    )?;
     let frame = start_frame_thread(cfg, opts, frames, scope, rig.pose_rx.clone(), &notifier)?;
     notifier.ready(&format!("{how}; rig link starting"));
     let rt = tokio::runtime::Builder::new_current_thread()
@@ -1106,8 +1121,15 @@ pub fn check_config(path: &std::path::Path) -> CheckReport {
             }
         }
         TransportKind::Udp => {
-            let signed = if rig.udp_key.is_some() { ", signed (SPEC.md §9)" } else { "" };
-            r.ok.push(format!("rig: udp {} ↔ {}{signed}", rig.udp_bind, rig.udp_peer));
+            let signed = if rig.udp_key.is_some() {
+                ", signed (SPEC.md §9)"
+            } else {
+                ""
+            };
+            r.ok.push(format!(
+                "rig: udp {} ↔ {}{signed}",
+                rig.udp_bind, rig.udp_peer
+            ));
             let open = rig
                 .udp_bind
                 .parse::<std::net::SocketAddr>()
@@ -1185,10 +1207,7 @@ fn record_dir_problem(d: &std::path::Path) -> Option<Result<String, String>> {
                 d.display()
             )))
         }
-        Err(e) => Some(Err(format!(
-            "[service] record_dir = {}: {e}",
-            d.display()
-        ))),
+        Err(e) => Some(Err(format!("[service] record_dir = {}: {e}", d.display()))),
     }
 }
 

@@ -73,12 +73,7 @@ pub fn contact_digest(contacts: &[Contact]) -> u32 {
 }
 
 /// Replay `chunks` (host µs, bytes) through a fresh link core and `on_frame`.
-pub fn replay<I, H>(
-    chunks: I,
-    link: LinkConfig,
-    on_frame: &mut H,
-    realtime: bool,
-) -> ReplayReport
+pub fn replay<I, H>(chunks: I, link: LinkConfig, on_frame: &mut H, realtime: bool) -> ReplayReport
 where
     I: IntoIterator,
     I::Item: Piece,

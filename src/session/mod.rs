@@ -125,7 +125,10 @@ impl RecorderHandle {
     }
     /// Why the recording stopped (the file and the error), once a write has failed.
     pub fn failed(&self) -> Option<String> {
-        self.shared.failure.get().map(|e| format!("{}: {e}", self.file))
+        self.shared
+            .failure
+            .get()
+            .map(|e| format!("{}: {e}", self.file))
     }
     /// The recording's state now: what the daemon shows in its metrics and STATUS=.
     pub fn status(&self) -> RecordingReport {

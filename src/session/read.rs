@@ -434,9 +434,7 @@ impl<'a> Walker<'a> {
                         return Some((q, Some(c)));
                     }
                 }
-                OP_DATA_END
-                    if u64_at(b, q + 1) == Some(4) && self.plausible_at(q + PREFIX + 4) =>
-                {
+                OP_DATA_END if u64_at(b, q + 1) == Some(4) && self.plausible_at(q + PREFIX + 4) => {
                     return Some((q, None));
                 }
                 OP_METADATA => {
@@ -654,7 +652,10 @@ impl<'a> Walker<'a> {
                                 pending_chunk = c;
                             }
                             None => {
-                                self.damage(pos..b.len(), format!("{what}; no intact chunk follows"));
+                                self.damage(
+                                    pos..b.len(),
+                                    format!("{what}; no intact chunk follows"),
+                                );
                                 return;
                             }
                         }
@@ -792,7 +793,11 @@ impl<'a> Walker<'a> {
         while let Some(ev) = reader.next_event() {
             match ev {
                 Ok(mcap::sans_io::LinearReadEvent::ReadRequest(need)) => {
-                    let src = if feed[0].is_empty() { &mut feed[1] } else { &mut feed[0] };
+                    let src = if feed[0].is_empty() {
+                        &mut feed[1]
+                    } else {
+                        &mut feed[0]
+                    };
                     let n = need.min(src.len());
                     reader.insert(n).copy_from_slice(&src[..n]);
                     reader.notify_read(n);
@@ -984,10 +989,12 @@ fn exact(op: u8, body: &[u8]) -> bool {
             c.take(n)
         })()
         .is_some(),
-        OP_CHANNEL => parse_channel(body).is_some_and(|_| {
-            // parse_channel reads to the end of the map; the map is the last field
-            true
-        }) && channel_len(body) == Some(body.len()),
+        OP_CHANNEL => {
+            parse_channel(body).is_some_and(|_| {
+                // parse_channel reads to the end of the map; the map is the last field
+                true
+            }) && channel_len(body) == Some(body.len())
+        }
         OP_MESSAGE_INDEX => (|| {
             c.u16()?;
             let n = c.u32()? as usize;

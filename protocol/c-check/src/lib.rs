@@ -176,7 +176,13 @@ unsafe extern "C" {
     ) -> c_int;
     pub fn ebp_known_id(id: u8) -> c_int;
     pub fn ebp_sha256(data: *const u8, len: usize, out: *mut u8);
-    pub fn ebp_hmac_sha256(key: *const u8, key_len: usize, data: *const u8, len: usize, out: *mut u8);
+    pub fn ebp_hmac_sha256(
+        key: *const u8,
+        key_len: usize,
+        data: *const u8,
+        len: usize,
+        out: *mut u8,
+    );
     pub fn ebp_tag(key: *const u8, nonce: u64, covered: *const u8, len: usize, out: *mut u8);
     pub fn ebp_auth_init(a: *mut Auth, key: *const u8, side: c_int);
     pub fn ebp_auth_start_session(a: *mut Auth, session_nonce: u64);
@@ -262,7 +268,10 @@ pub fn c_decode_all_with(auth: Option<&mut Auth>, bytes: &[u8]) -> Vec<CResult> 
         let (mut st, mut h, mut p) = (0, Header::default(), std::ptr::null());
         if unsafe { ebp_decoder_push(&mut *d, b, &mut st, &mut h, &mut p) } == 1 {
             out.push(if st == OK {
-                CResult::Ok(h, unsafe { std::slice::from_raw_parts(p, h.len as usize) }.to_vec())
+                CResult::Ok(
+                    h,
+                    unsafe { std::slice::from_raw_parts(p, h.len as usize) }.to_vec(),
+                )
             } else {
                 CResult::Err(st)
             });
@@ -276,7 +285,10 @@ pub fn c_decode_body(body: &[u8]) -> CResult {
     let (mut h, mut p) = (Header::default(), std::ptr::null());
     let st = unsafe { ebp_decode_body(body.as_ptr(), body.len(), &mut h, &mut p) };
     if st == OK {
-        CResult::Ok(h, unsafe { std::slice::from_raw_parts(p, h.len as usize) }.to_vec())
+        CResult::Ok(
+            h,
+            unsafe { std::slice::from_raw_parts(p, h.len as usize) }.to_vec(),
+        )
     } else {
         CResult::Err(st)
     }
@@ -331,7 +343,8 @@ pub fn c_cobs_encode(raw: &[u8]) -> Vec<u8> {
 pub fn c_cobs_decode(enc: &[u8]) -> Option<Vec<u8>> {
     let mut out = vec![0u8; enc.len()];
     let mut n = 0;
-    let r = unsafe { ebp_cobs_decode(enc.as_ptr(), enc.len(), out.as_mut_ptr(), out.len(), &mut n) };
+    let r =
+        unsafe { ebp_cobs_decode(enc.as_ptr(), enc.len(), out.as_mut_ptr(), out.len(), &mut n) };
     (r == 0).then(|| {
         out.truncate(n);
         out

@@ -18,7 +18,10 @@ fn root() -> Value {
 }
 
 fn section(name: &str) -> Vec<Value> {
-    root()[name].as_array().unwrap_or_else(|| panic!("no section {name}")).clone()
+    root()[name]
+        .as_array()
+        .unwrap_or_else(|| panic!("no section {name}"))
+        .clone()
 }
 
 /// The same JSON shape as protocol/tests/vectors.rs, from what C decoded.
@@ -42,14 +45,29 @@ fn c_frame_json(h: &Header, p: &[u8]) -> Option<Value> {
 fn frame_json(f: &ebp::Frame) -> Value {
     use serde_json::json;
     let (kind, fields) = match f.message {
-        ebp::Message::Hello(m) => ("Hello", json!({"device_id": m.device_id, "firmware_version": m.firmware_version, "capabilities": m.capabilities, "max_rate_hz": m.max_rate_hz, "hello_nonce": m.hello_nonce})),
-        ebp::Message::HelloAck(m) => ("HelloAck", json!({"host_version": m.host_version, "accepted_capabilities": m.accepted_capabilities, "sample_rate_hz": m.sample_rate_hz, "stale_after_ms": m.stale_after_ms, "session_nonce": m.session_nonce})),
+        ebp::Message::Hello(m) => (
+            "Hello",
+            json!({"device_id": m.device_id, "firmware_version": m.firmware_version, "capabilities": m.capabilities, "max_rate_hz": m.max_rate_hz, "hello_nonce": m.hello_nonce}),
+        ),
+        ebp::Message::HelloAck(m) => (
+            "HelloAck",
+            json!({"host_version": m.host_version, "accepted_capabilities": m.accepted_capabilities, "sample_rate_hz": m.sample_rate_hz, "stale_after_ms": m.stale_after_ms, "session_nonce": m.session_nonce}),
+        ),
         ebp::Message::HelloRequest => ("HelloRequest", json!({})),
-        ebp::Message::RigSample(m) => ("RigSample", json!({"insertion_counts": m.insertion_counts, "roll_counts": m.roll_counts, "knob_ud_counts": m.knob_ud_counts, "knob_lr_counts": m.knob_lr_counts, "buttons": m.buttons, "status": m.status})),
-        ebp::Message::Contact(m) => ("Contact", json!({"answers_seq": m.answers_seq, "flags": m.flags, "depth_um": m.depth_um, "normal_q15": m.normal_q15, "force_mn": m.force_mn})),
+        ebp::Message::RigSample(m) => (
+            "RigSample",
+            json!({"insertion_counts": m.insertion_counts, "roll_counts": m.roll_counts, "knob_ud_counts": m.knob_ud_counts, "knob_lr_counts": m.knob_lr_counts, "buttons": m.buttons, "status": m.status}),
+        ),
+        ebp::Message::Contact(m) => (
+            "Contact",
+            json!({"answers_seq": m.answers_seq, "flags": m.flags, "depth_um": m.depth_um, "normal_q15": m.normal_q15, "force_mn": m.force_mn}),
+        ),
         ebp::Message::Heartbeat(m) => ("Heartbeat", json!({"uptime_ms": m.uptime_ms})),
         ebp::Message::TimePing(m) => ("TimePing", json!({"host_t0_us": m.host_t0_us})),
-        ebp::Message::TimePong(m) => ("TimePong", json!({"host_t0_us": m.host_t0_us, "device_rx_us": m.device_rx_us, "device_tx_us": m.device_tx_us})),
+        ebp::Message::TimePong(m) => (
+            "TimePong",
+            json!({"host_t0_us": m.host_t0_us, "device_rx_us": m.device_rx_us, "device_tx_us": m.device_tx_us}),
+        ),
         ebp::Message::Error(m) => ("Error", json!({"code": m.code, "text": m.text()})),
     };
     let mut v = json!({"type": kind, "seq": f.header.seq, "time_us": f.header.time_us, "minor": f.header.minor, "flags": f.header.flags});
@@ -66,7 +84,9 @@ fn c_agrees(g: &CResult, w: &Value) -> bool {
         // the C decoder leaves message ids and payload contents to the application: it must
         // pass such frames up, and the application's check must refuse them
         (CResult::Ok(h, _), Some("unknown")) => {
-            (unsafe { ebp_known_id(h.id) }) == 0 && w["id"] == h.id as u64 && w["seq"] == h.seq as u64
+            (unsafe { ebp_known_id(h.id) }) == 0
+                && w["id"] == h.id as u64
+                && w["seq"] == h.seq as u64
         }
         (CResult::Ok(h, p), Some("bad_payload")) => c_unpack(h.id, p).is_none(),
         (CResult::Err(e), Some(kind)) => matches!(
@@ -102,15 +122,37 @@ fn c_sha256_and_hmac_check_values() {
     unsafe { ebp_sha256(b"abc".as_ptr(), 3, out.as_mut_ptr()) };
     assert_eq!(to_hex(&out), a["sha256_abc"].as_str().unwrap());
     unsafe { ebp_sha256(std::ptr::null(), 0, out.as_mut_ptr()) };
-    assert_eq!(to_hex(&out), "e3b0c44298fc1c149afbf4c8996fb92427ae41e4649b934ca495991b7852b855");
+    assert_eq!(
+        to_hex(&out),
+        "e3b0c44298fc1c149afbf4c8996fb92427ae41e4649b934ca495991b7852b855"
+    );
     let data = b"what do ya want for nothing?";
-    unsafe { ebp_hmac_sha256(b"Jefe".as_ptr(), 4, data.as_ptr(), data.len(), out.as_mut_ptr()) };
+    unsafe {
+        ebp_hmac_sha256(
+            b"Jefe".as_ptr(),
+            4,
+            data.as_ptr(),
+            data.len(),
+            out.as_mut_ptr(),
+        )
+    };
     assert_eq!(to_hex(&out), a["hmac_rfc4231_2"].as_str().unwrap());
     // RFC 4231 case 6: a key longer than the block (131 bytes of 0xaa) is hashed first
     let key = [0xaau8; 131];
     let data = b"Test Using Larger Than Block-Size Key - Hash Key First";
-    unsafe { ebp_hmac_sha256(key.as_ptr(), key.len(), data.as_ptr(), data.len(), out.as_mut_ptr()) };
-    assert_eq!(to_hex(&out), "60e431591ee0b67f0d8a26aacbf5b77f8e0bc6213728c5140546040f0ee37f54");
+    unsafe {
+        ebp_hmac_sha256(
+            key.as_ptr(),
+            key.len(),
+            data.as_ptr(),
+            data.len(),
+            out.as_mut_ptr(),
+        )
+    };
+    assert_eq!(
+        to_hex(&out),
+        "60e431591ee0b67f0d8a26aacbf5b77f8e0bc6213728c5140546040f0ee37f54"
+    );
 }
 
 #[test]
@@ -128,7 +170,10 @@ fn c_sha256_agrees_with_rust_on_every_length_across_blocks() {
 fn c_auth_layout_matches() {
     let key: [u8; 32] = std::array::from_fn(|i| i as u8 + 1);
     let a = Auth::new(&key, SIDE_DEVICE, Some(0x0102_0304_0506_0708), 9);
-    assert_eq!((a.key, a.side, a.has_session, a.session_nonce, a.has_last), (key, SIDE_DEVICE, 1, 0x0102_0304_0506_0708, 0));
+    assert_eq!(
+        (a.key, a.side, a.has_session, a.session_nonce, a.has_last),
+        (key, SIDE_DEVICE, 1, 0x0102_0304_0506_0708, 0)
+    );
     let mut n = 0u64;
     assert_eq!(unsafe { ebp_nonce_for(&a, ebp::ID_HELLO_ACK, &mut n) }, 1);
     assert_eq!(n, 9, "C reads hello_nonce where Rust wrote it");
@@ -142,11 +187,22 @@ fn c_auth_layout_matches() {
 fn c_auth_tag_check_value() {
     let a = &root()["auth"];
     let key: [u8; 32] = hex(a["key"].as_str().unwrap()).try_into().unwrap();
-    let v = section("vectors").into_iter().find(|v| v["name"] == "signed_rig_sample").unwrap();
+    let v = section("vectors")
+        .into_iter()
+        .find(|v| v["name"] == "signed_rig_sample")
+        .unwrap();
     let wire = hex(v["hex"].as_str().unwrap());
     let body = c_cobs_decode(&wire[..wire.len() - 1]).unwrap();
     let mut t = [0u8; 16];
-    unsafe { ebp_tag(key.as_ptr(), a["session_nonce"].as_u64().unwrap(), body.as_ptr(), body.len() - 16, t.as_mut_ptr()) };
+    unsafe {
+        ebp_tag(
+            key.as_ptr(),
+            a["session_nonce"].as_u64().unwrap(),
+            body.as_ptr(),
+            body.len() - 16,
+            t.as_mut_ptr(),
+        )
+    };
     assert_eq!(to_hex(&t), a["signed_rig_sample_tag"].as_str().unwrap());
 }
 
@@ -154,8 +210,17 @@ fn c_auth_tag_check_value() {
 fn receiver(case: &Value) -> Option<Auth> {
     let r = case.get("receiver")?;
     let key: [u8; 32] = hex(r["key"].as_str().unwrap()).try_into().unwrap();
-    let side = if r["side"] == "host" { SIDE_HOST } else { SIDE_DEVICE };
-    Some(Auth::new(&key, side, r["session_nonce"].as_u64(), r["hello_nonce"].as_u64().unwrap()))
+    let side = if r["side"] == "host" {
+        SIDE_HOST
+    } else {
+        SIDE_DEVICE
+    };
+    Some(Auth::new(
+        &key,
+        side,
+        r["session_nonce"].as_u64(),
+        r["hello_nonce"].as_u64().unwrap(),
+    ))
 }
 
 #[test]
@@ -182,7 +247,9 @@ fn c_encoder_reproduces_the_valid_vectors() {
         let bytes = hex(case["hex"].as_str().unwrap());
         let mut auth = receiver(&case);
         let got = c_decode_all_with(auth.as_mut(), &bytes);
-        let [CResult::Ok(h, p)] = &got[..] else { continue };
+        let [CResult::Ok(h, p)] = &got[..] else {
+            continue;
+        };
         if h.minor != ebp::PROTOCOL_MINOR || c_unpack(h.id, p).is_none() {
             continue;
         }
@@ -198,7 +265,11 @@ fn c_encoder_reproduces_the_valid_vectors() {
             // the sender: the other side, same key and nonces
             Some(a) => {
                 let mut tx = *a;
-                tx.side = if a.side == SIDE_HOST { SIDE_DEVICE } else { SIDE_HOST };
+                tx.side = if a.side == SIDE_HOST {
+                    SIDE_DEVICE
+                } else {
+                    SIDE_HOST
+                };
                 signed += 1;
                 c_encode_signed(&tx, h.id, h.seq, h.time_us, &packed)
             }
@@ -215,7 +286,11 @@ fn c_decode_body_agrees_with_the_bodies() {
     for case in section("bodies") {
         let name = case["name"].as_str().unwrap();
         let g = c_decode_body(&hex(case["hex"].as_str().unwrap()));
-        assert!(c_agrees(&g, &case["result"]), "{name}: C gave {g:?}, the vector says {}", case["result"]);
+        assert!(
+            c_agrees(&g, &case["result"]),
+            "{name}: C gave {g:?}, the vector says {}",
+            case["result"]
+        );
     }
 }
 
@@ -226,9 +301,17 @@ fn c_cobs_is_cheshire_and_baker() {
         let raw = hex(case["raw"].as_str().unwrap());
         let enc = hex(case["encoded"].as_str().unwrap());
         assert_eq!(c_cobs_encode(&raw), enc, "{name}: C encoding");
-        assert_eq!(c_cobs_decode(&enc).as_deref(), Some(&raw[..]), "{name}: C decoding");
+        assert_eq!(
+            c_cobs_decode(&enc).as_deref(),
+            Some(&raw[..]),
+            "{name}: C decoding"
+        );
         for a in case["also_decodes"].as_array().unwrap() {
-            assert_eq!(c_cobs_decode(&hex(a.as_str().unwrap())).as_deref(), Some(&raw[..]), "{name}: C decoding {a}");
+            assert_eq!(
+                c_cobs_decode(&hex(a.as_str().unwrap())).as_deref(),
+                Some(&raw[..]),
+                "{name}: C decoding {a}"
+            );
         }
     }
 }
@@ -238,7 +321,11 @@ fn c_sequence_rule() {
     for case in section("sequence") {
         let mut missing = 0u16;
         let step = unsafe {
-            ebp_sequence_step(case["prev"].as_u64().unwrap() as u16, case["seq"].as_u64().unwrap() as u16, &mut missing)
+            ebp_sequence_step(
+                case["prev"].as_u64().unwrap() as u16,
+                case["seq"].as_u64().unwrap() as u16,
+                &mut missing,
+            )
         };
         let kind = match step {
             SEQ_IN_ORDER => "in_order",
@@ -247,7 +334,14 @@ fn c_sequence_rule() {
             SEQ_OLDER => "older",
             _ => "?",
         };
-        assert_eq!((kind, missing as u64), (case["kind"].as_str().unwrap(), case["missing"].as_u64().unwrap()), "{case}");
+        assert_eq!(
+            (kind, missing as u64),
+            (
+                case["kind"].as_str().unwrap(),
+                case["missing"].as_u64().unwrap()
+            ),
+            "{case}"
+        );
     }
 }
 
@@ -255,30 +349,104 @@ fn c_sequence_rule() {
 fn c_time_sync() {
     for case in section("time_sync") {
         let name = case["name"].as_str().unwrap();
-        let [CResult::Ok(hp, ping)] = &c_decode_all(&hex(case["ping_hex"].as_str().unwrap()))[..] else { panic!("{name}: ping") };
-        let [CResult::Ok(hq, pong)] = &c_decode_all(&hex(case["pong_hex"].as_str().unwrap()))[..] else { panic!("{name}: pong") };
+        let [CResult::Ok(hp, ping)] = &c_decode_all(&hex(case["ping_hex"].as_str().unwrap()))[..]
+        else {
+            panic!("{name}: ping")
+        };
+        let [CResult::Ok(hq, pong)] = &c_decode_all(&hex(case["pong_hex"].as_str().unwrap()))[..]
+        else {
+            panic!("{name}: pong")
+        };
         assert_eq!((hp.id, hq.id), (ebp::ID_TIME_PING, ebp::ID_TIME_PONG));
         let t0 = unsafe { ebp_unpack_time_ping(ping.as_ptr(), ping.len() as u16) };
         let mut m = TimePong::default();
         unsafe { ebp_unpack_time_pong(pong.as_ptr(), pong.len() as u16, &mut m) };
         assert_eq!(m.host_t0_us, t0);
         let (mut off, mut rtt) = (0i64, 0i64);
-        unsafe { ebp_time_offset(m.host_t0_us, m.device_rx_us, m.device_tx_us, case["host_t3_us"].as_u64().unwrap(), &mut off, &mut rtt) };
-        assert_eq!((off, rtt), (case["offset_us"].as_i64().unwrap(), case["round_trip_us"].as_i64().unwrap()), "{name}");
+        unsafe {
+            ebp_time_offset(
+                m.host_t0_us,
+                m.device_rx_us,
+                m.device_tx_us,
+                case["host_t3_us"].as_u64().unwrap(),
+                &mut off,
+                &mut rtt,
+            )
+        };
+        assert_eq!(
+            (off, rtt),
+            (
+                case["offset_us"].as_i64().unwrap(),
+                case["round_trip_us"].as_i64().unwrap()
+            ),
+            "{name}"
+        );
     }
 }
 
 fn message() -> impl Strategy<Value = ebp::Message> {
     use ebp::Message as M;
     prop_oneof![
-        (any::<u32>(), any::<u32>(), any::<u32>(), any::<u16>(), any::<u64>()).prop_map(|(a, b, c, d, n)| M::Hello(ebp::Hello { device_id: a, firmware_version: b, capabilities: c, max_rate_hz: d, hello_nonce: n })),
-        (any::<u32>(), any::<u32>(), any::<u16>(), any::<u16>(), any::<u64>()).prop_map(|(a, b, c, d, n)| M::HelloAck(ebp::HelloAck { host_version: a, accepted_capabilities: b, sample_rate_hz: c, stale_after_ms: d, session_nonce: n })),
+        (
+            any::<u32>(),
+            any::<u32>(),
+            any::<u32>(),
+            any::<u16>(),
+            any::<u64>()
+        )
+            .prop_map(|(a, b, c, d, n)| M::Hello(ebp::Hello {
+                device_id: a,
+                firmware_version: b,
+                capabilities: c,
+                max_rate_hz: d,
+                hello_nonce: n
+            })),
+        (
+            any::<u32>(),
+            any::<u32>(),
+            any::<u16>(),
+            any::<u16>(),
+            any::<u64>()
+        )
+            .prop_map(|(a, b, c, d, n)| M::HelloAck(ebp::HelloAck {
+                host_version: a,
+                accepted_capabilities: b,
+                sample_rate_hz: c,
+                stale_after_ms: d,
+                session_nonce: n
+            })),
         Just(M::HelloRequest),
-        (any::<[i32; 4]>(), any::<u16>(), any::<u16>()).prop_map(|(c, b, s)| M::RigSample(ebp::RigSample { insertion_counts: c[0], roll_counts: c[1], knob_ud_counts: c[2], knob_lr_counts: c[3], buttons: b, status: s })),
-        (any::<u16>(), any::<u8>(), any::<i32>(), any::<[i16; 3]>(), any::<u32>()).prop_map(|(a, f, d, n, m)| M::Contact(ebp::Contact { answers_seq: a, flags: f, depth_um: d, normal_q15: n, force_mn: m })),
+        (any::<[i32; 4]>(), any::<u16>(), any::<u16>()).prop_map(|(c, b, s)| M::RigSample(
+            ebp::RigSample {
+                insertion_counts: c[0],
+                roll_counts: c[1],
+                knob_ud_counts: c[2],
+                knob_lr_counts: c[3],
+                buttons: b,
+                status: s
+            }
+        )),
+        (
+            any::<u16>(),
+            any::<u8>(),
+            any::<i32>(),
+            any::<[i16; 3]>(),
+            any::<u32>()
+        )
+            .prop_map(|(a, f, d, n, m)| M::Contact(ebp::Contact {
+                answers_seq: a,
+                flags: f,
+                depth_um: d,
+                normal_q15: n,
+                force_mn: m
+            })),
         any::<u32>().prop_map(|u| M::Heartbeat(ebp::Heartbeat { uptime_ms: u })),
         any::<u64>().prop_map(|t| M::TimePing(ebp::TimePing { host_t0_us: t })),
-        any::<[u64; 3]>().prop_map(|t| M::TimePong(ebp::TimePong { host_t0_us: t[0], device_rx_us: t[1], device_tx_us: t[2] })),
+        any::<[u64; 3]>().prop_map(|t| M::TimePong(ebp::TimePong {
+            host_t0_us: t[0],
+            device_rx_us: t[1],
+            device_tx_us: t[2]
+        })),
         (any::<u16>(), "[a-z0-9 ]{0,80}").prop_map(|(c, t)| M::Error(ebp::ErrorMsg::new(c, &t))),
     ]
 }

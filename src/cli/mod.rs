@@ -1,0 +1,105 @@
+//! The subcommands of the `endobridge` binary, one module each; `main.rs` parses the command
+//! line and dispatches here. What is shared between them (the bake's progress bars, the
+//! summary of a bake) lives in this file.
+
+mod bake;
+mod daemon;
+mod demo;
+mod render;
+mod replay;
+mod rig;
+
+pub(crate) use anyhow::{Context, Result, bail};
+pub(crate) use endobridge::config::Scene;
+pub(crate) use endobridge::preview::{self, Colouring};
+pub(crate) use endobridge::scene::{self, BakedScene, Progress, cache};
+pub(crate) use std::path::{Path, PathBuf};
+
+pub(crate) use bake::bake;
+pub(crate) use daemon::{check_config, run_daemon};
+pub(crate) use demo::demo;
+pub(crate) use render::render_one;
+pub(crate) use replay::replay;
+pub(crate) use rig::serve_rig;
+
+/// indicatif bar over the bake stages (hidden when stderr is not a terminal).
+pub(crate) struct Bars {
+    bar: indicatif::ProgressBar,
+}
+
+impl Bars {
+    fn new() -> Self {
+        let bar = indicatif::ProgressBar::new(scene::STAGES.len() as u64);
+        bar.set_style(
+            indicatif::ProgressStyle::with_template(
+                "{spinner} bake [{bar:30.cyan/blue}] {pos}/{len} {msg:12} {elapsed}",
+            )
+            .expect("valid template")
+            .progress_chars("=> "),
+        );
+        Self { bar }
+    }
+}
+
+impl Progress for Bars {
+    fn stage(&self, _i: usize, name: &'static str) {
+        self.bar.set_message(name);
+    }
+    fn done(&self, _i: usize, name: &'static str, ms: f64) {
+        self.bar.println(format!("  {name:<12} {ms:9.1} ms"));
+        self.bar.inc(1);
+    }
+}
+
+pub(crate) fn scene_for(input: &str, triangles: Option<usize>) -> Result<Scene> {
+    Ok(Scene::from_source(input, triangles, Path::new("."))?)
+}
+
+pub(crate) fn run_bake(scene: &Scene) -> Result<BakedScene> {
+    let bars = Bars::new();
+    let baked = scene::bake(scene, &bars);
+    bars.bar.finish_and_clear();
+    Ok(baked?)
+}
+
+pub(crate) fn write_json(path: &Path, value: &impl serde::Serialize) -> Result<()> {
+    let text = serde_json::to_string_pretty(value)?;
+    cache::write_atomic(path, text.as_bytes())?;
+    Ok(())
+}
+
+pub(crate) fn print_summary(b: &BakedScene) {
+    let s = &b.meta.stats;
+    println!("source            {}", s.source);
+    println!("triangles         {}", s.triangles);
+    println!(
+        "vertices          {} ({} duplicated at patch borders)",
+        s.vertices, s.duplicated_vertices
+    );
+    println!(
+        "patches           {} ({} single-triangle patches merged)",
+        s.patches, s.single_patches_merged
+    );
+    println!("border triangles  {}", s.border_triangles);
+    println!(
+        "edges             {} boundary, {} non-manifold; {} triangles flipped",
+        s.boundary_edges, s.nonmanifold_edges, s.flipped_triangles
+    );
+    println!(
+        "uv stretch        mean {:.3}, max {:.3}",
+        s.mean_uv_stretch, s.max_uv_stretch
+    );
+    println!(
+        "centre line       {} points, {:.1} mm, {:.1}% inside the lumen, wall/radius {:.2}",
+        s.centerline_points,
+        s.centerline_length_mm,
+        100.0 * s.centerline_inside_fraction,
+        s.centerline_wall_ratio_mean
+    );
+    if let Some(z) = s.zline_position_mm {
+        println!("z-line            at {z:.1} mm");
+    }
+    println!("mucous patches    {}", s.mucous_patches);
+    println!("non-finite values {}", s.nonfinite_values);
+    println!("bake time         {:.0} ms", s.total_ms);
+}

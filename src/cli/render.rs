@@ -1,0 +1,61 @@
+//! `endobridge render`: one frame of the scope camera at a pose, headless, to a PNG.
+
+use super::*;
+
+pub(crate) fn render_one(
+    scene: &str,
+    triangles: Option<usize>,
+    input: endobridge::rig::calibration::ScopeInput,
+    (width, height): (u32, u32),
+    (redout, layout): (&str, &str),
+    out: &Path,
+) -> Result<()> {
+    use endobridge::render::{RedoutSource, RenderOptions, Renderer, VertexLayout};
+    let redout: RedoutSource = serde_json::from_value(serde_json::Value::String(redout.into()))
+        .map_err(|_| anyhow::anyhow!("--redout {redout}: give whole-buffer, centre2x2 or cpu"))?;
+    let layout: VertexLayout = serde_json::from_value(serde_json::Value::String(layout.into()))
+        .map_err(|_| anyhow::anyhow!("--layout {layout}: give one-pass or two-pass"))?;
+    let baked = if scene.ends_with(".ebscene") {
+        cache::load(Path::new(scene), None)?
+    } else {
+        run_bake(&scene_for(scene, triangles)?)?
+    };
+    let cfg = endobridge::service::config::DaemonConfig::builtin();
+    let mut haptic = endobridge::service::haptic_path(
+        &cfg,
+        &baked,
+        endobridge::rig::calibration::Calibration::example(),
+    )?;
+    let pose = haptic.scope.pose(&input);
+    let contact = haptic.probe.contact(&pose);
+    let mut r = Renderer::new(
+        &baked,
+        RenderOptions {
+            width,
+            height,
+            redout,
+            layout,
+            ..Default::default()
+        },
+    )?;
+    let tube = haptic.scope.tube(&pose, 2.0);
+    let f = r.render_view(&pose.world_from_tip, Some(&tube), contact.in_contact)?;
+    f.image
+        .save(out)
+        .with_context(|| format!("{}: cannot write", out.display()))?;
+    println!(
+        "rendered {width}×{height} on {} in {:.1} ms{} ({} vertices, {:.2} MB of vertex buffers, {layout:?}); tip at {:.1} mm, {} ; wrote {}",
+        r.adapter,
+        f.ms,
+        if f.redout { " (red-out)" } else { "" },
+        r.vertex_count,
+        r.bytes.vertices as f64 / 1e6,
+        pose.insertion_mm,
+        match contact.tip_distance_mm {
+            Some(d) => format!("wall {d:.1} mm from the tip centre"),
+            None => "no wall within reach".into(),
+        },
+        out.display()
+    );
+    Ok(())
+}

@@ -1,0 +1,231 @@
+//! `endobridge replay`: a recording through the daemon's haptic path on its own clock.
+
+use super::*;
+
+pub(crate) fn replay(
+    file: &Path,
+    config: Option<&Path>,
+    realtime: bool,
+    frames: Option<(PathBuf, u64, u32, u32)>,
+) -> Result<()> {
+    use endobridge::service::{self, config::DaemonConfig, notify::Notifier, replay};
+    use endobridge::session::{self, raw::RawStream};
+    let name = file.display().to_string();
+    // an MCAP recording is read whole, damaged parts skipped and named; a raw stream is
+    // replayed from the file's bytes as read
+    enum Source {
+        Mcap(session::Recording),
+        Raw(RawStream),
+    }
+    let source = if file.extension().and_then(|e| e.to_str()) == Some("bin") {
+        Source::Raw(RawStream::read(file, 1000)?)
+    } else {
+        Source::Mcap(session::read_recording(file)?)
+    };
+    let no_meta = std::collections::BTreeMap::new();
+    let (meta, pieces_total, bytes) = match &source {
+        Source::Mcap(r) => {
+            for l in r.health.lines(&name) {
+                eprintln!("warning: {l}");
+            }
+            (
+                &r.metadata,
+                r.rx.len(),
+                r.rx.iter().map(|c| c.1.len()).sum::<usize>(),
+            )
+        }
+        Source::Raw(s) => (&no_meta, s.len(), s.len_bytes()),
+    };
+    if pieces_total == 0 {
+        bail!("{name}: no received bytes to replay")
+    }
+    let cfg = match config {
+        Some(p) => DaemonConfig::load(p)?,
+        None => DaemonConfig::builtin(),
+    };
+    let cal = match meta.get("calibration").filter(|t| !t.is_empty()) {
+        Some(t) => {
+            endobridge::rig::calibration::Calibration::parse(&format!("{name} (calibration)"), t)?
+        }
+        None => service::calibration_of(&cfg)?,
+    };
+    let (baked, how) = service::load_scene(&cfg, &Notifier::default())?;
+    eprintln!("{how}");
+    let mut haptic = service::haptic_path(&cfg, &baked, cal)?;
+    let mut renderer = match &frames {
+        Some((dir, _, w, h)) => {
+            std::fs::create_dir_all(dir)
+                .with_context(|| format!("{}: cannot create", dir.display()))?;
+            Some(endobridge::render::Renderer::new(
+                &baked,
+                endobridge::render::RenderOptions {
+                    width: *w,
+                    height: *h,
+                    redout: cfg.file.service.redout,
+                    ..Default::default()
+                },
+            )?)
+        }
+        None => None,
+    };
+    drop(baked);
+    let bar = indicatif::ProgressBar::new(pieces_total as u64);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template(
+            "{spinner} replay [{bar:30.cyan/blue}] {pos}/{len} chunks {msg} {elapsed}",
+        )
+        .expect("valid template")
+        .progress_chars("=> "),
+    );
+    if renderer.is_none() {
+        bar.set_draw_target(indicatif::ProgressDrawTarget::hidden());
+    }
+    let mut sheet: Vec<endobridge::render::sheet::SheetFrame> = Vec::new();
+    let mut next_frame_us = 0u64;
+    let mut saved = 0usize;
+    let mut frame_error: Option<anyhow::Error> = None;
+    let link = endobridge::rig::link::LinkConfig {
+        stale_after_us: cfg.file.rig.stale_after_ms * 1000,
+        sample_rate_hz: cfg.file.rig.sample_rate_hz,
+        ..Default::default()
+    };
+    let mut on_frame = |ctx: endobridge::rig::transport::FrameContext| {
+        let answer = haptic.answer(&ctx);
+        bar.inc(1);
+        if let (Some(r), Some(p), Some((dir, every, _, _))) =
+            (renderer.as_mut(), haptic.last, &frames)
+            && answer.is_some()
+            && p.device_us >= next_frame_us
+            && frame_error.is_none()
+        {
+            next_frame_us = p.device_us + every * 1000;
+            let tube = haptic.scope.tube(&p.pose, 2.0);
+            match r.render_view(&p.pose.world_from_tip, Some(&tube), p.contact.in_contact) {
+                Ok(f) => {
+                    let path = dir.join(format!("frame_{:08}.png", p.device_us / 1000));
+                    if let Err(e) = f.image.save(&path) {
+                        frame_error = Some(anyhow::anyhow!("{}: {e}", path.display()));
+                    }
+                    saved += 1;
+                    bar.set_message(format!("{saved} frames"));
+                    sheet.push(endobridge::render::sheet::SheetFrame {
+                        t_s: p.device_us as f64 / 1e6,
+                        image: f.image,
+                        in_contact: p.contact.in_contact,
+                    });
+                }
+                Err(e) => frame_error = Some(e.into()),
+            }
+        }
+        answer
+    };
+    let r = match &source {
+        Source::Mcap(rec) => replay::replay(&rec.rx, link, &mut on_frame, realtime),
+        Source::Raw(s) => replay::replay(s.chunks(), link, &mut on_frame, realtime),
+    };
+    bar.finish_and_clear();
+    if let Some(e) = frame_error {
+        return Err(e);
+    }
+    if let Some((dir, ..)) = &frames {
+        // at most 48 thumbnails, evenly through the session
+        let step = sheet.len().div_ceil(48).max(1);
+        let picked: Vec<_> = sheet.into_iter().step_by(step).collect();
+        let path = dir.join("contact_sheet.png");
+        endobridge::render::sheet::contact_sheet(&picked, 8, 200)
+            .save(&path)
+            .with_context(|| format!("{}: cannot write", path.display()))?;
+        println!(
+            "frames {saved} PNGs in {}, contact sheet {} ({} thumbnails)",
+            dir.display(),
+            path.display(),
+            picked.len()
+        );
+    }
+    let c = r.counters;
+    println!(
+        "replayed {} ({} chunks, {bytes} bytes, {:.2} s of session) in {:.3} s ({:.0}x real time)",
+        file.display(),
+        r.pieces,
+        r.span_s,
+        r.took_s,
+        r.span_s / r.took_s.max(1e-9)
+    );
+    println!(
+        "frames {} (samples {}), decode errors {} (CRC {}), version errors {}, sequence gaps {}, duplicates {}, stale events {}",
+        c.frames,
+        c.samples,
+        c.decode_errors,
+        c.crc_errors,
+        c.version_errors,
+        c.sequence_gaps,
+        c.duplicates,
+        c.stale_events
+    );
+    let h = haptic.stats;
+    println!(
+        "contacts {} sent: {} samples in contact ({} touches), deepest {:.2} mm, strongest {:.2} N",
+        r.contacts.len(),
+        h.in_contact,
+        h.touches,
+        h.max_depth_mm,
+        h.max_force_n
+    );
+    println!(
+        "answers {}, contact digest {:08x}, frame digest {:08x} (the same recording always gives the same digests)",
+        r.sent,
+        replay::contact_digest(&r.contacts),
+        r.tx_digest
+    );
+    // the exit status says whether the file was whole (README, "replay")
+    let status = match &source {
+        Source::Mcap(rec) if !rec.health.damage.is_empty() => {
+            println!(
+                "damaged: {} part(s) of {name} skipped ({} bytes; see the warnings above): exit status {}",
+                rec.health.damage.len(),
+                rec.health.skipped_bytes(),
+                session::EXIT_DAMAGED
+            );
+            session::EXIT_DAMAGED
+        }
+        Source::Mcap(rec) if rec.health.cut_short.is_some() => {
+            println!(
+                "cut short: {name} has no end (replayed up to its last complete chunk): exit status {}",
+                session::EXIT_CUT_SHORT
+            );
+            session::EXIT_CUT_SHORT
+        }
+        Source::Raw(s) if c.decode_errors > 0 => {
+            // a raw stream has no checksums of its own: frames that do not decode are its damage
+            let at: Vec<String> = r
+                .undecoded
+                .iter()
+                .take(8)
+                .filter_map(|&(k, _, n)| s.offset_of(k).map(|o| format!("{n} at byte {o}")))
+                .collect();
+            let more = if r.undecoded.len() > at.len() {
+                ", ..."
+            } else {
+                ""
+            };
+            eprintln!(
+                "warning: {name} is damaged: {} frames do not decode ({}{more}); the decoder picked up again at the next delimiter after each",
+                c.decode_errors,
+                at.join(", ")
+            );
+            println!(
+                "damaged: {} frames of {name} do not decode: exit status {}",
+                c.decode_errors,
+                session::EXIT_DAMAGED
+            );
+            session::EXIT_DAMAGED
+        }
+        _ => 0,
+    };
+    if status != 0 {
+        use std::io::Write;
+        let _ = std::io::stdout().flush();
+        std::process::exit(status);
+    }
+    Ok(())
+}
