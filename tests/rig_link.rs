@@ -70,11 +70,13 @@ fn collect(mut src: impl Read, want: usize, deadline: Duration) -> Vec<Frame> {
     while frames.len() < want && t.elapsed() < deadline {
         match src.read(&mut buf) {
             Ok(0) => break,
-            Ok(n) => dec.push_slice(&buf[..n], |r| {
-                frames.extend(r.ok().filter(|f| {
-                    !matches!(f.message, Message::TimePing(_) | Message::Heartbeat(_))
-                }))
-            }),
+            Ok(n) => {
+                dec.push_slice(&buf[..n], |r| {
+                    frames.extend(r.ok().filter(|f| {
+                        !matches!(f.message, Message::TimePing(_) | Message::Heartbeat(_))
+                    }))
+                })
+            }
             Err(e)
                 if e.kind() == std::io::ErrorKind::WouldBlock
                     || e.kind() == std::io::ErrorKind::TimedOut => {}

@@ -922,4 +922,108 @@ mod tests {
             "a signed Hello does not connect it"
         );
     }
+
+    fn wire(seq: u16, t: u64, m: &Message) -> Vec<u8> {
+        let mut out = [0u8; MAX_FRAME];
+        let n = encode(seq, t, m, &mut out).unwrap();
+        out[..n].to_vec()
+    }
+
+    fn decode_all(frames: &[Vec<u8>]) -> Vec<Message> {
+        let mut d = Decoder::new();
+        let mut out = vec![];
+        for f in frames {
+            d.push_slice(f, |r| out.extend(r.ok().map(|f| f.message)));
+        }
+        out
+    }
+
+    #[test]
+    fn time_pings_every_second_heartbeats_after_100_ms_and_the_pong_gives_offset_and_round_trip() {
+        let mut core = LinkCore::new(LinkConfig::default(), None);
+        let mut sent = vec![];
+        let mut no_answer = |_: FrameContext| None;
+        // nothing before the handshake
+        core.housekeeping(0, |w| {
+            sent.push(w.to_vec());
+            true
+        });
+        assert!(sent.is_empty());
+        core.on_bytes(
+            1_000,
+            &wire(0, 10, &hello(0)),
+            &mut no_answer,
+            &|| 1_000,
+            |w| {
+                sent.push(w.to_vec());
+                true
+            },
+        );
+        for t in [2_000u64, 50_000, 160_000, 1_001_000, 1_050_000] {
+            core.housekeeping(t, |w| {
+                sent.push(w.to_vec());
+                true
+            });
+        }
+        let kinds: Vec<u8> = decode_all(&sent).iter().map(|m| m.id()).collect();
+        use endobridge_protocol::{ID_HEARTBEAT, ID_HELLO_ACK, ID_TIME_PING};
+        assert_eq!(
+            kinds,
+            [
+                ID_HELLO_ACK,
+                ID_TIME_PING,
+                ID_HEARTBEAT,
+                ID_HEARTBEAT,
+                ID_TIME_PING
+            ],
+            "a ping at once, a heartbeat after 100 ms of silence (twice), a ping a second later"
+        );
+        // the device's clock runs 5 s ahead; 300 µs each way, 40 µs inside the device
+        let pong = Message::TimePong(endobridge_protocol::TimePong {
+            host_t0_us: 1_050_000,
+            device_rx_us: 5_050_300,
+            device_tx_us: 5_050_340,
+        });
+        core.on_bytes(
+            1_050_640,
+            &wire(1, 5_050_340, &pong),
+            &mut no_answer,
+            &|| 0,
+            |_| true,
+        );
+        assert_eq!(core.clock_offset_us, Some(4_000_000));
+        assert_eq!(core.time_round_trip.quantile(1.0), Some(600));
+    }
+
+    #[test]
+    fn the_unsolicited_zero_force_contact_repeats_the_last_depth_normal_and_contact_bit() {
+        let mut core = LinkCore::new(LinkConfig::default(), None);
+        let last = Contact {
+            answers_seq: 1,
+            flags: endobridge_protocol::contact_flags::IN_CONTACT,
+            depth_um: 15_000,
+            normal_q15: [-32767, 0, 0],
+            force_mn: 3000,
+        };
+        let mut answer = |ctx: FrameContext| {
+            matches!(ctx.frame.message, Message::RigSample(_)).then_some(Message::Contact(last))
+        };
+        let mut bytes = wire(0, 0, &hello(0));
+        bytes.extend(wire(1, 1000, &Message::RigSample(RigSample::default())));
+        core.on_bytes(1_000, &bytes, &mut answer, &|| 1_000, |_| true);
+        let stale = core.tick(100_000).expect("stale: a zero-force Contact");
+        let Message::Contact(c) = decode_all(&[stale])[0] else {
+            panic!()
+        };
+        assert_eq!(c.force_mn, 0);
+        assert_eq!(
+            c.flags,
+            endobridge_protocol::contact_flags::IN_CONTACT
+                | endobridge_protocol::contact_flags::FORCE_INHIBITED
+        );
+        assert_eq!(
+            (c.depth_um, c.normal_q15, c.answers_seq),
+            (15_000, [-32767, 0, 0], 1)
+        );
+    }
 }
