@@ -54,7 +54,7 @@ stale=$(grep -o "[0-9]* stale events" "$work/run" | head -1 | cut -d' ' -f1)
 frames=$(grep "^metrics: frames" "$work/run" | sed -E 's/metrics: frames ([0-9]+) rendered \(([0-9.]+)\/s\).*/\1 (\2\/s)/')
 rtt=$(grep "^latency" "$work/sim" | sed -E 's/.*answers: p50 ([0-9]+) µs, p99 ([0-9]+) µs, max ([0-9]+) µs/\1 \/ \2 \/ \3/')
 host=$(grep "^metrics: host latency" "$work/run" | sed -E 's/.*answers: p50 ([0-9]+) µs, p99 ([0-9]+) µs, max ([0-9]+) µs/\1 \/ \2 \/ \3/')
-rtprio=$(grep -o "real-time priority[^;]*" "$work/run.err" | head -1 || true)
+rtprio=$(grep -o "SCHED_FIFO [0-9]*" "$work/run.err" | head -1 || true)
 echo "| build | simulator | seconds | stale events | frames rendered | rig round trip p50 / p99 / max (µs) | host latency p50 / p99 / max (µs) | rig thread |"
 echo "|---|---|---:|---:|---:|---|---|---|"
 echo "| $bin | ${rt:-normal priority} | $secs | ${stale:-?} | ${frames:-?} | ${rtt:-?} | ${host:-?} | ${rtprio:-normal priority} |"
