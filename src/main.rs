@@ -120,6 +120,7 @@ enum Command {
         height: u32,
     },
     /// Bake the built-in phantom and write its cache, stats, textures and preview pictures.
+    #[cfg(feature = "demo")]
     Demo {
         /// Folder for everything the demo writes.
         #[arg(long, default_value = "demo-out")]
@@ -160,7 +161,11 @@ enum Command {
 fn main() -> Result<()> {
     let cli = Cli::parse();
     // the demo's table is for people: only warnings in between
-    let _logs = endobridge::service::init_logs(if matches!(cli.command, Command::Demo { .. }) {
+    #[cfg(feature = "demo")]
+    let quiet = matches!(cli.command, Command::Demo { .. });
+    #[cfg(not(feature = "demo"))]
+    let quiet = false;
+    let _logs = endobridge::service::init_logs(if quiet {
         tracing::Level::WARN
     } else {
         tracing::Level::INFO
@@ -241,6 +246,7 @@ fn main() -> Result<()> {
             preview: pic,
             esff,
         } => bake(input, out, stats, triangles, pic, esff)?,
+        #[cfg(feature = "demo")]
         Command::Demo {
             out,
             triangles,

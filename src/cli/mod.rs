@@ -4,6 +4,7 @@
 
 mod bake;
 mod daemon;
+#[cfg(feature = "demo")]
 mod demo;
 mod render;
 mod replay;
@@ -17,6 +18,7 @@ pub(crate) use std::path::{Path, PathBuf};
 
 pub(crate) use bake::bake;
 pub(crate) use daemon::{check_config, run_daemon};
+#[cfg(feature = "demo")]
 pub(crate) use demo::demo;
 pub(crate) use render::render_one;
 pub(crate) use replay::replay;

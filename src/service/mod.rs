@@ -15,6 +15,7 @@ pub mod config;
 pub mod haptic;
 pub mod notify;
 pub mod replay;
+#[cfg(feature = "demo")]
 pub mod tour;
 
 use crate::config::Scene;
