@@ -190,6 +190,7 @@ class Device:
             self._slave = None
 
     def send(self, data):
+        self.last_write = time.monotonic()
         view = memoryview(data)
         while view:
             try:
@@ -407,11 +408,15 @@ def item2_samples_answered():
     ack = d.handshake()
     first = d.seq + 1
     d.run_for(2.0, ins=1000)
+    t_end = time.monotonic()
     d.run_for(0.1, stream=False)
     last = d.seq
     out, err = d.stop()
-    sent = list(range(first, last + 1))
-    cs = [c.contact() for c in d.contacts()]
+    sent = sorted(s for s in d.sent_samples if first <= s <= last)
+    # Contacts of the streaming period (the unsolicited stale/close Contacts come later)
+    in_period = [c for c in d.contacts() if c.t <= t_end + 0.02]
+    late = [c.contact() for c in d.contacts() if c.t > t_end + 0.02]
+    cs = [c.contact() for c in in_period]
     by = {}
     for c in cs:
         by.setdefault(c["answers_seq"], []).append(c)
@@ -428,6 +433,8 @@ def item2_samples_answered():
         len(missing), missing[:10], len(multi), multi[:10], extra[:10]),
         "Contacts not (force 0 + inhibited bit): %d %s" % (len(not_inh), not_inh[:3]),
         "example Contact: %r" % (cs[len(cs) // 2] if cs else None),
+        "Contacts after the stream stopped (unsolicited stale/close): %r" % late,
+        "TimePongs in the seq space: %d" % d.pongs,
         "device-side round trip over pty: p50 %.2f ms, max %.2f ms" % (
             lat[len(lat) // 2], lat[-1]) if lat else "no latency",
         "rig stdout: " + tail(out, 8)]
@@ -511,27 +518,32 @@ def item4_duplicate_and_older():
     d.run_for(0.02, stream=False)
     d.sample(seq=(base - 5) & 0xFFFF)  # older (d = 65531)
     d.run_for(0.02, stream=False)
-    d.sample(seq=(base - 40000) & 0xFFFF)  # d = 25536 would be a *gap*, so use an older one:
-    # (base - 40000) mod 65536 -> d = 40000 -> older per the table (32769..65535)
+    d.sample(seq=(base + 40000) & 0xFFFF)  # d = 40000 -> older per the table (32769..65535)
     d.run_for(0.02, stream=False)
     d.seq = base
     nxt = d.sample()                # base + 1, in order
+    d.run_for(0.03, stream=False)   # < stale_after_ms: no unsolicited Contact yet
+    ans = [c.contact()["answers_seq"] for c in d.contacts()]
     d.run_for(0.2, stream=False)
     out, err = d.stop()
-    ans = [c.contact()["answers_seq"] for c in d.contacts()]
     n_base = ans.count(base)
     n_old = ans.count((base - 5) & 0xFFFF)
-    n_old2 = ans.count((base - 40000) & 0xFFFF)
+    n_old2 = ans.count((base + 40000) & 0xFFFF)
     n_next = ans.count(nxt)
     # answers to the older seq (base-5) may legitimately exist from the earlier stream: count
     # only answers after the probe; simplest: base-5 was answered once in the stream already.
-    ok = n_base == 1 and n_old <= 1 and n_old2 == 0 and n_next == 1
+    import re
+    m = re.search(r"sequence gaps (\d+), duplicates (\d+)", out)
+    gaps, dups = (int(m.group(1)), int(m.group(2))) if m else (None, None)
+    ok = n_base == 1 and n_old <= 1 and n_old2 == 0 and n_next == 1 and gaps == 0 and dups == 3
     ev = ["sent seq %d, %d (dup), %d (older, d=65531), %d (older, d=40000), %d (next)" % (
-        base, base, (base - 5) & 0xFFFF, (base - 40000) & 0xFFFF, nxt),
+        base, base, (base - 5) & 0xFFFF, (base + 40000) & 0xFFFF, nxt),
         "Contacts answering: %d->%d times, %d->%d (1 expected: its original answer), "
-        "%d->%d, %d->%d" % (base, n_base, (base - 5) & 0xFFFF, n_old, (base - 40000) & 0xFFFF,
+        "%d->%d, %d->%d" % (base, n_base, (base - 5) & 0xFFFF, n_old, (base + 40000) & 0xFFFF,
                            n_old2, nxt, n_next),
         "last answers_seq seen: %s" % ans[-6:],
+        "counters: sequence gaps %s (0 expected), duplicates %s (3 expected: SPEC counts "
+        "duplicates and older frames; the rig's counter has one name for both)" % (gaps, dups),
         "rig stdout: " + tail(out, 8)]
     report("4 duplicate and older seq not answered", ok, ev)
 
@@ -618,8 +630,9 @@ def item7_hellorequest():
         d.hello()
         ack = d.wait_for(lambda g: g.id == HELLOACK, 1.0, stream=True, ins=1000)
         if ack:
-            ev.append("ok   HelloAck %.1f ms after our Hello: %r" % (
-                (ack.t - t1) * 1000, ack.helloack()))
+            ev.append("ok   HelloAck %r %.1f ms after our Hello: %r (host seqs of the last "
+                      "HelloRequests: %s)" % (ack, (ack.t - t1) * 1000, ack.helloack(),
+                                              [g.seq for g in d.frames if g.id == HELLOREQ][-3:]))
             d.run_for(0.3, ins=1000)
             reqs_after = [g for g in d.frames if g.id == HELLOREQ and g.t > ack.t]
             ev.append("%s HelloRequests after the HelloAck: %d" % (
@@ -696,7 +709,7 @@ def item8_daemon_fault_and_stale():
     # go silent for 2 x stale_after_ms (still answering TimePings would send frames: stop that)
     d.auto_pong = False
     silence = 2 * d.stale_ms / 1000.0
-    t_silent = time.monotonic()
+    t_silent = d.last_write  # the last byte we wrote: the host's last valid frame
     n_before = len(d.frames)
     d.run_for(silence, stream=False)
     new = d.frames[n_before:]

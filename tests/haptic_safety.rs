@@ -323,3 +323,76 @@ fn a_rig_away_for_4_s_is_answered_within_1_s_of_coming_back() {
     assert!(force.at.duration_since(back) < Duration::from_secs(1));
     assert_ramped(&seen, back);
 }
+
+/// `endobridge rig --seconds N` stopped by Ctrl-C (SIGINT) before N: a clean stop, as without
+/// `--seconds`: a zero-force Contact to the rig, the counters printed, exit 0 (it used to die
+/// of the signal, with neither).
+#[test]
+fn rig_with_seconds_stops_cleanly_on_sigint_with_a_zero_force_goodbye_and_its_counters() {
+    let _one = PTY_TESTS.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = tempfile::tempdir().unwrap();
+    let link = dir.path().join("rig");
+    let rig = Rig::start(&link, Instant::now());
+    let child = Command::new(env!("CARGO_BIN_EXE_endobridge"))
+        .args(["rig", "--serial"])
+        .arg(&link)
+        .args(["--seconds", "30"])
+        .env_remove("RUST_BACKTRACE")
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut child = Reaped(child);
+    let t = Instant::now();
+    while rig.seen.lock().unwrap().len() < 200 {
+        assert!(
+            t.elapsed() < Duration::from_secs(20),
+            "no answers from `endobridge rig`"
+        );
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    let answered = rig.seen.lock().unwrap().len();
+    let ok = Command::new("kill")
+        .args(["-INT", &child.0.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(ok.success());
+    let t = Instant::now();
+    let status = loop {
+        if let Some(s) = child.0.try_wait().unwrap() {
+            break s;
+        }
+        assert!(
+            t.elapsed() < Duration::from_secs(10),
+            "`rig` did not stop on SIGINT"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    let mut out = String::new();
+    child
+        .0
+        .stdout
+        .take()
+        .unwrap()
+        .read_to_string(&mut out)
+        .unwrap();
+    std::thread::sleep(Duration::from_millis(100));
+    let seen = rig.unplug();
+    assert_eq!(
+        status.code(),
+        Some(0),
+        "killed by the signal? {status:?}\n{out}"
+    );
+    assert!(
+        out.contains("frames ") && out.contains("stale events"),
+        "{out}"
+    );
+    let last = seen.last().unwrap().contact;
+    assert!(seen.len() > answered);
+    assert_eq!(last.force_mn, 0);
+    assert_ne!(
+        last.flags & contact_flags::FORCE_INHIBITED,
+        0,
+        "the goodbye is inhibited"
+    );
+}

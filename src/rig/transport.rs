@@ -409,6 +409,13 @@ impl LinkCore {
                         if rtt >= 0 && p.host_t0_us <= now_us {
                             self.time_round_trip.record(rtt as u64);
                             self.clock_offset_us = Some(offset);
+                            if let Some(r) = &self.recorder {
+                                r.record(Event::Clock {
+                                    host_us: now_us,
+                                    offset_us: offset,
+                                    round_trip_us: rtt as u64,
+                                });
+                            }
                         }
                     }
                     if !reaction.discard {

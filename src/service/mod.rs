@@ -369,6 +369,7 @@ where
     let join = std::thread::Builder::new()
         .name("endobridge-rig".into())
         .spawn(move || {
+            let _rig = tracing::info_span!("rig").entered();
             request_realtime(rig.realtime_priority);
             // one block per transport type (the trait's futures differ per concrete type)
             macro_rules! run {
@@ -570,6 +571,7 @@ fn window_loop(
 /// supervise (signals, watchdog, STATUS=, metrics) until asked to stop, and stop in order.
 pub fn run(cfg: &DaemonConfig, opts: &RunOptions) -> Result<RunReport, ServiceError> {
     let started = Instant::now();
+    let _session = tracing::info_span!("session", pid = std::process::id()).entered();
     let notifier = Notifier::from_env();
     preflight(cfg)?;
     notifier.status("loading the scene");

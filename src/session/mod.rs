@@ -69,6 +69,12 @@ pub enum Event {
         host_us: u64,
         contact: Contact,
     },
+    /// A TimePong's verdict (SPEC.md §4.6): the device's clock against the host's.
+    Clock {
+        host_us: u64,
+        offset_us: i64,
+        round_trip_us: u64,
+    },
 }
 
 /// Written once at the start of a recording.
@@ -325,6 +331,8 @@ fn write_session<W: Write + Seek>(
     let contact_schema = w.add_schema("endobridge.Contact", "jsonschema", br#"{"type":"object","properties":{"answers_seq":{"type":"integer"},"in_contact":{"type":"boolean"},"depth_um":{"type":"integer"},"force_mn":{"type":"integer"},"normal_q15":{"type":"array"}}}"#)?;
     let sc = w.add_channel(sample_schema, "/rig/sample", "json", &none)?;
     let cc = w.add_channel(contact_schema, "/rig/contact", "json", &none)?;
+    let clock_schema = w.add_schema("endobridge.Clock", "jsonschema", br#"{"type":"object","properties":{"offset_us":{"type":"integer"},"round_trip_us":{"type":"integer"}}}"#)?;
+    let kc = w.add_channel(clock_schema, "/rig/clock", "json", &none)?;
     let mut meta = BTreeMap::new();
     meta.insert(
         "protocol".to_string(),
@@ -343,14 +351,14 @@ fn write_session<W: Write + Seek>(
     // a second copy of the channel table, outside the chunk that holds the channel records
     meta.insert(
         "channels".to_string(),
-        format!("{rx}=/rig/rx,{txc}=/rig/tx,{sc}=/rig/sample,{cc}=/rig/contact"),
+        format!("{rx}=/rig/rx,{txc}=/rig/tx,{sc}=/rig/sample,{cc}=/rig/contact,{kc}=/rig/clock"),
     );
     w.write_metadata(&mcap::records::Metadata {
         name: "endobridge".into(),
         metadata: meta,
     })?;
     w.flush()?;
-    let mut seq = [0u32; 4];
+    let mut seq = [0u32; 5];
     let mut last_flush = Instant::now();
     let mut put = |w: &mut mcap::Writer<W>, ch: u16, k: usize, t: u64, p: u64, data: &[u8]| {
         seq[k] += 1;
@@ -417,6 +425,15 @@ fn write_session<W: Write + Seek>(
                         c.normal_q15[2]
                     );
                     put(&mut w, cc, 3, *host_us, *host_us, j.as_bytes())?
+                }
+                Event::Clock {
+                    host_us,
+                    offset_us,
+                    round_trip_us,
+                } => {
+                    let j =
+                        format!(r#"{{"offset_us":{offset_us},"round_trip_us":{round_trip_us}}}"#);
+                    put(&mut w, kc, 4, *host_us, *host_us, j.as_bytes())?
                 }
             }
             shared.written.fetch_add(1, Ordering::Relaxed);
