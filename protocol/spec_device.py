@@ -17,7 +17,8 @@ import time
 import tty
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-BIN = os.path.join(ROOT, "target", "release", "endobridge")
+# ENDOBRIDGE_BIN names another build (default: the release binary)
+BIN = os.environ.get("ENDOBRIDGE_BIN", os.path.join(ROOT, "target", "release", "endobridge"))
 WORK = tempfile.mkdtemp(prefix="spec_device_")
 
 # ---------------------------------------------------------------- CRC-32C (SPEC §2)
