@@ -576,6 +576,28 @@ mod tests {
         assert!(!s.on_frame(21, &frame(1, sample())).discard);
     }
 
+    /// SPEC.md §3: a frame discarded as damaged was sent with a sequence number, so it is a
+    /// gap as well as its own error (gaps count numbers missing from the valid stream).
+    #[test]
+    fn a_damaged_frame_is_both_its_error_and_a_gap() {
+        let mut s = Supervisor::new(LinkConfig::default());
+        s.on_frame(0, &frame(0, hello()));
+        s.on_frame(1000, &frame(1, sample()));
+        s.on_error(
+            2000,
+            &DecodeError::Crc {
+                expected: 1,
+                found: 2,
+            },
+        ); // seq 2, damaged
+        s.on_error(3000, &DecodeError::Version { major: 2, minor: 0 }); // seq 3, refused
+        s.on_frame(4000, &frame(4, sample()));
+        assert_eq!(s.counters.crc_errors, 1);
+        assert_eq!(s.counters.version_errors, 1);
+        assert_eq!(s.counters.sequence_gaps, 2);
+        assert_eq!(s.counters.duplicates, 0);
+    }
+
     #[test]
     fn error_replies_go_out_at_most_once_a_second_and_name_the_problem() {
         let mut s = Supervisor::new(LinkConfig::default());
