@@ -10,8 +10,8 @@
 //! [`super::transport`] feeds it; tests feed it directly.
 
 use endobridge_protocol::{
-    AuthError, DecodeError, ErrorMsg, Frame, Hello, HelloAck, Message, SigningKey, error_codes,
-    sequence_gap,
+    AuthError, DecodeError, ErrorMsg, Frame, Hello, HelloAck, Message, SeqStep, SigningKey,
+    error_codes, sequence_step,
 };
 
 #[derive(Clone, Debug, PartialEq, Eq)]
@@ -197,21 +197,19 @@ impl Supervisor {
             // a Hello begins a new sequence (a device that restarted counts from 0 again)
             self.last_seq = None;
         }
-        // SPEC.md §3: d = seq − prev (mod 65536); 1..=32768 is forward (d − 1 missing), 0 a
-        // duplicate, 32769.. an older frame; prev never moves back
+        // SPEC.md §3.1: prev moves only forward; repeated and older frames are counted
         let mut older = false;
-        match self.last_seq {
-            Some(prev) => {
-                let d = f.header.seq.wrapping_sub(prev);
-                if d == 0 || d > 0x8000 {
-                    self.counters.duplicates += 1;
-                    older = true;
-                } else {
-                    self.counters.sequence_gaps += sequence_gap(prev, f.header.seq) as u64;
-                    self.last_seq = Some(f.header.seq);
-                }
+        match self.last_seq.map(|prev| sequence_step(prev, f.header.seq)) {
+            Some(SeqStep::Duplicate | SeqStep::Older) => {
+                self.counters.duplicates += 1;
+                older = true;
             }
-            None => self.last_seq = Some(f.header.seq),
+            step => {
+                if let Some(SeqStep::Gap { missing }) = step {
+                    self.counters.sequence_gaps += missing as u64;
+                }
+                self.last_seq = Some(f.header.seq);
+            }
         }
         let mut reaction = Reaction {
             reply: None,
@@ -378,18 +376,15 @@ impl Supervisor {
 
     /// Advance time: a link with no valid frame for too long becomes stale.
     pub fn tick(&mut self, now_us: u64) -> Option<String> {
-        if self.state == LinkState::Up
-            && let Some(t) = self.last_valid_us
-            && now_us.saturating_sub(t) > self.config.stale_after_us
-        {
-            self.state = LinkState::Stale;
-            self.counters.stale_events += 1;
-            return Some(format!(
-                "rig link stale: no valid frame for {} ms; commanding zero force",
-                now_us.saturating_sub(t) / 1000
-            ));
+        if !self.stale_due(now_us) {
+            return None;
         }
-        None
+        self.state = LinkState::Stale;
+        self.counters.stale_events += 1;
+        let silent_ms = now_us.saturating_sub(self.last_valid_us.unwrap_or(now_us)) / 1000;
+        Some(format!(
+            "rig link stale: no valid frame for {silent_ms} ms; commanding zero force"
+        ))
     }
 
     /// May the haptic path command a non-zero force now?

@@ -606,26 +606,25 @@ pub fn run(cfg: &DaemonConfig, opts: &RunOptions) -> Result<RunReport, ServiceEr
         .map_err(|e| ServiceError::Other(format!("tokio runtime: {e}")))?;
     let Running {
         stop_tx,
-        thread,
+        mut thread,
         probe,
         haptic,
-        pose_rx: _,
+        ..
     } = rig;
-    let RigThread { join, mut done } = thread;
     let recording = recorder.as_ref().map(|(r, _)| r.handle.clone());
     let link_died = rt.block_on(supervise(
         cfg,
         opts,
         &notifier,
         (started, &probe, &haptic, &frame, recording.as_ref()),
-        &mut done,
+        &mut thread.done,
     ));
     // stop in order: the rig commands zero force and closes, the frames stop, the
     // recording is finished
     notifier.stopping();
     let _ = stop_tx.send(true);
     frame.stop.store(true, Relaxed);
-    let link_report = RigThread { join, done }.finish();
+    let link_report = thread.finish();
     let _ = frame.thread.join();
     if link_died {
         return Err(ServiceError::Other(match link_report {
