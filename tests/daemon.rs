@@ -11,13 +11,15 @@
 //!    bytes that were sent, every stall is a stale event answered with zero force, and force
 //!    ramps in from zero after each.
 
+mod common;
+use common::Reaped;
 use endobridge::service::config::DaemonConfig;
 use endobridge::service::{self, notify::Notifier, replay};
 use endobridge_protocol::*;
 use std::io::{Read, Write};
 use std::os::unix::net::UnixDatagram;
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
+use std::process::{Command, Stdio};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
@@ -28,19 +30,6 @@ fn fixture(name: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR"))
         .join("tests/fixtures")
         .join(name)
-}
-
-/// The daemon's process, killed if a test fails before it is stopped (a panicking test must
-/// not leave a daemon running on the machine).
-struct Reaped(Child);
-
-impl Drop for Reaped {
-    fn drop(&mut self) {
-        if matches!(self.0.try_wait(), Ok(None)) {
-            let _ = self.0.kill();
-            let _ = self.0.wait();
-        }
-    }
 }
 
 struct Daemon {
@@ -154,30 +143,8 @@ impl Daemon {
         tempfile::TempDir,
         PathBuf,
     ) {
-        let ok = Command::new("kill")
-            .args(["-TERM", &self.child.0.id().to_string()])
-            .status()
-            .unwrap();
-        assert!(ok.success());
-        let t = Instant::now();
-        let status = loop {
-            if let Some(s) = self.child.0.try_wait().unwrap() {
-                break s;
-            }
-            assert!(
-                t.elapsed() < Duration::from_secs(20),
-                "the daemon did not stop on SIGTERM"
-            );
-            std::thread::sleep(Duration::from_millis(20));
-        };
-        let mut out = String::new();
-        self.child
-            .0
-            .stdout
-            .take()
-            .unwrap()
-            .read_to_string(&mut out)
-            .unwrap();
+        let status = self.child.signal_and_wait("TERM", Duration::from_secs(20));
+        let out = self.child.stdout();
         std::thread::sleep(Duration::from_millis(300));
         let notes = self.notes.lock().unwrap().clone();
         let err = self.stderr();

@@ -10,28 +10,18 @@
 //! 2. A rig away for 4 s (longer than the backoff's cap) is answered within 1 s of its device
 //!    node reappearing.
 
+mod common;
+use common::Reaped;
 use endobridge_protocol::*;
 use std::io::{Read, Write};
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
+use std::process::{Command, Stdio};
 use std::sync::atomic::{AtomicBool, Ordering::Relaxed};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 /// One pty test at a time (pty numbers are reused as soon as they are freed).
 static PTY_TESTS: Mutex<()> = Mutex::new(());
-
-/// A daemon process, killed if the test fails first.
-struct Reaped(Child);
-
-impl Drop for Reaped {
-    fn drop(&mut self) {
-        if matches!(self.0.try_wait(), Ok(None)) {
-            let _ = self.0.kill();
-            let _ = self.0.wait();
-        }
-    }
-}
 
 const MAX_FORCE_N: f64 = 3.0;
 const RAMP_MS: f64 = 300.0;
@@ -352,30 +342,8 @@ fn rig_with_seconds_stops_cleanly_on_sigint_with_a_zero_force_goodbye_and_its_co
         std::thread::sleep(Duration::from_millis(10));
     }
     let answered = rig.seen.lock().unwrap().len();
-    let ok = Command::new("kill")
-        .args(["-INT", &child.0.id().to_string()])
-        .status()
-        .unwrap();
-    assert!(ok.success());
-    let t = Instant::now();
-    let status = loop {
-        if let Some(s) = child.0.try_wait().unwrap() {
-            break s;
-        }
-        assert!(
-            t.elapsed() < Duration::from_secs(10),
-            "`rig` did not stop on SIGINT"
-        );
-        std::thread::sleep(Duration::from_millis(20));
-    };
-    let mut out = String::new();
-    child
-        .0
-        .stdout
-        .take()
-        .unwrap()
-        .read_to_string(&mut out)
-        .unwrap();
+    let status = child.signal_and_wait("INT", Duration::from_secs(10));
+    let out = child.stdout();
     std::thread::sleep(Duration::from_millis(100));
     let seen = rig.unplug();
     assert_eq!(

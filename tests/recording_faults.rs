@@ -4,6 +4,8 @@
 //! 0 on SIGTERM. The full disk is a writer that fails after N bytes, `/dev/full`, and a
 //! file-size limit (RLIMIT_FSIZE) on the daemon's process: no root, nothing mounted.
 
+mod common;
+use common::Reaped;
 use endobridge::session::{self, Event, Recorder, SessionInfo};
 use endobridge_protocol::*;
 use std::io::{Read, Seek, SeekFrom, Write};
@@ -229,17 +231,6 @@ fn dev_full_at_the_start_is_a_failed_recording_not_an_error() {
     );
 }
 
-/// The process is killed if a test fails before it stops.
-struct Reaped(std::process::Child);
-impl Drop for Reaped {
-    fn drop(&mut self) {
-        if matches!(self.0.try_wait(), Ok(None)) {
-            let _ = self.0.kill();
-            let _ = self.0.wait();
-        }
-    }
-}
-
 #[test]
 fn the_daemon_on_a_full_disk_answers_every_sample_and_exits_0_on_sigterm() {
     use std::os::unix::process::CommandExt;
@@ -370,33 +361,12 @@ fn the_daemon_on_a_full_disk_answers_every_sample_and_exits_0_on_sigterm() {
         }
     }
     std::thread::sleep(Duration::from_millis(1500));
-    assert!(
-        Command::new("kill")
-            .args(["-TERM", &child.0.id().to_string()])
-            .status()
-            .unwrap()
-            .success()
-    );
-    let t = Instant::now();
-    let status = loop {
-        if let Some(s) = child.0.try_wait().unwrap() {
-            break s;
-        }
-        assert!(t.elapsed() < Duration::from_secs(20), "no exit on SIGTERM");
-        std::thread::sleep(Duration::from_millis(20));
-    };
+    let status = child.signal_and_wait("TERM", Duration::from_secs(20));
     stop.store(true, std::sync::atomic::Ordering::Relaxed);
     let answered = answers.join().unwrap();
     err_thread.join().unwrap();
     let err = err_text.lock().unwrap().clone();
-    let mut out = String::new();
-    child
-        .0
-        .stdout
-        .take()
-        .unwrap()
-        .read_to_string(&mut out)
-        .unwrap();
+    let out = child.stdout();
     assert!(status.success(), "exit {status:?}\n{out}\n{err}");
     let stopped: Vec<&str> = err
         .lines()
