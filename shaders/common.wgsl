@@ -1,6 +1,7 @@
 // The prelude of the tissue and tube shaders (src/render/shaders.rs puts it first): the
-// frame's uniform and the light at the tip. WGSL has no include; the composition is plain
-// concatenation, and tests/render.rs validates every composition with naga.
+// frame's uniform, the light at the tip and the video processor's exposure. WGSL has no
+// include; the composition is plain concatenation, and tests/render.rs validates every
+// composition with naga. CPU twins: src/render/twin.rs.
 
 struct Frame {
     clip_from_world: mat4x4<f32>,
@@ -8,10 +9,14 @@ struct Frame {
     camera: vec4<f32>,
     // x: light intensity, y: near clamp (mm), z: falloff reference distance (mm), w: Z-line blend (mm)
     light: vec4<f32>,
+    // rgb: ambient (light scattered in the lumen); a: the exposure's gain
     ambient: vec4<f32>,
+    // rgb: diffuse colour; a: strength of the broad wet sheen
     diffuse: vec4<f32>,
-    // rgb: specular colour, a: shininess η
+    // rgb: specular colour, a: shininess η of the sharp highlight
     specular: vec4<f32>,
+    // x: shininess of the broad sheen; y: mucous opacity; z: Z-line serration (mm); w: unused
+    wet: vec4<f32>,
 };
 
 @group(0) @binding(0) var<uniform> frame: Frame;
@@ -20,4 +25,19 @@ struct Frame {
 fn falloff(d_mm: f32, near_mm: f32, ref_mm: f32) -> f32 {
     let d = max(d_mm, near_mm);
     return (ref_mm * ref_mm) / (d * d);
+}
+
+// the video processor: the exposure's gain, then a soft shoulder, so a wall at the lens
+// saturates smoothly instead of clipping to white; twin: render::twin::expose
+fn expose(radiance: vec3<f32>) -> vec3<f32> {
+    return vec3<f32>(1.0) - exp(-radiance * frame.ambient.a);
+}
+
+// Blinn-Phong with the light at the camera (V = L = H): the wet film's broad sheen, on the
+// smooth wall wherever it faces the lens, and the sharp glints on the bumped normal where
+// the gloss map (§4.4) says the film stands; twin: render::twin::wet_specular
+fn wet_specular(n_bumped: vec3<f32>, n_smooth: vec3<f32>, l: vec3<f32>, gloss: f32) -> f32 {
+    let sharp = pow(max(dot(n_bumped, l), 0.0), frame.specular.a);
+    let broad = pow(max(dot(n_smooth, l), 0.0), frame.wet.x);
+    return gloss * sharp + frame.diffuse.a * broad;
 }

@@ -2,7 +2,8 @@
 // textures with two UV sets and a blend factor (§4.2.3-4.2.4), the tissue switched across the
 // Z-line (§4.8), mucous (§4.5), Blinn-Phong (§3.2) with the normal map in tangent space
 // (§4.3.3) masked by the gloss map (§4.4), the light at the tip with inverse-square falloff,
-// and the §4.6 collision target. Each effect is an `override` constant fixed when the
+// and the §4.6 collision target; beyond it, the wet sheen, translucent mucous and the video
+// processor's exposure (shaders/common.wgsl). Each effect is an `override` constant fixed when the
 // pipeline is made: a disabled effect's branch is folded away, never taken per fragment;
 // and its texture is not even declared (src/render/shaders.rs composes this file after
 // shaders/common.wgsl and the pieces in shaders/effect/ the scene enables).
@@ -20,7 +21,8 @@ override ZLINE: bool = true;
 override DEBUG_VIEW: u32 = 0u;
 
 @group(0) @binding(1) var samp: sampler;
-@group(0) @binding(2) var t_oesophagus: texture_2d<f32>;
+// the scene's own tissue (stomach unless its [material] says otherwise): every mesh is textured
+@group(0) @binding(2) var t_tissue: texture_2d<f32>;
 // the other textures (bindings 3 to 6) are declared by the effect pieces the scene enables:
 // shaders/effect/*.wgsl
 
@@ -101,13 +103,36 @@ fn zline_weight(coord_mm: f32, blend_mm: f32) -> f32 {
     return t * t * (3.0 - 2.0 * t);
 }
 
+// §4.8: below the Z-line the scene's tissue, above it the oesophagus's
 fn tissue(uv: vec2<f32>, w_stomach: f32) -> vec3<f32> {
-    let oes = textureSample(t_oesophagus, samp, uv).rgb;
+    let own = textureSample(t_tissue, samp, uv).rgb;
     if (!ZLINE) {
-        return oes;
+        return own;
     }
-    let sto = sample_stomach(uv);
-    return mix(oes, sto, w_stomach);
+    return mix(sample_oesophagus(uv), own, w_stomach);
+}
+
+// A tangent frame for a UV set from the screen derivatives (no baked tangent: the second UV
+// set's patch has its own frame); columns T, B, N
+fn derivative_frame(n: vec3<f32>, p: vec3<f32>, uv: vec2<f32>) -> mat3x3<f32> {
+    let dp1 = dpdx(p);
+    let dp2 = dpdy(p);
+    let duv1 = dpdx(uv);
+    let duv2 = dpdy(uv);
+    let dp2perp = cross(dp2, n);
+    let dp1perp = cross(n, dp1);
+    let t = dp2perp * duv1.x + dp1perp * duv2.x;
+    let b = dp2perp * duv1.y + dp1perp * duv2.y;
+    let s = inverseSqrt(max(max(dot(t, t), dot(b, b)), 1e-20));
+    return mat3x3<f32>(t * s, b * s, n);
+}
+
+// §4.5 beyond the thesis: how much mucous covers the fragment, 0 to 1. The baked weight
+// (each patch's flag, blended across its border like the colour) is thresholded against the
+// film's thickness (the mucous texture's alpha), so the edge is soft and follows the
+// texture's noise over the surface, never a triangle's outline; twin: render::twin::mucous_cover
+fn mucous_cover(baked: f32, thickness: f32) -> f32 {
+    return smoothstep(0.25, 0.75, baked + (thickness - 0.5) * 0.6);
 }
 
 fn shade(i: VertexOut) -> vec3<f32> {
@@ -115,41 +140,57 @@ fn shade(i: VertexOut) -> vec3<f32> {
     if (ZLINE) {
         w_stomach = zline_weight(i.zline_mm, frame.light.w);
     }
-    // §4.2.4: the own patch's texture weighted by α, the neighbour's by 1 − α
+    // §4.2.4: the own patch's texture weighted by α, the neighbour's by 1 − α; the normal
+    // and gloss maps blended the same way, so no map draws a seam along a patch border
     var albedo = tissue(i.uv0, w_stomach);
+    let n_smooth = normalize(i.normal);
+    var n = n_smooth;
+    var gloss = 1.0;
+    if (GLOSS) {
+        gloss = sample_gloss(i.uv0);
+    }
+    if (NORMAL_MAP) {
+        let t = normalize(i.tangent.xyz - n_smooth * dot(n_smooth, i.tangent.xyz));
+        let b = cross(n_smooth, t) * i.tangent.w;
+        let m = sample_normal(i.uv0);
+        n = t * m.x + b * m.y + n_smooth * m.z;
+    }
     if (LAPPED) {
         albedo = mix(tissue(i.uv1, w_stomach), albedo, i.blend);
+        if (NORMAL_MAP) {
+            let m1 = derivative_frame(n_smooth, i.world, i.uv1) * sample_normal(i.uv1);
+            n = mix(m1, n, i.blend);
+        }
+        if (GLOSS) {
+            gloss = mix(sample_gloss(i.uv1), gloss, i.blend);
+        }
     }
-    // §4.5: mucous patches half mucous (sampled everywhere: textureSample needs uniform
-    // control flow, and the patch flag varies per fragment)
+    n = normalize(n);
+    // §4.5: mucous, a translucent film (sampled everywhere: textureSample needs uniform
+    // control flow, and the cover varies per fragment); it glistens: full gloss under it
+    var sheen = 1.0;
     if (MUCOUS) {
-        let m = sample_mucous(i.uv0);
-        albedo = mix(albedo, m, select(0.0, 0.5, i.mucous > 0.5));
-    }
-    // §4.9 3(c)iii: N, T re-orthogonalised, B = N × T with the baked handedness
-    var n = normalize(i.normal);
-    if (NORMAL_MAP) {
-        let t = normalize(i.tangent.xyz - n * dot(n, i.tangent.xyz));
-        let b = cross(n, t) * i.tangent.w;
-        let m = sample_normal(i.uv0);
-        n = normalize(t * m.x + b * m.y + n * m.z);
+        // the film, blended across patch borders like the colour: its edge lies near a patch
+        // border, where the own patch's texture alone would jump
+        var m = sample_mucous(i.uv0);
+        let m1 = sample_mucous(i.uv1);
+        if (LAPPED) {
+            m = mix(m1, m, i.blend);
+        }
+        let cover = mucous_cover(i.mucous, m.a) * frame.wet.y;
+        // a translucent film: the tissue shows through, lightened and yellowed by it
+        albedo = mix(albedo, m.rgb * 0.7, cover);
+        sheen = 1.0 + 0.8 * cover;
     }
     let to_light = frame.camera.xyz - i.world;
     let d = length(to_light);
     let l = to_light / max(d, 1e-6);
-    // the light is at the camera: V = L, H = L
-    let h = l;
     let atten = frame.light.x * falloff(d, frame.light.y, frame.light.z);
     let diff = max(dot(n, l), 0.0);
-    var spec = 0.0;
-    if (diff > 0.0) {
-        spec = pow(max(dot(n, h), 0.0), frame.specular.a);
-    }
-    if (GLOSS) {
-        spec = spec * sample_gloss(i.uv0);
-    }
-    return frame.ambient.rgb * albedo
+    let spec = wet_specular(n, n_smooth, l, gloss) * sheen;
+    let radiance = frame.ambient.rgb * albedo
         + atten * (frame.diffuse.rgb * albedo * diff + frame.specular.rgb * spec);
+    return expose(radiance);
 }
 
 // DEBUG_VIEW's value in red (the target is sRGB: the tests decode it)
@@ -191,7 +232,11 @@ struct TwoTargets {
 fn fs_collision(i: VertexOut) -> TwoTargets {
     var o: TwoTargets;
     o.colour = colour(i);
-    let near = distance(frame.camera.xyz, i.world) < frame.camera.w;
-    o.collision = select(vec4<f32>(1.0), vec4<f32>(0.0, 0.0, 0.0, 1.0), near);
+    // black where the wall is nearer than the threshold; grey where the lens sees the wall's
+    // outer side (the lumen's normals face into it): the lens is through the wall
+    let to_camera = frame.camera.xyz - i.world;
+    let near = length(to_camera) < frame.camera.w;
+    let outside = dot(i.normal, to_camera) < 0.0;
+    o.collision = vec4<f32>(select(select(1.0, 0.5, outside), 0.0, near), 0.0, 0.0, 1.0);
     return o;
 }

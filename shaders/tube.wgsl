@@ -1,5 +1,5 @@
 // The endoscope's own tube (§4.7), swept along the scope model's tube curve and drawn in the
-// tissue pass's depth buffer: black plastic lit by the light at the tip, so a retroflexed
+// tissue pass's depth buffer: black plastic lit by the light at the tip, with the frame's exposure, so a retroflexed
 // camera sees the shaft coming in through the cardia. Composed after shaders/common.wgsl.
 
 struct VertexIn {
@@ -22,16 +22,20 @@ fn vs_tube(v: VertexIn) -> VertexOut {
     return o;
 }
 
+// black plastic, a convex cylinder: its side toward the lens lit, its silhouette dark, and a
+// specular line along it where its normal faces the light at the tip; twin: render::twin::tube_radiance
 fn tube_colour(i: VertexOut) -> vec4<f32> {
     let to_light = frame.camera.xyz - i.world;
     let d = length(to_light);
     let l = to_light / max(d, 1e-6);
-    let n = normalize(i.normal);
+    // the outer surface's normal, whichever side the rasteriser shows
+    var n = normalize(i.normal);
+    n = select(n, -n, dot(n, l) < 0.0);
     let atten = frame.light.x * falloff(d, frame.light.y, frame.light.z);
-    let diff = abs(dot(n, l));
-    let spec = pow(diff, 60.0);
-    let plastic = vec3<f32>(0.05, 0.055, 0.06);
-    return vec4<f32>(plastic * (0.3 + atten * diff) + vec3<f32>(0.6) * atten * spec, 1.0);
+    let c = max(dot(n, l), 0.0);
+    let plastic = vec3<f32>(0.012, 0.013, 0.015);
+    let radiance = atten * (plastic * c + vec3<f32>(0.5) * pow(c, 90.0));
+    return vec4<f32>(expose(radiance + frame.ambient.rgb * plastic), 1.0);
 }
 
 @fragment

@@ -69,18 +69,51 @@ pub struct Material {
     pub specular: [f32; 3],
     /// Shininess η (the thesis shows 24 and 40).
     pub shininess: f32,
-    /// Which gloss map masks the specular term: 1 or 2 (§4.4).
+    /// Which gloss map masks the sharp glints: 1 or 2 (§4.4).
     pub gloss_map: u8,
+    /// The scene's own tissue, where no Z-line says otherwise: every mesh is textured.
+    pub tissue: Tissue,
+    /// The wet film's broad sheen where the wall faces the lens: strength and shininess.
+    pub sheen: f32,
+    pub sheen_shininess: f32,
+    /// How much of the tissue a mucous film hides where it is thickest, 0 to 1.
+    pub mucous_opacity: f32,
+}
+
+/// A tissue with a texture of its own.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Tissue {
+    #[default]
+    Stomach,
+    Oesophagus,
+}
+
+impl Material {
+    /// The texture of the scene's own tissue: the stomach's below a Z-line (the oesophagus's
+    /// is then the other one), else the material's tissue.
+    pub fn tissue_texture(&self, effects: &Effects) -> &'static str {
+        use crate::scene::textures::{OESOPHAGUS, STOMACH};
+        match (effects.has(Effect::Zline), self.tissue) {
+            (false, Tissue::Oesophagus) => OESOPHAGUS,
+            _ => STOMACH,
+        }
+    }
 }
 
 impl Default for Material {
     fn default() -> Self {
         Self {
-            ambient: [0.12, 0.08, 0.08],
+            // the light scattered in the lumen: little, the tip's lamp is the light
+            ambient: [0.012, 0.009, 0.009],
             diffuse: [1.0, 1.0, 1.0],
             specular: [0.9, 0.9, 0.9],
-            shininess: 24.0,
+            shininess: 60.0,
             gloss_map: 1,
+            tissue: Tissue::Stomach,
+            sheen: 0.35,
+            sheen_shininess: 12.0,
+            mucous_opacity: 0.5,
         }
     }
 }
@@ -98,10 +131,12 @@ pub enum Effect {
     Redout,
     LensDistortion,
     Vignette,
+    /// The video processor's automatic exposure (src/render/exposure.rs).
+    AutoExposure,
 }
 
 impl Effect {
-    pub const ALL: [Effect; 9] = [
+    pub const ALL: [Effect; 10] = [
         Effect::LappedBlending,
         Effect::NormalMap,
         Effect::Gloss,
@@ -111,6 +146,7 @@ impl Effect {
         Effect::Redout,
         Effect::LensDistortion,
         Effect::Vignette,
+        Effect::AutoExposure,
     ];
 }
 

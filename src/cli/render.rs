@@ -15,6 +15,7 @@ pub(crate) fn render_one(
         .map_err(|_| anyhow::anyhow!("--redout {redout}: give whole-buffer, centre2x2 or cpu"))?;
     let layout: VertexLayout = serde_json::from_value(serde_json::Value::String(layout.into()))
         .map_err(|_| anyhow::anyhow!("--layout {layout}: give one-pass or two-pass"))?;
+    check_finite(&input)?;
     let baked = if scene.ends_with(".ebscene") {
         cache::load(Path::new(scene), None)?
     } else {
@@ -27,6 +28,9 @@ pub(crate) fn render_one(
         endobridge::rig::calibration::Calibration::example(),
     )?;
     let pose = haptic.scope.pose(&input);
+    for warning in clamp_warnings(&input, &pose) {
+        eprintln!("warning: {warning}");
+    }
     let contact = haptic.probe.contact(&pose);
     let mut r = Renderer::new(
         &baked,
@@ -58,4 +62,49 @@ pub(crate) fn render_one(
         out.display()
     );
     Ok(())
+}
+
+/// The pose's values as given on the command line: each must be a number (NaN and the
+/// infinities are refused, not rendered as 0).
+fn check_finite(input: &endobridge::rig::calibration::ScopeInput) -> Result<()> {
+    let deg = |r: f64| r.to_degrees();
+    for (flag, v) in [
+        ("--insertion-mm", input.insertion_mm),
+        ("--roll-deg", deg(input.roll_rad)),
+        ("--ud-deg", deg(input.bend_ud_rad)),
+        ("--lr-deg", deg(input.bend_lr_rad)),
+    ] {
+        if !v.is_finite() {
+            anyhow::bail!("{flag} {v}: must be a finite number");
+        }
+    }
+    Ok(())
+}
+
+/// What the scope model changed of the pose asked for: the insertion held to the centre
+/// line, the knobs to the profile's limits.
+pub(crate) fn clamp_warnings(
+    input: &endobridge::rig::calibration::ScopeInput,
+    pose: &endobridge::scope::ScopePose,
+) -> Vec<String> {
+    let mut out = Vec::new();
+    if pose.clamped {
+        out.push(format!(
+            "--insertion-mm {}: clamped to {:.1} mm (the scope reaches from 0 to the end of the centre line)",
+            input.insertion_mm, pose.insertion_mm
+        ));
+    }
+    for (flag, asked, got) in [
+        ("--ud-deg", input.bend_ud_rad, pose.bend_ud_rad),
+        ("--lr-deg", input.bend_lr_rad, pose.bend_lr_rad),
+    ] {
+        if (asked - got).abs() > 1e-9 {
+            out.push(format!(
+                "{flag} {}: clamped to {:.1}° (the knob's limit)",
+                asked.to_degrees(),
+                got.to_degrees()
+            ));
+        }
+    }
+    out
 }

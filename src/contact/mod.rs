@@ -153,6 +153,19 @@ impl Wall {
         }
     }
 
+    /// The first wall along the ray from `from` in the unit direction `dir`, within `max_mm`:
+    /// its distance and the wall's face normal there (None: no wall that near).
+    pub fn cast(&self, from: DVec3, dir: DVec3, max_mm: f64) -> Option<(f64, DVec3)> {
+        use parry3d::query::{Ray, RayCast};
+        if !(from.is_finite() && dir.is_finite()) {
+            return None;
+        }
+        let ray = Ray::new((from - self.origin).as_vec3(), dir.as_vec3());
+        self.mesh
+            .cast_local_ray_and_get_normal(&ray, max_mm as f32, false)
+            .map(|hit| (hit.time_of_impact as f64, hit.normal.as_dvec3()))
+    }
+
     /// Does the segment from `a` to `b` pass through the wall?
     pub fn crosses(&self, a: DVec3, b: DVec3) -> bool {
         use parry3d::query::{Ray, RayCast};

@@ -5,8 +5,8 @@
 use crate::scope::TubeCurve;
 use glam::DVec3;
 
-/// Segments around the tube.
-pub const SEGMENTS: usize = 16;
+/// Segments around the tube (64: its silhouette stays a curve at 1280×1024 with the tube at the lens).
+pub const SEGMENTS: usize = 64;
 /// Most rings the renderer's buffer holds (a 1.5 m tube at 1 ring per mm).
 pub const MAX_RINGS: usize = 2048;
 

@@ -72,3 +72,83 @@ mod tests {
         assert!(falloff(0.0, 2.0, 20.0).is_finite());
     }
 }
+
+/// The video processor's exposure (shaders/common.wgsl `expose`): the gain, then a soft
+/// shoulder, so radiance saturates smoothly toward 1 instead of clipping.
+pub fn expose(radiance: f32, gain: f32) -> f32 {
+    1.0 - (-radiance * gain).exp()
+}
+
+/// What the exposure meters: the weighted mean radiance and the weighted 90th percentile.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Metered {
+    pub mean: f32,
+    pub p90: f32,
+}
+
+/// Meter (radiance, weight) samples: their weighted mean and 90th percentile.
+pub fn meter(samples: &mut [(f32, f64)]) -> Metered {
+    let total: f64 = samples.iter().map(|s| s.1).sum();
+    if !(total > 0.0) {
+        return Metered::default();
+    }
+    let mean = samples.iter().map(|(l, w)| *l as f64 * w).sum::<f64>() / total;
+    samples.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let mut acc = 0.0;
+    let mut p90 = samples.last().map(|s| s.0).unwrap_or(0.0);
+    for (l, w) in samples.iter() {
+        acc += w;
+        if acc >= 0.9 * total {
+            p90 = *l;
+            break;
+        }
+    }
+    Metered {
+        mean: mean as f32,
+        p90,
+    }
+}
+
+/// The gain that brings the metered mean to `key` without taking the bright tenth past
+/// `peak_key`, within the processor's range (nothing lit: the most gain).
+pub fn exposure_target(m: Metered, key: f32, peak_key: f32, min: f32, max: f32) -> f32 {
+    if !(m.mean > 0.0) || !m.mean.is_finite() {
+        return max;
+    }
+    let mut g = key / m.mean;
+    if m.p90 > 0.0 && m.p90.is_finite() {
+        g = g.min(peak_key / m.p90);
+    }
+    g.clamp(min, max)
+}
+
+/// One step of the exposure toward its target after `dt_s`, with time constant `tau_s`
+/// (first order, in the log of the gain: a change by a factor takes the same time up or down).
+pub fn exposure_step(gain: f32, target: f32, dt_s: f32, tau_s: f32) -> f32 {
+    if !(dt_s > 0.0) || !dt_s.is_finite() {
+        return gain;
+    }
+    let a = if tau_s > 0.0 { 1.0 - (-dt_s / tau_s).exp() } else { 1.0 };
+    (gain.ln() + (target.ln() - gain.ln()) * a).exp()
+}
+
+/// The wet film's specular (shaders/common.wgsl `wet_specular`), for the light at the
+/// camera: `c_bumped` and `c_smooth` the cosines of the bumped and smooth normals with it.
+pub fn wet_specular(c_bumped: f32, c_smooth: f32, gloss: f32, shininess: f32, sheen: f32, sheen_shininess: f32) -> f32 {
+    gloss * c_bumped.max(0.0).powf(shininess) + sheen * c_smooth.max(0.0).powf(sheen_shininess)
+}
+
+/// How much mucous covers a point (shaders/scene.wgsl `mucous_cover`): the baked weight
+/// thresholded against the film's thickness.
+pub fn mucous_cover(baked: f32, thickness: f32) -> f32 {
+    let x = baked + (thickness - 0.5) * 0.6;
+    let t = ((x - 0.25) / 0.5).clamp(0.0, 1.0);
+    t * t * (3.0 - 2.0 * t)
+}
+
+/// The scope's black plastic (shaders/tube.wgsl), radiance before the exposure: `c` the
+/// cosine of its normal with the light at the tip, `atten` the light there.
+pub fn tube_radiance(c: f32, atten: f32) -> f32 {
+    let c = c.abs();
+    atten * (0.013 * c + 0.5 * c.powf(90.0))
+}

@@ -24,7 +24,7 @@ use std::path::Path;
 
 pub const MAGIC: &[u8; 8] = b"EBSCENE\0";
 /// Bump when the layout or the meaning of any baked value changes.
-pub const FORMAT_VERSION: u32 = 1;
+pub const FORMAT_VERSION: u32 = 2;
 const HEADER: usize = 8 + 4 + 4 + 8 + 8 + 4 + 4;
 
 #[derive(Debug, thiserror::Error)]

@@ -461,11 +461,21 @@ fn bake_source(scene: &Scene, src: SourceMesh, clock: &mut Clock) -> Result<Bake
         zline.position_mm = Some(position);
         stats.zline_position_mm = Some(position);
         zline_coord = match zline.mode {
-            zline::ZlineMode::Arc => line
-                .arc_of(&mesh.positions, origin)
-                .into_iter()
-                .map(|s| s - position)
-                .collect(),
+            zline::ZlineMode::Arc => {
+                // the serrated junction: each vertex's angle around the line at the junction
+                let (c0, t0) = (line.point_at(position), line.tangent_at(position));
+                let e1 = t0.any_orthonormal_vector();
+                let e2 = t0.cross(e1);
+                line.arc_of(&mesh.positions, origin)
+                    .into_iter()
+                    .zip(&mesh.positions)
+                    .map(|(s, p)| {
+                        let q = *p - c0;
+                        let theta = q.dot(e2).atan2(q.dot(e1));
+                        s - position + zline::serration(theta, zline.serration_mm, f.seed)
+                    })
+                    .collect()
+            }
             zline::ZlineMode::Z => mesh
                 .positions
                 .iter()
@@ -479,6 +489,11 @@ fn bake_source(scene: &Scene, src: SourceMesh, clock: &mut Clock) -> Result<Bake
     stats.textures = texture_list.iter().map(|t| t.name.clone()).collect();
     clock.lap("textures");
 
+    let mucous = if effects.has(Effect::Mucous) {
+        mucous_field(&split, &cover.patches, mesh.positions.len(), MUCOUS_SMOOTHING)
+    } else {
+        vec![0.0; mesh.positions.len()]
+    };
     let vertices: Vec<BakedVertex> = split
         .vertices
         .par_iter()
@@ -490,7 +505,6 @@ fn bake_source(scene: &Scene, src: SourceMesh, clock: &mut Clock) -> Result<Bake
             } else {
                 cover.patches[sv.second as usize].frame.uv(p)
             };
-            let patch = &cover.patches[sv.patch as usize];
             BakedVertex {
                 position: p.as_vec3().to_array(),
                 normal: vnormals[sv.source as usize].as_vec3().to_array(),
@@ -498,7 +512,7 @@ fn bake_source(scene: &Scene, src: SourceMesh, clock: &mut Clock) -> Result<Bake
                 uv0: uv0[i].as_vec2().to_array(),
                 uv1: uv1.as_vec2().to_array(),
                 blend: sv.blend,
-                mucous: patch.mucous as u8 as f32,
+                mucous: mucous[sv.source as usize],
                 zline_mm: zline_coord[sv.source as usize] as f32,
                 patch: sv.patch,
             }
@@ -604,6 +618,64 @@ pub fn count_nonfinite(vertices: &[BakedVertex], line: &centerline::Centerline) 
     v + c
 }
 
+/// Rounds of neighbour averaging of the mucous weight: its edge then spans a few rings of
+/// triangles, wide enough for the shader's threshold to draw a soft, irregular edge.
+const MUCOUS_SMOOTHING: usize = 6;
+
+/// §4.5's mucous patches as a weight per source vertex, 0 to 1: the share of its copies whose
+/// patch has mucous, then averaged with its neighbours `rounds` times, so the weight falls off
+/// smoothly across the patch's border instead of stepping on it (the border is the patch's
+/// polygon outline; the shader thresholds the smooth weight against the film's thickness).
+pub fn mucous_field(
+    split: &lapped::Split,
+    patches: &[lapped::Patch],
+    sources: usize,
+    rounds: usize,
+) -> Vec<f32> {
+    let mut sum = vec![0.0f32; sources];
+    let mut count = vec![0u32; sources];
+    for sv in &split.vertices {
+        if let (Some(p), Some(s)) = (patches.get(sv.patch as usize), sum.get_mut(sv.source as usize)) {
+            *s += p.mucous as u8 as f32;
+            count[sv.source as usize] += 1;
+        }
+    }
+    let mut w: Vec<f32> = sum
+        .iter()
+        .zip(&count)
+        .map(|(s, c)| if *c > 0 { s / *c as f32 } else { 0.0 })
+        .collect();
+    let edges: Vec<(usize, usize)> = split
+        .triangles
+        .iter()
+        .flat_map(|t| {
+            let v = t.map(|i| {
+                split
+                    .vertices
+                    .get(i as usize)
+                    .map(|sv| sv.source as usize)
+                    .unwrap_or(usize::MAX)
+            });
+            [(v[0], v[1]), (v[1], v[2]), (v[2], v[0])]
+        })
+        .filter(|(a, b)| *a < sources && *b < sources)
+        .collect();
+    for _ in 0..rounds {
+        let mut acc = w.clone();
+        let mut n = vec![1.0f32; sources];
+        for &(a, b) in &edges {
+            acc[a] += w[b];
+            acc[b] += w[a];
+            n[a] += 1.0;
+            n[b] += 1.0;
+        }
+        for ((x, a), k) in w.iter_mut().zip(&acc).zip(&n) {
+            *x = a / k;
+        }
+    }
+    w
+}
+
 /// Generate (or load) the textures the enabled effects need, in parallel.
 fn make_textures(
     scene: &Scene,
@@ -618,12 +690,17 @@ fn make_textures(
         &'a Option<String>,
         Box<dyn Fn() -> tx::Texture + Send + Sync + 'a>,
     );
-    let mut jobs: Vec<Job> = vec![(
-        tx::STOMACH,
-        &p.tissue_stomach,
-        Box::new(move || tx::tissue_stomach(p.size, s32)),
-    )];
-    if effects.has(Effect::Zline) {
+    // the scene's own tissue (every mesh is textured), and the oesophagus's above a Z-line
+    let own = scene.file.material.tissue_texture(effects);
+    let mut jobs: Vec<Job> = Vec::new();
+    if own == tx::STOMACH {
+        jobs.push((
+            tx::STOMACH,
+            &p.tissue_stomach,
+            Box::new(move || tx::tissue_stomach(p.size, s32)),
+        ));
+    }
+    if effects.has(Effect::Zline) || own == tx::OESOPHAGUS {
         jobs.push((
             tx::OESOPHAGUS,
             &p.tissue_oesophagus,

@@ -366,7 +366,8 @@ pub fn mucous(size: u32, seed: u32) -> Texture {
             to_u8(c[0]),
             to_u8(c[1]),
             to_u8(c[2]),
-            to_u8(0.55 + 0.45 * t),
+            // alpha: the film's thickness, which the shader thresholds for a soft, irregular edge
+            to_u8(t),
         ]
     })
 }

@@ -35,6 +35,9 @@ pub struct ZlineParams {
     pub blend_mm: f64,
     /// Mode `z` only.
     pub stomach_side: StomachSide,
+    /// How far the stomach's tongues reach up into the oesophagus (mode `arc`): the real
+    /// squamocolumnar junction is serrated, not a circle. 0: a smooth band.
+    pub serration_mm: f64,
 }
 
 impl Default for ZlineParams {
@@ -44,8 +47,37 @@ impl Default for ZlineParams {
             position_mm: None,
             blend_mm: 6.0,
             stomach_side: StomachSide::Below,
+            serration_mm: 7.0,
         }
     }
+}
+
+/// How far the junction is shifted toward the oesophagus at angle `theta` around the tract
+/// (0 to `amplitude_mm`): a few irregular tongues of the stomach's lining, sharp-tipped, from
+/// a sum of harmonics with phases drawn from `seed`. Periodic in `theta` (no seam).
+pub fn serration(theta: f64, amplitude_mm: f64, seed: u64) -> f64 {
+    if amplitude_mm <= 0.0 || !theta.is_finite() {
+        return 0.0;
+    }
+    let mut rng = seed ^ 0x9e37_79b9_7f4a_7c15;
+    let mut next = || {
+        // splitmix64
+        rng = rng.wrapping_add(0x9e37_79b9_7f4a_7c15);
+        let mut z = rng;
+        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+        ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
+    };
+    let mut f = 0.0;
+    let mut norm = 0.0;
+    for k in [3.0, 5.0, 7.0, 11.0] {
+        let a = 1.0 / k;
+        f += a * (k * theta + std::f64::consts::TAU * next()).sin();
+        norm += a;
+    }
+    // -1..1 to 0..1, then sharpened: narrow tongues between wide bays
+    let x = (f / norm * 0.5 + 0.5).clamp(0.0, 1.0);
+    amplitude_mm * x.powf(2.5)
 }
 
 /// Z-line coordinate of a vertex in z mode.

@@ -308,10 +308,10 @@ impl Endoscope {
         }
     }
 
-    /// The tube for a pose, sampled about every `step_mm` along the tail. In the oesophagus
-    /// the head is the bending section's arc itself; in the stomach it is §4.7's B-spline
-    /// through the last three centre points before the entry and the tip (with one more
-    /// control point behind the tip along its view, so the tube meets the camera straight).
+    /// The tube for a pose, sampled about every `step_mm` along the tail, ending in the
+    /// bending section's arc to the tip. In the stomach the shaft leaves the centre line at the
+    /// entry: §4.7's B-spline through the last three centre points before it joins the tail
+    /// to the base of the bending section.
     pub fn tube(&self, pose: &ScopePose, step_mm: f64) -> TubeCurve {
         let step = if step_mm.is_finite() && step_mm > 0.0 {
             step_mm
@@ -330,22 +330,23 @@ impl Endoscope {
             s += step;
         }
         points.push(self.frame_at(tail_end).0);
-        let tail_points = points.len();
-        let tip = pose.tip_mm();
+        let mut tail_points = points.len();
+        let base = pose.world_from_base;
         if pose.in_stomach {
-            // §4.7: the last three centre points of the tail, then the camera
+            // §4.7: from the last three centre points of the tail, a B-spline to the base of
+            // the bending section (the shaft leaves the centre line at the stomach entry)
             let k = points.len();
             let mut control: Vec<DVec3> = points[k.saturating_sub(3)..].to_vec();
-            control.push(tip - pose.view_dir() * (lb / 3.0));
-            control.push(tip);
+            control.push(base.translation);
             let head = bspline(&control, 8);
             points.truncate(k.saturating_sub(3));
-            let tail_points = points.len();
+            tail_points = points.len();
             points.extend(head);
-            return self.finish(points, tail_points);
         }
+        // the bending section's arc to the tip: the very curve the camera's pose is on, so in
+        // retroflexion the shaft is seen from outside, never from within (a spline from the
+        // entry to the tip crossed the camera)
         let n = (lb / step).ceil().max(4.0) as usize;
-        let base = pose.world_from_base;
         let theta_vec = bend_vector(pose.bend_ud_rad, pose.bend_lr_rad);
         for k in 1..=n {
             let f = k as f64 / n as f64;

@@ -1,0 +1,166 @@
+//! The video processor's automatic exposure (beyond the thesis): a real endoscope's processor
+//! meters the picture and sets the gain so that the wall is neither blown out when it comes
+//! near the lens nor lost in the dark when the view opens, with a time constant (it follows
+//! a change in a fraction of a second, it does not jump).
+//!
+//! Metering is done on the CPU, on the scene itself, not on the rendered frame (no read-back,
+//! no frame of latency): rays from the lens over the picture's circle, centre-weighted, into
+//! the wall's BVH (parry3d, as the contact model uses); each ray's wall gets the light the
+//! tissue shader gives it (the light at the tip, its falloff, the wall's angle, a mean
+//! albedo). The gain brings the weighted mean to `key`, unless that would push the bright
+//! tenth of the picture (the near wall) past `PEAK_KEY` (a processor's peak metering, which
+//! keeps the wall at the lens from blowing out); `twin::exposure_step` follows it with time
+//! constant `tau_s`. Off (the scene does not enable `auto-exposure`), nothing of this is
+//! built or run, and the frame uses `RenderOptions::exposure_gain`.
+
+use super::twin::{self, Metered};
+use super::RenderOptions;
+use crate::contact::Wall;
+use crate::scene::BakedScene;
+use glam::{DAffine3, DVec3};
+
+use std::time::Instant;
+
+/// The gain's range (a processor's is limited: in the dark it amplifies noise).
+pub const GAIN_MIN: f32 = 0.05;
+pub const GAIN_MAX: f32 = 40.0;
+/// Where the bright part of the picture (the metered 90th percentile) may go at most, before
+/// the shoulder: 1 − e^−1.2 = 0.70 of white, linear, so the near wall keeps its texture.
+pub const PEAK_KEY: f32 = 1.2;
+/// Rays across the picture's diameter.
+const GRID: usize = 13;
+/// Rays go no farther than this.
+const REACH_MM: f64 = 2000.0;
+
+pub struct AutoExposure {
+    /// Unit directions in the tip frame (x right, y down, z forward) and their weights.
+    rays: Vec<(DVec3, f64)>,
+    light: (f32, f32, f32),
+    /// The tissue's mean albedo and the ambient's luminance.
+    albedo: f32,
+    /// The wet sheen's strength and shininess (the bright wall facing the lens).
+    sheen: (f32, f32),
+    ambient: f32,
+    key: f32,
+    tau_s: f32,
+    gain: f32,
+    last_t: Option<f64>,
+    started: Instant,
+    /// What the last frame metered (before the gain).
+    pub metered: Metered,
+}
+
+impl AutoExposure {
+    pub fn new(scene: &BakedScene, o: &RenderOptions) -> Self {
+        let aspect = o.width as f64 / o.height as f64;
+        let tan_y = (o.fov_x_deg.to_radians() / 2.0).tan() / aspect;
+        let radius = (o.vignette_radius as f64).min(aspect).max(0.1);
+        let mut rays = Vec::new();
+        for j in 0..GRID {
+            for i in 0..GRID {
+                let p = [
+                    ((i as f64 + 0.5) / GRID as f64 * 2.0 - 1.0) * radius,
+                    ((j as f64 + 0.5) / GRID as f64 * 2.0 - 1.0) * radius,
+                ];
+                let r = (p[0] * p[0] + p[1] * p[1]).sqrt();
+                if r > radius {
+                    continue;
+                }
+                // centre-weighted: the middle counts twice the rim
+                let w = 2.0 - r / radius;
+                rays.push((DVec3::new(p[0] * tan_y, p[1] * tan_y, 1.0).normalize(), w));
+            }
+        }
+        let m = &scene.meta.material;
+        let lum = |c: [f32; 3]| 0.2126 * c[0] + 0.7152 * c[1] + 0.0722 * c[2];
+        let albedo = scene
+            .texture(m.tissue_texture(&scene.meta.effects))
+            .map(|t| mean_luminance(&t.rgba))
+            .unwrap_or(0.5)
+            * lum(m.diffuse);
+        Self {
+            rays,
+            light: (o.light_intensity, o.light_near_mm, o.light_ref_mm),
+            albedo,
+            sheen: (m.sheen, m.sheen_shininess),
+            ambient: lum(m.ambient),
+            key: o.exposure_key,
+            tau_s: o.exposure_tau_s,
+            gain: 1.0,
+            last_t: None,
+            started: Instant::now(),
+            metered: Metered::default(),
+        }
+    }
+
+    /// What the lens sees from this pose, before any gain: the weighted mean radiance and
+    /// the weighted 90th percentile (the bright near wall).
+    pub fn meter(&self, wall: &Wall, world_from_tip: &DAffine3) -> Metered {
+        let from = world_from_tip.translation;
+        let mut lit: Vec<(f32, f64)> = self
+            .rays
+            .iter()
+            .map(|(dir, w)| {
+                let d = world_from_tip.matrix3 * *dir;
+                let l = match wall.cast(from, d, REACH_MM) {
+                    Some((t, n)) => {
+                        let (i, near, reference) = self.light;
+                        let cos = n.dot(d).abs() as f32;
+                        let (sheen, eta) = self.sheen;
+                        self.albedo * self.ambient
+                            + i * twin::falloff(t as f32, near, reference)
+                                * (self.albedo * cos + sheen * cos.powf(eta))
+                    }
+                    None => 0.0,
+                };
+                (l, *w)
+            })
+            .collect();
+        twin::meter(&mut lit)
+    }
+
+    /// Meter this pose and follow the gain toward it; `t_s` the frame's session time (None:
+    /// the wall clock). The first frame starts at its target.
+    pub fn update(&mut self, wall: Option<&Wall>, world_from_tip: &DAffine3, t_s: Option<f64>) -> f32 {
+        let t = t_s.unwrap_or_else(|| self.started.elapsed().as_secs_f64());
+        self.metered = wall
+            .map(|w| self.meter(w, world_from_tip))
+            .unwrap_or_default();
+        let target = twin::exposure_target(self.metered, self.key, PEAK_KEY, GAIN_MIN, GAIN_MAX);
+        self.gain = match self.last_t {
+            Some(t0) => twin::exposure_step(self.gain, target, (t - t0) as f32, self.tau_s),
+            None => target,
+        };
+        self.last_t = Some(t);
+        self.gain
+    }
+
+    /// The gain of the last frame.
+    pub fn gain(&self) -> f32 {
+        self.gain
+    }
+}
+
+/// Mean luminance of sRGB texels, linear.
+fn mean_luminance(rgba: &[u8]) -> f32 {
+    let n = rgba.len() / 4;
+    if n == 0 {
+        return 0.5;
+    }
+    let lin = |v: u8| {
+        let c = v as f32 / 255.0;
+        if c <= 0.04045 {
+            c / 12.92
+        } else {
+            ((c + 0.055) / 1.055).powf(2.4)
+        }
+    };
+    let step = (n / 4096).max(1);
+    let mut sum = 0.0;
+    let mut count = 0;
+    for p in rgba.chunks_exact(4).step_by(step) {
+        sum += 0.2126 * lin(p[0]) + 0.7152 * lin(p[1]) + 0.0722 * lin(p[2]);
+        count += 1;
+    }
+    sum / count as f32
+}

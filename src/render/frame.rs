@@ -1,0 +1,431 @@
+//! One frame: the passes encoded (tissue, tube, lens), submitted, and read back or drawn
+//! onto a window's surface.
+
+use super::*;
+
+impl Renderer {
+    /// What [`Self::clip_from_world`] subtracts from world positions first (the scene's centre).
+    pub fn origin(&self) -> DVec3 {
+        self.origin
+    }
+
+    /// Clip from world for a tip pose: the tip frame is x right, y down, z forward.
+    pub fn clip_from_world(&self, world_from_tip: &DAffine3) -> DMat4 {
+        let o = &self.options;
+        let aspect = o.width as f64 / o.height as f64;
+        let fov_y = 2.0 * ((o.fov_x_deg.to_radians() / 2.0).tan() / aspect).atan();
+        // left-handed, looking along +Z with +Y up, depth 0..1 (wgpu): flip y from the tip's "down"
+        // reversed depth: the near plane at 1, infinity (or the draw distance) at 0
+        let proj = match o.far_mm {
+            None => glam::dcamera::lh::proj::directx::perspective_infinite_reverse(
+                fov_y, aspect, o.near_mm,
+            ),
+            Some(far) => glam::dcamera::lh::proj::directx::perspective(fov_y, aspect, far, o.near_mm),
+        };
+        let flip = DMat4::from_scale(DVec3::new(1.0, -1.0, 1.0));
+        let mut local = *world_from_tip;
+        local.translation -= self.origin;
+        proj * flip * DMat4::from(local.inverse())
+    }
+
+    /// A pass that copies the colour target onto another target of `format` (a window's
+    /// surface): the lens post pass with both its effects off, scaling to the target's size.
+    pub fn blit_to(&self, format: wgpu::TextureFormat) -> Blit {
+        let aspect = self.options.width as f32 / self.options.height as f32;
+        Blit {
+            pass: post_pass(
+                &self.device,
+                &self.targets.colour,
+                [0.0, aspect, 0.0, 0.0],
+                &[("DISTORT", 0.0), ("VIGNETTE", 0.0)],
+                format,
+            ),
+            format,
+        }
+    }
+
+    /// Render one frame for a tip pose onto `target` (a window's surface texture, of the
+    /// blit's format) without reading the colour back: the frame is drawn as for
+    /// [`Self::render_view`], the collision region read back when red-out needs it, and the
+    /// target then either filled with the red of red-out or given the frame by the blit.
+    /// Returns whether the view went red and the wall time in ms.
+    pub fn draw_to(
+        &mut self,
+        target: &wgpu::Texture,
+        blit: &Blit,
+        world_from_tip: &DAffine3,
+        tube_curve: Option<&crate::scope::TubeCurve>,
+        cpu_contact: bool,
+    ) -> Result<(bool, f64), RenderError> {
+        let t0 = Instant::now();
+        let mut enc = self.encode_frame(world_from_tip, tube_curve);
+        self.copy_collision(&mut enc);
+        let collision = self.collision_region().is_some();
+        if collision {
+            // the red-out decision needs the collision pixels before the target is drawn
+            self.queue.submit([enc.finish()]);
+            enc = self.device.create_command_encoder(&Default::default());
+        }
+        let (_, redout) = self.read_collision(cpu_contact)?;
+        let view = target.create_view(&Default::default());
+        {
+            let [r, g, b, _] = REDOUT_RGBA.map(|v| srgb_to_linear(v as f64 / 255.0));
+            let clear = if redout {
+                wgpu::Color { r, g, b, a: 1.0 }
+            } else {
+                wgpu::Color::BLACK
+            };
+            let mut pass = colour_pass(&mut enc, &view, "blit", clear);
+            if !redout {
+                blit.pass.draw(&mut pass);
+            }
+        }
+        self.queue.submit([enc.finish()]);
+        Ok((redout, t0.elapsed().as_secs_f64() * 1e3))
+    }
+
+    /// An offscreen texture like a window's surface texture (render target, copyable): for
+    /// tests and benches of [`Self::draw_to`] without a display.
+    pub fn surface_stand_in(
+        &self,
+        width: u32,
+        height: u32,
+        format: wgpu::TextureFormat,
+    ) -> wgpu::Texture {
+        self.device.create_texture(&wgpu::TextureDescriptor {
+            label: Some("surface stand-in"),
+            size: wgpu::Extent3d {
+                width,
+                height,
+                depth_or_array_layers: 1,
+            },
+            mip_level_count: 1,
+            sample_count: 1,
+            dimension: wgpu::TextureDimension::D2,
+            format,
+            usage: wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC,
+            view_formats: &[],
+        })
+    }
+
+    /// Fill `target` with black (a window before the first pose). Returns as [`Self::draw_to`].
+    pub fn clear(&self, target: &wgpu::Texture) -> Result<(bool, f64), RenderError> {
+        let t0 = Instant::now();
+        let view = target.create_view(&Default::default());
+        let mut enc = self.device.create_command_encoder(&Default::default());
+        colour_pass(&mut enc, &view, "black", wgpu::Color::BLACK);
+        self.queue.submit([enc.finish()]);
+        Ok((false, t0.elapsed().as_secs_f64() * 1e3))
+    }
+
+    /// Read a whole texture of 4 bytes a pixel back as RGBA (BGRA formats are swizzled).
+    pub fn read_texture(&self, texture: &wgpu::Texture) -> Result<image::RgbaImage, RenderError> {
+        let (w, h) = (texture.width(), texture.height());
+        let row = padded_row(w, 4);
+        let buffer = self.device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("texture read-back"),
+            size: row as u64 * h as u64,
+            usage: wgpu::BufferUsages::COPY_DST | wgpu::BufferUsages::MAP_READ,
+            mapped_at_creation: false,
+        });
+        let mut enc = self.device.create_command_encoder(&Default::default());
+        enc.copy_texture_to_buffer(
+            texture.as_image_copy(),
+            wgpu::TexelCopyBufferInfo {
+                buffer: &buffer,
+                layout: wgpu::TexelCopyBufferLayout {
+                    offset: 0,
+                    bytes_per_row: Some(row),
+                    rows_per_image: Some(h),
+                },
+            },
+            texture.size(),
+        );
+        self.queue.submit([enc.finish()]);
+        let data = self.map(&buffer)?;
+        let bgra = matches!(
+            texture.format(),
+            wgpu::TextureFormat::Bgra8Unorm | wgpu::TextureFormat::Bgra8UnormSrgb
+        );
+        let mut image = image::RgbaImage::new(w, h);
+        for (y, line) in image.as_mut().chunks_exact_mut(w as usize * 4).enumerate() {
+            line.copy_from_slice(&data[y * row as usize..y * row as usize + w as usize * 4]);
+            if bgra {
+                for p in line.chunks_exact_mut(4) {
+                    p.swap(0, 2);
+                }
+            }
+        }
+        Ok(image)
+    }
+
+    /// Wait until the GPU has finished everything submitted (benches of [`Self::draw_to`]).
+    pub fn wait(&self) -> Result<(), RenderError> {
+        self.device
+            .poll(wgpu::PollType::wait_indefinitely())
+            .map(|_| ())
+            .map_err(|e| RenderError::Readback(e.to_string()))
+    }
+
+    /// The device and queue (a window makes its surface with them).
+    pub fn device(&self) -> (&wgpu::Device, &wgpu::Queue) {
+        (&self.device, &self.queue)
+    }
+
+    /// The adapter the renderer runs on.
+    pub fn gpu_adapter(&self) -> &wgpu::Adapter {
+        &self.gpu
+    }
+
+    pub(super) fn map(&self, buffer: &wgpu::Buffer) -> Result<Vec<u8>, RenderError> {
+        let (tx, rx) = std::sync::mpsc::channel();
+        buffer.map_async(wgpu::MapMode::Read, .., move |r| {
+            let _ = tx.send(r);
+        });
+        self.device
+            .poll(wgpu::PollType::wait_indefinitely())
+            .map_err(|e| RenderError::Readback(e.to_string()))?;
+        rx.recv()
+            .map_err(|e| RenderError::Readback(e.to_string()))?
+            .map_err(|e| RenderError::Readback(e.to_string()))?;
+        let data = buffer
+            .get_mapped_range(..)
+            .map_err(|e| RenderError::Readback(format!("{e:?}")))?
+            .to_vec();
+        buffer.unmap();
+        Ok(data)
+    }
+
+    /// Render one frame for a tip pose; `cpu_contact` is the haptic path's contact flag (used
+    /// when red-out is driven by the CPU).
+    pub fn render(
+        &mut self,
+        world_from_tip: &DAffine3,
+        cpu_contact: bool,
+    ) -> Result<Frame, RenderError> {
+        self.render_view(world_from_tip, None, cpu_contact)
+    }
+
+    /// The frame's passes (tissue, tube, lens) into the colour target, in a new encoder.
+    fn encode_frame(
+        &mut self,
+        world_from_tip: &DAffine3,
+        tube_curve: Option<&crate::scope::TubeCurve>,
+    ) -> wgpu::CommandEncoder {
+        let mut tube_rings = 0;
+        if let (Some((_, vb, _)), Some(curve)) = (&self.tube, tube_curve) {
+            let v = tube::sweep(curve, self.origin, 8.0);
+            tube_rings = v.len() / tube::SEGMENTS;
+            if tube_rings >= 2 {
+                self.queue.write_buffer(vb, 0, bytemuck::cast_slice(&v));
+            }
+        }
+        let o = self.options;
+        self.lens_outside = self.redout_enabled
+            && self.options.redout != RedoutSource::Cpu
+            && self.lens_is_outside(world_from_tip);
+        // the video processor's exposure: metered on the scene (exposure.rs), or fixed
+        let gain = match &mut self.exposure {
+            Some(e) => e.update(self.wall.as_ref(), world_from_tip, self.frame_time_s.take()),
+            None => o.exposure_gain,
+        };
+        let m = &self.material;
+        let cam = world_from_tip.translation - self.origin;
+        let clip_from_world = self.clip_from_world(world_from_tip).as_mat4();
+        let u = FrameUniform {
+            clip_from_world: clip_from_world.to_cols_array_2d(),
+            camera: [cam.x as f32, cam.y as f32, cam.z as f32, o.collision_mm],
+            light: [
+                o.light_intensity,
+                o.light_near_mm,
+                o.light_ref_mm,
+                self.zline_blend_mm,
+            ],
+            ambient: [m.ambient[0], m.ambient[1], m.ambient[2], gain],
+            diffuse: [m.diffuse[0], m.diffuse[1], m.diffuse[2], m.sheen],
+            specular: [m.specular[0], m.specular[1], m.specular[2], m.shininess],
+            wet: [m.sheen_shininess, m.mucous_opacity, 0.0, 0.0],
+        };
+        self.queue
+            .write_buffer(&self.uniform, 0, bytemuck::bytes_of(&u));
+        let colour_view = match &self.targets.scene_colour {
+            Some(scene_colour) => scene_colour.create_view(&Default::default()),
+            None => self.targets.colour.create_view(&Default::default()),
+        };
+        let depth_view = self.targets.depth.create_view(&Default::default());
+        let collision_view = self
+            .targets
+            .collision
+            .as_ref()
+            .map(|t| t.create_view(&Default::default()));
+        let mut enc = self.device.create_command_encoder(&Default::default());
+        {
+            let mut atts = vec![Some(wgpu::RenderPassColorAttachment {
+                view: &colour_view,
+                depth_slice: None,
+                resolve_target: None,
+                ops: wgpu::Operations {
+                    load: wgpu::LoadOp::Clear(wgpu::Color::BLACK),
+                    store: wgpu::StoreOp::Store,
+                },
+            })];
+            if let Some(v) = &collision_view {
+                atts.push(Some(wgpu::RenderPassColorAttachment {
+                    view: v,
+                    depth_slice: None,
+                    resolve_target: None,
+                    ops: wgpu::Operations {
+                        load: wgpu::LoadOp::Clear(wgpu::Color::WHITE),
+                        store: wgpu::StoreOp::Store,
+                    },
+                }));
+            }
+            let mut pass = enc.begin_render_pass(&wgpu::RenderPassDescriptor {
+                label: Some("tissue"),
+                color_attachments: &atts,
+                depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
+                    view: &depth_view,
+                    depth_ops: Some(wgpu::Operations {
+                        load: wgpu::LoadOp::Clear(0.0),
+                        store: wgpu::StoreOp::Discard,
+                    }),
+                    stencil_ops: None,
+                }),
+                timestamp_writes: None,
+                occlusion_query_set: None,
+                multiview_mask: None,
+            });
+            pass.set_bind_group(0, &self.bind_group, &[]);
+            // frustum culling by chunk, consecutive visible chunks drawn as one range; the
+            // parts (§5.1's two passes) share the depth buffer
+            let planes = culling::frustum_planes(&clip_from_world);
+            let cam_f = cam.as_vec3();
+            let mut drawn = 0u64;
+            for part in &self.parts {
+                pass.set_pipeline(&part.pipeline);
+                pass.set_vertex_buffer(0, part.vertices.slice(..));
+                pass.set_index_buffer(part.indices.slice(..), wgpu::IndexFormat::Uint32);
+                // the visible chunks, nearest first when asked: the early depth test then
+                // rejects what lies behind the near wall before it is shaded
+                let lod2 = self.options.lod_beyond_mm.map(|d| d * d);
+                let mut visible: Vec<(f32, u32, u32)> = part
+                    .chunks
+                    .iter()
+                    .enumerate()
+                    .filter(|(_, (_, _, lo, hi))| !culling::box_outside(&planes, *lo, *hi))
+                    .map(|(k, &(start, count, lo, hi))| {
+                        let d = (cam_f - cam_f.clamp(lo, hi)).length_squared();
+                        // a chunk wholly beyond the distance is drawn from its coarse copy
+                        let (start, count) = match (lod2, part.lods.get(k)) {
+                            (Some(l), Some(&coarse)) if d > l => coarse,
+                            _ => (start, count),
+                        };
+                        (
+                            if self.options.front_to_back { d } else { 0.0 },
+                            start,
+                            count,
+                        )
+                    })
+                    .collect();
+                if self.options.front_to_back {
+                    visible.sort_by(|a, b| a.0.total_cmp(&b.0));
+                }
+                // consecutive ranges drawn as one
+                let mut run: Option<(u32, u32)> = None;
+                for &(_, start, count) in &visible {
+                    drawn += count as u64 / 3;
+                    run = match run {
+                        Some((a, b)) if b == start => Some((a, start + count)),
+                        Some((a, b)) => {
+                            pass.draw_indexed(a..b, 0, 0..1);
+                            Some((start, start + count))
+                        }
+                        None => Some((start, start + count)),
+                    };
+                }
+                if let Some((a, b)) = run {
+                    pass.draw_indexed(a..b, 0, 0..1);
+                }
+            }
+            self.last_drawn_triangles = drawn;
+            if let Some((p, vb, ib)) = &self.tube
+                && tube_rings >= 2
+            {
+                pass.set_pipeline(p);
+                pass.set_vertex_buffer(0, vb.slice(..));
+                pass.set_index_buffer(ib.slice(..), wgpu::IndexFormat::Uint32);
+                pass.draw_indexed(0..tube::index_count(tube_rings), 0, 0..1);
+            }
+        }
+        if let Some(post) = &self.post {
+            let out = self.targets.colour.create_view(&Default::default());
+            let mut pass = colour_pass(&mut enc, &out, "lens", wgpu::Color::BLACK);
+            post.draw(&mut pass);
+        }
+        enc
+    }
+
+    /// [`Self::render`] with the scope's tube (§4.7) drawn where the scene enables it.
+    pub fn render_view(
+        &mut self,
+        world_from_tip: &DAffine3,
+        tube_curve: Option<&crate::scope::TubeCurve>,
+        cpu_contact: bool,
+    ) -> Result<Frame, RenderError> {
+        let t0 = Instant::now();
+        let mut enc = self.encode_frame(world_from_tip, tube_curve);
+        let o = self.options;
+        let (w, h) = (o.width, o.height);
+        let row = padded_row(w, 4);
+        enc.copy_texture_to_buffer(
+            wgpu::TexelCopyTextureInfo {
+                texture: &self.targets.colour,
+                mip_level: 0,
+                origin: wgpu::Origin3d::ZERO,
+                aspect: wgpu::TextureAspect::All,
+            },
+            wgpu::TexelCopyBufferInfo {
+                buffer: &self.targets.readback,
+                layout: wgpu::TexelCopyBufferLayout {
+                    offset: 0,
+                    bytes_per_row: Some(row),
+                    rows_per_image: Some(h),
+                },
+            },
+            wgpu::Extent3d {
+                width: w,
+                height: h,
+                depth_or_array_layers: 1,
+            },
+        );
+        self.copy_collision(&mut enc);
+        self.queue.submit([enc.finish()]);
+        let tc = Instant::now();
+        let read_collision = self.collision_region().is_some();
+        let (collision_pixels, redout) = self.read_collision(cpu_contact)?;
+        let collision_ms = if read_collision {
+            tc.elapsed().as_secs_f64() * 1e3
+        } else {
+            0.0
+        };
+        let data = self.map(&self.targets.readback)?;
+        let mut image = image::RgbaImage::new(w, h);
+        for y in 0..h as usize {
+            let src = &data[y * row as usize..y * row as usize + w as usize * 4];
+            image.as_mut()[y * w as usize * 4..(y + 1) * w as usize * 4].copy_from_slice(src);
+        }
+        if redout {
+            // §4.6: "make the screen red"
+            for p in image.pixels_mut() {
+                *p = image::Rgba(REDOUT_RGBA);
+            }
+        }
+        Ok(Frame {
+            image,
+            redout,
+            collision_pixels,
+            ms: t0.elapsed().as_secs_f64() * 1e3,
+            collision_ms,
+        })
+    }
+}

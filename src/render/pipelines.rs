@@ -1,0 +1,350 @@
+//! The render pipelines: the tissue's and the tube's (triangle lists into the colour, and
+//! collision, targets with the shared depth buffer) and the lens post pass.
+
+use super::*;
+
+/// A triangle-list pipeline into the colour (and collision) targets with the shared depth
+/// buffer: the tissue's and the tube's.
+#[allow(clippy::too_many_arguments)]
+pub(super) fn mesh_pipeline(
+    device: &wgpu::Device,
+    layout: &wgpu::PipelineLayout,
+    module: &wgpu::ShaderModule,
+    (label, vs, fs): (&str, &str, &str),
+    stride: u64,
+    attrs: &[wgpu::VertexAttribute],
+    constants: &[(&str, f64)],
+    targets: &[Option<wgpu::ColorTargetState>],
+) -> wgpu::RenderPipeline {
+    let options = wgpu::PipelineCompilationOptions {
+        constants,
+        zero_initialize_workgroup_memory: false,
+    };
+    device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+        label: Some(label),
+        layout: Some(layout),
+        vertex: wgpu::VertexState {
+            module,
+            entry_point: Some(vs),
+            compilation_options: options.clone(),
+            buffers: &[Some(wgpu::VertexBufferLayout {
+                array_stride: stride,
+                step_mode: wgpu::VertexStepMode::Vertex,
+                attributes: attrs,
+            })],
+        },
+        primitive: wgpu::PrimitiveState {
+            topology: wgpu::PrimitiveTopology::TriangleList,
+            // the camera is inside the lumen and inside the tube's loops: no culling
+            cull_mode: None,
+            ..Default::default()
+        },
+        depth_stencil: Some(wgpu::DepthStencilState {
+            format: DEPTH_FORMAT,
+            depth_write_enabled: Some(true),
+            // reversed depth (1 at the near plane, 0 at infinity): f32 keeps its precision
+            // over the whole depth of the view, and nothing visible is cut
+            depth_compare: Some(wgpu::CompareFunction::Greater),
+            stencil: Default::default(),
+            bias: Default::default(),
+        }),
+        multisample: Default::default(),
+        fragment: Some(wgpu::FragmentState {
+            module,
+            entry_point: Some(fs),
+            compilation_options: options,
+            targets,
+        }),
+        multiview_mask: None,
+        cache: None,
+    })
+}
+
+/// shaders/post.wgsl's pass over the whole target, from `source` into one target of `format`:
+/// the lens (distortion and vignette as its constants say), or with both off a blit.
+/// `uniform`: barrel k, aspect, vignette radius, vignette edge.
+pub(super) fn post_pass(
+    device: &wgpu::Device,
+    source: &wgpu::Texture,
+    uniform: [f32; 4],
+    constants: &[(&str, f64)],
+    format: wgpu::TextureFormat,
+) -> PostPass {
+    use wgpu::util::DeviceExt;
+    let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
+        label: Some("post.wgsl"),
+        source: wgpu::ShaderSource::Wgsl(shaders::POST.into()),
+    });
+    let ubuf = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+        label: Some("post"),
+        contents: bytemuck::cast_slice(&uniform),
+        usage: wgpu::BufferUsages::UNIFORM,
+    });
+    let sampler = device.create_sampler(&wgpu::SamplerDescriptor {
+        label: Some("post"),
+        mag_filter: wgpu::FilterMode::Linear,
+        min_filter: wgpu::FilterMode::Linear,
+        ..Default::default()
+    });
+    let pipeline = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+        label: Some("post"),
+        layout: None,
+        vertex: wgpu::VertexState {
+            module: &module,
+            entry_point: Some("vs_full"),
+            compilation_options: Default::default(),
+            buffers: &[],
+        },
+        primitive: Default::default(),
+        depth_stencil: None,
+        multisample: Default::default(),
+        fragment: Some(wgpu::FragmentState {
+            module: &module,
+            entry_point: Some("fs_post"),
+            compilation_options: wgpu::PipelineCompilationOptions {
+                constants,
+                zero_initialize_workgroup_memory: false,
+            },
+            targets: &[Some(wgpu::ColorTargetState {
+                format,
+                blend: None,
+                write_mask: wgpu::ColorWrites::ALL,
+            })],
+        }),
+        multiview_mask: None,
+        cache: None,
+    });
+    let view = source.create_view(&Default::default());
+    let bind_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
+        label: Some("post"),
+        layout: &pipeline.get_bind_group_layout(0),
+        entries: &[
+            wgpu::BindGroupEntry {
+                binding: 0,
+                resource: ubuf.as_entire_binding(),
+            },
+            wgpu::BindGroupEntry {
+                binding: 1,
+                resource: wgpu::BindingResource::TextureView(&view),
+            },
+            wgpu::BindGroupEntry {
+                binding: 2,
+                resource: wgpu::BindingResource::Sampler(&sampler),
+            },
+        ],
+    });
+    PostPass {
+        pipeline,
+        bind_group,
+    }
+}
+
+/// A render pass into one colour target, cleared to `clear`, without depth.
+pub(super) fn colour_pass<'e>(
+    enc: &'e mut wgpu::CommandEncoder,
+    view: &wgpu::TextureView,
+    label: &str,
+    clear: wgpu::Color,
+) -> wgpu::RenderPass<'e> {
+    enc.begin_render_pass(&wgpu::RenderPassDescriptor {
+        label: Some(label),
+        color_attachments: &[Some(wgpu::RenderPassColorAttachment {
+            view,
+            depth_slice: None,
+            resolve_target: None,
+            ops: wgpu::Operations {
+                load: wgpu::LoadOp::Clear(clear),
+                store: wgpu::StoreOp::Store,
+            },
+        })],
+        depth_stencil_attachment: None,
+        timestamp_writes: None,
+        occlusion_query_set: None,
+        multiview_mask: None,
+    })
+}
+
+/// A full-target pass of post.wgsl, ready to draw ([`post_pass`]).
+pub(super) struct PostPass {
+    pipeline: wgpu::RenderPipeline,
+    bind_group: wgpu::BindGroup,
+}
+
+impl PostPass {
+    pub(super) fn draw(&self, pass: &mut wgpu::RenderPass<'_>) {
+        pass.set_pipeline(&self.pipeline);
+        pass.set_bind_group(0, &self.bind_group, &[]);
+        pass.draw(0..3, 0..1);
+    }
+}
+
+/// The colour target copied onto a target of another format ([`Renderer::blit_to`]).
+pub struct Blit {
+    pub(super) pass: PostPass,
+    pub format: wgpu::TextureFormat,
+}
+
+pub(super) fn srgb_to_linear(v: f64) -> f64 {
+    if v <= 0.04045 {
+        v / 12.92
+    } else {
+        ((v + 0.055) / 1.055).powf(2.4)
+    }
+}
+
+/// What the tissue's pipelines share: the composed shader, the layout, the effects' override
+/// constants and the targets (the collision target too when red-out is on).
+pub(super) struct Tissue {
+    module: wgpu::ShaderModule,
+    layout: wgpu::PipelineLayout,
+    constants: [(&'static str, f64); 6],
+    targets: Vec<Option<wgpu::ColorTargetState>>,
+    redout: bool,
+}
+
+impl Tissue {
+    pub(super) fn new(
+        device: &wgpu::Device,
+        group: &wgpu::BindGroupLayout,
+        scene: &BakedScene,
+        options: &RenderOptions,
+    ) -> Self {
+        let effects = &scene.meta.effects;
+        let redout = effects.has(Effect::Redout);
+        let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
+            label: Some("scene.wgsl"),
+            source: wgpu::ShaderSource::Wgsl(shaders::scene(effects).into()),
+        });
+        let flag = |e: Effect| if effects.has(e) { 1.0 } else { 0.0 };
+        let constants = [
+            ("LAPPED", flag(Effect::LappedBlending)),
+            ("NORMAL_MAP", flag(Effect::NormalMap)),
+            ("GLOSS", flag(Effect::Gloss)),
+            ("MUCOUS", flag(Effect::Mucous)),
+            ("ZLINE", flag(Effect::Zline)),
+            ("DEBUG_VIEW", options.debug_view as u32 as f64),
+        ];
+        let layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+            label: Some("scene"),
+            bind_group_layouts: &[Some(group)],
+            immediate_size: 0,
+        });
+        let mut targets = vec![Some(wgpu::ColorTargetState {
+            format: COLOUR_FORMAT,
+            blend: None,
+            write_mask: wgpu::ColorWrites::ALL,
+        })];
+        if redout {
+            targets.push(Some(wgpu::ColorTargetState {
+                format: COLLISION_FORMAT,
+                blend: None,
+                write_mask: wgpu::ColorWrites::ALL,
+            }));
+        }
+        Self {
+            module,
+            layout,
+            constants,
+            targets,
+            redout,
+        }
+    }
+
+    /// The pipeline of one §5.1 part: fat vertices (both UV sets and the blend factor) or
+    /// slim ones, whose pipeline folds lapped blending away.
+    pub(super) fn for_part(&self, device: &wgpu::Device, fat: bool, stride: usize) -> wgpu::RenderPipeline {
+        let fat_attrs = wgpu::vertex_attr_array![
+            0 => Float32x3, 1 => Float32x3, 2 => Float32x4, 3 => Float32x2,
+            4 => Float32x2, 5 => Float32, 6 => Float32, 7 => Float32
+        ];
+        let slim_attrs = wgpu::vertex_attr_array![
+            0 => Float32x3, 1 => Float32x3, 2 => Float32x4, 3 => Float32x2,
+            6 => Float32, 7 => Float32
+        ];
+        let mut c = self.constants;
+        if !fat {
+            c[0].1 = 0.0;
+        }
+        let (label, vs, attrs): (_, _, &[wgpu::VertexAttribute]) = if fat {
+            ("tissue (fat vertices)", "vs_main", &fat_attrs)
+        } else {
+            ("tissue (slim vertices)", "vs_slim", &slim_attrs)
+        };
+        let fs = if self.redout { "fs_collision" } else { "fs_main" };
+        mesh_pipeline(
+            device,
+            &self.layout,
+            &self.module,
+            (label, vs, fs),
+            stride as u64,
+            attrs,
+            &c,
+            &self.targets,
+        )
+    }
+
+    /// §4.7's tube: its pipeline (same group, targets and depth as the tissue), a vertex
+    /// buffer the frame rewrites, and its index buffer.
+    pub(super) fn tube(
+        &self,
+        device: &wgpu::Device,
+        bytes: &mut GpuBytes,
+    ) -> (wgpu::RenderPipeline, wgpu::Buffer, wgpu::Buffer) {
+        use wgpu::util::DeviceExt;
+        let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
+            label: Some("tube.wgsl"),
+            source: wgpu::ShaderSource::Wgsl(shaders::tube().into()),
+        });
+        let attrs = wgpu::vertex_attr_array![0 => Float32x3, 1 => Float32x3];
+        let fs = if self.redout { "fs_tube_collision" } else { "fs_tube" };
+        let p = mesh_pipeline(
+            device,
+            &self.layout,
+            &module,
+            ("tube", "vs_tube", fs),
+            std::mem::size_of::<tube::TubeVertex>() as u64,
+            &attrs,
+            &[],
+            &self.targets,
+        );
+        let vb = device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("tube vertices"),
+            size: (tube::MAX_RINGS * tube::SEGMENTS * std::mem::size_of::<tube::TubeVertex>()) as u64,
+            usage: wgpu::BufferUsages::VERTEX | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        let ib = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some("tube indices"),
+            contents: bytemuck::cast_slice(&tube::indices(tube::MAX_RINGS)),
+            usage: wgpu::BufferUsages::INDEX,
+        });
+        bytes.textures.push(("tube (vertex and index buffers)".into(), vb.size() + ib.size()));
+        (p, vb, ib)
+    }
+}
+
+/// The lens post pass (distortion and vignette, as the scene enables them) from the tissue
+/// pass's target into the colour target.
+pub(super) fn lens(
+    device: &wgpu::Device,
+    source: &wgpu::Texture,
+    effects: &crate::config::Effects,
+    o: &RenderOptions,
+) -> PostPass {
+    let flag = |e: Effect| if effects.has(e) { 1.0 } else { 0.0 };
+    post_pass(
+        device,
+        source,
+        [
+            o.distortion_k,
+            o.width as f32 / o.height as f32,
+            o.vignette_radius,
+            o.vignette_edge,
+        ],
+        &[
+            ("DISTORT", flag(Effect::LensDistortion)),
+            ("VIGNETTE", flag(Effect::Vignette)),
+        ],
+        COLOUR_FORMAT,
+    )
+}

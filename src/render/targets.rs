@@ -1,0 +1,91 @@
+//! The frame's targets: colour (what is shown and read back), the tissue pass's own colour
+//! when the lens post pass runs, depth, the §4.6 collision target and the read-back buffers.
+
+use super::*;
+
+pub(super) struct Targets {
+    /// What the frame shows (sampled too: a window blits it to its surface).
+    pub colour: wgpu::Texture,
+    /// The tissue pass's target when the lens post pass runs (it then draws into `colour`).
+    pub scene_colour: Option<wgpu::Texture>,
+    pub depth: wgpu::Texture,
+    /// §4.6, when red-out is on.
+    pub collision: Option<wgpu::Texture>,
+    pub readback: wgpu::Buffer,
+    pub collision_readback: Option<wgpu::Buffer>,
+}
+
+impl Targets {
+    pub(super) fn new(
+        device: &wgpu::Device,
+        scene: &BakedScene,
+        options: &RenderOptions,
+        bytes: &mut GpuBytes,
+    ) -> Self {
+        let (w, h) = (options.width, options.height);
+        let effects = &scene.meta.effects;
+        let target = |label: &str, format: wgpu::TextureFormat, usage: wgpu::TextureUsages| {
+            device.create_texture(&wgpu::TextureDescriptor {
+                label: Some(label),
+                size: wgpu::Extent3d {
+                    width: w,
+                    height: h,
+                    depth_or_array_layers: 1,
+                },
+                mip_level_count: 1,
+                sample_count: 1,
+                dimension: wgpu::TextureDimension::D2,
+                format,
+                usage,
+                view_formats: &[],
+            })
+        };
+        let rt = wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC;
+        let colour = target(
+            "colour",
+            COLOUR_FORMAT,
+            rt | wgpu::TextureUsages::TEXTURE_BINDING,
+        );
+        let lens = effects.has(Effect::LensDistortion) || effects.has(Effect::Vignette);
+        let scene_colour = lens.then(|| {
+            target(
+                "scene colour",
+                COLOUR_FORMAT,
+                wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::TEXTURE_BINDING,
+            )
+        });
+        let depth = target(
+            "depth",
+            DEPTH_FORMAT,
+            wgpu::TextureUsages::RENDER_ATTACHMENT,
+        );
+        let redout = effects.has(Effect::Redout);
+        let collision = redout.then(|| target("collision", COLLISION_FORMAT, rt));
+        let readback = device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("colour read-back"),
+            size: padded_row(w, 4) as u64 * h as u64,
+            usage: wgpu::BufferUsages::COPY_DST | wgpu::BufferUsages::MAP_READ,
+            mapped_at_creation: false,
+        });
+        let collision_readback = redout.then(|| {
+            device.create_buffer(&wgpu::BufferDescriptor {
+                label: Some("collision read-back"),
+                size: padded_row(w, 1) as u64 * h as u64,
+                usage: wgpu::BufferUsages::COPY_DST | wgpu::BufferUsages::MAP_READ,
+                mapped_at_creation: false,
+            })
+        });
+        bytes.targets = (w as u64 * h as u64)
+            * (4 + 4 + if redout { 1 } else { 0 } + if lens { 4 } else { 0 })
+            + readback.size()
+            + collision_readback.as_ref().map(|b| b.size()).unwrap_or(0);
+        Self {
+            colour,
+            scene_colour,
+            depth,
+            collision,
+            readback,
+            collision_readback,
+        }
+    }
+}
