@@ -19,7 +19,6 @@ use crate::contact::Wall;
 use crate::scene::BakedScene;
 use glam::{DAffine3, DVec3};
 
-use std::time::Instant;
 
 /// The gain's range (a processor's is limited: in the dark it amplifies noise).
 pub const GAIN_MIN: f32 = 0.05;
@@ -45,7 +44,6 @@ pub struct AutoExposure {
     tau_s: f32,
     gain: f32,
     last_t: Option<f64>,
-    started: Instant,
     /// What the last frame metered (before the gain).
     pub metered: Metered,
 }
@@ -88,7 +86,6 @@ impl AutoExposure {
             tau_s: o.exposure_tau_s,
             gain: 1.0,
             last_t: None,
-            started: Instant::now(),
             metered: Metered::default(),
         }
     }
@@ -119,19 +116,18 @@ impl AutoExposure {
         twin::meter(&mut lit)
     }
 
-    /// Meter this pose and follow the gain toward it; `t_s` the frame's session time (None:
-    /// the wall clock). The first frame starts at its target.
+    /// Meter this pose and follow the gain toward it; `t_s` the frame's session time. A frame
+    /// without a time (a single render, a test) or the first one starts at its target.
     pub fn update(&mut self, wall: Option<&Wall>, world_from_tip: &DAffine3, t_s: Option<f64>) -> f32 {
-        let t = t_s.unwrap_or_else(|| self.started.elapsed().as_secs_f64());
         self.metered = wall
             .map(|w| self.meter(w, world_from_tip))
             .unwrap_or_default();
         let target = twin::exposure_target(self.metered, self.key, PEAK_KEY, GAIN_MIN, GAIN_MAX);
-        self.gain = match self.last_t {
-            Some(t0) => twin::exposure_step(self.gain, target, (t - t0) as f32, self.tau_s),
-            None => target,
+        self.gain = match (self.last_t, t_s) {
+            (Some(t0), Some(t)) => twin::exposure_step(self.gain, target, (t - t0) as f32, self.tau_s),
+            _ => target,
         };
-        self.last_t = Some(t);
+        self.last_t = t_s;
         self.gain
     }
 

@@ -239,7 +239,8 @@ pub struct Renderer {
     lens_outside: bool,
     /// The lumen's wall in a BVH, when the exposure or red-out needs it.
     wall: Option<crate::contact::Wall>,
-    /// The session time of the next frame ([`Self::set_frame_time`]); None: the wall clock.
+    /// The session time of the next frame ([`Self::set_frame_time`]); None: no time, what
+    /// has a time constant starts over at its target.
     frame_time_s: Option<f64>,
 }
 

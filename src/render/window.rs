@@ -133,6 +133,8 @@ struct App<'a, N, P> {
     stop: Arc<AtomicBool>,
     open: Option<Open>,
     last_input: Option<FrameInput>,
+    /// When the window was made (the frames' clock).
+    clock: Instant,
     last_present: Option<Instant>,
     report: WindowReport,
     error: Option<RenderError>,
@@ -262,6 +264,9 @@ where
                 ));
             }
         };
+        // the exposure's time constant on the display's clock
+        let t = self.clock.elapsed().as_secs_f64();
+        o.renderer.set_frame_time(t);
         let (redout, draw_ms) = match &self.last_input {
             Some(i) => o.renderer.draw_to(
                 &frame.texture,
@@ -383,6 +388,7 @@ pub fn run(
         stop,
         open: None,
         last_input: None,
+        clock: Instant::now(),
         last_present: None,
         report: WindowReport::default(),
         error: None,

@@ -453,6 +453,7 @@ fn frame_loop(
     let mut next_sheet_us = 0u64;
     let period = Duration::from_secs_f64(1.0 / frame_hz);
     let mut next = Instant::now();
+    let started = next;
     let mut last: Option<Instant> = None;
     while !stop.load(Relaxed) {
         let pose = *rx.borrow();
@@ -461,6 +462,8 @@ fn frame_loop(
             last = Some(published);
             let tube = scope.tube(&p.pose, 2.0);
             if let Some(r) = renderer.as_mut() {
+                // the exposure's time constant runs on the clock the poses come on
+                r.set_frame_time(published.duration_since(started).as_secs_f64());
                 match r.render_view(&p.pose.world_from_tip, Some(&tube), p.contact.in_contact) {
                     Ok(f) => {
                         if let Ok(mut s) = stats.lock() {
