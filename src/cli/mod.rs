@@ -70,6 +70,23 @@ pub(crate) fn write_json(path: &Path, value: &impl serde::Serialize) -> Result<(
     Ok(())
 }
 
+/// "at 84 mm (followed 16 mm across, left 10 mm), at …" for the bake summary.
+fn branch_list(branches: &[scene::centerline::Branch]) -> String {
+    branches
+        .iter()
+        .map(|b| {
+            let left: Vec<String> = b.left_mm.iter().map(|w| format!("{w:.0} mm")).collect();
+            format!(
+                "at {:.0} mm (followed {:.0} mm across, left {})",
+                b.arc_mm,
+                b.followed_mm,
+                left.join(", ")
+            )
+        })
+        .collect::<Vec<_>>()
+        .join("; ")
+}
+
 pub(crate) fn print_summary(b: &BakedScene) {
     let s = &b.meta.stats;
     println!("source            {}", s.source);
@@ -98,6 +115,13 @@ pub(crate) fn print_summary(b: &BakedScene) {
         100.0 * s.centerline_inside_fraction,
         s.centerline_wall_ratio_mean
     );
+    if !s.centerline_branches.is_empty() {
+        println!(
+            "branches          {}: {}",
+            s.centerline_branches.len(),
+            branch_list(&s.centerline_branches)
+        );
+    }
     if let Some(z) = s.zline_position_mm {
         println!("z-line            at {z:.1} mm");
     }

@@ -24,7 +24,8 @@ use std::path::Path;
 
 pub const MAGIC: &[u8; 8] = b"EBSCENE\0";
 /// Bump when the layout or the meaning of any baked value changes.
-pub const FORMAT_VERSION: u32 = 1;
+/// 2: the centre line carries its branch points (`Centerline::branches`).
+pub const FORMAT_VERSION: u32 = 2;
 const HEADER: usize = 8 + 4 + 4 + 8 + 8 + 4 + 4;
 
 #[derive(Debug, thiserror::Error)]

@@ -15,9 +15,15 @@
 //!   normals disagree with the current direction by more than ~25° (funnel, folds, bulge) the
 //!   direction is kept for that step. A cut is implausible when it is far from the prediction,
 //!   much wider or much longer than the last (a plane across a bend meets the wall twice);
-//!   then the step is retried shorter and along the last wall axis. It starts at the mouth
-//!   (the longest boundary loop) of an open mesh, or at one end of the principal axis of a
-//!   closed one, and stops where no retry continues (the closed end).
+//!   then the step is retried shorter and along the last wall axis. The nearest loop must be
+//!   plausible; other plausible loops reached from the last centre through the lumen and
+//!   parted from it by a wall mean the lumen has split (a branch): the walk goes on into the
+//!   widest and records the branch point with the widths there ([`Branch`]). A cut broken by
+//!   a hole in the wall is closed by chords across the gap; one that is mostly gap (the
+//!   ragged rim of an open end) is not trusted. It starts at the widest opening (the boundary
+//!   loop spanning the largest area) of an open mesh, or at `start` heading in through the
+//!   opening nearest to it, or at one end of the principal axis of a closed mesh; it stops
+//!   where no retry continues (a closed end, or past an open one).
 //!
 //! Both end in the same B-spline smoothing and arc-length resampling, which are stable with
 //! coincident control points (zero-length spans are skipped, never divided by).
@@ -43,9 +49,11 @@ pub struct CenterlineParams {
     pub step_mm: f64,
     /// Spacing of the resampled output.
     pub sample_mm: f64,
-    /// Where to start marching (default: the mouth, or an end of the principal axis).
+    /// Where to start marching: the opening the scope enters through (default: the widest
+    /// opening, or an end of the principal axis of a closed mesh).
     pub start: Option<[f64; 3]>,
-    /// Initial marching direction (default: into the mesh).
+    /// Initial marching direction (default: into the mesh through the opening nearest the
+    /// start).
     pub direction: Option<[f64; 3]>,
 }
 
@@ -67,6 +75,20 @@ pub struct Centerline {
     pub points: Vec<DVec3>,
     /// Arc length at each point, from 0 at the start.
     pub arc_mm: Vec<f64>,
+    /// Where the lumen split and the line went on into the widest branch, in order.
+    #[serde(default)]
+    pub branches: Vec<Branch>,
+}
+
+/// A branch point the centre line passed.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Branch {
+    /// Arc length along the line where the split was first seen.
+    pub arc_mm: f64,
+    /// Width of the lumen followed there (twice its cross-section's mean radius).
+    pub followed_mm: f64,
+    /// Widths of the lumens left, widest first.
+    pub left_mm: Vec<f64>,
 }
 
 impl Centerline {
@@ -167,6 +189,9 @@ pub struct CutLoop {
     pub nearest_mm: f64,
     /// Whether the query point is on the lumen side (the normal side) of that nearest point.
     pub inside: bool,
+    /// Share of `length` that is chords across gaps in the wall (holes, a ragged open end):
+    /// 0 for a loop the mesh closes, 1 when loose ends were left that no chord could join.
+    pub gap_fraction: f64,
 }
 
 /// Unit eigenvector of the smallest eigenvalue of a symmetric 3x3 matrix (power iteration on
@@ -268,6 +293,39 @@ impl TriangleGrid {
             dims,
             offsets: counts,
             items,
+        }
+    }
+
+    /// Triangles in cells that meet the box `lo`..`hi`.
+    fn in_box(&self, lo: DVec3, hi: DVec3, stamp: &mut Stamp, out: &mut Vec<u32>) {
+        out.clear();
+        stamp.next();
+        let cell_of = |v: DVec3| {
+            let q = ((v - self.origin) / self.cell).floor();
+            [q.x, q.y, q.z]
+        };
+        let (l, h) = (cell_of(lo), cell_of(hi));
+        let mut r = [(0usize, 0usize); 3];
+        for k in 0..3 {
+            if h[k] < 0.0 || l[k] >= self.dims[k] as f64 {
+                return;
+            }
+            r[k] = (
+                l[k].max(0.0) as usize,
+                (h[k] as usize).min(self.dims[k] - 1),
+            );
+        }
+        for z in r[2].0..=r[2].1 {
+            for y in r[1].0..=r[1].1 {
+                for x in r[0].0..=r[0].1 {
+                    let c = (z * self.dims[1] + y) * self.dims[0] + x;
+                    for &t in &self.items[self.offsets[c] as usize..self.offsets[c + 1] as usize] {
+                        if stamp.mark(t) {
+                            out.push(t);
+                        }
+                    }
+                }
+            }
         }
     }
 
@@ -406,22 +464,47 @@ impl<'a> Slicer<'a> {
         }
     }
 
+    /// Whether the segment `a`..`b` passes through the wall (meets a triangle strictly
+    /// between its ends; Möller–Trumbore): what tells a lumen reached through the lumen
+    /// (a branch) from one behind a wall (another part of the tract).
+    pub fn crosses_wall(&mut self, a: DVec3, b: DVec3) -> bool {
+        let mut cand = std::mem::take(&mut self.cand);
+        self.grid
+            .in_box(a.min(b), a.max(b), &mut self.stamp, &mut cand);
+        let e = b - a;
+        let hit = cand.iter().any(|&t| {
+            let [p0, p1, p2] = self.mesh.corners(t as usize);
+            let (e1, e2) = (p1 - p0, p2 - p0);
+            let pv = e.cross(e2);
+            let det = e1.dot(pv);
+            if det.abs() <= 1e-12 * e1.length() * e2.length() * e.length() {
+                return false; // parallel or degenerate: no crossing to count
+            }
+            let tv = a - p0;
+            let u = tv.dot(pv) / det;
+            let qv = tv.cross(e1);
+            let v = e.dot(qv) / det;
+            let t = e2.dot(qv) / det;
+            u >= 0.0 && v >= 0.0 && u + v <= 1.0 && t > 1e-9 && t < 1.0 - 1e-9
+        });
+        self.cand = cand;
+        hit
+    }
+
     /// The loops where the plane through `point` with unit `normal` cuts the mesh within
-    /// about `radius` of `point`.
+    /// about `radius` of `point`. A loop broken by a hole in the wall (or by the ragged edge of
+    /// an open end) comes as open pieces; their ends are joined by chords ([`bridge`]), so a
+    /// hole still gives a closed loop with a fair centroid, and [`CutLoop::gap_fraction`] says
+    /// how much of it was bridged.
     pub fn cut(&mut self, point: DVec3, normal: DVec3, radius: f64) -> Vec<CutLoop> {
         let mut cand = std::mem::take(&mut self.cand);
         self.grid
             .near_plane(point, normal, radius, &mut self.stamp, &mut cand);
         let mut node: HashMap<(u32, u32), u32> = HashMap::new();
         let mut parent: Vec<u32> = Vec::new();
+        let mut node_pos: Vec<DVec3> = Vec::new();
+        let mut degree: Vec<u32> = Vec::new();
         let mut segs: Vec<(u32, DVec3, DVec3, DVec3)> = Vec::new();
-        fn find(parent: &mut [u32], mut x: u32) -> u32 {
-            while parent[x as usize] != x {
-                parent[x as usize] = parent[parent[x as usize] as usize];
-                x = parent[x as usize];
-            }
-            x
-        }
         for &t in &cand {
             let tri = self.mesh.triangles[t as usize];
             let p = self.mesh.corners(t as usize);
@@ -442,6 +525,8 @@ impl<'a> Slicer<'a> {
                     let next = parent.len() as u32;
                     let id = *node.entry(key).or_insert_with(|| {
                         parent.push(next);
+                        node_pos.push(x);
+                        degree.push(0);
                         next
                     });
                     if n < 2 {
@@ -450,36 +535,87 @@ impl<'a> Slicer<'a> {
                     n += 1;
                 }
             }
-            if n == 2 {
+            if n == 2 && hits[0].0 != hits[1].0 {
                 let (a, b) = (find(&mut parent, hits[0].0), find(&mut parent, hits[1].0));
                 if a != b {
                     parent[a as usize] = b;
                 }
+                degree[hits[0].0 as usize] += 1;
+                degree[hits[1].0 as usize] += 1;
                 let n = (p[1] - p[0]).cross(p[2] - p[0]).normalize_or_zero();
                 segs.push((hits[0].0, hits[0].1, hits[1].1, n));
             }
         }
         self.cand = cand;
-        // accumulate per component
-        let mut comp: HashMap<u32, (DVec3, f64, [[f64; 3]; 3])> = HashMap::new();
-        let mut roots = Vec::with_capacity(segs.len());
-        for &(id, a, b, n) in &segs {
-            let r = find(&mut parent, id);
-            roots.push(r);
+        // loose ends inside the search window are gaps in the wall; those at its edge are
+        // only where the window clipped a loop wider than itself (as before: not a gap)
+        let ends: Vec<u32> = (0..degree.len() as u32)
+            .filter(|&v| {
+                degree[v as usize] == 1
+                    && (node_pos[v as usize] - point).abs().max_element() < radius
+            })
+            .collect();
+        let mut seg_len: HashMap<u32, f64> = HashMap::new();
+        for &(id, a, b, _) in &segs {
+            *seg_len.entry(find(&mut parent, id)).or_insert(0.0) += a.distance(b);
+        }
+        let chords = bridge(&ends, &node_pos, &mut parent, &seg_len);
+        self.loops_of(point, &segs, &chords, &ends, &mut parent)
+    }
+
+    /// Sum up each component of the cut (its segments and chords) into a [`CutLoop`].
+    fn loops_of(
+        &self,
+        point: DVec3,
+        segs: &[(u32, DVec3, DVec3, DVec3)],
+        chords: &[(u32, u32, DVec3, DVec3)],
+        ends: &[u32],
+        parent: &mut [u32],
+    ) -> Vec<CutLoop> {
+        // per component: length-weighted sum of midpoints, length, Σ n nᵀ, chord length
+        let mut comp: HashMap<u32, (DVec3, f64, [[f64; 3]; 3], f64)> = HashMap::new();
+        let all = segs
+            .iter()
+            .map(|&(id, a, b, n)| (id, a, b, Some(n)))
+            .chain(chords.iter().map(|&(id, _, a, b)| (id, a, b, None)));
+        for (id, a, b, n) in all.clone() {
             let len = (b - a).length();
-            let e = comp.entry(r).or_insert((DVec3::ZERO, 0.0, [[0.0; 3]; 3]));
+            let e = comp
+                .entry(find(parent, id))
+                .or_insert((DVec3::ZERO, 0.0, [[0.0; 3]; 3], 0.0));
             e.0 += (a + b) * 0.5 * len;
             e.1 += len;
-            let na = n.to_array();
-            for i in 0..3 {
-                for j in 0..3 {
-                    e.2[i][j] += len * na[i] * na[j];
+            match n {
+                Some(n) => {
+                    let na = n.to_array();
+                    for i in 0..3 {
+                        for j in 0..3 {
+                            e.2[i][j] += len * na[i] * na[j];
+                        }
+                    }
                 }
+                None => e.3 += len,
+            }
+        }
+        let mut unpaired: std::collections::HashSet<u32> = std::collections::HashSet::new();
+        let paired: std::collections::HashSet<u32> =
+            chords.iter().flat_map(|c| [c.0, c.1]).collect();
+        for &v in ends {
+            if !paired.contains(&v) {
+                unpaired.insert(find(parent, v));
             }
         }
         let mut near: HashMap<u32, (f64, bool)> = HashMap::new();
         let mut spread: HashMap<u32, f64> = HashMap::new();
-        for (&(_, a, b, n), r) in segs.iter().zip(&roots) {
+        for (id, a, b, n) in all {
+            let r = find(parent, id);
+            let (sum, len, _, _) = comp[&r];
+            if len > 0.0 {
+                let c = sum / len;
+                *spread.entry(r).or_insert(0.0) += ((a + b) * 0.5 - c).length() * (b - a).length();
+            }
+            // the wall is where the mesh is: chords are not measured to
+            let Some(n) = n else { continue };
             let e = b - a;
             let l2 = e.length_squared();
             let f = if l2 > 0.0 {
@@ -489,26 +625,22 @@ impl<'a> Slicer<'a> {
             };
             let q = a + e * f;
             let dist = point.distance(q);
-            let slot = near.entry(*r).or_insert((f64::INFINITY, false));
+            let slot = near.entry(r).or_insert((f64::INFINITY, false));
             if dist < slot.0 {
                 *slot = (dist, (point - q).dot(n) > 0.0);
-            }
-            let (sum, len, _) = comp[r];
-            if len > 0.0 {
-                let c = sum / len;
-                *spread.entry(*r).or_insert(0.0) += ((a + b) * 0.5 - c).length() * (b - a).length();
             }
         }
         let mut loops: Vec<CutLoop> = comp
             .iter()
-            .filter(|(_, (_, len, _))| *len > 0.0)
-            .map(|(r, (sum, len, m))| CutLoop {
+            .filter(|(_, (_, len, _, _))| *len > 0.0)
+            .map(|(r, (sum, len, m, gap))| CutLoop {
                 centroid: *sum / *len,
                 mean_radius: spread.get(r).copied().unwrap_or(0.0) / *len,
                 length: *len,
                 axis: smallest_eigenvector(*m),
                 nearest_mm: near.get(r).map(|x| x.0).unwrap_or(f64::INFINITY),
                 inside: near.get(r).is_some_and(|x| x.1),
+                gap_fraction: if unpaired.contains(r) { 1.0 } else { gap / len },
             })
             .collect();
         // deterministic order whatever the hash map did
@@ -520,6 +652,72 @@ impl<'a> Slicer<'a> {
         });
         loops
     }
+}
+
+fn find(parent: &mut [u32], mut x: u32) -> u32 {
+    while parent[x as usize] != x {
+        parent[x as usize] = parent[parent[x as usize] as usize];
+        x = parent[x as usize];
+    }
+    x
+}
+
+/// Join the loose ends of a cut (nodes on one segment only: where a hole or an open end broke
+/// the loop) by chords, shortest first, each end once. A chord joins two pieces, or closes
+/// one piece, only if it is short beside them (under a third of their length together), so
+/// the pieces of two different lumens stay apart. Returns the chords as (a node of theirs,
+/// its other node, from, to); the pieces they join are merged in `parent`.
+fn bridge(
+    ends: &[u32],
+    node_pos: &[DVec3],
+    parent: &mut [u32],
+    seg_len: &HashMap<u32, f64>,
+) -> Vec<(u32, u32, DVec3, DVec3)> {
+    // a ragged cut with very many loose ends is not a hole to bridge
+    if ends.len() < 2 || ends.len() > 256 {
+        return Vec::new();
+    }
+    let mut pairs: Vec<(f64, usize, usize)> = Vec::new();
+    for i in 0..ends.len() {
+        for j in i + 1..ends.len() {
+            let d = node_pos[ends[i] as usize].distance(node_pos[ends[j] as usize]);
+            pairs.push((d, i, j));
+        }
+    }
+    pairs.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let mut used = vec![false; ends.len()];
+    let mut length: HashMap<u32, f64> = seg_len.clone();
+    let mut chords = Vec::new();
+    for (d, i, j) in pairs {
+        if used[i] || used[j] {
+            continue;
+        }
+        let (ri, rj) = (find(parent, ends[i]), find(parent, ends[j]));
+        let li = length.get(&ri).copied().unwrap_or(0.0);
+        let lj = if ri == rj {
+            0.0
+        } else {
+            length.get(&rj).copied().unwrap_or(0.0)
+        };
+        if d > (li + lj) / 3.0 {
+            continue;
+        }
+        used[i] = true;
+        used[j] = true;
+        if ri != rj {
+            parent[ri as usize] = rj;
+            length.insert(rj, li + lj + d);
+        } else {
+            length.insert(ri, li + d);
+        }
+        chords.push((
+            ends[i],
+            ends[j],
+            node_pos[ends[i] as usize],
+            node_pos[ends[j] as usize],
+        ));
+    }
+    chords
 }
 
 /// Uniform cubic B-spline through `control` (ends clamped by tripling the end points),
@@ -614,52 +812,120 @@ pub fn thesis_centres(mesh: &Mesh, step: f64) -> Vec<DVec3> {
         .collect()
 }
 
-/// Where marching starts: the longest boundary loop of an open mesh, heading into the mesh;
-/// otherwise one end of the principal axis.
-fn march_start(mesh: &Mesh, boundary: &[(u32, u32)]) -> (DVec3, DVec3) {
+/// The boundary loops of an open mesh, each as its ring of vertices.
+fn boundary_rings(boundary: &[(u32, u32)]) -> Vec<Vec<u32>> {
+    let next: HashMap<u32, u32> = boundary.iter().copied().collect();
+    let mut used = std::collections::HashSet::new();
+    let mut rings = Vec::new();
+    for &(a, _) in boundary {
+        if !used.insert(a) {
+            continue;
+        }
+        let mut ring = vec![a];
+        let mut cur = a;
+        while let Some(&b) = next.get(&cur) {
+            if b == a || !used.insert(b) {
+                break;
+            }
+            ring.push(b);
+            cur = b;
+        }
+        rings.push(ring);
+    }
+    rings
+}
+
+/// A boundary loop seen as an opening of the lumen.
+#[derive(Clone, Copy, Debug)]
+struct Opening {
+    /// Length-weighted centroid of the loop's edges.
+    centre: DVec3,
+    /// Unit normal of the loop (Newell), sign not yet chosen.
+    normal: DVec3,
+    /// Area the loop spans: what makes an opening wide. A tear along the wall or a ragged
+    /// edge is long but spans little, so the length alone picks the wrong loop.
+    area: f64,
+}
+
+fn opening(mesh: &Mesh, ring: &[u32]) -> Option<Opening> {
+    let pts: Vec<DVec3> = ring.iter().map(|&v| mesh.positions[v as usize]).collect();
+    let (mut sum, mut len) = (DVec3::ZERO, 0.0);
+    for i in 0..pts.len() {
+        let (a, b) = (pts[i], pts[(i + 1) % pts.len()]);
+        sum += (a + b) * 0.5 * a.distance(b);
+        len += a.distance(b);
+    }
+    if !(len > 0.0) {
+        return None;
+    }
+    let c = sum / len;
+    let mut nrm = DVec3::ZERO;
+    for i in 0..pts.len() {
+        nrm += (pts[i] - c).cross(pts[(i + 1) % pts.len()] - c);
+    }
+    Some(Opening {
+        centre: c,
+        normal: nrm.try_normalize()?,
+        area: nrm.length() * 0.5,
+    })
+}
+
+/// The normal of an opening turned into the mesh: towards the vertices near it (within a
+/// few of its radii), which lie on the lumen's side; a mesh's overall mean can lie beside
+/// the opening of a bent tube. Falls back on the mean when nothing is near.
+fn inward(mesh: &Mesh, o: &Opening, mean: DVec3) -> DVec3 {
+    let reach = 3.0 * (o.area / std::f64::consts::PI).sqrt();
+    let side: f64 = mesh
+        .positions
+        .iter()
+        .filter(|p| p.distance(o.centre) <= reach)
+        .map(|p| (*p - o.centre).dot(o.normal))
+        .sum();
+    let side = if side != 0.0 {
+        side
+    } else {
+        (mean - o.centre).dot(o.normal)
+    };
+    if side < 0.0 { -o.normal } else { o.normal }
+}
+
+/// Where marching starts and its direction. An open mesh starts at its widest opening
+/// (the boundary loop spanning the largest area), or with `start` given at that point,
+/// heading in through the opening nearest to it; a closed mesh at one end of its principal
+/// axis (or at `start`), heading along the axis into the mesh.
+fn march_start(mesh: &Mesh, boundary: &[(u32, u32)], start: Option<DVec3>) -> (DVec3, DVec3) {
     let n = mesh.positions.len().max(1) as f64;
     let mean = mesh.positions.iter().copied().sum::<DVec3>() / n;
-    if !boundary.is_empty() {
-        let next: HashMap<u32, u32> = boundary.iter().copied().collect();
-        let mut used = std::collections::HashSet::new();
-        let mut best: Option<(f64, DVec3, DVec3)> = None;
-        for &(a, _) in boundary {
-            if used.contains(&a) {
-                continue;
-            }
-            let mut ring = vec![a];
-            used.insert(a);
-            let mut cur = a;
-            while let Some(&b) = next.get(&cur) {
-                if b == a || !used.insert(b) {
-                    break;
-                }
-                ring.push(b);
-                cur = b;
-            }
-            let pts: Vec<DVec3> = ring.iter().map(|&v| mesh.positions[v as usize]).collect();
-            let len: f64 = (0..pts.len())
-                .map(|i| (pts[(i + 1) % pts.len()] - pts[i]).length())
-                .sum();
-            let c = pts.iter().copied().sum::<DVec3>() / pts.len() as f64;
-            // Newell normal of the loop
-            let mut nrm = DVec3::ZERO;
-            for i in 0..pts.len() {
-                nrm += (pts[i] - c).cross(pts[(i + 1) % pts.len()] - c);
-            }
-            let mut d = nrm.try_normalize().unwrap_or(DVec3::Z);
-            if d.dot(mean - c) < 0.0 {
-                d = -d;
-            }
-            if best.is_none_or(|b| len > b.0) {
-                best = Some((len, c, d));
-            }
-        }
-        if let Some((_, c, d)) = best {
-            return (c, d);
+    let openings: Vec<Opening> = boundary_rings(boundary)
+        .iter()
+        .filter_map(|r| opening(mesh, r))
+        .collect();
+    let pick = match start {
+        Some(s) => openings
+            .iter()
+            .min_by(|a, b| a.centre.distance(s).total_cmp(&b.centre.distance(s))),
+        None => openings.iter().max_by(|a, b| a.area.total_cmp(&b.area)),
+    };
+    if let Some(o) = pick {
+        return (start.unwrap_or(o.centre), inward(mesh, o, mean));
+    }
+    let a = principal_axis(mesh, mean);
+    match start {
+        Some(s) if (mean - s).dot(a) < 0.0 => (s, -a),
+        Some(s) => (s, a),
+        None => {
+            let lo = mesh
+                .positions
+                .iter()
+                .map(|p| (*p - mean).dot(a))
+                .fold(f64::INFINITY, f64::min);
+            (mean + a * lo, a)
         }
     }
-    // principal axis by power iteration on the covariance
+}
+
+/// Principal axis of the vertices (power iteration on their covariance).
+fn principal_axis(mesh: &Mesh, mean: DVec3) -> DVec3 {
     let mut cov = [[0.0f64; 3]; 3];
     for p in &mesh.positions {
         let d = (*p - mean).to_array();
@@ -679,12 +945,69 @@ fn march_start(mesh: &Mesh, boundary: &[(u32, u32)]) -> (DVec3, DVec3) {
         );
         a = m.try_normalize().unwrap_or(a);
     }
-    let lo = mesh
-        .positions
+    a
+}
+
+/// The marching centres and the branches the walk passed.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct March {
+    pub centres: Vec<DVec3>,
+    /// Per branch: the centre where the lumen was first seen split, the width of the lumen
+    /// followed and those of the lumens left (widest first).
+    pub branches: Vec<(DVec3, f64, Vec<f64>)>,
+}
+
+/// A cut loop's width: twice the mean radius of the cross-section through its centroid
+/// along its own wall axis (a plane across a branch cuts it obliquely and would overstate it).
+fn width(slicer: &mut Slicer, l: &CutLoop, d: DVec3, search: f64) -> f64 {
+    let a = if l.axis.dot(d) < 0.0 { -l.axis } else { l.axis };
+    let a = if a.dot(d) > 0.5 { a } else { d };
+    let again = slicer.cut(l.centroid, a, search);
+    let own = again
         .iter()
-        .map(|p| (*p - mean).dot(a))
-        .fold(f64::INFINITY, f64::min);
-    (mean + a * lo, a)
+        .filter(|m| m.gap_fraction <= MAX_GAP)
+        .min_by(|x, y| {
+            x.centroid
+                .distance(l.centroid)
+                .total_cmp(&y.centroid.distance(l.centroid))
+        });
+    2.0 * own.map_or(l.mean_radius, |m| m.mean_radius.min(l.mean_radius))
+}
+
+/// Largest share of a loop that may be chords across holes for the march to trust it: more
+/// is the ragged rim of an open end, whose pieces pull the centroid onto the wall.
+const MAX_GAP: f64 = 0.25;
+
+/// The loop a step goes on in, among the plausible loops of a cut (those connected to the
+/// last centre): the nearest to the prediction; or where the cut meets several (the lumen has
+/// split: a branch), the widest, with the widths of the followed and the left lumens.
+fn choose(
+    slicer: &mut Slicer,
+    loops: Vec<CutLoop>,
+    pred: DVec3,
+    d: DVec3,
+    search: f64,
+) -> Option<(CutLoop, Option<(f64, Vec<f64>)>)> {
+    match loops.len() {
+        0 => None,
+        1 => Some((loops[0], None)),
+        _ => {
+            let mut w: Vec<(f64, CutLoop)> = loops
+                .into_iter()
+                .map(|l| (width(slicer, &l, d, search), l))
+                .collect();
+            // widest first; equal widths (a symmetric split) go to the nearer
+            w.sort_by(|a, b| {
+                b.0.total_cmp(&a.0).then(
+                    a.1.centroid
+                        .distance(pred)
+                        .total_cmp(&b.1.centroid.distance(pred)),
+                )
+            });
+            let left = w[1..].iter().map(|x| x.0).collect();
+            Some((w[0].1, Some((w[0].0, left))))
+        }
+    }
 }
 
 /// Marching centres along the lumen (see the module docs).
@@ -693,9 +1016,9 @@ pub fn march_centres(
     grid: &TriangleGrid,
     boundary: &[(u32, u32)],
     params: &CenterlineParams,
-) -> Vec<DVec3> {
+) -> March {
     if mesh.triangles.is_empty() {
-        return Vec::new();
+        return March::default();
     }
     let mut slicer = Slicer::new(mesh, grid);
     let diag = mesh.bounds().map(|b| b.diagonal()).unwrap_or(1.0);
@@ -704,17 +1027,18 @@ pub fn march_centres(
     } else {
         3.0
     };
-    let (mut c, mut d) = march_start(mesh, boundary);
-    if let Some(s) = params.start {
-        c = DVec3::from_array(s);
-    }
+    let (mut c, mut d) = march_start(mesh, boundary, params.start.map(DVec3::from_array));
     if let Some(dir) = params.direction {
         d = DVec3::from_array(dir).try_normalize().unwrap_or(d);
     }
     let mut r = diag / 10.0;
     let mut prev_len = f64::INFINITY; // the first cut may be any size
     let mut last_axis = DVec3::ZERO;
-    let mut centres = vec![c];
+    let mut out = March {
+        centres: vec![c],
+        branches: Vec::new(),
+    };
+    let mut in_branch = false;
     let max_steps = ((4.0 * diag / h) as usize).clamp(8, 1 << 16);
     let nearest = |loops: &[CutLoop], to: DVec3| {
         loops
@@ -730,27 +1054,46 @@ pub fn march_centres(
         let a = if a.dot(prev) < 0.0 { -a } else { a };
         if a.dot(prev) > 0.9 { a } else { prev }
     };
-    // One step of length `h_try` from (c, d) with radius r: the next centre, direction and
-    // cut, or None when the cut is missing, belongs to another part of the tract, jumps in
-    // size (a plane across a bend meets the wall twice) or makes no progress.
+    // One step of length `h_try` from (c, d) with radius r: the next centre, direction, cut
+    // and branch seen, or None when the cut is missing, belongs to another part of the tract,
+    // jumps in size (a plane across a bend meets the wall twice), is mostly gaps (the rim of
+    // an open end) or makes no progress.
     let attempt = |slicer: &mut Slicer,
                    c: DVec3,
                    d: DVec3,
                    r: f64,
                    prev_len: f64,
                    h_try: f64|
-     -> Option<(DVec3, DVec3, CutLoop)> {
+     -> Option<(DVec3, DVec3, CutLoop, Option<(f64, Vec<f64>)>)> {
         let search = (3.0 * r).max(6.0 * h_try);
         let pred = c + d * h_try;
         let plausible = |l: &CutLoop, at: DVec3| {
             l.centroid.distance(at) <= (1.5 * r).max(2.0 * h_try)
                 && l.mean_radius <= 1.5 * r + h_try
                 && l.length <= 1.6 * prev_len + std::f64::consts::TAU * h_try
+                && l.gap_fraction <= MAX_GAP
         };
-        let l1 = nearest(&slicer.cut(pred, d, search), pred)?;
-        if !plausible(&l1, pred) {
+        // The nearest loop must be plausible (else the step fails and is retried): a far
+        // loop is never taken in its stead. Others as plausible make a branch if they are
+        // reached from the last centre through the lumen (not another part of the tract
+        // behind a wall) and a wall parts them from the nearest (the carina; a plane across
+        // a bend or a closed end meets one lumen twice with no wall between).
+        let loops = slicer.cut(pred, d, search);
+        if !nearest(&loops, pred).is_some_and(|l| plausible(&l, pred)) {
             return None;
         }
+        let first = nearest(&loops, pred);
+        let loops: Vec<CutLoop> = loops
+            .into_iter()
+            .filter(|l| {
+                let Some(f) = first else { return false };
+                *l == f
+                    || (plausible(l, pred)
+                        && !slicer.crosses_wall(c, l.centroid)
+                        && slicer.crosses_wall(f.centroid, l.centroid))
+            })
+            .collect();
+        let (l1, branch) = choose(slicer, loops, pred, d, search)?;
         let d1 = along(l1.axis, d);
         let l2 = nearest(&slicer.cut(l1.centroid, d1, search), l1.centroid).unwrap_or(l1);
         // keep the refined cut only if it is plausible and moved on; a plane that pivoted on
@@ -761,7 +1104,7 @@ pub fn march_centres(
             } else {
                 (l1.centroid, d1, l1)
             };
-        ((next - c).dot(d) > 0.0).then_some((next, d2, l))
+        ((next - c).dot(d) > 0.0).then_some((next, d2, l, branch))
     };
     // a walk along a lumen moves away from where it was a few steps ago; a centre that comes
     // closer to the centre of five steps back than the current one has doubled back (a cut
@@ -788,25 +1131,34 @@ pub fn march_centres(
             tries.extend([(wall, h), (wall, h / 2.0)]);
         }
         tries.push((d, h / 4.0));
-        let Some((next, d2, l)) = tries
+        let Some((next, d2, l, branch)) = tries
             .iter()
             .filter_map(|&(dir, ht)| attempt(&mut slicer, c, dir, r, prev_len, ht))
-            .find(|(next, _, _)| !doubles_back(&centres, *next))
+            .find(|(next, _, _, _)| !doubles_back(&out.centres, *next))
         else {
             break;
         };
         if step > 2 && l.mean_radius < 0.25 * h {
-            centres.push(next);
+            out.centres.push(next);
             break; // the cut shrank to a point: a closed end
+        }
+        // a branch is reported where the split is first seen, not at every step past it
+        if let Some((followed, left)) = branch {
+            if !in_branch {
+                out.branches.push((next, followed, left));
+            }
+            in_branch = true;
+        } else {
+            in_branch = false;
         }
         r = l.mean_radius.max(h * 0.5);
         prev_len = l.length;
         last_axis = l.axis;
-        centres.push(next);
+        out.centres.push(next);
         c = next;
         d = d2;
     }
-    centres
+    out
 }
 
 /// The centre line of a mesh by the chosen method.
@@ -824,11 +1176,27 @@ pub fn compute_with(
     boundary: &[(u32, u32)],
     params: &CenterlineParams,
 ) -> Centerline {
-    let centres = match params.method {
-        CenterlineMethod::Thesis => thesis_centres(mesh, params.step_mm),
+    let march = match params.method {
+        CenterlineMethod::Thesis => March {
+            centres: thesis_centres(mesh, params.step_mm),
+            branches: Vec::new(),
+        },
         CenterlineMethod::March => march_centres(mesh, grid, boundary, params),
     };
-    resample(&bspline(&centres, 8), params.sample_mm)
+    let mut line = resample(&bspline(&march.centres, 8), params.sample_mm);
+    let origin = march.centres.first().copied().unwrap_or(DVec3::ZERO);
+    let at: Vec<DVec3> = march.branches.iter().map(|b| b.0).collect();
+    line.branches = line
+        .arc_of(&at, origin)
+        .into_iter()
+        .zip(march.branches)
+        .map(|(arc_mm, (_, followed_mm, left_mm))| Branch {
+            arc_mm,
+            followed_mm,
+            left_mm,
+        })
+        .collect();
+    line
 }
 
 /// The centre line and its quality, sharing one slicing grid.
@@ -919,8 +1287,12 @@ pub fn quality_with(mesh: &Mesh, grid: &TriangleGrid, line: &Centerline) -> Cent
                 if best.is_none_or(|l| l.mean_radius > 24.0) {
                     best = pick(slicer.cut(p, t, diag / 3.0)).or(best);
                 }
+                // a sliver of a loop (the ragged rim of an open end) has no meaningful
+                // radius: its ratio is capped at twice that of a round tube's axis
                 match best {
-                    Some(l) if l.mean_radius > 0.0 => (l.inside, l.nearest_mm / l.mean_radius),
+                    Some(l) if l.mean_radius > 0.0 => {
+                        (l.inside, (l.nearest_mm / l.mean_radius).min(2.0))
+                    }
                     _ => (false, 0.0),
                 }
             },
@@ -1020,6 +1392,150 @@ mod tests {
         assert!(thesis.length_mm() < 25.0, "{}", thesis.length_mm());
     }
 
+    // ---- lumens shaped like real segmentations (open, branching, far from the origin) ----
+
+    use crate::scene::test_meshes::{self as tm, Fit, Lumen};
+
+    /// The centre line of a test lumen, its quality and its fit. With `enter` the march is
+    /// told where the scope enters (`[centerline] start`, the true axis's first point):
+    /// a tube with two equal ends has no widest opening.
+    fn measure(l: &Lumen, enter: bool) -> (Centerline, CenterlineQuality, Fit) {
+        let topo = crate::scene::topology::dual_graph(&l.mesh);
+        let params = CenterlineParams {
+            start: enter.then(|| l.axis[0].to_array()),
+            ..Default::default()
+        };
+        let (line, q) = compute_and_measure(&l.mesh, &topo.boundary, &params);
+        let fit = l.fit(&line, 25.0);
+        (line, q, fit)
+    }
+
+    /// What every lumen must give: the centre line starts at the opening, covers ≥ 90% of
+    /// the main lumen, stays inside and near the axis, and runs along it (within 20°).
+    fn assert_follows(name: &str, l: &Lumen, enter: bool, min_ratio: f64) -> Centerline {
+        let (line, q, fit) = measure(l, enter);
+        eprintln!(
+            "{name}: {} points, {:.1} mm of {:.1}; {fit:?}; {q:?}; {:?}",
+            line.points.len(),
+            line.length_mm(),
+            l.axis_length_mm(),
+            line.branches
+        );
+        let r0 = l.radius[0];
+        assert!(
+            fit.start_off_mm < 0.5 * r0,
+            "{name}: starts off the opening: {fit:?}"
+        );
+        assert!(fit.coverage >= 0.9, "{name}: covers too little: {fit:?}");
+        assert!(
+            q.inside_fraction >= 0.95,
+            "{name}: outside the lumen: {q:?}"
+        );
+        assert!(
+            q.wall_ratio_mean >= min_ratio,
+            "{name}: near the wall: {q:?}"
+        );
+        assert!(fit.max_off_radii < 0.5, "{name}: off the axis: {fit:?}");
+        assert!(
+            fit.max_tangent_deg < 20.0,
+            "{name}: tangent off the axis: {fit:?}"
+        );
+        line
+    }
+
+    /// One branch, at the carina (where the lumens part: past the junction of the axes by
+    /// about the branches' radii), the 16 mm lumen followed and the 10 mm one left.
+    fn assert_one_branch(line: &Centerline, l: &Lumen) {
+        let [b] = line.branches.as_slice() else {
+            panic!("one branch expected: {:?}", line.branches);
+        };
+        let at = l.branch_arc_mm.unwrap();
+        assert!(
+            b.arc_mm > at && b.arc_mm < at + 25.0,
+            "branch at {b:?}, axes join at {at}"
+        );
+        assert!((b.followed_mm - 16.0).abs() < 3.0, "{b:?}");
+        assert!(
+            b.left_mm.len() == 1 && (b.left_mm[0] - 10.0).abs() < 3.0,
+            "{b:?}"
+        );
+    }
+
+    #[test]
+    fn march_enters_a_y_branch_at_its_widest_opening_and_takes_the_widest_branch() {
+        // far from the origin, the wider branch turning more than the narrower one
+        let l = tm::y_branch().far();
+        let line = assert_follows("y", &l, false, 0.75);
+        assert_one_branch(&line, &l);
+        // the wider branch turns far more, or the narrower one goes straight on: the
+        // straightest way on is the wrong one
+        for (w, n) in [(55.0, 15.0), (70.0, 0.0)] {
+            let l = tm::y_branch_at(w, n).far();
+            let line = assert_follows(&format!("y {w}/{n}"), &l, false, 0.75);
+            assert_one_branch(&line, &l);
+        }
+    }
+
+    #[test]
+    fn march_follows_a_curved_open_tube_far_from_the_origin() {
+        let line = assert_follows("curved", &tm::curved_tube().far(), true, 0.9);
+        assert!(line.branches.is_empty(), "{:?}", line.branches);
+    }
+
+    #[test]
+    fn march_passes_a_narrowing_far_from_the_origin() {
+        let line = assert_follows("narrowing", &tm::narrowing().far(), true, 0.85);
+        assert!(line.branches.is_empty(), "{:?}", line.branches);
+    }
+
+    #[test]
+    fn march_crosses_holes_in_the_wall_far_from_the_origin() {
+        let line = assert_follows("holes", &tm::holed_tube().far(), true, 0.9);
+        assert!(line.branches.is_empty(), "{:?}", line.branches);
+    }
+
+    #[test]
+    fn far_from_the_origin_gives_the_same_line_moved() {
+        // f64 differences keep the slicing exact enough 1100 mm out: the line moves with the
+        // mesh and nothing else changes
+        let near = tm::y_branch().placed(tm::tilt(0.7, -0.5, 0.3), DVec3::ZERO);
+        let far = tm::y_branch().far();
+        let (a, qa, _) = measure(&near, false);
+        let (b, qb, _) = measure(&far, false);
+        assert_eq!(a.points.len(), b.points.len());
+        let d = a
+            .points
+            .iter()
+            .zip(&b.points)
+            .map(|(p, q)| (*q - tm::FAR).distance(*p))
+            .fold(0.0, f64::max);
+        assert!(d < 1e-6, "the line moved by {d} mm more than the mesh");
+        assert!((qa.wall_ratio_mean - qb.wall_ratio_mean).abs() < 1e-6);
+        assert_eq!(a.branches.len(), b.branches.len());
+    }
+
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(10))]
+        /// The Y-branch turned and moved anywhere within 1.5 m keeps its centre line.
+        #[test]
+        fn a_y_branch_turned_and_moved_anywhere_keeps_its_centre_line(
+            yaw in -3.1f64..3.1,
+            pitch in -1.5f64..1.5,
+            roll in -3.1f64..3.1,
+            offset in proptest::array::uniform3(-1500.0f64..1500.0),
+        ) {
+            static Y: std::sync::OnceLock<Lumen> = std::sync::OnceLock::new();
+            let l = Y.get_or_init(tm::y_branch).clone();
+            let l = l.placed(tm::tilt(yaw, pitch, roll), DVec3::from_array(offset));
+            let (line, q, fit) = measure(&l, false);
+            proptest::prop_assert!(fit.coverage >= 0.9, "{fit:?}");
+            proptest::prop_assert!(fit.start_off_mm < 5.0, "{fit:?}");
+            proptest::prop_assert!(q.inside_fraction >= 0.95, "{q:?}");
+            proptest::prop_assert!(fit.max_tangent_deg < 20.0, "{fit:?}");
+            proptest::prop_assert_eq!(line.branches.len(), 1);
+        }
+    }
+
     #[test]
     fn arc_of_projects_onto_the_line() {
         let c = resample(&[DVec3::ZERO, DVec3::X * 100.0], 1.0);
@@ -1027,6 +1543,7 @@ mod tests {
         let c2 = Centerline {
             points: c.points.iter().map(|p| *p + far).collect(),
             arc_mm: c.arc_mm.clone(),
+            ..Default::default()
         };
         let s = c2.arc_of(
             &[

@@ -14,6 +14,8 @@ pub mod mesh;
 pub mod normals;
 pub mod phantom;
 pub mod tangents;
+#[cfg(test)]
+pub mod test_meshes;
 pub mod textures;
 pub mod topology;
 pub mod zline;
@@ -72,6 +74,9 @@ pub struct BakeStats {
     pub centerline_inside_fraction: f64,
     pub centerline_wall_ratio_mean: f64,
     pub centerline_wall_ratio_min: f64,
+    /// Branch points the centre line passed (it goes on into the widest lumen).
+    #[serde(default)]
+    pub centerline_branches: Vec<centerline::Branch>,
     pub mucous_patches: usize,
     pub zline_position_mm: Option<f64>,
     pub textures: Vec<String>,
@@ -441,6 +446,7 @@ fn bake_source(scene: &Scene, src: SourceMesh, clock: &mut Clock) -> Result<Bake
     stats.centerline_inside_fraction = q.inside_fraction;
     stats.centerline_wall_ratio_mean = q.wall_ratio_mean;
     stats.centerline_wall_ratio_min = q.wall_ratio_min;
+    stats.centerline_branches = line.branches.clone();
     clock.lap("centerline");
 
     let origin = mesh.bounds().map(|b| b.center()).unwrap_or(DVec3::ZERO);

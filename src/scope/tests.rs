@@ -289,6 +289,7 @@ fn coincident_spline_control_points_stay_finite() {
     let one = Centerline {
         points: vec![DVec3::ONE],
         arc_mm: vec![0.0],
+        ..Default::default()
     };
     for line in [one, Centerline::default()] {
         let mut s = Endoscope::new(ScopeProfile::default(), &line, None);
