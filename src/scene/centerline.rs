@@ -573,7 +573,8 @@ impl<'a> Slicer<'a> {
         parent: &mut [u32],
     ) -> Vec<CutLoop> {
         // per component: length-weighted sum of midpoints, length, Σ n nᵀ, chord length
-        let mut comp: HashMap<u32, (DVec3, f64, [[f64; 3]; 3], f64)> = HashMap::new();
+        type Sums = (DVec3, f64, [[f64; 3]; 3], f64);
+        let mut comp: HashMap<u32, Sums> = HashMap::new();
         let all = segs
             .iter()
             .map(|&(id, a, b, n)| (id, a, b, Some(n)))
@@ -974,6 +975,9 @@ fn width(slicer: &mut Slicer, l: &CutLoop, d: DVec3, search: f64) -> f64 {
     2.0 * own.map_or(l.mean_radius, |m| m.mean_radius.min(l.mean_radius))
 }
 
+/// The widths where a cut found the lumen split: the one followed, and those left.
+type Split = (f64, Vec<f64>);
+
 /// Largest share of a loop that may be chords across holes for the march to trust it: more
 /// is the ragged rim of an open end, whose pieces pull the centroid onto the wall.
 const MAX_GAP: f64 = 0.25;
@@ -987,7 +991,7 @@ fn choose(
     pred: DVec3,
     d: DVec3,
     search: f64,
-) -> Option<(CutLoop, Option<(f64, Vec<f64>)>)> {
+) -> Option<(CutLoop, Option<Split>)> {
     match loops.len() {
         0 => None,
         1 => Some((loops[0], None)),
@@ -1064,7 +1068,7 @@ pub fn march_centres(
                    r: f64,
                    prev_len: f64,
                    h_try: f64|
-     -> Option<(DVec3, DVec3, CutLoop, Option<(f64, Vec<f64>)>)> {
+     -> Option<(DVec3, DVec3, CutLoop, Option<Split>)> {
         let search = (3.0 * r).max(6.0 * h_try);
         let pred = c + d * h_try;
         let plausible = |l: &CutLoop, at: DVec3| {
