@@ -24,6 +24,8 @@ use std::path::Path;
 
 pub const MAGIC: &[u8; 8] = b"EBSCENE\0";
 /// Bump when the layout or the meaning of any baked value changes.
+/// 2: the centre line carries its branch points (`Centerline::branches`); the mucous weight
+/// is smooth across patch borders and the Z-line coordinate serrated (issue 11).
 pub const FORMAT_VERSION: u32 = 2;
 const HEADER: usize = 8 + 4 + 4 + 8 + 8 + 4 + 4;
 
