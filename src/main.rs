@@ -62,6 +62,21 @@ enum Command {
         #[arg(long)]
         seconds: Option<f64>,
     },
+    /// Render the gallery: fixed, captioned views of the phantom (oesophagus, Z-line, stomach
+    /// with folds, antrum and pylorus, retroflexion, mucous, red-out) and of each --mesh.
+    Gallery {
+        /// The picture to write.
+        #[arg(long, default_value = "docs/gallery.png")]
+        out: PathBuf,
+        /// A real mesh to show as well (repeatable), e.g. ../shared/data/bodyparts3d/FMA7148_Stomach.obj.
+        #[arg(long)]
+        mesh: Vec<PathBuf>,
+        /// Size of each view.
+        #[arg(long, default_value_t = 640)]
+        width: u32,
+        #[arg(long, default_value_t = 512)]
+        height: u32,
+    },
     /// Render what the scope camera sees at one pose, headless, to a PNG.
     Render {
         /// A scene file, a mesh, a baked cache (.ebscene) or `phantom`.
@@ -212,6 +227,12 @@ fn main() -> Result<()> {
             seconds,
         } => run_daemon(&config, device, seconds)?,
         Command::CheckConfig { file } => check_config(&file)?,
+        Command::Gallery {
+            out,
+            mesh,
+            width,
+            height,
+        } => gallery(&out, &mesh, (width, height))?,
         Command::Render {
             scene,
             triangles,

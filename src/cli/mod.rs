@@ -6,6 +6,7 @@ mod bake;
 mod daemon;
 #[cfg(feature = "demo")]
 mod demo;
+mod gallery;
 mod render;
 mod replay;
 mod rig;
@@ -20,6 +21,7 @@ pub(crate) use bake::bake;
 pub(crate) use daemon::{check_config, run_daemon};
 #[cfg(feature = "demo")]
 pub(crate) use demo::demo;
+pub(crate) use gallery::gallery;
 pub(crate) use render::render_one;
 pub(crate) use replay::replay;
 pub(crate) use rig::serve_rig;

@@ -95,6 +95,63 @@ pub fn contact_sheet(frames: &[SheetFrame], cols: u32, thumb_w: u32) -> RgbaImag
     sheet
 }
 
+/// Draw `text` with the 8×8 bitmap font (font8x8's basic Latin), `scale` pixels a dot;
+/// characters it lacks are skipped.
+pub fn caption(img: &mut RgbaImage, text: &str, x: u32, y: u32, scale: u32, colour: [u8; 4]) {
+    use font8x8::UnicodeFonts;
+    let mut cx = x;
+    for c in text.chars() {
+        if let Some(g) = font8x8::BASIC_FONTS.get(c) {
+            for (row, bits) in g.iter().enumerate() {
+                for col in 0..8u32 {
+                    if bits >> col & 1 == 1 {
+                        for dy in 0..scale {
+                            for dx in 0..scale {
+                                let (px, py) = (cx + col * scale + dx, y + row as u32 * scale + dy);
+                                if px < img.width() && py < img.height() {
+                                    img.put_pixel(px, py, Rgba(colour));
+                                }
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        cx += 8 * scale;
+    }
+}
+
+/// A grid of pictures, `cols` a row, each with its caption in a band above it.
+pub fn captioned_grid(pictures: &[(String, RgbaImage)], cols: u32) -> RgbaImage {
+    let cols = cols.max(1);
+    let Some((_, first)) = pictures.first() else {
+        return RgbaImage::from_pixel(1, 1, Rgba([0, 0, 0, 255]));
+    };
+    let (w, h) = first.dimensions();
+    let (gap, scale) = (6, (w / 320).max(1) * 2);
+    let band = 8 * scale + 8;
+    let rows = (pictures.len() as u32).div_ceil(cols);
+    let mut grid = RgbaImage::from_pixel(
+        cols * (w + gap) + gap,
+        rows * (h + band + gap) + gap,
+        Rgba([20, 20, 24, 255]),
+    );
+    for (i, (text, img)) in pictures.iter().enumerate() {
+        let (c, r) = (i as u32 % cols, i as u32 / cols);
+        let (x, y) = (gap + c * (w + gap), gap + r * (h + band + gap));
+        // as large as fits the picture's width, at most `scale`
+        let fit = (w.saturating_sub(8) / (8 * text.chars().count().max(1) as u32)).clamp(1, scale);
+        caption(&mut grid, text, x + 4, y + 4 + (scale - fit) * 4, fit, [235, 235, 235, 255]);
+        let fitted = if img.dimensions() == (w, h) {
+            img.clone()
+        } else {
+            imageops::resize(img, w, h, imageops::FilterType::Triangle)
+        };
+        imageops::overlay(&mut grid, &fitted, x as i64, (y + band) as i64);
+    }
+    grid
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -118,5 +175,19 @@ mod tests {
         let white = s.pixels().filter(|p| p.0 == [255, 255, 255, 255]).count();
         assert!(white > 5 * 20, "{white}");
         assert_eq!(contact_sheet(&[], 3, 160).dimensions(), (160, 1));
+    }
+
+    #[test]
+    fn a_gallery_grid_captions_every_picture_above_it() {
+        let pics: Vec<(String, RgbaImage)> = (0..3)
+            .map(|i| (format!("view {i}"), RgbaImage::from_pixel(320, 256, Rgba([0, 90, 0, 255]))))
+            .collect();
+        let g = captioned_grid(&pics, 2);
+        // 2 columns, 2 rows of 320×256 under a 24-pixel caption band, 6-pixel gaps
+        assert_eq!(g.dimensions(), (2 * 326 + 6, 2 * (256 + 24 + 6) + 6));
+        // each picture sits under its band; the captions are drawn in light grey
+        assert_eq!(g.get_pixel(6 + 10, 6 + 24 + 10).0, [0, 90, 0, 255]);
+        let text = g.pixels().filter(|p| p.0 == [235, 235, 235, 255]).count();
+        assert!(text > 3 * 6 * 20, "{text}");
     }
 }

@@ -1,0 +1,110 @@
+//! `endobridge gallery`: fixed views of the scope camera, captioned, in one picture
+//! (docs/gallery.png): what a trainee sees, on the built-in phantom and on real meshes.
+
+use super::*;
+use endobridge::render::sheet::captioned_grid;
+use endobridge::render::{RenderOptions, Renderer};
+use endobridge::rig::calibration::ScopeInput;
+
+/// A view: caption, insertion (mm), up/down and left/right knobs (°).
+type View = (&'static str, f64, f64, f64);
+
+/// The phantom's views: down the oesophagus, the junction, the stomach, back at the cardia.
+const PHANTOM: [View; 8] = [
+    ("oesophagus", 100.0, 0.0, 0.0),
+    ("Z-line", 240.0, 0.0, 0.0),
+    ("stomach body, folds", 420.0, 120.0, 0.0),
+    ("body, greater curve", 300.0, 0.0, 0.0),
+    ("antrum and pylorus", 470.0, 0.0, 0.0),
+    ("retroflexion, shaft", 450.0, 180.0, 0.0),
+    ("mucous close-up", 380.0, 0.0, 0.0),
+    ("red-out: on the wall", 120.0, 60.0, 0.0),
+];
+
+/// A bare mesh's views, as fractions of its centre line's length.
+const MESH: [(&str, f64, f64, f64); 4] = [
+    ("entry", 0.3, 0.0, 0.0),
+    ("middle", 0.55, 0.0, 0.0),
+    ("far end", 0.8, 0.0, 0.0),
+    ("retroflexion", 0.6, 180.0, 0.0),
+];
+
+pub(crate) fn gallery(out: &Path, meshes: &[PathBuf], (width, height): (u32, u32)) -> Result<()> {
+    let mut scenes: Vec<(String, BakedScene, Vec<View>)> = Vec::new();
+    eprintln!("baking the phantom");
+    scenes.push((
+        "phantom".into(),
+        run_bake(&Scene::builtin())?,
+        PHANTOM.to_vec(),
+    ));
+    for m in meshes {
+        let name = m
+            .file_stem()
+            .map(|s| s.to_string_lossy().into_owned())
+            .unwrap_or_else(|| m.display().to_string());
+        eprintln!("baking {}", m.display());
+        let baked = run_bake(&scene_for(&m.to_string_lossy(), None)?)?;
+        let len = baked.meta.centerline.length_mm();
+        let views = MESH
+            .iter()
+            .map(|&(c, f, ud, lr)| (c, f * len, ud, lr))
+            .collect();
+        scenes.push((name, baked, views));
+    }
+    let total: u64 = scenes.iter().map(|s| s.2.len() as u64).sum();
+    let bar = indicatif::ProgressBar::new(total).with_style(
+        indicatif::ProgressStyle::with_template("{msg:24} [{bar:30}] {pos}/{len} views")
+            .expect("a valid template"),
+    );
+    let mut pictures = Vec::new();
+    for (name, baked, views) in &scenes {
+        let cfg = endobridge::service::config::DaemonConfig::builtin();
+        let mut haptic = endobridge::service::haptic_path(
+            &cfg,
+            baked,
+            endobridge::rig::calibration::Calibration::example(),
+        )?;
+        let mut r = Renderer::new(
+            baked,
+            RenderOptions {
+                width,
+                height,
+                ..Default::default()
+            },
+        )?;
+        for &(caption, insertion_mm, ud, lr) in views {
+            bar.set_message(format!("{name}: {caption}"));
+            let pose = haptic.scope.pose(&ScopeInput {
+                insertion_mm,
+                bend_ud_rad: ud.to_radians(),
+                bend_lr_rad: lr.to_radians(),
+                ..Default::default()
+            });
+            let contact = haptic.probe.contact(&pose);
+            let tube = haptic.scope.tube(&pose, 2.0);
+            let f = r.render_view(&pose.world_from_tip, Some(&tube), contact.in_contact)?;
+            let knobs = if ud != 0.0 { format!(", up {ud:.0} deg") } else { String::new() };
+            pictures.push((
+                format!("{name}: {caption} ({insertion_mm:.0} mm{knobs})"),
+                f.image,
+            ));
+            bar.inc(1);
+        }
+    }
+    bar.finish_and_clear();
+    let grid = captioned_grid(&pictures, 4);
+    if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).with_context(|| format!("{}: cannot create", dir.display()))?;
+    }
+    let mut png = Vec::new();
+    grid.write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png)?;
+    cache::write_atomic(out, &png)?;
+    println!(
+        "wrote {} ({} views, {}×{})",
+        out.display(),
+        pictures.len(),
+        grid.width(),
+        grid.height()
+    );
+    Ok(())
+}
