@@ -237,8 +237,9 @@ fn golden_views_of_the_phantom() {
         .zip(without.image.pixels())
         .filter(|(p, q)| (0..3).any(|c| (p[c] as i32 - q[c] as i32).abs() > 30))
         .count();
+    // part of the view, never all of it (a camera inside its own tube saw nothing else)
     assert!(
-        changed > 256 * 256 / 10,
+        changed > 256 * 256 / 50 && changed < 256 * 256 / 2,
         "the tube covers part of the view: {changed} pixels"
     );
     // a tube that is only a point: nothing drawn, nothing broken
@@ -677,7 +678,8 @@ fn shader_maths_match_their_cpu_twins_at_sampled_pixels() {
                         );
                     p.truncate() / p.w + r.origin()
                 };
-                let dir = (ndc(1.0) - ndc(0.0)).normalize();
+                // (reversed depth: 1 at the near plane, 0 at infinity)
+                let dir = (ndc(0.5) - ndc(1.0)).normalize();
                 let ray = Ray::new((cam - wall.origin()).as_vec3(), dir.as_vec3());
                 let Some(toi) = wall.mesh().cast_local_ray(&ray, 240.0, false) else {
                     continue;
@@ -900,4 +902,261 @@ fn level_of_detail_draws_fewer_triangles_and_opens_no_crack() {
             "at {insertion} mm: {off} pixels changed"
         );
     }
+}
+
+// ---- issue 11: a credible picture on any mesh -------------------------------------------
+
+/// sRGB byte to linear.
+fn lin(v: u8) -> f64 {
+    let c = v as f64 / 255.0;
+    if c <= 0.04045 {
+        c / 12.92
+    } else {
+        ((c + 0.055) / 1.055).powf(2.4)
+    }
+}
+
+fn luminance(p: &image::Rgba<u8>) -> f64 {
+    0.2126 * lin(p[0]) + 0.7152 * lin(p[1]) + 0.0722 * lin(p[2])
+}
+
+/// The pixels at centred radius (in half-heights) within [r0, r1).
+fn ring(img: &image::RgbaImage, r0: f64, r1: f64) -> Vec<image::Rgba<u8>> {
+    let (w, h) = img.dimensions();
+    img.enumerate_pixels()
+        .filter(|(x, y, _)| {
+            let px = (*x as f64 + 0.5 - w as f64 / 2.0) / (h as f64 / 2.0);
+            let py = (*y as f64 + 0.5 - h as f64 / 2.0) / (h as f64 / 2.0);
+            let r = (px * px + py * py).sqrt();
+            r >= r0 && r < r1
+        })
+        .map(|(_, _, p)| *p)
+        .collect()
+}
+
+/// What a person would say of a picture, in numbers (inside the lens's circle).
+#[derive(Debug)]
+struct Look {
+    /// Mean red over mean green (tissue is red; plaster is about 1.1).
+    red_over_green: f64,
+    /// Share of pixels exactly black.
+    black: f64,
+    /// Share of pixels blown out to white (every channel above 250).
+    blown: f64,
+    /// Share of pixels that are highlights (bright and nearly colourless).
+    highlight: f64,
+}
+
+fn judge(img: &image::RgbaImage) -> Look {
+    let px = ring(img, 0.0, 0.78);
+    let n = px.len().max(1) as f64;
+    let mean = |k: usize| px.iter().map(|p| p[k] as f64).sum::<f64>() / n;
+    let share = |f: &dyn Fn(&image::Rgba<u8>) -> bool| px.iter().filter(|p| f(p)).count() as f64 / n;
+    Look {
+        red_over_green: mean(0) / mean(1).max(1e-9),
+        black: share(&|p| p[0] == 0 && p[1] == 0 && p[2] == 0),
+        blown: share(&|p| p[0] > 250 && p[1] > 250 && p[2] > 250),
+        highlight: share(&|p| p[1] > 215 && p[2] > 200 && p[0] as i32 - p[2] as i32 <= 40),
+    }
+}
+
+fn render_at(r: &mut Renderer, b: &BakedScene, insertion: f64, ud: f64) -> endobridge::render::Frame {
+    let (at, tube) = view(b, insertion, ud, 0.0);
+    r.render_view(&at, Some(&tube), false).unwrap()
+}
+
+fn shared_stomach() -> Option<BakedScene> {
+    let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data/bodyparts3d/FMA7148_Stomach.obj");
+    if !p.exists() {
+        eprintln!("{}: not here, the real-mesh half of the test is skipped", p.display());
+        return None;
+    }
+    let s = Scene::from_source(&p.to_string_lossy(), None, Path::new(".")).unwrap();
+    Some(scene::bake(&s, &scene::Silent).unwrap())
+}
+
+#[test]
+fn a_bare_mesh_and_a_scene_without_the_zline_are_stomach_tissue_not_plaster() {
+    // the phantom without its Z-line: the scene's own tissue (stomach) everywhere
+    let mut effects = Effect::ALL.to_vec();
+    effects.retain(|e| *e != Effect::Zline);
+    let b = baked(Some(effects));
+    let Some(mut r) = renderer(&b, opts(256, 256)) else {
+        return;
+    };
+    let l = judge(&render_at(&mut r, &b, 110.0, 0.0).image);
+    assert!(l.red_over_green > 1.5, "phantom without the Z-line: {l:?}");
+    if let Some(s) = shared_stomach() {
+        assert!(s.meta.stats.textures.iter().any(|t| t == "tissue_stomach"));
+        let mut r = renderer(&s, opts(256, 256)).unwrap();
+        let l = judge(&render_at(&mut r, &s, 110.0, 0.0).image);
+        assert!(l.red_over_green > 1.5, "shared stomach at 110 mm: {l:?}");
+    }
+}
+
+#[test]
+fn nothing_visible_is_cut_no_exact_black_where_the_wall_is() {
+    // the far stomach, where a 250 mm draw distance cut visible wall (0.4 to 0.7 % black)
+    let b = phantom();
+    let Some(mut r) = renderer(b, opts(320, 256)) else {
+        return;
+    };
+    for insertion in [230.0, 245.0, 260.0] {
+        let l = judge(&render_at(&mut r, b, insertion, 0.0).image);
+        assert_eq!(l.black, 0.0, "at {insertion} mm: {l:?}");
+    }
+}
+
+#[test]
+fn the_far_lumen_is_dark_and_the_near_wall_is_not_blown_out() {
+    // depth from the light at the tip: looking down the oesophagus, the far lumen (the
+    // centre) under half the near wall's luminance (the rim of the view); the exposure
+    // keeps the near wall from burning out
+    let b = phantom();
+    let Some(mut r) = renderer(b, opts(320, 256)) else {
+        return;
+    };
+    for insertion in [60.0, 100.0, 150.0] {
+        let img = render_at(&mut r, b, insertion, 0.0).image;
+        let mean = |v: Vec<image::Rgba<u8>>| v.iter().map(luminance).sum::<f64>() / v.len() as f64;
+        let (far, near) = (mean(ring(&img, 0.0, 0.08)), mean(ring(&img, 0.6, 0.75)));
+        assert!(far / near < 0.5, "at {insertion} mm: far {far:.3} near {near:.3}");
+        let l = judge(&img);
+        assert!(l.blown < 0.03, "at {insertion} mm: {l:?}");
+    }
+    if let Some(s) = shared_stomach() {
+        let mut r = renderer(&s, opts(320, 256)).unwrap();
+        for f in [0.3, 0.55, 0.8] {
+            let l = judge(&render_at(&mut r, &s, f * s.meta.centerline.length_mm(), 0.0).image);
+            assert!(l.blown < 0.03 && l.black == 0.0, "shared stomach at {f} of its line: {l:?}");
+        }
+    }
+}
+
+#[test]
+fn wet_mucosa_shows_a_sheen_of_a_few_percent_not_salt() {
+    // a stomach view with the wall facing the lens: highlights cover a few percent of the
+    // lens (not a sprinkle of single pixels), and with gloss and sheen off, none
+    let b = phantom();
+    let Some(mut r) = renderer(b, opts(320, 256)) else {
+        return;
+    };
+    // the stomach views, the one where the wall faces the lens most
+    let (at, l) = [(420.0, 120.0), (300.0, 0.0), (380.0, 0.0), (350.0, 90.0), (400.0, 150.0)]
+        .into_iter()
+        .map(|(i, ud)| ((i, ud), judge(&render_at(&mut r, b, i, ud).image)))
+        .max_by(|a, b| a.1.highlight.total_cmp(&b.1.highlight))
+        .unwrap();
+    assert!(
+        l.highlight > 0.003 && l.highlight < 0.10,
+        "stomach at {at:?}: {:.2} % highlights",
+        l.highlight * 100.0
+    );
+    let mut dry = b.clone();
+    dry.meta.material.sheen = 0.0;
+    dry.meta.material.specular = [0.0; 3];
+    let mut r = renderer(&dry, opts(320, 256)).unwrap();
+    let d = judge(&render_at(&mut r, &dry, at.0, at.1).image);
+    assert!(d.highlight < l.highlight / 3.0, "dry {d:?} against wet {l:?}");
+}
+
+#[test]
+fn a_lens_through_the_wall_is_redout_for_every_source() {
+    // pushed through the oesophagus's wall, the lens sees no wall at all, or its outer side
+    let b = phantom();
+    for source in [RedoutSource::WholeBuffer, RedoutSource::Centre2x2, RedoutSource::Cpu] {
+        let Some(mut r) = renderer(
+            b,
+            RenderOptions {
+                redout: source,
+                ..opts(128, 128)
+            },
+        ) else {
+            return;
+        };
+        let (at, tube) = view(b, 120.0, 60.0, 0.0);
+        let wall = endobridge::contact::Wall::from_baked(b).unwrap();
+        let outside = wall
+            .nearest(at.translation, endobridge::contact::Method::Exact, f64::MAX)
+            .unwrap()
+            .distance_mm
+            < 0.0;
+        assert!(outside, "the pose must put the lens through the wall");
+        let f = r.render_view(&at, Some(&tube), outside).unwrap();
+        assert!(f.redout, "{source:?}: no red-out with the lens through the wall");
+        // and inside the lumen, at the centre of the oesophagus, none
+        let f = render_at(&mut r, b, 100.0, 0.0);
+        assert!(!f.redout, "{source:?}: red-out in the open lumen");
+    }
+}
+
+#[test]
+fn mucous_has_soft_edges_and_the_tube_is_black() {
+    // mucous: no straight, hard, high-contrast border; a soft edge means few neighbouring
+    // pixels differ by much
+    let b = phantom();
+    let Some(mut r) = renderer(b, opts(320, 256)) else {
+        return;
+    };
+    for (insertion, ud) in [(300.0, 0.0), (380.0, 0.0), (420.0, 120.0)] {
+        let img = render_at(&mut r, b, insertion, ud).image;
+        let (w, h) = img.dimensions();
+        let (mut hard, mut n) = (0, 0);
+        for y in h / 8..h * 7 / 8 {
+            for x in w / 4..w * 3 / 4 {
+                let a = luminance(img.get_pixel(x, y));
+                let c = luminance(img.get_pixel(x + 1, y)).max(luminance(img.get_pixel(x, y + 1)));
+                n += 1;
+                hard += ((a - c).abs() > 0.25) as u32;
+            }
+        }
+        assert!(
+            (hard as f64) < n as f64 * 0.002,
+            "at {insertion} mm {ud}°: {hard} of {n} pixel pairs jump by over 0.25"
+        );
+    }
+    // the tube in retroflexion: its pixels (where the frame with and without it differ) dark
+    let mut no_tube = b.clone();
+    no_tube.meta.effects.enabled.retain(|e| *e != Effect::Tube);
+    let mut r0 = renderer(&no_tube, opts(320, 256)).unwrap();
+    let with = render_at(&mut r, b, 450.0, 180.0).image;
+    let without = render_at(&mut r0, &no_tube, 450.0, 180.0).image;
+    let tube: Vec<f64> = with
+        .pixels()
+        .zip(without.pixels())
+        .filter(|(p, q)| (0..3).any(|k| (p[k] as i32 - q[k] as i32).abs() > 30))
+        .map(|(p, _)| luminance(p))
+        .collect();
+    assert!(tube.len() > 500, "the tube is in view: {} pixels", tube.len());
+    let median = {
+        let mut t = tube.clone();
+        t.sort_by(f64::total_cmp);
+        t[t.len() / 2]
+    };
+    assert!(median < 0.12, "the tube's median luminance {median:.3}: black plastic");
+}
+
+#[test]
+fn the_exposure_follows_the_view_with_its_time_constant() {
+    let b = phantom();
+    let Some(mut r) = renderer(b, opts(128, 128)) else {
+        return;
+    };
+    // open view, then the wall close: the gain falls, not at once but with τ
+    let far = pose(b, 100.0, 0.0, 0.0);
+    let near = pose(b, 100.0, 20.0, 0.0);
+    r.set_frame_time(0.0);
+    r.render(&far, false).unwrap();
+    let g_far = r.exposure.as_ref().unwrap().gain();
+    r.set_frame_time(10.0);
+    r.render(&near, false).unwrap();
+    let g_near = r.exposure.as_ref().unwrap().gain();
+    assert!(g_near < g_far * 0.8, "near {g_near} far {g_far}");
+    // back to the open view: after one τ, 63 % of the way (in the log of the gain)
+    let tau = r.options.exposure_tau_s as f64;
+    r.set_frame_time(10.0 + tau);
+    r.render(&far, false).unwrap();
+    let g = r.exposure.as_ref().unwrap().gain();
+    let done = (g / g_near).ln() / (g_far / g_near).ln();
+    assert!((done - 0.632).abs() < 0.02, "after one τ: {done:.3} of the way");
 }

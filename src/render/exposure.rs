@@ -52,7 +52,12 @@ impl AutoExposure {
     pub fn new(scene: &BakedScene, o: &RenderOptions) -> Self {
         let aspect = o.width as f64 / o.height as f64;
         let tan_y = (o.fov_x_deg.to_radians() / 2.0).tan() / aspect;
-        let radius = (o.vignette_radius as f64).min(aspect).max(0.1);
+        // what the picture shows: the vignette's circle, or without one the whole frame
+        let radius = if scene.meta.effects.has(crate::config::Effect::Vignette) {
+            (o.vignette_radius as f64).min(aspect).max(0.1)
+        } else {
+            (aspect * aspect + 1.0).sqrt()
+        };
         let mut rays = Vec::new();
         for j in 0..GRID {
             for i in 0..GRID {
@@ -61,7 +66,7 @@ impl AutoExposure {
                     ((j as f64 + 0.5) / GRID as f64 * 2.0 - 1.0) * radius,
                 ];
                 let r = (p[0] * p[0] + p[1] * p[1]).sqrt();
-                if r > radius {
+                if r > radius || p[0].abs() > aspect || p[1].abs() > 1.0 {
                     continue;
                 }
                 // centre-weighted: the middle counts twice the rim

@@ -65,6 +65,63 @@ mod tests {
     }
 
     #[test]
+    fn the_exposure_saturates_softly_and_follows_its_target_with_tau() {
+        // the shoulder: monotone, never past white, linear near black
+        assert_eq!(expose(0.0, 3.0), 0.0);
+        assert!(expose(1e6, 1.0) <= 1.0 && expose(1e6, 1.0) > 0.999);
+        assert!((expose(0.001, 1.0) - 0.001).abs() < 1e-6);
+        assert!(expose(0.5, 1.0) < expose(0.6, 1.0));
+        // after one τ, 1 − 1/e of the way in the log of the gain; after 5 τ, there
+        let g = exposure_step(1.0, 8.0, 0.25, 0.25);
+        assert!((g.ln() / 8f32.ln() - 0.632).abs() < 1e-3, "{g}");
+        let mut g = 1.0;
+        for _ in 0..50 {
+            g = exposure_step(g, 8.0, 0.025, 0.25);
+        }
+        assert!((g - 8.0).abs() < 0.15, "{g}");
+        // no time, a negative or non-finite one: no step
+        assert_eq!(exposure_step(2.0, 8.0, 0.0, 0.25), 2.0);
+        assert_eq!(exposure_step(2.0, 8.0, f32::NAN, 0.25), 2.0);
+    }
+
+    #[test]
+    fn metering_weights_the_mean_and_the_peak_limits_the_gain() {
+        let mut s = vec![(0.1, 1.0), (0.1, 1.0), (0.1, 1.0), (2.0, 1.0)];
+        let m = meter(&mut s);
+        assert!((m.mean - 0.575).abs() < 1e-6 && m.p90 == 2.0, "{m:?}");
+        // the mean alone asks 0.3 / 0.575; the bright quarter caps it at 1.2 / 2
+        assert_eq!(exposure_target(m, 0.3, 1.2, 0.05, 40.0), 0.3 / 0.575_f32.max(0.0));
+        let m = Metered { mean: 0.01, p90: 0.1 };
+        assert_eq!(exposure_target(m, 0.3, 1.2, 0.05, 40.0), 12.0);
+        // nothing lit (no wall in view): the most gain; NaN never reaches the shader
+        assert_eq!(exposure_target(Metered::default(), 0.3, 1.2, 0.05, 40.0), 40.0);
+        let nan = Metered { mean: f32::NAN, p90: f32::NAN };
+        assert_eq!(exposure_target(nan, 0.3, 1.2, 0.05, 40.0), 40.0);
+        assert_eq!(meter(&mut []), Metered::default());
+    }
+
+    #[test]
+    fn mucous_cover_is_soft_and_the_sheen_is_broad() {
+        // the cover rises over a band of the baked weight, not at a step
+        assert_eq!(mucous_cover(0.0, 0.5), 0.0);
+        assert_eq!(mucous_cover(1.0, 0.5), 1.0);
+        let mid = mucous_cover(0.5, 0.5);
+        assert!((mid - 0.5).abs() < 1e-6);
+        let steepest = (0..100)
+            .map(|k| mucous_cover((k + 1) as f32 / 100.0, 0.5) - mucous_cover(k as f32 / 100.0, 0.5))
+            .fold(0.0f32, f32::max);
+        assert!(steepest < 0.04, "{steepest}");
+        // the film's thickness moves the edge
+        assert!(mucous_cover(0.5, 1.0) > mucous_cover(0.5, 0.0) + 0.5);
+        // the broad sheen still shines 25° off the lens's axis, the glint does not
+        let c = 25f32.to_radians().cos();
+        assert!(wet_specular(c, c, 1.0, 60.0, 0.35, 12.0) > 0.1);
+        assert!(wet_specular(c, c, 1.0, 60.0, 0.0, 12.0) < 0.01);
+        // black plastic: dark where it faces the light but for its highlight
+        assert!(tube_radiance(0.7, 1.0) < 0.02 && tube_radiance(1.0, 1.0) > 0.5);
+    }
+
+    #[test]
     fn falloff_is_inverse_square_and_clamped_at_the_lens() {
         assert_eq!(falloff(20.0, 2.0, 20.0), 1.0);
         assert!((falloff(40.0, 2.0, 20.0) - 0.25).abs() < 1e-7);

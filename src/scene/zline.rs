@@ -107,6 +107,27 @@ mod tests {
     use super::*;
 
     #[test]
+    fn the_junction_is_serrated_periodic_and_bounded() {
+        let n = 720;
+        let v: Vec<f64> = (0..n)
+            .map(|k| serration(std::f64::consts::TAU * k as f64 / n as f64, 7.0, 2015))
+            .collect();
+        assert!(v.iter().all(|x| (0.0..=7.0).contains(x)));
+        // periodic: no seam where the angle wraps
+        assert!((serration(-std::f64::consts::PI, 7.0, 2015) - serration(std::f64::consts::PI, 7.0, 2015)).abs() < 1e-9);
+        // a few tongues reaching well up, between wide bays
+        let tongues = (0..n)
+            .filter(|&k| v[k] > 2.5 && v[(k + n - 1) % n] <= 2.5)
+            .count();
+        assert!((2..=8).contains(&tongues), "{tongues} tongues");
+        let bays = v.iter().filter(|x| **x < 1.0).count();
+        assert!(bays * 3 > n, "{bays} of {n} in the bays");
+        // off: a smooth band; NaN never moves the line
+        assert_eq!(serration(1.0, 0.0, 1), 0.0);
+        assert_eq!(serration(f64::NAN, 7.0, 1), 0.0);
+    }
+
+    #[test]
     fn weight_edges() {
         assert_eq!(zline_weight(0.0, 6.0), 0.5);
         assert_eq!(zline_weight(-3.0, 6.0), 0.0);
