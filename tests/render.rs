@@ -401,8 +401,10 @@ fn with_effects(b: &BakedScene, keep: impl Fn(Effect) -> bool) -> BakedScene {
 fn lens_distortion_matches_its_cpu_twin_and_the_vignette_is_round() {
     use endobridge::render::twin::{distort_source, pixel_to_point, point_to_pixel, vignette};
     let b = phantom();
-    let plain = with_effects(b, |e| e != Effect::LensDistortion && e != Effect::Vignette);
-    let distorted = with_effects(b, |e| e != Effect::Vignette);
+    // (one fixed exposure: metering follows what the lens shows, which the vignette changes)
+    let fixed = |e: Effect| e != Effect::AutoExposure;
+    let plain = with_effects(b, |e| e != Effect::LensDistortion && e != Effect::Vignette && fixed(e));
+    let distorted = with_effects(b, |e| e != Effect::Vignette && fixed(e));
     let (w, h) = (256u32, 192u32);
     let Some(mut ra) = renderer(&plain, opts(w, h)) else {
         return;
@@ -470,7 +472,7 @@ fn lens_distortion_matches_its_cpu_twin_and_the_vignette_is_round() {
         .count();
     assert!(moved > (w * h / 10) as usize, "{moved}");
     // the vignette: black corners, the centre untouched, its edge where its twin says
-    let vig = with_effects(b, |e| e != Effect::LensDistortion);
+    let vig = with_effects(b, |e| e != Effect::LensDistortion && fixed(e));
     let Some(mut rv) = renderer(&vig, opts(w, h)) else {
         return;
     };
