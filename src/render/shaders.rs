@@ -21,8 +21,8 @@ pub struct TexturePiece {
     pub off: &'static str,
 }
 
-/// The effects that bind a texture, in binding order (the oesophagus's tissue, binding 2, is
-/// always bound).
+/// The effects that bind a texture, in binding order (the scene's own tissue, binding 2, is
+/// always bound; the Z-line adds the oesophagus's above it).
 pub const TEXTURE_PIECES: [TexturePiece; 4] = [
     TexturePiece {
         effect: Effect::Zline,
@@ -90,17 +90,18 @@ mod tests {
     fn a_disabled_effect_declares_no_texture() {
         let none = Effects { enabled: vec![] };
         let s = scene(&none);
-        for t in ["t_stomach", "t_mucous", "t_normal", "t_gloss"] {
+        for t in ["t_oesophagus", "t_mucous", "t_normal", "t_gloss"] {
             assert!(!s.contains(t), "{t} declared with every effect off");
         }
-        assert!(s.contains("t_oesophagus"));
+        // the scene's own tissue is always bound: every mesh is textured
+        assert!(s.contains("@binding(2) var t_tissue"));
         let all = Effects {
             enabled: Effect::ALL.to_vec(),
         };
         let s = scene(&all);
         for (p, t) in TEXTURE_PIECES
             .iter()
-            .zip(["t_stomach", "t_mucous", "t_normal", "t_gloss"])
+            .zip(["t_oesophagus", "t_mucous", "t_normal", "t_gloss"])
         {
             assert!(
                 s.contains(&format!("@binding({}) var {t}", p.binding)),
