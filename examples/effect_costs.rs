@@ -44,7 +44,11 @@ fn main() {
             .expect("a GPU adapter (lavapipe: WGPU_BACKEND=vulkan)");
             adapter = r.adapter.clone();
             let mut ms: Vec<f64> = (0..18)
-                .map(|_| r.render_view(&p.world_from_tip, Some(&tube), false).unwrap().ms)
+                .map(|_| {
+                    r.render_view(&p.world_from_tip, Some(&tube), false)
+                        .unwrap()
+                        .ms
+                })
                 .skip(3)
                 .collect();
             ms.sort_by(f64::total_cmp);

@@ -403,7 +403,9 @@ fn lens_distortion_matches_its_cpu_twin_and_the_vignette_is_round() {
     let b = phantom();
     // (one fixed exposure: metering follows what the lens shows, which the vignette changes)
     let fixed = |e: Effect| e != Effect::AutoExposure;
-    let plain = with_effects(b, |e| e != Effect::LensDistortion && e != Effect::Vignette && fixed(e));
+    let plain = with_effects(b, |e| {
+        e != Effect::LensDistortion && e != Effect::Vignette && fixed(e)
+    });
     let distorted = with_effects(b, |e| e != Effect::Vignette && fixed(e));
     let (w, h) = (256u32, 192u32);
     let Some(mut ra) = renderer(&plain, opts(w, h)) else {
@@ -953,7 +955,8 @@ fn judge(img: &image::RgbaImage) -> Look {
     let px = ring(img, 0.0, 0.78);
     let n = px.len().max(1) as f64;
     let mean = |k: usize| px.iter().map(|p| p[k] as f64).sum::<f64>() / n;
-    let share = |f: &dyn Fn(&image::Rgba<u8>) -> bool| px.iter().filter(|p| f(p)).count() as f64 / n;
+    let share =
+        |f: &dyn Fn(&image::Rgba<u8>) -> bool| px.iter().filter(|p| f(p)).count() as f64 / n;
     Look {
         red_over_green: mean(0) / mean(1).max(1e-9),
         black: share(&|p| p[0] == 0 && p[1] == 0 && p[2] == 0),
@@ -962,15 +965,24 @@ fn judge(img: &image::RgbaImage) -> Look {
     }
 }
 
-fn render_at(r: &mut Renderer, b: &BakedScene, insertion: f64, ud: f64) -> endobridge::render::Frame {
+fn render_at(
+    r: &mut Renderer,
+    b: &BakedScene,
+    insertion: f64,
+    ud: f64,
+) -> endobridge::render::Frame {
     let (at, tube) = view(b, insertion, ud, 0.0);
     r.render_view(&at, Some(&tube), false).unwrap()
 }
 
 fn shared_stomach() -> Option<BakedScene> {
-    let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data/bodyparts3d/FMA7148_Stomach.obj");
+    let p = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../shared/data/bodyparts3d/FMA7148_Stomach.obj");
     if !p.exists() {
-        eprintln!("{}: not here, the real-mesh half of the test is skipped", p.display());
+        eprintln!(
+            "{}: not here, the real-mesh half of the test is skipped",
+            p.display()
+        );
         return None;
     }
     let s = Scene::from_source(&p.to_string_lossy(), None, Path::new(".")).unwrap();
@@ -1022,7 +1034,10 @@ fn the_far_lumen_is_dark_and_the_near_wall_is_not_blown_out() {
         let img = render_at(&mut r, b, insertion, 0.0).image;
         let mean = |v: Vec<image::Rgba<u8>>| v.iter().map(luminance).sum::<f64>() / v.len() as f64;
         let (far, near) = (mean(ring(&img, 0.0, 0.08)), mean(ring(&img, 0.6, 0.75)));
-        assert!(far / near < 0.5, "at {insertion} mm: far {far:.3} near {near:.3}");
+        assert!(
+            far / near < 0.5,
+            "at {insertion} mm: far {far:.3} near {near:.3}"
+        );
         let l = judge(&img);
         assert!(l.blown < 0.03, "at {insertion} mm: {l:?}");
     }
@@ -1030,7 +1045,10 @@ fn the_far_lumen_is_dark_and_the_near_wall_is_not_blown_out() {
         let mut r = renderer(&s, opts(320, 256)).unwrap();
         for f in [0.3, 0.55, 0.8] {
             let l = judge(&render_at(&mut r, &s, f * s.meta.centerline.length_mm(), 0.0).image);
-            assert!(l.blown < 0.03 && l.black == 0.0, "shared stomach at {f} of its line: {l:?}");
+            assert!(
+                l.blown < 0.03 && l.black == 0.0,
+                "shared stomach at {f} of its line: {l:?}"
+            );
         }
     }
 }
@@ -1044,11 +1062,17 @@ fn wet_mucosa_shows_a_sheen_of_a_few_percent_not_salt() {
         return;
     };
     // the stomach views, the one where the wall faces the lens most
-    let (at, l) = [(420.0, 120.0), (300.0, 0.0), (380.0, 0.0), (350.0, 90.0), (400.0, 150.0)]
-        .into_iter()
-        .map(|(i, ud)| ((i, ud), judge(&render_at(&mut r, b, i, ud).image)))
-        .max_by(|a, b| a.1.highlight.total_cmp(&b.1.highlight))
-        .unwrap();
+    let (at, l) = [
+        (420.0, 120.0),
+        (300.0, 0.0),
+        (380.0, 0.0),
+        (350.0, 90.0),
+        (400.0, 150.0),
+    ]
+    .into_iter()
+    .map(|(i, ud)| ((i, ud), judge(&render_at(&mut r, b, i, ud).image)))
+    .max_by(|a, b| a.1.highlight.total_cmp(&b.1.highlight))
+    .unwrap();
     assert!(
         l.highlight > 0.003 && l.highlight < 0.10,
         "stomach at {at:?}: {:.2} % highlights",
@@ -1059,14 +1083,21 @@ fn wet_mucosa_shows_a_sheen_of_a_few_percent_not_salt() {
     dry.meta.material.specular = [0.0; 3];
     let mut r = renderer(&dry, opts(320, 256)).unwrap();
     let d = judge(&render_at(&mut r, &dry, at.0, at.1).image);
-    assert!(d.highlight < l.highlight / 3.0, "dry {d:?} against wet {l:?}");
+    assert!(
+        d.highlight < l.highlight / 3.0,
+        "dry {d:?} against wet {l:?}"
+    );
 }
 
 #[test]
 fn a_lens_through_the_wall_is_redout_for_every_source() {
     // pushed through the oesophagus's wall, the lens sees no wall at all, or its outer side
     let b = phantom();
-    for source in [RedoutSource::WholeBuffer, RedoutSource::Centre2x2, RedoutSource::Cpu] {
+    for source in [
+        RedoutSource::WholeBuffer,
+        RedoutSource::Centre2x2,
+        RedoutSource::Cpu,
+    ] {
         let Some(mut r) = renderer(
             b,
             RenderOptions {
@@ -1085,7 +1116,10 @@ fn a_lens_through_the_wall_is_redout_for_every_source() {
             < 0.0;
         assert!(outside, "the pose must put the lens through the wall");
         let f = r.render_view(&at, Some(&tube), outside).unwrap();
-        assert!(f.redout, "{source:?}: no red-out with the lens through the wall");
+        assert!(
+            f.redout,
+            "{source:?}: no red-out with the lens through the wall"
+        );
         // and inside the lumen, at the centre of the oesophagus, none
         let f = render_at(&mut r, b, 100.0, 0.0);
         assert!(!f.redout, "{source:?}: red-out in the open lumen");
@@ -1129,13 +1163,20 @@ fn mucous_has_soft_edges_and_the_tube_is_black() {
         .filter(|(p, q)| (0..3).any(|k| (p[k] as i32 - q[k] as i32).abs() > 30))
         .map(|(p, _)| luminance(p))
         .collect();
-    assert!(tube.len() > 500, "the tube is in view: {} pixels", tube.len());
+    assert!(
+        tube.len() > 500,
+        "the tube is in view: {} pixels",
+        tube.len()
+    );
     let median = {
         let mut t = tube.clone();
         t.sort_by(f64::total_cmp);
         t[t.len() / 2]
     };
-    assert!(median < 0.12, "the tube's median luminance {median:.3}: black plastic");
+    assert!(
+        median < 0.12,
+        "the tube's median luminance {median:.3}: black plastic"
+    );
 }
 
 #[test]
@@ -1160,5 +1201,8 @@ fn the_exposure_follows_the_view_with_its_time_constant() {
     r.render(&far, false).unwrap();
     let g = r.exposure.as_ref().unwrap().gain();
     let done = (g / g_near).ln() / (g_far / g_near).ln();
-    assert!((done - 0.632).abs() < 0.02, "after one τ: {done:.3} of the way");
+    assert!(
+        (done - 0.632).abs() < 0.02,
+        "after one τ: {done:.3} of the way"
+    );
 }

@@ -83,7 +83,11 @@ pub(crate) fn gallery(out: &Path, meshes: &[PathBuf], (width, height): (u32, u32
             let contact = haptic.probe.contact(&pose);
             let tube = haptic.scope.tube(&pose, 2.0);
             let f = r.render_view(&pose.world_from_tip, Some(&tube), contact.in_contact)?;
-            let knobs = if ud != 0.0 { format!(", up {ud:.0} deg") } else { String::new() };
+            let knobs = if ud != 0.0 {
+                format!(", up {ud:.0} deg")
+            } else {
+                String::new()
+            };
             pictures.push((
                 format!("{name}: {caption} ({insertion_mm:.0} mm{knobs})"),
                 f.image,
@@ -94,7 +98,8 @@ pub(crate) fn gallery(out: &Path, meshes: &[PathBuf], (width, height): (u32, u32
     bar.finish_and_clear();
     let grid = captioned_grid(&pictures, 4);
     if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir).with_context(|| format!("{}: cannot create", dir.display()))?;
+        std::fs::create_dir_all(dir)
+            .with_context(|| format!("{}: cannot create", dir.display()))?;
     }
     let mut png = Vec::new();
     grid.write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png)?;

@@ -13,12 +13,11 @@
 //! constant `tau_s`. Off (the scene does not enable `auto-exposure`), nothing of this is
 //! built or run, and the frame uses `RenderOptions::exposure_gain`.
 
-use super::twin::{self, Metered};
 use super::RenderOptions;
+use super::twin::{self, Metered};
 use crate::contact::Wall;
 use crate::scene::BakedScene;
 use glam::{DAffine3, DVec3};
-
 
 /// The gain's range (a processor's is limited: in the dark it amplifies noise).
 pub const GAIN_MIN: f32 = 0.05;
@@ -123,13 +122,20 @@ impl AutoExposure {
 
     /// Meter this pose and follow the gain toward it; `t_s` the frame's session time. A frame
     /// without a time (a single render, a test) or the first one starts at its target.
-    pub fn update(&mut self, wall: Option<&Wall>, world_from_tip: &DAffine3, t_s: Option<f64>) -> f32 {
+    pub fn update(
+        &mut self,
+        wall: Option<&Wall>,
+        world_from_tip: &DAffine3,
+        t_s: Option<f64>,
+    ) -> f32 {
         self.metered = wall
             .map(|w| self.meter(w, world_from_tip))
             .unwrap_or_default();
         let target = twin::exposure_target(self.metered, self.key, PEAK_KEY, GAIN_MIN, GAIN_MAX);
         self.gain = match (self.last_t, t_s) {
-            (Some(t0), Some(t)) => twin::exposure_step(self.gain, target, (t - t0) as f32, self.tau_s),
+            (Some(t0), Some(t)) => {
+                twin::exposure_step(self.gain, target, (t - t0) as f32, self.tau_s)
+            }
             _ => target,
         };
         self.last_t = t_s;

@@ -20,7 +20,9 @@ impl Renderer {
             None => glam::dcamera::lh::proj::directx::perspective_infinite_reverse(
                 fov_y, aspect, o.near_mm,
             ),
-            Some(far) => glam::dcamera::lh::proj::directx::perspective(fov_y, aspect, far, o.near_mm),
+            Some(far) => {
+                glam::dcamera::lh::proj::directx::perspective(fov_y, aspect, far, o.near_mm)
+            }
         };
         let flip = DMat4::from_scale(DVec3::new(1.0, -1.0, 1.0));
         let mut local = *world_from_tip;

@@ -19,11 +19,11 @@ pub mod layout;
 mod pipelines;
 mod redout;
 pub mod shaders;
-mod targets;
-mod uploads;
 pub mod sheet;
+mod targets;
 pub mod tube;
 pub mod twin;
+mod uploads;
 #[cfg(feature = "window")]
 pub mod window;
 
@@ -259,8 +259,8 @@ fn open_gpu(
     surface: Option<&wgpu::Surface<'_>>,
 ) -> Result<(wgpu::Adapter, String, wgpu::Device, wgpu::Queue), RenderError> {
     let adapter = pollster::block_on(instance.request_adapter(&wgpu::RequestAdapterOptions {
-        power_preference: wgpu::PowerPreference::from_env()
-            .unwrap_or(wgpu::PowerPreference::HighPerformance),
+        power_preference:
+            wgpu::PowerPreference::from_env().unwrap_or(wgpu::PowerPreference::HighPerformance),
         force_fallback_adapter: false,
         compatible_surface: surface,
         apply_limit_buckets: false,

@@ -252,7 +252,12 @@ impl Tissue {
 
     /// The pipeline of one §5.1 part: fat vertices (both UV sets and the blend factor) or
     /// slim ones, whose pipeline folds lapped blending away.
-    pub(super) fn for_part(&self, device: &wgpu::Device, fat: bool, stride: usize) -> wgpu::RenderPipeline {
+    pub(super) fn for_part(
+        &self,
+        device: &wgpu::Device,
+        fat: bool,
+        stride: usize,
+    ) -> wgpu::RenderPipeline {
         let fat_attrs = wgpu::vertex_attr_array![
             0 => Float32x3, 1 => Float32x3, 2 => Float32x4, 3 => Float32x2,
             4 => Float32x2, 5 => Float32, 6 => Float32, 7 => Float32
@@ -270,7 +275,11 @@ impl Tissue {
         } else {
             ("tissue (slim vertices)", "vs_slim", &slim_attrs)
         };
-        let fs = if self.redout { "fs_collision" } else { "fs_main" };
+        let fs = if self.redout {
+            "fs_collision"
+        } else {
+            "fs_main"
+        };
         mesh_pipeline(
             device,
             &self.layout,
@@ -296,7 +305,11 @@ impl Tissue {
             source: wgpu::ShaderSource::Wgsl(shaders::tube().into()),
         });
         let attrs = wgpu::vertex_attr_array![0 => Float32x3, 1 => Float32x3];
-        let fs = if self.redout { "fs_tube_collision" } else { "fs_tube" };
+        let fs = if self.redout {
+            "fs_tube_collision"
+        } else {
+            "fs_tube"
+        };
         let p = mesh_pipeline(
             device,
             &self.layout,
@@ -309,7 +322,8 @@ impl Tissue {
         );
         let vb = device.create_buffer(&wgpu::BufferDescriptor {
             label: Some("tube vertices"),
-            size: (tube::MAX_RINGS * tube::SEGMENTS * std::mem::size_of::<tube::TubeVertex>()) as u64,
+            size: (tube::MAX_RINGS * tube::SEGMENTS * std::mem::size_of::<tube::TubeVertex>())
+                as u64,
             usage: wgpu::BufferUsages::VERTEX | wgpu::BufferUsages::COPY_DST,
             mapped_at_creation: false,
         });
@@ -318,7 +332,10 @@ impl Tissue {
             contents: bytemuck::cast_slice(&tube::indices(tube::MAX_RINGS)),
             usage: wgpu::BufferUsages::INDEX,
         });
-        bytes.textures.push(("tube (vertex and index buffers)".into(), vb.size() + ib.size()));
+        bytes.textures.push((
+            "tube (vertex and index buffers)".into(),
+            vb.size() + ib.size(),
+        ));
         (p, vb, ib)
     }
 }

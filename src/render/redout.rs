@@ -4,7 +4,6 @@
 use super::*;
 
 impl Renderer {
-
     /// §4.6 whole buffer, or §5.2's 2×2 centre: the collision target's region read back (x, y,
     /// width, height), or None when red-out is off or comes from the CPU.
     pub(super) fn collision_region(&self) -> Option<(u32, u32, u32, u32)> {
@@ -53,7 +52,10 @@ impl Renderer {
     /// the view goes red. A pixel is a collision where the wall is nearer than the threshold
     /// (black in the target), or, when most of the region shows the wall's outer side (grey:
     /// the lens has gone through the wall), every such pixel too.
-    pub(super) fn read_collision(&self, cpu_contact: bool) -> Result<(Option<u64>, bool), RenderError> {
+    pub(super) fn read_collision(
+        &self,
+        cpu_contact: bool,
+    ) -> Result<(Option<u64>, bool), RenderError> {
         let pixels = match (self.collision_region(), &self.targets.collision_readback) {
             (Some((_, _, cw, ch)), Some(b)) => {
                 let data = self.map(b)?;
@@ -65,7 +67,13 @@ impl Renderer {
                         outside += (64..192).contains(v) as u64;
                     }
                 }
-                Some(near + if lens_through_wall(outside, cw, ch) { outside } else { 0 })
+                Some(
+                    near + if lens_through_wall(outside, cw, ch) {
+                        outside
+                    } else {
+                        0
+                    },
+                )
             }
             _ => None,
         };
@@ -82,8 +90,12 @@ impl Renderer {
     /// lens, through the wall, sees no wall at all.
     pub(super) fn lens_is_outside(&self, world_from_tip: &DAffine3) -> bool {
         self.wall.as_ref().is_some_and(|w| {
-            w.nearest(world_from_tip.translation, crate::contact::Method::Exact, f64::MAX)
-                .is_some_and(|hit| hit.distance_mm < 0.0)
+            w.nearest(
+                world_from_tip.translation,
+                crate::contact::Method::Exact,
+                f64::MAX,
+            )
+            .is_some_and(|hit| hit.distance_mm < 0.0)
         })
     }
 }

@@ -141,7 +141,14 @@ pub fn captioned_grid(pictures: &[(String, RgbaImage)], cols: u32) -> RgbaImage 
         let (x, y) = (gap + c * (w + gap), gap + r * (h + band + gap));
         // as large as fits the picture's width, at most `scale`
         let fit = (w.saturating_sub(8) / (8 * text.chars().count().max(1) as u32)).clamp(1, scale);
-        caption(&mut grid, text, x + 4, y + 4 + (scale - fit) * 4, fit, [235, 235, 235, 255]);
+        caption(
+            &mut grid,
+            text,
+            x + 4,
+            y + 4 + (scale - fit) * 4,
+            fit,
+            [235, 235, 235, 255],
+        );
         let fitted = if img.dimensions() == (w, h) {
             img.clone()
         } else {
@@ -180,7 +187,12 @@ mod tests {
     #[test]
     fn a_gallery_grid_captions_every_picture_above_it() {
         let pics: Vec<(String, RgbaImage)> = (0..3)
-            .map(|i| (format!("view {i}"), RgbaImage::from_pixel(320, 256, Rgba([0, 90, 0, 255]))))
+            .map(|i| {
+                (
+                    format!("view {i}"),
+                    RgbaImage::from_pixel(320, 256, Rgba([0, 90, 0, 255])),
+                )
+            })
             .collect();
         let g = captioned_grid(&pics, 2);
         // 2 columns, 2 rows of 320×256 under a 24-pixel caption band, 6-pixel gaps

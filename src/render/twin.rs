@@ -90,12 +90,24 @@ mod tests {
         let m = meter(&mut s);
         assert!((m.mean - 0.575).abs() < 1e-6 && m.p90 == 2.0, "{m:?}");
         // the mean alone asks 0.3 / 0.575; the bright quarter caps it at 1.2 / 2
-        assert_eq!(exposure_target(m, 0.3, 1.2, 0.05, 40.0), 0.3 / 0.575_f32.max(0.0));
-        let m = Metered { mean: 0.01, p90: 0.1 };
+        assert_eq!(
+            exposure_target(m, 0.3, 1.2, 0.05, 40.0),
+            0.3 / 0.575_f32.max(0.0)
+        );
+        let m = Metered {
+            mean: 0.01,
+            p90: 0.1,
+        };
         assert_eq!(exposure_target(m, 0.3, 1.2, 0.05, 40.0), 12.0);
         // nothing lit (no wall in view): the most gain; NaN never reaches the shader
-        assert_eq!(exposure_target(Metered::default(), 0.3, 1.2, 0.05, 40.0), 40.0);
-        let nan = Metered { mean: f32::NAN, p90: f32::NAN };
+        assert_eq!(
+            exposure_target(Metered::default(), 0.3, 1.2, 0.05, 40.0),
+            40.0
+        );
+        let nan = Metered {
+            mean: f32::NAN,
+            p90: f32::NAN,
+        };
         assert_eq!(exposure_target(nan, 0.3, 1.2, 0.05, 40.0), 40.0);
         assert_eq!(meter(&mut []), Metered::default());
     }
@@ -108,7 +120,9 @@ mod tests {
         let mid = mucous_cover(0.5, 0.5);
         assert!((mid - 0.5).abs() < 1e-6);
         let steepest = (0..100)
-            .map(|k| mucous_cover((k + 1) as f32 / 100.0, 0.5) - mucous_cover(k as f32 / 100.0, 0.5))
+            .map(|k| {
+                mucous_cover((k + 1) as f32 / 100.0, 0.5) - mucous_cover(k as f32 / 100.0, 0.5)
+            })
             .fold(0.0f32, f32::max);
         assert!(steepest < 0.04, "{steepest}");
         // the film's thickness moves the edge
@@ -185,13 +199,24 @@ pub fn exposure_step(gain: f32, target: f32, dt_s: f32, tau_s: f32) -> f32 {
     if !(dt_s > 0.0) || !dt_s.is_finite() {
         return gain;
     }
-    let a = if tau_s > 0.0 { 1.0 - (-dt_s / tau_s).exp() } else { 1.0 };
+    let a = if tau_s > 0.0 {
+        1.0 - (-dt_s / tau_s).exp()
+    } else {
+        1.0
+    };
     (gain.ln() + (target.ln() - gain.ln()) * a).exp()
 }
 
 /// The wet film's specular (shaders/common.wgsl `wet_specular`), for the light at the
 /// camera: `c_bumped` and `c_smooth` the cosines of the bumped and smooth normals with it.
-pub fn wet_specular(c_bumped: f32, c_smooth: f32, gloss: f32, shininess: f32, sheen: f32, sheen_shininess: f32) -> f32 {
+pub fn wet_specular(
+    c_bumped: f32,
+    c_smooth: f32,
+    gloss: f32,
+    shininess: f32,
+    sheen: f32,
+    sheen_shininess: f32,
+) -> f32 {
     gloss * c_bumped.max(0.0).powf(shininess) + sheen * c_smooth.max(0.0).powf(sheen_shininess)
 }
 

@@ -93,7 +93,9 @@ pub(super) fn mesh_parts(
         let full_indices = idx.len() as u32;
         // off, the level of detail costs nothing
         let lods = match options.lod_beyond_mm {
-            Some(_) => culling::lod_chunks(&part.positions, &mut idx, &chunks, options.lod_error_mm),
+            Some(_) => {
+                culling::lod_chunks(&part.positions, &mut idx, &chunks, options.lod_error_mm)
+            }
             None => Vec::new(),
         };
         let vertices = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
@@ -160,7 +162,12 @@ pub(super) fn textures(
     }
     wanted
         .into_iter()
-        .map(|(binding, name, srgb)| (binding, upload_texture(device, queue, scene, name, srgb, bytes)))
+        .map(|(binding, name, srgb)| {
+            (
+                binding,
+                upload_texture(device, queue, scene, name, srgb, bytes),
+            )
+        })
         .collect()
 }
 

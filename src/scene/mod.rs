@@ -496,7 +496,12 @@ fn bake_source(scene: &Scene, src: SourceMesh, clock: &mut Clock) -> Result<Bake
     clock.lap("textures");
 
     let mucous = if effects.has(Effect::Mucous) {
-        mucous_field(&split, &cover.patches, mesh.positions.len(), MUCOUS_SMOOTHING)
+        mucous_field(
+            &split,
+            &cover.patches,
+            mesh.positions.len(),
+            MUCOUS_SMOOTHING,
+        )
     } else {
         vec![0.0; mesh.positions.len()]
     };
@@ -641,7 +646,10 @@ pub fn mucous_field(
     let mut sum = vec![0.0f32; sources];
     let mut count = vec![0u32; sources];
     for sv in &split.vertices {
-        if let (Some(p), Some(s)) = (patches.get(sv.patch as usize), sum.get_mut(sv.source as usize)) {
+        if let (Some(p), Some(s)) = (
+            patches.get(sv.patch as usize),
+            sum.get_mut(sv.source as usize),
+        ) {
             *s += p.mucous as u8 as f32;
             count[sv.source as usize] += 1;
         }

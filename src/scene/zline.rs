@@ -114,7 +114,12 @@ mod tests {
             .collect();
         assert!(v.iter().all(|x| (0.0..=7.0).contains(x)));
         // periodic: no seam where the angle wraps
-        assert!((serration(-std::f64::consts::PI, 7.0, 2015) - serration(std::f64::consts::PI, 7.0, 2015)).abs() < 1e-9);
+        assert!(
+            (serration(-std::f64::consts::PI, 7.0, 2015)
+                - serration(std::f64::consts::PI, 7.0, 2015))
+            .abs()
+                < 1e-9
+        );
         // a few tongues reaching well up, between wide bays
         let tongues = (0..n)
             .filter(|&k| v[k] > 2.5 && v[(k + n - 1) % n] <= 2.5)
