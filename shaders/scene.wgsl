@@ -173,9 +173,8 @@ fn shade(i: VertexOut) -> vec3<f32> {
         // the film, blended across patch borders like the colour: its edge lies near a patch
         // border, where the own patch's texture alone would jump
         var m = sample_mucous(i.uv0);
-        let m1 = sample_mucous(i.uv1);
         if (LAPPED) {
-            m = mix(m1, m, i.blend);
+            m = mix(sample_mucous(i.uv1), m, i.blend);
         }
         let cover = mucous_cover(i.mucous, m.a) * frame.wet.y;
         // a translucent film: the tissue shows through, lightened and yellowed by it

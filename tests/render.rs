@@ -910,18 +910,9 @@ fn level_of_detail_draws_fewer_triangles_and_opens_no_crack() {
 
 // ---- issue 11: a credible picture on any mesh -------------------------------------------
 
-/// sRGB byte to linear.
-fn lin(v: u8) -> f64 {
-    let c = v as f64 / 255.0;
-    if c <= 0.04045 {
-        c / 12.92
-    } else {
-        ((c + 0.055) / 1.055).powf(2.4)
-    }
-}
-
 fn luminance(p: &image::Rgba<u8>) -> f64 {
-    0.2126 * lin(p[0]) + 0.7152 * lin(p[1]) + 0.0722 * lin(p[2])
+    use endobridge::render::twin;
+    twin::luminance([0, 1, 2].map(|k| twin::srgb_to_linear(p[k] as f64 / 255.0)))
 }
 
 /// The pixels at centred radius (in half-heights) within [r0, r1).

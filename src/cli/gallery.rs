@@ -58,12 +58,7 @@ pub(crate) fn gallery(out: &Path, meshes: &[PathBuf], (width, height): (u32, u32
     );
     let mut pictures = Vec::new();
     for (name, baked, views) in &scenes {
-        let cfg = endobridge::service::config::DaemonConfig::builtin();
-        let mut haptic = endobridge::service::haptic_path(
-            &cfg,
-            baked,
-            endobridge::rig::calibration::Calibration::example(),
-        )?;
+        let mut haptic = super::render::builtin_haptic_path(baked)?;
         let mut r = Renderer::new(
             baked,
             RenderOptions {
@@ -74,15 +69,13 @@ pub(crate) fn gallery(out: &Path, meshes: &[PathBuf], (width, height): (u32, u32
         )?;
         for &(caption, insertion_mm, ud, lr) in views {
             bar.set_message(format!("{name}: {caption}"));
-            let pose = haptic.scope.pose(&ScopeInput {
+            let input = ScopeInput {
                 insertion_mm,
                 bend_ud_rad: ud.to_radians(),
                 bend_lr_rad: lr.to_radians(),
                 ..Default::default()
-            });
-            let contact = haptic.probe.contact(&pose);
-            let tube = haptic.scope.tube(&pose, 2.0);
-            let f = r.render_view(&pose.world_from_tip, Some(&tube), contact.in_contact)?;
+            };
+            let (f, _, _) = super::render::frame_at(&mut haptic, &mut r, &input)?;
             let knobs = if ud != 0.0 {
                 format!(", up {ud:.0} deg")
             } else {

@@ -21,17 +21,7 @@ pub(crate) fn render_one(
     } else {
         run_bake(&scene_for(scene, triangles)?)?
     };
-    let cfg = endobridge::service::config::DaemonConfig::builtin();
-    let mut haptic = endobridge::service::haptic_path(
-        &cfg,
-        &baked,
-        endobridge::rig::calibration::Calibration::example(),
-    )?;
-    let pose = haptic.scope.pose(&input);
-    for warning in clamp_warnings(&input, &pose) {
-        eprintln!("warning: {warning}");
-    }
-    let contact = haptic.probe.contact(&pose);
+    let mut haptic = builtin_haptic_path(&baked)?;
     let mut r = Renderer::new(
         &baked,
         RenderOptions {
@@ -42,8 +32,10 @@ pub(crate) fn render_one(
             ..Default::default()
         },
     )?;
-    let tube = haptic.scope.tube(&pose, 2.0);
-    let f = r.render_view(&pose.world_from_tip, Some(&tube), contact.in_contact)?;
+    let (f, pose, contact) = frame_at(&mut haptic, &mut r, &input)?;
+    for warning in clamp_warnings(&input, &pose) {
+        eprintln!("warning: {warning}");
+    }
     f.image
         .save(out)
         .with_context(|| format!("{}: cannot write", out.display()))?;
@@ -64,15 +56,45 @@ pub(crate) fn render_one(
     Ok(())
 }
 
+/// The scope model and contact of the built-in daemon configuration on `baked`.
+pub(crate) fn builtin_haptic_path(
+    baked: &BakedScene,
+) -> Result<endobridge::service::haptic::HapticPath> {
+    let cfg = endobridge::service::config::DaemonConfig::builtin();
+    Ok(endobridge::service::haptic_path(
+        &cfg,
+        baked,
+        endobridge::rig::calibration::Calibration::example(),
+    )?)
+}
+
+/// What the scope camera sees for one input: the pose the scope model makes of it, its
+/// contact with the wall (red-out from the CPU), and the frame with the tube.
+pub(crate) fn frame_at(
+    haptic: &mut endobridge::service::haptic::HapticPath,
+    r: &mut endobridge::render::Renderer,
+    input: &endobridge::rig::calibration::ScopeInput,
+) -> Result<(
+    endobridge::render::Frame,
+    endobridge::scope::ScopePose,
+    endobridge::contact::Contact,
+)> {
+    let pose = haptic.scope.pose(input);
+    let contact = haptic.probe.contact(&pose);
+    let tube = haptic.scope.tube(&pose, 2.0);
+    let f = r.render_view(&pose.world_from_tip, Some(&tube), contact.in_contact)?;
+    Ok((f, pose, contact))
+}
+
 /// The pose's values as given on the command line: each must be a number (NaN and the
 /// infinities are refused, not rendered as 0).
 fn check_finite(input: &endobridge::rig::calibration::ScopeInput) -> Result<()> {
-    let deg = |r: f64| r.to_degrees();
+    // (the knobs in radians: a degree value is finite exactly when its radians are)
     for (flag, v) in [
         ("--insertion-mm", input.insertion_mm),
-        ("--roll-deg", deg(input.roll_rad)),
-        ("--ud-deg", deg(input.bend_ud_rad)),
-        ("--lr-deg", deg(input.bend_lr_rad)),
+        ("--roll-deg", input.roll_rad),
+        ("--ud-deg", input.bend_ud_rad),
+        ("--lr-deg", input.bend_lr_rad),
     ] {
         if !v.is_finite() {
             anyhow::bail!("{flag} {v}: must be a finite number");

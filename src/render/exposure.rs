@@ -74,7 +74,7 @@ impl AutoExposure {
             }
         }
         let m = &scene.meta.material;
-        let lum = |c: [f32; 3]| 0.2126 * c[0] + 0.7152 * c[1] + 0.0722 * c[2];
+        let lum = |c: [f32; 3]| twin::luminance(c.map(f64::from)) as f32;
         let albedo = scene
             .texture(m.tissue_texture(&scene.meta.effects))
             .map(|t| mean_luminance(&t.rgba))
@@ -154,20 +154,12 @@ fn mean_luminance(rgba: &[u8]) -> f32 {
     if n == 0 {
         return 0.5;
     }
-    let lin = |v: u8| {
-        let c = v as f32 / 255.0;
-        if c <= 0.04045 {
-            c / 12.92
-        } else {
-            ((c + 0.055) / 1.055).powf(2.4)
-        }
-    };
     let step = (n / 4096).max(1);
     let mut sum = 0.0;
     let mut count = 0;
     for p in rgba.chunks_exact(4).step_by(step) {
-        sum += 0.2126 * lin(p[0]) + 0.7152 * lin(p[1]) + 0.0722 * lin(p[2]);
+        sum += twin::luminance([0, 1, 2].map(|k| twin::srgb_to_linear(p[k] as f64 / 255.0)));
         count += 1;
     }
-    sum / count as f32
+    (sum / count as f64) as f32
 }

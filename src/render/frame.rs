@@ -68,7 +68,7 @@ impl Renderer {
             self.queue.submit([enc.finish()]);
             enc = self.device.create_command_encoder(&Default::default());
         }
-        let (_, redout) = self.read_collision(cpu_contact)?;
+        let (_, redout) = self.read_collision(world_from_tip, cpu_contact)?;
         let view = target.create_view(&Default::default());
         {
             let [r, g, b, _] = REDOUT_RGBA.map(|v| srgb_to_linear(v as f64 / 255.0));
@@ -223,9 +223,6 @@ impl Renderer {
             }
         }
         let o = self.options;
-        self.lens_outside = self.redout_enabled
-            && self.options.redout != RedoutSource::Cpu
-            && self.lens_is_outside(world_from_tip);
         // the video processor's exposure: metered on the scene (exposure.rs), or fixed
         let gain = match &mut self.exposure {
             Some(e) => e.update(self.wall.as_ref(), world_from_tip, self.frame_time_s.take()),
@@ -404,7 +401,7 @@ impl Renderer {
         self.queue.submit([enc.finish()]);
         let tc = Instant::now();
         let read_collision = self.collision_region().is_some();
-        let (collision_pixels, redout) = self.read_collision(cpu_contact)?;
+        let (collision_pixels, redout) = self.read_collision(world_from_tip, cpu_contact)?;
         let collision_ms = if read_collision {
             tc.elapsed().as_secs_f64() * 1e3
         } else {

@@ -32,8 +32,9 @@ use crate::scene::BakedScene;
 use glam::{DAffine3, DMat4, DVec3};
 pub use layout::VertexLayout;
 pub use pipelines::Blit;
-use pipelines::{PostPass, colour_pass, post_pass, srgb_to_linear};
+use pipelines::{PostPass, colour_pass, post_pass};
 use std::time::Instant;
+use twin::srgb_to_linear;
 
 #[derive(Debug, thiserror::Error)]
 pub enum RenderError {
@@ -235,8 +236,6 @@ pub struct Renderer {
     origin: DVec3,
     /// The video processor's automatic exposure, when the scene enables it.
     pub exposure: Option<exposure::AutoExposure>,
-    /// The lens was outside the lumen at the last frame encoded (red-out's own check).
-    lens_outside: bool,
     /// The lumen's wall in a BVH, when the exposure or red-out needs it.
     wall: Option<crate::contact::Wall>,
     /// The session time of the next frame ([`Self::set_frame_time`]); None: no time, what
@@ -361,7 +360,6 @@ impl Renderer {
             origin,
             exposure,
             wall,
-            lens_outside: false,
             frame_time_s: None,
         })
     }

@@ -184,14 +184,6 @@ pub struct Blit {
     pub format: wgpu::TextureFormat,
 }
 
-pub(super) fn srgb_to_linear(v: f64) -> f64 {
-    if v <= 0.04045 {
-        v / 12.92
-    } else {
-        ((v + 0.055) / 1.055).powf(2.4)
-    }
-}
-
 /// What the tissue's pipelines share: the composed shader, the layout, the effects' override
 /// constants and the targets (the collision target too when red-out is on).
 pub(super) struct Tissue {

@@ -51,9 +51,11 @@ impl Renderer {
     /// After the submit: the collision pixels read back (None: not read back), and whether
     /// the view goes red. A pixel is a collision where the wall is nearer than the threshold
     /// (black in the target), or, when most of the region shows the wall's outer side (grey:
-    /// the lens has gone through the wall), every such pixel too.
+    /// the lens has gone through the wall), every such pixel too; and the view goes red as
+    /// well when the lens is outside the lumen though it sees no wall ([`Self::lens_is_outside`]).
     pub(super) fn read_collision(
         &self,
+        world_from_tip: &DAffine3,
         cpu_contact: bool,
     ) -> Result<(Option<u64>, bool), RenderError> {
         let pixels = match (self.collision_region(), &self.targets.collision_readback) {
@@ -80,7 +82,7 @@ impl Renderer {
         let redout = self.redout_enabled
             && match self.options.redout {
                 RedoutSource::Cpu => cpu_contact,
-                _ => pixels.unwrap_or(0) > 0 || self.lens_outside,
+                _ => pixels.unwrap_or(0) > 0 || self.lens_is_outside(world_from_tip),
             };
         Ok((pixels, redout))
     }

@@ -31,23 +31,23 @@ fn glyph(c: char) -> Option<[u8; 5]> {
     })
 }
 
+/// One dot of a glyph: a `scale`×`scale` square at (x, y), clipped to the image.
+fn dot(img: &mut RgbaImage, x: u32, y: u32, scale: u32, colour: [u8; 4]) {
+    for py in y..(y + scale).min(img.height()) {
+        for px in x..(x + scale).min(img.width()) {
+            img.put_pixel(px, py, Rgba(colour));
+        }
+    }
+}
+
 /// Draw `text` at (x, y) with `scale`-pixel dots; characters without a glyph are skipped.
 pub fn stamp(img: &mut RgbaImage, text: &str, x: u32, y: u32, scale: u32, colour: [u8; 4]) {
     let mut cx = x;
     for c in text.chars() {
         let Some(g) = glyph(c) else { continue };
         for (row, bits) in g.iter().enumerate() {
-            for col in 0..3u32 {
-                if bits >> (2 - col) & 1 == 1 {
-                    for dy in 0..scale {
-                        for dx in 0..scale {
-                            let (px, py) = (cx + col * scale + dx, y + row as u32 * scale + dy);
-                            if px < img.width() && py < img.height() {
-                                img.put_pixel(px, py, Rgba(colour));
-                            }
-                        }
-                    }
-                }
+            for col in (0..3u32).filter(|col| bits >> (2 - col) & 1 == 1) {
+                dot(img, cx + col * scale, y + row as u32 * scale, scale, colour);
             }
         }
         cx += 4 * scale;
@@ -103,17 +103,8 @@ pub fn caption(img: &mut RgbaImage, text: &str, x: u32, y: u32, scale: u32, colo
     for c in text.chars() {
         if let Some(g) = font8x8::BASIC_FONTS.get(c) {
             for (row, bits) in g.iter().enumerate() {
-                for col in 0..8u32 {
-                    if bits >> col & 1 == 1 {
-                        for dy in 0..scale {
-                            for dx in 0..scale {
-                                let (px, py) = (cx + col * scale + dx, y + row as u32 * scale + dy);
-                                if px < img.width() && py < img.height() {
-                                    img.put_pixel(px, py, Rgba(colour));
-                                }
-                            }
-                        }
-                    }
+                for col in (0..8u32).filter(|col| bits >> col & 1 == 1) {
+                    dot(img, cx + col * scale, y + row as u32 * scale, scale, colour);
                 }
             }
         }

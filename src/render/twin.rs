@@ -144,6 +144,20 @@ mod tests {
     }
 }
 
+/// An sRGB-encoded value (0 to 1) as linear light: what the colour target's format decodes.
+pub fn srgb_to_linear(v: f64) -> f64 {
+    if v <= 0.04045 {
+        v / 12.92
+    } else {
+        ((v + 0.055) / 1.055).powf(2.4)
+    }
+}
+
+/// Relative luminance of linear RGB (Rec. 709).
+pub fn luminance(rgb: [f64; 3]) -> f64 {
+    0.2126 * rgb[0] + 0.7152 * rgb[1] + 0.0722 * rgb[2]
+}
+
 /// The video processor's exposure (shaders/common.wgsl `expose`): the gain, then a soft
 /// shoulder, so radiance saturates smoothly toward 1 instead of clipping.
 pub fn expose(radiance: f32, gain: f32) -> f32 {

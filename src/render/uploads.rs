@@ -149,13 +149,14 @@ pub(super) fn textures(
     let m = &scene.meta.material;
     let gloss = format!("gloss_{}", m.gloss_map);
     let effects = &scene.meta.effects;
+    use crate::scene::textures as tx;
     let mut wanted: Vec<(u32, &str, bool)> = vec![(2, m.tissue_texture(effects), true)];
     for p in &shaders::TEXTURE_PIECES {
         if effects.has(p.effect) {
             wanted.push(match p.effect {
-                Effect::Zline => (p.binding, crate::scene::textures::OESOPHAGUS, true),
-                Effect::Mucous => (p.binding, "mucous", true),
-                Effect::NormalMap => (p.binding, "normal_map", false),
+                Effect::Zline => (p.binding, tx::OESOPHAGUS, true),
+                Effect::Mucous => (p.binding, tx::MUCOUS, true),
+                Effect::NormalMap => (p.binding, tx::NORMAL_MAP, false),
                 _ => (p.binding, gloss.as_str(), false),
             });
         }
