@@ -17,7 +17,8 @@ override ZLINE: bool = true;
 
 // What the frame shows instead of the shading, for the tests that hold the GPU to the CPU
 // twins (tests/render.rs): 0 the shading; 1 the §4.2.4 blend factor as interpolated; 2 the
-// §4.8 Z-line weight; 3 the light's falloff over its value at the near clamp.
+// §4.8 Z-line weight; 3 the light's falloff over its value at the near clamp; 4 the lighting
+// (falloff, diffuse, wet specular, exposure) of white tissue, red channel.
 override DEBUG_VIEW: u32 = 0u;
 
 @group(0) @binding(1) var samp: sampler;
@@ -181,7 +182,20 @@ fn shade(i: VertexOut) -> vec3<f32> {
         albedo = mix(albedo, m.rgb * 0.7, cover);
         sheen = 1.0 + 0.8 * cover;
     }
-    let to_light = frame.camera.xyz - i.world;
+    return light(albedo, n, n_smooth, gloss, sheen, i.world);
+}
+
+// The light at the tip on a surface point, through the exposure: the ambient, the diffuse
+// term and the wet specular (`sheen` scales it), then the gain and the shoulder
+fn light(
+    albedo: vec3<f32>,
+    n: vec3<f32>,
+    n_smooth: vec3<f32>,
+    gloss: f32,
+    sheen: f32,
+    world: vec3<f32>,
+) -> vec3<f32> {
+    let to_light = frame.camera.xyz - world;
     let d = length(to_light);
     let l = to_light / max(d, 1e-6);
     let atten = frame.light.x * falloff(d, frame.light.y, frame.light.z);
@@ -200,6 +214,11 @@ fn debug_value(i: VertexOut) -> f32 {
         }
         case 2u: {
             return zline_weight(i.zline_mm, frame.light.w);
+        }
+        case 4u: {
+            // the lighting alone: white tissue, the smooth normal, full gloss
+            let n = normalize(i.normal);
+            return light(vec3<f32>(1.0), n, n, 1.0, 1.0, i.world).r;
         }
         default: {
             let d = distance(frame.camera.xyz, i.world);

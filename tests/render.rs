@@ -645,12 +645,17 @@ fn shader_maths_match_their_cpu_twins_at_sampled_pixels() {
     let z = b.meta.stats.zline_position_mm.unwrap();
     let blend_mm = b.meta.zline.blend_mm as f32;
     let (w, h) = (96u32, 96u32);
-    let o = opts(w, h);
+    // (a gain other than 1: the lighting view passes through the exposure)
+    let o = RenderOptions {
+        exposure_gain: 2.5,
+        ..opts(w, h)
+    };
     let cases = [
         ("blend factor", DebugView::Blend, 100.0, 0.0),
         ("Z-line weight", DebugView::ZlineWeight, z - 8.0, 0.0),
         // bent towards the wall, so the view spans the near clamp to the far lumen
         ("falloff", DebugView::Falloff, 100.0, 35.0),
+        ("lighting", DebugView::Lighting, 100.0, 35.0),
     ];
     for (name, view, insertion, ud) in cases {
         let Some(mut r) = renderer(
@@ -711,6 +716,21 @@ fn shader_maths_match_their_cpu_twins_at_sampled_pixels() {
                 let want = match view {
                     DebugView::Blend => lerp(&|v| v.blend),
                     DebugView::ZlineWeight => zline_weight(lerp(&|v| v.zline_mm), blend_mm),
+                    DebugView::Lighting => {
+                        let m = &b.meta.material;
+                        let n =
+                            glam::Vec3::from_array(std::array::from_fn(|k| lerp(&|v| v.normal[k])))
+                                .normalize()
+                                .as_dvec3();
+                        let c = n.dot(-dir).max(0.0) as f32;
+                        let atten =
+                            o.light_intensity * twin::falloff(toi, o.light_near_mm, o.light_ref_mm);
+                        let spec =
+                            twin::wet_specular(c, c, 1.0, m.shininess, m.sheen, m.sheen_shininess);
+                        let radiance =
+                            m.ambient[0] + atten * (m.diffuse[0] * c + m.specular[0] * spec);
+                        twin::expose(radiance, o.exposure_gain)
+                    }
                     _ => {
                         twin::falloff(toi, o.light_near_mm, o.light_ref_mm)
                             / twin::falloff(o.light_near_mm, o.light_near_mm, o.light_ref_mm)

@@ -121,6 +121,9 @@ pub enum DebugView {
     ZlineWeight = 2,
     /// The light's falloff (`twin::falloff`) over its value at the near clamp.
     Falloff = 3,
+    /// The lighting of white tissue on its smooth normal, red channel: `twin::falloff`,
+    /// `twin::wet_specular` and `twin::expose` together.
+    Lighting = 4,
 }
 
 impl Default for RenderOptions {
