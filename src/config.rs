@@ -133,10 +133,12 @@ pub enum Effect {
     Vignette,
     /// The video processor's automatic exposure (src/render/exposure.rs).
     AutoExposure,
+    /// Gastric folds baked into any mesh as geometry (src/scene/rugae.rs, `[rugae]`).
+    Rugae,
 }
 
 impl Effect {
-    pub const ALL: [Effect; 10] = [
+    pub const ALL: [Effect; 11] = [
         Effect::LappedBlending,
         Effect::NormalMap,
         Effect::Gloss,
@@ -147,6 +149,7 @@ impl Effect {
         Effect::LensDistortion,
         Effect::Vignette,
         Effect::AutoExposure,
+        Effect::Rugae,
     ];
 }
 
@@ -187,6 +190,8 @@ pub struct SceneFile {
     pub centerline: CenterlineParams,
     #[serde(default)]
     pub zline: ZlineParams,
+    #[serde(default)]
+    pub rugae: crate::scene::rugae::RugaeParams,
     #[serde(default)]
     pub material: Material,
     #[serde(default)]

@@ -1217,3 +1217,39 @@ fn the_exposure_follows_the_view_with_its_time_constant() {
         "after one τ: {done:.3} of the way"
     );
 }
+
+#[test]
+fn gastric_folds_on_a_real_mesh_are_shaded_ridges() {
+    // the shared stomach, smooth as segmented, and with the `rugae` effect: the folds show
+    // as shading across them (the luminance changes more from pixel to pixel)
+    let Some(plain) = shared_stomach() else {
+        return;
+    };
+    let p = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../shared/data/bodyparts3d/FMA7148_Stomach.obj");
+    let mut s = Scene::from_source(&p.to_string_lossy(), None, Path::new(".")).unwrap();
+    s.file.effects.enabled.push(Effect::Rugae);
+    let folded = scene::bake(&s, &scene::Silent).unwrap();
+    let detail = |b: &BakedScene| {
+        let mut r = renderer(b, opts(320, 256)).unwrap();
+        let img = render_at(&mut r, b, 0.55 * b.meta.centerline.length_mm(), 0.0).image;
+        let (w, h) = img.dimensions();
+        let mut sum = 0.0;
+        for y in h / 4..h * 3 / 4 {
+            for x in w / 4..w * 3 / 4 {
+                let a = luminance(img.get_pixel(x, y));
+                sum += (a - luminance(img.get_pixel(x + 1, y))).abs()
+                    + (a - luminance(img.get_pixel(x, y + 1))).abs();
+            }
+        }
+        sum / (w * h / 4) as f64
+    };
+    if renderer(&plain, opts(8, 8)).is_none() {
+        return;
+    }
+    let (smooth, ridged) = (detail(&plain), detail(&folded));
+    assert!(
+        ridged > smooth * 1.2,
+        "folds {ridged:.5} against smooth {smooth:.5}"
+    );
+}

@@ -396,6 +396,72 @@ fn bodyparts3d_stomach_is_turned_inside_out_and_bakes() {
     );
 }
 
+#[test]
+fn gastric_folds_on_the_bodyparts3d_stomach_rise_into_the_lumen_and_flatten_when_distended() {
+    use endobridge::config::Effect;
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../shared/data/bodyparts3d/FMA7148_Stomach.off");
+    if !path.exists() {
+        eprintln!("skipped: {} is absent", path.display());
+        return;
+    }
+    let with = |distension: f64| {
+        let mut s = Scene::for_mesh(&path);
+        s.file.textures.size = 16;
+        s.file.effects.enabled.push(Effect::Rugae);
+        s.file.rugae.distension = distension;
+        scene::bake(&s, &Silent).unwrap()
+    };
+    let mut plain = Scene::for_mesh(&path);
+    plain.file.textures.size = 16;
+    let plain = scene::bake(&plain, &Silent).unwrap();
+    let folded = with(0.0);
+    check_invariants(&folded);
+    let st = &folded.meta.stats;
+    assert!(
+        (2.0..=3.0 + 1e-9).contains(&st.rugae_max_mm),
+        "{}",
+        st.rugae_max_mm
+    );
+    // every vertex moved into the lumen (its signed distance to the unfolded wall, positive
+    // inside) or stayed, none outward; the valleys, the lesser curvature and the ends stay
+    let wall = endobridge::contact::Wall::from_baked(&plain).unwrap();
+    let moved: Vec<f64> = folded
+        .vertices
+        .iter()
+        .map(|v| {
+            let p = glam::Vec3::from(v.position).as_dvec3();
+            wall.nearest(p, endobridge::contact::Method::Exact, f64::MAX)
+                .unwrap()
+                .distance_mm
+        })
+        .collect();
+    let outward = moved.iter().cloned().fold(0.0, f64::min);
+    assert!(
+        outward > -0.05,
+        "a vertex {outward} mm outside the unfolded wall"
+    );
+    let raised = moved.iter().filter(|d| **d > 0.5).count();
+    assert!(
+        raised * 10 > moved.len() && raised * 10 < moved.len() * 7,
+        "{raised} of {} raised",
+        moved.len()
+    );
+    // half distended: half the height; fully: as smooth as without folds
+    let half = with(0.5).meta.stats.rugae_max_mm;
+    assert!((half - st.rugae_max_mm / 2.0).abs() < 1e-6, "{half}");
+    let flat = with(1.0);
+    assert_eq!(flat.meta.stats.rugae_max_mm, 0.0);
+    assert!(
+        flat.vertices
+            .iter()
+            .zip(&plain.vertices)
+            .all(|(a, b)| a.position == b.position)
+    );
+    // the bake without the effect never moves a vertex (it costs nothing)
+    assert_eq!(plain.meta.stats.rugae_max_mm, 0.0);
+}
+
 // ---- property tests on random meshes ----
 
 fn random_mesh() -> impl Strategy<Value = Mesh> {

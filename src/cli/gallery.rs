@@ -21,10 +21,10 @@ const PHANTOM: [View; 8] = [
     ("red-out: on the wall", 120.0, 60.0, 0.0),
 ];
 
-/// A bare mesh's views, as fractions of its centre line's length.
+/// A bare mesh's views (baked with gastric folds), as fractions of its centre line's length.
 const MESH: [(&str, f64, f64, f64); 4] = [
     ("entry", 0.3, 0.0, 0.0),
-    ("middle", 0.55, 0.0, 0.0),
+    ("middle, folds", 0.55, 0.0, 0.0),
     ("far end", 0.8, 0.0, 0.0),
     ("retroflexion", 0.6, 180.0, 0.0),
 ];
@@ -43,7 +43,14 @@ pub(crate) fn gallery(out: &Path, meshes: &[PathBuf], (width, height): (u32, u32
             .map(|s| s.to_string_lossy().into_owned())
             .unwrap_or_else(|| m.display().to_string());
         eprintln!("baking {}", m.display());
-        let baked = run_bake(&scene_for(&m.to_string_lossy(), None)?)?;
+        // with gastric folds, which a bare mesh does not have (`rugae`, src/scene/rugae.rs)
+        let mut scene = scene_for(&m.to_string_lossy(), None)?;
+        scene
+            .file
+            .effects
+            .enabled
+            .push(endobridge::config::Effect::Rugae);
+        let baked = run_bake(&scene)?;
         let len = baked.meta.centerline.length_mm();
         let views = MESH
             .iter()

@@ -127,6 +127,9 @@ pub(crate) fn print_summary(b: &BakedScene) {
     if let Some(z) = s.zline_position_mm {
         println!("z-line            at {z:.1} mm");
     }
+    if s.rugae_max_mm > 0.0 {
+        println!("gastric folds     up to {:.1} mm", s.rugae_max_mm);
+    }
     println!("mucous patches    {}", s.mucous_patches);
     println!("non-finite values {}", s.nonfinite_values);
     println!("bake time         {:.0} ms", s.total_ms);

@@ -13,6 +13,7 @@ pub mod lapped;
 pub mod mesh;
 pub mod normals;
 pub mod phantom;
+pub mod rugae;
 pub mod tangents;
 #[cfg(test)]
 pub mod test_meshes;
@@ -79,6 +80,8 @@ pub struct BakeStats {
     pub centerline_branches: Vec<centerline::Branch>,
     pub mucous_patches: usize,
     pub zline_position_mm: Option<f64>,
+    /// The highest gastric fold baked in (the `rugae` effect), mm.
+    pub rugae_max_mm: f64,
     pub textures: Vec<String>,
     /// Wall time of each stage, in order.
     pub stage_ms: Vec<(String, f64)>,
@@ -140,13 +143,13 @@ pub const STAGES: [&str; 13] = [
     "read",
     "topology",
     "orient",
+    "centerline",
     "normals",
     "patches",
     "mucous",
     "borders",
     "split",
     "tangents",
-    "centerline",
     "zline",
     "textures",
     "assemble",
@@ -357,8 +360,24 @@ fn bake_source(scene: &Scene, src: SourceMesh, clock: &mut Clock) -> Result<Bake
     stats.components = topology::components(&topo).1;
     clock.lap("orient");
 
-    let faces = normals::face_normals(&mesh);
-    let vnormals = normals::vertex_normals(&mesh, &faces);
+    let (line, q) = centerline::compute_and_measure(&mesh, &topo.boundary, &f.centerline);
+    stats.centerline_points = line.points.len();
+    stats.centerline_length_mm = line.length_mm();
+    stats.centerline_inside_fraction = q.inside_fraction;
+    stats.centerline_wall_ratio_mean = q.wall_ratio_mean;
+    stats.centerline_wall_ratio_min = q.wall_ratio_min;
+    stats.centerline_branches = line.branches.clone();
+    clock.lap("centerline");
+
+    let mut faces = normals::face_normals(&mesh);
+    let mut vnormals = normals::vertex_normals(&mesh, &faces);
+    if effects.has(Effect::Rugae) {
+        // folds as geometry: the wall moved into the lumen, its normals made anew
+        let h = rugae::heights(&mesh.positions, &line, &f.rugae);
+        stats.rugae_max_mm = rugae::apply(&mut mesh, &vnormals, &h);
+        faces = normals::face_normals(&mesh);
+        vnormals = normals::vertex_normals(&mesh, &faces);
+    }
     stats.degenerate_triangles = faces.iter().filter(|n| n.is_none()).count();
     clock.lap("normals");
 
@@ -439,15 +458,6 @@ fn bake_source(scene: &Scene, src: SourceMesh, clock: &mut Clock) -> Result<Bake
         })
         .collect();
     clock.lap("tangents");
-
-    let (line, q) = centerline::compute_and_measure(&mesh, &topo.boundary, &f.centerline);
-    stats.centerline_points = line.points.len();
-    stats.centerline_length_mm = line.length_mm();
-    stats.centerline_inside_fraction = q.inside_fraction;
-    stats.centerline_wall_ratio_mean = q.wall_ratio_mean;
-    stats.centerline_wall_ratio_min = q.wall_ratio_min;
-    stats.centerline_branches = line.branches.clone();
-    clock.lap("centerline");
 
     let origin = mesh.bounds().map(|b| b.center()).unwrap_or(DVec3::ZERO);
     let mut zline_coord = vec![0.0f64; mesh.positions.len()];
