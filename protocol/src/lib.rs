@@ -12,11 +12,16 @@
 //!
 //! Links on a network may run the authenticated mode of SPEC.md §9 ([`auth`]): the same
 //! frames with a 16-byte HMAC-SHA256 tag, refused unless signed with the shared key.
+//!
+//! The `strategies` feature (off by default) adds [`strategies`]: proptest strategies for
+//! arbitrary messages, for property tests here and in `c-check`.
 #![no_std]
 
 pub mod auth;
 pub mod can;
 pub mod messages;
+#[cfg(feature = "strategies")]
+pub mod strategies;
 
 pub use auth::{
     AuthError, KeyError, LinkAuth, MAX_SIGNED_PAYLOAD, ReplayGuard, Side, SigningKey, TAG_LEN,

@@ -3,61 +3,9 @@
 //! frame, a frame of another nonce or key, a reflected frame and an unsigned frame are
 //! refused; a keyless receiver refuses signed frames.
 
+use endobridge_protocol::strategies::message;
 use endobridge_protocol::*;
 use proptest::prelude::*;
-
-fn message() -> impl Strategy<Value = Message> {
-    prop_oneof![
-        (any::<[i32; 4]>(), any::<u16>(), any::<u16>()).prop_map(|(c, b, s)| Message::RigSample(
-            RigSample {
-                insertion_counts: c[0],
-                roll_counts: c[1],
-                knob_ud_counts: c[2],
-                knob_lr_counts: c[3],
-                buttons: b,
-                status: s
-            }
-        )),
-        (
-            any::<u16>(),
-            any::<u8>(),
-            any::<i32>(),
-            any::<[i16; 3]>(),
-            any::<u32>()
-        )
-            .prop_map(|(a, f, d, n, m)| {
-                Message::Contact(Contact {
-                    answers_seq: a,
-                    flags: f,
-                    depth_um: d,
-                    normal_q15: n,
-                    force_mn: m,
-                })
-            }),
-        any::<u32>().prop_map(|u| Message::Heartbeat(Heartbeat { uptime_ms: u })),
-        any::<[u64; 3]>().prop_map(|t| Message::TimePong(TimePong {
-            host_t0_us: t[0],
-            device_rx_us: t[1],
-            device_tx_us: t[2]
-        })),
-        (any::<u16>(), "[a-z0-9 ]{0,64}").prop_map(|(c, t)| Message::Error(ErrorMsg::new(c, &t))),
-        (any::<u32>(), any::<u64>()).prop_map(|(d, n)| Message::Hello(Hello {
-            device_id: d,
-            firmware_version: 1,
-            capabilities: 0,
-            max_rate_hz: 1000,
-            hello_nonce: n
-        })),
-        (any::<u16>(), any::<u64>()).prop_map(|(r, n)| Message::HelloAck(HelloAck {
-            host_version: 1,
-            accepted_capabilities: 0,
-            sample_rate_hz: r,
-            stale_after_ms: 50,
-            session_nonce: n
-        })),
-        Just(Message::HelloRequest),
-    ]
-}
 
 fn key() -> impl Strategy<Value = SigningKey> {
     any::<[u8; 32]>().prop_map(SigningKey::from_bytes)

@@ -2,78 +2,9 @@
 //! resynchronises, any split of the input decodes the same, the framing limits (262 COBS
 //! bytes, len ≤ 240) hold whatever the content, and the sequence rule is one formula.
 
+use endobridge_protocol::strategies::message;
 use endobridge_protocol::*;
 use proptest::prelude::*;
-
-fn message() -> impl Strategy<Value = Message> {
-    prop_oneof![
-        (
-            any::<u32>(),
-            any::<u32>(),
-            any::<u32>(),
-            any::<u16>(),
-            any::<u64>()
-        )
-            .prop_map(|(a, b, c, d, n)| {
-                Message::Hello(Hello {
-                    device_id: a,
-                    firmware_version: b,
-                    capabilities: c,
-                    max_rate_hz: d,
-                    hello_nonce: n,
-                })
-            }),
-        (
-            any::<u32>(),
-            any::<u32>(),
-            any::<u16>(),
-            any::<u16>(),
-            any::<u64>()
-        )
-            .prop_map(|(a, b, c, d, n)| {
-                Message::HelloAck(HelloAck {
-                    host_version: a,
-                    accepted_capabilities: b,
-                    sample_rate_hz: c,
-                    stale_after_ms: d,
-                    session_nonce: n,
-                })
-            }),
-        Just(Message::HelloRequest),
-        (any::<[i32; 4]>(), any::<u16>(), any::<u16>()).prop_map(|(c, b, s)| Message::RigSample(
-            RigSample {
-                insertion_counts: c[0],
-                roll_counts: c[1],
-                knob_ud_counts: c[2],
-                knob_lr_counts: c[3],
-                buttons: b,
-                status: s
-            }
-        )),
-        (
-            any::<u16>(),
-            any::<u8>(),
-            any::<i32>(),
-            any::<[i16; 3]>(),
-            any::<u32>()
-        )
-            .prop_map(|(a, f, d, n, m)| Message::Contact(Contact {
-                answers_seq: a,
-                flags: f,
-                depth_um: d,
-                normal_q15: n,
-                force_mn: m
-            })),
-        any::<u32>().prop_map(|u| Message::Heartbeat(Heartbeat { uptime_ms: u })),
-        any::<u64>().prop_map(|t| Message::TimePing(TimePing { host_t0_us: t })),
-        any::<[u64; 3]>().prop_map(|t| Message::TimePong(TimePong {
-            host_t0_us: t[0],
-            device_rx_us: t[1],
-            device_tx_us: t[2]
-        })),
-        (any::<u16>(), "[a-z0-9 ]{0,80}").prop_map(|(c, t)| Message::Error(ErrorMsg::new(c, &t))),
-    ]
-}
 
 fn wire(seq: u16, t: u64, m: &Message) -> Vec<u8> {
     let mut out = [0u8; MAX_FRAME];

@@ -2,6 +2,7 @@
 //! Rust codec, both ways, for every message, unsigned and signed (SPEC.md §9).
 
 use endobridge_protocol as ebp;
+use endobridge_protocol::strategies::message;
 use endobridge_protocol_c_check::*;
 use proptest::prelude::*;
 use serde_json::Value;
@@ -382,73 +383,6 @@ fn c_time_sync() {
             "{name}"
         );
     }
-}
-
-fn message() -> impl Strategy<Value = ebp::Message> {
-    use ebp::Message as M;
-    prop_oneof![
-        (
-            any::<u32>(),
-            any::<u32>(),
-            any::<u32>(),
-            any::<u16>(),
-            any::<u64>()
-        )
-            .prop_map(|(a, b, c, d, n)| M::Hello(ebp::Hello {
-                device_id: a,
-                firmware_version: b,
-                capabilities: c,
-                max_rate_hz: d,
-                hello_nonce: n
-            })),
-        (
-            any::<u32>(),
-            any::<u32>(),
-            any::<u16>(),
-            any::<u16>(),
-            any::<u64>()
-        )
-            .prop_map(|(a, b, c, d, n)| M::HelloAck(ebp::HelloAck {
-                host_version: a,
-                accepted_capabilities: b,
-                sample_rate_hz: c,
-                stale_after_ms: d,
-                session_nonce: n
-            })),
-        Just(M::HelloRequest),
-        (any::<[i32; 4]>(), any::<u16>(), any::<u16>()).prop_map(|(c, b, s)| M::RigSample(
-            ebp::RigSample {
-                insertion_counts: c[0],
-                roll_counts: c[1],
-                knob_ud_counts: c[2],
-                knob_lr_counts: c[3],
-                buttons: b,
-                status: s
-            }
-        )),
-        (
-            any::<u16>(),
-            any::<u8>(),
-            any::<i32>(),
-            any::<[i16; 3]>(),
-            any::<u32>()
-        )
-            .prop_map(|(a, f, d, n, m)| M::Contact(ebp::Contact {
-                answers_seq: a,
-                flags: f,
-                depth_um: d,
-                normal_q15: n,
-                force_mn: m
-            })),
-        any::<u32>().prop_map(|u| M::Heartbeat(ebp::Heartbeat { uptime_ms: u })),
-        any::<u64>().prop_map(|t| M::TimePing(ebp::TimePing { host_t0_us: t })),
-        any::<[u64; 3]>().prop_map(|t| M::TimePong(ebp::TimePong {
-            host_t0_us: t[0],
-            device_rx_us: t[1],
-            device_tx_us: t[2]
-        })),
-        (any::<u16>(), "[a-z0-9 ]{0,80}").prop_map(|(c, t)| M::Error(ebp::ErrorMsg::new(c, &t))),
-    ]
 }
 
 fn rust_decode_all(bytes: &[u8]) -> Vec<Result<ebp::Frame, ebp::DecodeError>> {
