@@ -428,6 +428,20 @@ impl Decoder {
     }
 }
 
+/// A recorded byte stream without timing (a raw `.bin` recording) cut after every delimiter,
+/// piece `k` stamped at `k / rate_hz` s in µs (`rate_hz` 0 counts as 1). Each piece ends
+/// with its 0x00 but the last, which holds what follows the last delimiter, if anything; an
+/// empty stream has no pieces. A piece is a frame where the stream is intact; damage shows
+/// when it is decoded. The pieces are slices of `bytes`, never copies. The simulator's
+/// playback and the daemon's replay of raw recordings both cut with this.
+pub fn delimited_pieces(bytes: &[u8], rate_hz: u32) -> impl Iterator<Item = (u64, &[u8])> + '_ {
+    let rate = u64::from(rate_hz.max(1));
+    bytes
+        .split_inclusive(|&b| b == 0)
+        .enumerate()
+        .map(move |(k, piece)| (k as u64 * 1_000_000 / rate, piece))
+}
+
 /// Sequence numbers per direction: increments and wraps; gaps on receive are counted.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct Sequence {

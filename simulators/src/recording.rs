@@ -27,26 +27,12 @@ pub fn chunks(path: &str, rate_hz: u32) -> Result<Vec<(u64, Vec<u8>)>> {
     Ok(out)
 }
 
-/// A raw stream cut after every delimiter, frame `k` at `k / rate` s.
+/// A raw stream cut after every delimiter, frame `k` at `k / rate` s: the pieces of
+/// [`endobridge_protocol::delimited_pieces`], copied.
 pub fn split_raw(bytes: &[u8], rate_hz: u32) -> Vec<(u64, Vec<u8>)> {
-    let mut out = Vec::new();
-    let mut start = 0;
-    for (i, b) in bytes.iter().enumerate() {
-        if *b == 0 {
-            out.push((
-                out.len() as u64 * 1_000_000 / rate_hz.max(1) as u64,
-                bytes[start..=i].to_vec(),
-            ));
-            start = i + 1;
-        }
-    }
-    if start < bytes.len() {
-        out.push((
-            out.len() as u64 * 1_000_000 / rate_hz.max(1) as u64,
-            bytes[start..].to_vec(),
-        ));
-    }
-    out
+    endobridge_protocol::delimited_pieces(bytes, rate_hz)
+        .map(|(t, piece)| (t, piece.to_vec()))
+        .collect()
 }
 
 #[cfg(test)]

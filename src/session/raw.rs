@@ -47,14 +47,11 @@ impl RawStream {
         self.bytes.is_empty()
     }
 
-    /// The stream cut after every delimiter, piece `k` at `k / rate` s (µs): the same cut as
-    /// `endobridge_sim::recording::split_raw`, without copying.
+    /// The stream cut after every delimiter, piece `k` at `k / rate` s (µs), without copying:
+    /// [`endobridge_protocol::delimited_pieces`], the cut the simulator's
+    /// `endobridge_sim::recording::split_raw` makes too.
     pub fn chunks(&self) -> impl Iterator<Item = (u64, &[u8])> + '_ {
-        let rate = self.rate_hz as u64;
-        self.bytes
-            .split_inclusive(|&b| b == 0)
-            .enumerate()
-            .map(move |(k, piece)| (k as u64 * 1_000_000 / rate, piece))
+        endobridge_protocol::delimited_pieces(&self.bytes, self.rate_hz)
     }
 
     /// The byte offset where piece `k` starts (None past the end).
