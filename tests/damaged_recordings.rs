@@ -143,6 +143,15 @@ impl Fixture {
     fn all_rx(&self) -> Vec<(u64, Vec<u8>)> {
         self.chunks.iter().flat_map(|c| c.1.clone()).collect()
     }
+    /// What a replay that loses chunk `k` and nothing else yields: every other chunk's bytes.
+    fn rx_without_chunk(&self, k: usize) -> Vec<(u64, Vec<u8>)> {
+        self.chunks
+            .iter()
+            .enumerate()
+            .filter(|(i, _)| *i != k)
+            .flat_map(|(_, c)| c.1.clone())
+            .collect()
+    }
     fn record_of_chunk(&self, k: usize) -> std::ops::Range<usize> {
         self.records[self.chunks[k].0].1.clone()
     }
@@ -268,14 +277,11 @@ fn a_damaged_chunk_in_the_middle_is_named_and_the_rest_is_replayed() {
         s(lost.last().unwrap().0) < b && b <= s(after),
         "{b} before {after} µs"
     );
-    let want: Vec<_> = f
-        .chunks
-        .iter()
-        .enumerate()
-        .filter(|(i, _)| *i != k)
-        .flat_map(|(_, c)| c.1.clone())
-        .collect();
-    assert_eq!(r.rx, want, "every other chunk, the ones after it too");
+    assert_eq!(
+        r.rx,
+        f.rx_without_chunk(k),
+        "every other chunk, the ones after it too"
+    );
     assert_eq!(r.rx.len(), 1501 - lost.len());
     let text = r.health.lines("s.mcap").join("\n");
     assert!(
@@ -306,14 +312,7 @@ fn a_length_that_claims_exabytes_is_damage_not_an_allocation() {
             "{what}: {:?}",
             r.health.damage
         );
-        let want: Vec<_> = f
-            .chunks
-            .iter()
-            .enumerate()
-            .filter(|(i, _)| *i != k)
-            .flat_map(|(_, c)| c.1.clone())
-            .collect();
-        assert_eq!(r.rx, want, "{what}");
+        assert_eq!(r.rx, f.rx_without_chunk(k), "{what}");
     }
     // one byte of a chunk's compressed records (found by fuzzing 0.1.0's replay, which
     // aborted with "memory allocation of 7310305785735160445 bytes failed": the chunk was
