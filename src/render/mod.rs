@@ -11,6 +11,8 @@
 //! the whole target or, as §5.2 does, only its 2×2 centre, or takes the CPU contact result.
 //! Any black pixel (or a CPU contact) turns the whole view red.
 
+#[cfg(test)]
+mod any_mesh_tests;
 mod culling;
 pub mod exposure;
 mod frame;
