@@ -1253,3 +1253,24 @@ fn gastric_folds_on_a_real_mesh_are_shaded_ridges() {
         "folds {ridged:.5} against smooth {smooth:.5}"
     );
 }
+
+#[test]
+fn a_renderer_sharing_the_haptic_paths_wall_draws_what_one_with_its_own_draws() {
+    // the daemon, replay, render and the gallery give the renderer the contact model's BVH
+    // instead of building a second one
+    let b = phantom();
+    let Some(mut own) = renderer(b, opts(128, 128)) else {
+        return;
+    };
+    let wall = std::sync::Arc::new(endobridge::contact::Wall::from_baked(b).unwrap());
+    let mut shared = Renderer::sharing_wall(b, opts(128, 128), wall).unwrap();
+    for (insertion, ud) in [(100.0, 0.0), (120.0, 60.0), (420.0, 120.0)] {
+        let a = render_at(&mut own, b, insertion, ud);
+        let c = render_at(&mut shared, b, insertion, ud);
+        assert_eq!(a.redout, c.redout, "at {insertion} mm, {ud}°");
+        assert!(
+            a.image == c.image,
+            "at {insertion} mm, {ud}°: the frames differ"
+        );
+    }
+}

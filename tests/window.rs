@@ -46,6 +46,7 @@ fn a_fullscreen_window_presents_the_frames_the_headless_renderer_draws() {
     let mut shown = Vec::new();
     let report = window::run(
         &b,
+        None,
         RenderOptions::default(),
         WindowOptions {
             monitor: Some("0".into()),

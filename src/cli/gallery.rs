@@ -66,13 +66,14 @@ pub(crate) fn gallery(out: &Path, meshes: &[PathBuf], (width, height): (u32, u32
     let mut pictures = Vec::new();
     for (name, baked, views) in &scenes {
         let mut haptic = super::render::builtin_haptic_path(baked)?;
-        let mut r = Renderer::new(
+        let mut r = Renderer::sharing_wall(
             baked,
             RenderOptions {
                 width,
                 height,
                 ..Default::default()
             },
+            haptic.probe.wall.clone(),
         )?;
         for &(caption, insertion_mm, ud, lr) in views {
             bar.set_message(format!("{name}: {caption}"));

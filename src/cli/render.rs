@@ -22,7 +22,7 @@ pub(crate) fn render_one(
         run_bake(&scene_for(scene, triangles)?)?
     };
     let mut haptic = builtin_haptic_path(&baked)?;
-    let mut r = Renderer::new(
+    let mut r = Renderer::sharing_wall(
         &baked,
         RenderOptions {
             width,
@@ -31,6 +31,7 @@ pub(crate) fn render_one(
             layout,
             ..Default::default()
         },
+        haptic.probe.wall.clone(),
     )?;
     let (f, pose, contact) = frame_at(&mut haptic, &mut r, &input)?;
     for warning in clamp_warnings(&input, &pose) {

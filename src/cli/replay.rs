@@ -56,7 +56,7 @@ pub(crate) fn replay(
         Some((dir, _, w, h)) => {
             std::fs::create_dir_all(dir)
                 .with_context(|| format!("{}: cannot create", dir.display()))?;
-            Some(endobridge::render::Renderer::new(
+            Some(endobridge::render::Renderer::sharing_wall(
                 &baked,
                 endobridge::render::RenderOptions {
                     width: *w,
@@ -64,6 +64,7 @@ pub(crate) fn replay(
                     redout: cfg.file.service.redout,
                     ..Default::default()
                 },
+                haptic.probe.wall.clone(),
             )?)
         }
         None => None,

@@ -221,7 +221,9 @@ impl Wall {
 
 /// The scope's probes against one wall.
 pub struct Probe {
-    pub wall: Wall,
+    /// Shared: the renderer's red-out and exposure query the same BVH
+    /// (`render::Renderer::sharing_wall`).
+    pub wall: std::sync::Arc<Wall>,
     pub radius_mm: f64,
     /// Extra search reach beyond the radius (the damper sees the wall coming).
     pub margin_mm: f64,
@@ -229,9 +231,9 @@ pub struct Probe {
 }
 
 impl Probe {
-    pub fn new(wall: Wall, radius_mm: f64, method: Method) -> Self {
+    pub fn new(wall: impl Into<std::sync::Arc<Wall>>, radius_mm: f64, method: Method) -> Self {
         Self {
-            wall,
+            wall: wall.into(),
             radius_mm,
             margin_mm: 1.0,
             method,

@@ -225,7 +225,11 @@ impl Renderer {
         let o = self.options;
         // the video processor's exposure: metered on the scene (exposure.rs), or fixed
         let gain = match &mut self.exposure {
-            Some(e) => e.update(self.wall.as_ref(), world_from_tip, self.frame_time_s.take()),
+            Some(e) => e.update(
+                self.wall.as_deref(),
+                world_from_tip,
+                self.frame_time_s.take(),
+            ),
             None => o.exposure_gain,
         };
         let m = &self.material;

@@ -242,7 +242,7 @@ pub struct Renderer {
     /// The video processor's automatic exposure, when the scene enables it.
     pub exposure: Option<exposure::AutoExposure>,
     /// The lumen's wall in a BVH, when the exposure or red-out needs it.
-    wall: Option<crate::contact::Wall>,
+    wall: Option<std::sync::Arc<crate::contact::Wall>>,
     /// The session time of the next frame ([`Self::set_frame_time`]); None: no time, what
     /// has a time constant starts over at its target.
     frame_time_s: Option<f64>,
@@ -298,6 +298,28 @@ impl Renderer {
         scene: &BakedScene,
         options: RenderOptions,
     ) -> Result<Self, RenderError> {
+        Self::build(instance, surface, scene, options, None)
+    }
+
+    /// [`Self::new`] querying `wall` (the haptic path's BVH of the same scene,
+    /// `contact::Probe::wall`) for red-out and the exposure, instead of building its own:
+    /// on a 1M-triangle scene that is half a second of start-up and the BVH's memory saved.
+    pub fn sharing_wall(
+        scene: &BakedScene,
+        options: RenderOptions,
+        wall: std::sync::Arc<crate::contact::Wall>,
+    ) -> Result<Self, RenderError> {
+        let instance = instance::headless_instance();
+        Self::build(&instance, None, scene, options, Some(wall))
+    }
+
+    pub(super) fn build(
+        instance: &wgpu::Instance,
+        surface: Option<&wgpu::Surface<'_>>,
+        scene: &BakedScene,
+        options: RenderOptions,
+        wall: Option<std::sync::Arc<crate::contact::Wall>>,
+    ) -> Result<Self, RenderError> {
         let (w, h) = (options.width, options.height);
         if w == 0 || h == 0 || w > 8192 || h > 8192 {
             return Err(RenderError::Target {
@@ -341,7 +363,13 @@ impl Renderer {
         // the wall's BVH: what the exposure meters, and where red-out asks whether the lens
         // is still inside the lumen (built only for a scene with either effect)
         let wall = (effects.has(Effect::AutoExposure) || redout_enabled)
-            .then(|| crate::contact::Wall::from_baked(scene).ok())
+            .then(|| {
+                wall.or_else(|| {
+                    crate::contact::Wall::from_baked(scene)
+                        .ok()
+                        .map(std::sync::Arc::new)
+                })
+            })
             .flatten();
         Ok(Self {
             device,

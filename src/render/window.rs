@@ -126,6 +126,8 @@ struct Open {
 
 struct App<'a, N, P> {
     scene: &'a BakedScene,
+    /// The haptic path's BVH of the scene, shared (None: the renderer builds its own).
+    wall: Option<Arc<crate::contact::Wall>>,
     options: RenderOptions,
     win: WindowOptions,
     next: N,
@@ -196,7 +198,7 @@ where
         let surface = instance
             .create_surface(window.clone())
             .map_err(|e| RenderError::Window(format!("no surface for the window: {e}")))?;
-        let renderer = Renderer::with_instance(
+        let renderer = Renderer::build(
             &instance,
             Some(&surface),
             self.scene,
@@ -205,6 +207,7 @@ where
                 height: h,
                 ..self.options
             },
+            self.wall.clone(),
         )?;
         let caps = surface.get_capabilities(renderer.gpu_adapter());
         let mut config = surface
@@ -366,6 +369,7 @@ where
 /// run it only once (winit's rule).
 pub fn run(
     scene: &BakedScene,
+    wall: Option<Arc<crate::contact::Wall>>,
     options: RenderOptions,
     win: WindowOptions,
     next: impl FnMut() -> Option<FrameInput>,
@@ -381,6 +385,7 @@ pub fn run(
     })?;
     let mut app = App {
         scene,
+        wall,
         options,
         win,
         next,

@@ -509,7 +509,7 @@ fn frame_loop(
 #[cfg(feature = "window")]
 #[allow(clippy::too_many_arguments)]
 fn window_loop(
-    scene: &crate::scene::BakedScene,
+    (scene, wall): (&crate::scene::BakedScene, Arc<crate::contact::Wall>),
     options: crate::render::RenderOptions,
     win: crate::render::window::WindowOptions,
     rx: &tokio::sync::watch::Receiver<Option<(FramePose, Instant)>>,
@@ -523,6 +523,7 @@ fn window_loop(
     let mut last: Option<Instant> = None;
     let result = run(
         scene,
+        Some(wall),
         options,
         win,
         || {
@@ -591,7 +592,7 @@ pub fn run(cfg: &DaemonConfig, opts: &RunOptions) -> Result<RunReport, ServiceEr
         cfg.file.contact.method
     );
     let scope = haptic.scope.clone();
-    let frames = start_renderer(cfg, &baked, &scope);
+    let frames = start_renderer(cfg, &baked, &scope, haptic.probe.wall.clone());
     let scene_hash = format!("{:016x}", baked.meta.input_hash);
     drop(baked);
     let recorder = start_recorder(cfg, &calibration, scene_hash)?;
@@ -672,13 +673,18 @@ struct Frames {
     stats: Arc<Mutex<FrameStats>>,
     /// A window opens its renderer on its own thread, with an adapter that can present.
     #[cfg(feature = "window")]
-    window_scene: Option<BakedScene>,
+    window_scene: Option<(BakedScene, Arc<crate::contact::Wall>)>,
 }
 
 /// Open the headless renderer and draw one frame before READY=1: drivers compile the
 /// pipelines' shaders at their first draw (lavapipe: hundreds of ms), which must not fall into
 /// the session. Without an adapter the haptic path goes on alone.
-fn start_renderer(cfg: &DaemonConfig, baked: &BakedScene, scope: &Endoscope) -> Frames {
+fn start_renderer(
+    cfg: &DaemonConfig,
+    baked: &BakedScene,
+    scope: &Endoscope,
+    wall: Arc<crate::contact::Wall>,
+) -> Frames {
     let sv = &cfg.file.service;
     let options = crate::render::RenderOptions {
         width: sv.render_width,
@@ -690,7 +696,7 @@ fn start_renderer(cfg: &DaemonConfig, baked: &BakedScene, scope: &Endoscope) -> 
         ..Default::default()
     };
     let renderer = if sv.render && !sv.window {
-        match crate::render::Renderer::new(baked, options) {
+        match crate::render::Renderer::sharing_wall(baked, options, wall.clone()) {
             Ok(mut r) => {
                 let mut scope = scope.clone();
                 let p = scope.pose(&crate::scope::ScopeInput::default());
@@ -734,7 +740,7 @@ fn start_renderer(cfg: &DaemonConfig, baked: &BakedScene, scope: &Endoscope) -> 
         options,
         stats,
         #[cfg(feature = "window")]
-        window_scene: (sv.render && sv.window).then(|| baked.clone()),
+        window_scene: (sv.render && sv.window).then(|| (baked.clone(), wall.clone())),
     }
 }
 
@@ -889,9 +895,10 @@ fn start_frame_thread(
         .clone()
         .map(|tx| (tx, opts.sheet_every_ms.max(1)));
     #[cfg(feature = "window")]
-    let window = frames.window_scene.map(|scene| {
+    let window = frames.window_scene.map(|(scene, wall)| {
         (
             scene,
+            wall,
             crate::render::window::WindowOptions {
                 monitor: sv.window_monitor.clone(),
                 fullscreen: sv.window_fullscreen,
@@ -906,9 +913,9 @@ fn start_frame_thread(
         .name("endobridge-frame".into())
         .spawn(move || {
             #[cfg(feature = "window")]
-            if let Some((scene, win)) = window {
+            if let Some((scene, wall, win)) = window {
                 window_loop(
-                    &scene,
+                    (&scene, wall),
                     _options,
                     win,
                     &pose_rx,
