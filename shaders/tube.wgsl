@@ -28,9 +28,10 @@ fn tube_colour(i: VertexOut) -> vec4<f32> {
     let to_light = frame.camera.xyz - i.world;
     let d = length(to_light);
     let l = to_light / max(d, 1e-6);
-    // the outer surface's normal, whichever side the rasteriser shows
-    var n = normalize(i.normal);
-    n = select(n, -n, dot(n, l) < 0.0);
+    // the sweep's normals face out: a fragment facing away from the light is the tube's
+    // inside, seen through its cut end near the lens, which the light does not reach (c = 0:
+    // black, as the scope's solid end would look)
+    let n = normalize(i.normal);
     let atten = frame.light.x * falloff(d, frame.light.y, frame.light.z);
     let c = max(dot(n, l), 0.0);
     let plastic = vec3<f32>(0.012, 0.013, 0.015);

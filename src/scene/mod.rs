@@ -81,6 +81,7 @@ pub struct BakeStats {
     pub mucous_patches: usize,
     pub zline_position_mm: Option<f64>,
     /// The highest gastric fold baked in (the `rugae` effect), mm.
+    #[serde(default)]
     pub rugae_max_mm: f64,
     pub textures: Vec<String>,
     /// Wall time of each stage, in order.
