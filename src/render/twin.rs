@@ -133,6 +133,7 @@ mod tests {
         assert!(wet_specular(c, c, 1.0, 60.0, 0.0, 12.0) < 0.01);
         // black plastic: dark where it faces the light but for its highlight
         assert!(tube_radiance(0.7, 1.0) < 0.02 && tube_radiance(1.0, 1.0) > 0.5);
+        assert_eq!(tube_radiance(-1.0, 1.0), 0.0);
     }
 
     #[test]
@@ -243,8 +244,9 @@ pub fn mucous_cover(baked: f32, thickness: f32) -> f32 {
 }
 
 /// The scope's black plastic (shaders/tube.wgsl), radiance before the exposure: `c` the
-/// cosine of its normal with the light at the tip, `atten` the light there.
+/// cosine of its outward normal with the light at the tip (negative: its unlit inside),
+/// `atten` the light there.
 pub fn tube_radiance(c: f32, atten: f32) -> f32 {
-    let c = c.abs();
+    let c = c.max(0.0);
     atten * (0.013 * c + 0.5 * c.powf(90.0))
 }
