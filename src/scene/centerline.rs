@@ -1218,6 +1218,18 @@ pub fn compute_and_measure(
     (line, q)
 }
 
+/// Where on the segment from `a` to `b` the point nearest `p` lies, as a fraction 0 to 1 (0
+/// for a segment without length).
+pub fn segment_fraction(p: DVec3, a: DVec3, b: DVec3) -> f64 {
+    let e = b - a;
+    let l2 = e.length_squared();
+    if l2 > 0.0 {
+        ((p - a).dot(e) / l2).clamp(0.0, 1.0)
+    } else {
+        0.0
+    }
+}
+
 /// Distance from `p` to a polyline.
 pub fn distance_to_polyline(p: DVec3, line: &[DVec3]) -> f64 {
     match line.len() {
@@ -1225,16 +1237,7 @@ pub fn distance_to_polyline(p: DVec3, line: &[DVec3]) -> f64 {
         1 => p.distance(line[0]),
         _ => line
             .windows(2)
-            .map(|w| {
-                let e = w[1] - w[0];
-                let l2 = e.length_squared();
-                let f = if l2 > 0.0 {
-                    ((p - w[0]).dot(e) / l2).clamp(0.0, 1.0)
-                } else {
-                    0.0
-                };
-                p.distance(w[0] + e * f)
-            })
+            .map(|w| p.distance(w[0].lerp(w[1], segment_fraction(p, w[0], w[1]))))
             .fold(f64::INFINITY, f64::min),
     }
 }

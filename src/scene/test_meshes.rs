@@ -61,18 +61,13 @@ pub fn project(q: DVec3, line: &[DVec3]) -> (f64, f64, usize) {
     let mut best = (0.0, f64::INFINITY, 0);
     let mut s0 = 0.0;
     for (i, w) in line.windows(2).enumerate() {
-        let e = w[1] - w[0];
-        let l2 = e.length_squared();
-        let f = if l2 > 0.0 {
-            ((q - w[0]).dot(e) / l2).clamp(0.0, 1.0)
-        } else {
-            0.0
-        };
-        let d = q.distance(w[0] + e * f);
+        let f = super::centerline::segment_fraction(q, w[0], w[1]);
+        let d = q.distance(w[0].lerp(w[1], f));
+        let len = w[0].distance(w[1]);
         if d < best.1 {
-            best = (s0 + f * l2.sqrt(), d, i);
+            best = (s0 + f * len, d, i);
         }
-        s0 += l2.sqrt();
+        s0 += len;
     }
     best
 }
