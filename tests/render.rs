@@ -100,6 +100,13 @@ fn phantom() -> &'static BakedScene {
     B.get_or_init(|| baked(None))
 }
 
+/// The built-in phantom at its own size (100k triangles), for what the 20k one is too coarse
+/// to show: the wet sheen's area and spots.
+fn full_phantom() -> &'static BakedScene {
+    static B: OnceLock<BakedScene> = OnceLock::new();
+    B.get_or_init(|| scene::bake(&Scene::builtin(), &scene::Silent).unwrap())
+}
+
 /// A renderer, or None (with a note) where this machine has no adapter and none is required.
 fn renderer(scene: &BakedScene, options: RenderOptions) -> Option<Renderer> {
     match Renderer::new(scene, options) {
@@ -1068,7 +1075,7 @@ fn the_far_lumen_is_dark_and_the_near_wall_is_not_blown_out() {
 fn wet_mucosa_shows_a_sheen_of_a_few_percent_not_salt() {
     // a stomach view with the wall facing the lens: highlights cover a few percent of the
     // lens (not a sprinkle of single pixels), and with gloss and sheen off, none
-    let b = phantom();
+    let b = full_phantom();
     let Some(mut r) = renderer(b, opts(320, 256)) else {
         return;
     };
@@ -1085,7 +1092,7 @@ fn wet_mucosa_shows_a_sheen_of_a_few_percent_not_salt() {
     .max_by(|a, b| a.1.highlight.total_cmp(&b.1.highlight))
     .unwrap();
     assert!(
-        l.highlight > 0.003 && l.highlight < 0.10,
+        l.highlight > 0.01 && l.highlight < 0.10,
         "stomach at {at:?}: {:.2} % highlights",
         l.highlight * 100.0
     );
@@ -1273,4 +1280,99 @@ fn a_renderer_sharing_the_haptic_paths_wall_draws_what_one_with_its_own_draws() 
             "at {insertion} mm, {ud}°: the frames differ"
         );
     }
+}
+
+#[test]
+fn golden_views_of_the_gallery() {
+    // the gallery's views (`endobridge gallery`) at 256×256 on the test phantom, and on the
+    // shared stomach with its folds where the data is here
+    let b = phantom();
+    let Some(mut r) = renderer(b, opts(256, 256)) else {
+        return;
+    };
+    for (name, insertion, ud) in [
+        ("stomach_folds", 420.0, 120.0),
+        ("antrum_pylorus", 470.0, 0.0),
+        ("mucous_closeup", 380.0, 0.0),
+    ] {
+        let f = render_at(&mut r, b, insertion, ud);
+        assert!(!f.redout, "{name}");
+        check_golden(name, &f.image);
+    }
+    let f = render_at(&mut r, b, 120.0, 60.0);
+    assert!(f.redout, "the lens through the wall");
+    check_golden("redout", &f.image);
+    let Some(plain) = shared_stomach() else {
+        return;
+    };
+    let p = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../shared/data/bodyparts3d/FMA7148_Stomach.obj");
+    let mut s = Scene::from_source(&p.to_string_lossy(), None, Path::new(".")).unwrap();
+    s.file.effects.enabled.push(Effect::Rugae);
+    let folded = scene::bake(&s, &scene::Silent).unwrap();
+    let len = plain.meta.centerline.length_mm();
+    let mut r = renderer(&folded, opts(256, 256)).unwrap();
+    check_golden(
+        "bodyparts3d_folds",
+        &render_at(&mut r, &folded, 0.55 * len, 0.0).image,
+    );
+    check_golden(
+        "bodyparts3d_retroflexion",
+        &render_at(&mut r, &folded, 0.6 * len, 180.0).image,
+    );
+}
+
+/// Sizes (pixels) of the 4-connected spots of a mask.
+fn spots(mask: &[bool], w: usize) -> Vec<usize> {
+    let mut seen = vec![false; mask.len()];
+    let mut out = Vec::new();
+    for start in 0..mask.len() {
+        if !mask[start] || seen[start] {
+            continue;
+        }
+        let (mut stack, mut n) = (vec![start], 0);
+        seen[start] = true;
+        while let Some(i) = stack.pop() {
+            n += 1;
+            let (x, y) = (i % w, i / w);
+            let around = [
+                (x > 0).then(|| i - 1),
+                (x + 1 < w).then(|| i + 1),
+                (y > 0).then(|| i - w),
+                (i + w < mask.len()).then(|| i + w),
+            ];
+            for j in around.into_iter().flatten() {
+                if mask[j] && !seen[j] {
+                    seen[j] = true;
+                    stack.push(j);
+                }
+            }
+        }
+        out.push(n);
+    }
+    out
+}
+
+#[test]
+fn highlights_are_sheets_not_salt() {
+    // the wet sheen where the wall faces the lens: most highlight pixels lie in spots of more
+    // than 20 pixels at 640×512 (the "tiny white specks, like salt" were single ones)
+    let b = full_phantom();
+    let Some(mut r) = renderer(b, opts(640, 512)) else {
+        return;
+    };
+    let img = render_at(&mut r, b, 420.0, 120.0).image;
+    let mask: Vec<bool> = img
+        .pixels()
+        .map(|p| p[1] > 215 && p[2] > 200 && p[0] as i32 - p[2] as i32 <= 40)
+        .collect();
+    let sizes = spots(&mask, 640);
+    let total: usize = sizes.iter().sum();
+    let in_sheets: usize = sizes.iter().filter(|s| **s > 20).sum();
+    assert!(total > 0, "no highlight at all");
+    assert!(
+        in_sheets * 2 > total,
+        "{in_sheets} of {total} highlight pixels in spots over 20 pixels ({} spots)",
+        sizes.len()
+    );
 }

@@ -87,6 +87,17 @@ pub fn indices(rings: usize) -> Vec<u32> {
 mod tests {
     use super::*;
 
+    #[test]
+    fn the_silhouette_stays_round_to_half_a_pixel_at_1280_wide() {
+        // a ring of SEGMENTS chords, radius 4.5 mm, 10 mm from the lens: the chords' largest
+        // gap from the circle (r(1 − cos π/N)) projected at 1280 px over 120°
+        let (r, d) = (4.5f64, 10.0f64);
+        let focal_px = 640.0 / 60f64.to_radians().tan();
+        let sagitta = r * (1.0 - (std::f64::consts::PI / SEGMENTS as f64).cos());
+        let px = sagitta / d * focal_px;
+        assert!(px < 0.5, "{px:.2} px");
+    }
+
     fn straight(len: f64, n: usize) -> TubeCurve {
         TubeCurve {
             points: (0..n)
