@@ -113,6 +113,16 @@ fn tissue(uv: vec2<f32>, w_stomach: f32) -> vec3<f32> {
     return mix(sample_oesophagus(uv), own, w_stomach);
 }
 
+// §4.9 3(c)iii: the normal map at the own patch's UV in the baked tangent frame: N, T
+// re-orthogonalised, B = N × T with the baked handedness; twin: tests/render.rs
+fn bumped_normal(i: VertexOut) -> vec3<f32> {
+    let n = normalize(i.normal);
+    let t = normalize(i.tangent.xyz - n * dot(n, i.tangent.xyz));
+    let b = cross(n, t) * i.tangent.w;
+    let m = sample_normal(i.uv0);
+    return normalize(t * m.x + b * m.y + n * m.z);
+}
+
 // A tangent frame for a UV set from the screen derivatives (no baked tangent: the second UV
 // set's patch has its own frame); columns T, B, N
 fn derivative_frame(n: vec3<f32>, p: vec3<f32>, uv: vec2<f32>) -> mat3x3<f32> {
@@ -151,10 +161,7 @@ fn shade(i: VertexOut) -> vec3<f32> {
         gloss = sample_gloss(i.uv0);
     }
     if (NORMAL_MAP) {
-        let t = normalize(i.tangent.xyz - n_smooth * dot(n_smooth, i.tangent.xyz));
-        let b = cross(n_smooth, t) * i.tangent.w;
-        let m = sample_normal(i.uv0);
-        n = t * m.x + b * m.y + n_smooth * m.z;
+        n = bumped_normal(i);
     }
     if (LAPPED) {
         albedo = mix(tissue(i.uv1, w_stomach), albedo, i.blend);
@@ -219,6 +226,14 @@ fn debug_value(i: VertexOut) -> f32 {
             // the lighting alone: white tissue, the smooth normal, full gloss
             let n = normalize(i.normal);
             return light(vec3<f32>(1.0), n, n, 1.0, 1.0, i.world).r;
+        }
+        case 5u: {
+            // §4.9 3(c)iii: the normal map in the baked tangent frame (own patch), facing the lens
+            return max(dot(bumped_normal(i), normalize(frame.camera.xyz - i.world)), 0.0);
+        }
+        case 6u: {
+            // §4.4: the gloss map (own patch)
+            return sample_gloss(i.uv0);
         }
         default: {
             let d = distance(frame.camera.xyz, i.world);

@@ -640,33 +640,118 @@ fn srgb_byte(v: f32) -> u8 {
     (s * 255.0).round() as u8
 }
 
+/// A texture of the scene sampled as the GPU samples level 0: bilinear, repeating, texel
+/// centres at (i + ½)/size; RGBA 0 to 1 (a linear format: no sRGB decoding).
+fn sample_bilinear(t: &endobridge::scene::textures::Texture, uv: [f32; 2]) -> [f32; 4] {
+    let (w, h) = (t.width as i64, t.height as i64);
+    let (x, y) = (uv[0] * w as f32 - 0.5, uv[1] * h as f32 - 0.5);
+    let (x0, y0) = (x.floor(), y.floor());
+    let (fx, fy) = (x - x0, y - y0);
+    let texel = |i: i64, j: i64| {
+        let k = ((j.rem_euclid(h) * w + i.rem_euclid(w)) * 4) as usize;
+        std::array::from_fn::<f32, 4, _>(|c| t.rgba[k + c] as f32 / 255.0)
+    };
+    let (i, j) = (x0 as i64, y0 as i64);
+    let (a, b, c, d) = (
+        texel(i, j),
+        texel(i + 1, j),
+        texel(i, j + 1),
+        texel(i + 1, j + 1),
+    );
+    std::array::from_fn(|k| {
+        (a[k] * (1.0 - fx) + b[k] * fx) * (1.0 - fy) + (c[k] * (1.0 - fx) + d[k] * fx) * fy
+    })
+}
+
 #[test]
 fn shader_maths_match_their_cpu_twins_at_sampled_pixels() {
     use endobridge::contact::Wall;
     use endobridge::render::twin;
     use endobridge::scene::zline::zline_weight;
     use parry3d::query::{Ray, RayCast};
-    // lapped blending and the Z-line on, no lens (the post pass would move the pixels)
-    let b = baked(Some(vec![Effect::LappedBlending, Effect::Zline]));
-    let wall = Wall::from_baked(&b).unwrap();
-    let z = b.meta.stats.zline_position_mm.unwrap();
-    let blend_mm = b.meta.zline.blend_mm as f32;
-    let (w, h) = (96u32, 96u32);
-    // (a gain other than 1: the lighting view passes through the exposure)
-    let o = RenderOptions {
-        exposure_gain: 2.5,
-        ..opts(w, h)
-    };
-    let cases = [
-        ("blend factor", DebugView::Blend, 100.0, 0.0),
-        ("Z-line weight", DebugView::ZlineWeight, z - 8.0, 0.0),
-        // bent towards the wall, so the view spans the near clamp to the far lumen
-        ("falloff", DebugView::Falloff, 100.0, 35.0),
-        ("lighting", DebugView::Lighting, 100.0, 35.0),
+    // no lens (the post pass would move the pixels): lapped blending and the Z-line on; and
+    // the normal and gloss maps on (their views sample the own patch's texture only)
+    let scenes = [
+        baked(Some(vec![Effect::LappedBlending, Effect::Zline])),
+        baked(Some(vec![Effect::NormalMap, Effect::Gloss])),
     ];
-    for (name, view, insertion, ud) in cases {
+    let walls = scenes.each_ref().map(|b| Wall::from_baked(b).unwrap());
+    let z = scenes[0].meta.stats.zline_position_mm.unwrap();
+    let blend_mm = scenes[0].meta.zline.blend_mm as f32;
+    let normal_map = scenes[1].texture("normal_map").unwrap();
+    let gloss_map = scenes[1]
+        .texture(&format!("gloss_{}", scenes[1].meta.material.gloss_map))
+        .unwrap();
+    // (name, view, insertion, up/down, scene, size and pixel step, farthest wall compared): the
+    // maps' views are drawn large and compared near the lens, where the GPU samples the
+    // textures' full-size level as the twin does
+    let cases = [
+        (
+            "blend factor",
+            DebugView::Blend,
+            100.0,
+            0.0,
+            0,
+            (96, 3),
+            240.0,
+        ),
+        (
+            "Z-line weight",
+            DebugView::ZlineWeight,
+            z - 8.0,
+            0.0,
+            0,
+            (96, 3),
+            240.0,
+        ),
+        // bent towards the wall, so the view spans the near clamp to the far lumen
+        (
+            "falloff",
+            DebugView::Falloff,
+            100.0,
+            35.0,
+            0,
+            (96, 3),
+            240.0,
+        ),
+        (
+            "lighting",
+            DebugView::Lighting,
+            100.0,
+            35.0,
+            0,
+            (96, 3),
+            240.0,
+        ),
+        (
+            "bumped normal",
+            DebugView::BumpedNormal,
+            100.0,
+            35.0,
+            1,
+            (640, 13),
+            9.0,
+        ),
+        (
+            "gloss map",
+            DebugView::Gloss,
+            100.0,
+            35.0,
+            1,
+            (640, 13),
+            9.0,
+        ),
+    ];
+    for (name, view, insertion, ud, k, (size, step), reach) in cases {
+        let (b, wall) = (&scenes[k], &walls[k]);
+        let (w, h) = (size as u32, size as u32);
+        // (a gain other than 1: the lighting view passes through the exposure)
+        let o = RenderOptions {
+            exposure_gain: 2.5,
+            ..opts(w, h)
+        };
         let Some(mut r) = renderer(
-            &b,
+            b,
             RenderOptions {
                 debug_view: view,
                 ..o
@@ -674,15 +759,15 @@ fn shader_maths_match_their_cpu_twins_at_sampled_pixels() {
         ) else {
             return;
         };
-        let at = pose(&b, insertion, ud, 0.0);
+        let at = pose(b, insertion, ud, 0.0);
         let f = r.render(&at, false).unwrap();
         let clip = r.clip_from_world(&at);
         let inv = clip.inverse();
         let cam = at.translation;
         let (mut compared, mut agree, mut lo, mut hi) = (0, 0, f32::MAX, f32::MIN);
         let mut worst = (0i32, 0, 0);
-        for y in (1..h).step_by(3) {
-            for x in (1..w).step_by(3) {
+        for y in (1..h).step_by(step) {
+            for x in (1..w).step_by(step) {
                 // the ray through the pixel's centre, unprojected with the GPU's own matrix
                 let ndc = |z: f64| {
                     let p = inv
@@ -697,7 +782,7 @@ fn shader_maths_match_their_cpu_twins_at_sampled_pixels() {
                 // (reversed depth: 1 at the near plane, 0 at infinity)
                 let dir = (ndc(0.5) - ndc(1.0)).normalize();
                 let ray = Ray::new((cam - wall.origin()).as_vec3(), dir.as_vec3());
-                let Some(toi) = wall.mesh().cast_local_ray(&ray, 240.0, false) else {
+                let Some(toi) = wall.mesh().cast_local_ray(&ray, reach as f32, false) else {
                     continue;
                 };
                 let p = cam + dir * toi as f64;
@@ -720,15 +805,16 @@ fn shader_maths_match_their_cpu_twins_at_sampled_pixels() {
                 let lerp = |f: &dyn Fn(&endobridge::scene::BakedVertex) -> f32| {
                     (0..3).map(|k| bary[k] * f(v[k]) as f64).sum::<f64>() as f32
                 };
+                let lerp3 = |f: &dyn Fn(&endobridge::scene::BakedVertex) -> [f32; 3]| {
+                    glam::Vec3::from_array(std::array::from_fn(|k| lerp(&|v| f(v)[k])))
+                };
+                let uv0 = [lerp(&|v| v.uv0[0]), lerp(&|v| v.uv0[1])];
                 let want = match view {
                     DebugView::Blend => lerp(&|v| v.blend),
                     DebugView::ZlineWeight => zline_weight(lerp(&|v| v.zline_mm), blend_mm),
                     DebugView::Lighting => {
                         let m = &b.meta.material;
-                        let n =
-                            glam::Vec3::from_array(std::array::from_fn(|k| lerp(&|v| v.normal[k])))
-                                .normalize()
-                                .as_dvec3();
+                        let n = lerp3(&|v| v.normal).normalize().as_dvec3();
                         let c = n.dot(-dir).max(0.0) as f32;
                         let atten =
                             o.light_intensity * twin::falloff(toi, o.light_near_mm, o.light_ref_mm);
@@ -738,6 +824,18 @@ fn shader_maths_match_their_cpu_twins_at_sampled_pixels() {
                             m.ambient[0] + atten * (m.diffuse[0] * c + m.specular[0] * spec);
                         twin::expose(radiance, o.exposure_gain)
                     }
+                    DebugView::BumpedNormal => {
+                        // §4.9 3(c)iii: T re-orthogonalised against N, B = N × T × handedness
+                        let n = lerp3(&|v| v.normal).normalize();
+                        let t4 = lerp3(&|v| [v.tangent[0], v.tangent[1], v.tangent[2]]);
+                        let t = (t4 - n * n.dot(t4)).normalize();
+                        let handed = v[0].tangent[3];
+                        let bt = n.cross(t) * handed;
+                        let m = sample_bilinear(&normal_map, uv0).map(|c| c * 2.0 - 1.0);
+                        let bumped = (t * m[0] + bt * m[1] + n * m[2]).normalize();
+                        bumped.dot(-dir.as_vec3()).max(0.0)
+                    }
+                    DebugView::Gloss => sample_bilinear(&gloss_map, uv0)[0],
                     _ => {
                         twin::falloff(toi, o.light_near_mm, o.light_ref_mm)
                             / twin::falloff(o.light_near_mm, o.light_near_mm, o.light_ref_mm)

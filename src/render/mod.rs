@@ -126,6 +126,11 @@ pub enum DebugView {
     /// The lighting of white tissue on its smooth normal, red channel: `twin::falloff`,
     /// `twin::wet_specular` and `twin::expose` together.
     Lighting = 4,
+    /// The bumped normal (the normal map in the baked tangent frame) against the direction
+    /// to the lens: N·L.
+    BumpedNormal = 5,
+    /// The gloss map's value.
+    Gloss = 6,
 }
 
 impl Default for RenderOptions {
