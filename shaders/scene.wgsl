@@ -18,7 +18,8 @@ override ZLINE: bool = true;
 // What the frame shows instead of the shading, for the tests that hold the GPU to the CPU
 // twins (tests/render.rs): 0 the shading; 1 the §4.2.4 blend factor as interpolated; 2 the
 // §4.8 Z-line weight; 3 the light's falloff over its value at the near clamp; 4 the lighting
-// (falloff, diffuse, wet specular, exposure) of white tissue, red channel.
+// (falloff, diffuse, wet specular, exposure) of white tissue, red channel; 5 the bumped normal
+// of the own patch, 6 its gloss map, 7 the blended shading normal (each N·L or the value).
 override DEBUG_VIEW: u32 = 0u;
 
 @group(0) @binding(1) var samp: sampler;
@@ -146,7 +147,17 @@ fn mucous_cover(baked: f32, thickness: f32) -> f32 {
     return smoothstep(0.25, 0.75, baked + (thickness - 0.5) * 0.6);
 }
 
-fn shade(i: VertexOut) -> vec3<f32> {
+// What the light falls on at a fragment: the blended colour, the shading and the smooth
+// normals, the gloss and how much the wet film shines
+struct Surface {
+    albedo: vec3<f32>,
+    n: vec3<f32>,
+    n_smooth: vec3<f32>,
+    gloss: f32,
+    sheen: f32,
+};
+
+fn surface(i: VertexOut) -> Surface {
     var w_stomach = 0.0;
     if (ZLINE) {
         w_stomach = zline_weight(i.zline_mm, frame.light.w);
@@ -189,7 +200,12 @@ fn shade(i: VertexOut) -> vec3<f32> {
         albedo = mix(albedo, m.rgb * 0.7, cover);
         sheen = 1.0 + 0.8 * cover;
     }
-    return light(albedo, n, n_smooth, gloss, sheen, i.world);
+    return Surface(albedo, n, n_smooth, gloss, sheen);
+}
+
+fn shade(i: VertexOut) -> vec3<f32> {
+    let s = surface(i);
+    return light(s.albedo, s.n, s.n_smooth, s.gloss, s.sheen, i.world);
 }
 
 // The light at the tip on a surface point, through the exposure: the ambient, the diffuse
@@ -234,6 +250,11 @@ fn debug_value(i: VertexOut) -> f32 {
         case 6u: {
             // §4.4: the gloss map (own patch)
             return sample_gloss(i.uv0);
+        }
+        case 7u: {
+            // the shading normal as the frame uses it (both UV sets blended), facing the lens:
+            // continuous across patch borders
+            return max(dot(surface(i).n, normalize(frame.camera.xyz - i.world)), 0.0);
         }
         default: {
             let d = distance(frame.camera.xyz, i.world);

@@ -1474,3 +1474,72 @@ fn highlights_are_sheets_not_salt() {
         sizes.len()
     );
 }
+
+#[test]
+fn the_normal_map_draws_no_seam_along_patch_borders() {
+    // at 1280×1024, where the issue saw saw-tooth seams: the shading normal (its view, N·L)
+    // changes from pixel to pixel no more across the patch borders (the blend factor's view
+    // tells where they are) than inside the patches: the maps of both UV sets are blended
+    // (measured: 1.20× at 150 mm and 0.71× at 300 mm; with the own patch's map alone, the
+    // issue's seams, 1.50× at 150 mm)
+    let b = baked(Some(vec![
+        Effect::LappedBlending,
+        Effect::NormalMap,
+        Effect::Gloss,
+        Effect::Zline,
+        Effect::AutoExposure,
+    ]));
+    let (w, h) = (1280u32, 1024u32);
+    let Some(mut blend) = renderer(
+        &b,
+        RenderOptions {
+            debug_view: DebugView::Blend,
+            ..opts(w, h)
+        },
+    ) else {
+        return;
+    };
+    let mut shade = renderer(
+        &b,
+        RenderOptions {
+            debug_view: DebugView::ShadingNormal,
+            ..opts(w, h)
+        },
+    )
+    .unwrap();
+    for (insertion, ud) in [(150.0, 30.0), (300.0, 0.0)] {
+        let at = pose(&b, insertion, ud, 0.0);
+        let weights = blend.render(&at, false).unwrap().image;
+        let img = shade.render(&at, false).unwrap().image;
+        let (mut border, mut nb, mut inside, mut ni) = (0.0, 0, 0.0, 0);
+        // the blend factor, sRGB-encoded in red: 1 inside a patch, 0.5 on the patch border
+        // itself, where the own patch's maps alone would jump: pairs of neighbouring pixels
+        // both on it straddle the border's line
+        let on_border = |x: u32, y: u32| weights.get_pixel(x, y)[0] <= srgb_byte(0.53);
+        let in_patch = |x: u32, y: u32| weights.get_pixel(x, y)[0] == 255;
+        for y in 1..h - 1 {
+            for x in 1..w - 1 {
+                let a = img.get_pixel(x, y)[0] as f64 / 255.0;
+                for (u, v) in [(x + 1, y), (x, y + 1)] {
+                    let jump = (a - img.get_pixel(u, v)[0] as f64 / 255.0).abs();
+                    if on_border(x, y) && on_border(u, v) {
+                        border += jump;
+                        nb += 1;
+                    } else if in_patch(x, y) && in_patch(u, v) {
+                        inside += jump;
+                        ni += 1;
+                    }
+                }
+            }
+        }
+        let (border, inside) = (border / nb as f64, inside / ni as f64);
+        eprintln!(
+            "at {insertion} mm {ud}°: border {border:.5} ({nb} px), inside {inside:.5} ({ni} px)"
+        );
+        assert!(nb > 1000 && ni > 1000, "{nb} border and {ni} inside pixels");
+        assert!(
+            border < inside * 1.35,
+            "at {insertion} mm {ud}°: the picture jumps {border:.5} a pixel on patch borders, {inside:.5} inside"
+        );
+    }
+}

@@ -131,6 +131,9 @@ pub enum DebugView {
     BumpedNormal = 5,
     /// The gloss map's value.
     Gloss = 6,
+    /// The shading normal as the frame uses it (the maps of both UV sets blended) against the
+    /// direction to the lens: what must not jump at a patch border.
+    ShadingNormal = 7,
 }
 
 impl Default for RenderOptions {
