@@ -244,6 +244,25 @@ impl Scene {
         if !(0.0..=1.0).contains(&file.mucous.probability) {
             return Err(invalid("[mucous] probability must be in 0..1".into()));
         }
+        let r = &file.rugae;
+        if !(r.height_mm >= 0.0 && r.height_mm.is_finite()) {
+            return Err(invalid(format!(
+                "[rugae] height_mm = {} must be a number of 0 or more",
+                r.height_mm
+            )));
+        }
+        if !(r.spacing_mm > 0.0 && r.spacing_mm.is_finite()) {
+            return Err(invalid(format!(
+                "[rugae] spacing_mm = {} must be a positive number",
+                r.spacing_mm
+            )));
+        }
+        if !(0.0..=1.0).contains(&r.distension) {
+            return Err(invalid(format!(
+                "[rugae] distension = {} must be in 0..1 (0 collapsed, 1 flat)",
+                r.distension
+            )));
+        }
         if !(file.centerline.step_mm > 0.0 && file.centerline.sample_mm > 0.0) {
             return Err(invalid(
                 "[centerline] step_mm and sample_mm must be positive".into(),
@@ -369,8 +388,10 @@ mod tests {
     fn builtin_parses_with_every_effect() {
         let s = Scene::builtin();
         assert!(s.file.phantom.is_some());
+        // every effect but the folds baked into a mesh: the phantom's are its own geometry
+        // ([phantom] rugae_mm)
         for e in Effect::ALL {
-            assert!(s.file.effects.has(e), "{e:?}");
+            assert_eq!(s.file.effects.has(e), e != Effect::Rugae, "{e:?}");
         }
     }
 

@@ -168,3 +168,101 @@ fn scene_file_errors_name_the_line() {
     );
     assert!(err.contains("nowhere.off"), "{err}");
 }
+
+#[test]
+fn rugae_values_out_of_range_are_refused_and_nothing_is_written() {
+    let dir = tempfile::tempdir().unwrap();
+    for (key, value, says) in [
+        ("distension", "2.0", "distension = 2 must be in 0..1"),
+        ("distension", "-0.5", "distension = -0.5 must be in 0..1"),
+        (
+            "height_mm",
+            "-3.0",
+            "height_mm = -3 must be a number of 0 or more",
+        ),
+        (
+            "height_mm",
+            "nan",
+            "height_mm = NaN must be a number of 0 or more",
+        ),
+        (
+            "height_mm",
+            "inf",
+            "height_mm = inf must be a number of 0 or more",
+        ),
+        (
+            "spacing_mm",
+            "0.0",
+            "spacing_mm = 0 must be a positive number",
+        ),
+        (
+            "spacing_mm",
+            "-12.0",
+            "spacing_mm = -12 must be a positive number",
+        ),
+    ] {
+        let text = format!("[phantom]\ntriangles = 10000\n[rugae]\n{key} = {value}\n");
+        let err = bake_must_fail(dir.path(), "r.toml", &text, &[]);
+        assert!(err.contains(says), "{key} = {value}: {err}");
+        assert!(
+            !dir.path().join("r.ebscene").exists(),
+            "{key} = {value}: a cache"
+        );
+    }
+}
+
+#[test]
+fn pictures_are_png_written_whole_or_not_at_all() {
+    let dir = tempfile::tempdir().unwrap();
+    // a path that is not a PNG is refused before any work, and a file there is left alone
+    for name in ["keep.jpg", "keep.bmp", "keep"] {
+        let p = dir.path().join(name);
+        std::fs::write(&p, b"precious").unwrap();
+        for cmd in [&["render", "--out"][..], &["gallery", "--out"][..]] {
+            let r = endobridge().args(cmd).arg(&p).output().unwrap();
+            let err = String::from_utf8_lossy(&r.stderr);
+            assert!(
+                !r.status.success() && err.contains("give a path ending in .png"),
+                "{err}"
+            );
+            assert_eq!(std::fs::read(&p).unwrap(), b"precious", "{cmd:?} {name}");
+        }
+    }
+    // a failing render leaves an existing picture as it was
+    let p = dir.path().join("keep.png");
+    std::fs::write(&p, b"precious").unwrap();
+    let r = endobridge()
+        .args(["render", "--width", "0", "--out"])
+        .arg(&p)
+        .output()
+        .unwrap();
+    assert!(!r.status.success());
+    assert_eq!(std::fs::read(&p).unwrap(), b"precious");
+    // the gallery does not make directories it is not given
+    let missing = dir.path().join("no/such/dir/g.png");
+    let r = endobridge()
+        .args(["gallery", "--out"])
+        .arg(&missing)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&r.stderr);
+    assert!(
+        !r.status.success() && err.contains("no such directory"),
+        "{err}"
+    );
+    assert!(!dir.path().join("no").exists());
+}
+
+#[test]
+fn a_mesh_without_a_lumen_to_follow_is_warned_about() {
+    let dir = tempfile::tempdir().unwrap();
+    let tri = dir.path().join("tri.obj");
+    std::fs::write(&tri, "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n").unwrap();
+    let r = endobridge()
+        .args(["bake", tri.to_str().unwrap(), "--out"])
+        .arg(dir.path().join("tri.ebscene"))
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&r.stderr);
+    assert!(err.contains("warning: no centre line"), "{err}");
+}

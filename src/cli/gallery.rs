@@ -30,6 +30,17 @@ const MESH: [(&str, f64, f64, f64); 4] = [
 ];
 
 pub(crate) fn gallery(out: &Path, meshes: &[PathBuf], (width, height): (u32, u32)) -> Result<()> {
+    super::render::check_png(out)?;
+    if let Some(dir) = out
+        .parent()
+        .filter(|d| !d.as_os_str().is_empty() && !d.is_dir())
+    {
+        bail!(
+            "{}: no such directory to write {} in",
+            dir.display(),
+            out.display()
+        );
+    }
     let mut scenes: Vec<(String, BakedScene, Vec<View>)> = Vec::new();
     eprintln!("baking the phantom");
     scenes.push((
@@ -51,6 +62,9 @@ pub(crate) fn gallery(out: &Path, meshes: &[PathBuf], (width, height): (u32, u32
             .enabled
             .push(endobridge::config::Effect::Rugae);
         let baked = run_bake(&scene)?;
+        for w in scene::warnings(&baked.meta.stats) {
+            eprintln!("warning: {}: {w}", m.display());
+        }
         let len = baked.meta.centerline.length_mm();
         let views = MESH
             .iter()
@@ -98,13 +112,7 @@ pub(crate) fn gallery(out: &Path, meshes: &[PathBuf], (width, height): (u32, u32
     }
     bar.finish_and_clear();
     let grid = captioned_grid(&pictures, 4);
-    if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir)
-            .with_context(|| format!("{}: cannot create", dir.display()))?;
-    }
-    let mut png = Vec::new();
-    grid.write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png)?;
-    cache::write_atomic(out, &png)?;
+    super::render::write_png(out, &grid)?;
     println!(
         "wrote {} ({} views, {}×{})",
         out.display(),

@@ -133,4 +133,7 @@ pub(crate) fn print_summary(b: &BakedScene) {
     println!("mucous patches    {}", s.mucous_patches);
     println!("non-finite values {}", s.nonfinite_values);
     println!("bake time         {:.0} ms", s.total_ms);
+    for w in scene::warnings(s) {
+        eprintln!("warning: {w}");
+    }
 }

@@ -16,7 +16,11 @@ pub(crate) fn render_one(
     let layout: VertexLayout = serde_json::from_value(serde_json::Value::String(layout.into()))
         .map_err(|_| anyhow::anyhow!("--layout {layout}: give one-pass or two-pass"))?;
     check_finite(&input)?;
+    check_png(out)?;
     let baked = if scene.ends_with(".ebscene") {
+        if triangles.is_some() {
+            eprintln!("warning: --triangles sizes the phantom, not a baked cache: ignored");
+        }
         cache::load(Path::new(scene), None)?
     } else {
         run_bake(&scene_for(scene, triangles)?)?
@@ -37,9 +41,7 @@ pub(crate) fn render_one(
     for warning in clamp_warnings(&input, &pose) {
         eprintln!("warning: {warning}");
     }
-    f.image
-        .save(out)
-        .with_context(|| format!("{}: cannot write", out.display()))?;
+    write_png(out, &f.image)?;
     println!(
         "rendered {width}×{height} on {} in {:.1} ms{} ({} vertices, {:.2} MB of vertex buffers, {layout:?}); tip at {:.1} mm, {} ; wrote {}",
         r.adapter,
@@ -87,6 +89,28 @@ pub(crate) fn frame_at(
     Ok((f, pose, contact))
 }
 
+/// An output picture must be a `.png` (the only format written): said before any work.
+pub(crate) fn check_png(out: &Path) -> Result<()> {
+    match out.extension().and_then(|e| e.to_str()) {
+        Some(e) if e.eq_ignore_ascii_case("png") => Ok(()),
+        _ => bail!(
+            "{}: the picture is written as PNG: give a path ending in .png",
+            out.display()
+        ),
+    }
+}
+
+/// The picture written as PNG through a temporary file beside it, renamed over `out` only
+/// when whole: a failing write (a full disk) leaves an existing file as it was.
+pub(crate) fn write_png(out: &Path, image: &image::RgbaImage) -> Result<()> {
+    let mut png = Vec::new();
+    image
+        .write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png)
+        .with_context(|| format!("{}: cannot encode", out.display()))?;
+    cache::write_atomic(out, &png).with_context(|| format!("{}: cannot write", out.display()))?;
+    Ok(())
+}
+
 /// The pose's values as given on the command line: each must be a number (NaN and the
 /// infinities are refused, not rendered as 0).
 fn check_finite(input: &endobridge::rig::calibration::ScopeInput) -> Result<()> {
@@ -114,7 +138,8 @@ pub(crate) fn clamp_warnings(
     if pose.clamped {
         out.push(format!(
             "--insertion-mm {}: clamped to {:.1} mm (the scope reaches from 0 to the end of the centre line)",
-            input.insertion_mm, pose.insertion_mm
+            round6(input.insertion_mm),
+            pose.insertion_mm
         ));
     }
     for (flag, asked, got) in [
@@ -124,10 +149,19 @@ pub(crate) fn clamp_warnings(
         if (asked - got).abs() > 1e-9 {
             out.push(format!(
                 "{flag} {}: clamped to {:.1}° (the knob's limit)",
-                asked.to_degrees(),
+                round6(asked.to_degrees()),
                 got.to_degrees()
             ));
         }
     }
     out
+}
+
+/// A value as given, without the digits a round trip through radians adds (-119.99999999999999).
+fn round6(v: f64) -> f64 {
+    if v.abs() < 1e12 {
+        (v * 1e6).round() / 1e6
+    } else {
+        v
+    }
 }

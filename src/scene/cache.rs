@@ -20,6 +20,7 @@
 
 use super::{BakedScene, BakedVertex, SceneMeta};
 use std::io::Write;
+use std::os::unix::fs::PermissionsExt;
 use std::path::Path;
 
 pub const MAGIC: &[u8; 8] = b"EBSCENE\0";
@@ -331,9 +332,25 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), CacheError> {
         .tempfile_in(dir_of(path))
         .map_err(io)?;
     tmp.write_all(bytes).map_err(io)?;
+    // the mode a plain create gives (0666 less the umask), not the temporary file's 0600; a
+    // file replaced keeps its own
+    let mode = std::fs::metadata(path)
+        .map(|m| m.permissions())
+        .unwrap_or_else(|_| std::fs::Permissions::from_mode(0o666 & !umask()));
+    tmp.as_file().set_permissions(mode).map_err(io)?;
     tmp.as_file().sync_all().map_err(io)?;
     tmp.persist(path).map_err(|e| io(e.error))?;
     Ok(())
+}
+
+/// The process's file-creation mask (read by setting it and putting it back).
+fn umask() -> u32 {
+    // SAFETY: umask only swaps the process's mask, and the old one is restored at once
+    unsafe {
+        let m = libc::umask(0o022);
+        libc::umask(m);
+        m as u32
+    }
 }
 
 pub fn save(path: &Path, scene: &BakedScene) -> Result<(), CacheError> {

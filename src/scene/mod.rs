@@ -701,6 +701,30 @@ pub fn mucous_field(
     w
 }
 
+/// What a bake's statistics say is likely wrong with the input, for a person to act on: a
+/// centre line outside the lumen (an open mesh wound outward: normals point out of it), or
+/// no centre line at all (nothing to follow).
+pub fn warnings(s: &BakeStats) -> Vec<String> {
+    let mut out = Vec::new();
+    if s.centerline_points < 2 || !(s.centerline_length_mm > 1.0) {
+        out.push(format!(
+            "no centre line ({} points, {:.1} mm): the mesh has no lumen to follow, and the scope stays at its start",
+            s.centerline_points, s.centerline_length_mm
+        ));
+    } else if s.centerline_inside_fraction < 0.5 {
+        out.push(format!(
+            "the centre line is {:.1}% inside the lumen: {}",
+            100.0 * s.centerline_inside_fraction,
+            if s.boundary_edges > 0 {
+                "an open mesh keeps its winding, and this one's normals point outward; give `orientation = \"flip\"` under [mesh] in a scene file"
+            } else {
+                "the lumen may not be where the normals say"
+            }
+        ));
+    }
+    out
+}
+
 /// Generate (or load) the textures the enabled effects need, in parallel.
 fn make_textures(
     scene: &Scene,
@@ -765,4 +789,32 @@ fn make_textures(
             None => Ok(make()),
         })
         .collect()
+}
+
+#[cfg(test)]
+mod warning_tests {
+    use super::*;
+
+    #[test]
+    fn a_centre_line_outside_an_open_mesh_says_to_flip_it() {
+        let mut s = BakeStats {
+            centerline_points: 137,
+            centerline_length_mm: 135.1,
+            centerline_inside_fraction: 0.0,
+            boundary_edges: 380,
+            ..Default::default()
+        };
+        let w = warnings(&s);
+        assert!(
+            w.len() == 1 && w[0].contains("orientation = \"flip\""),
+            "{w:?}"
+        );
+        s.boundary_edges = 0;
+        assert!(!warnings(&s)[0].contains("flip"));
+        s.centerline_inside_fraction = 0.97;
+        assert!(warnings(&s).is_empty());
+        s.centerline_points = 1;
+        s.centerline_length_mm = 0.0;
+        assert!(warnings(&s)[0].contains("no centre line"));
+    }
 }
