@@ -112,34 +112,55 @@ pub fn caption(img: &mut RgbaImage, text: &str, x: u32, y: u32, scale: u32, colo
     }
 }
 
-/// A grid of pictures, `cols` a row, each with its caption in a band above it.
+/// `text` cut into lines of at most `width` characters at spaces (a word longer than a line
+/// stays whole).
+fn wrap(text: &str, width: usize) -> Vec<String> {
+    let mut lines: Vec<String> = Vec::new();
+    for word in text.split(' ') {
+        match lines.last_mut() {
+            Some(l) if l.chars().count() + 1 + word.chars().count() <= width => {
+                l.push(' ');
+                l.push_str(word);
+            }
+            _ => lines.push(word.to_string()),
+        }
+    }
+    lines
+}
+
+/// A grid of pictures, `cols` a row, each with its caption (up to two lines) in a band above it.
 pub fn captioned_grid(pictures: &[(String, RgbaImage)], cols: u32) -> RgbaImage {
     let cols = cols.max(1);
     let Some((_, first)) = pictures.first() else {
         return RgbaImage::from_pixel(1, 1, Rgba([0, 0, 0, 255]));
     };
     let (w, h) = first.dimensions();
-    let (gap, scale) = (6, (w / 320).max(1) * 2);
-    let band = 8 * scale + 8;
+    let (gap, scale) = (6, (w / 320).max(1));
+    // two lines of caption: a long one wraps rather than shrinks to unreadable
+    let band = 2 * 8 * scale + 12;
     let rows = (pictures.len() as u32).div_ceil(cols);
     let mut grid = RgbaImage::from_pixel(
         cols * (w + gap) + gap,
         rows * (h + band + gap) + gap,
         Rgba([20, 20, 24, 255]),
     );
+    let per_line = (w.saturating_sub(8) / (8 * scale)).max(1) as usize;
     for (i, (text, img)) in pictures.iter().enumerate() {
         let (c, r) = (i as u32 % cols, i as u32 / cols);
         let (x, y) = (gap + c * (w + gap), gap + r * (h + band + gap));
-        // as large as fits the picture's width, at most `scale`
-        let fit = (w.saturating_sub(8) / (8 * text.chars().count().max(1) as u32)).clamp(1, scale);
-        caption(
-            &mut grid,
-            text,
-            x + 4,
-            y + 4 + (scale - fit) * 4,
-            fit,
-            [235, 235, 235, 255],
-        );
+        let lines = wrap(text, per_line);
+        // as large as the longest line fits the picture's width, at most `scale`
+        let longest = lines
+            .iter()
+            .map(|l| l.chars().count())
+            .max()
+            .unwrap_or(1)
+            .max(1);
+        let fit = (w.saturating_sub(8) / (8 * longest as u32)).clamp(1, scale);
+        for (k, line) in lines.iter().take(2).enumerate() {
+            let ly = y + 4 + k as u32 * (8 * scale + 4);
+            caption(&mut grid, line, x + 4, ly, fit, [235, 235, 235, 255]);
+        }
         let fitted = if img.dimensions() == (w, h) {
             img.clone()
         } else {
@@ -176,20 +197,34 @@ mod tests {
     }
 
     #[test]
+    fn long_captions_wrap_at_spaces_into_lines_that_fit() {
+        assert_eq!(
+            wrap("phantom: retroflexion, shaft (450 mm, up 180 deg)", 20),
+            ["phantom:", "retroflexion, shaft", "(450 mm, up 180 deg)"]
+        );
+        assert_eq!(wrap("short", 20), ["short"]);
+        assert_eq!(
+            wrap("averyveryverylongword x", 5),
+            ["averyveryverylongword", "x"]
+        );
+    }
+
+    #[test]
     fn a_gallery_grid_captions_every_picture_above_it() {
         let pics: Vec<(String, RgbaImage)> = (0..3)
             .map(|i| {
                 (
                     format!("view {i}"),
-                    RgbaImage::from_pixel(320, 256, Rgba([0, 90, 0, 255])),
+                    RgbaImage::from_pixel(640, 512, Rgba([0, 90, 0, 255])),
                 )
             })
             .collect();
         let g = captioned_grid(&pics, 2);
-        // 2 columns, 2 rows of 320×256 under a 24-pixel caption band, 6-pixel gaps
-        assert_eq!(g.dimensions(), (2 * 326 + 6, 2 * (256 + 24 + 6) + 6));
+        // 2 columns, 2 rows of 640×512 (the gallery's size) under a 44-pixel band of two
+        // caption lines of 16-pixel letters, 6-pixel gaps
+        assert_eq!(g.dimensions(), (2 * 646 + 6, 2 * (512 + 44 + 6) + 6));
         // each picture sits under its band; the captions are drawn in light grey
-        assert_eq!(g.get_pixel(6 + 10, 6 + 24 + 10).0, [0, 90, 0, 255]);
+        assert_eq!(g.get_pixel(6 + 10, 6 + 44 + 10).0, [0, 90, 0, 255]);
         let text = g.pixels().filter(|p| p.0 == [235, 235, 235, 255]).count();
         assert!(text > 3 * 6 * 20, "{text}");
     }
