@@ -34,8 +34,8 @@ fn tube_colour(i: VertexOut) -> vec4<f32> {
     let n = normalize(i.normal);
     let atten = frame.light.x * falloff(d, frame.light.y, frame.light.z);
     let c = max(dot(n, l), 0.0);
-    let plastic = vec3<f32>(0.012, 0.013, 0.015);
-    let radiance = atten * (plastic * c + vec3<f32>(0.5) * pow(c, 90.0));
+    let plastic = vec3<f32>(0.005, 0.0055, 0.006);
+    let radiance = atten * (plastic * c + vec3<f32>(0.5) * pow(c, 150.0));
     return vec4<f32>(expose(radiance + frame.ambient.rgb * plastic), 1.0);
 }
 

@@ -248,5 +248,5 @@ pub fn mucous_cover(baked: f32, thickness: f32) -> f32 {
 /// `atten` the light there.
 pub fn tube_radiance(c: f32, atten: f32) -> f32 {
     let c = c.max(0.0);
-    atten * (0.013 * c + 0.5 * c.powf(90.0))
+    atten * (0.0055 * c + 0.5 * c.powf(150.0))
 }
