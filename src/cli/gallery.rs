@@ -17,7 +17,7 @@ const PHANTOM: [View; 8] = [
     ("body, greater curve", 300.0, 0.0, 0.0),
     ("antrum and pylorus", 470.0, 0.0, 0.0),
     ("retroflexion, shaft", 450.0, 180.0, 0.0),
-    ("mucous close-up", 380.0, 0.0, 0.0),
+    ("mucous close-up", 380.0, 60.0, 0.0),
     ("red-out: on the wall", 120.0, 60.0, 0.0),
 ];
 
