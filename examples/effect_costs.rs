@@ -22,7 +22,8 @@ fn main() {
     });
     let tube = scope.tube(&p, 2.0);
     let mut rows: Vec<(String, Vec<Effect>)> = vec![("none".into(), vec![])];
-    for e in Effect::ALL {
+    // (the folds, `rugae`, are baked into the mesh: they cost at bake time, not per frame)
+    for e in Effect::ALL.into_iter().filter(|e| *e != Effect::Rugae) {
         rows.push((format!("{e:?} alone"), vec![e]));
     }
     rows.push(("all".into(), Effect::ALL.to_vec()));
