@@ -86,7 +86,7 @@ enum Command {
         #[arg(long)]
         triangles: Option<usize>,
         /// Insertion depth along the centre line.
-        #[arg(long, default_value_t = 100.0)]
+        #[arg(long, default_value_t = 100.0, allow_negative_numbers = true)]
         insertion_mm: f64,
         #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
         roll_deg: f64,

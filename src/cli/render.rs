@@ -43,7 +43,7 @@ pub(crate) fn render_one(
     }
     write_png(out, &f.image)?;
     println!(
-        "rendered {width}×{height} on {} in {:.1} ms{} ({} vertices, {:.2} MB of vertex buffers, {layout:?}); tip at {:.1} mm, {} ; wrote {}",
+        "rendered {width}×{height} on {} in {:.1} ms{} ({} vertices, {:.2} MB of vertex buffers, {layout:?}); tip at {:.1} mm, {}; wrote {}",
         r.adapter,
         f.ms,
         if f.redout { " (red-out)" } else { "" },
