@@ -325,7 +325,7 @@ fn main() {
                 let mut r = Renderer::new(
                     &b,
                     RenderOptions {
-                        far_mm: far,
+                        far_mm: Some(far),
                         ..Default::default()
                     },
                 )
