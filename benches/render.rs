@@ -222,7 +222,8 @@ fn main() {
         });
         let view = (pose.world_from_tip, scope.tube(&pose, 2.0));
         let mut configs: Vec<(String, Vec<Effect>)> = vec![("none".into(), vec![])];
-        for e in Effect::ALL {
+        // (the folds, `rugae`, are baked into the mesh: no frame effect to time)
+        for e in Effect::ALL.into_iter().filter(|e| *e != Effect::Rugae) {
             configs.push((format!("{e:?} alone"), vec![e]));
         }
         configs.push(("all".into(), Effect::ALL.to_vec()));
