@@ -1091,7 +1091,9 @@ fn render_at(
     r.render_view(&at, Some(&tube), false).unwrap()
 }
 
-fn shared_stomach() -> Option<BakedScene> {
+/// The shared BodyParts3D stomach baked with the built-in scene's parameters and `extra`
+/// effects, or None (with a note) where the shared data is not beside the repository.
+fn shared_stomach_with(extra: &[Effect]) -> Option<BakedScene> {
     let p = Path::new(env!("CARGO_MANIFEST_DIR"))
         .join("../shared/data/bodyparts3d/FMA7148_Stomach.obj");
     if !p.exists() {
@@ -1101,8 +1103,13 @@ fn shared_stomach() -> Option<BakedScene> {
         );
         return None;
     }
-    let s = Scene::from_source(&p.to_string_lossy(), None, Path::new(".")).unwrap();
+    let mut s = Scene::from_source(&p.to_string_lossy(), None, Path::new(".")).unwrap();
+    s.file.effects.enabled.extend_from_slice(extra);
     Some(scene::bake(&s, &scene::Silent).unwrap())
+}
+
+fn shared_stomach() -> Option<BakedScene> {
+    shared_stomach_with(&[])
 }
 
 #[test]
@@ -1327,14 +1334,10 @@ fn the_exposure_follows_the_view_with_its_time_constant() {
 fn gastric_folds_on_a_real_mesh_are_shaded_ridges() {
     // the shared stomach, smooth as segmented, and with the `rugae` effect: the folds show
     // as shading across them (the luminance changes more from pixel to pixel)
-    let Some(plain) = shared_stomach() else {
+    let (Some(plain), Some(folded)) = (shared_stomach(), shared_stomach_with(&[Effect::Rugae]))
+    else {
         return;
     };
-    let p = Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../shared/data/bodyparts3d/FMA7148_Stomach.obj");
-    let mut s = Scene::from_source(&p.to_string_lossy(), None, Path::new(".")).unwrap();
-    s.file.effects.enabled.push(Effect::Rugae);
-    let folded = scene::bake(&s, &scene::Silent).unwrap();
     let detail = |b: &BakedScene| {
         let mut r = renderer(b, opts(320, 256)).unwrap();
         let img = render_at(&mut r, b, 0.55 * b.meta.centerline.length_mm(), 0.0).image;
@@ -1400,14 +1403,10 @@ fn golden_views_of_the_gallery() {
     let f = render_at(&mut r, b, 120.0, 60.0);
     assert!(f.redout, "the lens through the wall");
     check_golden("redout", &f.image);
-    let Some(plain) = shared_stomach() else {
+    let (Some(plain), Some(folded)) = (shared_stomach(), shared_stomach_with(&[Effect::Rugae]))
+    else {
         return;
     };
-    let p = Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../shared/data/bodyparts3d/FMA7148_Stomach.obj");
-    let mut s = Scene::from_source(&p.to_string_lossy(), None, Path::new(".")).unwrap();
-    s.file.effects.enabled.push(Effect::Rugae);
-    let folded = scene::bake(&s, &scene::Silent).unwrap();
     let len = plain.meta.centerline.length_mm();
     let mut r = renderer(&folded, opts(256, 256)).unwrap();
     check_golden(
