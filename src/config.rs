@@ -220,6 +220,9 @@ pub struct SceneFile {
     pub peristalsis: Option<crate::case::Peristalsis>,
     /// The gastric lake; absent: a dry stomach.
     pub lake: Option<crate::case::Lake>,
+    /// The thresholds a session's report judges by (issue 14).
+    #[serde(default)]
+    pub assessment: crate::assess::Params,
 }
 
 impl SceneFile {
@@ -357,6 +360,7 @@ impl Scene {
         }
         file.stiffness.validate().map_err(invalid)?;
         file.patient.validate().map_err(invalid)?;
+        file.assessment.validate().map_err(invalid)?;
         file.case().validate().map_err(invalid)?;
         if file.lesions.len() > crate::scene::lesions::MAX_LESIONS {
             return Err(invalid(format!(

@@ -18,9 +18,12 @@
 //!   `endobridge-protocol` crate.
 //! - [`session`] (IO): MCAP recording of rig sessions, beside the haptic path, and replay.
 //! - [`render`] (IO, wgpu): the scope camera's frame, headless or in the cabinet's window.
+//! - [`assess`]: a session's assessment (coverage of the mucosa from an ID buffer, landmarks,
+//!   times, forces; pure) and its report (PNG, HTML, JSON, the summary CSV; IO at the edge).
 //! - [`service`] (IO): the daemon: the haptic path per sample, the rig thread, the frame
 //!   loop, systemd's notify protocol, metrics; replay on a virtual clock; the demo's tour.
 
+pub mod assess;
 pub mod case;
 pub mod config;
 pub mod contact;

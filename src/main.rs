@@ -134,6 +134,40 @@ enum Command {
         #[arg(long, default_value_t = 384)]
         height: u32,
     },
+    /// Assess recorded sessions: for each recording (MCAP, or a raw .bin stream at 1 kHz), the
+    /// page a trainer reads (PNG, HTML: seen and missed mucosa on the unwrapped stomach and
+    /// oesophagus, the timeline, the numbers with their definitions) and JSON for tools, named
+    /// after the recording; over a directory, or several recordings, also a summary table
+    /// (CSV) of every session. A report newer than its recording, made with the same
+    /// sampling, is reused for the table. Exit 1 if any recording could not be assessed.
+    Report {
+        /// Recordings, or directories of them (their .mcap and .bin files).
+        #[arg(required = true)]
+        paths: Vec<PathBuf>,
+        /// Where the reports go (default: beside each recording).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// The summary table (CSV) here, `-` for stdout (default: summary.csv in --out, or in
+        /// the first directory given, when there is more than one recording or a directory).
+        #[arg(long)]
+        csv: Option<PathBuf>,
+        /// The daemon configuration whose scene, scope and force law to use (default: the
+        /// built-in one, the phantom).
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// Views of the ID buffer per second of session time (0: no coverage, the other
+        /// numbers only).
+        #[arg(long, default_value_t = endobridge::assess::run::Options::default().fps)]
+        fps: f64,
+        /// The ID buffer's size in pixels.
+        #[arg(long, default_value_t = endobridge::assess::run::Options::default().width)]
+        id_width: u32,
+        #[arg(long, default_value_t = endobridge::assess::run::Options::default().height)]
+        id_height: u32,
+        /// Assess again even where an up-to-date report exists.
+        #[arg(long)]
+        force: bool,
+    },
     /// Bake the built-in phantom and write its cache, stats, textures and preview pictures.
     #[cfg(feature = "demo")]
     Demo {
@@ -177,9 +211,9 @@ fn main() -> Result<()> {
     let cli = Cli::parse();
     // the demo's table is for people: only warnings in between
     #[cfg(feature = "demo")]
-    let quiet = matches!(cli.command, Command::Demo { .. });
+    let quiet = matches!(cli.command, Command::Demo { .. } | Command::Report { .. });
     #[cfg(not(feature = "demo"))]
-    let quiet = false;
+    let quiet = matches!(cli.command, Command::Report { .. });
     let _logs = endobridge::service::init_logs(if quiet {
         tracing::Level::WARN
     } else {
@@ -227,6 +261,27 @@ fn main() -> Result<()> {
             seconds,
         } => run_daemon(&config, device, seconds)?,
         Command::CheckConfig { file } => check_config(&file)?,
+        Command::Report {
+            paths,
+            out,
+            csv,
+            config,
+            fps,
+            id_width,
+            id_height,
+            force,
+        } => report(ReportArgs {
+            paths,
+            out,
+            csv,
+            config,
+            options: endobridge::assess::run::Options {
+                fps,
+                width: id_width,
+                height: id_height,
+            },
+            force,
+        })?,
         Command::Gallery {
             out,
             mesh,

@@ -9,6 +9,7 @@ mod demo;
 mod gallery;
 mod render;
 mod replay;
+mod report;
 mod rig;
 
 pub(crate) use anyhow::{Context, Result, bail};
@@ -24,6 +25,7 @@ pub(crate) use demo::demo;
 pub(crate) use gallery::gallery;
 pub(crate) use render::render_one;
 pub(crate) use replay::replay;
+pub(crate) use report::{ReportArgs, report};
 pub(crate) use rig::serve_rig;
 
 /// indicatif bar over the bake stages (hidden when stderr is not a terminal).

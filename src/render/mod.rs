@@ -16,6 +16,7 @@ mod any_mesh_tests;
 mod culling;
 pub mod exposure;
 mod frame;
+pub mod idbuffer;
 mod instance;
 pub mod layout;
 mod pipelines;
@@ -35,6 +36,7 @@ use glam::{DAffine3, DMat4, DVec3};
 pub use layout::VertexLayout;
 pub use pipelines::Blit;
 use pipelines::{PostPass, colour_pass, post_pass};
+pub use redout::lens_through_wall;
 use std::time::Instant;
 use twin::srgb_to_linear;
 

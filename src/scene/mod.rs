@@ -140,6 +140,9 @@ pub struct SceneMeta {
     /// gastric lake stands, for a scene with `[lake]`.
     #[serde(default)]
     pub lake_bottom: Option<[f64; 3]>,
+    /// `[assessment]`: what the session reports judge by.
+    #[serde(default)]
+    pub assessment: crate::assess::Params,
 }
 
 /// The baked scene: what the renderer uploads and the contact model queries.
@@ -729,6 +732,7 @@ fn bake_source(scene: &Scene, src: SourceMesh, clock: &mut Clock) -> Result<Bake
             junction_mm,
             stiffness: f.stiffness,
             patient: f.patient,
+            assessment: f.assessment,
             case,
             pylorus_mm,
             lake_bottom,

@@ -190,6 +190,9 @@ pub struct ServiceSection {
     pub frame_hz: f64,
     /// Record every run as an MCAP session here (one file per start).
     pub record_dir: Option<String>,
+    /// Write each recorded session's report (PNG, HTML, JSON: `endobridge report`) beside its
+    /// recording when the session ends.
+    pub report: bool,
     /// Also print the metrics this often (0: only on SIGUSR1 and at exit).
     pub metrics_every_s: f64,
     /// When to render (wgpu): `"auto"` (the default) only where the frames are seen, in the
@@ -222,6 +225,7 @@ impl Default for ServiceSection {
         Self {
             frame_hz: 60.0,
             record_dir: None,
+            report: true,
             metrics_every_s: 0.0,
             render: RenderMode::Auto,
             render_width: 640,

@@ -211,6 +211,8 @@ pub struct RunReport {
     pub stale_ms: u64,
     pub uptime_s: f64,
     pub recorded: Option<(std::path::PathBuf, u64)>,
+    /// The session's report (its JSON), when one was written.
+    pub report: Option<std::path::PathBuf>,
 }
 
 /// One line per subject, for SIGUSR1, the periodic report and the exit.
@@ -664,7 +666,9 @@ pub fn run(cfg: &DaemonConfig, opts: &RunOptions) -> Result<RunReport, ServiceEr
         leave_the_rig_its_cpu("after the renderer");
     }
     let scene_hash = format!("{:016x}", baked.meta.input_hash);
-    drop(baked);
+    // the scene is kept for the session's report (issue 14), else freed now
+    let for_report = (cfg.file.service.report && cfg.file.service.record_dir.is_some())
+        .then(|| (baked, how.clone()));
     let recorder = start_recorder(cfg, &calibration, scene_hash)?;
     let rig = start_rig(
         cfg,
@@ -715,6 +719,24 @@ pub fn run(cfg: &DaemonConfig, opts: &RunOptions) -> Result<RunReport, ServiceEr
         }
         None => None,
     };
+    // the rig is at zero force and closed: the session's report, from its recording
+    let report = match (&recorded, for_report) {
+        (Some((path, _)), Some((baked, how))) => {
+            let uptime = started.elapsed().as_secs_f64();
+            notifier.extend("writing the session's report", 30.0 + 0.2 * uptime);
+            match session_report(cfg, baked, how, path) {
+                Ok(p) => {
+                    tracing::info!("the session's report: {}", p.display());
+                    Some(p)
+                }
+                Err(e) => {
+                    tracing::warn!("no report of {}: {e:#}", path.display());
+                    None
+                }
+            }
+        }
+        _ => None,
+    };
     Ok(RunReport {
         haptic: haptic.lock().map(|h| *h).unwrap_or_default(),
         link: link_report,
@@ -723,7 +745,26 @@ pub fn run(cfg: &DaemonConfig, opts: &RunOptions) -> Result<RunReport, ServiceEr
         stale_ms: probe.stale_us.load(Relaxed) / 1000,
         uptime_s: started.elapsed().as_secs_f64(),
         recorded,
+        report,
     })
+}
+
+/// The report of a recorded session (`endobridge report`), beside its recording; returns the
+/// JSON's path.
+fn session_report(
+    cfg: &DaemonConfig,
+    baked: BakedScene,
+    how: String,
+    recording: &std::path::Path,
+) -> anyhow::Result<std::path::PathBuf> {
+    use crate::assess::{page, run};
+    let mut s = run::Assessing::with_scene(cfg.clone(), baked, how, run::Options::default());
+    let a = s.recording(recording, None)?;
+    let dir = recording
+        .parent()
+        .map_or_else(|| std::path::PathBuf::from("."), |d| d.to_path_buf());
+    let [json, ..] = page::write_report(&a, &s.anatomy, &a.seen, recording, &dir)?;
+    Ok(json)
 }
 
 /// What cannot work is said before the scene is loaded, naming the key.

@@ -48,6 +48,16 @@ impl Notifier {
         }
     }
 
+    /// A STATUS= line, and the stop's timeout pushed out by `for_s` (EXTEND_TIMEOUT_USEC):
+    /// for work after STOPPING=1 whose length depends on the session (its report).
+    pub fn extend(&self, line: &str, for_s: f64) {
+        let usec = (for_s.max(0.0) * 1e6).min(u32::MAX as f64) as u32;
+        self.send(&[
+            NotifyState::Status(line),
+            NotifyState::ExtendTimeoutUsec(usec),
+        ]);
+    }
+
     pub fn stopping(&self) {
         self.send(&[
             NotifyState::Stopping,

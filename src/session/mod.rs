@@ -506,6 +506,24 @@ pub(crate) fn read_file(path: &Path) -> Result<Vec<u8>, SessionError> {
 /// Received bytes: (host µs, bytes), in time order.
 pub type RxBytes = Vec<(u64, Vec<u8>)>;
 
+/// Write `chunks` (host µs, received bytes) as a recording's `/rig/rx`, through the daemon's
+/// own recorder: a session as the daemon would have recorded it, for tests, benches and the
+/// simulator's sessions (`examples/sessions.rs`).
+pub fn write_rx<B: AsRef<[u8]>>(
+    path: &Path,
+    info: &SessionInfo,
+    chunks: &[(u64, B)],
+) -> Result<RecordingReport, SessionError> {
+    let rec = Recorder::start(path, info, chunks.len() + 16)?;
+    for (t, b) in chunks {
+        rec.handle.record(Event::Rx {
+            host_us: *t,
+            bytes: bytes::Bytes::copy_from_slice(b.as_ref()),
+        });
+    }
+    Ok(rec.finish())
+}
+
 /// A recording read back, damaged parts skipped and reported in [`Recording::health`]. Fails
 /// when the file cannot be read or holds nothing of an MCAP recording.
 pub fn read_recording(path: &Path) -> Result<Recording, SessionError> {

@@ -1,0 +1,559 @@
+//! Assessment (issue 14): what the trainee did in a session, as the numbers a trainer reads.
+//! Pure: [`Assessor`] takes the haptic path's poses (every sample) and the ID buffer's views
+//! (a few a second) and keeps the metrics; [`anatomy`] says which part of the wall each
+//! triangle is and where it lies on the unwrapped map. The IO is at the edges: [`run`]
+//! replays a recording through the daemon's haptic path and `render::idbuffer`, [`page`]
+//! writes the report (PNG, HTML, JSON) and the summary table.
+//!
+//! Every number has its definition in [`DEFINITIONS`], which the report prints beside it.
+
+pub mod anatomy;
+pub mod page;
+pub mod run;
+
+pub use anatomy::{Anatomy, Part};
+
+use crate::service::haptic::FramePose;
+use glam::DVec3;
+use serde::{Deserialize, Serialize};
+
+/// The ID buffer's pixel: 0 where no wall is drawn, else the triangle's index + 1 in the low
+/// bits and these flags (`shaders/idbuffer.wgsl` writes the same).
+pub const LEGIBLE: u32 = 1 << 31;
+/// The wall at this pixel is nearer the lens than the collision threshold (red-out, §4.6).
+pub const NEAR: u32 = 1 << 30;
+/// The pixel shows the wall's outer side (the lens is through the wall).
+pub const OUTSIDE: u32 = 1 << 29;
+pub const ID_MASK: u32 = OUTSIDE - 1;
+
+/// The tip reaches the pylorus within this distance of its point on the centre line.
+pub const PYLORUS_REACH_MM: f64 = 20.0;
+/// The tip is "in the stomach" this far past the junction along the line.
+pub const IN_STOMACH_MM: f64 = 20.0;
+/// Samples further apart than this on the device's clock are a gap in the recording.
+pub const GAP_US: u64 = 200_000;
+/// The timeline's row spacing.
+pub const ROW_US: u64 = 100_000;
+
+/// `[assessment]` in a scene file: the thresholds the report judges by.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Params {
+    /// A force above this is one the patient would feel as discomfort, N.
+    pub comfort_n: f64,
+    /// Mucosa counts as seen only nearer the lens than this, mm...
+    pub legible_mm: f64,
+    /// ...and at most this far from face-on (the angle between the line of sight and the
+    /// wall's normal), degrees.
+    pub legible_deg: f64,
+    /// A retroflexion: the head bent at least this much with the tip in the stomach.
+    pub retroflexion_deg: f64,
+    /// The cardia counts as inspected when at least this share of it was seen while
+    /// retroflexed.
+    pub cardia_inspected: f64,
+}
+
+impl Default for Params {
+    fn default() -> Self {
+        Self {
+            comfort_n: 1.5,
+            legible_mm: 40.0,
+            legible_deg: 70.0,
+            retroflexion_deg: 150.0,
+            cardia_inspected: 0.5,
+        }
+    }
+}
+
+impl Params {
+    pub fn validate(&self) -> Result<(), String> {
+        let checks = [
+            ("comfort_n", self.comfort_n, 0.0, 20.0),
+            ("legible_mm", self.legible_mm, 1.0, 500.0),
+            ("legible_deg", self.legible_deg, 1.0, 89.0),
+            ("retroflexion_deg", self.retroflexion_deg, 90.0, 270.0),
+            ("cardia_inspected", self.cardia_inspected, 0.0, 1.0),
+        ];
+        for (k, v, lo, hi) in checks {
+            if !(v.is_finite() && (lo..=hi).contains(&v)) {
+                return Err(format!("[assessment] {k} = {v} must be in {lo}..{hi}"));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// What each number means (printed in the report beside it, and in the JSON).
+pub const DEFINITIONS: [(&str, &str); 16] = [
+    (
+        "seen",
+        "share of a part's area that appeared in a sampled frame nearer the lens than legible_mm and at most legible_deg from face-on (a triangle counts when one pixel of the ID buffer shows it so)",
+    ),
+    (
+        "stomach",
+        "cardia, fundus, body and antrum together (not the duodenum)",
+    ),
+    (
+        "cardia",
+        "the stomach within 20 mm of the junction's point on the centre line",
+    ),
+    (
+        "fundus",
+        "the rest of the stomach above the cardia's lower edge (20 mm below the junction, towards the head along the oesophagus's lower end), the wall that bulges up beside the oesophagus included",
+    ),
+    (
+        "antrum",
+        "the last third of the centre line from the junction to the pylorus",
+    ),
+    ("body", "the rest of the stomach up to the pylorus"),
+    (
+        "oesophagus",
+        "the wall above the junction within 1.8 times the oesophagus's median distance from the centre line",
+    ),
+    (
+        "duodenum_part",
+        "the wall 10 mm past the plane through the pylorus, within 60 mm of it",
+    ),
+    (
+        "zline",
+        "first time the tip's nearest point on the centre line is at or past the junction",
+    ),
+    (
+        "pylorus",
+        "first time the tip is within 20 mm of the pylorus's point on the centre line, or past it (where the scene does not say where its pylorus is, the centre line's end)",
+    ),
+    (
+        "duodenum",
+        "first time the tip is 10 mm past the plane through the pylorus across the centre line, within 60 mm of it (where the mesh has a duodenum)",
+    ),
+    (
+        "retroflexion",
+        "the head bent at least retroflexion_deg with the tip 20 mm past the junction; the cardia is inspected when cardia_inspected of it was seen while retroflexed",
+    ),
+    (
+        "redout",
+        "time whose sampled frame shows the wall nearer the lens than the collision threshold, or the lens through the wall (the picture a real scope shows red)",
+    ),
+    (
+        "contact",
+        "time the contact model had the scope's head against the wall (every sample)",
+    ),
+    ("path", "length of the tip's path, every sample"),
+    (
+        "forces",
+        "the force commanded to the rig: its maximum, its mean over the time in contact, and the time above comfort_n",
+    ),
+];
+
+/// One part's coverage.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Seen {
+    pub area_mm2: f64,
+    pub seen_mm2: f64,
+    pub fraction: f64,
+}
+
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Landmarks {
+    /// Seconds from the session's start; None: not reached (or not in this scene: see
+    /// `in_scene`).
+    pub zline_s: Option<f64>,
+    pub stomach_s: Option<f64>,
+    pub pylorus_s: Option<f64>,
+    pub duodenum_s: Option<f64>,
+    /// Which of them this scene has (a mesh without a known junction has no Z-line).
+    pub in_scene: Vec<String>,
+}
+
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Retroflexion {
+    pub done: bool,
+    pub first_s: Option<f64>,
+    pub time_s: f64,
+    pub max_bend_deg: f64,
+    /// Share of the cardia seen while retroflexed, and whether that makes it inspected.
+    pub cardia_seen: f64,
+    pub cardia_inspected: bool,
+}
+
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Times {
+    pub total_s: f64,
+    pub to_pylorus_s: Option<f64>,
+    pub redout_s: f64,
+    pub contact_s: f64,
+    pub path_mm: f64,
+}
+
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Forces {
+    pub max_n: f64,
+    pub mean_in_contact_n: f64,
+    pub above_comfort_s: f64,
+    pub comfort_n: f64,
+}
+
+/// The timeline's row: the state every [`ROW_US`].
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Row {
+    pub t_s: f64,
+    pub insertion_mm: f64,
+    pub roll_deg: f64,
+    pub ud_deg: f64,
+    pub lr_deg: f64,
+    /// Of the samples since the last row: any in contact, the largest force.
+    pub contact: bool,
+    pub force_n: f64,
+    /// The last sampled frame's red-out verdict.
+    pub redout: bool,
+    /// The tip's nearest point on the centre line.
+    pub tip_arc_mm: f64,
+}
+
+/// How the coverage was sampled.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Sampling {
+    pub width: u32,
+    pub height: u32,
+    pub fps: f64,
+    pub frames: u64,
+    pub samples: u64,
+}
+
+/// The assessment of one session: the JSON the report writes.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Assessment {
+    pub file: String,
+    /// The recording was whole, and every stretch of it had samples.
+    pub complete: bool,
+    /// What was missing or damaged, one line each (empty when complete).
+    pub missing: Vec<String>,
+    /// By part name, and "stomach" for its four parts together.
+    pub coverage: std::collections::BTreeMap<String, Seen>,
+    pub landmarks: Landmarks,
+    pub retroflexion: Retroflexion,
+    pub time: Times,
+    pub forces: Forces,
+    pub params: Params,
+    pub sampling: Sampling,
+    pub timeline: Vec<Row>,
+    pub definitions: std::collections::BTreeMap<String, String>,
+    /// Per triangle, bit 0 seen and bit 1 seen while retroflexed (what the page's maps
+    /// draw; not in the JSON).
+    #[serde(skip)]
+    pub seen: Vec<u8>,
+}
+
+/// The metrics of one session, kept as the poses and views come.
+pub struct Assessor<'a> {
+    anatomy: &'a Anatomy,
+    line: Option<anatomy::LineProjector>,
+    params: Params,
+    /// Per triangle: bit 0 seen, bit 1 seen while retroflexed.
+    seen: Vec<u8>,
+    t0: Option<u64>,
+    last: Option<(u64, DVec3)>,
+    tip_arc_mm: f64,
+    retroflexed: bool,
+    contact_us: u64,
+    force_us: f64,
+    above_us: u64,
+    max_force: f64,
+    path_mm: f64,
+    landmarks: Landmarks,
+    retro: Retroflexion,
+    retro_us: u64,
+    red_frames: u64,
+    last_red: bool,
+    frames: u64,
+    samples: u64,
+    rows: Vec<Row>,
+    row: Row,
+    next_row_us: u64,
+    gaps: Vec<(f64, f64)>,
+    fps: f64,
+    size: (u32, u32),
+}
+
+impl<'a> Assessor<'a> {
+    /// `fps`: how many views a second of session time the coverage samples (the red-out
+    /// time counts each view as 1/fps s).
+    pub fn new(
+        anatomy: &'a Anatomy,
+        line: &crate::scene::centerline::Centerline,
+        params: Params,
+        fps: f64,
+    ) -> Self {
+        let mut in_scene = vec!["stomach".to_string()];
+        if anatomy.marks.junction_known {
+            in_scene.insert(0, "zline".into());
+        }
+        // without a known pylorus the line's end stands for it (a stomach mesh's centre line
+        // runs from one opening to the other)
+        in_scene.push("pylorus".into());
+        if anatomy.marks.has_duodenum {
+            in_scene.push("duodenum".into());
+        }
+        Self {
+            anatomy,
+            line: anatomy::LineProjector::new(line),
+            params,
+            seen: vec![0; anatomy.part.len()],
+            t0: None,
+            last: None,
+            tip_arc_mm: 0.0,
+            retroflexed: false,
+            contact_us: 0,
+            force_us: 0.0,
+            above_us: 0,
+            max_force: 0.0,
+            path_mm: 0.0,
+            landmarks: Landmarks {
+                in_scene,
+                ..Default::default()
+            },
+            retro: Retroflexion::default(),
+            retro_us: 0,
+            red_frames: 0,
+            last_red: false,
+            frames: 0,
+            samples: 0,
+            rows: Vec::new(),
+            row: Row::default(),
+            next_row_us: 0,
+            gaps: Vec::new(),
+            fps,
+            size: (0, 0),
+        }
+    }
+
+    /// Is the scope retroflexed now (the last sample's pose)?
+    pub fn retroflexed(&self) -> bool {
+        self.retroflexed
+    }
+
+    /// One sample of the haptic path (every one the link answered).
+    pub fn sample(&mut self, p: &FramePose) {
+        let t = p.device_us;
+        let t0 = *self.t0.get_or_insert(t);
+        let tip = p.pose.tip_mm();
+        let s = match &self.line {
+            Some(l) => l.arc_of(tip),
+            None => p.pose.insertion_mm,
+        };
+        self.tip_arc_mm = s;
+        self.samples += 1;
+        let m = self.anatomy.marks;
+        let since = (t.saturating_sub(t0)) as f64 * 1e-6;
+        let dt = match self.last {
+            Some((tl, _)) if t > tl && t - tl > GAP_US => {
+                self.gaps
+                    .push(((tl - t0) as f64 * 1e-6, (t - tl) as f64 * 1e-6));
+                0
+            }
+            Some((tl, _)) => t.saturating_sub(tl),
+            None => 0,
+        };
+        if let Some((_, prev)) = self.last
+            && dt > 0
+        {
+            self.path_mm += prev.distance(tip);
+        }
+        self.last = Some((t, tip));
+        if p.contact.in_contact {
+            self.contact_us += dt;
+            self.force_us += p.force_n * dt as f64;
+        }
+        if p.force_n > self.params.comfort_n {
+            self.above_us += dt;
+        }
+        self.max_force = self.max_force.max(p.force_n);
+        let first = |slot: &mut Option<f64>, hit: bool| {
+            if hit && slot.is_none() {
+                *slot = Some(since);
+            }
+        };
+        first(
+            &mut self.landmarks.zline_s,
+            m.junction_known && s >= m.junction_mm,
+        );
+        first(
+            &mut self.landmarks.stomach_s,
+            s >= m.junction_mm + IN_STOMACH_MM,
+        );
+        first(
+            &mut self.landmarks.pylorus_s,
+            tip.distance(m.pylorus) <= PYLORUS_REACH_MM || s >= m.pylorus_mm,
+        );
+        first(
+            &mut self.landmarks.duodenum_s,
+            m.has_duodenum && m.past_pylorus(tip),
+        );
+        let bend = p.pose.bend_rad.to_degrees();
+        self.retro.max_bend_deg = self.retro.max_bend_deg.max(bend);
+        self.retroflexed =
+            s >= m.junction_mm + IN_STOMACH_MM && bend >= self.params.retroflexion_deg;
+        if self.retroflexed {
+            self.retro_us += dt;
+            first(&mut self.retro.first_s, true);
+        }
+        // the timeline
+        self.row.contact |= p.contact.in_contact;
+        self.row.force_n = self.row.force_n.max(p.force_n);
+        if t >= self.next_row_us {
+            self.next_row_us = t + ROW_US;
+            let i = &p.input;
+            self.rows.push(Row {
+                t_s: since,
+                insertion_mm: p.pose.insertion_mm,
+                roll_deg: i.roll_rad.to_degrees(),
+                ud_deg: i.bend_ud_rad.to_degrees(),
+                lr_deg: i.bend_lr_rad.to_degrees(),
+                contact: self.row.contact,
+                force_n: self.row.force_n,
+                redout: self.last_red,
+                tip_arc_mm: s,
+            });
+            self.row = Row::default();
+        }
+    }
+
+    /// One view of the ID buffer (`width × height` pixels, [`LEGIBLE`] and the other flags),
+    /// for the pose of the last sample; `lens_outside`: the lens is past the wall (its
+    /// signed distance to it is negative), which red-out counts too.
+    pub fn view(&mut self, ids: &[u32], width: u32, height: u32, lens_outside: bool) {
+        self.frames += 1;
+        self.size = (width, height);
+        let flag = 1 | if self.retroflexed { 2 } else { 0 };
+        let (mut near, mut outside) = (0u64, 0u64);
+        for &v in ids {
+            if v == 0 {
+                continue;
+            }
+            near += (v & NEAR != 0) as u64;
+            outside += (v & OUTSIDE != 0) as u64;
+            if v & LEGIBLE != 0
+                && let Some(s) = self.seen.get_mut(((v & ID_MASK) - 1) as usize)
+            {
+                *s |= flag;
+            }
+        }
+        // the renderer's verdict (render::redout): any pixel too near, or most of the view
+        // the wall's outer side, or the lens outside the lumen
+        let red =
+            near > 0 || crate::render::lens_through_wall(outside, width, height) || lens_outside;
+        self.last_red = red;
+        self.red_frames += red as u64;
+    }
+
+    /// Every triangle's flags so far (bit 0 seen, bit 1 seen while retroflexed).
+    pub fn seen(&self) -> &[u8] {
+        &self.seen
+    }
+
+    /// The assessment, with `missing` (what the reader found damaged or absent) and the gaps
+    /// in the samples added to it.
+    pub fn finish(self, file: &str, mut missing: Vec<String>) -> Assessment {
+        let a = self.anatomy;
+        let mut seen = [0.0; 6];
+        let mut cardia_retro = 0.0;
+        for (t, f) in self.seen.iter().enumerate() {
+            if f & 1 != 0 {
+                seen[a.part[t] as usize] += a.area_mm2[t];
+            }
+            if f & 2 != 0 && a.part[t] == Part::Cardia {
+                cardia_retro += a.area_mm2[t];
+            }
+        }
+        let mut coverage = std::collections::BTreeMap::new();
+        let part = |area: f64, s: f64| Seen {
+            area_mm2: area,
+            seen_mm2: s,
+            fraction: if area > 0.0 { s / area } else { 0.0 },
+        };
+        for p in a.present() {
+            coverage.insert(
+                p.name().to_string(),
+                part(a.total_mm2[p as usize], seen[p as usize]),
+            );
+        }
+        let stomach = |v: &[f64; 6]| {
+            Part::ALL
+                .iter()
+                .filter(|p| p.in_stomach())
+                .map(|p| v[*p as usize])
+                .sum::<f64>()
+        };
+        coverage.insert(
+            "stomach".into(),
+            part(stomach(&a.total_mm2), stomach(&seen)),
+        );
+        for (at, len) in &self.gaps {
+            missing.push(format!(
+                "no samples for {len:.2} s from {at:.2} s: nothing of that stretch is assessed"
+            ));
+        }
+        if self.samples == 0 {
+            missing.push("no sample decoded: nothing to assess".into());
+        }
+        let total_s = match (self.t0, self.last) {
+            (Some(t0), Some((t, _))) => (t - t0) as f64 * 1e-6,
+            _ => 0.0,
+        };
+        let contact_s = self.contact_us as f64 * 1e-6;
+        let cardia_total = a.total_mm2[Part::Cardia as usize];
+        let cardia_seen = if cardia_total > 0.0 {
+            cardia_retro / cardia_total
+        } else {
+            0.0
+        };
+        let period = if self.fps > 0.0 { 1.0 / self.fps } else { 0.0 };
+        Assessment {
+            file: file.to_string(),
+            complete: missing.is_empty(),
+            missing,
+            coverage,
+            retroflexion: Retroflexion {
+                done: self.retro.first_s.is_some(),
+                time_s: self.retro_us as f64 * 1e-6,
+                cardia_seen,
+                cardia_inspected: self.retro.first_s.is_some()
+                    && cardia_total > 0.0
+                    && cardia_seen >= self.params.cardia_inspected,
+                ..self.retro
+            },
+            time: Times {
+                total_s,
+                to_pylorus_s: self.landmarks.pylorus_s,
+                redout_s: self.red_frames as f64 * period,
+                contact_s,
+                path_mm: self.path_mm,
+            },
+            landmarks: self.landmarks,
+            forces: Forces {
+                max_n: self.max_force,
+                mean_in_contact_n: if self.contact_us > 0 {
+                    self.force_us / self.contact_us as f64
+                } else {
+                    0.0
+                },
+                above_comfort_s: self.above_us as f64 * 1e-6,
+                comfort_n: self.params.comfort_n,
+            },
+            params: self.params,
+            sampling: Sampling {
+                width: self.size.0,
+                height: self.size.1,
+                fps: self.fps,
+                frames: self.frames,
+                samples: self.samples,
+            },
+            timeline: self.rows,
+            definitions: DEFINITIONS
+                .iter()
+                .map(|(k, v)| (k.to_string(), v.to_string()))
+                .collect(),
+            seen: Vec::new(),
+        }
+    }
+}
