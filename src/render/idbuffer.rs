@@ -3,6 +3,11 @@
 //! `assess::Assessor::view`. Any mesh works: nothing is asked of it but its triangles. The
 //! wall is drawn at rest (the case's moving wall is not followed), un-indexed, each corner
 //! carrying its triangle's index and the face's normal turned into the lumen.
+//!
+//! Only the wall near enough to be legible can be legible, and only it can hide legible wall
+//! (what hides a point is nearer than it): so the triangles are sorted into cubes of
+//! [`CHUNK_MM`] and a view draws only the cubes within `legible_mm` of the lens (and not
+//! wholly behind it). On the 100k-triangle phantom that is a few percent of the wall.
 
 use super::*;
 
@@ -35,6 +40,12 @@ pub struct IdBuffer {
     pipeline: wgpu::RenderPipeline,
     vertices: wgpu::Buffer,
     vertex_count: u32,
+    /// (first corner, corner count, box min, box max) of each cube, relative to the origin.
+    chunks: Vec<(u32, u32, DVec3, DVec3)>,
+    /// Corners drawn by the last view.
+    pub drawn: u32,
+    /// Draw only the cubes within reach (on unless a test compares without).
+    pub culling: bool,
     uniform: wgpu::Buffer,
     group: wgpu::BindGroup,
     target: wgpu::Texture,
@@ -52,6 +63,8 @@ pub struct IdBuffer {
 pub const SHADER: &str = include_str!("../../shaders/idbuffer.wgsl");
 /// Position, triangle index, normal: 28 bytes a corner.
 const STRIDE: u64 = 28;
+/// The side of the cubes the triangles are sorted into.
+pub const CHUNK_MM: f64 = 16.0;
 
 impl IdBuffer {
     /// Open a GPU and upload the scene's triangles for views of `width × height`.
@@ -84,9 +97,37 @@ impl IdBuffer {
         drop(adapter);
         let origin = uploads::scene_origin(scene);
         let mut data: Vec<u8> = Vec::with_capacity(scene.triangles.len() * 3 * STRIDE as usize);
-        for (t, tri) in scene.triangles.iter().enumerate() {
+        let corners = |tri: &[u32; 3]| {
+            tri.map(|i| glam::Vec3::from(scene.vertices[i as usize].position).as_dvec3() - origin)
+        };
+        // the triangles in cubes, cube by cube
+        let cube = |tri: &[u32; 3]| {
+            let c = corners(tri);
+            let m = (c[0] + c[1] + c[2]) / 3.0 / CHUNK_MM;
+            (m.x.floor() as i64, m.y.floor() as i64, m.z.floor() as i64)
+        };
+        let mut order: Vec<(usize, (i64, i64, i64))> = scene
+            .triangles
+            .iter()
+            .enumerate()
+            .map(|(t, tri)| (t, cube(tri)))
+            .collect();
+        order.sort_by_key(|(t, k)| (*k, *t));
+        let mut chunks: Vec<(u32, u32, DVec3, DVec3)> = Vec::new();
+        let mut last_key = None;
+        for (k, &(t, key)) in order.iter().enumerate() {
+            let tri = &scene.triangles[t];
             let v = tri.map(|i| &scene.vertices[i as usize]);
-            let p = v.map(|v| glam::Vec3::from(v.position).as_dvec3() - origin);
+            let p = corners(tri);
+            let (lo, hi) = (p[0].min(p[1]).min(p[2]), p[0].max(p[1]).max(p[2]));
+            if last_key != Some(key) {
+                chunks.push(((k * 3) as u32, 0, lo, hi));
+                last_key = Some(key);
+            }
+            let c = chunks.last_mut().expect("a chunk");
+            c.1 += 3;
+            c.2 = c.2.min(lo);
+            c.3 = c.3.max(hi);
             let mut n = (p[1] - p[0]).cross(p[2] - p[0]).normalize_or_zero();
             let smooth: DVec3 = v
                 .iter()
@@ -204,6 +245,9 @@ impl IdBuffer {
             pipeline,
             vertices,
             vertex_count: (scene.triangles.len() * 3) as u32,
+            chunks,
+            drawn: 0,
+            culling: true,
             uniform,
             group,
             target,
@@ -215,6 +259,11 @@ impl IdBuffer {
             limits,
             adapter: name,
         })
+    }
+
+    /// Corners in all (three a triangle): what [`Self::drawn`] is a share of.
+    pub fn corners(&self) -> u32 {
+        self.vertex_count
     }
 
     pub fn size(&self) -> (u32, u32) {
@@ -286,7 +335,39 @@ impl IdBuffer {
             pass.set_pipeline(&self.pipeline);
             pass.set_bind_group(0, &self.group, &[]);
             pass.set_vertex_buffer(0, self.vertices.slice(..));
-            pass.draw(0..self.vertex_count, 0..1);
+            // the cubes within the legible distance, not wholly behind the lens
+            let eye = world_from_tip.translation - self.origin;
+            let ahead = world_from_tip.matrix3.z_axis;
+            let reach = self.limits.legible_mm.max(self.limits.collision_mm);
+            self.drawn = 0;
+            let mut run: Option<(u32, u32)> = None;
+            for &(first, count, lo, hi) in &self.chunks {
+                let nearest = eye.clamp(lo, hi);
+                let corners_ahead = (0..8).any(|k| {
+                    let c = DVec3::new(
+                        if k & 1 == 0 { lo.x } else { hi.x },
+                        if k & 2 == 0 { lo.y } else { hi.y },
+                        if k & 4 == 0 { lo.z } else { hi.z },
+                    );
+                    (c - eye).dot(ahead) > -self.limits.near_mm
+                });
+                if self.culling && (nearest.distance(eye) > reach || !corners_ahead) {
+                    continue;
+                }
+                self.drawn += count;
+                // neighbouring cubes in one draw
+                run = match run {
+                    Some((a, n)) if a + n == first => Some((a, n + count)),
+                    Some((a, n)) => {
+                        pass.draw(a..a + n, 0..1);
+                        Some((first, count))
+                    }
+                    None => Some((first, count)),
+                };
+            }
+            if let Some((a, n)) = run {
+                pass.draw(a..a + n, 0..1);
+            }
         }
         let row = padded_row(self.width, 4);
         enc.copy_texture_to_buffer(
