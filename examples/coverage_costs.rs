@@ -38,7 +38,7 @@ fn main() {
         })
         .collect();
     let sizes = [(40, 32), (80, 64), (160, 128), (320, 256), (640, 512)];
-    let rates = [5.0, 10.0, 20.0, 60.0, 120.0];
+    let rates = [5.0, 10.0, 20.0, 40.0, 60.0];
     let run = |o: Options| {
         let mut s = Assessing::with_scene(cfg.clone(), baked.clone(), how.clone(), o);
         let t = std::time::Instant::now();
@@ -80,9 +80,6 @@ fn main() {
     let mut points = Vec::new();
     for &(w, h) in &sizes {
         for &fps in &rates {
-            if (w, h) == (640, 512) && fps == 120.0 {
-                continue;
-            }
             let (got, took, _) = run(Options {
                 fps,
                 width: w,
@@ -110,17 +107,73 @@ fn main() {
         reference[0].coverage["oesophagus"].fraction * 100.0
     );
     if let Some(path) = arg("--plot") {
-        std::fs::write(
-            format!("{path}.json"),
-            serde_json::to_string(
-                &points
-                    .iter()
-                    .map(|p| (p.0.0, p.0.1, p.1, p.2, p.3))
-                    .collect::<Vec<_>>(),
-            )
-            .unwrap(),
-        )
-        .unwrap();
-        eprintln!("points in {path}.json");
+        plot(path, &points, &adapter);
+        eprintln!("plot {path}");
     }
+}
+
+/// The worst error against the time, one line per size, a point per rate.
+fn plot(path: &str, points: &[((u32, u32), f64, f64, f64)], adapter: &str) {
+    use plotters::prelude::*;
+    let font: &'static [u8] = Box::leak(
+        std::fs::read("/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf")
+            .expect("DejaVu Sans for the plot (apt-get install fonts-dejavu-core)")
+            .into_boxed_slice(),
+    );
+    plotters::style::register_font("sans-serif", FontStyle::Normal, font)
+        .map_err(|_| "font")
+        .unwrap();
+    let root = BitMapBackend::new(path, (900, 560)).into_drawing_area();
+    root.fill(&WHITE).unwrap();
+    let tmax = points.iter().map(|p| p.2).fold(1.0, f64::max) * 1.3;
+    let tmin = points.iter().map(|p| p.2).fold(f64::MAX, f64::min) * 0.7;
+    let emax = points.iter().map(|p| p.3).fold(1.0, f64::max) * 1.5;
+    let mut chart = ChartBuilder::on(&root)
+        .caption(
+            format!("Coverage: error against time (3 simulated sessions, {adapter})"),
+            ("sans-serif", 18),
+        )
+        .margin(12)
+        .x_label_area_size(45)
+        .y_label_area_size(60)
+        .build_cartesian_2d((tmin..tmax).log_scale(), (0.005f64..emax).log_scale())
+        .unwrap();
+    chart
+        .configure_mesh()
+        .x_desc("seconds to assess the 3 sessions (35 s of session time)")
+        .y_desc("worst error against 640×512 at 120/s, percentage points")
+        .draw()
+        .unwrap();
+    let mut sizes: Vec<(u32, u32)> = points.iter().map(|p| p.0).collect();
+    sizes.dedup();
+    for (i, size) in sizes.iter().enumerate() {
+        let colour = Palette99::pick(i).to_rgba();
+        let line: Vec<(f64, f64)> = points
+            .iter()
+            .filter(|p| p.0 == *size)
+            .map(|p| (p.2, p.3.max(0.005)))
+            .collect();
+        chart
+            .draw_series(LineSeries::new(line.clone(), colour.stroke_width(2)))
+            .unwrap()
+            .label(format!("{}×{}", size.0, size.1))
+            .legend(move |(x, y)| {
+                PathElement::new(vec![(x, y), (x + 20, y)], colour.stroke_width(2))
+            });
+        chart
+            .draw_series(points.iter().filter(|p| p.0 == *size).map(|p| {
+                EmptyElement::at((p.2, p.3.max(0.005)))
+                    + Circle::new((0, 0), 3, colour.filled())
+                    + Text::new(format!("{}/s", p.1), (4, -12), ("sans-serif", 11))
+            }))
+            .unwrap();
+    }
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::UpperRight)
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .draw()
+        .unwrap();
+    root.present().unwrap();
 }

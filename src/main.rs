@@ -157,7 +157,7 @@ enum Command {
         config: Option<PathBuf>,
         /// Views of the ID buffer per second of session time (0: no coverage, the other
         /// numbers only).
-        #[arg(long, default_value_t = endobridge::assess::run::Options::default().fps)]
+        #[arg(long, default_value_t = endobridge::assess::run::Options::default().fps, allow_negative_numbers = true)]
         fps: f64,
         /// The ID buffer's size in pixels.
         #[arg(long, default_value_t = endobridge::assess::run::Options::default().width)]

@@ -469,3 +469,126 @@ fn the_id_buffer_drawing_only_the_wall_within_reach_loses_no_legible_pixel() {
     let share = drawn as f64 / (40.0 * ids.corners() as f64);
     assert!(share < 0.25, "{:.1} % of the wall drawn", share * 100.0);
 }
+
+#[test]
+fn endobridge_report_over_a_directory_writes_each_report_and_one_table_and_names_what_failed() {
+    use std::process::Command;
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    // a small tube as a mesh file, and a daemon configuration with its cache
+    let (rings, seg) = (100usize, 32usize);
+    let mut off = format!("OFF\n{} {} 0\n", (rings + 1) * seg, rings * seg * 2);
+    for k in 0..=rings {
+        for j in 0..seg {
+            let a = std::f64::consts::TAU * j as f64 / seg as f64;
+            off.push_str(&format!(
+                "{} {} {}\n",
+                10.0 * a.cos(),
+                10.0 * a.sin(),
+                k as f64
+            ));
+        }
+    }
+    let q = |k: usize, j: usize| k * seg + j % seg;
+    for k in 0..rings {
+        for j in 0..seg {
+            off.push_str(&format!("3 {} {} {}\n", q(k, j), q(k + 1, j), q(k, j + 1)));
+            off.push_str(&format!(
+                "3 {} {} {}\n",
+                q(k, j + 1),
+                q(k + 1, j),
+                q(k + 1, j + 1)
+            ));
+        }
+    }
+    std::fs::write(d.join("tube.off"), off).unwrap();
+    std::fs::write(
+        d.join("d.toml"),
+        "[scene]\nsource = \"tube.off\"\ncache = \"tube.ebscene\"\n",
+    )
+    .unwrap();
+    let sessions = d.join("sessions");
+    std::fs::create_dir_all(&sessions).unwrap();
+    record(
+        &sessions,
+        "a",
+        &scenario(&[(0.0, 40.0, 0.0, 0.0), (2.0, 80.0, 0.0, 0.0)]),
+    );
+    record(
+        &sessions,
+        "b",
+        &scenario(&[(0.0, 40.0, 0.0, 0.0), (1.0, 40.0, 0.0, 70.0)]),
+    );
+    std::fs::write(sessions.join("c.mcap"), b"not a recording").unwrap();
+    std::fs::write(
+        sessions.join("notes.txt"),
+        b"not a recording either, and not looked at",
+    )
+    .unwrap();
+    let out = d.join("reports");
+    let report = |extra: &[&str]| {
+        Command::new(env!("CARGO_BIN_EXE_endobridge"))
+            .arg("report")
+            .arg(&sessions)
+            .args(["--config", d.join("d.toml").to_str().unwrap()])
+            .args(["--out", out.to_str().unwrap()])
+            .args(["--fps", "5", "--id-width", "48", "--id-height", "40"])
+            .args(extra)
+            .env_remove("RUST_BACKTRACE")
+            .output()
+            .unwrap()
+    };
+    let r = report(&[]);
+    let (stdout, stderr) = (
+        String::from_utf8_lossy(&r.stdout).into_owned(),
+        String::from_utf8_lossy(&r.stderr).into_owned(),
+    );
+    // one recording could not be assessed: exit 1, its name and why, the others reported
+    assert_eq!(r.status.code(), Some(1), "{stdout}{stderr}");
+    assert!(
+        stderr.contains("c.mcap") && stderr.contains("not an MCAP"),
+        "{stderr}"
+    );
+    assert!(!stderr.contains("panicked"), "{stderr}");
+    for s in ["a", "b"] {
+        for e in ["json", "png", "html"] {
+            assert!(
+                out.join(format!("{s}.{e}")).exists(),
+                "{s}.{e}\n{stdout}{stderr}"
+            );
+        }
+    }
+    assert!(!out.join("c.json").exists());
+    let table = std::fs::read_to_string(out.join("summary.csv")).unwrap();
+    let rows: Vec<&str> = table.lines().collect();
+    assert_eq!(rows.len(), 4, "{table}");
+    assert!(rows[0].starts_with("file,complete,missing,duration_s,seen_oesophagus"));
+    assert!(
+        rows[3].contains("c.mcap") && rows[3].contains("not an MCAP"),
+        "{table}"
+    );
+    // the bent session touched the wall, the straight one did not
+    let col = |row: &str, name: &str| -> String {
+        let k = endobridge::assess::page::CSV_COLUMNS
+            .iter()
+            .position(|c| *c == name)
+            .unwrap();
+        row.split(',').nth(k).unwrap().to_string()
+    };
+    assert_eq!(col(rows[1], "contact_s"), "0.000");
+    assert!(
+        col(rows[2], "contact_s").parse::<f64>().unwrap() > 0.1,
+        "{table}"
+    );
+    // again: the reports are up to date and reused, the table the same
+    let again = report(&[]);
+    let said = String::from_utf8_lossy(&again.stdout);
+    assert_eq!(said.matches("(up to date)").count(), 2, "{said}");
+    assert_eq!(
+        std::fs::read_to_string(out.join("summary.csv")).unwrap(),
+        table
+    );
+    // bad options are said before anything is done
+    let bad = report(&["--fps", "-3"]);
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("--fps"));
+}

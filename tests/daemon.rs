@@ -355,6 +355,21 @@ fn a_recorded_session_gives_the_same_contacts_live_in_replay_and_from_the_record
         "the contacts changed: if on purpose, UPDATE_GOLDEN=1"
     );
 
+    // the daemon wrote the session's report beside its recording when the session ended
+    // (issue 14): every sample assessed, the push against the wall in it
+    let report: endobridge::assess::Assessment = serde_json::from_slice(
+        &std::fs::read(session.with_extension("json")).expect("the session's report"),
+    )
+    .unwrap();
+    assert_eq!(
+        report.sampling.samples as usize, samples,
+        "{:?}",
+        report.missing
+    );
+    assert!(report.time.contact_s > 0.0, "{:?}", report.time);
+    assert!(report.forces.max_n > 1.0 && report.forces.max_n <= 3.0);
+    assert!(session.with_extension("png").exists() && session.with_extension("html").exists());
+
     // systemd saw the whole life: status while baking, ready, fed watchdog, stopping
     let all = notes.join("\n");
     assert!(all.contains("STATUS=baking the scene"), "{all}");

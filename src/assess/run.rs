@@ -23,11 +23,13 @@ pub struct Options {
 }
 
 impl Default for Options {
-    /// The cheapest of those measured that stays within 1% of the finest sampling on the
-    /// phantom's tour (docs/PERFORMANCE.md, "What coverage costs").
+    /// The cheapest of those measured whose coverage stays within one percentage point of
+    /// the finest sampling (640×512 at 120 views a second) on three simulated sessions on the
+    /// phantom (docs/PERFORMANCE.md, "What coverage costs"): the rate matters far more than
+    /// the size.
     fn default() -> Self {
         Self {
-            fps: 10.0,
+            fps: 20.0,
             width: 160,
             height: 128,
         }
