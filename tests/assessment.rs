@@ -592,3 +592,76 @@ fn endobridge_report_over_a_directory_writes_each_report_and_one_table_and_names
     let bad = report(&["--fps", "-3"]);
     assert!(String::from_utf8_lossy(&bad.stderr).contains("--fps"));
 }
+
+#[test]
+fn the_kubernetes_job_reports_the_recording_of_its_index() {
+    use std::process::Command;
+    let manifest = std::fs::read_to_string(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("deploy/report-job.yaml"),
+    )
+    .unwrap();
+    assert!(manifest.contains("completionMode: Indexed"));
+    // the container's script, as the manifest gives it (a folded YAML scalar: one line)
+    let script: String = {
+        let lines: Vec<&str> = manifest.lines().collect();
+        let k = lines
+            .iter()
+            .position(|l| l.trim() == "- >-")
+            .expect("the script");
+        lines[k + 1..]
+            .iter()
+            .take_while(|l| l.starts_with("              "))
+            .map(|l| l.trim())
+            .collect::<Vec<_>>()
+            .join(" ")
+    };
+    assert!(script.contains("JOB_COMPLETION_INDEX"), "{script}");
+    // run it as pod 1 would, with the volume in a temporary folder and the binary built here
+    // (and a configuration, so that the test does not bake the 100k-triangle phantom)
+    let dir = tempfile::tempdir().unwrap();
+    let vol = dir.path().join("sessions");
+    std::fs::create_dir_all(&vol).unwrap();
+    let a = record(
+        &vol,
+        "first",
+        &scenario(&[(0.0, 60.0, 0.0, 0.0), (1.0, 90.0, 0.0, 0.0)]),
+    );
+    let b = record(
+        &vol,
+        "second",
+        &scenario(&[(0.0, 60.0, 0.0, 0.0), (1.0, 70.0, 0.0, 0.0)]),
+    );
+    std::fs::write(
+        vol.join("list.txt"),
+        format!("{}\n{}\n", a.display(), b.display()),
+    )
+    .unwrap();
+    std::fs::write(
+        dir.path().join("d.toml"),
+        "[scene]\nsource = \"phantom\"\ntriangles = 5000\n",
+    )
+    .unwrap();
+    let script = script.replace("/sessions", vol.to_str().unwrap()).replace(
+        "/usr/bin/endobridge report",
+        &format!(
+            "{} report --fps 2 --config {}",
+            env!("CARGO_BIN_EXE_endobridge"),
+            dir.path().join("d.toml").display()
+        ),
+    );
+    let r = Command::new("sh")
+        .args(["-c", &script])
+        .env("JOB_COMPLETION_INDEX", "1")
+        .output()
+        .unwrap();
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    assert!(vol.join("reports/second.json").exists());
+    assert!(!vol.join("reports/first.json").exists());
+    // an index past the list fails its pod, naming nothing done
+    let r = Command::new("sh")
+        .args(["-c", &script])
+        .env("JOB_COMPLETION_INDEX", "5")
+        .output()
+        .unwrap();
+    assert!(!r.status.success());
+}

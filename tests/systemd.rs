@@ -350,3 +350,43 @@ fn systemd_analyze_security_exposure_is_at_most_2_2() {
         "the unit without its hardening still scores {bare}"
     );
 }
+
+#[test]
+fn the_report_template_unit_verifies_and_runs_one_report_per_instance() {
+    let u = shipped("endobridge-report@.service");
+    assert_eq!(key(&u, "Type"), ["oneshot"]);
+    let exec = key(&u, "ExecStart");
+    assert!(
+        exec.len() == 1 && exec[0].contains(" report ") && exec[0].ends_with(" %f"),
+        "{exec:?}"
+    );
+    if !systemd_analyze_here("verify of endobridge-report@.service") {
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let unit = u.replace("/usr/bin/endobridge", env!("CARGO_BIN_EXE_endobridge"));
+    let path = dir.path().join("endobridge-report@.service");
+    std::fs::write(&path, unit).unwrap();
+    // an instance for a recording's escaped path, as the unit's comment makes it
+    let instance = dir
+        .path()
+        .join("endobridge-report@var-lib-endobridge-sessions-s\\x2d1.mcap.service");
+    std::os::unix::fs::symlink(&path, &instance).unwrap();
+    for p in [&path, &instance] {
+        let out = Command::new("systemd-analyze")
+            .arg("verify")
+            .arg(p)
+            .output()
+            .unwrap();
+        let said = output_text(&out);
+        assert!(out.status.success(), "{said}");
+        let findings: Vec<&str> = said
+            .lines()
+            .filter(|l| l.contains("endobridge-report"))
+            .collect();
+        assert!(findings.is_empty(), "{findings:#?}");
+    }
+    // no more exposed than the daemon's own unit
+    let level = exposure(&path);
+    assert!(level <= 2.2, "exposure {level}");
+}
