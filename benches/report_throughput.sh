@@ -47,7 +47,7 @@ if command -v parallel > /dev/null; then
 else
   echo "| GNU parallel | not installed (apt-get install parallel) |"
 fi
-run "one process, every recording in turn" "$bin" report --config "$work/report.toml" --out "$work/reports" "$work/sessions" --csv "$work/once.csv" > /dev/null
+run "one process, every recording in turn" sh -c "'$bin' report --config '$work/report.toml' --out '$work/reports' '$work/sessions' --csv '$work/once.csv' > /dev/null"
 # the summary of what the batch wrote: every report reused
 t0=$(now)
 "$bin" report --config "$work/report.toml" --out "$work/reports" "$work/sessions" --csv "$work/summary.csv" | tail -1

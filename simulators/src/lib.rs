@@ -16,7 +16,7 @@ pub use faults::{FaultConfig, FaultCounters, FaultInjector};
 pub use scenario::{Keyframe, Scenario};
 
 /// The scenarios shipped with the simulator, by name.
-pub const SCENARIOS: [(&str, &str); 6] = [
+pub const SCENARIOS: [(&str, &str); 7] = [
     ("intubation", include_str!("../scenarios/intubation.toml")),
     (
         "retroflexion",
@@ -26,6 +26,7 @@ pub const SCENARIOS: [(&str, &str); 6] = [
     ("rough", include_str!("../scenarios/rough.toml")),
     ("tour", include_str!("../scenarios/tour.toml")),
     ("buttons", include_str!("../scenarios/buttons.toml")),
+    ("exam", include_str!("../scenarios/exam.toml")),
 ];
 
 /// The Hello the simulator sends (device 0x00514D00, firmware 1.0.0, up to 4 kHz).

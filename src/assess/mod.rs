@@ -446,6 +446,32 @@ impl<'a> Assessor<'a> {
         self.red_frames += red as u64;
     }
 
+    /// One line of what the session has done so far, for the daemon's metrics (no coverage:
+    /// the daemon draws no ID buffer while the session runs).
+    pub fn live_line(&self) -> String {
+        let at = |v: Option<f64>| v.map_or("-".to_string(), |t| format!("{t:.1} s"));
+        let l = &self.landmarks;
+        let total = match (self.t0, self.last) {
+            (Some(t0), Some((t, _))) => (t - t0) as f64 * 1e-6,
+            _ => 0.0,
+        };
+        format!(
+            "metrics: assessment (live; coverage in the report at the end) {total:.1} s of session; reached Z-line {}, stomach {}, pylorus {}, duodenum {}; retroflexion {} ({:.1} s, max bend {:.0} deg); contact {:.1} s; tip path {:.0} mm; force max {:.2} N, {:.1} s above {:.1} N",
+            at(l.zline_s),
+            at(l.stomach_s),
+            at(l.pylorus_s),
+            at(l.duodenum_s),
+            at(self.retro.first_s),
+            self.retro_us as f64 * 1e-6,
+            self.retro.max_bend_deg,
+            self.contact_us as f64 * 1e-6,
+            self.path_mm,
+            self.max_force,
+            self.above_us as f64 * 1e-6,
+            self.params.comfort_n
+        )
+    }
+
     /// Every triangle's flags so far (bit 0 seen, bit 1 seen while retroflexed).
     pub fn seen(&self) -> &[u8] {
         &self.seen

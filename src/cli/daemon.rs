@@ -27,6 +27,9 @@ pub(crate) fn run_daemon(
     ) {
         println!("{l}");
     }
+    if let Some(l) = &report.assessment {
+        println!("{l}");
+    }
     if let Some((p, n)) = &report.recorded {
         println!("recorded {n} events to {}", p.display());
     }

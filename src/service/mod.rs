@@ -213,6 +213,8 @@ pub struct RunReport {
     pub recorded: Option<(std::path::PathBuf, u64)>,
     /// The session's report (its JSON), when one was written.
     pub report: Option<std::path::PathBuf>,
+    /// The live assessment's last line (`[service] report`), for the exit's metrics.
+    pub assessment: Option<String>,
 }
 
 /// One line per subject, for SIGUSR1, the periodic report and the exit.
@@ -666,6 +668,14 @@ pub fn run(cfg: &DaemonConfig, opts: &RunOptions) -> Result<RunReport, ServiceEr
         leave_the_rig_its_cpu("after the renderer");
     }
     let scene_hash = format!("{:016x}", baked.meta.input_hash);
+    // what the live assessment needs of the scene (issue 14), before the scene is let go
+    let anatomy = cfg.file.service.report.then(|| {
+        (
+            crate::assess::Anatomy::of(&baked),
+            baked.meta.centerline.clone(),
+            baked.meta.assessment,
+        )
+    });
     // the scene is kept for the session's report (issue 14), else freed now
     let for_report = (cfg.file.service.report && cfg.file.service.record_dir.is_some())
         .then(|| (baked, how.clone()));
@@ -676,7 +686,9 @@ pub fn run(cfg: &DaemonConfig, opts: &RunOptions) -> Result<RunReport, ServiceEr
         haptic,
         recorder.as_ref().map(|(r, _)| r.handle.clone()),
     )?;
-    let frame = start_frame_thread(cfg, opts, frames, scope, rig.pose_rx.clone(), &notifier)?;
+    let mut frame = start_frame_thread(cfg, opts, frames, scope, rig.pose_rx.clone(), &notifier)?;
+    let live = anatomy.map(|a| start_live(a, rig.pose_rx.clone(), frame.stop.clone()));
+    frame.assessment = live.as_ref().map(|l| l.line.clone());
     notifier.ready(&format!("{how}; rig link starting"));
     let rt = tokio::runtime::Builder::new_current_thread()
         .enable_all()
@@ -704,6 +716,10 @@ pub fn run(cfg: &DaemonConfig, opts: &RunOptions) -> Result<RunReport, ServiceEr
     frame.stop.store(true, Relaxed);
     let link_report = thread.finish();
     let _ = frame.thread.join();
+    let assessment = live.map(|l| {
+        let _ = l.thread.join();
+        l.line.lock().map(|s| s.clone()).unwrap_or_default()
+    });
     if link_died {
         return Err(ServiceError::Other(match link_report {
             Err(e) => format!("the rig task failed: {e}"),
@@ -746,7 +762,59 @@ pub fn run(cfg: &DaemonConfig, opts: &RunOptions) -> Result<RunReport, ServiceEr
         uptime_s: started.elapsed().as_secs_f64(),
         recorded,
         report,
+        assessment,
     })
+}
+
+/// The live assessment: its thread, and its line for the metrics.
+struct Live {
+    thread: std::thread::JoinHandle<()>,
+    line: Arc<Mutex<String>>,
+}
+
+/// Follow the poses the haptic path publishes with an `assess::Assessor` (landmarks,
+/// retroflexion, contact, path, forces) on a thread of its own, off the haptic path: it reads
+/// the newest pose every 2 ms, so its times are good to a few milliseconds (the report at the
+/// session's end takes every sample from the recording), until `stop`.
+fn start_live(
+    (anatomy, line, params): (
+        crate::assess::Anatomy,
+        crate::scene::centerline::Centerline,
+        crate::assess::Params,
+    ),
+    mut poses: tokio::sync::watch::Receiver<Option<(FramePose, Instant)>>,
+    stop: Arc<AtomicBool>,
+) -> Live {
+    let text = Arc::new(Mutex::new(String::new()));
+    let out = text.clone();
+    let thread = std::thread::Builder::new()
+        .name("assessment".into())
+        .spawn(move || {
+            let mut a = crate::assess::Assessor::new(&anatomy, &line, params, 0.0);
+            if let Ok(mut t) = out.lock() {
+                *t = a.live_line();
+            }
+            let mut last_line = Instant::now();
+            while !stop.load(Relaxed) {
+                if poses.has_changed().unwrap_or(false)
+                    && let Some((p, _)) = *poses.borrow_and_update()
+                {
+                    a.sample(&p);
+                }
+                if last_line.elapsed() >= Duration::from_millis(200) {
+                    last_line = Instant::now();
+                    if let Ok(mut t) = out.lock() {
+                        *t = a.live_line();
+                    }
+                }
+                std::thread::sleep(Duration::from_millis(2));
+            }
+            if let Ok(mut t) = out.lock() {
+                *t = a.live_line();
+            }
+        })
+        .expect("a thread for the live assessment");
+    Live { thread, line: text }
 }
 
 /// The report of a recorded session (`endobridge report`), beside its recording; returns the
@@ -1012,6 +1080,8 @@ struct FrameThread {
     /// Turns of the frame loop (the watchdog's evidence that it lives).
     turns: Arc<AtomicU64>,
     stats: Arc<Mutex<FrameStats>>,
+    /// The live assessment's line, when it runs.
+    assessment: Option<Arc<Mutex<String>>>,
 }
 
 /// Start the frame loop on its own thread; with a window, wait (at most 60 s) until it shows
@@ -1094,6 +1164,7 @@ fn start_frame_thread(
         stop,
         turns,
         stats,
+        assessment: None,
     })
 }
 
@@ -1129,6 +1200,9 @@ async fn supervise(
         );
         if let Some(r) = recording {
             lines.push(r.status().metrics_line());
+        }
+        if let Some(l) = frame.assessment.as_ref().and_then(|l| l.lock().ok()) {
+            lines.push(l.clone());
         }
         lines
     };
