@@ -583,3 +583,134 @@ impl<'a> Assessor<'a> {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::scene::{self, Silent};
+
+    #[test]
+    fn thresholds_out_of_range_are_refused_naming_the_key() {
+        assert!(Params::default().validate().is_ok());
+        for (k, bad) in [
+            ("comfort_n", "-1.0"),
+            ("legible_mm", "0.0"),
+            ("legible_deg", "90.0"),
+            ("retroflexion_deg", "nan"),
+            ("cardia_inspected", "1.5"),
+        ] {
+            let text = format!("[phantom]\ntriangles = 10000\n[assessment]\n{k} = {bad}\n");
+            let e = crate::config::Scene::parse("s.toml", &text, std::path::Path::new("."))
+                .unwrap_err()
+                .to_string();
+            assert!(e.contains(&format!("[assessment] {k}")), "{k}: {e}");
+        }
+        let e = crate::config::Scene::parse(
+            "s.toml",
+            "[phantom]\n[assessment]\ncomfort = 2.0\n",
+            std::path::Path::new("."),
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(e.contains("comfort"), "{e}");
+    }
+
+    #[test]
+    fn the_parts_cover_the_wall_once_and_follow_the_anatomy() {
+        let s = crate::config::Scene::parse(
+            "p.toml",
+            "seed = 1\n[phantom]\ntriangles = 10000\n[textures]\nsize = 16\n",
+            std::path::Path::new("."),
+        )
+        .unwrap();
+        let b = scene::bake(&s, &Silent).unwrap();
+        let a = Anatomy::of(&b);
+        // every triangle in one part: the parts' areas add up to the wall's
+        let sum: f64 = a.total_mm2.iter().sum();
+        let wall: f64 = a.area_mm2.iter().sum();
+        assert!((sum - wall).abs() < 1e-6 * wall);
+        assert!(a.marks.junction_known && a.marks.pylorus_known && a.marks.has_duodenum);
+        // along the line: the oesophagus before the junction, the antrum near the pylorus
+        let mean_arc = |p: Part| {
+            let (mut s, mut n) = (0.0, 0.0);
+            for (t, q) in a.part.iter().enumerate() {
+                if *q == p {
+                    s += a.unwrap[t].iter().map(|c| c[1] as f64).sum::<f64>() / 3.0;
+                    n += 1.0;
+                }
+            }
+            s / n
+        };
+        let m = a.marks;
+        assert!(mean_arc(Part::Oesophagus) < m.junction_mm);
+        assert!(mean_arc(Part::Cardia) < mean_arc(Part::Body));
+        assert!(mean_arc(Part::Body) < mean_arc(Part::Antrum));
+        assert!(mean_arc(Part::Antrum) > m.junction_mm + (m.pylorus_mm - m.junction_mm) / 2.0);
+        // every cardia triangle near the junction, every fundus one above its level
+        for (t, q) in a.part.iter().enumerate() {
+            let c: glam::DVec3 = b.triangles[t]
+                .iter()
+                .map(|i| glam::DVec3::from(b.vertices[*i as usize].position.map(f64::from)))
+                .sum::<glam::DVec3>()
+                / 3.0;
+            match q {
+                Part::Cardia => assert!(c.distance(m.junction) <= anatomy::CARDIA_MM),
+                Part::Fundus => {
+                    assert!((c - m.junction).dot(m.cranial) > -anatomy::CARDIA_MM)
+                }
+                Part::Duodenum => assert!(m.past_pylorus(c)),
+                _ => {}
+            }
+        }
+    }
+
+    #[test]
+    fn a_view_marks_only_legible_pixels_seen_and_red_out_follows_the_renderer() {
+        let s = crate::config::Scene::parse(
+            "p.toml",
+            "seed = 1\n[phantom]\ntriangles = 10000\n[textures]\nsize = 16\n",
+            std::path::Path::new("."),
+        )
+        .unwrap();
+        let b = scene::bake(&s, &Silent).unwrap();
+        let an = Anatomy::of(&b);
+        let mut a = Assessor::new(&an, &b.meta.centerline, Params::default(), 10.0);
+        // 4 × 4 pixels: two legible (triangles 0 and 5), one seen too obliquely (7), one
+        // showing the outer side (9), the rest empty
+        let mut ids = vec![0u32; 16];
+        ids[0] = 1 | LEGIBLE;
+        ids[1] = 6 | LEGIBLE;
+        ids[2] = 8;
+        ids[3] = 10 | OUTSIDE;
+        a.view(&ids, 4, 4, false);
+        assert_eq!(a.seen()[0] & 1, 1);
+        assert_eq!(a.seen()[5] & 1, 1);
+        assert_eq!(a.seen()[7], 0);
+        assert_eq!(a.seen()[9], 0);
+        assert!(!a.last_red);
+        // one pixel too near: red-out; most of the view the outer side: red-out too
+        ids[4] = 12 | NEAR;
+        a.view(&ids, 4, 4, false);
+        assert!(a.last_red);
+        let mut out = vec![11 | OUTSIDE; 16];
+        a.view(&out, 4, 4, false);
+        assert!(a.last_red);
+        out[..9].fill(0);
+        a.view(&out, 4, 4, false);
+        assert!(!a.last_red);
+        a.view(&out, 4, 4, true);
+        assert!(
+            a.last_red,
+            "the lens outside the lumen is red-out whatever it sees"
+        );
+        // an index past the wall is ignored, not a panic
+        a.view(&[u32::MAX >> 3 | LEGIBLE], 1, 1, false);
+        let r = a.finish("t", Vec::new());
+        assert_eq!(r.sampling.frames, 6);
+        assert!(
+            (r.time.redout_s - 0.3).abs() < 1e-9,
+            "three red views of six"
+        );
+        assert!(r.missing.iter().any(|m| m.contains("no sample")));
+    }
+}

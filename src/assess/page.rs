@@ -686,3 +686,74 @@ pub fn csv_row(file: &str, a: Result<&Assessment, &str>) -> Vec<String> {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    proptest! {
+        /// A triangle fills as many pixel centres as its area, give or take its perimeter,
+        /// whichever way it is wound; one outside the picture fills none.
+        #[test]
+        fn a_triangle_fills_its_area_in_pixels(
+            p in prop::array::uniform3(prop::array::uniform2(-20f32..120.0)),
+            flip in any::<bool>(),
+        ) {
+            let mut p = p;
+            if flip {
+                p.swap(1, 2);
+            }
+            let (w, h) = (100usize, 100usize);
+            let mut n = 0usize;
+            fill(&p, w, h, |i| {
+                assert!(i < w * h);
+                n += 1;
+            });
+            // the part inside the picture: clip by sampling a fine grid
+            let inside = |x: f32, y: f32| {
+                let e = |a: [f32; 2], b: [f32; 2]| (b[0] - a[0]) * (y - a[1]) - (b[1] - a[1]) * (x - a[0]);
+                let (d0, d1, d2) = (e(p[0], p[1]), e(p[1], p[2]), e(p[2], p[0]));
+                (d0 >= 0.0 && d1 >= 0.0 && d2 >= 0.0) || (d0 <= 0.0 && d1 <= 0.0 && d2 <= 0.0)
+            };
+            let mut area = 0.0f64;
+            for yy in 0..200 {
+                for xx in 0..200 {
+                    if inside(xx as f32 * 0.5 + 0.25, yy as f32 * 0.5 + 0.25) {
+                        area += 0.25;
+                    }
+                }
+            }
+            let per: f32 = (0..3).map(|k| {
+                let (a, b) = (p[k], p[(k + 1) % 3]);
+                ((b[0] - a[0]).powi(2) + (b[1] - a[1]).powi(2)).sqrt()
+            }).sum();
+            prop_assert!((n as f64 - area).abs() <= per as f64 * 1.5 + 4.0,
+                "{n} pixels for an area of {area} (perimeter {per})");
+        }
+    }
+
+    #[test]
+    fn a_csv_row_has_every_column_and_an_error_row_says_why() {
+        let a = Assessment::default();
+        assert_eq!(csv_row("x.mcap", Ok(&a)).len(), CSV_COLUMNS.len());
+        let e = csv_row("y.mcap", Err("y.mcap: not an MCAP recording"));
+        assert_eq!(e.len(), CSV_COLUMNS.len());
+        assert_eq!(e[0], "y.mcap");
+        assert_eq!(e.last().unwrap(), "y.mcap: not an MCAP recording");
+        assert!(e[1..e.len() - 1].iter().all(String::is_empty));
+    }
+
+    #[test]
+    fn the_html_escapes_what_it_is_given() {
+        let a = Assessment {
+            file: "<b>&.mcap".into(),
+            missing: vec!["bytes <1..2> & more".into()],
+            ..Default::default()
+        };
+        let h = page_html(&a, "p\".png");
+        assert!(h.contains("&lt;b&gt;&amp;.mcap") && !h.contains("<b>&"));
+        assert!(h.contains("bytes &lt;1..2&gt; &amp; more"));
+        assert!(h.contains("p&quot;.png"));
+    }
+}
