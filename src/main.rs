@@ -211,10 +211,15 @@ fn main() -> Result<()> {
     let cli = Cli::parse();
     // the demo's table is for people: only warnings in between
     #[cfg(feature = "demo")]
-    let quiet = matches!(cli.command, Command::Demo { .. } | Command::Report { .. });
+    let quiet = matches!(cli.command, Command::Demo { .. });
     #[cfg(not(feature = "demo"))]
-    let quiet = matches!(cli.command, Command::Report { .. });
-    let _logs = endobridge::service::init_logs(if quiet {
+    let quiet = false;
+    // a report's replay logs the recording's own link events (stale, resynchronised): what
+    // matters of them is in the report
+    let reporting = matches!(cli.command, Command::Report { .. });
+    let _logs = endobridge::service::init_logs(if reporting {
+        tracing::Level::ERROR
+    } else if quiet {
         tracing::Level::WARN
     } else {
         tracing::Level::INFO

@@ -179,7 +179,7 @@ fn a_session_down_a_tube_sees_the_band_the_geometry_says_within_two_percent() {
     // nothing else happened: no retroflexion, no red-out, no contact, a straight path
     assert!(!a.retroflexion.done);
     assert!(a.retroflexion.max_bend_deg < 1.0);
-    assert_eq!(a.time.redout_s, 0.0);
+    assert_eq!(a.time.redout_s, Some(0.0));
     assert_eq!(a.time.contact_s, 0.0);
     assert!(
         (a.time.path_mm - (z1 - z0).abs()).abs() < 0.5,
@@ -215,8 +215,8 @@ fn a_session_in_red_out_for_two_seconds_reports_two_seconds() {
     );
     let a = s.recording(&path, None).unwrap();
     assert!(
-        (a.time.redout_s - 2.0).abs() <= 1.0 / o.fps + 1e-9,
-        "red-out {:.3} s",
+        (a.time.redout_s.unwrap() - 2.0).abs() <= 1.0 / o.fps + 1e-9,
+        "red-out {:?} s",
         a.time.redout_s
     );
     // the head against the wall the same two seconds: contact, and a force past comfort
@@ -288,6 +288,9 @@ fn a_session_that_reaches_the_pylorus_does_so_when_the_scope_model_says() {
             .iter()
             .any(|m| m.contains("coverage not measured"))
     );
+    // and what was not measured is not reported as zero
+    assert!(a.coverage.is_empty() && a.time.redout_s.is_none());
+    assert!(!a.retroflexion.cardia_inspected);
 }
 
 #[test]
@@ -388,9 +391,16 @@ fn a_damaged_recording_gives_a_report_that_says_what_is_missing_never_a_panic() 
     for (what, bytes) in cases {
         let p = dir.path().join("damaged.mcap");
         std::fs::write(&p, &bytes).unwrap();
-        let a = s
-            .recording(&p, None)
-            .unwrap_or_else(|e| panic!("{what}: {e:#}"));
+        let a = match s.recording(&p, None) {
+            Ok(a) => a,
+            // cut before its first complete chunk: nothing left to assess, and it says why
+            Err(e) if what == "cut at 3 %" => {
+                let e = format!("{e:#}");
+                assert!(e.contains("cut short") && e.contains("damaged.mcap"), "{e}");
+                continue;
+            }
+            Err(e) => panic!("{what}: {e:#}"),
+        };
         assert!(
             !a.complete && !a.missing.is_empty(),
             "{what}: says nothing missing"
@@ -588,9 +598,69 @@ fn endobridge_report_over_a_directory_writes_each_report_and_one_table_and_names
         std::fs::read_to_string(out.join("summary.csv")).unwrap(),
         table
     );
-    // bad options are said before anything is done
-    let bad = report(&["--fps", "-3"]);
-    assert!(String::from_utf8_lossy(&bad.stderr).contains("--fps"));
+    // another scene (its thresholds changed): the reports are made again, with the new ones
+    std::fs::write(
+        d.join("scene.toml"),
+        "[mesh]\npath = \"tube.off\"\n[textures]\nsize = 16\n[effects]\nenabled = [\"lapped-blending\"]\n[assessment]\ncomfort_n = 0.25\n",
+    )
+    .unwrap();
+    std::fs::write(
+        d.join("d.toml"),
+        "[scene]\nsource = \"scene.toml\"\ncache = \"tube2.ebscene\"\n",
+    )
+    .unwrap();
+    let changed = report(&[]);
+    let said = String::from_utf8_lossy(&changed.stdout);
+    assert_eq!(changed.status.code(), Some(1), "{said}");
+    assert_eq!(said.matches("(up to date)").count(), 0, "{said}");
+    let b: Assessment =
+        serde_json::from_slice(&std::fs::read(out.join("b.json")).unwrap()).unwrap();
+    assert_eq!(b.forces.comfort_n, 0.25);
+    // bad options are said before anything is done, naming the option
+    for (args, says) in [
+        (&["--fps", "-3"][..], "--fps -3"),
+        (&["--fps", "nan"][..], "--fps NaN"),
+        (&["--id-width", "0"][..], "--id-width 0"),
+        (&["--id-height", "5000"][..], "--id-height 5000"),
+    ] {
+        let bad = Command::new(env!("CARGO_BIN_EXE_endobridge"))
+            .arg("report")
+            .arg(&sessions)
+            .args(["--config", d.join("d.toml").to_str().unwrap()])
+            .args(args)
+            .output()
+            .unwrap();
+        let e = String::from_utf8_lossy(&bad.stderr);
+        assert!(!bad.status.success() && e.contains(says), "{args:?}: {e}");
+    }
+    let file = d.join("a-file");
+    std::fs::write(&file, b"x").unwrap();
+    let bad = Command::new(env!("CARGO_BIN_EXE_endobridge"))
+        .args([
+            "report",
+            sessions.to_str().unwrap(),
+            "--out",
+            file.to_str().unwrap(),
+        ])
+        .output()
+        .unwrap();
+    let e = String::from_utf8_lossy(&bad.stderr);
+    assert!(e.contains("is a file, not a directory"), "{e}");
+    assert_eq!(std::fs::read(&file).unwrap(), b"x");
+    // a raw stream with nothing of the rig in it is no recording: an error naming it
+    for (name, bytes) in [("empty.bin", Vec::new()), ("noise.bin", vec![0x5au8; 5000])] {
+        let p = d.join(name);
+        std::fs::write(&p, &bytes).unwrap();
+        let r = Command::new(env!("CARGO_BIN_EXE_endobridge"))
+            .arg("report")
+            .arg(&p)
+            .args(["--config", d.join("d.toml").to_str().unwrap(), "--fps", "0"])
+            .output()
+            .unwrap();
+        let e = String::from_utf8_lossy(&r.stderr);
+        assert!(!r.status.success() && e.contains(name), "{name}: {e}");
+        assert!(!d.join(name.replace(".bin", ".json")).exists());
+    }
 }
 
 #[test]
@@ -664,4 +734,54 @@ fn the_kubernetes_job_reports_the_recording_of_its_index() {
         .output()
         .unwrap();
     assert!(!r.status.success());
+}
+
+#[test]
+fn a_session_in_the_bodyparts3d_stomach_is_assessed_without_an_oesophagus() {
+    let p = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../shared/data/bodyparts3d/FMA7148_Stomach.obj");
+    if !p.exists() {
+        eprintln!("{}: not here, skipped", p.display());
+        return;
+    }
+    let mut sc = Scene::from_source(&p.to_string_lossy(), None, Path::new(".")).unwrap();
+    sc.file.textures.size = 16;
+    let b = scene::bake(&sc, &Silent).unwrap();
+    let Some(mut s) = assessing(&b, Options::default()) else {
+        return;
+    };
+    let len = b.meta.centerline.length_mm();
+    let dir = tempfile::tempdir().unwrap();
+    // in from the line's start to its end, back, and a retroflexion in the middle
+    let path = record(
+        dir.path(),
+        "stomach",
+        &scenario(&[
+            (0.0, 30.0, 0.0, 0.0),
+            (6.0, len + 30.0, 0.0, 0.0),
+            (9.0, len * 0.6, 0.0, 0.0),
+            (11.0, len * 0.6, 200.0, 0.0),
+            (13.0, len * 0.6, 200.0, 0.0),
+        ]),
+    );
+    let a = s.recording(&path, None).unwrap();
+    let m = s.anatomy.marks;
+    // a stomach alone: no junction, no pylorus known (the line's ends stand for them)
+    assert!(!m.junction_known && !m.pylorus_known);
+    assert!(!a.coverage.contains_key("oesophagus"));
+    assert_eq!(s.anatomy.total_mm2[Part::Oesophagus as usize], 0.0);
+    assert!(a.landmarks.zline_s.is_none() && !a.landmarks.in_scene.contains(&"zline".into()));
+    let st = a.coverage["stomach"];
+    assert!(st.fraction > 0.2 && st.fraction <= 1.0, "{st:?}");
+    assert!(
+        a.landmarks.pylorus_s.is_some_and(|t| t < 6.5),
+        "{:?}",
+        a.landmarks
+    );
+    assert!(a.retroflexion.done, "{:?}", a.retroflexion);
+    // the page draws the stomach alone
+    let files =
+        endobridge::assess::page::write_report(&a, &s.anatomy, &a.seen, &path, dir.path()).unwrap();
+    let png = image::open(&files[1]).unwrap().to_rgba8();
+    assert_eq!(png.dimensions(), (1280, 960));
 }

@@ -67,6 +67,7 @@ fn every_wgsl_composition_validates_with_naga() {
     validate("tube", &shaders::tube());
     validate("lake", &shaders::lake());
     validate("post", shaders::POST);
+    validate("idbuffer", endobridge::render::idbuffer::SHADER);
     // no WGSL file in shaders/ is left out of the compositions above
     let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("shaders");
     let mut found = Vec::new();

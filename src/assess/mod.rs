@@ -180,7 +180,8 @@ pub struct Retroflexion {
 pub struct Times {
     pub total_s: f64,
     pub to_pylorus_s: Option<f64>,
-    pub redout_s: f64,
+    /// None when no view was sampled (red-out is decided on the views).
+    pub redout_s: Option<f64>,
     pub contact_s: f64,
     pub path_mm: f64,
 }
@@ -224,11 +225,16 @@ pub struct Sampling {
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct Assessment {
     pub file: String,
+    /// The scene assessed on (its source's hash, as the daemon records it): a stored report
+    /// is reused only for the same scene.
+    #[serde(default)]
+    pub scene_hash: String,
     /// The recording was whole, and every stretch of it had samples.
     pub complete: bool,
     /// What was missing or damaged, one line each (empty when complete).
     pub missing: Vec<String>,
-    /// By part name, and "stomach" for its four parts together.
+    /// By part name, and "stomach" for its four parts together; empty when coverage was
+    /// not measured (no views: `--fps 0`, or no GPU), which `missing` says.
     pub coverage: std::collections::BTreeMap<String, Seen>,
     pub landmarks: Landmarks,
     pub retroflexion: Retroflexion,
@@ -492,12 +498,13 @@ impl<'a> Assessor<'a> {
             }
         }
         let mut coverage = std::collections::BTreeMap::new();
+        let measured = self.frames > 0;
         let part = |area: f64, s: f64| Seen {
             area_mm2: area,
             seen_mm2: s,
             fraction: if area > 0.0 { s / area } else { 0.0 },
         };
-        for p in a.present() {
+        for p in a.present().into_iter().filter(|_| measured) {
             coverage.insert(
                 p.name().to_string(),
                 part(a.total_mm2[p as usize], seen[p as usize]),
@@ -510,10 +517,12 @@ impl<'a> Assessor<'a> {
                 .map(|p| v[*p as usize])
                 .sum::<f64>()
         };
-        coverage.insert(
-            "stomach".into(),
-            part(stomach(&a.total_mm2), stomach(&seen)),
-        );
+        if measured {
+            coverage.insert(
+                "stomach".into(),
+                part(stomach(&a.total_mm2), stomach(&seen)),
+            );
+        }
         for (at, len) in &self.gaps {
             missing.push(format!(
                 "no samples for {len:.2} s from {at:.2} s: nothing of that stretch is assessed"
@@ -536,6 +545,7 @@ impl<'a> Assessor<'a> {
         let period = if self.fps > 0.0 { 1.0 / self.fps } else { 0.0 };
         Assessment {
             file: file.to_string(),
+            scene_hash: String::new(),
             complete: missing.is_empty(),
             missing,
             coverage,
@@ -543,7 +553,8 @@ impl<'a> Assessor<'a> {
                 done: self.retro.first_s.is_some(),
                 time_s: self.retro_us as f64 * 1e-6,
                 cardia_seen,
-                cardia_inspected: self.retro.first_s.is_some()
+                cardia_inspected: measured
+                    && self.retro.first_s.is_some()
                     && cardia_total > 0.0
                     && cardia_seen >= self.params.cardia_inspected,
                 ..self.retro
@@ -551,7 +562,7 @@ impl<'a> Assessor<'a> {
             time: Times {
                 total_s,
                 to_pylorus_s: self.landmarks.pylorus_s,
-                redout_s: self.red_frames as f64 * period,
+                redout_s: measured.then(|| self.red_frames as f64 * period),
                 contact_s,
                 path_mm: self.path_mm,
             },
@@ -708,7 +719,7 @@ mod tests {
         let r = a.finish("t", Vec::new());
         assert_eq!(r.sampling.frames, 6);
         assert!(
-            (r.time.redout_s - 0.3).abs() < 1e-9,
+            (r.time.redout_s.unwrap() - 0.3).abs() < 1e-9,
             "three red views of six"
         );
         assert!(r.missing.iter().any(|m| m.contains("no sample")));

@@ -205,6 +205,9 @@ pub fn number_lines(a: &Assessment) -> Vec<(String, String)> {
             },
         ),
     ];
+    if a.coverage.is_empty() {
+        out.push(("seen".into(), "not measured".into()));
+    }
     for k in [
         "oesophagus",
         "stomach",
@@ -257,7 +260,11 @@ pub fn number_lines(a: &Assessment) -> Vec<(String, String)> {
     ));
     let t = &a.time;
     out.push(("to the pylorus".into(), secs(t.to_pylorus_s)));
-    out.push(("red-out".into(), format!("{:.1} s", t.redout_s)));
+    out.push((
+        "red-out".into(),
+        t.redout_s
+            .map_or("not measured".into(), |r| format!("{r:.1} s")),
+    ));
     out.push(("contact".into(), format!("{:.1} s", t.contact_s)));
     out.push(("tip path".into(), format!("{:.0} mm", t.path_mm)));
     let f = &a.forces;
@@ -372,8 +379,8 @@ pub fn page_png(a: &Assessment, anatomy: &Anatomy, seen: &[u8]) -> RgbaImage {
         );
         y += 14;
         for m in a.missing.iter().take(8) {
-            for chunk in m.as_bytes().chunks(60).take(3) {
-                caption(&mut img, &String::from_utf8_lossy(chunk), nx, y, 1, DIM);
+            for l in crate::render::sheet::wrap(m, 64).iter().take(4) {
+                caption(&mut img, l, nx, y, 1, DIM);
                 y += 11;
             }
         }
@@ -675,7 +682,7 @@ pub fn csv_row(file: &str, a: Result<&Assessment, &str>) -> Vec<String> {
                 a.retroflexion.done.to_string(),
                 format!("{:.3}", a.retroflexion.time_s),
                 a.retroflexion.cardia_inspected.to_string(),
-                format!("{:.3}", a.time.redout_s),
+                o(a.time.redout_s),
                 format!("{:.3}", a.time.contact_s),
                 format!("{:.1}", a.time.path_mm),
                 format!("{:.3}", a.forces.max_n),

@@ -115,11 +115,23 @@ impl Assessing {
         let no_meta = std::collections::BTreeMap::new();
         let (meta, pieces) = match &source {
             Source::Mcap(r) => {
-                missing.extend(r.health.lines(&name));
+                missing.extend(r.health.lines(&name).iter().map(|l| l.trim().to_string()));
                 (&r.metadata, r.rx.len())
             }
             Source::Raw(s) => (&no_meta, s.len()),
         };
+        if pieces == 0 {
+            // what the reader found is the reason
+            let why = missing.join("; ");
+            anyhow::bail!(
+                "{name}: no received bytes in it: nothing to assess{}",
+                if why.is_empty() {
+                    String::new()
+                } else {
+                    format!(" ({why})")
+                }
+            );
+        }
         let cal = match meta.get("calibration").filter(|t| !t.is_empty()) {
             Some(t) => {
                 crate::rig::calibration::Calibration::parse(&format!("{name} (calibration)"), t)
@@ -250,9 +262,19 @@ impl Assessing {
                 c.sequence_gaps
             ));
         }
+        if c.frames == 0 {
+            anyhow::bail!(
+                "{name}: nothing in it decodes as the rig's frames ({} bytes): not a recording of a session",
+                match &source {
+                    Source::Mcap(r) => r.rx.iter().map(|c| c.1.len()).sum::<usize>(),
+                    Source::Raw(s) => s.len_bytes(),
+                }
+            );
+        }
         let seen = a.seen().to_vec();
         let mut out = a.finish(&name, missing);
         out.seen = seen;
+        out.scene_hash = format!("{:016x}", self.baked.meta.input_hash);
         Ok(out)
     }
 }

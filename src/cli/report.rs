@@ -45,7 +45,7 @@ fn recordings(p: &Path) -> Result<Vec<PathBuf>> {
 /// A report already written for `rec` with these options, newer than the recording: reused
 /// for the summary instead of assessing again (so a batch that wrote the reports one process
 /// per recording gets its table from one more run over the directory).
-fn fresh(rec: &Path, json: &Path, o: &run::Options) -> Option<Assessment> {
+fn fresh(rec: &Path, json: &Path, o: &run::Options, scene: &str) -> Option<Assessment> {
     let made = std::fs::metadata(json).ok()?.modified().ok()?;
     let recorded = std::fs::metadata(rec).ok()?.modified().ok()?;
     if made < recorded {
@@ -54,7 +54,12 @@ fn fresh(rec: &Path, json: &Path, o: &run::Options) -> Option<Assessment> {
     let a: Assessment = serde_json::from_slice(&std::fs::read(json).ok()?).ok()?;
     let s = a.sampling;
     let coverage = s.width > 0 || o.fps == 0.0;
-    (coverage && s.fps == o.fps && s.width == o.width && s.height == o.height).then_some(a)
+    (a.scene_hash == scene
+        && coverage
+        && s.fps == o.fps
+        && s.width == o.width
+        && s.height == o.height)
+        .then_some(a)
 }
 
 fn summary(a: &Assessment) -> String {
@@ -68,7 +73,7 @@ fn summary(a: &Assessment) -> String {
         .pylorus_s
         .map_or("not reached".into(), |t| format!("at {t:.1} s"));
     format!(
-        "{:.1} s; seen: oesophagus {}, stomach {}; pylorus {py}; retroflexion {}; red-out {:.1} s; max force {:.2} N{}",
+        "{:.1} s; seen: oesophagus {}, stomach {}; pylorus {py}; retroflexion {}; red-out {}; max force {:.2} N{}",
         a.time.total_s,
         seen("oesophagus"),
         seen("stomach"),
@@ -77,7 +82,9 @@ fn summary(a: &Assessment) -> String {
         } else {
             "not done"
         },
-        a.time.redout_s,
+        a.time
+            .redout_s
+            .map_or("not measured".into(), |r| format!("{r:.1} s")),
         a.forces.max_n,
         if a.complete { "" } else { "; INCOMPLETE" }
     )
@@ -102,10 +109,27 @@ pub(crate) fn report(args: ReportArgs) -> Result<()> {
     if !(o.fps.is_finite() && (0.0..=1000.0).contains(&o.fps)) {
         bail!("--fps {} must be in 0..1000 views a second", o.fps);
     }
+    for (k, v) in [("--id-width", o.width), ("--id-height", o.height)] {
+        if !(1..=4096).contains(&v) {
+            bail!("{k} {v} must be 1 to 4096 pixels");
+        }
+    }
+    if let Some(d) = args.out.as_ref().filter(|d| d.exists() && !d.is_dir()) {
+        bail!("--out {}: is a file, not a directory", d.display());
+    }
+    if all.is_empty() {
+        bail!("no recordings to assess");
+    }
     let cfg = match &args.config {
         Some(p) => DaemonConfig::load(p)?,
         None => DaemonConfig::builtin(),
     };
+    // the scene's hash, without loading it: a stored report is reused only for this scene
+    let scene = format!(
+        "{:016x}",
+        endobridge::service::scene_hash(&cfg)
+            .with_context(|| format!("the scene of {}", cfg.name))?
+    );
     // the scene and the ID buffer, loaded once, only when something needs assessing
     let mut assessing: Option<run::Assessing> = None;
     let many = all.len() > 1;
@@ -135,26 +159,29 @@ pub(crate) fn report(args: ReportArgs) -> Result<()> {
         let reused = if args.force {
             None
         } else {
-            fresh(rec, &json, &o)
+            fresh(rec, &json, &o, &scene)
         };
+        if reused.is_none() && assessing.is_none() {
+            // the scene loaded (or baked) once; a scene that fails is the run's error, not a
+            // recording's
+            let s = run::Assessing::new(cfg.clone(), o)
+                .with_context(|| format!("the scene of {}", cfg.name))?;
+            say(
+                &bar,
+                format!(
+                    "{}; {}",
+                    s.how,
+                    match s.adapter() {
+                        Some(a) => format!("ID buffer on {a}"),
+                        None => s.no_coverage.clone().unwrap_or_default(),
+                    }
+                ),
+            );
+            assessing = Some(s);
+        }
         let result = match reused {
             Some(a) => Ok((a, None)),
             None => (|| -> Result<(Assessment, Option<[PathBuf; 3]>)> {
-                if assessing.is_none() {
-                    let s = run::Assessing::new(cfg.clone(), o)?;
-                    say(
-                        &bar,
-                        format!(
-                            "{}; {}",
-                            s.how,
-                            match s.adapter() {
-                                Some(a) => format!("ID buffer on {a}"),
-                                None => s.no_coverage.clone().unwrap_or_default(),
-                            }
-                        ),
-                    );
-                    assessing = Some(s);
-                }
                 let s = assessing.as_mut().unwrap();
                 let a = s.recording(rec, if many { None } else { Some(&bar) })?;
                 let paths = page::write_report(&a, &s.anatomy, &a.seen, rec, &dir)?;
@@ -194,11 +221,17 @@ pub(crate) fn report(args: ReportArgs) -> Result<()> {
         bar.inc(1);
     }
     bar.finish_and_clear();
+    // the table where --csv says, else in --out, the first directory given, or beside the
+    // first recording
     let csv = args.csv.clone().or_else(|| {
-        (many || dir_given.is_some())
-            .then(|| args.out.clone().or(dir_given.clone()))
-            .flatten()
-            .map(|d| d.join("summary.csv"))
+        (many || dir_given.is_some()).then(|| {
+            args.out
+                .clone()
+                .or(dir_given.clone())
+                .or_else(|| all[0].parent().map(Path::to_path_buf))
+                .unwrap_or_else(|| PathBuf::from("."))
+                .join("summary.csv")
+        })
     });
     if let Some(path) = csv {
         let write = |w: Box<dyn std::io::Write>| -> Result<()> {
@@ -221,18 +254,20 @@ pub(crate) fn report(args: ReportArgs) -> Result<()> {
                 .with_context(|| format!("{}: cannot write", path.display()))?;
             write(Box::new(f)).with_context(|| format!("{}: cannot write", path.display()))?;
             println!(
-                "summary {} ({} sessions, {} failed)",
+                "summary {} ({} session{}, {} failed)",
                 path.display(),
                 rows.len(),
+                if rows.len() == 1 { "" } else { "s" },
                 failed
             );
         }
     }
     if failed > 0 {
-        bail!("{failed} of {} recordings could not be assessed", all.len());
-    }
-    if all.is_empty() {
-        bail!("no recordings to assess");
+        bail!(
+            "{failed} of {} recording{} could not be assessed",
+            all.len(),
+            if all.len() == 1 { "" } else { "s" }
+        );
     }
     Ok(())
 }

@@ -80,8 +80,9 @@ pub fn lake() -> String {
 
 /// Every file of shaders/ that [`scene`], [`tube`] and [`POST`] use (for the test that no
 /// WGSL file is left out of the validation).
-pub const FILES: [&str; 15] = [
+pub const FILES: [&str; 16] = [
     "common.wgsl",
+    "idbuffer.wgsl",
     "scene.wgsl",
     "tube.wgsl",
     "lake.wgsl",

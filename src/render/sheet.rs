@@ -114,7 +114,7 @@ pub fn caption(img: &mut RgbaImage, text: &str, x: u32, y: u32, scale: u32, colo
 
 /// `text` cut into lines of at most `width` characters at spaces (a word longer than a line
 /// stays whole).
-fn wrap(text: &str, width: usize) -> Vec<String> {
+pub fn wrap(text: &str, width: usize) -> Vec<String> {
     let mut lines: Vec<String> = Vec::new();
     for word in text.split(' ') {
         match lines.last_mut() {

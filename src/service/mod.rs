@@ -90,6 +90,12 @@ pub fn init_logs(level: tracing::Level) -> Option<tracing_appender::non_blocking
 }
 
 /// The scene a configuration names (not yet baked).
+/// The hash of the configuration's scene source (what its cache and its recordings carry),
+/// without baking or loading it.
+pub fn scene_hash(cfg: &DaemonConfig) -> Result<u64, ServiceError> {
+    Ok(scene::source_hash(&scene_of(cfg)?)?)
+}
+
 pub fn scene_of(cfg: &DaemonConfig) -> Result<Scene, ServiceError> {
     let s = &cfg.file.scene;
     Ok(Scene::from_source(&s.source, s.triangles, &cfg.base_dir)?)
