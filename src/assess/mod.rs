@@ -626,16 +626,24 @@ mod tests {
         assert!(e.contains("comfort"), "{e}");
     }
 
+    /// A 10k-triangle phantom, baked once for these tests.
+    fn small_phantom() -> &'static crate::scene::BakedScene {
+        static P: std::sync::OnceLock<crate::scene::BakedScene> = std::sync::OnceLock::new();
+        P.get_or_init(|| {
+            let s = crate::config::Scene::parse(
+                "p.toml",
+                "seed = 1\n[phantom]\ntriangles = 10000\n[textures]\nsize = 16\n",
+                std::path::Path::new("."),
+            )
+            .unwrap();
+            scene::bake(&s, &Silent).unwrap()
+        })
+    }
+
     #[test]
     fn the_parts_cover_the_wall_once_and_follow_the_anatomy() {
-        let s = crate::config::Scene::parse(
-            "p.toml",
-            "seed = 1\n[phantom]\ntriangles = 10000\n[textures]\nsize = 16\n",
-            std::path::Path::new("."),
-        )
-        .unwrap();
-        let b = scene::bake(&s, &Silent).unwrap();
-        let a = Anatomy::of(&b);
+        let b = small_phantom();
+        let a = Anatomy::of(b);
         // every triangle in one part: the parts' areas add up to the wall's
         let sum: f64 = a.total_mm2.iter().sum();
         let wall: f64 = a.area_mm2.iter().sum();
@@ -677,14 +685,8 @@ mod tests {
 
     #[test]
     fn a_view_marks_only_legible_pixels_seen_and_red_out_follows_the_renderer() {
-        let s = crate::config::Scene::parse(
-            "p.toml",
-            "seed = 1\n[phantom]\ntriangles = 10000\n[textures]\nsize = 16\n",
-            std::path::Path::new("."),
-        )
-        .unwrap();
-        let b = scene::bake(&s, &Silent).unwrap();
-        let an = Anatomy::of(&b);
+        let b = small_phantom();
+        let an = Anatomy::of(b);
         let mut a = Assessor::new(&an, &b.meta.centerline, Params::default(), 10.0);
         // 4 × 4 pixels: two legible (triangles 0 and 5), one seen too obliquely (7), one
         // showing the outer side (9), the rest empty

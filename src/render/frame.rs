@@ -212,22 +212,7 @@ impl Renderer {
     }
 
     pub(super) fn map(&self, buffer: &wgpu::Buffer) -> Result<Vec<u8>, RenderError> {
-        let (tx, rx) = std::sync::mpsc::channel();
-        buffer.map_async(wgpu::MapMode::Read, .., move |r| {
-            let _ = tx.send(r);
-        });
-        self.device
-            .poll(wgpu::PollType::wait_indefinitely())
-            .map_err(|e| RenderError::Readback(e.to_string()))?;
-        rx.recv()
-            .map_err(|e| RenderError::Readback(e.to_string()))?
-            .map_err(|e| RenderError::Readback(e.to_string()))?;
-        let data = buffer
-            .get_mapped_range(..)
-            .map_err(|e| RenderError::Readback(format!("{e:?}")))?
-            .to_vec();
-        buffer.unmap();
-        Ok(data)
+        read_back(&self.device, buffer)
     }
 
     /// Render one frame for a tip pose; `cpu_contact` is the haptic path's contact flag (used

@@ -392,31 +392,15 @@ impl IdBuffer {
             },
         );
         self.queue.submit([enc.finish()]);
-        let (tx, rx) = std::sync::mpsc::channel();
-        self.readback.map_async(wgpu::MapMode::Read, .., move |r| {
-            let _ = tx.send(r);
-        });
-        self.device
-            .poll(wgpu::PollType::wait_indefinitely())
-            .map_err(|e| RenderError::Readback(e.to_string()))?;
-        rx.recv()
-            .map_err(|e| RenderError::Readback(e.to_string()))?
-            .map_err(|e| RenderError::Readback(e.to_string()))?;
+        let data = read_back(&self.device, &self.readback)?;
         let mut out = Vec::with_capacity((self.width * self.height) as usize);
-        {
-            let data = self
-                .readback
-                .get_mapped_range(..)
-                .map_err(|e| RenderError::Readback(format!("{e:?}")))?;
-            for y in 0..self.height as usize {
-                let r = &data[y * row as usize..][..self.width as usize * 4];
-                out.extend(
-                    r.chunks_exact(4)
-                        .map(|c| u32::from_le_bytes([c[0], c[1], c[2], c[3]])),
-                );
-            }
+        for y in 0..self.height as usize {
+            let r = &data[y * row as usize..][..self.width as usize * 4];
+            out.extend(
+                r.chunks_exact(4)
+                    .map(|c| u32::from_le_bytes([c[0], c[1], c[2], c[3]])),
+            );
         }
-        self.readback.unmap();
         Ok(out)
     }
 }

@@ -315,6 +315,30 @@ pub(crate) fn collision_target(effects: &crate::config::Effects, options: &Rende
 /// A culling chunk: first index, index count, box min and max (relative to the origin).
 type Chunk = (u32, u32, glam::Vec3, glam::Vec3);
 
+/// A read-back buffer's bytes, once the GPU has written them (the frame's and the ID
+/// buffer's).
+pub(crate) fn read_back(
+    device: &wgpu::Device,
+    buffer: &wgpu::Buffer,
+) -> Result<Vec<u8>, RenderError> {
+    let (tx, rx) = std::sync::mpsc::channel();
+    buffer.map_async(wgpu::MapMode::Read, .., move |r| {
+        let _ = tx.send(r);
+    });
+    device
+        .poll(wgpu::PollType::wait_indefinitely())
+        .map_err(|e| RenderError::Readback(e.to_string()))?;
+    rx.recv()
+        .map_err(|e| RenderError::Readback(e.to_string()))?
+        .map_err(|e| RenderError::Readback(e.to_string()))?;
+    let data = buffer
+        .get_mapped_range(..)
+        .map_err(|e| RenderError::Readback(format!("{e:?}")))?
+        .to_vec();
+    buffer.unmap();
+    Ok(data)
+}
+
 fn padded_row(width: u32, bytes_per_pixel: u32) -> u32 {
     let align = wgpu::COPY_BYTES_PER_ROW_ALIGNMENT;
     (width * bytes_per_pixel).div_ceil(align) * align
