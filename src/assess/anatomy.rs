@@ -287,7 +287,17 @@ impl Anatomy {
             total[p as usize] += ar;
             part.push(p);
             area.push(ar);
-            unwrap.push(tri.map(|i| vertex_place[i as usize].0));
+            // the duodenum lies past the line's end: on the map, below the pylorus by how far
+            // past its plane each corner is
+            unwrap.push(if p == Part::Duodenum {
+                tri.map(|i| {
+                    let [angle, _] = vertex_place[i as usize].0;
+                    let past = (pos(i) - marks.pylorus).dot(marks.onward).max(0.0);
+                    [angle, (pylorus_mm + past) as f32]
+                })
+            } else {
+                tri.map(|i| vertex_place[i as usize].0)
+            });
         }
         marks.has_duodenum = total[Part::Duodenum as usize] > 0.0;
         Self {

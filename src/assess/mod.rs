@@ -626,6 +626,26 @@ mod tests {
         assert!(e.contains("comfort"), "{e}");
     }
 
+    #[test]
+    fn changing_a_threshold_bakes_nothing_again() {
+        let at = |extra: &str| {
+            let s = crate::config::Scene::parse(
+                "s.toml",
+                &format!("[phantom]\ntriangles = 10000\n{extra}"),
+                std::path::Path::new("."),
+            )
+            .unwrap();
+            crate::scene::source_hash(&s).unwrap()
+        };
+        let base = at("");
+        assert_eq!(
+            at("[assessment]\ncomfort_n = 0.5\nlegible_mm = 30.0\n"),
+            base
+        );
+        // while what is baked does change it
+        assert_ne!(at("[lapped]\nblend_rings = 2\n"), base);
+    }
+
     /// A 10k-triangle phantom, baked once for these tests.
     fn small_phantom() -> &'static crate::scene::BakedScene {
         static P: std::sync::OnceLock<crate::scene::BakedScene> = std::sync::OnceLock::new();

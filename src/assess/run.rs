@@ -36,6 +36,15 @@ impl Default for Options {
     }
 }
 
+/// The thresholds of the configuration's scene, read from its file (a cache may have been
+/// baked before they changed: they are not part of the bake), or None for a scene that is a
+/// cache alone.
+pub fn thresholds(cfg: &DaemonConfig) -> Option<super::Params> {
+    let s = service::scene_of(cfg).ok()?;
+    let from_file = s.file.mesh.is_some() || s.file.phantom.is_some();
+    from_file.then_some(s.file.assessment)
+}
+
 /// A scene loaded for assessing, and its ID buffer.
 pub struct Assessing {
     pub cfg: DaemonConfig,
@@ -61,7 +70,7 @@ impl Assessing {
     /// [`Self::new`] with the scene already loaded (the daemon's, at the session's end).
     pub fn with_scene(cfg: DaemonConfig, baked: BakedScene, how: String, options: Options) -> Self {
         let anatomy = Anatomy::of(&baked);
-        let params = baked.meta.assessment;
+        let params = thresholds(&cfg).unwrap_or(baked.meta.assessment);
         let (ids, no_coverage) = if options.fps > 0.0 {
             let limits = IdLimits {
                 legible_mm: params.legible_mm,

@@ -172,6 +172,9 @@ pub(crate) fn demo_tour(
     cfg.file.service.render_width = 480;
     cfg.file.service.render_height = 384;
     cfg.file.service.frame_hz = 30.0;
+    // the tour recorded, and its report written when it ends, as the cabinet's daemon does
+    let sessions = out.join("sessions");
+    cfg.file.service.record_dir = Some(sessions.display().to_string());
     let sc = endobridge_sim::builtin("tour").context("the tour scenario")?;
     println!();
     println!(
@@ -206,6 +209,33 @@ pub(crate) fn demo_tour(
         "  motion to photon {}",
         f.motion_to_photon.summary().replace("answers", "frames")
     );
+    if let Some(l) = &r.run.assessment {
+        println!(
+            "  assessment      {}",
+            l.trim_start_matches("metrics: assessment ")
+        );
+    }
+    if let Some(json) = &r.run.report {
+        let a: endobridge::assess::Assessment = serde_json::from_slice(
+            &std::fs::read(json).with_context(|| format!("{}: cannot read", json.display()))?,
+        )?;
+        let seen = |k: &str| {
+            a.coverage
+                .get(k)
+                .map_or("-".into(), |s| format!("{:.1} %", s.fraction * 100.0))
+        };
+        println!(
+            "  report          {} (and .html, .json): mucosa seen: oesophagus {}, stomach {}; the cardia {} in retroflexion",
+            json.with_extension("png").display(),
+            seen("oesophagus"),
+            seen("stomach"),
+            if a.retroflexion.cardia_inspected {
+                "inspected"
+            } else {
+                "not inspected"
+            }
+        );
+    }
     if cfg.file.service.window {
         println!("  contact sheet   none (the frames went to the window)");
     } else {

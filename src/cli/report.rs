@@ -45,7 +45,12 @@ fn recordings(p: &Path) -> Result<Vec<PathBuf>> {
 /// A report already written for `rec` with these options, newer than the recording: reused
 /// for the summary instead of assessing again (so a batch that wrote the reports one process
 /// per recording gets its table from one more run over the directory).
-fn fresh(rec: &Path, json: &Path, o: &run::Options, scene: &str) -> Option<Assessment> {
+fn fresh(
+    rec: &Path,
+    json: &Path,
+    o: &run::Options,
+    (scene, params): (&str, Option<endobridge::assess::Params>),
+) -> Option<Assessment> {
     let made = std::fs::metadata(json).ok()?.modified().ok()?;
     let recorded = std::fs::metadata(rec).ok()?.modified().ok()?;
     if made < recorded {
@@ -55,6 +60,7 @@ fn fresh(rec: &Path, json: &Path, o: &run::Options, scene: &str) -> Option<Asses
     let s = a.sampling;
     let coverage = s.width > 0 || o.fps == 0.0;
     (a.scene_hash == scene
+        && params.is_none_or(|p| p == a.params)
         && coverage
         && s.fps == o.fps
         && s.width == o.width
@@ -159,7 +165,7 @@ pub(crate) fn report(args: ReportArgs) -> Result<()> {
         let reused = if args.force {
             None
         } else {
-            fresh(rec, &json, &o, &scene)
+            fresh(rec, &json, &o, (&scene, run::thresholds(&cfg)))
         };
         if reused.is_none() && assessing.is_none() {
             // the scene loaded (or baked) once; a scene that fails is the run's error, not a

@@ -261,11 +261,11 @@ pub fn input_hash(scene: &Scene, mesh_bytes: &[u8]) -> u64 {
     let mut h = crc32fast::Hasher::new();
     h.update(cache::FORMAT_VERSION.to_le_bytes().as_slice());
     h.update(env!("CARGO_PKG_VERSION").as_bytes());
-    h.update(
-        serde_json::to_string(&scene.file)
-            .unwrap_or_default()
-            .as_bytes(),
-    );
+    // the assessment's thresholds are not baked into anything: changing one bakes nothing
+    // again (the reports read them from the scene file)
+    let mut file = scene.file.clone();
+    file.assessment = Default::default();
+    h.update(serde_json::to_string(&file).unwrap_or_default().as_bytes());
     h.update(mesh_bytes);
     let len = (mesh_bytes.len() as u64).wrapping_mul(0x9E37_79B9) ^ scene.file.seed;
     ((len & 0xFFFF_FFFF) << 32) | h.finalize() as u64
