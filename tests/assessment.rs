@@ -171,6 +171,10 @@ fn a_session_down_a_tube_sees_the_band_the_geometry_says_within_two_percent() {
         / n as f64;
     let want = mean_len / TUBE_LEN;
     let got = a.coverage["stomach"].fraction;
+    eprintln!(
+        "band: seen {got:.4}, the geometry says {want:.4} ({:+.2} %)",
+        (got / want - 1.0) * 100.0
+    );
     assert!(
         (got - want).abs() <= 0.02 * want,
         "seen {got:.4} of the tube, the band is {want:.4} ({:+.2} %)",
@@ -214,6 +218,10 @@ fn a_session_in_red_out_for_two_seconds_reports_two_seconds() {
         ]),
     );
     let a = s.recording(&path, None).unwrap();
+    eprintln!(
+        "red-out {:?} s, contact {:.3} s, max force {:.2} N",
+        a.time.redout_s, a.time.contact_s, a.forces.max_n
+    );
     assert!(
         (a.time.redout_s.unwrap() - 2.0).abs() <= 1.0 / o.fps + 1e-9,
         "red-out {:?} s",
@@ -274,6 +282,7 @@ fn a_session_that_reaches_the_pylorus_does_so_when_the_scope_model_says() {
         .unwrap();
     let want = (first - from) / (to - from) * 10.0;
     let got = a.landmarks.pylorus_s.expect("the pylorus is reached");
+    eprintln!("pylorus at {got:.4} s, the scope model says {want:.4} s");
     assert!(
         (got - want).abs() < 0.003,
         "at {got:.4} s, the model says {want:.4} s"
@@ -324,6 +333,7 @@ fn the_tour_sampled_at_20_and_60_views_a_second_sees_the_same_within_one_percent
     assert!(a60.sampling.frames >= 3 * a20.sampling.frames - 3);
     for k in ["oesophagus", "stomach"] {
         let (x, y) = (a20.coverage[k].fraction, a60.coverage[k].fraction);
+        eprintln!("{k}: {x:.4} at 20/s, {y:.4} at 60/s");
         assert!(y > 0.05, "{k}: {y}");
         // within one percentage point of coverage
         assert!((x - y).abs() <= 0.01, "{k}: {x:.4} at 20/s, {y:.4} at 60/s");
