@@ -16,10 +16,8 @@
 //! - duodenum: past the plane through the pylorus across the centre line by
 //!   [`DUODENUM_PAST_MM`], within [`DUODENUM_WITHIN_MM`] of it (only where the mesh goes on).
 //!
-//! The oesophagus is the bake's region (`scene::regions`) less the wall that lies far from
-//! the line (more than [`OESOPHAGUS_SPREAD`] times the oesophagus's own median distance
-//! from it): a fundus that bulges up beside the junction is nearest to the oesophagus's
-//! part of the line, but it is stomach.
+//! The oesophagus is the bake's region (`scene::regions`, which puts a fundus bulging up
+//! beside the junction in the stomach though its nearest line point is the oesophagus's).
 
 use crate::scene::BakedScene;
 use crate::scene::centerline::Centerline;
@@ -33,9 +31,6 @@ pub const CARDIA_MM: f64 = 20.0;
 pub const DUODENUM_PAST_MM: f64 = 10.0;
 /// ... and within this distance of the pylorus's point.
 pub const DUODENUM_WITHIN_MM: f64 = 60.0;
-/// Wall of the oesophagus's region farther from the line than this many times the
-/// oesophagus's median distance from it is stomach (the fundus).
-pub const OESOPHAGUS_SPREAD: f64 = 1.8;
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize, PartialOrd, Ord)]
 #[serde(rename_all = "lowercase")]
@@ -212,9 +207,9 @@ impl Anatomy {
             ),
             None => Vec::new(),
         };
-        let place = |p: DVec3| -> ([f32; 2], f64, f64) {
+        let place = |p: DVec3| -> ([f32; 2], f64) {
             let Some(pr) = &projector else {
-                return ([0.0, 0.0], 0.0, 0.0);
+                return ([0.0, 0.0], 0.0);
             };
             let s = pr.arc_of(p);
             let k = line
@@ -224,9 +219,9 @@ impl Anatomy {
             let (t, n) = (tangents[k], normals[k]);
             let b = t.cross(n);
             let d = p - line.point_at(s);
-            ([d.dot(b).atan2(d.dot(n)) as f32, s as f32], s, d.length())
+            ([d.dot(b).atan2(d.dot(n)) as f32, s as f32], s)
         };
-        let vertex_place: Vec<([f32; 2], f64, f64)> = {
+        let vertex_place: Vec<([f32; 2], f64)> = {
             use rayon::prelude::*;
             (0..scene.vertices.len() as u32)
                 .into_par_iter()
@@ -245,32 +240,18 @@ impl Anatomy {
                 .and_then(|r| Region::from_code(*r))
                 .unwrap_or(Region::Stomach)
         };
-        let mean = |tri: &[u32; 3], k: fn(&([f32; 2], f64, f64)) -> f64| {
+        let mean = |tri: &[u32; 3], k: fn(&([f32; 2], f64)) -> f64| {
             tri.iter()
                 .map(|i| k(&vertex_place[*i as usize]))
                 .sum::<f64>()
                 / 3.0
         };
-        // the oesophagus's own distance from the line, away from the junction
-        let mut spread: Vec<f64> = scene
-            .triangles
-            .iter()
-            .enumerate()
-            .filter(|(t, tri)| {
-                region_of(*t) == Region::Oesophagus && mean(tri, |v| v.1) < junction_mm - 30.0
-            })
-            .map(|(_, tri)| mean(tri, |v| v.2))
-            .collect();
-        spread.sort_by(f64::total_cmp);
-        let oesophagus_within = spread
-            .get(spread.len() / 2)
-            .map_or(f64::INFINITY, |m| m * OESOPHAGUS_SPREAD);
         for (t, tri) in scene.triangles.iter().enumerate() {
             let [a, b, c] = tri.map(pos);
             let centroid = (a + b + c) / 3.0;
             let s = mean(tri, |v| v.1);
             let region = region_of(t);
-            let p = if region == Region::Oesophagus && mean(tri, |v| v.2) <= oesophagus_within {
+            let p = if region == Region::Oesophagus {
                 Part::Oesophagus
             } else if centroid.distance(junction) <= CARDIA_MM {
                 Part::Cardia

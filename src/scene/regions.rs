@@ -39,7 +39,14 @@ impl Region {
 
 /// The region of each triangle: a lesion's where its centroid lies in one's footprint; else
 /// the oesophagus above the junction (`junction_mm` along the line) and the stomach below it;
-/// with no junction known, the scene's own tissue everywhere.
+/// with no junction known, the scene's own tissue everywhere. Wall whose nearest line point
+/// is above the junction but which lies far from the line (more than [`OESOPHAGUS_SPREAD`]
+/// times the oesophagus's own median distance from it, measured away from the junction) is
+/// stomach: a fundus that bulges up beside the oesophagus is nearest to its part of the line.
+/// Wall of the oesophagus's part of the line farther from it than this many times the
+/// oesophagus's median distance is stomach.
+pub const OESOPHAGUS_SPREAD: f64 = 1.8;
+
 pub fn triangle_regions(
     positions: &[[f32; 3]],
     triangles: &[[u32; 3]],
@@ -71,6 +78,29 @@ pub fn triangle_regions(
         }
         _ => None,
     };
+    // each centroid's distance from its nearest line point, and the oesophagus's own (its
+    // median 30 mm and more above the junction)
+    let within = match (junction_mm, &arcs) {
+        (Some(j), Some(a)) => {
+            let d: Vec<f64> = centroids
+                .par_iter()
+                .zip(a.par_iter())
+                .map(|(c, s)| c.distance(line.point_at(*s)))
+                .collect();
+            let mut own: Vec<f64> = d
+                .iter()
+                .zip(a)
+                .filter(|(_, s)| **s < j - 30.0)
+                .map(|(d, _)| *d)
+                .collect();
+            own.sort_by(f64::total_cmp);
+            let limit = own
+                .get(own.len() / 2)
+                .map_or(f64::INFINITY, |m| m * OESOPHAGUS_SPREAD);
+            Some((d, limit))
+        }
+        _ => None,
+    };
     centroids
         .par_iter()
         .enumerate()
@@ -80,7 +110,8 @@ pub fn triangle_regions(
             }
             match (junction_mm, &arcs) {
                 (Some(j), Some(a)) => {
-                    if a[t] < j {
+                    let near_line = within.as_ref().is_none_or(|(d, limit)| d[t] <= *limit);
+                    if a[t] < j && near_line {
                         Region::Oesophagus as u8
                     } else {
                         Region::Stomach as u8
@@ -131,5 +162,29 @@ mod tests {
         assert_eq!(r, vec![1, 1, 1]);
         assert_eq!(Region::from_code(2), Some(Region::Lesion));
         assert_eq!(Region::from_code(3), None);
+    }
+
+    #[test]
+    fn a_fundus_bulging_beside_the_oesophagus_is_stomach() {
+        // an oesophagus 10 mm round the line from 0 to 100 mm, the junction at 100 mm, and
+        // wall 40 mm beside it at 80 mm (nearest to the oesophagus's part of the line)
+        let mut p: Vec<[f32; 3]> = Vec::new();
+        let mut t: Vec<[u32; 3]> = Vec::new();
+        for k in 0..20 {
+            let z = 5.0 * k as f32;
+            let n = p.len() as u32;
+            p.extend([[10.0, 0.0, z], [0.0, 10.0, z], [0.0, 10.0, z + 1.0]]);
+            t.push([n, n + 1, n + 2]);
+        }
+        let n = p.len() as u32;
+        p.extend([[40.0, 0.0, 80.0], [40.0, 1.0, 80.0], [40.0, 0.0, 81.0]]);
+        t.push([n, n + 1, n + 2]);
+        let line = centerline::resample(&[DVec3::ZERO, DVec3::new(0.0, 0.0, 200.0)], 1.0);
+        let r = triangle_regions(&p, &t, &line, Some(100.0), Tissue::Stomach, &[]);
+        assert!(
+            r[..20].iter().all(|v| *v == Region::Oesophagus as u8),
+            "{r:?}"
+        );
+        assert_eq!(r[20], Region::Stomach as u8);
     }
 }
