@@ -1,7 +1,10 @@
 # endobridge reports on a Kubernetes cluster: an Indexed Job, one pod per recording, each pod
 # one stateless `endobridge report` (the same as one systemd instance of
 # endobridge-report@.service). The recordings and the reports live on a shared volume; the
-# list of recordings is a file on it, one path a line, and pod k reports line k+1:
+# list of recordings is a file on it, one path a line, and pod k reports line k+1. The daemon
+# configuration (a ConfigMap) names the scene the sessions were recorded on, and its cache on
+# the volume (made once by `endobridge bake`, so that no pod bakes):
+#   kubectl create configmap endobridge-config --from-file=endobridge.toml
 #   ls /sessions/*.mcap > /sessions/list.txt        # on the volume
 #   kubectl apply -f deploy/report-job.yaml         # with completions = lines in the list
 #   kubectl wait --for=condition=complete job/endobridge-reports --timeout=1h
@@ -40,7 +43,7 @@ spec:
             - >-
               f="$(sed -n "$((JOB_COMPLETION_INDEX + 1))p" /sessions/list.txt)" &&
               test -n "$f" &&
-              exec /usr/bin/endobridge report --out /sessions/reports "$f"
+              exec /usr/bin/endobridge report --config /etc/endobridge/endobridge.toml --out /sessions/reports "$f"
           env:
             - name: WGPU_BACKEND
               value: vulkan
@@ -62,7 +65,13 @@ spec:
               mountPath: /sessions
             - name: tmp
               mountPath: /tmp
+            - name: config
+              mountPath: /etc/endobridge
+              readOnly: true
       volumes:
+        - name: config
+          configMap:
+            name: endobridge-config
         - name: sessions
           persistentVolumeClaim:
             claimName: endobridge-sessions

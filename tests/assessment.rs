@@ -657,6 +657,28 @@ fn endobridge_report_over_a_directory_writes_each_report_and_one_table_and_names
     let e = String::from_utf8_lossy(&bad.stderr);
     assert!(e.contains("is a file, not a directory"), "{e}");
     assert_eq!(std::fs::read(&file).unwrap(), b"x");
+    // the table on stdout is the table alone (what is said goes to stderr)
+    let csv = report(&["--csv", "-"]);
+    let text = String::from_utf8_lossy(&csv.stdout);
+    assert!(text.starts_with("file,complete,"), "{text}");
+    assert_eq!(text.lines().count(), 4, "{text}");
+    // two recordings with one report's name: refused before anything is done
+    let twin = d.join("twin");
+    std::fs::create_dir_all(&twin).unwrap();
+    std::fs::copy(sessions.join("a.mcap"), twin.join("a.mcap")).unwrap();
+    let both = Command::new(env!("CARGO_BIN_EXE_endobridge"))
+        .arg("report")
+        .arg(sessions.join("a.mcap"))
+        .arg(twin.join("a.mcap"))
+        .args(["--out", d.join("both").to_str().unwrap()])
+        .output()
+        .unwrap();
+    let e = String::from_utf8_lossy(&both.stderr);
+    assert!(
+        !both.status.success() && e.contains("would both be reported as"),
+        "{e}"
+    );
+    assert!(!d.join("both").exists());
     // a raw stream with nothing of the rig in it is no recording: an error naming it
     for (name, bytes) in [("empty.bin", Vec::new()), ("noise.bin", vec![0x5au8; 5000])] {
         let p = d.join(name);
@@ -696,8 +718,8 @@ fn the_kubernetes_job_reports_the_recording_of_its_index() {
             .join(" ")
     };
     assert!(script.contains("JOB_COMPLETION_INDEX"), "{script}");
-    // run it as pod 1 would, with the volume in a temporary folder and the binary built here
-    // (and a configuration, so that the test does not bake the 100k-triangle phantom)
+    // run it as pod 1 would, with the volume and the configuration in a temporary folder and
+    // the binary built here
     let dir = tempfile::tempdir().unwrap();
     let vol = dir.path().join("sessions");
     std::fs::create_dir_all(&vol).unwrap();
@@ -721,14 +743,20 @@ fn the_kubernetes_job_reports_the_recording_of_its_index() {
         "[scene]\nsource = \"phantom\"\ntriangles = 5000\n",
     )
     .unwrap();
-    let script = script.replace("/sessions", vol.to_str().unwrap()).replace(
-        "/usr/bin/endobridge report",
-        &format!(
-            "{} report --fps 2 --config {}",
-            env!("CARGO_BIN_EXE_endobridge"),
-            dir.path().join("d.toml").display()
-        ),
+    assert!(
+        script.contains("--config /etc/endobridge/endobridge.toml"),
+        "{script}"
     );
+    let script = script
+        .replace("/sessions", vol.to_str().unwrap())
+        .replace(
+            "/etc/endobridge/endobridge.toml",
+            dir.path().join("d.toml").to_str().unwrap(),
+        )
+        .replace(
+            "/usr/bin/endobridge report",
+            &format!("{} report --fps 2", env!("CARGO_BIN_EXE_endobridge")),
+        );
     let r = Command::new("sh")
         .args(["-c", &script])
         .env("JOB_COMPLETION_INDEX", "1")

@@ -258,6 +258,9 @@ pub struct Assessor<'a> {
     /// Per triangle: bit 0 seen, bit 1 seen while retroflexed.
     seen: Vec<u8>,
     t0: Option<u64>,
+    /// The session's own clock, µs: the device's time since the first sample, carried on
+    /// where the device's clock jumps back (a rig that restarted counts from 0 again).
+    clock_us: u64,
     last: Option<(u64, DVec3)>,
     tip_arc_mm: f64,
     retroflexed: bool,
@@ -277,6 +280,8 @@ pub struct Assessor<'a> {
     row: Row,
     next_row_us: u64,
     gaps: Vec<(f64, f64)>,
+    /// Where the device's clock went back (session time, by how much).
+    clock_back: Vec<(f64, f64)>,
     fps: f64,
     size: (u32, u32),
 }
@@ -290,14 +295,19 @@ impl<'a> Assessor<'a> {
         params: Params,
         fps: f64,
     ) -> Self {
-        let mut in_scene = vec!["stomach".to_string()];
-        if anatomy.marks.junction_known {
-            in_scene.insert(0, "zline".into());
+        // without a centre line there are no landmarks to reach
+        let has_line = line.points.len() >= 2;
+        let mut in_scene = Vec::new();
+        if has_line && anatomy.marks.junction_known {
+            in_scene.push("zline".to_string());
         }
-        // without a known pylorus the line's end stands for it (a stomach mesh's centre line
-        // runs from one opening to the other)
-        in_scene.push("pylorus".into());
-        if anatomy.marks.has_duodenum {
+        if has_line {
+            in_scene.push("stomach".into());
+            // without a known pylorus the line's end stands for it (a stomach mesh's centre
+            // line runs from one opening to the other)
+            in_scene.push("pylorus".into());
+        }
+        if has_line && anatomy.marks.has_duodenum {
             in_scene.push("duodenum".into());
         }
         Self {
@@ -306,6 +316,7 @@ impl<'a> Assessor<'a> {
             params,
             seen: vec![0; anatomy.part.len()],
             t0: None,
+            clock_us: 0,
             last: None,
             tip_arc_mm: 0.0,
             retroflexed: false,
@@ -328,9 +339,15 @@ impl<'a> Assessor<'a> {
             row: Row::default(),
             next_row_us: 0,
             gaps: Vec::new(),
+            clock_back: Vec::new(),
             fps,
             size: (0, 0),
         }
+    }
+
+    /// The session's clock, µs since its first sample (what views are scheduled on).
+    pub fn clock_us(&self) -> u64 {
+        self.clock_us
     }
 
     /// Is the scope retroflexed now (the last sample's pose)?
@@ -341,8 +358,9 @@ impl<'a> Assessor<'a> {
     /// One sample of the haptic path (every one the link answered).
     pub fn sample(&mut self, p: &FramePose) {
         let t = p.device_us;
-        let t0 = *self.t0.get_or_insert(t);
+        self.t0.get_or_insert(t);
         let tip = p.pose.tip_mm();
+        // without a centre line there is no anatomy to reach: only the insertion
         let s = match &self.line {
             Some(l) => l.arc_of(tip),
             None => p.pose.insertion_mm,
@@ -350,16 +368,23 @@ impl<'a> Assessor<'a> {
         self.tip_arc_mm = s;
         self.samples += 1;
         let m = self.anatomy.marks;
-        let since = (t.saturating_sub(t0)) as f64 * 1e-6;
-        let dt = match self.last {
-            Some((tl, _)) if t > tl && t - tl > GAP_US => {
-                self.gaps
-                    .push(((tl - t0) as f64 * 1e-6, (t - tl) as f64 * 1e-6));
-                0
+        let at = self.clock_us as f64 * 1e-6;
+        // the step since the last sample: a gap is time that passed unseen; a clock that went
+        // back is a rig that restarted, and the session's clock goes on from where it was
+        let (step, dt) = match self.last {
+            Some((tl, _)) if t >= tl && t - tl > GAP_US => {
+                self.gaps.push((at, (t - tl) as f64 * 1e-6));
+                (t - tl, 0)
             }
-            Some((tl, _)) => t.saturating_sub(tl),
-            None => 0,
+            Some((tl, _)) if t >= tl => (t - tl, t - tl),
+            Some((tl, _)) => {
+                self.clock_back.push((at, (tl - t) as f64 * 1e-6));
+                (0, 0)
+            }
+            None => (0, 0),
         };
+        self.clock_us += step;
+        let since = self.clock_us as f64 * 1e-6;
         if let Some((_, prev)) = self.last
             && dt > 0
         {
@@ -379,26 +404,24 @@ impl<'a> Assessor<'a> {
                 *slot = Some(since);
             }
         };
+        let line = self.line.is_some();
         first(
             &mut self.landmarks.zline_s,
-            m.junction_known && s >= m.junction_mm,
+            line && m.junction_known && s >= m.junction_mm,
         );
-        first(
-            &mut self.landmarks.stomach_s,
-            s >= m.junction_mm + IN_STOMACH_MM,
-        );
+        let in_stomach = line && s >= m.junction_mm + IN_STOMACH_MM;
+        first(&mut self.landmarks.stomach_s, in_stomach);
         first(
             &mut self.landmarks.pylorus_s,
-            tip.distance(m.pylorus) <= PYLORUS_REACH_MM || s >= m.pylorus_mm,
+            line && (tip.distance(m.pylorus) <= PYLORUS_REACH_MM || s >= m.pylorus_mm),
         );
         first(
             &mut self.landmarks.duodenum_s,
-            m.has_duodenum && m.past_pylorus(tip),
+            line && m.has_duodenum && m.past_pylorus(tip),
         );
         let bend = p.pose.bend_rad.to_degrees();
         self.retro.max_bend_deg = self.retro.max_bend_deg.max(bend);
-        self.retroflexed =
-            s >= m.junction_mm + IN_STOMACH_MM && bend >= self.params.retroflexion_deg;
+        self.retroflexed = in_stomach && bend >= self.params.retroflexion_deg;
         if self.retroflexed {
             self.retro_us += dt;
             first(&mut self.retro.first_s, true);
@@ -406,8 +429,8 @@ impl<'a> Assessor<'a> {
         // the timeline
         self.row.contact |= p.contact.in_contact;
         self.row.force_n = self.row.force_n.max(p.force_n);
-        if t >= self.next_row_us {
-            self.next_row_us = t + ROW_US;
+        if self.clock_us >= self.next_row_us {
+            self.next_row_us = self.clock_us + ROW_US;
             let i = &p.input;
             self.rows.push(Row {
                 t_s: since,
@@ -439,7 +462,8 @@ impl<'a> Assessor<'a> {
             near += (v & NEAR != 0) as u64;
             outside += (v & OUTSIDE != 0) as u64;
             if v & LEGIBLE != 0
-                && let Some(s) = self.seen.get_mut(((v & ID_MASK) - 1) as usize)
+                && let Some(k) = (v & ID_MASK).checked_sub(1)
+                && let Some(s) = self.seen.get_mut(k as usize)
             {
                 *s |= flag;
             }
@@ -457,10 +481,7 @@ impl<'a> Assessor<'a> {
     pub fn live_line(&self) -> String {
         let at = |v: Option<f64>| v.map_or("-".to_string(), |t| format!("{t:.1} s"));
         let l = &self.landmarks;
-        let total = match (self.t0, self.last) {
-            (Some(t0), Some((t, _))) => (t - t0) as f64 * 1e-6,
-            _ => 0.0,
-        };
+        let total = self.clock_us as f64 * 1e-6;
         format!(
             "metrics: assessment (live; coverage in the report at the end) {total:.1} s of session; reached Z-line {}, stomach {}, pylorus {}, duodenum {}; retroflexion {} ({:.1} s, max bend {:.0} deg); contact {:.1} s; tip path {:.0} mm; force max {:.2} N, {:.1} s above {:.1} N",
             at(l.zline_s),
@@ -531,10 +552,12 @@ impl<'a> Assessor<'a> {
         if self.samples == 0 {
             missing.push("no sample decoded: nothing to assess".into());
         }
-        let total_s = match (self.t0, self.last) {
-            (Some(t0), Some((t, _))) => (t - t0) as f64 * 1e-6,
-            _ => 0.0,
-        };
+        let total_s = self.clock_us as f64 * 1e-6;
+        for (at, back) in &self.clock_back {
+            missing.push(format!(
+                "the rig's clock went back {back:.3} s at {at:.2} s (it restarted): the session's time goes on from there"
+            ));
+        }
         let contact_s = self.contact_us as f64 * 1e-6;
         let cardia_total = a.total_mm2[Part::Cardia as usize];
         let cardia_seen = if cardia_total > 0.0 {
@@ -644,6 +667,76 @@ mod tests {
         );
         // while what is baked does change it
         assert_ne!(at("[lapped]\nblend_rings = 2\n"), base);
+    }
+
+    /// The poses of a scope held at `insertion_mm`, at these device times (µs).
+    fn held(b: &crate::scene::BakedScene, insertion_mm: f64, times: &[u64]) -> Vec<FramePose> {
+        let mut scope = crate::scope::Endoscope::new(
+            Default::default(),
+            &b.meta.centerline,
+            b.meta.junction_mm,
+        );
+        let input = crate::rig::calibration::ScopeInput {
+            insertion_mm,
+            ..Default::default()
+        };
+        let pose = scope.pose(&input);
+        times
+            .iter()
+            .map(|&t| FramePose {
+                pose,
+                contact: Default::default(),
+                force_n: 0.0,
+                seq: 0,
+                device_us: t,
+                input,
+                region: None,
+                case: Default::default(),
+                shape: crate::case::Shape::REST,
+            })
+            .collect()
+    }
+
+    #[test]
+    fn the_sessions_clock_goes_on_where_the_rigs_goes_back_and_a_gap_is_said() {
+        let b = small_phantom();
+        let an = Anatomy::of(b);
+        let mut a = Assessor::new(&an, &b.meta.centerline, Params::default(), 10.0);
+        // 1 s at 1 kHz; the rig restarts (its clock from 0 again) for 0.5 s; 0.3 s unseen;
+        // 0.2 s more
+        let mut t: Vec<u64> = (0..=1000).map(|k| 5_000_000 + k * 1000).collect();
+        t.extend((0..=500).map(|k| k * 1000));
+        t.extend((0..=200).map(|k| 800_000 + k * 1000));
+        for p in held(b, 300.0, &t) {
+            a.sample(&p);
+        }
+        assert_eq!(a.clock_us(), 1_000_000 + 500_000 + 300_000 + 200_000);
+        let r = a.finish("t", Vec::new());
+        assert!((r.time.total_s - 2.0).abs() < 1e-9, "{}", r.time.total_s);
+        assert!(
+            r.missing
+                .iter()
+                .any(|m| m.contains("clock went back 6.000 s at 1.00 s")),
+            "{:?}",
+            r.missing
+        );
+        assert!(
+            r.missing
+                .iter()
+                .any(|m| m.contains("no samples for 0.30 s from 1.50 s")),
+            "{:?}",
+            r.missing
+        );
+        // the timeline's rows go on through both, 10 a second
+        assert!(
+            (19..=21).contains(&r.timeline.len()),
+            "{}",
+            r.timeline.len()
+        );
+        assert!(r.timeline.windows(2).all(|w| w[1].t_s > w[0].t_s));
+        // held in the stomach, straight: the Z-line and the stomach at once, no retroflexion
+        assert_eq!(r.landmarks.zline_s, Some(0.0));
+        assert!(!r.retroflexion.done && r.time.path_mm == 0.0);
     }
 
     /// A 10k-triangle phantom, baked once for these tests.

@@ -248,15 +248,19 @@ pub fn number_lines(a: &Assessment) -> Vec<(String, String)> {
     ));
     out.push((
         "cardia in retroflexion".into(),
-        format!(
-            "{:.0} % seen: {}",
-            r.cardia_seen * 100.0,
-            if r.cardia_inspected {
-                "inspected"
-            } else {
-                "not inspected"
-            }
-        ),
+        if a.coverage.is_empty() {
+            "not measured".into()
+        } else {
+            format!(
+                "{:.0} % seen: {}",
+                r.cardia_seen * 100.0,
+                if r.cardia_inspected {
+                    "inspected"
+                } else {
+                    "not inspected"
+                }
+            )
+        },
     ));
     let t = &a.time;
     out.push(("to the pylorus".into(), secs(t.to_pylorus_s)));
@@ -461,7 +465,7 @@ fn timeline(img: &mut RgbaImage, a: &Assessment, x: u32, y: u32, w: u32, h: u32)
     let f_max = rows
         .iter()
         .map(|r| r.force_n)
-        .fold(a.forces.comfort_n * 1.25, f64::max);
+        .fold((a.forces.comfort_n * 1.25).max(0.1), f64::max);
     plot(img, 2, 0.0, f_max, &|r| r.force_n, [255, 255, 255, 255]);
     let cy = (fy as f32 + 1.0 + (lane_h - 8) as f32 * (1.0 - (a.forces.comfort_n / f_max) as f32))
         as u32;

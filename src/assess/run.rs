@@ -72,9 +72,12 @@ impl Assessing {
         let anatomy = Anatomy::of(&baked);
         let params = thresholds(&cfg).unwrap_or(baked.meta.assessment);
         let (ids, no_coverage) = if options.fps > 0.0 {
+            // red-out as the daemon's renderer decides it: the wall nearer than the scope's
+            // radius
             let limits = IdLimits {
                 legible_mm: params.legible_mm,
                 legible_deg: params.legible_deg,
+                collision_mm: cfg.file.scope.radius_mm,
                 ..Default::default()
             };
             match IdBuffer::new(&baked, options.width, options.height, limits) {
@@ -129,6 +132,10 @@ impl Assessing {
             }
             Source::Raw(s) => (&no_meta, s.len()),
         };
+        if let Some(pb) = progress {
+            pb.set_length(pieces as u64);
+            pb.set_position(0);
+        }
         if pieces == 0 {
             // what the reader found is the reason
             let why = missing.join("; ");
@@ -196,12 +203,14 @@ impl Assessing {
             let answer = haptic.answer(&ctx);
             if let (true, Some(p)) = (sample, haptic.last) {
                 a.sample(&p);
-                let due = next_us.is_none_or(|n| p.device_us >= n);
+                // on the session's clock (which goes on where the rig's restarts)
+                let now = a.clock_us();
+                let due = next_us.is_none_or(|n| now >= n);
                 if due && let Some(b) = ids.as_mut() {
                     // the next view a period on from this one's slot (not from this sample:
                     // the views keep their rate on a clock whose samples jitter)
-                    let slot = next_us.unwrap_or(p.device_us);
-                    next_us = Some(slot.max(p.device_us.saturating_sub(every_us)) + every_us);
+                    let slot = next_us.unwrap_or(now);
+                    next_us = Some(slot.max(now.saturating_sub(every_us)) + every_us);
                     match b.view(&p.pose.world_from_tip) {
                         Ok(v) => {
                             let (w, h) = b.size();

@@ -57,6 +57,10 @@ fn fresh(
         return None;
     }
     let a: Assessment = serde_json::from_slice(&std::fs::read(json).ok()?).ok()?;
+    // the report of this recording, not of another of the same name
+    if Path::new(&a.file).file_name() != rec.file_name() {
+        return None;
+    }
     let s = a.sampling;
     let coverage = s.width > 0 || o.fps == 0.0;
     (a.scene_hash == scene
@@ -96,10 +100,17 @@ fn summary(a: &Assessment) -> String {
     )
 }
 
-/// A line on stdout, between the bar's redraws (printed when the bar is hidden too).
+/// A line on stdout (on stderr when the table goes to stdout), between the bar's redraws
+/// (printed when the bar is hidden too).
 fn say(bar: &indicatif::ProgressBar, line: String) {
-    bar.suspend(|| println!("{line}"));
+    if TABLE_ON_STDOUT.load(std::sync::atomic::Ordering::Relaxed) {
+        bar.suspend(|| eprintln!("{line}"));
+    } else {
+        bar.suspend(|| println!("{line}"));
+    }
 }
+
+static TABLE_ON_STDOUT: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
 
 pub(crate) fn report(args: ReportArgs) -> Result<()> {
     use endobridge::service::config::DaemonConfig;
@@ -125,6 +136,28 @@ pub(crate) fn report(args: ReportArgs) -> Result<()> {
     }
     if all.is_empty() {
         bail!("no recordings to assess");
+    }
+    TABLE_ON_STDOUT.store(
+        args.csv.as_ref().is_some_and(|c| c.as_os_str() == "-"),
+        std::sync::atomic::Ordering::Relaxed,
+    );
+    // two recordings whose reports would have one name
+    let mut names = std::collections::BTreeMap::new();
+    for rec in &all {
+        let dir = args
+            .out
+            .clone()
+            .or_else(|| rec.parent().map(Path::to_path_buf))
+            .unwrap_or_else(|| PathBuf::from("."));
+        let [json, ..] = page::report_paths(rec, &dir);
+        if let Some(other) = names.insert(json.clone(), rec.clone()) {
+            bail!(
+                "{} and {} would both be reported as {}: rename one, or report them to different --out folders",
+                other.display(),
+                rec.display(),
+                json.display()
+            );
+        }
     }
     let cfg = match &args.config {
         Some(p) => DaemonConfig::load(p)?,

@@ -142,6 +142,18 @@ impl IdBuffer {
                 data.extend_from_slice(bytemuck::cast_slice(&n.as_vec3().to_array()));
             }
         }
+        if data.len() as u64 > device.limits().max_buffer_size {
+            return Err(RenderError::Target {
+                width,
+                height,
+                msg: format!(
+                    "{} triangles need a {} MB vertex buffer, more than this GPU's largest ({} MB)",
+                    scene.triangles.len(),
+                    data.len() >> 20,
+                    device.limits().max_buffer_size >> 20
+                ),
+            });
+        }
         let vertices = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
             label: Some("id corners"),
             contents: &data,

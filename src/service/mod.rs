@@ -90,15 +90,15 @@ pub fn init_logs(level: tracing::Level) -> Option<tracing_appender::non_blocking
 }
 
 /// The scene a configuration names (not yet baked).
+pub fn scene_of(cfg: &DaemonConfig) -> Result<Scene, ServiceError> {
+    let s = &cfg.file.scene;
+    Ok(Scene::from_source(&s.source, s.triangles, &cfg.base_dir)?)
+}
+
 /// The hash of the configuration's scene source (what its cache and its recordings carry),
 /// without baking or loading it.
 pub fn scene_hash(cfg: &DaemonConfig) -> Result<u64, ServiceError> {
     Ok(scene::source_hash(&scene_of(cfg)?)?)
-}
-
-pub fn scene_of(cfg: &DaemonConfig) -> Result<Scene, ServiceError> {
-    let s = &cfg.file.scene;
-    Ok(Scene::from_source(&s.source, s.triangles, &cfg.base_dir)?)
 }
 
 /// Load the cache when it matches the scene; bake (and write the cache) when it does not.
@@ -679,7 +679,8 @@ pub fn run(cfg: &DaemonConfig, opts: &RunOptions) -> Result<RunReport, ServiceEr
         (
             crate::assess::Anatomy::of(&baked),
             baked.meta.centerline.clone(),
-            baked.meta.assessment,
+            // the scene file's thresholds, as the report at the end takes them
+            crate::assess::run::thresholds(cfg).unwrap_or(baked.meta.assessment),
         )
     });
     // the scene is kept for the session's report (issue 14), else freed now
@@ -744,9 +745,28 @@ pub fn run(cfg: &DaemonConfig, opts: &RunOptions) -> Result<RunReport, ServiceEr
     // the rig is at zero force and closed: the session's report, from its recording
     let report = match (&recorded, for_report) {
         (Some((path, _)), Some((baked, how))) => {
-            let uptime = started.elapsed().as_secs_f64();
-            notifier.extend("writing the session's report", 30.0 + 0.2 * uptime);
-            match session_report(cfg, baked, how, path) {
+            // the stop's timeout pushed out while the report is written: every 10 s by 30 s,
+            // for at most as long as the session ran (a report takes about a thirteenth)
+            let writing = Arc::new(AtomicBool::new(true));
+            let keep = {
+                let (n, w) = (notifier.clone(), writing.clone());
+                let until = Instant::now() + started.elapsed().max(Duration::from_secs(60));
+                std::thread::spawn(move || {
+                    while w.load(Relaxed) && Instant::now() < until {
+                        n.extend("writing the session's report", 30.0);
+                        for _ in 0..100 {
+                            if !w.load(Relaxed) {
+                                break;
+                            }
+                            std::thread::sleep(Duration::from_millis(100));
+                        }
+                    }
+                })
+            };
+            let done = session_report(cfg, baked, how, path);
+            writing.store(false, Relaxed);
+            let _ = keep.join();
+            match done {
                 Ok(p) => {
                     tracing::info!("the session's report: {}", p.display());
                     Some(p)
@@ -802,9 +822,14 @@ fn start_live(
             }
             let mut last_line = Instant::now();
             while !stop.load(Relaxed) {
-                if poses.has_changed().unwrap_or(false)
-                    && let Some((p, _)) = *poses.borrow_and_update()
-                {
+                // the pose copied out first: the watch's lock is held for the copy alone, never
+                // while the sample is assessed (the rig thread's send waits on it)
+                let pose = if poses.has_changed().unwrap_or(false) {
+                    *poses.borrow_and_update()
+                } else {
+                    None
+                };
+                if let Some((p, _)) = pose {
                     a.sample(&p);
                 }
                 if last_line.elapsed() >= Duration::from_millis(200) {
