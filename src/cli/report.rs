@@ -100,6 +100,14 @@ fn summary(a: &Assessment) -> String {
     )
 }
 
+/// Where a recording's report goes: `--out`, else beside it.
+fn out_dir(args: &ReportArgs, rec: &Path) -> PathBuf {
+    args.out
+        .clone()
+        .or_else(|| rec.parent().map(Path::to_path_buf))
+        .unwrap_or_else(|| PathBuf::from("."))
+}
+
 /// A line on stdout (on stderr when the table goes to stdout), between the bar's redraws
 /// (printed when the bar is hidden too).
 fn say(bar: &indicatif::ProgressBar, line: String) {
@@ -144,11 +152,7 @@ pub(crate) fn report(args: ReportArgs) -> Result<()> {
     // two recordings whose reports would have one name
     let mut names = std::collections::BTreeMap::new();
     for rec in &all {
-        let dir = args
-            .out
-            .clone()
-            .or_else(|| rec.parent().map(Path::to_path_buf))
-            .unwrap_or_else(|| PathBuf::from("."));
+        let dir = out_dir(&args, rec);
         let [json, ..] = page::report_paths(rec, &dir);
         if let Some(other) = names.insert(json.clone(), rec.clone()) {
             bail!(
@@ -183,11 +187,7 @@ pub(crate) fn report(args: ReportArgs) -> Result<()> {
     let mut rows: Vec<Vec<String>> = Vec::new();
     let mut failed = 0usize;
     for rec in &all {
-        let dir = args
-            .out
-            .clone()
-            .or_else(|| rec.parent().map(Path::to_path_buf))
-            .unwrap_or_else(|| PathBuf::from("."));
+        let dir = out_dir(&args, rec);
         let [json, ..] = page::report_paths(rec, &dir);
         bar.set_message(
             rec.file_name()
