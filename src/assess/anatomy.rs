@@ -20,7 +20,7 @@
 //! beside the junction in the stomach though its nearest line point is the oesophagus's).
 
 use crate::scene::BakedScene;
-use crate::scene::centerline::Centerline;
+use crate::scene::centerline::LineProjector;
 use crate::scene::regions::Region;
 use glam::DVec3;
 use serde::{Deserialize, Serialize};
@@ -115,49 +115,6 @@ pub struct Anatomy {
     pub total_mm2: [f64; 6],
 }
 
-/// The nearest point of a centre line, reused for many queries (parry's BVH over its
-/// segments, built once).
-pub struct LineProjector {
-    line: parry3d::shape::Polyline,
-    arc: Vec<f64>,
-    points: Vec<DVec3>,
-    origin: DVec3,
-    length: f64,
-}
-
-impl LineProjector {
-    pub fn new(c: &Centerline) -> Option<Self> {
-        if c.points.len() < 2 {
-            return None;
-        }
-        let origin = c.points[0];
-        let verts = c.points.iter().map(|p| (*p - origin).as_vec3()).collect();
-        Some(Self {
-            line: parry3d::shape::Polyline::new(verts, None),
-            arc: c.arc_mm.clone(),
-            points: c.points.clone(),
-            origin,
-            length: c.length_mm(),
-        })
-    }
-    /// Arc length of the line's point nearest to `p`.
-    pub fn arc_of(&self, p: DVec3) -> f64 {
-        use parry3d::query::PointQueryWithLocation;
-        use parry3d::shape::SegmentPointLocation;
-        let (proj, (seg, loc)) = self
-            .line
-            .project_local_point_and_get_location((p - self.origin).as_vec3(), false);
-        let seg = (seg as usize).min(self.points.len() - 2);
-        let s = match loc {
-            SegmentPointLocation::OnVertex(k) => self.arc[seg + k as usize],
-            SegmentPointLocation::OnEdge(_) => {
-                self.arc[seg] + (proj.point.as_dvec3() + self.origin - self.points[seg]).length()
-            }
-        };
-        s.clamp(0.0, self.length)
-    }
-}
-
 impl Anatomy {
     /// The parts and the map of a baked scene (its centre line, junction and pylorus).
     pub fn of(scene: &BakedScene) -> Self {
@@ -197,7 +154,7 @@ impl Anatomy {
         };
         let pos = |i: u32| DVec3::from(scene.vertices[i as usize].position.map(f64::from));
         // every vertex's arc and angle in the line's rotation-minimising frame
-        let projector = LineProjector::new(line);
+        let projector = LineProjector::new(line, line.points.first().copied().unwrap_or_default());
         let tangents = crate::scope::frames::tangents(&line.points, DVec3::Z);
         let normals = match tangents.first() {
             Some(t) => crate::scope::frames::rmf_normals(

@@ -253,16 +253,14 @@ pub struct Assessment {
 /// The metrics of one session, kept as the poses and views come.
 pub struct Assessor<'a> {
     anatomy: &'a Anatomy,
-    line: Option<anatomy::LineProjector>,
+    line: Option<crate::scene::centerline::LineProjector>,
     params: Params,
     /// Per triangle: bit 0 seen, bit 1 seen while retroflexed.
     seen: Vec<u8>,
-    t0: Option<u64>,
     /// The session's own clock, µs: the device's time since the first sample, carried on
     /// where the device's clock jumps back (a rig that restarted counts from 0 again).
     clock_us: u64,
     last: Option<(u64, DVec3)>,
-    tip_arc_mm: f64,
     retroflexed: bool,
     contact_us: u64,
     force_us: f64,
@@ -312,13 +310,14 @@ impl<'a> Assessor<'a> {
         }
         Self {
             anatomy,
-            line: anatomy::LineProjector::new(line),
+            line: crate::scene::centerline::LineProjector::new(
+                line,
+                line.points.first().copied().unwrap_or_default(),
+            ),
             params,
             seen: vec![0; anatomy.part.len()],
-            t0: None,
             clock_us: 0,
             last: None,
-            tip_arc_mm: 0.0,
             retroflexed: false,
             contact_us: 0,
             force_us: 0.0,
@@ -350,22 +349,15 @@ impl<'a> Assessor<'a> {
         self.clock_us
     }
 
-    /// Is the scope retroflexed now (the last sample's pose)?
-    pub fn retroflexed(&self) -> bool {
-        self.retroflexed
-    }
-
     /// One sample of the haptic path (every one the link answered).
     pub fn sample(&mut self, p: &FramePose) {
         let t = p.device_us;
-        self.t0.get_or_insert(t);
         let tip = p.pose.tip_mm();
         // without a centre line there is no anatomy to reach: only the insertion
         let s = match &self.line {
             Some(l) => l.arc_of(tip),
             None => p.pose.insertion_mm,
         };
-        self.tip_arc_mm = s;
         self.samples += 1;
         let m = self.anatomy.marks;
         let at = self.clock_us as f64 * 1e-6;

@@ -186,7 +186,8 @@ fn secs(v: Option<f64>) -> String {
     v.map_or("not reached".into(), |s| format!("{s:.1} s"))
 }
 
-fn pct(a: &Assessment, k: &str) -> String {
+/// A part's seen share as the report prints it ("-" where it was not measured).
+pub fn pct(a: &Assessment, k: &str) -> String {
     a.coverage
         .get(k)
         .map_or("-".into(), |s| format!("{:.1} %", s.fraction * 100.0))

@@ -67,9 +67,21 @@ impl Assessing {
         Ok(Self::with_scene(cfg, baked, how, options))
     }
 
-    /// [`Self::new`] with the scene already loaded (the daemon's, at the session's end).
+    /// [`Self::new`] with the scene already loaded.
     pub fn with_scene(cfg: DaemonConfig, baked: BakedScene, how: String, options: Options) -> Self {
         let anatomy = Anatomy::of(&baked);
+        Self::with_parts(cfg, baked, anatomy, how, options)
+    }
+
+    /// [`Self::with_scene`] with the scene's parts already found (the daemon's, whose live
+    /// assessment found them at its start).
+    pub fn with_parts(
+        cfg: DaemonConfig,
+        baked: BakedScene,
+        anatomy: Anatomy,
+        how: String,
+        options: Options,
+    ) -> Self {
         let params = thresholds(&cfg).unwrap_or(baked.meta.assessment);
         let (ids, no_coverage) = if options.fps > 0.0 {
             // red-out as the daemon's renderer decides it: the wall nearer than the scope's

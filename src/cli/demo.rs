@@ -219,11 +219,7 @@ pub(crate) fn demo_tour(
         let a: endobridge::assess::Assessment = serde_json::from_slice(
             &std::fs::read(json).with_context(|| format!("{}: cannot read", json.display()))?,
         )?;
-        let seen = |k: &str| {
-            a.coverage
-                .get(k)
-                .map_or("-".into(), |s| format!("{:.1} %", s.fraction * 100.0))
-        };
+        let seen = |k: &str| endobridge::assess::page::pct(&a, k);
         println!(
             "  report          {} (and .html, .json): mucosa seen: oesophagus {}, stomach {}; the cardia {} in retroflexion",
             json.with_extension("png").display(),

@@ -73,11 +73,7 @@ fn fresh(
 }
 
 fn summary(a: &Assessment) -> String {
-    let seen = |k: &str| {
-        a.coverage
-            .get(k)
-            .map_or("-".into(), |s| format!("{:.1} %", s.fraction * 100.0))
-    };
+    let seen = |k: &str| page::pct(a, k);
     let py = a
         .landmarks
         .pylorus_s

@@ -218,22 +218,8 @@ impl IdBuffer {
                 resource: uniform.as_entire_binding(),
             }],
         });
-        let size = wgpu::Extent3d {
-            width,
-            height,
-            depth_or_array_layers: 1,
-        };
         let texture = |label, format, usage| {
-            device.create_texture(&wgpu::TextureDescriptor {
-                label: Some(label),
-                size,
-                mip_level_count: 1,
-                sample_count: 1,
-                dimension: wgpu::TextureDimension::D2,
-                format,
-                usage,
-                view_formats: &[],
-            })
+            super::targets::target_2d(&device, label, (width, height), format, usage)
         };
         let target = texture(
             "ids",

@@ -144,34 +144,55 @@ impl Centerline {
     /// Arc length of the point of the line nearest to each query point (parry's BVH over the
     /// line's segments). Points are taken relative to `origin` so f32 keeps its digits.
     pub fn arc_of(&self, queries: &[DVec3], origin: DVec3) -> Vec<f64> {
-        use parry3d::query::PointQueryWithLocation;
-        use parry3d::shape::{Polyline, SegmentPointLocation};
         use rayon::prelude::*;
-        if self.points.len() < 2 {
-            return vec![0.0; queries.len()];
+        match LineProjector::new(self, origin) {
+            Some(p) => queries.par_iter().map(|q| p.arc_of(*q)).collect(),
+            None => vec![0.0; queries.len()],
         }
-        let verts = self
-            .points
-            .iter()
-            .map(|p| (*p - origin).as_vec3())
-            .collect();
-        let line = Polyline::new(verts, None);
-        queries
-            .par_iter()
-            .map(|q| {
-                let (proj, (seg, loc)) =
-                    line.project_local_point_and_get_location((*q - origin).as_vec3(), false);
-                let seg = (seg as usize).min(self.points.len() - 2);
-                let s = match loc {
-                    SegmentPointLocation::OnVertex(k) => self.arc_mm[seg + k as usize],
-                    SegmentPointLocation::OnEdge(_) => {
-                        self.arc_mm[seg]
-                            + (proj.point.as_dvec3() + origin - self.points[seg]).length()
-                    }
-                };
-                s.clamp(0.0, self.length_mm())
-            })
-            .collect()
+    }
+}
+
+/// The nearest point of a centre line, reused for many queries (parry's BVH over its
+/// segments, built once).
+pub struct LineProjector {
+    line: parry3d::shape::Polyline,
+    arc: Vec<f64>,
+    points: Vec<DVec3>,
+    origin: DVec3,
+    length: f64,
+}
+
+impl LineProjector {
+    /// None for a line of fewer than two points. Points are taken relative to `origin` so
+    /// f32 keeps its digits.
+    pub fn new(c: &Centerline, origin: DVec3) -> Option<Self> {
+        if c.points.len() < 2 {
+            return None;
+        }
+        let verts = c.points.iter().map(|p| (*p - origin).as_vec3()).collect();
+        Some(Self {
+            line: parry3d::shape::Polyline::new(verts, None),
+            arc: c.arc_mm.clone(),
+            points: c.points.clone(),
+            origin,
+            length: c.length_mm(),
+        })
+    }
+    /// Arc length of the line's point nearest to `p`.
+    pub fn arc_of(&self, p: DVec3) -> f64 {
+        use parry3d::query::PointQueryWithLocation;
+        use parry3d::shape::SegmentPointLocation;
+        let (proj, (seg, loc)) = self
+            .line
+            .project_local_point_and_get_location((p - self.origin).as_vec3(), false);
+        let seg = (seg as usize).min(self.points.len() - 2);
+        let s = match loc {
+            SegmentPointLocation::OnVertex(k) => self.arc[seg + k as usize],
+            SegmentPointLocation::OnEdge(_) => {
+                self.arc[seg] + (proj.point.as_dvec3() + self.origin - self.points[seg]).length()
+            }
+        };
+        s.clamp(0.0, self.length)
     }
 }
 

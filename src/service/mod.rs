@@ -723,10 +723,13 @@ pub fn run(cfg: &DaemonConfig, opts: &RunOptions) -> Result<RunReport, ServiceEr
     frame.stop.store(true, Relaxed);
     let link_report = thread.finish();
     let _ = frame.thread.join();
-    let assessment = live.map(|l| {
-        let _ = l.thread.join();
-        l.line.lock().map(|s| s.clone()).unwrap_or_default()
-    });
+    let (assessment, parts) = match live {
+        Some(l) => {
+            let parts = l.thread.join().ok();
+            (l.line.lock().map(|s| s.clone()).ok(), parts)
+        }
+        None => (None, None),
+    };
     if link_died {
         return Err(ServiceError::Other(match link_report {
             Err(e) => format!("the rig task failed: {e}"),
@@ -763,7 +766,7 @@ pub fn run(cfg: &DaemonConfig, opts: &RunOptions) -> Result<RunReport, ServiceEr
                     }
                 })
             };
-            let done = session_report(cfg, baked, how, path);
+            let done = session_report(cfg, baked, parts, how, path);
             writing.store(false, Relaxed);
             let _ = keep.join();
             match done {
@@ -794,7 +797,8 @@ pub fn run(cfg: &DaemonConfig, opts: &RunOptions) -> Result<RunReport, ServiceEr
 
 /// The live assessment: its thread, and its line for the metrics.
 struct Live {
-    thread: std::thread::JoinHandle<()>,
+    /// Gives the scene's parts back when it ends (the session's report needs them too).
+    thread: std::thread::JoinHandle<crate::assess::Anatomy>,
     line: Arc<Mutex<String>>,
 }
 
@@ -817,35 +821,48 @@ fn start_live(
         .name("assessment".into())
         .spawn(move || {
             let mut a = crate::assess::Assessor::new(&anatomy, &line, params, 0.0);
-            if let Ok(mut t) = out.lock() {
-                *t = a.live_line();
-            }
-            let mut last_line = Instant::now();
-            while !stop.load(Relaxed) {
-                // the pose copied out first: the watch's lock is held for the copy alone, never
-                // while the sample is assessed (the rig thread's send waits on it)
-                let pose = if poses.has_changed().unwrap_or(false) {
-                    *poses.borrow_and_update()
-                } else {
-                    None
-                };
-                if let Some((p, _)) = pose {
-                    a.sample(&p);
-                }
-                if last_line.elapsed() >= Duration::from_millis(200) {
-                    last_line = Instant::now();
-                    if let Ok(mut t) = out.lock() {
-                        *t = a.live_line();
-                    }
-                }
-                std::thread::sleep(Duration::from_millis(2));
-            }
-            if let Ok(mut t) = out.lock() {
-                *t = a.live_line();
-            }
+            follow(&mut a, &mut poses, &stop, &out);
+            drop(a);
+            anatomy
         })
         .expect("a thread for the live assessment");
     Live { thread, line: text }
+}
+
+/// The live assessment's loop, until `stop`: every new pose into `a`, its line into `out`
+/// five times a second.
+fn follow(
+    a: &mut crate::assess::Assessor<'_>,
+    poses: &mut tokio::sync::watch::Receiver<Option<(FramePose, Instant)>>,
+    stop: &AtomicBool,
+    out: &Mutex<String>,
+) {
+    if let Ok(mut t) = out.lock() {
+        *t = a.live_line();
+    }
+    let mut last_line = Instant::now();
+    while !stop.load(Relaxed) {
+        // the pose copied out first: the watch's lock is held for the copy alone, never
+        // while the sample is assessed (the rig thread's send waits on it)
+        let pose = if poses.has_changed().unwrap_or(false) {
+            *poses.borrow_and_update()
+        } else {
+            None
+        };
+        if let Some((p, _)) = pose {
+            a.sample(&p);
+        }
+        if last_line.elapsed() >= Duration::from_millis(200) {
+            last_line = Instant::now();
+            if let Ok(mut t) = out.lock() {
+                *t = a.live_line();
+            }
+        }
+        std::thread::sleep(Duration::from_millis(2));
+    }
+    if let Ok(mut t) = out.lock() {
+        *t = a.live_line();
+    }
 }
 
 /// The report of a recorded session (`endobridge report`), beside its recording; returns the
@@ -853,11 +870,16 @@ fn start_live(
 fn session_report(
     cfg: &DaemonConfig,
     baked: BakedScene,
+    parts: Option<crate::assess::Anatomy>,
     how: String,
     recording: &std::path::Path,
 ) -> anyhow::Result<std::path::PathBuf> {
     use crate::assess::{page, run};
-    let mut s = run::Assessing::with_scene(cfg.clone(), baked, how, run::Options::default());
+    let o = run::Options::default();
+    let mut s = match parts {
+        Some(p) => run::Assessing::with_parts(cfg.clone(), baked, p, how, o),
+        None => run::Assessing::with_scene(cfg.clone(), baked, how, o),
+    };
     let a = s.recording(recording, None)?;
     let dir = recording
         .parent()
