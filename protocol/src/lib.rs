@@ -135,9 +135,10 @@ pub enum DecodeError {
     /// A message id this version does not know.
     #[error("unknown message id {id:#04x} (seq {seq})")]
     UnknownMessage { id: u8, seq: u16 },
-    /// A field is out of its range (e.g. an Error text longer than its array).
-    #[error("malformed payload for message id {id:#04x}")]
-    BadPayload { id: u8 },
+    /// A field is out of its range (e.g. an Error text longer than its array). The frame
+    /// itself was sound (its CRC and header held), so its `seq` counts in the sequence.
+    #[error("malformed payload for message id {id:#04x} (seq {seq})")]
+    BadPayload { id: u8, seq: u16 },
     /// Authenticated mode (SPEC.md §9): unsigned on a keyed link, forged, reflected,
     /// replayed, or signed on a link without a key.
     #[error("{0}")]

@@ -397,7 +397,7 @@ impl Message {
                 let len = r.u8();
                 let _ = r.u8();
                 if len as usize > ERROR_TEXT_MAX || 4 + len as usize > payload.len() {
-                    return Err(DecodeError::BadPayload { id });
+                    return Err(DecodeError::BadPayload { id, seq });
                 }
                 let mut text = [0u8; ERROR_TEXT_MAX];
                 text[..len as usize].copy_from_slice(&payload[4..4 + len as usize]);

@@ -27,6 +27,9 @@ pub struct LinkConfig {
     /// The authenticated mode's key (SPEC.md §9): every frame received is verified, every
     /// frame sent is signed. None: plain frames, and signed ones are refused.
     pub auth: Option<SigningKey>,
+    /// Where the handshake is kept across the host's restarts (SPEC.md §8.5; the daemon's
+    /// is `$RUNTIME_DIRECTORY/rig-link.json`); None: nothing kept, nothing resumed.
+    pub handshake_file: Option<std::path::PathBuf>,
 }
 
 /// Error replies (SPEC.md §4.7) and HelloRequests go out at most this often.
@@ -41,6 +44,7 @@ impl Default for LinkConfig {
             host_version: host_version(),
             burst_quiet_us: 1_000_000,
             auth: None,
+            handshake_file: None,
         }
     }
 }
@@ -76,6 +80,9 @@ pub struct LinkCounters {
     pub resyncs: u64,
     pub version_errors: u64,
     pub unknown_messages: u64,
+    /// Frames whose payload was out of range (an Error's text_len): counted, and answered
+    /// with Error code 3 at most once a second.
+    pub bad_payloads: u64,
     /// Frames missing by sequence number.
     pub sequence_gaps: u64,
     /// Frames whose sequence number repeated or went backwards (RigSamples among them are
@@ -92,6 +99,13 @@ pub struct LinkCounters {
     pub auth_failures: u64,
     /// Among them, signed frames on a link without a key: the rig has a key, the host none.
     pub auth_unexpected: u64,
+    /// Links resumed without a Hello from a handshake kept across a restart (SPEC.md §8.5).
+    pub resumes: u64,
+    /// Kept handshakes refused for good (another transport, a device that restarted, ...).
+    pub resume_refused: u64,
+    /// Bytes that waited in the transport when it was opened (sent while nobody listened):
+    /// thrown away, never answered as if they were now.
+    pub stale_input_bytes: u64,
 }
 
 /// At most once per `period_us`: true when the thing may happen now (and it is taken).
@@ -159,6 +173,102 @@ pub struct Supervisor {
     auth_burst: Burst,
     error_reply: Every,
     hello_request: Every,
+    /// The HelloAck this link's handshake was answered with (what the device runs by).
+    ack: Option<HelloAck>,
+    /// The newest RigSample in order: host µs, device µs, its header's protocol minor.
+    last_sample: Option<(u64, u64, u8)>,
+    /// A handshake an earlier run of the host kept (issue 20), offered for a device that
+    /// streams without a Hello; taken once, dropped when the frames say another session.
+    resume: Option<SavedLink>,
+    resume_refusal: Option<&'static str>,
+    /// CLOCK_BOOTTIME µs at this supervisor's host time 0 (the runner's clock), so that host
+    /// times compare across processes; None: no handshake is kept or resumed.
+    boot_base_us: Option<u64>,
+    /// The transport the link is on now, as the runner describes it.
+    transport: String,
+    /// When the first HelloRequest of this wait for a Hello went out.
+    first_request_us: Option<u64>,
+}
+
+/// What the host keeps of an answered handshake across its own restart (issue 20, SPEC.md
+/// §8.5), in the service's runtime directory: a device that cannot answer a HelloRequest
+/// (protocol 1.0) gets its link back without a Hello, but only when its frames prove it is
+/// the same device session on the same transport (its clock went on, in step with the
+/// host's, from the last sample kept).
+#[derive(Clone, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub struct SavedLink {
+    /// The transport (`/dev/ttyUSB0 @ 921600`, `udp 127.0.0.1:9001`): another is another rig.
+    pub transport: String,
+    pub device_id: u32,
+    pub firmware_version: u32,
+    pub capabilities: u32,
+    pub max_rate_hz: u16,
+    /// The protocol minor in the device's headers (0: a 1.0 device, deaf to HelloRequest).
+    pub minor: u8,
+    /// What the HelloAck announced: the device runs by these, so a host configured
+    /// otherwise since does not resume.
+    pub sample_rate_hz: u16,
+    pub stale_after_ms: u16,
+    /// The newest RigSample kept: its device time, and its host time of receipt as
+    /// CLOCK_BOOTTIME µs (a clock that goes on across processes, suspend included).
+    pub device_us: u64,
+    pub host_boot_us: u64,
+}
+
+/// A kept handshake is not resumed after this long away (a daemon update takes seconds).
+pub const RESUME_MAX_AWAY_US: u64 = 600_000_000;
+/// A 1.1 device answers HelloRequest with its Hello; it is resumed only when this long has
+/// passed since the first HelloRequest without one (a firmware that ignores them).
+pub const RESUME_1_1_AFTER_US: u64 = 500_000;
+
+/// How far the device's clock may have run from the host's while the host was away:
+/// 100 ms (scheduling, transport buffers) plus 1 % of the time away (crystals are 0.01 %).
+pub fn resume_tolerance_us(away_us: u64) -> u64 {
+    100_000 + away_us / 100
+}
+
+/// Why a kept handshake cannot be resumed for this frame, or None when it can. `Err` means
+/// never for this kept handshake (another session: drop it); `Ok(Some(_))` not for this frame
+/// (a sample buffered while away, a 1.1 device still to answer).
+pub fn resume_verdict(
+    saved: &SavedLink,
+    transport: &str,
+    grant: (u16, u16),
+    header: &endobridge_protocol::Header,
+    host_boot_now_us: u64,
+    asked_for_hello_us: Option<u64>,
+) -> Result<Option<&'static str>, &'static str> {
+    if saved.transport != transport {
+        return Err("it was kept for another transport");
+    }
+    if grant != (saved.sample_rate_hz, saved.stale_after_ms) {
+        return Err("the host's sample rate or stale_after_ms changed since the handshake");
+    }
+    if header.minor != saved.minor {
+        return Err("the device speaks another protocol minor than the one kept");
+    }
+    if header.time_us < saved.device_us {
+        return Err("the device's clock went back: it restarted");
+    }
+    let Some(away_us) = host_boot_now_us.checked_sub(saved.host_boot_us) else {
+        return Err("it was kept after now (another boot)");
+    };
+    if away_us > RESUME_MAX_AWAY_US {
+        return Err("it is older than 10 minutes");
+    }
+    let ran_us = header.time_us - saved.device_us;
+    let tol = resume_tolerance_us(away_us);
+    if ran_us > away_us + tol {
+        return Err("the device's clock ran on further than the host's: not the same session");
+    }
+    if ran_us + tol < away_us {
+        // behind: a sample buffered while the host was away; a fresh one may still agree
+        return Ok(Some("the device's clock is behind the host's (an old sample)"));
+    }
+    if saved.minor >= 1 && asked_for_hello_us.is_none_or(|t| t < RESUME_1_1_AFTER_US) {
+        return Ok(Some("a 1.1 device: waiting for its Hello"));
+    }
+    Ok(None)
 }
 
 impl Supervisor {
@@ -174,6 +284,132 @@ impl Supervisor {
             auth_burst: Burst::default(),
             error_reply: Every::default(),
             hello_request: Every::default(),
+            ack: None,
+            last_sample: None,
+            resume: None,
+            resume_refusal: None,
+            boot_base_us: None,
+            transport: String::new(),
+            first_request_us: None,
+        }
+    }
+
+    /// Host times compare across processes from now on: `boot_base_us` is CLOCK_BOOTTIME at
+    /// this supervisor's host time 0.
+    pub fn set_boot_base(&mut self, boot_base_us: u64) {
+        self.boot_base_us = Some(boot_base_us);
+    }
+
+    /// The transport the link is (re)opened on, as the runner describes it.
+    pub fn set_transport(&mut self, describe: &str) {
+        describe.clone_into(&mut self.transport);
+    }
+
+    /// Offer a handshake an earlier run kept: resumed for the first RigSample without a
+    /// Hello that proves the same device session (never on a keyed link: its session nonce
+    /// is gone with the process that drew it).
+    pub fn offer_resume(&mut self, saved: SavedLink) {
+        if self.config.auth.is_none() {
+            self.resume = Some(saved);
+        }
+    }
+
+    /// Whether a kept handshake still waits to be resumed.
+    pub fn resume_pending(&self) -> bool {
+        self.resume.is_some()
+    }
+
+    /// What to keep of this link's handshake for a restart (None: no handshake, a keyed
+    /// link, no sample yet, or no shared clock).
+    pub fn saved(&self) -> Option<SavedLink> {
+        let (h, a) = (self.device?, self.ack?);
+        let (host_us, device_us, minor) = self.last_sample?;
+        if self.config.auth.is_some() || self.state == LinkState::WaitingForHello {
+            return None;
+        }
+        Some(SavedLink {
+            transport: self.transport.clone(),
+            device_id: h.device_id,
+            firmware_version: h.firmware_version,
+            capabilities: h.capabilities,
+            max_rate_hz: h.max_rate_hz,
+            minor,
+            sample_rate_hz: a.sample_rate_hz,
+            stale_after_ms: a.stale_after_ms,
+            device_us,
+            host_boot_us: self.boot_base_us? + host_us,
+        })
+    }
+
+    /// The HelloAck this host answers `h` with.
+    fn ack_for(&self, h: &Hello) -> HelloAck {
+        HelloAck {
+            host_version: self.config.host_version,
+            accepted_capabilities: h.capabilities,
+            sample_rate_hz: self.config.sample_rate_hz.min(h.max_rate_hz.max(1)),
+            stale_after_ms: (self.config.stale_after_us / 1000).min(u16::MAX as u64) as u16,
+            session_nonce: 0,
+        }
+    }
+
+    /// A RigSample on a link without a handshake: resume the kept one if this frame proves
+    /// the same device session. Returns the log line when it did (or when it will not).
+    fn try_resume(&mut self, now_us: u64, f: &Frame) -> Option<String> {
+        let saved = self.resume.as_ref()?;
+        let boot_now = self.boot_base_us? + now_us;
+        let hello = Hello {
+            device_id: saved.device_id,
+            firmware_version: saved.firmware_version,
+            capabilities: saved.capabilities,
+            max_rate_hz: saved.max_rate_hz,
+            hello_nonce: 0,
+        };
+        let ack = self.ack_for(&hello);
+        let asked = self.first_request_us.map(|t| now_us.saturating_sub(t));
+        let verdict = resume_verdict(
+            saved,
+            &self.transport,
+            (ack.sample_rate_hz, ack.stale_after_ms),
+            &f.header,
+            boot_now,
+            asked,
+        );
+        match verdict {
+            Err(why) => {
+                let line = format!(
+                    "rig {:#010x}: its handshake kept across the restart is not resumed: {why}; \
+                     the rig must send its Hello (reconnect it)",
+                    saved.device_id
+                );
+                self.resume = None;
+                self.counters.resume_refused += 1;
+                Some(line)
+            }
+            Ok(Some(why)) => {
+                // said once per wait
+                (self.resume_refusal.replace(why) != Some(why))
+                    .then(|| format!("rig {:#010x}: not resumed yet: {why}", saved.device_id))
+            }
+            Ok(None) => {
+                let away_ms = boot_now.saturating_sub(saved.host_boot_us) / 1000;
+                let ran_ms = (f.header.time_us - saved.device_us) / 1000;
+                let line = format!(
+                    "rig {:#010x} firmware {}.{}.{} (protocol 1.{}) resumed without a Hello: the same \
+                     device session (its clock ran {ran_ms} ms while the host was away {away_ms} \
+                     ms); force ramps in from zero",
+                    saved.device_id,
+                    (saved.firmware_version >> 16) & 0xff,
+                    (saved.firmware_version >> 8) & 0xff,
+                    saved.firmware_version & 0xff,
+                    saved.minor,
+                );
+                self.resume = None;
+                self.device = Some(hello);
+                self.ack = Some(ack);
+                self.state = LinkState::Up;
+                self.counters.resumes += 1;
+                Some(line)
+            }
         }
     }
 
@@ -185,9 +421,31 @@ impl Supervisor {
     /// The device went away: keep the counters, start over with the handshake.
     pub fn on_disconnect(&mut self) {
         self.state = LinkState::WaitingForHello;
+        self.first_request_us = None;
+        self.last_sample = None;
         self.last_seq = None;
         self.last_valid_us = None;
         self.counters.reconnects += 1;
+    }
+
+    /// SPEC.md §3.1 for a frame that passed framing, CRC and header (steps 1–6): `prev` moves
+    /// only forward, repeated and older numbers are counted. True for a repeated or older one.
+    /// Frames of an unknown id or with a bad payload pass here too: they were sent and
+    /// received whole, so they are no gap (issue 20).
+    fn step_sequence(&mut self, seq: u16) -> bool {
+        match self.last_seq.map(|prev| sequence_step(prev, seq)) {
+            Some(SeqStep::Duplicate | SeqStep::Older) => {
+                self.counters.duplicates += 1;
+                true
+            }
+            step => {
+                if let Some(SeqStep::Gap { missing }) = step {
+                    self.counters.sequence_gaps += missing as u64;
+                }
+                self.last_seq = Some(seq);
+                false
+            }
+        }
     }
 
     pub fn on_frame(&mut self, now_us: u64, f: &Frame) -> Reaction {
@@ -197,20 +455,7 @@ impl Supervisor {
             // a Hello begins a new sequence (a device that restarted counts from 0 again)
             self.last_seq = None;
         }
-        // SPEC.md §3.1: prev moves only forward; repeated and older frames are counted
-        let mut older = false;
-        match self.last_seq.map(|prev| sequence_step(prev, f.header.seq)) {
-            Some(SeqStep::Duplicate | SeqStep::Older) => {
-                self.counters.duplicates += 1;
-                older = true;
-            }
-            step => {
-                if let Some(SeqStep::Gap { missing }) = step {
-                    self.counters.sequence_gaps += missing as u64;
-                }
-                self.last_seq = Some(f.header.seq);
-            }
-        }
+        let older = self.step_sequence(f.header.seq);
         let mut reaction = Reaction {
             reply: None,
             log: None,
@@ -219,13 +464,13 @@ impl Supervisor {
         match f.message {
             Message::Hello(h) => {
                 self.device = Some(h);
-                reaction.reply = Some(Message::HelloAck(HelloAck {
-                    host_version: self.config.host_version,
-                    accepted_capabilities: h.capabilities,
-                    sample_rate_hz: self.config.sample_rate_hz.min(h.max_rate_hz.max(1)),
-                    stale_after_ms: (self.config.stale_after_us / 1000).min(u16::MAX as u64) as u16,
-                    session_nonce: 0,
-                }));
+                let ack = self.ack_for(&h);
+                self.ack = Some(ack);
+                // a Hello is a handshake of its own: nothing kept is resumed after it
+                self.resume = None;
+                self.first_request_us = None;
+                self.last_sample = None;
+                reaction.reply = Some(Message::HelloAck(ack));
                 reaction.log = Some(format!(
                     "rig {:#010x} firmware {}.{}.{} (protocol {}.{}) connected",
                     h.device_id,
@@ -241,6 +486,12 @@ impl Supervisor {
             Message::RigSample(_) | Message::Heartbeat(_) => {
                 let sample = matches!(f.message, Message::RigSample(_));
                 self.counters.samples += sample as u64;
+                if sample {
+                    self.last_sample = Some((now_us, f.header.time_us, f.header.minor));
+                    if self.state == LinkState::WaitingForHello {
+                        reaction.log = self.try_resume(now_us, f);
+                    }
+                }
                 match self.state {
                     LinkState::Stale if sample => {
                         self.state = LinkState::Up;
@@ -252,8 +503,9 @@ impl Supervisor {
                         if self.hello_request.ready(now_us, HELLO_REQUEST_EVERY_US) =>
                     {
                         self.counters.hello_requests += 1;
+                        self.first_request_us.get_or_insert(now_us);
                         reaction.reply = Some(Message::HelloRequest);
-                        if self.counters.hello_requests == 1 {
+                        if self.counters.hello_requests == 1 && reaction.log.is_none() {
                             reaction.log = Some(
                                 "rig streams without a handshake: asking for its Hello".into(),
                             );
@@ -279,7 +531,8 @@ impl Supervisor {
                 self.counters.crc_errors += 1;
                 None
             }
-            DecodeError::UnknownMessage { id, .. } => {
+            DecodeError::UnknownMessage { id, seq } => {
+                self.step_sequence(*seq);
                 self.counters.unknown_messages += 1;
                 Some((
                     error_codes::UNKNOWN_MESSAGE,
@@ -301,10 +554,14 @@ impl Supervisor {
                     ),
                 ))
             }
-            DecodeError::BadPayload { id } => Some((
+            DecodeError::BadPayload { id, seq } => {
+                self.step_sequence(*seq);
+                self.counters.bad_payloads += 1;
+                Some((
                 error_codes::BAD_PAYLOAD,
-                format!("malformed payload for message id {id:#04x}"),
-            )),
+                    format!("malformed payload for message id {id:#04x}"),
+                ))
+            }
             _ => None,
         };
         // an Error answers a frame, not every frame: at most one a second (SPEC.md §4.7)
@@ -611,7 +868,7 @@ mod tests {
         };
         assert_eq!(e.code, error_codes::UNKNOWN_MESSAGE);
         assert!(e.text().contains("0x55"), "{}", e.text());
-        let r = s.on_error(12_000_000, &DecodeError::BadPayload { id: 0x7f });
+        let r = s.on_error(12_000_000, &DecodeError::BadPayload { id: 0x7f, seq: 0 });
         assert!(matches!(r.reply, Some(Message::Error(e)) if e.code == error_codes::BAD_PAYLOAD));
         let crc = DecodeError::Crc {
             expected: 1,

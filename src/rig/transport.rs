@@ -36,6 +36,11 @@ pub trait Transport {
     fn pending(&self) -> usize {
         0
     }
+    /// Throw away what arrived before this open (a rig that streamed while nobody listened):
+    /// answered, it would replay old poses as if they were now. Returns the bytes dropped.
+    fn discard_stale_input(&mut self) -> usize {
+        0
+    }
 }
 
 /// FIONREAD on a descriptor: bytes waiting in a tty, the next datagram's size on a socket.
@@ -92,6 +97,15 @@ impl Transport for SerialTransport {
     fn pending(&self) -> usize {
         use std::os::fd::AsRawFd;
         fionread(self.port.as_raw_fd())
+    }
+    fn discard_stale_input(&mut self) -> usize {
+        use std::os::fd::AsRawFd;
+        let fd = self.port.as_raw_fd();
+        let n = fionread(fd);
+        // SAFETY: tcflush on a descriptor this port owns; TCIFLUSH drops received, unread
+        // bytes (the line discipline's and the driver's buffers)
+        unsafe { libc::tcflush(fd, libc::TCIFLUSH) };
+        n
     }
 }
 
@@ -306,9 +320,11 @@ impl LinkCore {
     /// host stops.
     pub fn zero_force_frame(&mut self, now_us: u64) -> Option<Vec<u8>> {
         self.supervisor.device?;
+        // the last answered sample's number (SPEC.md §4.4), not the last frame's: a
+        // Heartbeat or TimePong since then is no sample (0 when none was answered yet)
         let last = self.last_contact.unwrap_or_default();
         let m = Message::Contact(endobridge_protocol::Contact {
-            answers_seq: self.supervisor.last_seq().unwrap_or(last.answers_seq),
+            answers_seq: last.answers_seq,
             flags: (last.flags & endobridge_protocol::contact_flags::IN_CONTACT)
                 | endobridge_protocol::contact_flags::FORCE_INHIBITED,
             force_mn: 0,
@@ -329,6 +345,8 @@ impl LinkCore {
         self.decoder = Decoder::new();
         self.decoder.set_auth(auth);
         self.supervisor.on_disconnect();
+        // a new connection answers nothing of the old one
+        self.last_contact = None;
     }
 
     /// The host's half of a keyed handshake (SPEC.md §9.3), for a verified Hello: the
@@ -622,7 +640,27 @@ where
     use std::sync::atomic::Ordering::Relaxed;
     let start = Instant::now();
     let now_us = move || start.elapsed().as_micros() as u64;
+    let keep_file = config.handshake_file.clone();
     let mut core = LinkCore::new(config, recorder);
+    core.supervisor
+        .set_boot_base(super::keep::boottime_us().saturating_sub(now_us()));
+    // what an earlier run kept of its handshake (SPEC.md §8.5): offered, taken once
+    let mut keeper = keep_file.map(|path| {
+        match super::keep::take(&path) {
+            Ok(Some(saved)) => {
+                tracing::info!(
+                    "rig {:#010x} on {}: a handshake kept by the last run; resumed if the rig's \
+                     frames prove the same session",
+                    saved.device_id,
+                    saved.transport
+                );
+                core.supervisor.offer_resume(saved);
+            }
+            Ok(None) => {}
+            Err(e) => tracing::warn!("{e}"),
+        }
+        super::keep::Keeper::start(path)
+    });
     let mut first = true;
     let mut last_publish = 0u64;
     let mut queue = TxQueue::default();
@@ -663,6 +701,17 @@ where
         };
         backoff.reset();
         tracing::info!(link = %t.describe(), "rig link open on {}", t.describe());
+        core.supervisor.set_transport(&t.describe());
+        // bytes sent while nobody listened are old poses: never answered as if now
+        let stale = t.discard_stale_input();
+        if stale > 0 {
+            core.supervisor.counters.stale_input_bytes += stale as u64;
+            tracing::info!(
+                bytes = stale,
+                "rig link on {}: {stale} bytes that waited from before the open thrown away",
+                t.describe()
+            );
+        }
         if let Ok(mut d) = probe.describe.lock() {
             *d = t.describe();
         }
@@ -684,6 +733,9 @@ where
             if now.saturating_sub(last_publish) > 200_000 {
                 probe.publish(&core);
                 last_publish = now;
+                if let (Some(k), Some(s)) = (keeper.as_mut(), core.supervisor.saved()) {
+                    k.offer(s, now);
+                }
             }
             // bytes first: a late wake-up must read what waits before it judges the device
             let mut turn = tokio::select! {
@@ -751,6 +803,11 @@ where
     }
     probe.up.store(false, Relaxed);
     probe.publish(&core);
+    if let Some(k) = keeper {
+        // the newest sample's pair, for the next run; a link that never came up keeps
+        // nothing (and an offered handshake not taken is not handed on)
+        k.finish(core.supervisor.saved());
+    }
     LinkReport {
         counters: core.supervisor.counters,
         host_latency: core.host_latency,

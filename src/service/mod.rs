@@ -413,6 +413,11 @@ where
     if let (TransportKind::Udp, Some(k)) = (rig.transport, &rig.udp_key) {
         p.config.auth = Some(k.clone());
     }
+    // the handshake kept across restarts in systemd's runtime directory (SPEC.md §8.5), for
+    // unsigned links (a keyed session cannot outlive the process that drew its nonce)
+    if p.config.handshake_file.is_none() && p.config.auth.is_none() {
+        p.config.handshake_file = crate::rig::keep::runtime_file();
+    }
     let rig = rig.clone();
     let (done_tx, done) = tokio::sync::oneshot::channel();
     let rt = tokio::runtime::Builder::new_current_thread()
@@ -658,22 +663,33 @@ pub fn run(cfg: &DaemonConfig, opts: &RunOptions) -> Result<RunReport, ServiceEr
         cfg.file.contact.method
     );
     let scope = haptic.scope.clone();
+    let wall = haptic.probe.wall.clone();
+    let scene_hash = format!("{:016x}", baked.meta.input_hash);
+    let recorder = start_recorder(cfg, &calibration, scene_hash)?;
+    // the link first (issue 20): the rig's Hello is answered while the renderer starts (and
+    // a renderer that cannot start holds nothing up); force stays inhibited until the
+    // handshake, as always
+    let rig = start_rig(
+        cfg,
+        opts,
+        haptic,
+        recorder.as_ref().map(|(r, _)| r.handle.clone()),
+    )?;
+    let link_started_ms = started.elapsed().as_secs_f64() * 1e3;
+    notifier.status(&format!(
+        "{how}; rig link serving (started after {link_started_ms:.0} ms); renderer starting"
+    ));
     // before the renderer's device is made: its worker threads inherit this thread's CPUs
     if cfg.file.rig.own_cpu {
         leave_the_rig_its_cpu("before the renderer");
     }
-    let frames = start_renderer(
-        cfg,
-        &baked,
-        &scope,
-        haptic.probe.wall.clone(),
-        opts.frames_out.is_some(),
-    );
+    let t_renderer = Instant::now();
+    let frames = start_renderer(cfg, &baked, &scope, wall, opts.frames_out.is_some());
+    let renderer_ms = t_renderer.elapsed().as_secs_f64() * 1e3;
     // and after: Mesa widens its shader cache's thread to every CPU
     if cfg.file.rig.own_cpu && frames.renderer.is_some() {
         leave_the_rig_its_cpu("after the renderer");
     }
-    let scene_hash = format!("{:016x}", baked.meta.input_hash);
     // what the live assessment needs of the scene (issue 14), before the scene is let go
     let anatomy = cfg.file.service.report.then(|| {
         (
@@ -686,17 +702,20 @@ pub fn run(cfg: &DaemonConfig, opts: &RunOptions) -> Result<RunReport, ServiceEr
     // the scene is kept for the session's report (issue 14), else freed now
     let for_report = (cfg.file.service.report && cfg.file.service.record_dir.is_some())
         .then(|| (baked, how.clone()));
-    let recorder = start_recorder(cfg, &calibration, scene_hash)?;
-    let rig = start_rig(
-        cfg,
-        opts,
-        haptic,
-        recorder.as_ref().map(|(r, _)| r.handle.clone()),
-    )?;
+    let renderer_said = frames
+        .stats
+        .lock()
+        .map(|s| s.renderer.clone())
+        .unwrap_or_default();
     let mut frame = start_frame_thread(cfg, opts, frames, scope, rig.pose_rx.clone(), &notifier)?;
     let live = anatomy.map(|a| start_live(a, rig.pose_rx.clone(), frame.stop.clone()));
     frame.assessment = live.as_ref().map(|l| l.line.clone());
-    notifier.ready(&format!("{how}; rig link starting"));
+    let times = format!(
+        "rig link serving since {link_started_ms:.0} ms, renderer ({renderer_said}) ready after \
+         {renderer_ms:.0} ms more"
+    );
+    tracing::info!("start: {times}");
+    notifier.ready(&format!("{how}; {times}"));
     let rt = tokio::runtime::Builder::new_current_thread()
         .enable_all()
         .build()
