@@ -985,6 +985,194 @@ mod tests {
         );
     }
 
+    /// SPEC.md §2, §3.1: an unknown id (a newer device) and a bad payload passed framing,
+    /// CRC and header; they are counted as what they are, and are no gap.
+    #[test]
+    fn unknown_ids_and_bad_payloads_in_a_lossless_stream_are_no_gaps() {
+        let mut s = Supervisor::new(LinkConfig::default());
+        s.on_frame(0, &frame(0, hello()));
+        let mut seq = 0u16;
+        for i in 0..45u64 {
+            seq += 1;
+            match i % 3 {
+                0 => drop(s.on_frame(i * 1000, &frame(seq, sample()))),
+                1 => drop(s.on_error(i * 1000, &DecodeError::UnknownMessage { id: 0x55, seq })),
+                _ => drop(s.on_error(i * 1000, &DecodeError::BadPayload { id: 0x7f, seq })),
+            }
+        }
+        let c = s.counters;
+        assert_eq!((c.unknown_messages, c.bad_payloads), (15, 15));
+        assert_eq!(c.sequence_gaps, 0, "nothing was lost");
+        assert_eq!(s.last_seq(), Some(45));
+        // a repeated unknown frame is a duplicate, a real loss still a gap
+        s.on_error(50_000, &DecodeError::UnknownMessage { id: 0x55, seq: 45 });
+        s.on_frame(51_000, &frame(48, sample()));
+        assert_eq!((s.counters.duplicates, s.counters.sequence_gaps), (1, 2));
+    }
+
+    fn kept(device_us: u64, host_boot_us: u64, minor: u8) -> SavedLink {
+        SavedLink {
+            transport: "/dev/ttyUSB0 @ 921600".into(),
+            device_id: 7,
+            firmware_version: 0x010203,
+            capabilities: 0b1001,
+            max_rate_hz: 500,
+            minor,
+            sample_rate_hz: 500,
+            stale_after_ms: 50,
+            device_us,
+            host_boot_us,
+        }
+    }
+
+    fn timed(seq: u16, minor: u8, time_us: u64) -> Frame {
+        let mut f = frame(seq, sample());
+        f.header.minor = minor;
+        f.header.time_us = time_us;
+        f
+    }
+
+    /// A supervisor of a restarted host: its host time 0 is boot time 100 s; the last run kept
+    /// a sample of device time 40 s received at boot time 90 s (10 s before this run began).
+    fn restarted(minor: u8) -> Supervisor {
+        let mut s = Supervisor::new(LinkConfig::default());
+        s.set_boot_base(100_000_000);
+        s.set_transport("/dev/ttyUSB0 @ 921600");
+        s.offer_resume(kept(40_000_000, 90_000_000, minor));
+        s
+    }
+
+    #[test]
+    fn a_10_device_of_the_same_session_is_resumed_at_its_first_sample_and_never_after_a_restart() {
+        // the device's clock ran 10.02 s while the host was away 10.02 s: the same session
+        let mut s = restarted(0);
+        let r = s.on_frame(20_000, &timed(900, 0, 50_020_000));
+        assert_eq!(s.state, LinkState::Up, "{r:?}");
+        assert_eq!(r.reply, None, "a 1.0 device is not asked for a Hello it cannot send");
+        assert!(r.log.as_deref().is_some_and(|l| l.contains("resumed without a Hello")), "{r:?}");
+        assert!(s.force_allowed(20_001));
+        assert_eq!(s.counters.resumes, 1);
+        assert_eq!(s.device.map(|h| h.device_id), Some(7));
+        // it keeps its handshake anew (the kept file's next content)
+        let again = s.saved().expect("kept again");
+        assert_eq!((again.device_us, again.host_boot_us), (50_020_000, 100_020_000));
+        assert_eq!(again.minor, 0);
+
+        // the device restarted meanwhile: its clock went back. Never resumed, asked for a Hello
+        let mut s = restarted(0);
+        let r = s.on_frame(20_000, &timed(3, 0, 1_500_000));
+        assert_eq!(s.state, LinkState::WaitingForHello);
+        assert_eq!(r.reply, Some(Message::HelloRequest));
+        assert!(r.log.as_deref().is_some_and(|l| l.contains("went back")), "{r:?}");
+        assert!(!s.resume_pending(), "dropped for good");
+        // a later sample whose clock would agree does not bring it back either
+        s.on_frame(200_000, &timed(4, 0, 50_200_000));
+        assert_eq!(s.state, LinkState::WaitingForHello);
+        assert_eq!((s.counters.resumes, s.counters.resume_refused), (0, 1));
+    }
+
+    #[test]
+    fn a_kept_handshake_is_resumed_only_when_every_check_holds() {
+        let at = |s: &mut Supervisor, t_us: u64, dev_us: u64| {
+            s.on_frame(t_us, &timed((t_us / 1000) as u16, 0, dev_us));
+            s.state
+        };
+        // a clock that ran on further than the host's (another session started elsewhere)
+        let mut s = restarted(0);
+        assert_eq!(at(&mut s, 20_000, 52_000_000), LinkState::WaitingForHello);
+        assert!(!s.resume_pending());
+        // another transport
+        let mut s = restarted(0);
+        s.set_transport("/dev/ttyUSB1 @ 921600");
+        assert_eq!(at(&mut s, 20_000, 50_020_000), LinkState::WaitingForHello);
+        assert!(!s.resume_pending());
+        // another configuration than the HelloAck announced
+        let mut s = Supervisor::new(LinkConfig {
+            stale_after_us: 30_000,
+            ..LinkConfig::default()
+        });
+        s.set_boot_base(100_000_000);
+        s.set_transport("/dev/ttyUSB0 @ 921600");
+        s.offer_resume(kept(40_000_000, 90_000_000, 0));
+        assert_eq!(at(&mut s, 20_000, 50_020_000), LinkState::WaitingForHello);
+        assert!(!s.resume_pending());
+        // a keyed link never resumes (its session nonce died with the last run)
+        let mut s = Supervisor::new(LinkConfig {
+            auth: Some(SigningKey::from_bytes([1; 32])),
+            ..LinkConfig::default()
+        });
+        s.set_boot_base(100_000_000);
+        s.set_transport("/dev/ttyUSB0 @ 921600");
+        s.offer_resume(kept(40_000_000, 90_000_000, 0));
+        assert!(!s.resume_pending());
+        // an old sample (buffered while away) waits; a fresh one of the same session resumes
+        let mut s = restarted(0);
+        assert_eq!(at(&mut s, 20_000, 41_000_000), LinkState::WaitingForHello);
+        assert!(s.resume_pending());
+        assert_eq!(at(&mut s, 21_000, 50_021_000), LinkState::Up);
+        // at the edges of the tolerance: 100 ms + 1 % of 10.02 s = 200.2 ms
+        assert_eq!(resume_tolerance_us(10_020_000), 200_200);
+        let mut s = restarted(0);
+        assert_eq!(at(&mut s, 20_000, 50_020_000 + 200_200), LinkState::Up);
+        let mut s = restarted(0);
+        assert_eq!(at(&mut s, 20_000, 50_020_000 + 200_201), LinkState::WaitingForHello);
+        let mut s = restarted(0);
+        assert_eq!(at(&mut s, 20_000, 50_020_000 - 200_201), LinkState::WaitingForHello);
+        assert!(s.resume_pending(), "behind: maybe an old sample");
+        // kept more than 10 minutes ago
+        let mut s = Supervisor::new(LinkConfig::default());
+        s.set_boot_base(1_000_000_000);
+        s.set_transport("/dev/ttyUSB0 @ 921600");
+        s.offer_resume(kept(40_000_000, 90_000_000, 0));
+        assert_eq!(at(&mut s, 0, 950_000_000), LinkState::WaitingForHello);
+        assert!(!s.resume_pending());
+        // no shared clock (boot base unknown): nothing is resumed
+        let mut s = Supervisor::new(LinkConfig::default());
+        s.set_transport("/dev/ttyUSB0 @ 921600");
+        s.offer_resume(kept(40_000_000, 90_000_000, 0));
+        assert_eq!(at(&mut s, 20_000, 50_020_000), LinkState::WaitingForHello);
+    }
+
+    #[test]
+    fn a_11_device_is_asked_for_its_hello_first_and_resumed_only_when_it_never_answers() {
+        let mut s = restarted(1);
+        let mut asked = 0;
+        let mut up_at = None;
+        for k in 0..700u64 {
+            let t = 20_000 + k * 1000;
+            let r = s.on_frame(t, &timed(k as u16, 1, 50_020_000 + k * 1000));
+            asked += (r.reply == Some(Message::HelloRequest)) as u32;
+            if s.state == LinkState::Up && up_at.is_none() {
+                up_at = Some(k);
+            }
+        }
+        assert_eq!(up_at, Some(500), "500 ms of HelloRequests unanswered");
+        assert_eq!(asked, 5, "one every 100 ms until then");
+        // the Hello arrives in time: a handshake, nothing resumed
+        let mut s = restarted(1);
+        s.on_frame(20_000, &timed(1, 1, 50_020_000));
+        s.on_frame(30_000, &frame(0, hello()));
+        assert!(!s.resume_pending());
+        assert_eq!(s.counters.resumes, 0);
+    }
+
+    #[test]
+    fn nothing_is_kept_before_a_handshake_or_on_a_keyed_link() {
+        let mut s = Supervisor::new(LinkConfig::default());
+        s.set_boot_base(1_000);
+        s.set_transport("udp 127.0.0.1:9001");
+        s.on_frame(0, &frame(0, sample()));
+        assert_eq!(s.saved(), None, "no handshake");
+        s.on_frame(10, &frame(1, hello()));
+        assert_eq!(s.saved(), None, "no sample since the Hello");
+        s.on_frame(20, &timed(2, 1, 777));
+        let k = s.saved().unwrap();
+        assert_eq!((k.device_us, k.host_boot_us, k.minor), (777, 1_020, 1));
+        assert_eq!((k.sample_rate_hz, k.stale_after_ms), (500, 50));
+        s.on_disconnect();
+        assert_eq!(s.saved(), None, "the transport went away");
+    }
+
     #[test]
     fn disconnect_restarts_the_handshake() {
         let mut s = Supervisor::new(LinkConfig::default());

@@ -1090,4 +1090,33 @@ mod tests {
             (15_000, [-32767, 0, 0], 1)
         );
     }
+
+    /// SPEC.md §4.4: "repeats the last answered sample's answers_seq", whatever came after it
+    /// (a Heartbeat, a TimePong: frames, not samples).
+    #[test]
+    fn after_a_heartbeat_the_stale_contact_still_answers_the_last_sample() {
+        let mut core = LinkCore::new(LinkConfig::default(), None);
+        let mut answer = |ctx: FrameContext| match ctx.frame.message {
+            Message::RigSample(_) => Some(Message::Contact(Contact {
+                answers_seq: ctx.frame.header.seq,
+                ..Default::default()
+            })),
+            _ => None,
+        };
+        let mut bytes = wire(0, 0, &hello(0));
+        bytes.extend(wire(1, 1000, &Message::RigSample(RigSample::default())));
+        bytes.extend(wire(2, 2000, &Message::RigSample(RigSample::default())));
+        bytes.extend(wire(3, 3000, &Message::Heartbeat(Default::default())));
+        core.on_bytes(3_000, &bytes, &mut answer, &|| 3_000, |_| true);
+        let stale = core.tick(100_000).expect("stale: a zero-force Contact");
+        let Message::Contact(c) = decode_all(&[stale])[0] else {
+            panic!()
+        };
+        assert_eq!(c.answers_seq, 2, "the last RigSample answered, not the Heartbeat (3)");
+        let last = core.zero_force_frame(200_000).unwrap();
+        let Message::Contact(c) = decode_all(&[last])[0] else {
+            panic!()
+        };
+        assert_eq!(c.answers_seq, 2, "and so does the last word before closing");
+    }
 }
