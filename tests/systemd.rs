@@ -39,6 +39,9 @@ fn the_unit_is_a_notify_service_with_a_watchdog_and_reaches_the_rig() {
         dev.contains("ttyUSB") && dev.contains("ttyACM") && dev.contains("hidraw"),
         "{dev}"
     );
+    // the handshake kept across a restart (SPEC.md §8.5) lives where a restart leaves it
+    assert_eq!(key(&u, "RuntimeDirectory"), ["endobridge"]);
+    assert_eq!(key(&u, "RuntimeDirectoryPreserve"), ["restart"]);
     let exec = key(&u, "ExecStart").join(" ");
     assert!(
         exec.contains("run --config /etc/endobridge/endobridge.toml"),

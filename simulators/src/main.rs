@@ -71,6 +71,11 @@ enum Cmd {
         /// Wait this long before the first frame (lets the daemon open the port).
         #[arg(long, default_value_t = 500)]
         start_delay_ms: u64,
+        /// With --pty: wait at most this long for a host to open the pty (and again after
+        /// each simulated reconnect) before sending anything; 0 waits for ever. A host that
+        /// never came is an error (exit 2); one that went away ends the play.
+        #[arg(long, default_value_t = 120.0)]
+        wait_host_s: f64,
         #[arg(long)]
         bit_flip: Option<f64>,
         #[arg(long)]
@@ -226,6 +231,34 @@ impl Out {
             }
         })
     }
+}
+
+/// On a pty, wait for the host to open it (SPEC.md §4.1: a device on a cable that nobody
+/// listens to yet); a host that never came is an error naming the path and the limit.
+fn await_host(out: &Out, limit: Option<Duration>) -> Result<()> {
+    let Out::Pty { master, link } = out else {
+        return Ok(());
+    };
+    if pty::host_present(master) {
+        return Ok(());
+    }
+    let name = match link {
+        Some(l) => l.display().to_string(),
+        None => "the pty".into(),
+    };
+    eprintln!("endobridge-sim: waiting for a host to open {name}");
+    if pty::wait_for_host(master, limit) {
+        eprintln!("endobridge-sim: the host opened {name}");
+        return Ok(());
+    }
+    if let Some(l) = link {
+        let _ = std::fs::remove_file(l);
+    }
+    eprintln!(
+        "endobridge-sim: no host opened {name} within {:.0} s (--wait-host-s); nothing was sent",
+        limit.unwrap_or_default().as_secs_f64()
+    );
+    std::process::exit(2)
 }
 
 fn open_pty(link: Option<std::path::PathBuf>) -> Result<Out> {
@@ -505,6 +538,7 @@ fn main() -> Result<()> {
         seed,
         key_file,
         udp_bind,
+        wait_host_s,
     } = cli.command
     else {
         for (name, text) in endobridge_sim::SCENARIOS {
@@ -598,6 +632,11 @@ fn main() -> Result<()> {
         }
         _ => bail!("say where to play: --pty, --serial PATH, --udp HOST:PORT or --can IFACE"),
     };
+    if !(wait_host_s.is_finite() && wait_host_s >= 0.0) {
+        bail!("--wait-host-s {wait_host_s}: must be a number of seconds ≥ 0 (0: for ever)");
+    }
+    let wait_limit = (wait_host_s > 0.0).then(|| Duration::from_secs_f64(wait_host_s));
+    await_host(&out, wait_limit)?;
     let sent = Arc::new(Mutex::new(vec![None; 65536]));
     let hist = Arc::new(Mutex::new(LatencyHistogram::default()));
     let errors = Arc::new(Mutex::new(Vec::new()));
@@ -735,6 +774,7 @@ fn main() -> Result<()> {
                 std::thread::sleep(Duration::from_millis(sc.faults.reconnect_ms));
                 stall_offset += Duration::from_millis(sc.faults.reconnect_ms);
                 out = open_pty(link)?;
+                await_host(&out, wait_limit)?;
                 stop = Arc::new(std::sync::atomic::AtomicBool::new(false));
                 device
                     .acked

@@ -55,3 +55,53 @@ pub fn open_pair() -> std::io::Result<(std::fs::File, String)> {
         Ok((std::fs::File::from_raw_fd(master), name))
     }
 }
+
+/// Whether a host holds the pty's slave open now: a master reports POLLHUP while no one does
+/// (before the first open, and after the last close).
+pub fn host_present(master: &std::fs::File) -> bool {
+    use std::os::fd::AsRawFd;
+    let mut p = libc::pollfd {
+        fd: master.as_raw_fd(),
+        events: libc::POLLOUT,
+        revents: 0,
+    };
+    // SAFETY: one pollfd on this frame, timeout 0
+    let r = unsafe { libc::poll(&mut p, 1, 0) };
+    r >= 0 && p.revents & libc::POLLHUP == 0
+}
+
+/// Wait until a host opens the slave, for at most `limit` (None: for ever); true when it did.
+/// A real device waits for its cable: frames written before the host is there would only
+/// pile up in the pty (and the host throws them away as stale when it opens).
+pub fn wait_for_host(master: &std::fs::File, limit: Option<std::time::Duration>) -> bool {
+    let t = std::time::Instant::now();
+    loop {
+        if host_present(master) {
+            return true;
+        }
+        if limit.is_some_and(|l| t.elapsed() >= l) {
+            return false;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(5));
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_host_is_seen_when_it_opens_the_slave_and_gone_when_it_closes_it() {
+        let (master, path) = open_pair().unwrap();
+        assert!(!host_present(&master), "nobody opened the slave yet");
+        assert!(!wait_for_host(&master, Some(std::time::Duration::from_millis(30))));
+        let slave = std::fs::OpenOptions::new()
+            .read(true)
+            .write(true)
+            .open(&path)
+            .unwrap();
+        assert!(wait_for_host(&master, Some(std::time::Duration::ZERO)));
+        drop(slave);
+        assert!(!host_present(&master), "the host went away");
+    }
+}

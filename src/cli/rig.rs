@@ -134,8 +134,17 @@ pub(crate) fn serve_rig(
         c.auth_failures
     );
     println!(
-        "sequence gaps {}, duplicates {}, stale events {}, reconnects {}",
-        c.sequence_gaps, c.duplicates, c.stale_events, c.reconnects
+        "sequence gaps {}, duplicates {}, stale events {}, reconnects {}, bad payloads {}, HelloRequests {}",
+        c.sequence_gaps,
+        c.duplicates,
+        c.stale_events,
+        c.reconnects,
+        c.bad_payloads,
+        c.hello_requests
+    );
+    println!(
+        "stale input bytes {} (thrown away at open), resumed {} (without a Hello), kept handshakes refused {}",
+        c.stale_input_bytes, c.resumes, c.resume_refused
     );
     println!("host latency {}", report.host_latency.summary());
     let cc = calibrator.lock().unwrap().counters;

@@ -249,7 +249,7 @@ pub fn metrics_lines(
         ),
         format!("metrics: host latency {}", link.host_latency.summary()),
         format!(
-            "metrics: rig clock {}; time round trip {}; {} duplicates or older (not answered), {} HelloRequests, {} Errors sent",
+            "metrics: rig clock {}; time round trip {}; {} duplicates or older (not answered), {} HelloRequests, {} Errors sent, {} unknown messages, {} bad payloads, {} stale input bytes thrown away at open, {} links resumed without a Hello, {} kept handshakes refused",
             match link.clock_offset_us {
                 Some(o) => format!("offset {o} µs (device − host)"),
                 None => "offset unknown (no TimePong yet)".into(),
@@ -257,7 +257,12 @@ pub fn metrics_lines(
             link.time_round_trip.summary().replace("answers", "pongs"),
             c.duplicates,
             c.hello_requests,
-            c.errors_sent
+            c.errors_sent,
+            c.unknown_messages,
+            c.bad_payloads,
+            c.stale_input_bytes,
+            c.resumes,
+            c.resume_refused
         ),
         format!(
             "metrics: contacts {} samples in contact ({} touches), deepest {:.2} mm, strongest {:.2} N, {} answers with force inhibited, {} rig faults",

@@ -49,3 +49,69 @@ impl Reaped {
         out
     }
 }
+
+/// A fake systemd NOTIFY_SOCKET: every datagram the daemon sends (READY=1, STATUS=, ...) with
+/// its time of arrival.
+#[allow(dead_code)]
+pub struct Notes {
+    path: std::path::PathBuf,
+    notes: std::sync::Arc<std::sync::Mutex<Vec<(Instant, String)>>>,
+}
+
+#[allow(dead_code)]
+impl Notes {
+    pub fn listen(path: &std::path::Path) -> Notes {
+        let sock = std::os::unix::net::UnixDatagram::bind(path).unwrap();
+        sock.set_read_timeout(Some(Duration::from_millis(200))).unwrap();
+        let notes = std::sync::Arc::new(std::sync::Mutex::new(Vec::new()));
+        let n2 = notes.clone();
+        std::thread::spawn(move || {
+            let mut buf = [0u8; 4096];
+            loop {
+                match sock.recv(&mut buf) {
+                    Ok(n) => n2
+                        .lock()
+                        .unwrap()
+                        .push((Instant::now(), String::from_utf8_lossy(&buf[..n]).into_owned())),
+                    Err(e)
+                        if matches!(
+                            e.kind(),
+                            std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut
+                        ) =>
+                    {
+                        if std::sync::Arc::strong_count(&n2) == 1 {
+                            return;
+                        }
+                    }
+                    Err(_) => return,
+                }
+            }
+        });
+        Notes {
+            path: path.to_path_buf(),
+            notes,
+        }
+    }
+
+    pub fn path(&self) -> &std::path::Path {
+        &self.path
+    }
+
+    pub fn all(&self) -> Vec<(Instant, String)> {
+        self.notes.lock().unwrap().clone()
+    }
+
+    /// When the first note that `f` accepts arrived, waiting at most `limit` for it.
+    pub fn wait_for(&self, f: impl Fn(&str) -> bool, limit: Duration) -> Option<Instant> {
+        let t = Instant::now();
+        loop {
+            if let Some((at, _)) = self.notes.lock().unwrap().iter().find(|(_, n)| f(n)) {
+                return Some(*at);
+            }
+            if t.elapsed() > limit {
+                return None;
+            }
+            std::thread::sleep(Duration::from_millis(10));
+        }
+    }
+}
