@@ -371,6 +371,23 @@ fn a_10_rig_gets_its_force_back_after_a_daemon_restart_and_a_restarted_rig_never
         }
     }
     assert_eq!(old, 0, "Contacts answering samples sent before the open (the backlog)");
+    // the envelope of the resumed force (safety first): zero before the resume, then from zero
+    // up the 500 ms ramp to the 3 N clamp, never above it (device time = the samples' send
+    // times, 2 ms of slack for the sampling)
+    let answered: Vec<(Instant, u32)> = frames2
+        .iter()
+        .filter_map(|(_, f)| contact(f))
+        .filter_map(|c| sent[c.answers_seq as usize].map(|t| (t, c.force_mn)))
+        .collect();
+    let from = answered.iter().find(|(_, f)| *f > 0).map(|(t, _)| *t).unwrap();
+    let mut full = false;
+    for &(t, f) in &answered {
+        let ramp = (t.saturating_duration_since(from).as_secs_f64() * 1e3 + 2.0) / 500.0;
+        let cap = 3000.0 * ramp.min(1.0);
+        assert!(f as f64 <= cap + 1.0, "{f} mN at {:?} into the ramp (cap {cap:.0})", t.saturating_duration_since(from));
+        full |= f == 3000;
+    }
+    assert!(full, "the ramp reaches the 3 N clamp within the 1.5 s watched");
     let (out2, log2) = d2.stop();
     assert!(log2.contains("resumed without a Hello"), "{log2}");
     assert_eq!(metric(&out2, "links resumed"), 1, "{out2}");
@@ -517,9 +534,43 @@ fn the_rig_is_answered_while_the_renderer_starts() {
         ready.saturating_duration_since(open).as_secs_f64() * 1e3
     );
     // where a renderer took its time starting (lavapipe: seconds), the rig did not wait for it
-    if log.contains("renderer on") && ready.saturating_duration_since(open) > Duration::from_millis(300) {
+    if log.contains("renderer on") {
         assert!(acked < ready, "the HelloAck came after READY=1:\n{log}");
     }
     let (_, log) = d.stop();
-    assert!(log.contains("start: rig link serving since"), "{log}");
+    assert!(log.contains("start: rig link serving from"), "{log}");
+}
+
+/// `check-config` from its help text: a file with three mistakes is named three times in one
+/// run (issue 20), safety settings out of the range a rig can use are errors naming the range,
+/// and a setting that switches force feedback off passes with a warning.
+#[test]
+fn check_config_lists_every_mistake_of_a_file_in_one_run() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = |text: &str| {
+        let p = dir.path().join("c.toml");
+        std::fs::write(&p, text).unwrap();
+        let o = Command::new(env!("CARGO_BIN_EXE_endobridge"))
+            .arg("check-config")
+            .arg(&p)
+            .env_remove("RUST_BACKTRACE")
+            .output()
+            .unwrap();
+        (o.status.code(), String::from_utf8_lossy(&o.stdout).into_owned() + &String::from_utf8_lossy(&o.stderr))
+    };
+    let (code, out) = run(
+        "[rig]\nstale_after_ms = 100000\nbaudrate = 9600\n[force]\nmax_force_n = 25.0\n",
+    );
+    assert_eq!(code, Some(1), "{out}");
+    let errors: Vec<&str> = out.lines().filter(|l| l.starts_with("error ")).collect();
+    assert!(out.contains("3 error(s)"), "{out}");
+    assert!(errors.iter().any(|e| e.contains("stale_after_ms = 100000 must be between 5 and 5000")), "{out}");
+    assert!(out.contains("baudrate") && out.contains("line 3"), "{out}");
+    assert!(errors.iter().any(|e| e.contains("max_force_n = 25")), "{out}");
+    let (code, out) = run("[force]\nstiffness_n_per_mm = 0\n[rig]\ndevice = \"/dev/null\"\n");
+    assert_eq!(code, Some(0), "{out}");
+    assert!(
+        out.lines().any(|l| l.starts_with("warning") && l.contains("never pushes back")),
+        "{out}"
+    );
 }

@@ -31,24 +31,71 @@ impl Default for ForceParams {
 }
 
 impl ForceParams {
-    pub fn validate(&self) -> Result<(), String> {
-        for (k, v) in [
-            ("stiffness_n_per_mm", self.stiffness_n_per_mm),
-            ("damping_n_s_per_mm", self.damping_n_s_per_mm),
-            ("max_force_n", self.max_force_n),
-            ("ramp_ms", self.ramp_ms),
-        ] {
-            if !(v.is_finite() && v >= 0.0) {
-                return Err(format!("[force] {k} = {v} must be a number ≥ 0"));
+    /// The range a rig can use, per key (issue 20): outside it is an error naming the range.
+    pub const RANGES: [(&'static str, f64, f64); 4] = [
+        // 10 N/mm: a 0.3 mm touch at the 3 N default clamp; stiffer is no tissue
+        ("stiffness_n_per_mm", 0.0, 10.0),
+        // 0.1 N·s/mm: 10 N at 100 mm/s of pressing in (the clamp holds it anyway)
+        ("damping_n_s_per_mm", 0.0, 0.1),
+        ("max_force_n", 0.0, 20.0),
+        // five seconds of ramp after every reconnect is as slow as a rig should feel
+        ("ramp_ms", 0.0, 5000.0),
+    ];
+
+    fn values(&self) -> [f64; 4] {
+        [
+            self.stiffness_n_per_mm,
+            self.damping_n_s_per_mm,
+            self.max_force_n,
+            self.ramp_ms,
+        ]
+    }
+
+    /// Every value out of its range, each naming its key and the range.
+    pub fn problems(&self) -> Vec<String> {
+        let mut out = Vec::new();
+        for ((k, lo, hi), v) in Self::RANGES.into_iter().zip(self.values()) {
+            if !(v.is_finite() && (lo..=hi).contains(&v)) {
+                let why = if k == "max_force_n" && v > hi {
+                    ": no training rig should push that hard"
+                } else {
+                    ""
+                };
+                out.push(format!("[force] {k} = {v} must be between {lo} and {hi}{why}"));
             }
         }
-        if self.max_force_n > 20.0 {
-            return Err(format!(
-                "[force] max_force_n = {} is more than 20 N: no training rig should push that hard",
-                self.max_force_n
-            ));
+        out
+    }
+
+    /// Settings that pass but switch a function off (force feedback, the ramp).
+    pub fn warnings(&self) -> Vec<String> {
+        let mut out = Vec::new();
+        if self.stiffness_n_per_mm == 0.0 {
+            out.push(
+                "[force] stiffness_n_per_mm = 0: the rig never pushes back (force feedback is off; \
+                 the scene's [stiffness] regions still apply)"
+                    .to_string(),
+            );
         }
-        Ok(())
+        if self.max_force_n == 0.0 {
+            out.push("[force] max_force_n = 0: every force is clamped to zero (force feedback is off)".into());
+        }
+        if self.ramp_ms == 0.0 {
+            out.push(
+                "[force] ramp_ms = 0: after every (re)connect the force comes back at full \
+                 strength at once, and a scope already against the wall is kicked"
+                    .into(),
+            );
+        }
+        out
+    }
+
+    /// The first of [`Self::problems`].
+    pub fn validate(&self) -> Result<(), String> {
+        match self.problems().into_iter().next() {
+            Some(e) => Err(e),
+            None => Ok(()),
+        }
     }
 }
 
@@ -340,5 +387,47 @@ mod tests {
         .validate()
         .unwrap_err();
         assert!(e.contains("ramp_ms"));
+    }
+
+    /// Issue 20: every safety setting is bounded to what a rig can use, at both edges, and the
+    /// settings that switch force feedback or its ramp off pass with a warning.
+    #[test]
+    fn every_force_setting_has_a_range_and_the_off_switches_warn() {
+        let with = |k: &str, v: f64| {
+            let mut p = ForceParams::default();
+            match k {
+                "stiffness_n_per_mm" => p.stiffness_n_per_mm = v,
+                "damping_n_s_per_mm" => p.damping_n_s_per_mm = v,
+                "max_force_n" => p.max_force_n = v,
+                _ => p.ramp_ms = v,
+            }
+            p
+        };
+        for (k, lo, hi) in ForceParams::RANGES {
+            assert!(with(k, lo).problems().is_empty(), "{k} = {lo}");
+            assert!(with(k, hi).problems().is_empty(), "{k} = {hi}");
+            for bad in [hi * 1.0001 + 1e-9, lo - 1e-9, f64::NAN, f64::INFINITY] {
+                let e = with(k, bad).problems();
+                assert_eq!(e.len(), 1, "{k} = {bad}: {e:?}");
+                assert!(e[0].contains(k) && e[0].contains(&format!("between {lo} and {hi}")), "{e:?}");
+            }
+        }
+        let all_bad = ForceParams {
+            stiffness_n_per_mm: -1.0,
+            damping_n_s_per_mm: 1.0,
+            max_force_n: 50.0,
+            ramp_ms: 1e9,
+        };
+        assert_eq!(all_bad.problems().len(), 4, "every one named, not only the first");
+        assert!(ForceParams::default().warnings().is_empty());
+        let off = ForceParams {
+            stiffness_n_per_mm: 0.0,
+            max_force_n: 0.0,
+            ramp_ms: 0.0,
+            ..Default::default()
+        };
+        let w = off.warnings();
+        assert_eq!(w.len(), 3, "{w:?}");
+        assert!(w[0].contains("never pushes back") && w[2].contains("kicked"), "{w:?}");
     }
 }

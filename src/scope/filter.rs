@@ -31,17 +31,27 @@ impl Default for OneEuroParams {
 }
 
 impl OneEuroParams {
-    pub fn validate(&self) -> Result<(), String> {
+    /// Every value out of its range, each naming its key.
+    pub fn problems(&self) -> Vec<String> {
+        let mut out = Vec::new();
         for (name, v) in [
             ("min_cutoff_hz", self.min_cutoff_hz),
             ("beta", self.beta),
             ("d_cutoff_hz", self.d_cutoff_hz),
         ] {
             if !v.is_finite() || v < 0.0 || (name != "beta" && v == 0.0) {
-                return Err(format!("[filter] {name} = {v} must be a positive number"));
+                out.push(format!("[filter] {name} = {v} must be a positive number"));
             }
         }
-        Ok(())
+        out
+    }
+
+    /// The first of [`Self::problems`].
+    pub fn validate(&self) -> Result<(), String> {
+        match self.problems().into_iter().next() {
+            Some(e) => Err(e),
+            None => Ok(()),
+        }
     }
 }
 

@@ -63,14 +63,16 @@ impl Default for ScopeProfile {
 }
 
 impl ScopeProfile {
-    pub fn validate(&self) -> Result<(), String> {
+    /// Every value out of its range, each naming its key.
+    pub fn problems(&self) -> Vec<String> {
+        let mut out = Vec::new();
         let pos = [
             ("bending_length_mm", self.bending_length_mm),
             ("radius_mm", self.radius_mm),
         ];
         for (k, v) in pos {
             if !(v.is_finite() && v > 0.0) {
-                return Err(format!("[scope] {k} = {v} must be a positive number"));
+                out.push(format!("[scope] {k} = {v} must be a positive number"));
             }
         }
         let lim = [
@@ -81,15 +83,23 @@ impl ScopeProfile {
         ];
         for (k, v) in lim {
             if !(v.is_finite() && (0.0..=360.0).contains(&v)) {
-                return Err(format!("[scope] {k} = {v} must be between 0 and 360"));
+                out.push(format!("[scope] {k} = {v} must be between 0 and 360"));
             }
         }
         if let Some(s) = self.stomach_from_mm
             && !(s.is_finite() && s >= 0.0)
         {
-            return Err(format!("[scope] stomach_from_mm = {s} must be ≥ 0"));
+            out.push(format!("[scope] stomach_from_mm = {s} must be ≥ 0"));
         }
-        Ok(())
+        out
+    }
+
+    /// The first of [`Self::problems`].
+    pub fn validate(&self) -> Result<(), String> {
+        match self.problems().into_iter().next() {
+            Some(e) => Err(e),
+            None => Ok(()),
+        }
     }
 }
 

@@ -259,6 +259,9 @@ pub struct DaemonConfig {
     pub file: DaemonFile,
     pub name: String,
     pub base_dir: PathBuf,
+    /// Settings that pass but switch a function off (force feedback, the ramp, real-time
+    /// priority) or outlast the rig's own timeout: `check-config` lists them, `run` logs them.
+    pub warnings: Vec<String>,
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -331,124 +334,221 @@ pub fn key_file_mode_warning(key: &str, path: &Path) -> Option<String> {
     })
 }
 
+/// The range of `[rig] stale_after_ms` a rig can use (SPEC.md §8.2): HelloAck announces it
+/// in 16 bits, and a device drops its force after at most 100 ms without a Contact (§4.4).
+pub const STALE_AFTER_MS: std::ops::RangeInclusive<u64> = 5..=5000;
+
+/// Comment out what a TOML error points at (the key's line, a value's lines, or a whole
+/// unknown table), so that the rest of the file is still read and its other mistakes found.
+/// False when there is nothing left to take out there.
+fn take_out(text: &mut String, span: std::ops::Range<usize>) -> bool {
+    let start = text[..span.start.min(text.len())]
+        .rfind('\n')
+        .map_or(0, |i| i + 1);
+    let first = text[start..].lines().next().unwrap_or("").trim_start();
+    if first.starts_with('#') || first.is_empty() {
+        return false;
+    }
+    // a table header: the table and its keys, up to the next header
+    let end = if first.starts_with('[') {
+        let mut at = start + text[start..].find('\n').map_or(text.len() - start, |i| i + 1);
+        while at < text.len() && !text[at..].trim_start().starts_with('[') {
+            at += text[at..].find('\n').map_or(text.len() - at, |i| i + 1);
+        }
+        at
+    } else {
+        let e = span.end.max(span.start).min(text.len());
+        e + text[e..].find('\n').unwrap_or(text.len() - e)
+    };
+    let cut: String = text[start..end]
+        .split_inclusive('\n')
+        .map(|l| format!("#{l}"))
+        .collect();
+    text.replace_range(start..end, &cut);
+    true
+}
+
 impl DaemonConfig {
+    /// Parse and validate a configuration: every problem of the file in one error (one line
+    /// each), not only the first; what passes but switches a function off is in `warnings`.
     pub fn parse(name: &str, text: &str, base_dir: &Path) -> Result<Self, DaemonConfigError> {
-        let invalid = |msg: String| DaemonConfigError::Invalid {
-            file: name.into(),
-            msg,
+        match Self::parse_all(name, text, base_dir) {
+            (Some(cfg), errors) if errors.is_empty() => Ok(cfg),
+            (_, errors) => Err(DaemonConfigError::Invalid {
+                file: name.into(),
+                msg: errors.join(&format!("\n{name}: ")),
+            }),
+        }
+    }
+
+    /// The configuration as far as it could be read (None: not even as TOML), and every
+    /// error found in it, for `check-config`, which goes on checking what it can.
+    pub fn parse_all(name: &str, text: &str, base_dir: &Path) -> (Option<Self>, Vec<String>) {
+        let mut errors: Vec<String> = Vec::new();
+        let mut warnings: Vec<String> = Vec::new();
+        // a mistake's line is taken out and the file read again, to find the next one
+        let mut text = text.to_string();
+        let mut file: DaemonFile = loop {
+            match toml::from_str::<DaemonFile>(&text) {
+                Ok(f) => break f,
+                Err(e) => {
+                    errors.push(e.to_string().trim_end().into());
+                    let more = errors.len() < 32 && e.span().is_some_and(|sp| take_out(&mut text, sp));
+                    if !more {
+                        return (None, errors);
+                    }
+                }
+            }
         };
-        let mut file: DaemonFile =
-            toml::from_str(text).map_err(|e| invalid(e.to_string().trim_end().into()))?;
-        file.scope.validate().map_err(invalid)?;
-        file.force.validate().map_err(invalid)?;
-        file.filter.validate().map_err(invalid)?;
+        errors.extend(file.scope.problems());
+        errors.extend(file.force.problems());
+        warnings.extend(file.force.warnings());
+        errors.extend(file.filter.problems());
         let r = &file.rig;
-        if r.stale_after_ms == 0 {
-            return Err(invalid("[rig] stale_after_ms must be at least 1".into()));
+        if !STALE_AFTER_MS.contains(&r.stale_after_ms) {
+            errors.push(format!(
+                "[rig] stale_after_ms = {} must be between {} and {} (SPEC.md §8.2: the time \
+                 without a valid frame after which force stops; HelloAck announces it)",
+                r.stale_after_ms,
+                STALE_AFTER_MS.start(),
+                STALE_AFTER_MS.end()
+            ));
+        } else if r.stale_after_ms > 100 {
+            warnings.push(format!(
+                "[rig] stale_after_ms = {}: longer than a rig's own Contact timeout (at most 100 \
+                 ms, SPEC.md §4.4): the rig drops its force before this host calls the link stale",
+                r.stale_after_ms
+            ));
         }
         if !(100..=10_000).contains(&r.sample_rate_hz) {
-            return Err(invalid(format!(
+            errors.push(format!(
                 "[rig] sample_rate_hz = {} must be between 100 and 10000",
                 r.sample_rate_hz
-            )));
+            ));
         }
         if r.baud == 0 {
-            return Err(invalid("[rig] baud must be positive".into()));
+            errors.push("[rig] baud must be positive".into());
         }
         // a backoff of 0 retried every millisecond with the rig away: a log flood, and a
         // watchdog starved
         if !(10..=60_000).contains(&r.reconnect_initial_ms) {
-            return Err(invalid(format!(
+            errors.push(format!(
                 "[rig] reconnect_initial_ms = {} must be between 10 and 60000",
                 r.reconnect_initial_ms
-            )));
-        }
-        if !(r.reconnect_initial_ms..=600_000).contains(&r.reconnect_max_ms) {
-            return Err(invalid(format!(
+            ));
+        } else if !(r.reconnect_initial_ms..=600_000).contains(&r.reconnect_max_ms) {
+            errors.push(format!(
                 "[rig] reconnect_max_ms = {} must be between reconnect_initial_ms ({}) and 600000",
                 r.reconnect_max_ms, r.reconnect_initial_ms
-            )));
-        }
-        if r.transport == TransportKind::Serial && r.device.trim().is_empty() {
-            return Err(invalid(
-                "[rig] device = \"\": name the rig's serial device (e.g. /dev/endobridge-rig)"
-                    .into(),
             ));
         }
+        if r.transport == TransportKind::Serial && r.device.trim().is_empty() {
+            errors.push(
+                "[rig] device = \"\": name the rig's serial device (e.g. /dev/endobridge-rig)"
+                    .into(),
+            );
+        }
         if r.realtime_priority > 99 {
-            return Err(invalid(format!(
+            errors.push(format!(
                 "[rig] realtime_priority = {} must be 0 (off) or 1 to 99",
                 r.realtime_priority
-            )));
+            ));
+        } else if r.realtime_priority == 0 {
+            warnings.push(
+                "[rig] realtime_priority = 0: the rig thread runs at normal priority, and a \
+                 loaded machine delays the force answers"
+                    .into(),
+            );
+        }
+        if !r.own_cpu {
+            warnings.push(
+                "[rig] own_cpu = false: the rig thread shares its CPU with the renderer (the \
+                 haptic path's latency then follows the frames')"
+                    .into(),
+            );
         }
         if r.transport == TransportKind::Udp {
             for (k, v) in [("udp_bind", &r.udp_bind), ("udp_peer", &r.udp_peer)] {
-                v.parse::<std::net::SocketAddr>()
-                    .map_err(|e| invalid(format!("[rig] {k} = {v:?}: {e} (want ip:port)")))?;
+                if let Err(e) = v.parse::<std::net::SocketAddr>() {
+                    errors.push(format!("[rig] {k} = {v:?}: {e} (want ip:port)"));
+                }
             }
         }
         if let Some(k) = &file.rig.udp_key_file {
             let path = resolve(base_dir, k);
-            let key =
-                read_key_file("[rig] udp_key_file", &path).map_err(|e| invalid(e.to_string()))?;
-            file.rig.udp_key = Some(key);
+            match read_key_file("[rig] udp_key_file", &path) {
+                Ok(key) => file.rig.udp_key = Some(key),
+                Err(e) => errors.push(e.to_string()),
+            }
         }
         let c = &file.contact;
-        if !(c.margin_mm.is_finite() && c.margin_mm >= 0.0) {
-            return Err(invalid(format!(
-                "[contact] margin_mm = {} must be ≥ 0",
+        if !(c.margin_mm.is_finite() && (0.0..=20.0).contains(&c.margin_mm)) {
+            errors.push(format!(
+                "[contact] margin_mm = {} must be between 0 and 20",
                 c.margin_mm
-            )));
+            ));
         }
         let s = &file.service;
         if !(s.frame_hz.is_finite() && s.frame_hz > 0.0 && s.frame_hz <= 1000.0) {
-            return Err(invalid(format!(
+            errors.push(format!(
                 "[service] frame_hz = {} must be in (0, 1000]",
                 s.frame_hz
-            )));
+            ));
         }
         if let Some(d) = s.lod_beyond_mm
             && !(d.is_finite() && d > 0.0)
         {
-            return Err(invalid(format!(
+            errors.push(format!(
                 "[service] lod_beyond_mm = {d} must be a positive distance"
-            )));
-        }
-        if !(0.1..=1.0).contains(&s.window_render_scale) {
-            return Err(invalid(format!(
-                "[service] window_render_scale = {} must be between 0.1 and 1",
-                s.window_render_scale
-            )));
-        }
-        if s.window && s.render == RenderMode::Never {
-            return Err(invalid(
-                "[service] window = true needs render = \"auto\" or true".into(),
             ));
         }
+        if !(0.1..=1.0).contains(&s.window_render_scale) {
+            errors.push(format!(
+                "[service] window_render_scale = {} must be between 0.1 and 1",
+                s.window_render_scale
+            ));
+        }
+        if s.window && s.render == RenderMode::Never {
+            errors.push("[service] window = true needs render = \"auto\" or true".into());
+        }
         if s.window && !cfg!(feature = "window") {
-            return Err(invalid(
+            errors.push(
                 "[service] window = true: this endobridge was built without the window \
                  feature (cargo build --release --features window)"
                     .into(),
-            ));
+            );
         }
         if !(1..=8192).contains(&s.render_width) || !(1..=8192).contains(&s.render_height) {
-            return Err(invalid(format!(
+            errors.push(format!(
                 "[service] render_width × render_height = {} × {} must be 1 to 8192 each",
                 s.render_width, s.render_height
-            )));
+            ));
         }
         if !(s.metrics_every_s.is_finite() && s.metrics_every_s >= 0.0) {
-            return Err(invalid(format!(
+            errors.push(format!(
                 "[service] metrics_every_s = {} must be ≥ 0",
                 s.metrics_every_s
-            )));
+            ));
         }
-        Ok(Self {
-            file,
-            name: name.into(),
-            base_dir: base_dir.to_path_buf(),
-        })
+        (
+            Some(Self {
+                file,
+                name: name.into(),
+                base_dir: base_dir.to_path_buf(),
+                warnings,
+            }),
+            errors,
+        )
+    }
+
+    /// [`Self::parse_all`] of a file (Err: it cannot be read).
+    pub fn load_all(path: &Path) -> Result<(Option<Self>, Vec<String>), DaemonConfigError> {
+        let text = std::fs::read_to_string(path).map_err(|source| DaemonConfigError::Io {
+            file: path.display().to_string(),
+            source,
+        })?;
+        let dir = path.parent().unwrap_or(Path::new("."));
+        Ok(Self::parse_all(&path.display().to_string(), &text, dir))
     }
 
     pub fn load(path: &Path) -> Result<Self, DaemonConfigError> {
@@ -466,6 +566,7 @@ impl DaemonConfig {
             file: DaemonFile::default(),
             name: "built-in configuration".into(),
             base_dir: PathBuf::from("."),
+            warnings: Vec::new(),
         }
     }
 
@@ -524,6 +625,50 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(e.contains("bending_length_mm"), "{e}");
+    }
+
+    /// Issue 20: a file with several mistakes names every one in one run, each with its key
+    /// (and its line, for TOML's own); safety settings are bounded; off switches warn.
+    #[test]
+    fn every_mistake_of_a_file_is_named_in_one_run() {
+        let text = "[rig]\nstale_after_ms = 100000\nbaud = \"fast\"\nstale = 3\n\
+                    [force]\nstiffness_n_per_mm = 0\nmax_force_n = 50\n\
+                    [nonsense]\nx = 1\n\
+                    [service]\nframe_hz = 0\n";
+        let (cfg, errors) = DaemonConfig::parse_all("a.toml", text, Path::new("."));
+        let all = errors.join("\n");
+        for (what, line) in [("baud", Some(3)), ("stale", Some(4)), ("nonsense", Some(8))] {
+            assert!(
+                errors.iter().any(|e| e.contains(what) && line.is_none_or(|l| e.contains(&format!("line {l}")))),
+                "{what}: {all}"
+            );
+        }
+        for key in ["[rig] stale_after_ms = 100000 must be between 5 and 5000", "[force] max_force_n = 50", "[service] frame_hz = 0"] {
+            assert!(all.contains(key), "{key}: {all}");
+        }
+        assert_eq!(errors.len(), 6, "{all}");
+        let cfg = cfg.expect("read as far as it goes");
+        assert!(cfg.warnings.iter().any(|w| w.contains("stiffness_n_per_mm = 0")), "{:?}", cfg.warnings);
+        // parse gives them all in one error, a line each, each naming the file
+        let e = DaemonConfig::parse("a.toml", text, Path::new(".")).unwrap_err().to_string();
+        assert_eq!(e.matches("a.toml: ").count(), 6, "{e}");
+        // the edges of stale_after_ms, and the warning past a rig's own timeout
+        let stale = |v: u64| DaemonConfig::parse("s.toml", &format!("[rig]\nstale_after_ms = {v}\n"), Path::new("."));
+        for bad in [0, 4, 5001, 100_000] {
+            assert!(stale(bad).unwrap_err().to_string().contains("between 5 and 5000"), "{bad}");
+        }
+        assert!(stale(5).unwrap().warnings.is_empty());
+        assert!(stale(100).unwrap().warnings.is_empty());
+        let w = stale(101).unwrap().warnings;
+        assert!(w.len() == 1 && w[0].contains("Contact timeout"), "{w:?}");
+        assert!(stale(5000).is_ok());
+        // the shipped example passes without a warning
+        let shipped = DaemonConfig::parse("e.toml", include_str!("../../systemd/endobridge.toml"), Path::new("/etc/endobridge")).unwrap();
+        assert!(shipped.warnings.is_empty(), "{:?}", shipped.warnings);
+        // broken TOML: named with its line, and the file refused
+        let (_, errors) = DaemonConfig::parse_all("b.toml", "[rig\nbaud = 1\n", Path::new("."));
+        assert!(errors.len() == 1 && errors[0].contains("line 1"), "{errors:?}");
+        assert!(DaemonConfig::parse("b.toml", "[rig\n", Path::new(".")).is_err());
     }
 
     #[test]

@@ -654,6 +654,9 @@ pub fn run(cfg: &DaemonConfig, opts: &RunOptions) -> Result<RunReport, ServiceEr
     let _session = tracing::info_span!("session", pid = std::process::id()).entered();
     let notifier = Notifier::from_env();
     preflight(cfg)?;
+    for w in &cfg.warnings {
+        tracing::warn!("{}: {w}", cfg.name);
+    }
     notifier.status("loading the scene");
     let calibration = calibration_of(cfg)?;
     let (baked, how) = load_scene(cfg, &notifier)?;
@@ -682,7 +685,7 @@ pub fn run(cfg: &DaemonConfig, opts: &RunOptions) -> Result<RunReport, ServiceEr
     )?;
     let link_started_ms = started.elapsed().as_secs_f64() * 1e3;
     notifier.status(&format!(
-        "{how}; rig link serving (started after {link_started_ms:.0} ms); renderer starting"
+        "{how}; rig link serving (from {link_started_ms:.0} ms after start); renderer starting"
     ));
     // before the renderer's device is made: its worker threads inherit this thread's CPUs
     if cfg.file.rig.own_cpu {
@@ -716,8 +719,8 @@ pub fn run(cfg: &DaemonConfig, opts: &RunOptions) -> Result<RunReport, ServiceEr
     let live = anatomy.map(|a| start_live(a, rig.pose_rx.clone(), frame.stop.clone()));
     frame.assessment = live.as_ref().map(|l| l.line.clone());
     let times = format!(
-        "rig link serving since {link_started_ms:.0} ms, renderer ({renderer_said}) ready after \
-         {renderer_ms:.0} ms more"
+        "rig link serving from {link_started_ms:.0} ms after start, renderer ({renderer_said}) \
+         ready {renderer_ms:.0} ms after that"
     );
     tracing::info!("start: {times}");
     notifier.ready(&format!("{how}; {times}"));
@@ -1364,14 +1367,25 @@ pub struct CheckReport {
 /// Every problem is collected, not only the first.
 pub fn check_config(path: &std::path::Path) -> CheckReport {
     let mut r = CheckReport::default();
-    let cfg = match DaemonConfig::load(path) {
-        Ok(c) => c,
+    // every mistake of the file, and then the rest checked as far as the file was read
+    let cfg = match DaemonConfig::load_all(path) {
+        Ok((cfg, errors)) => {
+            if errors.is_empty() {
+                r.ok.push(format!("{}: configuration valid", path.display()));
+            }
+            r.errors
+                .extend(errors.into_iter().map(|e| format!("{}: {e}", path.display())));
+            match cfg {
+                Some(c) => c,
+                None => return r,
+            }
+        }
         Err(e) => {
             r.errors.push(e.to_string());
             return r;
         }
     };
-    r.ok.push(format!("{}: configuration valid", path.display()));
+    r.warnings.extend(cfg.warnings.iter().cloned());
     match calibration_of(&cfg) {
         Ok(c) => r.ok.push(format!("calibration: {}", c.rig)),
         Err(e) => r.errors.push(e.to_string()),
