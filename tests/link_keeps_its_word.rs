@@ -574,3 +574,66 @@ fn check_config_lists_every_mistake_of_a_file_in_one_run() {
         "{out}"
     );
 }
+
+/// The `link` vectors (protocol/vectors/vectors.json, written from SPEC.md by an independent
+/// Python implementation): each stream fed to the host's link core as the runner feeds it,
+/// the counters and answers as the vector says.
+#[test]
+fn the_link_vectors_hold() {
+    use endobridge::rig::link::LinkConfig;
+    use endobridge::rig::transport::{FrameContext, LinkCore};
+    let text = std::fs::read_to_string(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("protocol/vectors/vectors.json"),
+    )
+    .unwrap();
+    let v: serde_json::Value = serde_json::from_str(&text).unwrap();
+    let cases = v["link"].as_array().expect("a link section");
+    assert!(cases.len() >= 3);
+    let hex = |s: &str| -> Vec<u8> {
+        (0..s.len()).step_by(2).map(|i| u8::from_str_radix(&s[i..i + 2], 16).unwrap()).collect()
+    };
+    for case in cases {
+        let name = case["name"].as_str().unwrap();
+        let e = &case["expect"];
+        let mut core = LinkCore::new(LinkConfig::default(), None);
+        let mut answered = Vec::new();
+        let mut on_frame = |ctx: FrameContext| match ctx.frame.message {
+            Message::RigSample(_) => Some(Message::Contact(endobridge_protocol::Contact {
+                answers_seq: ctx.frame.header.seq,
+                ..Default::default()
+            })),
+            _ => None,
+        };
+        for (k, f) in case["frames_hex"].as_array().unwrap().iter().enumerate() {
+            let t = 1000 * (k as u64 + 1);
+            core.on_bytes(t, &hex(f.as_str().unwrap()), &mut on_frame, &|| t, |w| {
+                let mut d = Decoder::new();
+                d.push_slice(w, |r| {
+                    if let Ok(Frame { message: Message::Contact(c), .. }) = r {
+                        answered.push(c.answers_seq as u64);
+                    }
+                });
+                true
+            });
+        }
+        let c = core.supervisor.counters;
+        let got = [c.sequence_gaps, c.duplicates, c.unknown_messages, c.bad_payloads];
+        let want: Vec<u64> = ["sequence_gaps", "duplicates", "unknown", "bad_payload"]
+            .iter()
+            .map(|k| e[k].as_u64().unwrap())
+            .collect();
+        assert_eq!(got.to_vec(), want, "{name}: gaps, duplicates, unknown, bad payloads");
+        let want: Vec<u64> = e["answered"].as_array().unwrap().iter().map(|x| x.as_u64().unwrap()).collect();
+        assert_eq!(answered, want, "{name}: the samples answered");
+        if let Some(seq) = e.get("stale_contact_answers_seq") {
+            let w = core.tick(1_000_000).expect("stale after a second of silence");
+            let mut d = Decoder::new();
+            let mut stale = None;
+            d.push_slice(&w, |r| stale = r.ok().and_then(|f| contact(&f)));
+            let s = stale.expect("a Contact");
+            assert_eq!(s.answers_seq as u64, seq.as_u64().unwrap(), "{name}");
+            assert_eq!(s.force_mn, 0, "{name}");
+            assert_ne!(s.flags & contact_flags::FORCE_INHIBITED, 0, "{name}");
+        }
+    }
+}

@@ -16,6 +16,9 @@ and hashlib. It writes vectors.json with these sections:
   sequence   (previous, received) sequence numbers and how the receiver classifies them (§3.1)
   time_sync  a TimePing / TimePong exchange with the host's receive time, offset and round
              trip (§4.6)
+  link       streams a host receives and what it must count and answer: which frames are
+             sequence gaps (§3.1), which samples are answered, and what the unsolicited
+             Contact of a stale link answers (§4.4)
 
 Run it from anywhere: python3 make_vectors.py > vectors.json
 """
@@ -435,6 +438,46 @@ for name, t0, t1, t2, t3, seqs in [
 assert time_sync[0]["offset_us"] == 3_999_985 and time_sync[0]["round_trip_us"] == 230
 assert time_sync[1]["offset_us"] == -7_999_984 and time_sync[1]["round_trip_us"] == 91
 
+# Host link behaviour (§3.1, §4.4, 1.1 revision 2): a stream the host receives, frame by
+# frame, and what it must count and answer. A frame that passed steps 1-6 (an unknown id, a
+# bad payload) moves the sequence on and is no gap; a frame discarded at steps 1-6 (a CRC) is
+# one; the unsolicited zero-force Contact of a link gone stale answers the last RigSample
+# answered, never a later Heartbeat.
+HELLO_P = hello(0x00C0FFEE, 0x00010203, 0b11001, 4000)
+SAMPLE_P = sample(1000, 0, 0, 0, 0, 0)
+BAD_ERROR_P = struct.pack("<HBB", 0xFFFF, 100, 0) + b"x"  # text_len 100 > 64
+link = []
+
+
+def link_case(name, meaning, frames, expect):
+    link.append({"name": name, "meaning": meaning,
+                 "frames_hex": [wire(b).hex() for b in frames], "expect": expect})
+
+
+link_case("unknown_ids_and_bad_payloads_are_no_gaps",
+          "a Hello, then seq 1-9: samples at 1, 4, 7, an unknown id 0x55 at 2, 5, 8 and an Error "
+          "with text_len 100 at 3, 6, 9; nothing lost",
+          [body(0x01, HELLO_P, seq=0)] + [
+              body(0x10, SAMPLE_P, seq=q, time_us=q * 1000) if q % 3 == 1 else
+              body(0x55, b"\x01\x02", seq=q, time_us=q * 1000) if q % 3 == 2 else
+              body(0x7F, BAD_ERROR_P, seq=q, time_us=q * 1000)
+              for q in range(1, 10)],
+          {"sequence_gaps": 0, "duplicates": 0, "unknown": 3, "bad_payload": 3, "answered": [1, 4, 7]})
+damaged = bytearray(body(0x10, SAMPLE_P, seq=2, time_us=2000))
+damaged[-1] ^= 0xFF
+link_case("a_damaged_frame_is_a_gap",
+          "a Hello, samples 1 and 3, and sample 2 with a wrong CRC between them",
+          [body(0x01, HELLO_P, seq=0), body(0x10, SAMPLE_P, seq=1, time_us=1000), bytes(damaged),
+           body(0x10, SAMPLE_P, seq=3, time_us=3000)],
+          {"sequence_gaps": 1, "duplicates": 0, "unknown": 0, "bad_payload": 0, "answered": [1, 3]})
+link_case("stale_contact_answers_the_last_sample",
+          "a Hello, samples 1 and 2, a Heartbeat 3, then silence past stale_after_ms: the one "
+          "unsolicited Contact answers 2 (force 0, force inhibited)",
+          [body(0x01, HELLO_P, seq=0), body(0x10, SAMPLE_P, seq=1, time_us=1000),
+           body(0x10, SAMPLE_P, seq=2, time_us=2000), body(0x30, struct.pack("<I", 3), seq=3, time_us=3000)],
+          {"sequence_gaps": 0, "duplicates": 0, "unknown": 0, "bad_payload": 0, "answered": [1, 2],
+           "stale_contact_answers_seq": 2})
+
 # HMAC-SHA256 check values: RFC 4231 test case 2, and the tag of signed_rig_sample
 assert hmac.new(b"Jefe", b"what do ya want for nothing?", hashlib.sha256).hexdigest() == \
     "5bdcc146bf60754e6a042426089575c75a003f089d2739839dec58b964ec3843"
@@ -445,4 +488,5 @@ auth = {"key": KEY.hex(), "session_nonce": SESSION, "hello_nonce": HELLO_NONCE,
 
 print(json.dumps({"spec": "endobridge rig protocol 1.1", "crc32c_check": "e3069283", "vectors": vectors,
                   "auth": auth,
-                  "bodies": bodies, "cobs": cobs_cases, "sequence": sequence, "time_sync": time_sync}, indent=1))
+                  "bodies": bodies, "cobs": cobs_cases, "sequence": sequence, "time_sync": time_sync,
+                  "link": link}, indent=1))
