@@ -2,11 +2,12 @@
 # Host-side added latency of the rig link over a pseudo-terminal, at 1 kHz and 4 kHz, with
 # the other core kept busy: `endobridge-sim` plays the wall-push scenario (6 s) on a pty,
 # `endobridge rig` serves it. Prints a markdown table for docs/PERFORMANCE.md.
-#   bash benches/rig_latency.sh
+#   bash benches/rig_latency.sh [BIN_DIR]
+# BIN_DIR (default target/release, built first) lets the same script measure another build.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-cargo build --release -q -p endobridge -p endobridge-sim
-bin=target/release
+bin=${1:-target/release}
+[ "$bin" != target/release ] || cargo build --release -q -p endobridge -p endobridge-sim
 link=$(mktemp -u /tmp/endobridge-rig.XXXX)
 echo "| rate | samples answered | lost frames | host added latency p50 / p99 / max (µs) | simulator round trip p50 / p99 / max (µs) |"
 echo "|---:|---:|---:|---|---|"

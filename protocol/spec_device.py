@@ -155,7 +155,7 @@ class Frame:
 
 # ---------------------------------------------------------------- the device
 class Device:
-    def __init__(self, mode="rig", seconds=None, config=None):
+    def __init__(self, mode="rig", seconds=None, config=None, env=None):
         self.master, slave = os.openpty()
         tty.setraw(slave)
         self.path = os.ttyname(slave)
@@ -169,8 +169,9 @@ class Device:
             cmd = [BIN, "run", "--config", config, "--device", self.path]
         if seconds:
             cmd += ["--seconds", str(seconds)]
+        self.cmd, self.env = cmd, env
         self.proc = subprocess.Popen(cmd, stdout=self.out, stderr=self.err,
-                                     stdin=subprocess.DEVNULL, close_fds=True)
+                                     stdin=subprocess.DEVNULL, close_fds=True, env=env)
         # keep the slave open until the daemon has opened it (avoids EIO/hangup on the master)
         self._slave = slave
         self.buf = bytearray()
@@ -184,6 +185,8 @@ class Device:
         self.sample_rate = 500
         self.stale_ms = 50
         self.last_hello = 0
+        self.minor = 1            # a 1.0 device writes 0 here
+        self.drop_when_full = False  # a UART does not wait for a listener
 
     def close_slave(self):
         if self._slave is not None:
@@ -198,9 +201,12 @@ class Device:
                 n = os.write(self.master, view)
                 view = view[n:]
             except BlockingIOError:
+                if self.drop_when_full:
+                    return
                 select.select([], [self.master], [], 0.01)
 
     def send_frame(self, mid, payload, **k):
+        k.setdefault("minor", self.minor)
         seq = k.pop("seq", None)
         if seq is None:
             self.seq = (self.seq + 1) & 0xFFFF
@@ -311,6 +317,16 @@ class Device:
         """Wait until the daemon holds the pty (its stderr says so, or just a short delay)."""
         time.sleep(0.3)
         self.close_slave()
+
+    def restart_daemon(self):
+        """Stop the daemon (SIGTERM, as systemctl restart does) and start it again on the same
+        pty, while this device goes on as it was."""
+        self.proc.send_signal(signal.SIGTERM)
+        end = time.monotonic() + 20
+        while time.monotonic() < end and self.proc.poll() is None:
+            self.poll(0.02)
+        self.proc = subprocess.Popen(self.cmd, stdout=self.out, stderr=self.err,
+                                     stdin=subprocess.DEVNULL, close_fds=True, env=self.env)
 
     def stop(self):
         self.close_slave()
@@ -748,6 +764,83 @@ def item8_daemon_fault_and_stale():
     report("8 daemon: encoder fault inhibits force; stale -> one zero-force Contact", ok, ev)
 
 
+@item
+def item9_unknown_ids_and_the_stale_contact():
+    """1.1 revision 2: §3.1 (unknown ids and bad payloads are no gaps), §4.4 (the unsolicited
+    Contact answers the last RigSample, not a later Heartbeat)."""
+    d = Device("rig")
+    d.wait_open()
+    ev = []
+    ok = d.handshake() is not None
+    last_sample = None
+    for i in range(45):
+        if i % 3 == 0:
+            last_sample = d.sample(ins=1000)
+        elif i % 3 == 1:
+            d.send_frame(0x55, b"\x01\x02\x03")  # a message of a newer minor
+        else:
+            d.send_frame(ERROR, struct.pack("<HBB", 0xFFFF, 100, 0) + b"x")  # text_len 100 > 64
+        d.poll(0.002)
+    d.auto_pong = False
+    n_before = len(d.frames)
+    hb = d.send_frame(HEARTBEAT, struct.pack("<I", 1))
+    d.run_for(0.3, stream=False)
+    uns = [g.contact() for g in d.frames[n_before:] if g.id == CONTACT]
+    good = len(uns) == 1 and uns[0]["answers_seq"] == last_sample and uns[0]["force_mn"] == 0
+    ev.append("%s unsolicited Contacts after the Heartbeat (seq %d) and silence: %r; the last "
+              "sample was seq %d" % ("ok  " if good else "BAD ", hb, uns, last_sample))
+    ok = ok and good
+    out, err = d.stop()
+    gaps_ok = "sequence gaps 0," in out and "unknown 15," in out
+    ev.append("%s 15 unknown ids and 15 bad payloads in a lossless stream: %s" % (
+        "ok  " if gaps_ok else "BAD ", tail(out, 3)))
+    report("9 unknown ids are no gaps; the stale Contact answers the last sample", ok and gaps_ok, ev)
+
+
+@item
+def item10_10_rig_across_a_daemon_restart():
+    """1.1 revision 2, §8.5: a 1.0 device (header minor 0, deaf to HelloRequest) streams on while
+    the daemon restarts; the same device session gets its force back within 1 s."""
+    cfg = write_config()
+    run = os.path.join(WORK, "run")
+    os.makedirs(run, exist_ok=True)
+    env = dict(os.environ, RUNTIME_DIRECTORY=run)
+    d = Device("run", config=cfg, env=env)
+    d.minor = 0
+    d.drop_when_full = True
+    d.wait_open()
+    ev = []
+    ack = d.handshake(timeout=60.0)
+    if not ack:
+        out, err = d.stop()
+        report("10 a 1.0 rig across a daemon restart", False, ["no HelloAck", tail(err, 8)])
+        return
+    d.run_for(1.0, ins=1000)
+    allowed = [c for c in d.contacts()[-50:] if not c.contact()["inhibited"]]
+    ev.append("%s force allowed before the restart (%d of the last 50 Contacts)" % (
+        "ok  " if allowed else "BAD ", len(allowed)))
+    kept = os.path.exists(os.path.join(run, "rig-link.json"))
+    ev.append("%s handshake kept in $RUNTIME_DIRECTORY/rig-link.json" % ("ok  " if kept else "BAD "))
+    n = len(d.frames)
+    d.restart_daemon()
+    t_restart = time.monotonic()
+    d.run_for(3.0, ins=1000)
+    after = [g for g in d.frames[n:] if g.id == CONTACT and g.t > t_restart]
+    first = after[0].t if after else None
+    back = next((g.t for g in after if not g.contact()["inhibited"]), None)
+    ms = (back - first) * 1000 if (first and back) else None
+    good = ms is not None and ms < 1000
+    ev.append("%s restarted daemon: first answer %s s after the restart, force allowed %s ms "
+              "after that (goal < 1000)" % ("ok  " if good else "BAD ",
+                                             "%.2f" % (first - t_restart) if first else "-",
+                                             "%.1f" % ms if ms is not None else "never"))
+    out, err = d.stop()
+    resumed = "resumed without a Hello" in err
+    ev.append("%s daemon log says it resumed: %s" % ("ok  " if resumed else "BAD ",
+                                                      [l for l in err.splitlines() if "resum" in l][-1:]))
+    report("10 a 1.0 rig gets its force back across a daemon restart", bool(allowed) and kept and good and resumed, ev)
+
+
 def main():
     if not os.path.exists(BIN):
         print("no binary at %s" % BIN)
@@ -755,7 +848,8 @@ def main():
     only = sys.argv[1:]
     items = [item1_handshake, item2_samples_answered, item3_length_and_overlong,
              item4_duplicate_and_older, item5_version_error_rate, item6_timeping,
-             item7_hellorequest, item8_daemon_fault_and_stale]
+             item7_hellorequest, item8_daemon_fault_and_stale,
+             item9_unknown_ids_and_the_stale_contact, item10_10_rig_across_a_daemon_restart]
     for fn in items:
         if only and not any(fn.__name__.startswith("item" + o) for o in only):
             continue

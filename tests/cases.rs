@@ -778,7 +778,7 @@ fn the_lake_lies_at_the_lowest_point_and_under_it_the_view_is_the_fluid_s() {
         "the lake is in the stomach: {arc:.0} mm (junction {j:.0})"
     );
     // the haptic path knows when the tip is in it
-    let mut h = daemon_path(&b);
+    let h = daemon_path(&b);
     assert_eq!(h.case.state.lake_mm, 15.0);
     assert!(
         h.case

@@ -17,7 +17,6 @@ use endobridge::service::config::DaemonConfig;
 use endobridge::service::{self, notify::Notifier, replay};
 use endobridge_protocol::*;
 use std::io::{Read, Write};
-use std::os::unix::net::UnixDatagram;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::sync::{Arc, Mutex};
@@ -34,7 +33,7 @@ fn fixture(name: &str) -> PathBuf {
 
 struct Daemon {
     child: Reaped,
-    notes: Arc<Mutex<Vec<String>>>,
+    notes: common::Notes,
     dir: tempfile::TempDir,
     config: PathBuf,
     master: std::fs::File,
@@ -56,38 +55,13 @@ impl Daemon {
         let dir = tempfile::tempdir().unwrap();
         let config = dir.path().join("endobridge.toml");
         std::fs::write(&config, config_text(dir.path(), stale_ms, render)).unwrap();
-        let sock_path = dir.path().join("notify.sock");
-        let sock = UnixDatagram::bind(&sock_path).unwrap();
-        sock.set_read_timeout(Some(Duration::from_millis(200)))
-            .unwrap();
-        let notes = Arc::new(Mutex::new(Vec::new()));
-        let n2 = notes.clone();
-        std::thread::spawn(move || {
-            let mut buf = [0u8; 4096];
-            loop {
-                match sock.recv(&mut buf) {
-                    Ok(n) => n2
-                        .lock()
-                        .unwrap()
-                        .push(String::from_utf8_lossy(&buf[..n]).into_owned()),
-                    Err(e)
-                        if e.kind() == std::io::ErrorKind::WouldBlock
-                            || e.kind() == std::io::ErrorKind::TimedOut =>
-                    {
-                        if Arc::strong_count(&n2) == 1 {
-                            return;
-                        }
-                    }
-                    Err(_) => return,
-                }
-            }
-        });
+        let notes = common::Notes::listen(&dir.path().join("notify.sock"));
         let (master, pty) = endobridge_sim::pty::open_pair().unwrap();
         let child = Command::new(env!("CARGO_BIN_EXE_endobridge"))
             .args(["run", "--config"])
             .arg(&config)
             .args(["--device", &pty])
-            .env("NOTIFY_SOCKET", &sock_path)
+            .env("NOTIFY_SOCKET", notes.path())
             .env("WATCHDOG_USEC", "400000")
             .env_remove("WATCHDOG_PID")
             .env_remove("JOURNAL_STREAM")
@@ -114,18 +88,13 @@ impl Daemon {
     }
 
     fn wait_note(&self, f: impl Fn(&str) -> bool, what: &str) {
-        let t = Instant::now();
-        while t.elapsed() < Duration::from_secs(120) {
-            if self.notes.lock().unwrap().iter().any(|n| f(n)) {
-                return;
-            }
-            std::thread::sleep(Duration::from_millis(20));
+        if self.notes.wait_for(f, Duration::from_secs(120)).is_none() {
+            panic!(
+                "no {what} from the daemon; notes {:?}; stderr:\n{}",
+                self.notes.all(),
+                self.stderr()
+            );
         }
-        panic!(
-            "no {what} from the daemon; notes {:?}; stderr:\n{}",
-            self.notes.lock().unwrap(),
-            self.stderr()
-        );
     }
 
     fn stderr(&self) -> String {
@@ -146,7 +115,7 @@ impl Daemon {
         let status = self.child.signal_and_wait("TERM", Duration::from_secs(20));
         let out = self.child.stdout();
         std::thread::sleep(Duration::from_millis(300));
-        let notes = self.notes.lock().unwrap().clone();
+        let notes = self.notes.all().into_iter().map(|(_, n)| n).collect();
         let err = self.stderr();
         (status, out, notes, err, self.dir, self.config)
     }
@@ -523,19 +492,7 @@ fn a_rough_session_counts_every_fault_and_commands_zero_force_while_stale() {
 #[test]
 fn check_config_names_every_problem_and_exits_non_zero() {
     let dir = tempfile::tempdir().unwrap();
-    let run = |text: &str| {
-        let p = dir.path().join("c.toml");
-        std::fs::write(&p, text).unwrap();
-        let o = Command::new(env!("CARGO_BIN_EXE_endobridge"))
-            .arg("check-config")
-            .arg(&p)
-            .output()
-            .unwrap();
-        (
-            o.status.code(),
-            String::from_utf8_lossy(&o.stdout).into_owned() + &String::from_utf8_lossy(&o.stderr),
-        )
-    };
+    let run = |text: &str| common::check_config(dir.path(), text);
     // the shipped example is valid (its device and cache are absent here: warnings only)
     let example = std::fs::read_to_string(
         Path::new(env!("CARGO_MANIFEST_DIR")).join("systemd/endobridge.toml"),

@@ -247,6 +247,14 @@ fn config(dir: &Path, render: bool) -> PathBuf {
     p
 }
 
+/// A test's folder, and the runtime directory systemd would give the daemon inside it.
+fn folders() -> (tempfile::TempDir, PathBuf) {
+    let dir = tempfile::tempdir().unwrap();
+    let run_dir = dir.path().join("run");
+    std::fs::create_dir(&run_dir).unwrap();
+    (dir, run_dir)
+}
+
 struct Daemon {
     child: Reaped,
     notes: Notes,
@@ -326,9 +334,7 @@ fn first_answer_and_first_force(frames: &[(Instant, Frame)]) -> (Option<Instant>
 #[test]
 fn a_10_rig_gets_its_force_back_after_a_daemon_restart_and_a_restarted_rig_never_does() {
     let _one = PTY_TESTS.lock().unwrap_or_else(|e| e.into_inner());
-    let dir = tempfile::tempdir().unwrap();
-    let run_dir = dir.path().join("run");
-    std::fs::create_dir(&run_dir).unwrap();
+    let (dir, run_dir) = folders();
     let cfg = config(dir.path(), false);
     let rig = Rig::new();
     let streamer = Streamer::start(&rig, 0);
@@ -502,9 +508,7 @@ fn unknown_ids_are_no_gaps_and_the_stale_contact_answers_the_last_sample() {
 #[test]
 fn the_rig_is_answered_while_the_renderer_starts() {
     let _one = PTY_TESTS.lock().unwrap_or_else(|e| e.into_inner());
-    let dir = tempfile::tempdir().unwrap();
-    let run_dir = dir.path().join("run");
-    std::fs::create_dir(&run_dir).unwrap();
+    let (dir, run_dir) = folders();
     let cfg = config(dir.path(), true);
     let rig = Rig::new();
     let d = Daemon::start(dir.path(), &cfg, &rig, &run_dir, "render");
@@ -547,17 +551,7 @@ fn the_rig_is_answered_while_the_renderer_starts() {
 #[test]
 fn check_config_lists_every_mistake_of_a_file_in_one_run() {
     let dir = tempfile::tempdir().unwrap();
-    let run = |text: &str| {
-        let p = dir.path().join("c.toml");
-        std::fs::write(&p, text).unwrap();
-        let o = Command::new(env!("CARGO_BIN_EXE_endobridge"))
-            .arg("check-config")
-            .arg(&p)
-            .env_remove("RUST_BACKTRACE")
-            .output()
-            .unwrap();
-        (o.status.code(), String::from_utf8_lossy(&o.stdout).into_owned() + &String::from_utf8_lossy(&o.stderr))
-    };
+    let run = |text: &str| common::check_config(dir.path(), text);
     let (code, out) = run(
         "[rig]\nstale_after_ms = 100000\nbaudrate = 9600\n[force]\nmax_force_n = 25.0\n",
     );

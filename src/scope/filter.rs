@@ -48,10 +48,7 @@ impl OneEuroParams {
 
     /// The first of [`Self::problems`].
     pub fn validate(&self) -> Result<(), String> {
-        match self.problems().into_iter().next() {
-            Some(e) => Err(e),
-            None => Ok(()),
-        }
+        self.problems().into_iter().next().map_or(Ok(()), Err)
     }
 }
 

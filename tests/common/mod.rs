@@ -115,3 +115,21 @@ impl Notes {
         }
     }
 }
+
+/// `endobridge check-config` on `text` written to `dir/c.toml`: its exit code, and its
+/// stdout and stderr together.
+#[allow(dead_code)]
+pub fn check_config(dir: &std::path::Path, text: &str) -> (Option<i32>, String) {
+    let p = dir.join("c.toml");
+    std::fs::write(&p, text).unwrap();
+    let o = Command::new(env!("CARGO_BIN_EXE_endobridge"))
+        .arg("check-config")
+        .arg(&p)
+        .env_remove("RUST_BACKTRACE")
+        .output()
+        .unwrap();
+    (
+        o.status.code(),
+        String::from_utf8_lossy(&o.stdout).into_owned() + &String::from_utf8_lossy(&o.stderr),
+    )
+}
