@@ -73,7 +73,8 @@ pub struct LinkCounters {
     pub frames: u64,
     pub samples: u64,
     pub crc_errors: u64,
-    /// Every refused frame (CRC included).
+    /// Every frame refused at framing, CRC or header (SPEC.md §2 steps 1–6) or by the
+    /// authenticated mode; an unknown id or a bad payload is a frame, counted on its own.
     pub decode_errors: u64,
     /// Times the decoder threw bytes away and picked up again at the next delimiter (every
     /// refused frame is one).
@@ -520,8 +521,14 @@ impl Supervisor {
     }
 
     pub fn on_error(&mut self, now_us: u64, e: &DecodeError) -> Reaction {
-        self.counters.decode_errors += 1;
-        self.counters.resyncs += 1;
+        // an unknown id or a bad payload came whole through framing, CRC and header: a frame
+        // of the link (SPEC.md §2 steps 7, 8), not a decode error, and nothing was resynced
+        if matches!(e, DecodeError::UnknownMessage { .. } | DecodeError::BadPayload { .. }) {
+            self.counters.frames += 1;
+        } else {
+            self.counters.decode_errors += 1;
+            self.counters.resyncs += 1;
+        }
         if let DecodeError::Auth(a) = e {
             return self.on_auth_failure(now_us, a);
         }
@@ -1002,6 +1009,7 @@ mod tests {
         }
         let c = s.counters;
         assert_eq!((c.unknown_messages, c.bad_payloads), (15, 15));
+        assert_eq!((c.decode_errors, c.resyncs, c.frames), (0, 0, 46), "frames of the link, not errors");
         assert_eq!(c.sequence_gaps, 0, "nothing was lost");
         assert_eq!(s.last_seq(), Some(45));
         // a repeated unknown frame is a duplicate, a real loss still a gap

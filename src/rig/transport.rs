@@ -657,7 +657,10 @@ where
                 core.supervisor.offer_resume(saved);
             }
             Ok(None) => {}
-            Err(e) => tracing::warn!("{e}"),
+            Err(e) => {
+                tracing::warn!("{e}");
+                core.supervisor.counters.resume_refused += 1;
+            }
         }
         super::keep::Keeper::start(path)
     });

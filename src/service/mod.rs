@@ -745,7 +745,7 @@ pub fn run(cfg: &DaemonConfig, opts: &RunOptions) -> Result<RunReport, ServiceEr
     ));
     // stop in order: the rig commands zero force and closes, the frames stop, the
     // recording is finished
-    notifier.stopping();
+    notifier.stopping(recorder.is_some());
     let _ = stop_tx.send(true);
     frame.stop.store(true, Relaxed);
     let link_report = thread.finish();
@@ -1308,7 +1308,11 @@ async fn supervise(
     let mut liveness = Liveness::default();
     liveness.check(probe.ticks.load(Relaxed), frame.turns.load(Relaxed));
     let mut last_metrics = Instant::now();
-    let mut last_samples = (0u64, Instant::now());
+    // the link serves from before the renderer started: the first rate counts from here
+    let mut last_samples = (
+        probe.snapshot.lock().map(|s| s.counters.samples).unwrap_or(0),
+        Instant::now(),
+    );
     loop {
         let until_deadline = async {
             match deadline {
@@ -1373,10 +1377,19 @@ pub fn check_config(path: &std::path::Path) -> CheckReport {
             if errors.is_empty() {
                 r.ok.push(format!("{}: configuration valid", path.display()));
             }
+            let read_whole = errors.is_empty();
             r.errors
                 .extend(errors.into_iter().map(|e| format!("{}: {e}", path.display())));
             match cfg {
-                Some(c) => c,
+                Some(c) if read_whole => c,
+                // the rest is checked with what could be read; what it finds "ok" may be a
+                // default the file never set, so only its problems are said
+                Some(c) => {
+                    let rest = check_loaded(&c);
+                    r.warnings.extend(rest.warnings);
+                    r.errors.extend(rest.errors);
+                    return r;
+                }
                 None => return r,
             }
         }
@@ -1385,6 +1398,17 @@ pub fn check_config(path: &std::path::Path) -> CheckReport {
             return r;
         }
     };
+    let rest = check_loaded(&cfg);
+    r.ok.extend(rest.ok);
+    r.warnings.extend(rest.warnings);
+    r.errors.extend(rest.errors);
+    r
+}
+
+/// [`check_config`] of a configuration once read: its warnings, calibration, scene, cache,
+/// rig and record_dir.
+fn check_loaded(cfg: &DaemonConfig) -> CheckReport {
+    let mut r = CheckReport::default();
     r.warnings.extend(cfg.warnings.iter().cloned());
     match calibration_of(&cfg) {
         Ok(c) => r.ok.push(format!("calibration: {}", c.rig)),

@@ -58,10 +58,14 @@ impl Notifier {
         ]);
     }
 
-    pub fn stopping(&self) {
+    pub fn stopping(&self, recording: bool) {
         self.send(&[
             NotifyState::Stopping,
-            NotifyState::Status("stopping: zero force, finishing the recording"),
+            NotifyState::Status(if recording {
+                "stopping: zero force, finishing the recording"
+            } else {
+                "stopping: zero force"
+            }),
         ]);
     }
 }
