@@ -624,20 +624,22 @@ fn by_default_no_frame_is_drawn_unseen_and_the_rig_thread_has_a_cpu_to_itself() 
             .env_remove("NOTIFY_SOCKET")
             .env_remove("JOURNAL_STREAM")
             .stdout(Stdio::piped())
-            .stderr(Stdio::piped())
+            .stderr(std::fs::File::create(dir.path().join("stderr.log")).unwrap())
             .spawn()
             .unwrap();
         // (it stops by itself after 4 s: nothing to reap if the test fails)
         let pid = child.id();
-        // the rig thread is up once the scene is baked and the renderer made
+        // the rig thread serves from before the renderer starts (issue 20); the daemon's
+        // threads are all placed once its `start:` line says the renderer is made
+        let log = || std::fs::read_to_string(dir.path().join("stderr.log")).unwrap_or_default();
         let t = Instant::now();
         let mut seen = Vec::new();
         while t.elapsed() < Duration::from_secs(120) {
-            seen = threads_cpus(pid);
-            if seen.iter().any(|(n, _)| n == "endobridge-rig") {
+            if log().contains("start: rig link serving") {
+                seen = threads_cpus(pid);
                 break;
             }
-            std::thread::sleep(Duration::from_millis(50));
+            std::thread::sleep(Duration::from_millis(20));
         }
         std::thread::sleep(Duration::from_millis(500));
         let seen = threads_cpus(pid)
@@ -646,7 +648,7 @@ fn by_default_no_frame_is_drawn_unseen_and_the_rig_thread_has_a_cpu_to_itself() 
             .collect::<Vec<_>>();
         let out = child.wait_with_output().unwrap();
         let stdout = String::from_utf8_lossy(&out.stdout);
-        let stderr = String::from_utf8_lossy(&out.stderr);
+        let stderr = log();
         drop(master);
         assert!(out.status.success(), "{stderr}");
         let frames = stdout

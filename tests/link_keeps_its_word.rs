@@ -163,10 +163,11 @@ fn contact(f: &Frame) -> Option<endobridge_protocol::Contact> {
 }
 
 /// A 1.0 device that streams at 500 Hz on its own thread whether anyone listens or not, and
-/// never answers a HelloRequest. `restart` plays a power cycle whose Hello was lost: its clock
-/// and sequence start again from zero.
+/// never answers a HelloRequest. While `hello_wanted` it sends a Hello every second (SPEC.md
+/// §4.1: until a HelloAck; the test, which reads, clears it). `restart` plays a power cycle
+/// whose Hello was lost: its clock and sequence start again from zero.
 struct Streamer {
-    hello_now: Arc<AtomicBool>,
+    hello_wanted: Arc<AtomicBool>,
     restart: Arc<AtomicBool>,
     stop: Arc<AtomicBool>,
     /// When each sequence number was last written.
@@ -177,17 +178,18 @@ struct Streamer {
 impl Streamer {
     fn start(rig: &Rig, minor: u8) -> Streamer {
         let master = rig.master.try_clone().unwrap();
-        let (hello_now, restart, stop) = (
+        let (hello_wanted, restart, stop) = (
             Arc::new(AtomicBool::new(false)),
             Arc::new(AtomicBool::new(false)),
             Arc::new(AtomicBool::new(false)),
         );
         let sent = Arc::new(Mutex::new(vec![None; 65536]));
-        let (h, r, s, st) = (hello_now.clone(), restart.clone(), stop.clone(), sent.clone());
+        let (h, r, s, st) = (hello_wanted.clone(), restart.clone(), stop.clone(), sent.clone());
         let thread = std::thread::spawn(move || {
             let mut origin = Instant::now();
             let mut seq = 0u16;
             let mut next = Instant::now();
+            let mut last_hello: Option<Instant> = None;
             let write = |b: &[u8]| (&master).write(b).is_ok_and(|n| n == b.len());
             while !s.load(Relaxed) {
                 if r.swap(false, Relaxed) {
@@ -196,9 +198,13 @@ impl Streamer {
                 }
                 // device time: its own clock from its power-up
                 let t_us = origin.elapsed().as_micros() as u64 + 1;
-                if h.swap(false, Relaxed) {
+                if !h.load(Relaxed) {
+                    last_hello = None;
+                } else if last_hello.is_none_or(|t| t.elapsed() >= Duration::from_secs(1)) {
                     seq = seq.wrapping_add(1);
-                    write(&wire(HELLO, minor, seq, t_us, &hello_payload()));
+                    if write(&wire(HELLO, minor, seq, t_us, &hello_payload())) {
+                        last_hello = Some(Instant::now());
+                    }
                 }
                 seq = seq.wrapping_add(1);
                 if write(&wire(SAMPLE, minor, seq, t_us, &sample_payload(13500, 1745))) {
@@ -212,12 +218,31 @@ impl Streamer {
             }
         });
         Streamer {
-            hello_now,
+            hello_wanted,
             restart,
             stop,
             sent,
             thread: Some(thread),
         }
+    }
+}
+
+impl Streamer {
+    /// Hellos every second until the HelloAck arrives (at most `limit`).
+    fn handshake(&self, rig: &Rig, since: Instant, limit: Duration) -> bool {
+        self.hello_wanted.store(true, Relaxed);
+        let t = Instant::now();
+        let acked = loop {
+            if rig.frames_after(since).iter().any(|(_, f)| matches!(f.message, Message::HelloAck(_))) {
+                break true;
+            }
+            if t.elapsed() > limit {
+                break false;
+            }
+            std::thread::sleep(Duration::from_millis(5));
+        };
+        self.hello_wanted.store(false, Relaxed);
+        acked
     }
 }
 
@@ -342,7 +367,7 @@ fn a_10_rig_gets_its_force_back_after_a_daemon_restart_and_a_restarted_rig_never
     // the first daemon: a handshake (the 1.0 Hello), then force in contact
     let d1 = Daemon::start(dir.path(), &cfg, &rig, &run_dir, "d1");
     let open1 = rig.wait_host(Duration::from_secs(120));
-    streamer.hello_now.store(true, Relaxed);
+    assert!(streamer.handshake(&rig, open1, Duration::from_secs(10)), "no HelloAck:\n{}", d1.log());
     let t = Instant::now();
     while first_answer_and_first_force(&rig.frames_after(open1)).1.is_none() {
         assert!(t.elapsed() < Duration::from_secs(10), "no force from the first daemon:\n{}", d1.log());
@@ -429,8 +454,8 @@ fn a_10_rig_gets_its_force_back_after_a_daemon_restart_and_a_restarted_rig_never
     assert!(gaps_ms.iter().all(|g| *g >= 90.0), "{gaps_ms:?}");
     // its Hello brings it back
     let hello_at = Instant::now();
-    streamer.hello_now.store(true, Relaxed);
-    std::thread::sleep(Duration::from_millis(1000));
+    assert!(streamer.handshake(&rig, hello_at, Duration::from_secs(10)), "no HelloAck:\n{}", d3.log());
+    std::thread::sleep(Duration::from_millis(300));
     let (_, force) = first_answer_and_first_force(&rig.frames_after(hello_at));
     assert!(force.is_some(), "force after the Hello:\n{}", d3.log());
     let (out3, log3) = d3.stop();

@@ -36,9 +36,10 @@ pub trait Transport {
     fn pending(&self) -> usize {
         0
     }
-    /// Throw away what arrived before this open (a rig that streamed while nobody listened):
-    /// answered, it would replay old poses as if they were now. Returns the bytes dropped.
-    fn discard_stale_input(&mut self) -> usize {
+    /// Bytes that had arrived before this transport was opened (a rig that streamed while
+    /// nobody listened), thrown away by the open itself: answered, they would replay old
+    /// poses as if they were now.
+    fn stale_input_dropped(&self) -> usize {
         0
     }
 }
@@ -54,6 +55,7 @@ fn fionread(fd: std::os::fd::RawFd) -> usize {
 pub struct SerialTransport {
     port: tokio_serial::SerialStream,
     name: String,
+    stale_input: usize,
 }
 
 impl SerialTransport {
@@ -69,9 +71,18 @@ impl SerialTransport {
             .map_err(|e| io::Error::other(format!("{path}: {e}")))?;
         port.set_exclusive(true)
             .map_err(|e| io::Error::other(format!("{path}: cannot open exclusively: {e}")))?;
+        // what waits in the driver's buffer was sent before anyone listened: dropped here, at
+        // once, so that everything read from this port arrived after the open (SPEC.md §8.1)
+        use std::os::fd::AsRawFd;
+        let fd = port.as_raw_fd();
+        let stale_input = fionread(fd);
+        // SAFETY: tcflush on the descriptor this port owns; TCIFLUSH drops received, unread
+        // bytes (the line discipline's and the driver's buffers)
+        unsafe { libc::tcflush(fd, libc::TCIFLUSH) };
         Ok(Self {
             port,
             name: format!("{path} @ {baud}"),
+            stale_input,
         })
     }
 }
@@ -98,14 +109,8 @@ impl Transport for SerialTransport {
         use std::os::fd::AsRawFd;
         fionread(self.port.as_raw_fd())
     }
-    fn discard_stale_input(&mut self) -> usize {
-        use std::os::fd::AsRawFd;
-        let fd = self.port.as_raw_fd();
-        let n = fionread(fd);
-        // SAFETY: tcflush on a descriptor this port owns; TCIFLUSH drops received, unread
-        // bytes (the line discipline's and the driver's buffers)
-        unsafe { libc::tcflush(fd, libc::TCIFLUSH) };
-        n
+    fn stale_input_dropped(&self) -> usize {
+        self.stale_input
     }
 }
 
@@ -706,7 +711,7 @@ where
         tracing::info!(link = %t.describe(), "rig link open on {}", t.describe());
         core.supervisor.set_transport(&t.describe());
         // bytes sent while nobody listened are old poses: never answered as if now
-        let stale = t.discard_stale_input();
+        let stale = t.stale_input_dropped();
         if stale > 0 {
             core.supervisor.counters.stale_input_bytes += stale as u64;
             tracing::info!(

@@ -1098,6 +1098,15 @@ pub fn march_centres(
                 && l.length <= 1.6 * prev_len + std::f64::consts::TAU * h_try
                 && l.gap_fraction <= MAX_GAP
         };
+        // A branch's loop lies off the axis by about the two lumens' radii, more where the
+        // plane cuts it obliquely: seeing the split asks no nearness to the prediction of it
+        // (that made a split seen or not by where the steps happened to fall, and so by how
+        // the mesh was turned); the walls decide. Only a near one may be walked into.
+        let branch_plausible = |l: &CutLoop| {
+            l.mean_radius <= 1.5 * r + h_try
+                && l.length <= 1.6 * prev_len + std::f64::consts::TAU * h_try
+                && l.gap_fraction <= MAX_GAP
+        };
         // The nearest loop must be plausible (else the step fails and is retried): a far
         // loop is never taken in its stead. Others as plausible make a branch if they are
         // reached from the last centre through the lumen (not another part of the tract
@@ -1108,17 +1117,28 @@ pub fn march_centres(
             return None;
         }
         let first = nearest(&loops, pred);
-        let loops: Vec<CutLoop> = loops
-            .into_iter()
+        let Some(f) = first else { return None };
+        // the lumens this cut meets beside the nearest: reached from the last centre through
+        // the lumen, with a wall between them and the nearest
+        let beside: Vec<CutLoop> = loops
+            .iter()
+            .copied()
             .filter(|l| {
-                let Some(f) = first else { return false };
-                *l == f
-                    || (plausible(l, pred)
-                        && !slicer.crosses_wall(c, l.centroid)
-                        && slicer.crosses_wall(f.centroid, l.centroid))
+                *l != f
+                    && branch_plausible(l)
+                    && !slicer.crosses_wall(c, l.centroid)
+                    && slicer.crosses_wall(f.centroid, l.centroid)
             })
             .collect();
-        let (l1, branch) = choose(slicer, loops, pred, d, search)?;
+        // the walk goes on into the widest of those near the prediction
+        let near: Vec<CutLoop> = std::iter::once(f)
+            .chain(beside.iter().copied().filter(|l| plausible(l, pred)))
+            .collect();
+        let (l1, mut branch) = choose(slicer, near, pred, d, search)?;
+        if branch.is_none() && !beside.is_empty() {
+            let left = beside.iter().map(|l| width(slicer, l, d, search)).collect();
+            branch = Some((width(slicer, &l1, d, search), left));
+        }
         let d1 = along(l1.axis, d);
         let l2 = nearest(&slicer.cut(l1.centroid, d1, search), l1.centroid).unwrap_or(l1);
         // keep the refined cut only if it is plausible and moved on; a plane that pivoted on

@@ -673,6 +673,11 @@ pub fn run(cfg: &DaemonConfig, opts: &RunOptions) -> Result<RunReport, ServiceEr
     let scope = haptic.scope.clone();
     let wall = haptic.probe.wall.clone();
     let scene_hash = format!("{:016x}", baked.meta.input_hash);
+    // before the recorder's and the rig's threads are made: they start off the rig's CPU
+    // (the rig thread then moves onto it), and so does the renderer's device below
+    if cfg.file.rig.own_cpu {
+        leave_the_rig_its_cpu("before the rig and the renderer");
+    }
     let recorder = start_recorder(cfg, &calibration, scene_hash)?;
     // the link first (issue 20): the rig's Hello is answered while the renderer starts (and
     // a renderer that cannot start holds nothing up); force stays inhibited until the
@@ -687,10 +692,6 @@ pub fn run(cfg: &DaemonConfig, opts: &RunOptions) -> Result<RunReport, ServiceEr
     notifier.status(&format!(
         "{how}; rig link serving (from {link_started_ms:.0} ms after start); renderer starting"
     ));
-    // before the renderer's device is made: its worker threads inherit this thread's CPUs
-    if cfg.file.rig.own_cpu {
-        leave_the_rig_its_cpu("before the renderer");
-    }
     let t_renderer = Instant::now();
     let frames = start_renderer(cfg, &baked, &scope, wall, opts.frames_out.is_some());
     let renderer_ms = t_renderer.elapsed().as_secs_f64() * 1e3;
