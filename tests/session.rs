@@ -155,7 +155,9 @@ fn recorded_fixtures_replay_as_recorded() {
     // bytes − 1 wrong version = 798) and pins the error count (of its 797 samples, the 4
     // duplicates and the 6 that a reorder made arrive late are not answered: 787);
     // hard_cases.bin is every golden
-    // vector of protocol/vectors in a row, its counts taken from the vectors' own results.
+    // vector of protocol/vectors in a row, its counts taken from the vectors' own results
+    // (SPEC.md 1.1 revision 2: its unknown id and its bad payload are frames of the link, not
+    // decode errors).
     let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures");
     let mut checked = 0;
     for entry in std::fs::read_dir(&dir).unwrap() {

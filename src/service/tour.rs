@@ -60,8 +60,9 @@ pub fn tour(
     }
     let sent_at = std::sync::Arc::new(std::sync::Mutex::new(vec![None::<Instant>; 65536]));
     let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let acked = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
     let reader = {
-        let (sent_at, stop) = (sent_at.clone(), stop.clone());
+        let (sent_at, stop, acked) = (sent_at.clone(), stop.clone(), acked.clone());
         let mut r = master.try_clone().map_err(err)?;
         std::thread::spawn(move || {
             let mut hist = LatencyHistogram::default();
@@ -73,6 +74,11 @@ pub fn tour(
                     Ok(n) if n > 0 => {
                         let now = Instant::now();
                         dec.push_slice(&buf[..n], |f| {
+                            if let Ok(f) = &f
+                                && let Message::HelloAck(_) = f.message
+                            {
+                                acked.store(true, std::sync::atomic::Ordering::Relaxed);
+                            }
                             if let Ok(f) = f
                                 && let Message::Contact(c) = f.message
                                 && let Some(t) =
@@ -106,7 +112,21 @@ pub fn tour(
             "the tour scenario has no frames".into(),
         ));
     };
-    write(&hello.1);
+    // as a rig does (SPEC.md §4.1): the Hello again until a HelloAck, here every 200 ms for
+    // at most 2 s (bytes that reach the pty while the daemon is still opening it are thrown
+    // away by its open, SPEC.md §8.1)
+    for _ in 0..10 {
+        write(&hello.1);
+        let sent = Instant::now();
+        while !acked.load(std::sync::atomic::Ordering::Relaxed)
+            && sent.elapsed() < Duration::from_millis(200)
+        {
+            std::thread::sleep(Duration::from_millis(1));
+        }
+        if acked.load(std::sync::atomic::Ordering::Relaxed) {
+            break;
+        }
+    }
     // the first sample well inside the stale limit after the handshake
     std::thread::sleep(Duration::from_millis(5));
     let n = samples.len();
