@@ -617,10 +617,15 @@ fn by_default_no_frame_is_drawn_unseen_and_the_rig_thread_has_a_cpu_to_itself() 
         )
         .unwrap();
         let (master, pty) = endobridge_sim::pty::open_pair().unwrap();
+        // with a runtime directory, as systemd gives one: the handshake's keeper thread (the
+        // rig thread starts it) must leave the rig's CPU too
+        let run_dir = dir.path().join("run");
+        std::fs::create_dir(&run_dir).unwrap();
         let child = Command::new(env!("CARGO_BIN_EXE_endobridge"))
             .args(["run", "--seconds", "4", "--config"])
             .arg(&config)
             .args(["--device", &pty])
+            .env("RUNTIME_DIRECTORY", &run_dir)
             .env_remove("NOTIFY_SOCKET")
             .env_remove("JOURNAL_STREAM")
             .stdout(Stdio::piped())
@@ -665,6 +670,10 @@ fn by_default_no_frame_is_drawn_unseen_and_the_rig_thread_has_a_cpu_to_itself() 
             let rig_cpu = allowed.last().unwrap().to_string();
             let rig: Vec<_> = seen.iter().filter(|(n, _)| n == "endobridge-rig").collect();
             assert!(!rig.is_empty(), "no rig thread seen: {seen:?}");
+            assert!(
+                seen.iter().any(|(n, _)| n == "endobridge-keep"),
+                "the handshake's keeper thread: {seen:?}"
+            );
             assert!(rig.iter().all(|(_, c)| *c == rig_cpu), "{rig:?}");
             // every other thread (lavapipe's llvmpipe-N included) off the rig's CPU
             let others: Vec<_> = seen

@@ -78,6 +78,24 @@ pub fn write(path: &Path, s: &SavedLink) -> std::io::Result<()> {
     std::fs::rename(&tmp, path)
 }
 
+/// The keeper is started from the rig thread and would inherit its real-time priority and its
+/// CPU: a file write there, at the rig's priority, delays the haptic path. Normal scheduling,
+/// and the CPUs of the process's main thread (the daemon keeps those off the rig's CPU).
+fn leave_the_rig_thread() {
+    let param = libc::sched_param { sched_priority: 0 };
+    // SAFETY: pthread_self() is this thread; param lives on this frame
+    unsafe { libc::pthread_setschedparam(libc::pthread_self(), libc::SCHED_OTHER, &param) };
+    // SAFETY: cpu_set_t is plain data; sched_getaffinity writes it for the main thread (its
+    // tid is the pid), sched_setaffinity(0, ..) applies it to this thread
+    unsafe {
+        let mut set: libc::cpu_set_t = std::mem::zeroed();
+        let size = std::mem::size_of::<libc::cpu_set_t>();
+        if libc::sched_getaffinity(libc::getpid(), size, &mut set) == 0 {
+            libc::sched_setaffinity(0, size, &set);
+        }
+    }
+}
+
 /// The runner's side: offers are taken without waiting (a full queue drops the offer; the
 /// next refresh brings it), written on the keeper's own thread.
 pub struct Keeper {
@@ -93,6 +111,7 @@ impl Keeper {
         let thread = std::thread::Builder::new()
             .name("endobridge-keep".into())
             .spawn(move || {
+                leave_the_rig_thread();
                 let mut warned = false;
                 for s in rx {
                     if let Err(e) = write(&path, &s)
