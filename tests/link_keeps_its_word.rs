@@ -386,7 +386,9 @@ fn a_10_rig_gets_its_force_back_after_a_daemon_restart_and_a_restarted_rig_never
     let d2 = Daemon::start(dir.path(), &cfg, &rig, &run_dir, "d2");
     let open2 = rig.wait_host(Duration::from_secs(120));
     std::thread::sleep(Duration::from_millis(1500));
-    let frames2 = rig.frames_after(open2);
+    // everything after the first daemon had gone (open2 is seen by polling, a few ms late:
+    // the first answers may come before it)
+    let frames2 = rig.frames_after(down);
     let (first, force) = first_answer_and_first_force(&frames2);
     let first = first.unwrap_or_else(|| panic!("no answer from the restarted daemon:\n{}", d2.log()));
     let force = force.unwrap_or_else(|| panic!("no force from the restarted daemon:\n{}", d2.log()));
@@ -405,12 +407,25 @@ fn a_10_rig_gets_its_force_back_after_a_daemon_restart_and_a_restarted_rig_never
     // the envelope of the resumed force (safety first): zero before the resume, then from zero
     // up the 500 ms ramp to the 3 N clamp, never above it (device time = the samples' send
     // times, 2 ms of slack for the sampling)
-    let answered: Vec<(Instant, u32)> = frames2
+    let answered: Vec<(Instant, u32, bool)> = frames2
         .iter()
         .filter_map(|(_, f)| contact(f))
-        .filter_map(|c| sent[c.answers_seq as usize].map(|t| (t, c.force_mn)))
+        .filter_map(|c| {
+            let allowed = c.flags & contact_flags::FORCE_INHIBITED == 0;
+            sent[c.answers_seq as usize].map(|t| (t, c.force_mn, allowed))
+        })
         .collect();
-    let from = answered.iter().find(|(_, f)| *f > 0).map(|(t, _)| *t).unwrap();
+    assert!(
+        answered.iter().take_while(|(_, _, a)| !a).all(|(_, f, _)| *f == 0),
+        "no force before the resume"
+    );
+    // the ramp starts at the first sample answered with force allowed (its force is 0)
+    let from = answered.iter().find(|(_, _, a)| *a).map(|(t, _, _)| *t).unwrap();
+    let answered: Vec<(Instant, u32)> = answered
+        .into_iter()
+        .filter(|(t, _, _)| *t >= from)
+        .map(|(t, f, _)| (t, f))
+        .collect();
     let mut full = false;
     for &(t, f) in &answered {
         let ramp = (t.saturating_duration_since(from).as_secs_f64() * 1e3 + 2.0) / 500.0;
@@ -426,12 +441,13 @@ fn a_10_rig_gets_its_force_back_after_a_daemon_restart_and_a_restarted_rig_never
     assert!(down.elapsed() > Duration::from_millis(600));
 
     // the device restarts meanwhile (and its Hello is lost): never resumed
+    let down2 = Instant::now();
     streamer.restart.store(true, Relaxed);
     std::thread::sleep(Duration::from_millis(300));
     let d3 = Daemon::start(dir.path(), &cfg, &rig, &run_dir, "d3");
     let open3 = rig.wait_host(Duration::from_secs(120));
     std::thread::sleep(Duration::from_millis(1500));
-    let frames3 = rig.frames_after(open3);
+    let frames3 = rig.frames_after(down2);
     let forces: Vec<_> = frames3
         .iter()
         .filter_map(|(_, f)| contact(f))
