@@ -445,7 +445,7 @@ fn a_10_rig_gets_its_force_back_after_a_daemon_restart_and_a_restarted_rig_never
     streamer.restart.store(true, Relaxed);
     std::thread::sleep(Duration::from_millis(300));
     let d3 = Daemon::start(dir.path(), &cfg, &rig, &run_dir, "d3");
-    let open3 = rig.wait_host(Duration::from_secs(120));
+    rig.wait_host(Duration::from_secs(120));
     std::thread::sleep(Duration::from_millis(1500));
     let frames3 = rig.frames_after(down2);
     let forces: Vec<_> = frames3

@@ -235,12 +235,12 @@ impl Out {
 
 /// On a pty, wait for the host to open it (SPEC.md §4.1: a device on a cable that nobody
 /// listens to yet); a host that never came is an error naming the path and the limit.
-fn await_host(out: &Out, limit: Option<Duration>) -> Result<()> {
+fn await_host(out: &Out, limit: Option<Duration>) {
     let Out::Pty { master, link } = out else {
-        return Ok(());
+        return;
     };
     if pty::host_present(master) {
-        return Ok(());
+        return;
     }
     let name = match link {
         Some(l) => l.display().to_string(),
@@ -249,7 +249,7 @@ fn await_host(out: &Out, limit: Option<Duration>) -> Result<()> {
     eprintln!("endobridge-sim: waiting for a host to open {name}");
     if pty::wait_for_host(master, limit) {
         eprintln!("endobridge-sim: the host opened {name}");
-        return Ok(());
+        return;
     }
     if let Some(l) = link {
         let _ = std::fs::remove_file(l);
@@ -636,7 +636,7 @@ fn main() -> Result<()> {
         bail!("--wait-host-s {wait_host_s}: must be a number of seconds ≥ 0 (0: for ever)");
     }
     let wait_limit = (wait_host_s > 0.0).then(|| Duration::from_secs_f64(wait_host_s));
-    await_host(&out, wait_limit)?;
+    await_host(&out, wait_limit);
     let sent = Arc::new(Mutex::new(vec![None; 65536]));
     let hist = Arc::new(Mutex::new(LatencyHistogram::default()));
     let errors = Arc::new(Mutex::new(Vec::new()));
@@ -774,7 +774,7 @@ fn main() -> Result<()> {
                 std::thread::sleep(Duration::from_millis(sc.faults.reconnect_ms));
                 stall_offset += Duration::from_millis(sc.faults.reconnect_ms);
                 out = open_pty(link)?;
-                await_host(&out, wait_limit)?;
+                await_host(&out, wait_limit);
                 stop = Arc::new(std::sync::atomic::AtomicBool::new(false));
                 device
                     .acked

@@ -216,6 +216,11 @@ pub struct SavedLink {
     pub host_boot_us: u64,
 }
 
+/// A firmware version `0x00MMmmpp` as people write it: `M.m.p`.
+fn firmware(v: u32) -> String {
+    format!("{}.{}.{}", (v >> 16) & 0xff, (v >> 8) & 0xff, v & 0xff)
+}
+
 /// A kept handshake is not resumed after this long away (a daemon update takes seconds).
 pub const RESUME_MAX_AWAY_US: u64 = 600_000_000;
 /// A 1.1 device answers HelloRequest with its Hello; it is resumed only when this long has
@@ -395,13 +400,11 @@ impl Supervisor {
                 let away_ms = boot_now.saturating_sub(saved.host_boot_us) / 1000;
                 let ran_ms = (f.header.time_us - saved.device_us) / 1000;
                 let line = format!(
-                    "rig {:#010x} firmware {}.{}.{} (protocol 1.{}) resumed without a Hello: the same \
+                    "rig {:#010x} firmware {} (protocol 1.{}) resumed without a Hello: the same \
                      device session (its clock ran {ran_ms} ms while the host was away {away_ms} \
                      ms); force ramps in from zero",
                     saved.device_id,
-                    (saved.firmware_version >> 16) & 0xff,
-                    (saved.firmware_version >> 8) & 0xff,
-                    saved.firmware_version & 0xff,
+                    firmware(saved.firmware_version),
                     saved.minor,
                 );
                 self.resume = None;
@@ -473,11 +476,9 @@ impl Supervisor {
                 self.last_sample = None;
                 reaction.reply = Some(Message::HelloAck(ack));
                 reaction.log = Some(format!(
-                    "rig {:#010x} firmware {}.{}.{} (protocol {}.{}) connected",
+                    "rig {:#010x} firmware {} (protocol {}.{}) connected",
                     h.device_id,
-                    (h.firmware_version >> 16) & 0xff,
-                    (h.firmware_version >> 8) & 0xff,
-                    h.firmware_version & 0xff,
+                    firmware(h.firmware_version),
                     f.header.major,
                     f.header.minor
                 ));

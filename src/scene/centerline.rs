@@ -1092,32 +1092,26 @@ pub fn march_centres(
      -> Option<(DVec3, DVec3, CutLoop, Option<Split>)> {
         let search = (3.0 * r).max(6.0 * h_try);
         let pred = c + d * h_try;
-        let plausible = |l: &CutLoop, at: DVec3| {
-            l.centroid.distance(at) <= (1.5 * r).max(2.0 * h_try)
-                && l.mean_radius <= 1.5 * r + h_try
-                && l.length <= 1.6 * prev_len + std::f64::consts::TAU * h_try
-                && l.gap_fraction <= MAX_GAP
-        };
-        // A branch's loop lies off the axis by about the two lumens' radii, more where the
-        // plane cuts it obliquely: seeing the split asks no nearness to the prediction of it
-        // (that made a split seen or not by where the steps happened to fall, and so by how
-        // the mesh was turned); the walls decide. Only a near one may be walked into.
-        let branch_plausible = |l: &CutLoop| {
+        // A loop the lumen could make here: not much wider or longer than the last, and not
+        // mostly gaps. A branch's loop lies off the axis by about the two lumens' radii, more
+        // where the plane cuts it obliquely: seeing the split asks no nearness to the
+        // prediction of it (that made a split seen or not by where the steps happened to fall,
+        // and so by how the mesh was turned); the walls decide. Only a near one (`plausible`)
+        // may be walked into.
+        let shaped = |l: &CutLoop| {
             l.mean_radius <= 1.5 * r + h_try
                 && l.length <= 1.6 * prev_len + std::f64::consts::TAU * h_try
                 && l.gap_fraction <= MAX_GAP
         };
+        let plausible =
+            |l: &CutLoop, at: DVec3| l.centroid.distance(at) <= (1.5 * r).max(2.0 * h_try) && shaped(l);
         // The nearest loop must be plausible (else the step fails and is retried): a far
-        // loop is never taken in its stead. Others as plausible make a branch if they are
-        // reached from the last centre through the lumen (not another part of the tract
-        // behind a wall) and a wall parts them from the nearest (the carina; a plane across
-        // a bend or a closed end meets one lumen twice with no wall between).
+        // loop is never taken in its stead. Others make a branch if they are reached from the
+        // last centre through the lumen (not another part of the tract behind a wall) and a
+        // wall parts them from the nearest (the carina; a plane across a bend or a closed end
+        // meets one lumen twice with no wall between).
         let loops = slicer.cut(pred, d, search);
-        if !nearest(&loops, pred).is_some_and(|l| plausible(&l, pred)) {
-            return None;
-        }
-        let first = nearest(&loops, pred);
-        let Some(f) = first else { return None };
+        let f = nearest(&loops, pred).filter(|l| plausible(l, pred))?;
         // the lumens this cut meets beside the nearest: reached from the last centre through
         // the lumen, with a wall between them and the nearest
         let beside: Vec<CutLoop> = loops
@@ -1125,7 +1119,7 @@ pub fn march_centres(
             .copied()
             .filter(|l| {
                 *l != f
-                    && branch_plausible(l)
+                    && shaped(l)
                     && !slicer.crosses_wall(c, l.centroid)
                     && slicer.crosses_wall(f.centroid, l.centroid)
             })

@@ -1373,34 +1373,28 @@ pub struct CheckReport {
 pub fn check_config(path: &std::path::Path) -> CheckReport {
     let mut r = CheckReport::default();
     // every mistake of the file, and then the rest checked as far as the file was read
-    let cfg = match DaemonConfig::load_all(path) {
-        Ok((cfg, errors)) => {
-            if errors.is_empty() {
-                r.ok.push(format!("{}: configuration valid", path.display()));
-            }
-            let read_whole = errors.is_empty();
-            r.errors
-                .extend(errors.into_iter().map(|e| format!("{}: {e}", path.display())));
-            match cfg {
-                Some(c) if read_whole => c,
-                // the rest is checked with what could be read; what it finds "ok" may be a
-                // default the file never set, so only its problems are said
-                Some(c) => {
-                    let rest = check_loaded(&c);
-                    r.warnings.extend(rest.warnings);
-                    r.errors.extend(rest.errors);
-                    return r;
-                }
-                None => return r,
-            }
-        }
+    let (cfg, errors) = match DaemonConfig::load_all(path) {
+        Ok(read) => read,
         Err(e) => {
             r.errors.push(e.to_string());
             return r;
         }
     };
+    let read_whole = errors.is_empty();
+    if read_whole {
+        r.ok.push(format!("{}: configuration valid", path.display()));
+    }
+    r.errors
+        .extend(errors.into_iter().map(|e| format!("{}: {e}", path.display())));
+    let Some(cfg) = cfg else {
+        return r;
+    };
     let rest = check_loaded(&cfg);
-    r.ok.extend(rest.ok);
+    // of a file with mistakes, what the rest finds "ok" may be a default the file never set:
+    // only its problems are said
+    if read_whole {
+        r.ok.extend(rest.ok);
+    }
     r.warnings.extend(rest.warnings);
     r.errors.extend(rest.errors);
     r
@@ -1411,11 +1405,11 @@ pub fn check_config(path: &std::path::Path) -> CheckReport {
 fn check_loaded(cfg: &DaemonConfig) -> CheckReport {
     let mut r = CheckReport::default();
     r.warnings.extend(cfg.warnings.iter().cloned());
-    match calibration_of(&cfg) {
+    match calibration_of(cfg) {
         Ok(c) => r.ok.push(format!("calibration: {}", c.rig)),
         Err(e) => r.errors.push(e.to_string()),
     }
-    match scene_of(&cfg) {
+    match scene_of(cfg) {
         Err(e) => r.errors.push(e.to_string()),
         Ok(scene) => {
             if scene.file.mesh.is_some() {
