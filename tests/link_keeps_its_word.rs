@@ -30,7 +30,11 @@ fn crc32c(data: &[u8]) -> u32 {
     for &b in data {
         c ^= b as u32;
         for _ in 0..8 {
-            c = if c & 1 != 0 { (c >> 1) ^ 0x82F6_3B78 } else { c >> 1 };
+            c = if c & 1 != 0 {
+                (c >> 1) ^ 0x82F6_3B78
+            } else {
+                c >> 1
+            };
         }
     }
     !c
@@ -184,7 +188,12 @@ impl Streamer {
             Arc::new(AtomicBool::new(false)),
         );
         let sent = Arc::new(Mutex::new(vec![None; 65536]));
-        let (h, r, s, st) = (hello_wanted.clone(), restart.clone(), stop.clone(), sent.clone());
+        let (h, r, s, st) = (
+            hello_wanted.clone(),
+            restart.clone(),
+            stop.clone(),
+            sent.clone(),
+        );
         let thread = std::thread::spawn(move || {
             let mut origin = Instant::now();
             let mut seq = 0u16;
@@ -207,7 +216,13 @@ impl Streamer {
                     }
                 }
                 seq = seq.wrapping_add(1);
-                if write(&wire(SAMPLE, minor, seq, t_us, &sample_payload(13500, 1745))) {
+                if write(&wire(
+                    SAMPLE,
+                    minor,
+                    seq,
+                    t_us,
+                    &sample_payload(13500, 1745),
+                )) {
                     st.lock().unwrap()[seq as usize] = Some(Instant::now());
                 }
                 next += Duration::from_millis(2);
@@ -233,7 +248,11 @@ impl Streamer {
         self.hello_wanted.store(true, Relaxed);
         let t = Instant::now();
         let acked = loop {
-            if rig.frames_after(since).iter().any(|(_, f)| matches!(f.message, Message::HelloAck(_))) {
+            if rig
+                .frames_after(since)
+                .iter()
+                .any(|(_, f)| matches!(f.message, Message::HelloAck(_)))
+            {
                 break true;
             }
             if t.elapsed() > limit {
@@ -367,16 +386,30 @@ fn a_10_rig_gets_its_force_back_after_a_daemon_restart_and_a_restarted_rig_never
     // the first daemon: a handshake (the 1.0 Hello), then force in contact
     let d1 = Daemon::start(dir.path(), &cfg, &rig, &run_dir, "d1");
     let open1 = rig.wait_host(Duration::from_secs(120));
-    assert!(streamer.handshake(&rig, open1, Duration::from_secs(10)), "no HelloAck:\n{}", d1.log());
+    assert!(
+        streamer.handshake(&rig, open1, Duration::from_secs(10)),
+        "no HelloAck:\n{}",
+        d1.log()
+    );
     let t = Instant::now();
-    while first_answer_and_first_force(&rig.frames_after(open1)).1.is_none() {
-        assert!(t.elapsed() < Duration::from_secs(10), "no force from the first daemon:\n{}", d1.log());
+    while first_answer_and_first_force(&rig.frames_after(open1))
+        .1
+        .is_none()
+    {
+        assert!(
+            t.elapsed() < Duration::from_secs(10),
+            "no force from the first daemon:\n{}",
+            d1.log()
+        );
         std::thread::sleep(Duration::from_millis(20));
     }
     std::thread::sleep(Duration::from_millis(300));
     let (_, log1) = d1.stop();
     let kept = run_dir.join("rig-link.json");
-    assert!(kept.exists(), "the handshake is kept in the runtime directory:\n{log1}");
+    assert!(
+        kept.exists(),
+        "the handshake is kept in the runtime directory:\n{log1}"
+    );
     // the rig streams on into a pty nobody reads (a daemon update takes a while)
     let down = Instant::now();
     std::thread::sleep(Duration::from_millis(600));
@@ -390,8 +423,10 @@ fn a_10_rig_gets_its_force_back_after_a_daemon_restart_and_a_restarted_rig_never
     // the first answers may come before it)
     let frames2 = rig.frames_after(down);
     let (first, force) = first_answer_and_first_force(&frames2);
-    let first = first.unwrap_or_else(|| panic!("no answer from the restarted daemon:\n{}", d2.log()));
-    let force = force.unwrap_or_else(|| panic!("no force from the restarted daemon:\n{}", d2.log()));
+    let first =
+        first.unwrap_or_else(|| panic!("no answer from the restarted daemon:\n{}", d2.log()));
+    let force =
+        force.unwrap_or_else(|| panic!("no force from the restarted daemon:\n{}", d2.log()));
     let back_ms = force.duration_since(first).as_secs_f64() * 1e3;
     println!("a 1.0 rig after a daemon restart: force back {back_ms:.1} ms after the first answer");
     assert!(back_ms < 1000.0, "force back after {back_ms:.0} ms");
@@ -403,7 +438,10 @@ fn a_10_rig_gets_its_force_back_after_a_daemon_restart_and_a_restarted_rig_never
             old += 1;
         }
     }
-    assert_eq!(old, 0, "Contacts answering samples sent before the open (the backlog)");
+    assert_eq!(
+        old, 0,
+        "Contacts answering samples sent before the open (the backlog)"
+    );
     // the envelope of the resumed force (safety first): zero before the resume, then from zero
     // up the 500 ms ramp to the 3 N clamp, never above it (device time = the samples' send
     // times, 2 ms of slack for the sampling)
@@ -416,11 +454,18 @@ fn a_10_rig_gets_its_force_back_after_a_daemon_restart_and_a_restarted_rig_never
         })
         .collect();
     assert!(
-        answered.iter().take_while(|(_, _, a)| !a).all(|(_, f, _)| *f == 0),
+        answered
+            .iter()
+            .take_while(|(_, _, a)| !a)
+            .all(|(_, f, _)| *f == 0),
         "no force before the resume"
     );
     // the ramp starts at the first sample answered with force allowed (its force is 0)
-    let from = answered.iter().find(|(_, _, a)| *a).map(|(t, _, _)| *t).unwrap();
+    let from = answered
+        .iter()
+        .find(|(_, _, a)| *a)
+        .map(|(t, _, _)| *t)
+        .unwrap();
     let answered: Vec<(Instant, u32)> = answered
         .into_iter()
         .filter(|(t, _, _)| *t >= from)
@@ -430,10 +475,17 @@ fn a_10_rig_gets_its_force_back_after_a_daemon_restart_and_a_restarted_rig_never
     for &(t, f) in &answered {
         let ramp = (t.saturating_duration_since(from).as_secs_f64() * 1e3 + 2.0) / 500.0;
         let cap = 3000.0 * ramp.min(1.0);
-        assert!(f as f64 <= cap + 1.0, "{f} mN at {:?} into the ramp (cap {cap:.0})", t.saturating_duration_since(from));
+        assert!(
+            f as f64 <= cap + 1.0,
+            "{f} mN at {:?} into the ramp (cap {cap:.0})",
+            t.saturating_duration_since(from)
+        );
         full |= f == 3000;
     }
-    assert!(full, "the ramp reaches the 3 N clamp within the 1.5 s watched");
+    assert!(
+        full,
+        "the ramp reaches the 3 N clamp within the 1.5 s watched"
+    );
     let (out2, log2) = d2.stop();
     assert!(log2.contains("resumed without a Hello"), "{log2}");
     assert_eq!(metric(&out2, "links resumed"), 1, "{out2}");
@@ -453,8 +505,16 @@ fn a_10_rig_gets_its_force_back_after_a_daemon_restart_and_a_restarted_rig_never
         .filter_map(|(_, f)| contact(f))
         .filter(|c| c.force_mn > 0 || c.flags & contact_flags::FORCE_INHIBITED == 0)
         .collect();
-    assert!(forces.is_empty(), "a restarted rig was resumed: {:?}\n{}", forces.first(), d3.log());
-    assert!(frames3.iter().any(|(_, f)| contact(f).is_some()), "answered, with zero force");
+    assert!(
+        forces.is_empty(),
+        "a restarted rig was resumed: {:?}\n{}",
+        forces.first(),
+        d3.log()
+    );
+    assert!(
+        frames3.iter().any(|(_, f)| contact(f).is_some()),
+        "answered, with zero force"
+    );
     let requests: Vec<Instant> = frames3
         .iter()
         .filter(|(_, f)| matches!(f.message, Message::HelloRequest))
@@ -464,13 +524,20 @@ fn a_10_rig_gets_its_force_back_after_a_daemon_restart_and_a_restarted_rig_never
         .windows(2)
         .map(|w| w[1].duration_since(w[0]).as_secs_f64() * 1e3)
         .collect();
-    println!("HelloRequests to the restarted 1.0 rig: {} in 1.5 s, gaps {gaps_ms:.0?} ms", requests.len());
+    println!(
+        "HelloRequests to the restarted 1.0 rig: {} in 1.5 s, gaps {gaps_ms:.0?} ms",
+        requests.len()
+    );
     assert!(requests.len() >= 5, "{gaps_ms:?}");
     // SPEC.md §4.8: at most once per 100 ms (as the device sees them: 10 ms of scheduling)
     assert!(gaps_ms.iter().all(|g| *g >= 90.0), "{gaps_ms:?}");
     // its Hello brings it back
     let hello_at = Instant::now();
-    assert!(streamer.handshake(&rig, hello_at, Duration::from_secs(10)), "no HelloAck:\n{}", d3.log());
+    assert!(
+        streamer.handshake(&rig, hello_at, Duration::from_secs(10)),
+        "no HelloAck:\n{}",
+        d3.log()
+    );
     std::thread::sleep(Duration::from_millis(300));
     let (_, force) = first_answer_and_first_force(&rig.frames_after(hello_at));
     assert!(force.is_some(), "force after the Hello:\n{}", d3.log());
@@ -531,7 +598,11 @@ fn unknown_ids_are_no_gaps_and_the_stale_contact_answers_the_last_sample() {
         .iter()
         .filter_map(|(_, f)| contact(f))
         .collect();
-    assert_eq!(stale.len(), 1, "one unsolicited Contact when the link turned stale: {stale:?}");
+    assert_eq!(
+        stale.len(),
+        1,
+        "one unsolicited Contact when the link turned stale: {stale:?}"
+    );
     assert_eq!(
         stale[0].answers_seq, last_sample,
         "it repeats the last answered sample's number, not the Heartbeat's ({hb})"
@@ -568,9 +639,15 @@ fn the_rig_is_answered_while_the_renderer_starts() {
             .map(|(t, _)| *t);
     }
     let acked = acked.unwrap_or_else(|| panic!("no HelloAck:\n{}", d.log()));
-    let ready = d.notes.wait_for(|n| n.contains("READY=1"), Duration::from_secs(120));
+    let ready = d
+        .notes
+        .wait_for(|n| n.contains("READY=1"), Duration::from_secs(120));
     let ready = ready.unwrap_or_else(|| panic!("no READY=1:\n{}", d.log()));
-    let serving = d.notes.all().iter().any(|(_, n)| n.contains("rig link serving"));
+    let serving = d
+        .notes
+        .all()
+        .iter()
+        .any(|(_, n)| n.contains("rig link serving"));
     assert!(serving, "STATUS= says the link serves: {:?}", d.notes.all());
     let log = d.log();
     println!(
@@ -593,19 +670,27 @@ fn the_rig_is_answered_while_the_renderer_starts() {
 fn check_config_lists_every_mistake_of_a_file_in_one_run() {
     let dir = tempfile::tempdir().unwrap();
     let run = |text: &str| common::check_config(dir.path(), text);
-    let (code, out) = run(
-        "[rig]\nstale_after_ms = 100000\nbaudrate = 9600\n[force]\nmax_force_n = 25.0\n",
-    );
+    let (code, out) =
+        run("[rig]\nstale_after_ms = 100000\nbaudrate = 9600\n[force]\nmax_force_n = 25.0\n");
     assert_eq!(code, Some(1), "{out}");
     let errors: Vec<&str> = out.lines().filter(|l| l.starts_with("error ")).collect();
     assert!(out.contains("3 error(s)"), "{out}");
-    assert!(errors.iter().any(|e| e.contains("stale_after_ms = 100000 must be between 5 and 5000")), "{out}");
+    assert!(
+        errors
+            .iter()
+            .any(|e| e.contains("stale_after_ms = 100000 must be between 5 and 5000")),
+        "{out}"
+    );
     assert!(out.contains("baudrate") && out.contains("line 3"), "{out}");
-    assert!(errors.iter().any(|e| e.contains("max_force_n = 25")), "{out}");
+    assert!(
+        errors.iter().any(|e| e.contains("max_force_n = 25")),
+        "{out}"
+    );
     let (code, out) = run("[force]\nstiffness_n_per_mm = 0\n[rig]\ndevice = \"/dev/null\"\n");
     assert_eq!(code, Some(0), "{out}");
     assert!(
-        out.lines().any(|l| l.starts_with("warning") && l.contains("never pushes back")),
+        out.lines()
+            .any(|l| l.starts_with("warning") && l.contains("never pushes back")),
         "{out}"
     );
 }
@@ -625,7 +710,10 @@ fn the_link_vectors_hold() {
     let cases = v["link"].as_array().expect("a link section");
     assert!(cases.len() >= 3);
     let hex = |s: &str| -> Vec<u8> {
-        (0..s.len()).step_by(2).map(|i| u8::from_str_radix(&s[i..i + 2], 16).unwrap()).collect()
+        (0..s.len())
+            .step_by(2)
+            .map(|i| u8::from_str_radix(&s[i..i + 2], 16).unwrap())
+            .collect()
     };
     for case in cases {
         let name = case["name"].as_str().unwrap();
@@ -644,7 +732,11 @@ fn the_link_vectors_hold() {
             core.on_bytes(t, &hex(f.as_str().unwrap()), &mut on_frame, &|| t, |w| {
                 let mut d = Decoder::new();
                 d.push_slice(w, |r| {
-                    if let Ok(Frame { message: Message::Contact(c), .. }) = r {
+                    if let Ok(Frame {
+                        message: Message::Contact(c),
+                        ..
+                    }) = r
+                    {
                         answered.push(c.answers_seq as u64);
                     }
                 });
@@ -652,16 +744,32 @@ fn the_link_vectors_hold() {
             });
         }
         let c = core.supervisor.counters;
-        let got = [c.sequence_gaps, c.duplicates, c.unknown_messages, c.bad_payloads];
+        let got = [
+            c.sequence_gaps,
+            c.duplicates,
+            c.unknown_messages,
+            c.bad_payloads,
+        ];
         let want: Vec<u64> = ["sequence_gaps", "duplicates", "unknown", "bad_payload"]
             .iter()
             .map(|k| e[k].as_u64().unwrap())
             .collect();
-        assert_eq!(got.to_vec(), want, "{name}: gaps, duplicates, unknown, bad payloads");
-        let want: Vec<u64> = e["answered"].as_array().unwrap().iter().map(|x| x.as_u64().unwrap()).collect();
+        assert_eq!(
+            got.to_vec(),
+            want,
+            "{name}: gaps, duplicates, unknown, bad payloads"
+        );
+        let want: Vec<u64> = e["answered"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|x| x.as_u64().unwrap())
+            .collect();
         assert_eq!(answered, want, "{name}: the samples answered");
         if let Some(seq) = e.get("stale_contact_answers_seq") {
-            let w = core.tick(1_000_000).expect("stale after a second of silence");
+            let w = core
+                .tick(1_000_000)
+                .expect("stale after a second of silence");
             let mut d = Decoder::new();
             let mut stale = None;
             d.push_slice(&w, |r| stale = r.ok().and_then(|f| contact(&f)));

@@ -56,7 +56,12 @@ struct Run {
 
 /// Run a block's lines in `dir` as the README says, with `subst` applied to each; the
 /// commands' outputs, in order, once all have ended (at most `limit`).
-fn run_block(lines: &[String], subst: &dyn Fn(&str) -> String, dir: &Path, limit: Duration) -> Vec<(String, String)> {
+fn run_block(
+    lines: &[String],
+    subst: &dyn Fn(&str) -> String,
+    dir: &Path,
+    limit: Duration,
+) -> Vec<(String, String)> {
     let mut bg: Vec<Run> = Vec::new();
     let mut done = Vec::new();
     let t = Instant::now();
@@ -123,7 +128,9 @@ fn output_of<'a>(outs: &'a [(String, String)], needle: &str) -> &'a str {
 
 /// The number before `after` in `text` ("6001 samples" → 6001).
 fn number_before(text: &str, after: &str) -> u64 {
-    let i = text.find(after).unwrap_or_else(|| panic!("no {after:?} in:\n{text}"));
+    let i = text
+        .find(after)
+        .unwrap_or_else(|| panic!("no {after:?} in:\n{text}"));
     text[..i]
         .trim_end()
         .rsplit(' ')
@@ -141,27 +148,45 @@ fn the_daemon_example_plays_the_simulator_through_the_daemon_as_pasted() {
     let d = dir.path().display().to_string();
     let cfg = shipped
         .replace("triangles = 1000000", "triangles = 20000")
-        .replace("/var/lib/endobridge/phantom.ebscene", &format!("{d}/phantom.ebscene"))
+        .replace(
+            "/var/lib/endobridge/phantom.ebscene",
+            &format!("{d}/phantom.ebscene"),
+        )
         .replace("/var/lib/endobridge/sessions", &format!("{d}/sessions"));
-    assert_ne!(cfg, shipped, "the shipped configuration changed: update this test");
+    assert_ne!(
+        cfg, shipped,
+        "the shipped configuration changed: update this test"
+    );
     let cfg_path = dir.path().join("endobridge.toml");
     std::fs::write(&cfg_path, cfg).unwrap();
     let rig = dir.path().join("rig").display().to_string();
     let subst = |l: &str| {
-        l.replace("cargo run --release -p endobridge-sim --", &sim.display().to_string())
-            .replace("cargo run --release --", bin)
-            .replace("systemd/endobridge.toml", &cfg_path.display().to_string())
-            .replace("/tmp/rig", &rig)
+        l.replace(
+            "cargo run --release -p endobridge-sim --",
+            &sim.display().to_string(),
+        )
+        .replace("cargo run --release --", bin)
+        .replace("systemd/endobridge.toml", &cfg_path.display().to_string())
+        .replace("/tmp/rig", &rig)
     };
     let block = &blocks("The daemon")[0];
     let outs = run_block(block, &subst, dir.path(), Duration::from_secs(300));
     let daemon = output_of(&outs, " run --config");
     let sim_out = output_of(&outs, "endobridge-sim -- play");
     println!("{sim_out}\n{daemon}");
-    assert!(sim_out.contains("waiting for a host"), "the simulator started first:\n{sim_out}");
-    assert!(sim_out.contains("played wall-push (6001 samples"), "{sim_out}");
+    assert!(
+        sim_out.contains("waiting for a host"),
+        "the simulator started first:\n{sim_out}"
+    );
+    assert!(
+        sim_out.contains("played wall-push (6001 samples"),
+        "{sim_out}"
+    );
     let samples = number_before(daemon, "samples (");
-    assert!(samples >= 6000, "the daemon answered the scenario: {samples} samples\n{daemon}");
+    assert!(
+        samples >= 6000,
+        "the daemon answered the scenario: {samples} samples\n{daemon}"
+    );
     assert!(number_before(daemon, "events to") > 6000, "{daemon}");
 }
 
@@ -172,9 +197,12 @@ fn the_simulator_example_runs_against_the_rig_command_as_pasted() {
     let bin = env!("CARGO_BIN_EXE_endobridge");
     let rig = dir.path().join("rig").display().to_string();
     let subst = |l: &str| {
-        l.replace("cargo run --release -p endobridge-sim --", &sim.display().to_string())
-            .replace("cargo run --release --", bin)
-            .replace("/tmp/rig", &rig)
+        l.replace(
+            "cargo run --release -p endobridge-sim --",
+            &sim.display().to_string(),
+        )
+        .replace("cargo run --release --", bin)
+        .replace("/tmp/rig", &rig)
     };
     let block = &blocks("The rig simulator")[0];
     let outs = run_block(block, &subst, dir.path(), Duration::from_secs(120));
@@ -188,5 +216,8 @@ fn the_simulator_example_runs_against_the_rig_command_as_pasted() {
         .and_then(|r| r.split(')').next())
         .and_then(|n| n.parse().ok())
         .unwrap_or_else(|| panic!("no samples count:\n{rig_out}"));
-    assert!(samples > 15_000, "the rig answered the scenario: {samples}\n{rig_out}");
+    assert!(
+        samples > 15_000,
+        "the rig answered the scenario: {samples}\n{rig_out}"
+    );
 }

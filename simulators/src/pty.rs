@@ -94,7 +94,10 @@ mod tests {
     fn the_host_is_seen_when_it_opens_the_slave_and_gone_when_it_closes_it() {
         let (master, path) = open_pair().unwrap();
         assert!(!host_present(&master), "nobody opened the slave yet");
-        assert!(!wait_for_host(&master, Some(std::time::Duration::from_millis(30))));
+        assert!(!wait_for_host(
+            &master,
+            Some(std::time::Duration::from_millis(30))
+        ));
         let slave = std::fs::OpenOptions::new()
             .read(true)
             .write(true)

@@ -61,7 +61,9 @@ impl ForceParams {
                 } else {
                     ""
                 };
-                out.push(format!("[force] {k} = {v} must be between {lo} and {hi}{why}"));
+                out.push(format!(
+                    "[force] {k} = {v} must be between {lo} and {hi}{why}"
+                ));
             }
         }
         out
@@ -78,7 +80,10 @@ impl ForceParams {
             );
         }
         if self.max_force_n == 0.0 {
-            out.push("[force] max_force_n = 0: every force is clamped to zero (force feedback is off)".into());
+            out.push(
+                "[force] max_force_n = 0: every force is clamped to zero (force feedback is off)"
+                    .into(),
+            );
         }
         if self.ramp_ms == 0.0 {
             out.push(
@@ -406,7 +411,10 @@ mod tests {
             for bad in [hi * 1.0001 + 1e-9, lo - 1e-9, f64::NAN, f64::INFINITY] {
                 let e = with(k, bad).problems();
                 assert_eq!(e.len(), 1, "{k} = {bad}: {e:?}");
-                assert!(e[0].contains(k) && e[0].contains(&format!("between {lo} and {hi}")), "{e:?}");
+                assert!(
+                    e[0].contains(k) && e[0].contains(&format!("between {lo} and {hi}")),
+                    "{e:?}"
+                );
             }
         }
         let all_bad = ForceParams {
@@ -415,7 +423,11 @@ mod tests {
             max_force_n: 50.0,
             ramp_ms: 1e9,
         };
-        assert_eq!(all_bad.problems().len(), 4, "every one named, not only the first");
+        assert_eq!(
+            all_bad.problems().len(),
+            4,
+            "every one named, not only the first"
+        );
         assert!(ForceParams::default().warnings().is_empty());
         let off = ForceParams {
             stiffness_n_per_mm: 0.0,
@@ -425,6 +437,9 @@ mod tests {
         };
         let w = off.warnings();
         assert_eq!(w.len(), 3, "{w:?}");
-        assert!(w[0].contains("never pushes back") && w[2].contains("kicked"), "{w:?}");
+        assert!(
+            w[0].contains("never pushes back") && w[2].contains("kicked"),
+            "{w:?}"
+        );
     }
 }

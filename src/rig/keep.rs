@@ -64,10 +64,12 @@ pub fn take(path: &Path) -> Result<Option<SavedLink>, KeepError> {
         }
     };
     let _ = std::fs::remove_file(path);
-    serde_json::from_slice(&text).map(Some).map_err(|e| KeepError {
-        path: path.into(),
-        msg: format!("not a kept handshake ({e})"),
-    })
+    serde_json::from_slice(&text)
+        .map(Some)
+        .map_err(|e| KeepError {
+            path: path.into(),
+            msg: format!("not a kept handshake ({e})"),
+        })
 }
 
 /// Write `s` to `path` whole or not at all (a temporary file beside it, renamed).

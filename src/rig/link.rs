@@ -269,7 +269,9 @@ pub fn resume_verdict(
     }
     if ran_us + tol < away_us {
         // behind: a sample buffered while the host was away; a fresh one may still agree
-        return Ok(Some("the device's clock is behind the host's (an old sample)"));
+        return Ok(Some(
+            "the device's clock is behind the host's (an old sample)",
+        ));
     }
     if saved.minor >= 1 && asked_for_hello_us.is_none_or(|t| t < RESUME_1_1_AFTER_US) {
         return Ok(Some("a 1.1 device: waiting for its Hello"));
@@ -524,7 +526,10 @@ impl Supervisor {
     pub fn on_error(&mut self, now_us: u64, e: &DecodeError) -> Reaction {
         // an unknown id or a bad payload came whole through framing, CRC and header: a frame
         // of the link (SPEC.md §2 steps 7, 8), not a decode error, and nothing was resynced
-        if matches!(e, DecodeError::UnknownMessage { .. } | DecodeError::BadPayload { .. }) {
+        if matches!(
+            e,
+            DecodeError::UnknownMessage { .. } | DecodeError::BadPayload { .. }
+        ) {
             self.counters.frames += 1;
         } else {
             self.counters.decode_errors += 1;
@@ -566,7 +571,7 @@ impl Supervisor {
                 self.step_sequence(*seq);
                 self.counters.bad_payloads += 1;
                 Some((
-                error_codes::BAD_PAYLOAD,
+                    error_codes::BAD_PAYLOAD,
                     format!("malformed payload for message id {id:#04x}"),
                 ))
             }
@@ -1010,7 +1015,11 @@ mod tests {
         }
         let c = s.counters;
         assert_eq!((c.unknown_messages, c.bad_payloads), (15, 15));
-        assert_eq!((c.decode_errors, c.resyncs, c.frames), (0, 0, 46), "frames of the link, not errors");
+        assert_eq!(
+            (c.decode_errors, c.resyncs, c.frames),
+            (0, 0, 46),
+            "frames of the link, not errors"
+        );
         assert_eq!(c.sequence_gaps, 0, "nothing was lost");
         assert_eq!(s.last_seq(), Some(45));
         // a repeated unknown frame is a duplicate, a real loss still a gap
@@ -1057,14 +1066,25 @@ mod tests {
         let mut s = restarted(0);
         let r = s.on_frame(20_000, &timed(900, 0, 50_020_000));
         assert_eq!(s.state, LinkState::Up, "{r:?}");
-        assert_eq!(r.reply, None, "a 1.0 device is not asked for a Hello it cannot send");
-        assert!(r.log.as_deref().is_some_and(|l| l.contains("resumed without a Hello")), "{r:?}");
+        assert_eq!(
+            r.reply, None,
+            "a 1.0 device is not asked for a Hello it cannot send"
+        );
+        assert!(
+            r.log
+                .as_deref()
+                .is_some_and(|l| l.contains("resumed without a Hello")),
+            "{r:?}"
+        );
         assert!(s.force_allowed(20_001));
         assert_eq!(s.counters.resumes, 1);
         assert_eq!(s.device.map(|h| h.device_id), Some(7));
         // it keeps its handshake anew (the kept file's next content)
         let again = s.saved().expect("kept again");
-        assert_eq!((again.device_us, again.host_boot_us), (50_020_000, 100_020_000));
+        assert_eq!(
+            (again.device_us, again.host_boot_us),
+            (50_020_000, 100_020_000)
+        );
         assert_eq!(again.minor, 0);
 
         // the device restarted meanwhile: its clock went back. Never resumed, asked for a Hello
@@ -1072,7 +1092,10 @@ mod tests {
         let r = s.on_frame(20_000, &timed(3, 0, 1_500_000));
         assert_eq!(s.state, LinkState::WaitingForHello);
         assert_eq!(r.reply, Some(Message::HelloRequest));
-        assert!(r.log.as_deref().is_some_and(|l| l.contains("went back")), "{r:?}");
+        assert!(
+            r.log.as_deref().is_some_and(|l| l.contains("went back")),
+            "{r:?}"
+        );
         assert!(!s.resume_pending(), "dropped for good");
         // a later sample whose clock would agree does not bring it back either
         s.on_frame(200_000, &timed(4, 0, 50_200_000));
@@ -1124,9 +1147,15 @@ mod tests {
         let mut s = restarted(0);
         assert_eq!(at(&mut s, 20_000, 50_020_000 + 200_200), LinkState::Up);
         let mut s = restarted(0);
-        assert_eq!(at(&mut s, 20_000, 50_020_000 + 200_201), LinkState::WaitingForHello);
+        assert_eq!(
+            at(&mut s, 20_000, 50_020_000 + 200_201),
+            LinkState::WaitingForHello
+        );
         let mut s = restarted(0);
-        assert_eq!(at(&mut s, 20_000, 50_020_000 - 200_201), LinkState::WaitingForHello);
+        assert_eq!(
+            at(&mut s, 20_000, 50_020_000 - 200_201),
+            LinkState::WaitingForHello
+        );
         assert!(s.resume_pending(), "behind: maybe an old sample");
         // kept more than 10 minutes ago
         let mut s = Supervisor::new(LinkConfig::default());

@@ -1120,7 +1120,10 @@ mod tests {
         let Message::Contact(c) = decode_all(&[stale])[0] else {
             panic!()
         };
-        assert_eq!(c.answers_seq, 2, "the last RigSample answered, not the Heartbeat (3)");
+        assert_eq!(
+            c.answers_seq, 2,
+            "the last RigSample answered, not the Heartbeat (3)"
+        );
         let last = core.zero_force_frame(200_000).unwrap();
         let Message::Contact(c) = decode_all(&[last])[0] else {
             panic!()

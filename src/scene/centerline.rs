@@ -1103,8 +1103,9 @@ pub fn march_centres(
                 && l.length <= 1.6 * prev_len + std::f64::consts::TAU * h_try
                 && l.gap_fraction <= MAX_GAP
         };
-        let plausible =
-            |l: &CutLoop, at: DVec3| l.centroid.distance(at) <= (1.5 * r).max(2.0 * h_try) && shaped(l);
+        let plausible = |l: &CutLoop, at: DVec3| {
+            l.centroid.distance(at) <= (1.5 * r).max(2.0 * h_try) && shaped(l)
+        };
         // The nearest loop must be plausible (else the step fails and is retried): a far
         // loop is never taken in its stead. Others make a branch if they are reached from the
         // last centre through the lumen (not another part of the tract behind a wall) and a

@@ -351,7 +351,10 @@ fn take_out(text: &mut String, span: std::ops::Range<usize>) -> bool {
     }
     // a table header: the table and its keys, up to the next header
     let end = if first.starts_with('[') {
-        let mut at = start + text[start..].find('\n').map_or(text.len() - start, |i| i + 1);
+        let mut at = start
+            + text[start..]
+                .find('\n')
+                .map_or(text.len() - start, |i| i + 1);
         while at < text.len() && !text[at..].trim_start().starts_with('[') {
             at += text[at..].find('\n').map_or(text.len() - at, |i| i + 1);
         }
@@ -393,7 +396,8 @@ impl DaemonConfig {
                 Ok(f) => break f,
                 Err(e) => {
                     errors.push(e.to_string().trim_end().into());
-                    let more = errors.len() < 32 && e.span().is_some_and(|sp| take_out(&mut text, sp));
+                    let more =
+                        errors.len() < 32 && e.span().is_some_and(|sp| take_out(&mut text, sp));
                     if !more {
                         return (None, errors);
                     }
@@ -639,23 +643,50 @@ mod tests {
         let all = errors.join("\n");
         for (what, line) in [("baud", Some(3)), ("stale", Some(4)), ("nonsense", Some(8))] {
             assert!(
-                errors.iter().any(|e| e.contains(what) && line.is_none_or(|l| e.contains(&format!("line {l}")))),
+                errors
+                    .iter()
+                    .any(|e| e.contains(what)
+                        && line.is_none_or(|l| e.contains(&format!("line {l}")))),
                 "{what}: {all}"
             );
         }
-        for key in ["[rig] stale_after_ms = 100000 must be between 5 and 5000", "[force] max_force_n = 50", "[service] frame_hz = 0"] {
+        for key in [
+            "[rig] stale_after_ms = 100000 must be between 5 and 5000",
+            "[force] max_force_n = 50",
+            "[service] frame_hz = 0",
+        ] {
             assert!(all.contains(key), "{key}: {all}");
         }
         assert_eq!(errors.len(), 6, "{all}");
         let cfg = cfg.expect("read as far as it goes");
-        assert!(cfg.warnings.iter().any(|w| w.contains("stiffness_n_per_mm = 0")), "{:?}", cfg.warnings);
+        assert!(
+            cfg.warnings
+                .iter()
+                .any(|w| w.contains("stiffness_n_per_mm = 0")),
+            "{:?}",
+            cfg.warnings
+        );
         // parse gives them all in one error, a line each, each naming the file
-        let e = DaemonConfig::parse("a.toml", text, Path::new(".")).unwrap_err().to_string();
+        let e = DaemonConfig::parse("a.toml", text, Path::new("."))
+            .unwrap_err()
+            .to_string();
         assert_eq!(e.matches("a.toml: ").count(), 6, "{e}");
         // the edges of stale_after_ms, and the warning past a rig's own timeout
-        let stale = |v: u64| DaemonConfig::parse("s.toml", &format!("[rig]\nstale_after_ms = {v}\n"), Path::new("."));
+        let stale = |v: u64| {
+            DaemonConfig::parse(
+                "s.toml",
+                &format!("[rig]\nstale_after_ms = {v}\n"),
+                Path::new("."),
+            )
+        };
         for bad in [0, 4, 5001, 100_000] {
-            assert!(stale(bad).unwrap_err().to_string().contains("between 5 and 5000"), "{bad}");
+            assert!(
+                stale(bad)
+                    .unwrap_err()
+                    .to_string()
+                    .contains("between 5 and 5000"),
+                "{bad}"
+            );
         }
         assert!(stale(5).unwrap().warnings.is_empty());
         assert!(stale(100).unwrap().warnings.is_empty());
@@ -663,11 +694,19 @@ mod tests {
         assert!(w.len() == 1 && w[0].contains("Contact timeout"), "{w:?}");
         assert!(stale(5000).is_ok());
         // the shipped example passes without a warning
-        let shipped = DaemonConfig::parse("e.toml", include_str!("../../systemd/endobridge.toml"), Path::new("/etc/endobridge")).unwrap();
+        let shipped = DaemonConfig::parse(
+            "e.toml",
+            include_str!("../../systemd/endobridge.toml"),
+            Path::new("/etc/endobridge"),
+        )
+        .unwrap();
         assert!(shipped.warnings.is_empty(), "{:?}", shipped.warnings);
         // broken TOML: named with its line, and the file refused
         let (_, errors) = DaemonConfig::parse_all("b.toml", "[rig\nbaud = 1\n", Path::new("."));
-        assert!(errors.len() == 1 && errors[0].contains("line 1"), "{errors:?}");
+        assert!(
+            errors.len() == 1 && errors[0].contains("line 1"),
+            "{errors:?}"
+        );
         assert!(DaemonConfig::parse("b.toml", "[rig\n", Path::new(".")).is_err());
     }
 

@@ -1311,7 +1311,11 @@ async fn supervise(
     let mut last_metrics = Instant::now();
     // the link serves from before the renderer started: the first rate counts from here
     let mut last_samples = (
-        probe.snapshot.lock().map(|s| s.counters.samples).unwrap_or(0),
+        probe
+            .snapshot
+            .lock()
+            .map(|s| s.counters.samples)
+            .unwrap_or(0),
         Instant::now(),
     );
     loop {
@@ -1384,8 +1388,11 @@ pub fn check_config(path: &std::path::Path) -> CheckReport {
     if read_whole {
         r.ok.push(format!("{}: configuration valid", path.display()));
     }
-    r.errors
-        .extend(errors.into_iter().map(|e| format!("{}: {e}", path.display())));
+    r.errors.extend(
+        errors
+            .into_iter()
+            .map(|e| format!("{}: {e}", path.display())),
+    );
     let Some(cfg) = cfg else {
         return r;
     };

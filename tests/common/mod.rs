@@ -62,17 +62,18 @@ pub struct Notes {
 impl Notes {
     pub fn listen(path: &std::path::Path) -> Notes {
         let sock = std::os::unix::net::UnixDatagram::bind(path).unwrap();
-        sock.set_read_timeout(Some(Duration::from_millis(200))).unwrap();
+        sock.set_read_timeout(Some(Duration::from_millis(200)))
+            .unwrap();
         let notes = std::sync::Arc::new(std::sync::Mutex::new(Vec::new()));
         let n2 = notes.clone();
         std::thread::spawn(move || {
             let mut buf = [0u8; 4096];
             loop {
                 match sock.recv(&mut buf) {
-                    Ok(n) => n2
-                        .lock()
-                        .unwrap()
-                        .push((Instant::now(), String::from_utf8_lossy(&buf[..n]).into_owned())),
+                    Ok(n) => n2.lock().unwrap().push((
+                        Instant::now(),
+                        String::from_utf8_lossy(&buf[..n]).into_owned(),
+                    )),
                     Err(e)
                         if matches!(
                             e.kind(),
