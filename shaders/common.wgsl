@@ -36,17 +36,32 @@ fn falloff(d_mm: f32, near_mm: f32, ref_mm: f32) -> f32 {
     return (ref_mm * ref_mm) / (d * d);
 }
 
-// the video processor: the exposure's gain, then a soft shoulder, so a wall at the lens
-// saturates smoothly instead of clipping to white; twin: render::twin::expose
+// the video processor: the exposure's gain, its tone curve's power (0.85: it compresses the
+// inverse square's range as a real processor does), then a soft shoulder, so a wall at the
+// lens saturates smoothly instead of clipping to white; twin: render::twin::expose
+// (on the luminance, one factor for the three channels: the hue keeps its ratios)
 fn expose(radiance: vec3<f32>) -> vec3<f32> {
-    return vec3<f32>(1.0) - exp(-radiance * frame.ambient.a);
+    let g = max(radiance * frame.ambient.a, vec3<f32>(0.0));
+    let l = dot(g, vec3<f32>(0.2126, 0.7152, 0.0722));
+    let k = pow(max(l, 1e-6), 0.85 - 1.0);
+    return vec3<f32>(1.0) - exp(-g * k);
 }
 
 // Blinn-Phong with the light at the camera (V = L = H): the wet film's broad sheen, on the
-// smooth wall wherever it faces the lens, and the sharp glints on the bumped normal where
-// the gloss map (§4.4) says the film stands; twin: render::twin::wet_specular
+// smooth wall wherever it faces the lens, and the crisp highlights of the film where the
+// gloss map (§4.4) says it stands (issue 21: a clipped white spot or streak, sharp-edged,
+// along fold crests and on mucus). The film is smoother than the tissue under it: its
+// normal keeps `FILM_BUMP` of the normal map's tilt, so a highlight is a spot of a few
+// millimetres where the film faces the lens, not a salt of single texels; twin:
+// render::twin::wet_specular
+const FILM_BUMP: f32 = 0.35;
+
+fn film_normal(n_bumped: vec3<f32>, n_smooth: vec3<f32>) -> vec3<f32> {
+    return normalize(n_smooth + (n_bumped - n_smooth) * FILM_BUMP);
+}
+
 fn wet_specular(n_bumped: vec3<f32>, n_smooth: vec3<f32>, l: vec3<f32>, gloss: f32) -> f32 {
-    let sharp = pow(max(dot(n_bumped, l), 0.0), frame.specular.a);
+    let sharp = pow(max(dot(film_normal(n_bumped, n_smooth), l), 0.0), frame.specular.a);
     let broad = pow(max(dot(n_smooth, l), 0.0), frame.wet.x);
     return gloss * sharp + frame.diffuse.a * broad;
 }

@@ -256,9 +256,11 @@ fn surface(i: VertexOut) -> Surface {
             m = mix(sample_mucous(i.uv1), m, i.blend);
         }
         let cover = mucous_cover(i.mucous, m.a) * frame.wet.y;
-        // a translucent film: the tissue shows through, lightened and yellowed by it
-        albedo = mix(albedo, m.rgb * 0.7, cover);
-        sheen = 1.0 + 0.8 * cover;
+        // a white translucent film (issue 21): the tissue shows through it, whitened; its
+        // foam's rims bright; wet all over (full gloss: its highlights follow the film)
+        albedo = mix(albedo, m.rgb, cover * 0.35);
+        gloss = max(gloss, min(cover * 2.0, 1.0));
+        sheen = 1.0 + 1.5 * cover;
     }
     return Surface(albedo, n, n_smooth, gloss, sheen * lesion_sheen);
 }

@@ -5,12 +5,14 @@
 struct VertexIn {
     @location(0) position: vec3<f32>,
     @location(1) normal: vec3<f32>,
+    @location(2) from_tip_mm: f32,
 };
 
 struct VertexOut {
     @builtin(position) clip: vec4<f32>,
     @location(0) world: vec3<f32>,
     @location(1) normal: vec3<f32>,
+    @location(2) from_tip_mm: f32,
 };
 
 @vertex
@@ -19,11 +21,23 @@ fn vs_tube(v: VertexIn) -> VertexOut {
     o.clip = frame.clip_from_world * vec4<f32>(v.position, 1.0);
     o.world = v.position;
     o.normal = v.normal;
+    o.from_tip_mm = v.from_tip_mm;
     return o;
 }
 
-// black plastic, a convex cylinder: its side toward the lens lit, its silhouette dark, and a
-// specular line along it where its normal faces the light at the tip; twin: render::twin::tube_radiance
+// the shaft's printed markings (issue 21): a white band every 50 mm from the tip, 2 mm wide,
+// past the black bending section (the first 100 mm carry none); twin: render::twin::tube_band
+fn tube_band(from_tip_mm: f32) -> f32 {
+    // a little softness, a tenth of a millimetre or a pixel: printed, not a polygon's edge
+    // (the derivative before any branch: it needs uniform control flow)
+    let w = fwidth(from_tip_mm) + 0.1;
+    let d = abs(from_tip_mm - 50.0 * round(from_tip_mm / 50.0));
+    return select(1.0 - smoothstep(1.0 - w, 1.0 + w, d), 0.0, from_tip_mm < 100.0);
+}
+
+// black plastic, a convex cylinder: its side toward the lens lit, its silhouette dark, a
+// narrow specular line along it where its normal faces the light at the tip, and its
+// printed bands; twin: render::twin::tube_radiance
 fn tube_colour(i: VertexOut) -> vec4<f32> {
     let to_light = frame.camera.xyz - i.world;
     let d = length(to_light);
@@ -34,8 +48,9 @@ fn tube_colour(i: VertexOut) -> vec4<f32> {
     let n = normalize(i.normal);
     let atten = frame.light.x * falloff(d, frame.light.y, frame.light.z);
     let c = max(dot(n, l), 0.0);
-    let plastic = vec3<f32>(0.005, 0.0055, 0.006);
-    let radiance = atten * (plastic * c + vec3<f32>(0.5) * pow(c, 150.0));
+    let band = tube_band(i.from_tip_mm);
+    let plastic = mix(vec3<f32>(0.0006, 0.00065, 0.0007), vec3<f32>(0.45, 0.45, 0.42), band);
+    let radiance = atten * (plastic * c + vec3<f32>(0.35) * pow(c, 90.0));
     return vec4<f32>(expose(radiance + frame.ambient.rgb * plastic), 1.0);
 }
 

@@ -104,15 +104,18 @@ impl Material {
 impl Default for Material {
     fn default() -> Self {
         Self {
-            // the light scattered in the lumen: little, the tip's lamp is the light
-            ambient: [0.012, 0.009, 0.009],
+            // the light scattered in the lumen: very little, the tip's lamp is the light (the
+            // exposure's gain multiplies it: more lifted the far lumen to the near wall's level)
+            ambient: [0.0012, 0.0009, 0.0009],
             diffuse: [1.0, 1.0, 1.0],
-            specular: [0.9, 0.9, 0.9],
-            shininess: 60.0,
+            // the wet film's highlights: brighter than the lit tissue, so they clip to white
+            specular: [2.5, 2.5, 2.5],
+            shininess: 200.0,
             gloss_map: 1,
             tissue: Tissue::Stomach,
-            sheen: 0.35,
-            sheen_shininess: 12.0,
+            // a faint broad sheen: a strong one painted the near wall milky white
+            sheen: 0.06,
+            sheen_shininess: 20.0,
             mucous_opacity: 0.5,
         }
     }

@@ -27,6 +27,7 @@ pub mod assess;
 pub mod case;
 pub mod config;
 pub mod contact;
+pub mod look;
 pub mod preview;
 pub mod render;
 pub mod rig;

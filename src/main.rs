@@ -62,6 +62,27 @@ enum Command {
         #[arg(long)]
         seconds: Option<f64>,
     },
+    /// Measure the gallery's views of a scene as gastroscopy photographs are measured (colour,
+    /// saturation, highlights, fine contrast, blown-out share, depth), against the real
+    /// photographs' ranges and, with --photos, against folders of photographs.
+    Look {
+        /// The scene: `builtin`, a scene file (.toml), a mesh or a baked .ebscene.
+        #[arg(long, default_value = "phantom")]
+        scene: String,
+        /// Write each view's frame here (a directory that exists), to look at beside real ones.
+        #[arg(long)]
+        frames: Option<PathBuf>,
+        /// A folder of photographs (.jpg, .png) to measure the same way (repeatable).
+        #[arg(long)]
+        photos: Vec<PathBuf>,
+        /// Write every figure as JSON here.
+        #[arg(long)]
+        json: Option<PathBuf>,
+        #[arg(long, default_value_t = 640)]
+        width: u32,
+        #[arg(long, default_value_t = 512)]
+        height: u32,
+    },
     /// Render the gallery: fixed, captioned views of the phantom (oesophagus, Z-line, stomach
     /// with folds, antrum and pylorus, retroflexion, mucous, red-out) and of each --mesh.
     Gallery {
@@ -293,6 +314,20 @@ fn main() -> Result<()> {
             width,
             height,
         } => gallery(&out, &mesh, (width, height))?,
+        Command::Look {
+            scene,
+            frames,
+            photos,
+            json,
+            width,
+            height,
+        } => look(LookArgs {
+            scene: &scene,
+            size: (width, height),
+            frames: frames.as_deref(),
+            photos: &photos,
+            json: json.as_deref(),
+        })?,
         Command::Render {
             scene,
             triangles,

@@ -9,18 +9,6 @@ use endobridge::rig::calibration::ScopeInput;
 /// A view: caption, insertion (mm), up/down and left/right knobs (°).
 type View = (&'static str, f64, f64, f64);
 
-/// The phantom's views: down the oesophagus, the junction, the stomach, back at the cardia.
-const PHANTOM: [View; 8] = [
-    ("oesophagus", 100.0, 0.0, 0.0),
-    ("Z-line", 240.0, 0.0, 0.0),
-    ("stomach body, folds", 420.0, 120.0, 0.0),
-    ("body, greater curve", 300.0, 0.0, 0.0),
-    ("antrum and pylorus", 470.0, 0.0, 0.0),
-    ("retroflexion, shaft", 450.0, 180.0, 0.0),
-    ("mucous close-up", 380.0, 60.0, 0.0),
-    ("red-out: on the wall", 120.0, 60.0, 0.0),
-];
-
 /// A case with one lesion of each kind on the phantom (issue 13).
 pub const LESIONS_CASE: &str = include_str!("../../assets/scenes/lesions.toml");
 
@@ -68,7 +56,10 @@ pub(crate) fn gallery(out: &Path, meshes: &[PathBuf], (width, height): (u32, u32
     scenes.push((
         "phantom".into(),
         run_bake(&Scene::builtin())?,
-        PHANTOM.to_vec(),
+        endobridge::look::PHANTOM_VIEWS
+            .iter()
+            .map(|v| (v.caption, v.insertion_mm, v.ud_deg, v.lr_deg))
+            .collect(),
     ));
     // the case: each lesion as the scope finds it, by insertion and knobs
     eprintln!("baking the lesions case");

@@ -7,6 +7,7 @@ mod daemon;
 #[cfg(feature = "demo")]
 mod demo;
 mod gallery;
+mod look;
 mod render;
 mod replay;
 mod report;
@@ -23,6 +24,7 @@ pub(crate) use daemon::{check_config, run_daemon};
 #[cfg(feature = "demo")]
 pub(crate) use demo::demo;
 pub(crate) use gallery::gallery;
+pub(crate) use look::{LookArgs, look};
 pub(crate) use render::render_one;
 pub(crate) use replay::replay;
 pub(crate) use report::{ReportArgs, report};

@@ -89,6 +89,8 @@ pub(crate) fn frame_at(
     r.set_lens_smear(state.soil);
     r.set_lake_level(state.lake_mm);
     r.set_frame_time(state.time_s);
+    // each view the CLI renders is a picture of its own, exposed for itself
+    r.settle_exposure();
     let tube = haptic.scope.tube(&pose, 2.0);
     let f = r.render_view(
         &pose.world_from_tip,

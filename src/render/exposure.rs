@@ -21,10 +21,13 @@ use glam::{DAffine3, DVec3};
 
 /// The gain's range (a processor's is limited: in the dark it amplifies noise).
 pub const GAIN_MIN: f32 = 0.05;
-pub const GAIN_MAX: f32 = 40.0;
+pub const GAIN_MAX: f32 = 150.0;
 /// Where the bright part of the picture (the metered 90th percentile) may go at most, before
 /// the shoulder: 1 − e^−1.2 = 0.70 of white, linear, so the near wall keeps its texture.
 pub const PEAK_KEY: f32 = 1.2;
+/// The most the video signal's bright tenth may reach (0 to 1, gamma-encoded; its mean goes
+/// to `RenderOptions::exposure_key`).
+pub const SIGNAL_PEAK: f32 = 0.97;
 /// Rays across the picture's diameter.
 const GRID: usize = 13;
 /// Rays go no farther than this.
@@ -34,8 +37,12 @@ pub struct AutoExposure {
     /// Unit directions in the tip frame (x right, y down, z forward) and their weights.
     rays: Vec<(DVec3, f64)>,
     light: (f32, f32, f32),
-    /// The tissue's mean albedo and the ambient's luminance.
-    albedo: f32,
+    /// The tissue's mean albedo (linear RGB) and the ambient's luminance.
+    albedo: [f32; 3],
+    /// Above the Z-line the oesophagus's albedo (paler than the stomach's: a processor that
+    /// metered it as stomach blew the oesophagus out), by each ray's hit along the centre
+    /// line: the projector, the junction's arc and the other tissue's albedo.
+    zline: Option<(crate::scene::centerline::LineProjector, f64, [f32; 3])>,
     /// The wet sheen's strength and shininess (the bright wall facing the lens).
     sheen: (f32, f32),
     ambient: f32,
@@ -45,6 +52,8 @@ pub struct AutoExposure {
     last_t: Option<f64>,
     /// What the last frame metered (before the gain).
     pub metered: Metered,
+    /// Its rays' radiance (linear RGB) and weight.
+    samples: Vec<([f32; 3], f64)>,
 }
 
 impl AutoExposure {
@@ -75,12 +84,34 @@ impl AutoExposure {
         }
         let m = &scene.meta.material;
         let lum = |c: [f32; 3]| twin::luminance(c.map(f64::from)) as f32;
-        let albedo = scene
-            .texture(m.tissue_texture(&scene.meta.effects))
-            .map(|t| mean_luminance(&t.rgba))
-            .unwrap_or(0.5)
-            * lum(m.diffuse);
+        let tint = |c: [f32; 3]| std::array::from_fn(|k| c[k] * m.diffuse[k]);
+        let albedo = tint(
+            scene
+                .texture(m.tissue_texture(&scene.meta.effects))
+                .map(|t| mean_colour(&t.rgba))
+                .unwrap_or([0.5; 3]),
+        );
+        let zline = match (
+            scene.meta.effects.has(crate::config::Effect::Zline),
+            scene.meta.zline.mode,
+            scene.meta.stats.zline_position_mm,
+        ) {
+            (true, crate::scene::zline::ZlineMode::Arc, Some(at)) => {
+                let line = &scene.meta.centerline;
+                let origin = line.points.first().copied().unwrap_or_default();
+                let oesophagus = tint(
+                    scene
+                        .texture(crate::scene::textures::OESOPHAGUS)
+                        .map(|t| mean_colour(&t.rgba))
+                        .unwrap_or([0.5; 3]),
+                );
+                crate::scene::centerline::LineProjector::new(line, origin)
+                    .map(|p| (p, at, oesophagus))
+            }
+            _ => None,
+        };
         Self {
+            zline,
             rays,
             light: (o.light_intensity, o.light_near_mm, o.light_ref_mm),
             albedo,
@@ -91,14 +122,15 @@ impl AutoExposure {
             gain: 1.0,
             last_t: None,
             metered: Metered::default(),
+            samples: Vec::new(),
         }
     }
 
     /// What the lens sees from this pose, before any gain: the weighted mean radiance and
     /// the weighted 90th percentile (the bright near wall).
-    pub fn meter(&self, wall: &Wall, world_from_tip: &DAffine3) -> Metered {
+    pub fn meter(&mut self, wall: &Wall, world_from_tip: &DAffine3) -> Metered {
         let from = world_from_tip.translation;
-        let mut lit: Vec<(f32, f64)> = self
+        let lit: Vec<([f32; 3], f64)> = self
             .rays
             .iter()
             .map(|(dir, w)| {
@@ -108,16 +140,31 @@ impl AutoExposure {
                         let (i, near, reference) = self.light;
                         let cos = n.dot(d).abs() as f32;
                         let (sheen, eta) = self.sheen;
-                        self.albedo * self.ambient
-                            + i * twin::falloff(t as f32, near, reference)
-                                * (self.albedo * cos + sheen * cos.powf(eta))
+                        let albedo = match &self.zline {
+                            Some((line, at, oesophagus)) => {
+                                let s = line.arc_of(from + d * t) - at;
+                                // the Z-line's own blend is a few mm: a ray's side is enough
+                                let w = twin::smoothstep(-10.0, 10.0, s as f32);
+                                std::array::from_fn(|k| {
+                                    oesophagus[k] + (self.albedo[k] - oesophagus[k]) * w
+                                })
+                            }
+                            None => self.albedo,
+                        };
+                        let light = i * twin::falloff(t as f32, near, reference);
+                        albedo.map(|a| a * self.ambient + light * (a * cos + sheen * cos.powf(eta)))
                     }
-                    None => 0.0,
+                    None => [0.0; 3],
                 };
                 (l, *w)
             })
             .collect();
-        twin::meter(&mut lit)
+        let mut grey: Vec<(f32, f64)> = lit
+            .iter()
+            .map(|(c, w)| (twin::luminance(c.map(f64::from)) as f32, *w))
+            .collect();
+        self.samples = lit;
+        twin::meter(&mut grey)
     }
 
     /// Meter this pose and follow the gain toward it; `t_s` the frame's session time. A frame
@@ -131,7 +178,7 @@ impl AutoExposure {
         self.metered = wall
             .map(|w| self.meter(w, world_from_tip))
             .unwrap_or_default();
-        let target = twin::exposure_target(self.metered, self.key, PEAK_KEY, GAIN_MIN, GAIN_MAX);
+        let target = twin::signal_target(&self.samples, self.key, SIGNAL_PEAK, GAIN_MIN, GAIN_MAX);
         self.gain = match (self.last_t, t_s) {
             (Some(t0), Some(t)) => {
                 twin::exposure_step(self.gain, target, (t - t0) as f32, self.tau_s)
@@ -142,24 +189,31 @@ impl AutoExposure {
         self.gain
     }
 
+    /// The next update starts at its target (no time constant from the last frame).
+    pub fn settle(&mut self) {
+        self.last_t = None;
+    }
+
     /// The gain of the last frame.
     pub fn gain(&self) -> f32 {
         self.gain
     }
 }
 
-/// Mean luminance of sRGB texels, linear.
-fn mean_luminance(rgba: &[u8]) -> f32 {
+/// Mean colour of sRGB texels, linear.
+fn mean_colour(rgba: &[u8]) -> [f32; 3] {
     let n = rgba.len() / 4;
     if n == 0 {
-        return 0.5;
+        return [0.5; 3];
     }
     let step = (n / 4096).max(1);
-    let mut sum = 0.0;
+    let mut sum = [0.0f64; 3];
     let mut count = 0;
     for p in rgba.chunks_exact(4).step_by(step) {
-        sum += twin::luminance([0, 1, 2].map(|k| twin::srgb_to_linear(p[k] as f64 / 255.0)));
+        for k in 0..3 {
+            sum[k] += twin::srgb_to_linear(p[k] as f64 / 255.0);
+        }
         count += 1;
     }
-    (sum / count as f64) as f32
+    sum.map(|s| (s / count as f64) as f32)
 }

@@ -89,8 +89,8 @@ pub struct RenderOptions {
     pub light_ref_mm: f32,
     /// The exposure's gain when the scene has no automatic exposure.
     pub exposure_gain: f32,
-    /// Automatic exposure: the mean brightness it aims at (before the shoulder) and its time
-    /// constant.
+    /// Automatic exposure: the centre-weighted mean of the video signal it aims at (0 to 1,
+    /// gamma-encoded, after the tone curve) and its time constant.
     pub exposure_key: f32,
     pub exposure_tau_s: f32,
     /// Red-out when the wall is nearer the lens than this.
@@ -162,13 +162,13 @@ impl Default for RenderOptions {
             light_near_mm: 3.0,
             light_ref_mm: 11.0,
             exposure_gain: 1.0,
-            exposure_key: 0.30,
+            exposure_key: 0.52,
             exposure_tau_s: 0.25,
             collision_mm: 4.5,
             redout: RedoutSource::WholeBuffer,
             distortion_k: 0.35,
-            vignette_radius: 0.85,
-            vignette_edge: 0.06,
+            vignette_radius: 1.0,
+            vignette_edge: 0.012,
             debug_view: DebugView::Off,
             layout: VertexLayout::TwoPass,
             front_to_back: true,
@@ -565,6 +565,15 @@ impl Renderer {
         self.lake
             .as_ref()
             .is_some_and(|l| self.lake_mm > 0.0 && (p - l.bottom).dot(l.up) < self.lake_mm)
+    }
+
+    /// The next frame is a view of its own (a gallery's, a single render): the automatic
+    /// exposure starts at its target instead of following on from the last frame's gain
+    /// (a gallery's views were all exposed at its first view's gain).
+    pub fn settle_exposure(&mut self) {
+        if let Some(e) = &mut self.exposure {
+            e.settle();
+        }
     }
 
     pub fn set_frame_time(&mut self, t_s: f64) {

@@ -466,7 +466,7 @@ impl Tissue {
             label: Some("tube.wgsl"),
             source: wgpu::ShaderSource::Wgsl(shaders::tube().into()),
         });
-        let attrs = wgpu::vertex_attr_array![0 => Float32x3, 1 => Float32x3];
+        let attrs = wgpu::vertex_attr_array![0 => Float32x3, 1 => Float32x3, 2 => Float32];
         let fs = if self.redout {
             "fs_tube_collision"
         } else {

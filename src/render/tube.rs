@@ -10,12 +10,14 @@ pub const SEGMENTS: usize = 64;
 /// Most rings the renderer's buffer holds (a 1.5 m tube at 1 ring per mm).
 pub const MAX_RINGS: usize = 2048;
 
-/// A vertex of the tube: position (relative to `origin`) and outward normal.
+/// A vertex of the tube: position (relative to `origin`), outward normal, and its distance
+/// back from the tip along the tube, mm (where the shaft's printed bands lie).
 #[repr(C)]
 #[derive(Clone, Copy, Debug, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
 pub struct TubeVertex {
     pub position: [f32; 3],
     pub normal: [f32; 3],
+    pub from_tip_mm: f32,
 }
 
 /// Rings of [`SEGMENTS`] vertices along the curve, up to `skip_tip_mm` before its end; at most
@@ -54,6 +56,7 @@ pub fn sweep(tube: &TubeCurve, origin: DVec3, skip_tip_mm: f64) -> Vec<TubeVerte
             out.push(TubeVertex {
                 position: (p + dir * r - origin).as_vec3().to_array(),
                 normal: dir.as_vec3().to_array(),
+                from_tip_mm: from_tip[i] as f32,
             });
         }
     }
@@ -120,6 +123,8 @@ mod tests {
             assert!((q.truncate().length() - 4.5).abs() < 1e-5);
             assert!(q.z <= 92.0 + 1e-4, "within 8 mm of the tip: {q}");
             assert!((glam::Vec3::from(p.normal).length() - 1.0).abs() < 1e-6);
+            // the distance back from the tip: 100 mm less the ring's z
+            assert!((p.from_tip_mm - (100.0 - q.z)).abs() < 1e-3, "{p:?}");
         }
         assert_eq!(v.len() / SEGMENTS, 93);
         assert_eq!(indices(93).len(), 92 * SEGMENTS * 6);

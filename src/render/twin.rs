@@ -135,7 +135,12 @@ mod tests {
         assert!(wet_specular(c, c, 1.0, 60.0, 0.35, 12.0) > 0.1);
         assert!(wet_specular(c, c, 1.0, 60.0, 0.0, 12.0) < 0.01);
         // black plastic: dark where it faces the light but for its highlight
-        assert!(tube_radiance(0.7, 1.0) < 0.02 && tube_radiance(1.0, 1.0) > 0.5);
+        assert!(tube_radiance(0.7, 1.0) < 0.01 && tube_radiance(1.0, 1.0) > 0.3);
+        // the bands: none on the bending section, 2 mm every 50 mm past it
+        assert_eq!(tube_band(50.0), 0.0);
+        assert_eq!(tube_band(150.0), 1.0);
+        assert_eq!(tube_band(175.0), 0.0);
+        assert!(tube_band(150.9) > 0.4 && tube_band(151.2) == 0.0);
         assert_eq!(tube_radiance(-1.0, 1.0), 0.0);
     }
 
@@ -157,15 +162,40 @@ pub fn srgb_to_linear(v: f64) -> f64 {
     }
 }
 
+/// Hermite smoothstep from `e0` to `e1` (WGSL's `smoothstep`).
+pub fn smoothstep(e0: f32, e1: f32, x: f32) -> f32 {
+    if e0 == e1 {
+        return if x >= e0 { 1.0 } else { 0.0 };
+    }
+    let t = ((x - e0) / (e1 - e0)).clamp(0.0, 1.0);
+    t * t * (3.0 - 2.0 * t)
+}
+
 /// Relative luminance of linear RGB (Rec. 709).
 pub fn luminance(rgb: [f64; 3]) -> f64 {
     0.2126 * rgb[0] + 0.7152 * rgb[1] + 0.0722 * rgb[2]
 }
 
-/// The video processor's exposure (shaders/common.wgsl `expose`): the gain, then a soft
-/// shoulder, so radiance saturates smoothly toward 1 instead of clipping.
+/// The processor's tone curve's power on the gained radiance (issue 21): under 1 it
+/// compresses the scene's range as a real video processor does (the light's inverse square
+/// makes the near wall tens of times brighter than the wall 40 mm on; real frames show it a
+/// few times brighter), while the far lumen still stays dark.
+pub const TONE_POWER: f32 = 0.85;
+
+/// The video processor's exposure (shaders/common.wgsl `expose`) of a grey: the gain, the
+/// tone curve's power, then a soft shoulder, so radiance saturates smoothly toward 1 instead
+/// of clipping.
 pub fn expose(radiance: f32, gain: f32) -> f32 {
-    1.0 - (-radiance * gain).exp()
+    expose_rgb([radiance; 3], gain)[0]
+}
+
+/// The exposure of a colour: the tone curve's power acts on its luminance (one factor for
+/// the three channels, so the hue keeps its ratios), the shoulder on each channel.
+pub fn expose_rgb(radiance: [f32; 3], gain: f32) -> [f32; 3] {
+    let g = radiance.map(|c| (c * gain).max(0.0));
+    let l = luminance(g.map(f64::from)) as f32;
+    let k = l.max(1e-6).powf(TONE_POWER - 1.0);
+    g.map(|c| 1.0 - (-c * k).exp())
 }
 
 /// What the exposure meters: the weighted mean radiance and the weighted 90th percentile.
@@ -211,6 +241,62 @@ pub fn exposure_target(m: Metered, key: f32, peak_key: f32, min: f32, max: f32) 
     g.clamp(min, max)
 }
 
+/// The gain that puts the video signal (each sample's radiance through [`expose`], then the
+/// display's gamma) at a weighted median of `key`, unless its bright tenth would pass `peak`
+/// (issue 21: a processor meters the signal it sends, not the scene's radiance; metering
+/// radiance held a stomach whose near wall is tens of times brighter than the rest down to
+/// a dark picture). Bisection in the log of the gain, in [min, max]; `max` when nothing
+/// is lit.
+pub fn signal_target(samples: &[([f32; 3], f64)], key: f32, peak: f32, min: f32, max: f32) -> f32 {
+    let total: f64 = samples.iter().map(|s| s.1).sum();
+    let lum = |c: &[f32; 3]| luminance(c.map(f64::from)) as f32;
+    if !(total > 0.0) || samples.iter().all(|s| !(lum(&s.0) > 0.0)) {
+        return max;
+    }
+    // the signal's luma (Rec. 601, as a processor's video and the photographs' statistics
+    // take it): a saturated orange has less of it than its luminance's encoding says
+    let signal = |c: [f32; 3], g: f32| {
+        let e = expose_rgb(c, g).map(|v| v.max(0.0).powf(1.0 / 2.2));
+        0.299 * e[0] + 0.587 * e[1] + 0.114 * e[2]
+    };
+    let mut sorted: Vec<([f32; 3], f64)> = samples
+        .iter()
+        .filter(|s| lum(&s.0).is_finite())
+        .copied()
+        .collect();
+    sorted.sort_by(|a, b| lum(&a.0).total_cmp(&lum(&b.0)));
+    let quantile = |q: f64| {
+        let mut acc = 0.0;
+        let mut v = sorted.last().map(|s| s.0).unwrap_or([0.0; 3]);
+        for (c, w) in &sorted {
+            acc += w;
+            if acc >= q * total {
+                v = *c;
+                break;
+            }
+        }
+        v
+    };
+    let (p50, p90) = (quantile(0.5), quantile(0.9));
+    let too_bright = |g: f32| signal(p50, g) > key || signal(p90, g) > peak;
+    let (mut lo, mut hi) = (min.max(1e-6).ln(), max.max(min).ln());
+    if too_bright(hi.exp()) == false {
+        return max;
+    }
+    if too_bright(lo.exp()) {
+        return min;
+    }
+    for _ in 0..30 {
+        let mid = 0.5 * (lo + hi);
+        if too_bright(mid.exp()) {
+            hi = mid;
+        } else {
+            lo = mid;
+        }
+    }
+    lo.exp()
+}
+
 /// One step of the exposure toward its target after `dt_s`, with time constant `tau_s`
 /// (first order, in the log of the gain: a change by a factor takes the same time up or down).
 pub fn exposure_step(gain: f32, target: f32, dt_s: f32, tau_s: f32) -> f32 {
@@ -226,7 +312,8 @@ pub fn exposure_step(gain: f32, target: f32, dt_s: f32, tau_s: f32) -> f32 {
 }
 
 /// The wet film's specular (shaders/common.wgsl `wet_specular`), for the light at the
-/// camera: `c_bumped` and `c_smooth` the cosines of the bumped and smooth normals with it.
+/// camera: `c_bumped` and `c_smooth` the cosines of the film's normal (`film_normal`: the
+/// bumped normal's tilt kept at `FILM_BUMP`) and of the smooth normal with it.
 pub fn wet_specular(
     c_bumped: f32,
     c_smooth: f32,
@@ -255,5 +342,16 @@ pub fn mucous_cover(baked: f32, thickness: f32) -> f32 {
 /// `atten` the light there.
 pub fn tube_radiance(c: f32, atten: f32) -> f32 {
     let c = c.max(0.0);
-    atten * (0.0055 * c + 0.5 * c.powf(150.0))
+    atten * (0.00065 * c + 0.35 * c.powf(90.0))
+}
+
+/// How much of a printed band lies at `from_tip_mm` back from the tip (shaders/tube.wgsl
+/// `tube_band`, without its screen-space softening): a 2 mm band every 50 mm past the first
+/// 100 mm.
+pub fn tube_band(from_tip_mm: f32) -> f32 {
+    if from_tip_mm < 100.0 {
+        return 0.0;
+    }
+    let d = (from_tip_mm - 50.0 * (from_tip_mm / 50.0).round()).abs();
+    1.0 - smoothstep(0.9, 1.1, d)
 }

@@ -75,7 +75,7 @@ impl Default for TextureParams {
         Self {
             size: 512,
             bump_texels: 3.0,
-            gloss_coverage: 0.02,
+            gloss_coverage: 0.2,
             tissue_oesophagus: None,
             tissue_stomach: None,
             mucous: None,
@@ -267,20 +267,21 @@ pub fn decode_normal(px: [u8; 4]) -> [f64; 3] {
     std::array::from_fn(|k| px[k] as f64 / 255.0 * 2.0 - 1.0)
 }
 
-/// §4.4, first map: sparse small round white spots on black.
+/// §4.4, first map: round white spots on black, where the wet film stands in droplets (2 to
+/// 6 texels across: a highlight is a spot, not a texel).
 pub fn gloss_spots(size: u32, coverage: f64, seed: u64) -> Texture {
     use rand::{RngExt, SeedableRng};
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed ^ 0x676c_6f73_7331);
     let n = size as usize;
     let mut v = vec![0f64; n * n];
-    let mean_area = std::f64::consts::PI * 1.6f64.powi(2);
+    let mean_area = std::f64::consts::PI * 3.6f64.powi(2);
     let spots = ((coverage.clamp(0.0, 1.0) * (n * n) as f64) / mean_area).round() as usize;
     for _ in 0..spots {
         let (cx, cy) = (
             rng.random::<f64>() * n as f64,
             rng.random::<f64>() * n as f64,
         );
-        let r = 0.8 + rng.random::<f64>() * 1.6;
+        let r = 2.0 + rng.random::<f64>() * 3.0;
         let reach = (r + 1.0).ceil() as isize;
         for dy in -reach..=reach {
             for dx in -reach..=reach {
@@ -312,17 +313,80 @@ pub fn gloss_sheens(size: u32, seed: u32) -> Texture {
     })
 }
 
-/// Oesophagus: pale pink squamous lining with faint capillaries.
+/// Tileable cellular noise (Worley): jittered points, one per cell of a `cells`² grid that
+/// wraps, and for a texel the distances to the nearest and second-nearest point, in cell
+/// widths. The areae gastricae are its cells; their grooves are where the two distances meet.
+struct Cells {
+    cells: usize,
+    points: Vec<(f64, f64)>,
+}
+
+impl Cells {
+    fn new(seed: u32, cells: usize) -> Self {
+        use rand::{RngExt, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed as u64 ^ 0x6365_6c6c_73);
+        let cells = cells.max(1);
+        let points = (0..cells * cells)
+            .map(|_| {
+                (
+                    0.15 + 0.7 * rng.random::<f64>(),
+                    0.15 + 0.7 * rng.random::<f64>(),
+                )
+            })
+            .collect();
+        Self { cells, points }
+    }
+
+    /// (F1, F2, the nearest cell's index) at tile coordinates (u, v).
+    fn at(&self, u: f64, v: f64) -> (f64, f64, usize) {
+        let n = self.cells as i64;
+        let (x, y) = (u * n as f64, v * n as f64);
+        let (cx, cy) = (x.floor() as i64, y.floor() as i64);
+        let (mut f1, mut f2, mut id) = (f64::MAX, f64::MAX, 0);
+        for dy in -1..=1 {
+            for dx in -1..=1 {
+                let (gx, gy) = (cx + dx, cy + dy);
+                let k = (gy.rem_euclid(n) * n + gx.rem_euclid(n)) as usize;
+                let (px, py) = self.points[k];
+                let d = ((gx as f64 + px - x).powi(2) + (gy as f64 + py - y).powi(2)).sqrt();
+                if d < f1 {
+                    (f2, f1, id) = (f1, d, k);
+                } else if d < f2 {
+                    f2 = d;
+                }
+            }
+        }
+        (f1, f2, id)
+    }
+}
+
+/// A small deterministic value in [0, 1) for an index (a cell's own tone).
+fn hash01(i: usize, seed: u32) -> f64 {
+    let mut h = (i as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15)
+        ^ (seed as u64).wrapping_mul(0xD1B5_4A32_D192_ED03);
+    h ^= h >> 29;
+    h = h.wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    h ^= h >> 32;
+    (h >> 11) as f64 / (1u64 << 53) as f64
+}
+
+/// Oesophagus (issue 21, against real photographs): pale greyish-pink squamous lining, not
+/// white, with the fine red branching palisade vessels showing through it and a faint grain.
 pub fn tissue_oesophagus(size: u32, seed: u32) -> Texture {
     let tone = Tile::new(seed, 4.0, 3);
-    let vessels = Tile::new(seed.wrapping_add(1), 14.0, 3);
+    let vessels = Tile::new(seed.wrapping_add(1), 6.0, 4);
+    let twigs = Tile::new(seed.wrapping_add(5), 16.0, 2);
+    let grain = Tile::new(seed.wrapping_add(6), 96.0, 1);
     let n = size as f64;
     image(OESOPHAGUS, size, |x, y| {
         let (u, v) = (x as f64 / n, y as f64 / n);
-        let base = [0.91, 0.73, 0.69];
-        let shade = 1.0 + 0.07 * tone.at(u, v);
-        let ridge = (1.0 - vessels.at(u, v).abs()).powi(40);
-        let c = mix(base, [0.78, 0.36, 0.36], 0.35 * ridge);
+        let base = [0.80, 0.52, 0.47];
+        let shade = 1.0 + 0.06 * tone.at(u, v) + 0.025 * grain.at(u, v);
+        // thin ridges of two scales of noise: branching lines, a few texels wide, red
+        let main = (1.0 - vessels.at(u, v).abs() * 14.0).max(0.0).powi(2) * 0.8;
+        let twig = (1.0 - twigs.at(u, v).abs() * 18.0).max(0.0).powi(2) * 0.5;
+        let vessel = main.max(twig);
+        let c = mix(base, [0.72, 0.26, 0.30], 0.55 * vessel);
         [
             to_u8(c[0] * shade),
             to_u8(c[1] * shade),
@@ -332,17 +396,31 @@ pub fn tissue_oesophagus(size: u32, seed: u32) -> Texture {
     })
 }
 
-/// Stomach: redder glandular mucosa with the groove network of the areae gastricae.
+/// Stomach (issue 21, against real photographs): smooth orange-red to salmon glandular
+/// mucosa, no vessels (they show only through atrophic mucosa), the faint mosaic of the
+/// areae gastricae (cells a few millimetres across, a little darker in their grooves, each
+/// of its own tone) and the fine grain of the gastric pits.
 pub fn tissue_stomach(size: u32, seed: u32) -> Texture {
     let tone = Tile::new(seed, 5.0, 3);
-    let grooves = Tile::new(seed.wrapping_add(2), 22.0, 2);
+    let cells = Cells::new(seed.wrapping_add(2), 18);
+    let grain = Tile::new(seed.wrapping_add(4), 128.0, 1);
+    // the cells' outlines wander (a warp of the lookup): the areae are rounded, not polygons
+    let warp = (
+        Tile::new(seed.wrapping_add(8), 12.0, 2),
+        Tile::new(seed.wrapping_add(9), 12.0, 2),
+    );
     let n = size as f64;
     image(STOMACH, size, |x, y| {
         let (u, v) = (x as f64 / n, y as f64 / n);
-        let base = [0.80, 0.33, 0.27];
-        let shade = 1.0 + 0.10 * tone.at(u, v);
-        let g = (1.0 - grooves.at(u, v).abs()).powi(10);
-        let c = mix(base, [0.52, 0.14, 0.13], 0.6 * g);
+        let base = [0.90, 0.41, 0.27];
+        let (wu, wv) = (u + 0.012 * warp.0.at(u, v), v + 0.012 * warp.1.at(u, v));
+        let (f1, f2, id) = cells.at(wu.rem_euclid(1.0), wv.rem_euclid(1.0));
+        let groove = 1.0 - smoothstep(0.0, 0.22, f2 - f1);
+        let own = 0.05 * (hash01(id, seed) - 0.5);
+        // each area a shallow dome: a touch brighter at its middle
+        let dome = -0.05 * f1;
+        let shade = 1.0 + 0.07 * tone.at(u, v) + own + dome + 0.05 * grain.at(u, v);
+        let c = mix(base, [0.74, 0.30, 0.22], 0.30 * groove);
         [
             to_u8(c[0] * shade),
             to_u8(c[1] * shade),
@@ -352,22 +430,35 @@ pub fn tissue_stomach(size: u32, seed: u32) -> Texture {
     })
 }
 
-/// Mucous (§4.5): whitish, slightly yellow, with bubbles; alpha is its thickness.
+/// Mucous (§4.5, issue 21): a white translucent film in sheets and strands, with foam: small
+/// bubbles, each a bright rim round a clearer middle; alpha is its thickness (the bubbles
+/// thicken it, so foam shows even where the film is thin).
 pub fn mucous(size: u32, seed: u32) -> Texture {
     let body = Tile::new(seed, 6.0, 4);
-    let bubbles = Tile::new(seed.wrapping_add(3), 30.0, 2);
+    let foam = Tile::new(seed.wrapping_add(7), 5.0, 2);
+    let bubbles = Cells::new(seed.wrapping_add(3), 40);
     let n = size as f64;
     image(MUCOUS, size, |x, y| {
         let (u, v) = (x as f64 / n, y as f64 / n);
         let t = (0.5 + body.at(u, v)).clamp(0.0, 1.0);
-        let b = smoothstep(0.22, 0.32, bubbles.at(u, v));
-        let c = mix([0.90, 0.88, 0.74], [1.0, 1.0, 0.97], b);
+        // foam where its own noise says, bubbles of a size each (a third to half a cell)
+        let froth = smoothstep(0.0, 0.25, foam.at(u, v));
+        let (f1, _, id) = bubbles.at(u, v);
+        let r = 0.18 + 0.22 * hash01(id, seed);
+        let rim = (1.0 - ((f1 - r) / 0.07).abs()).max(0.0) * froth * (f1 < r + 0.07) as u8 as f64;
+        let inside = (f1 < r) as u8 as f64 * froth;
+        let film = [0.93, 0.92, 0.86];
+        let c = mix(
+            mix(film, [0.80, 0.78, 0.72], 0.5 * inside),
+            [1.0, 1.0, 0.98],
+            rim,
+        );
         [
             to_u8(c[0]),
             to_u8(c[1]),
             to_u8(c[2]),
             // alpha: the film's thickness, which the shader thresholds for a soft, irregular edge
-            to_u8(t),
+            to_u8(t.max(0.8 * (rim + inside).min(1.0))),
         ]
     })
 }

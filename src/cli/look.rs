@@ -1,0 +1,208 @@
+//! `endobridge look`: the gallery's views of a scene measured as one measures gastroscopy
+//! photographs (src/look.rs), beside the real photographs' ranges and, given folders of
+//! photographs, beside their own statistics: the picture against real ones, in numbers.
+
+use super::*;
+use endobridge::look::{self, LookStats, PHANTOM_VIEWS, Region};
+use endobridge::render::{RenderOptions, Renderer};
+use endobridge::rig::calibration::ScopeInput;
+
+pub(crate) struct LookArgs<'a> {
+    pub scene: &'a str,
+    pub size: (u32, u32),
+    pub frames: Option<&'a Path>,
+    pub photos: &'a [PathBuf],
+    pub json: Option<&'a Path>,
+}
+
+#[derive(serde::Serialize)]
+struct Measured {
+    caption: String,
+    region: Region,
+    along: bool,
+    stats: LookStats,
+    outside: Vec<String>,
+}
+
+pub(crate) fn look(a: LookArgs) -> Result<()> {
+    if let Some(d) = a.frames.filter(|d| !d.is_dir()) {
+        bail!("{}: no such directory to write the frames in", d.display());
+    }
+    // the photographs first: a folder that holds none is said before any bake
+    let mut folders = Vec::new();
+    for dir in a.photos {
+        folders.push((dir.clone(), photographs(dir)?));
+    }
+    let scene = if a.scene.ends_with(".ebscene") {
+        cache::load(Path::new(a.scene), None)?
+    } else {
+        run_bake(&scene_for(a.scene, None)?)?
+    };
+    let mut haptic = super::render::builtin_haptic_path(&scene)?;
+    let mut r = Renderer::sharing_wall(
+        &scene,
+        RenderOptions {
+            width: a.size.0,
+            height: a.size.1,
+            ..Default::default()
+        },
+        haptic.probe.wall.clone(),
+    )?;
+    let mut rows = Vec::new();
+    for (k, v) in PHANTOM_VIEWS.iter().enumerate() {
+        if v.region == Region::None {
+            continue;
+        }
+        let input = ScopeInput {
+            insertion_mm: v.insertion_mm,
+            bend_ud_rad: v.ud_deg.to_radians(),
+            bend_lr_rad: v.lr_deg.to_radians(),
+            ..Default::default()
+        };
+        let (f, _, _) = super::render::frame_at(&mut haptic, &mut r, &input)?;
+        if let Some(d) = a.frames {
+            let name = format!("{k}-{}.png", slug(v.caption));
+            super::render::write_png(&d.join(name), &f.image)?;
+        }
+        let stats = look::stats(&f.image);
+        let mut outside = v
+            .region
+            .ranges()
+            .map(|r| r.outside(&stats))
+            .unwrap_or_default();
+        if v.region == Region::Oesophagus && stats.clipped_share >= 0.01 {
+            outside.push(format!(
+                "blown out: {:.1} % of the field at 250+",
+                100.0 * stats.clipped_share
+            ));
+        }
+        if v.along && v.region == Region::Stomach && stats.depth_ratio >= 0.5 {
+            outside.push(format!(
+                "far lumen {:.2} of the near wall (real: under 0.5)",
+                stats.depth_ratio
+            ));
+        }
+        if stats.highlight_share > 0.0 && stats.speck_fraction > 0.5 {
+            outside.push(format!(
+                "{:.0} % of the highlights are specks of 1-3 px",
+                100.0 * stats.speck_fraction
+            ));
+        }
+        rows.push(Measured {
+            caption: v.caption.to_string(),
+            region: v.region,
+            along: v.along,
+            stats,
+            outside,
+        });
+    }
+    println!(
+        "{:<22} {:>5} {:>5} {:>5} {:>7} {:>6} {:>6} {:>6} {:>5}  outside the real ranges",
+        "view", "R/G", "B/R", "sat", "hilite%", "speck", "fine", "clip%", "depth"
+    );
+    for m in &rows {
+        let s = &m.stats;
+        println!(
+            "{:<22} {:>5.2} {:>5.2} {:>5.2} {:>7.2} {:>6.2} {:>6.3} {:>6.2} {:>5.2}  {}",
+            m.caption,
+            s.r_over_g,
+            s.b_over_r,
+            s.saturation,
+            100.0 * s.highlight_share,
+            s.speck_fraction,
+            s.fine_contrast,
+            100.0 * s.clipped_share,
+            s.depth_ratio,
+            if m.outside.is_empty() {
+                "-".to_string()
+            } else {
+                m.outside.join("; ")
+            }
+        );
+    }
+    let mut photo_rows = Vec::new();
+    for (dir, files) in &folders {
+        let bar = indicatif::ProgressBar::new(files.len() as u64);
+        let mut all = Vec::new();
+        for f in files {
+            bar.set_message(f.display().to_string());
+            let img = image::open(f)
+                .with_context(|| format!("{}: cannot read as a picture", f.display()))?
+                .to_rgba8();
+            all.push(look::stats(&img));
+            bar.inc(1);
+        }
+        bar.finish_and_clear();
+        let p =
+            |g: fn(&LookStats) -> f64| look::percentiles(&all.iter().map(g).collect::<Vec<_>>());
+        println!(
+            "\n{} ({} photographs): 5th-95th percentile (median)",
+            dir.display(),
+            all.len()
+        );
+        let line = |name: &str, q: [f64; 3], scale: f64| {
+            println!(
+                "  {name:<16} {:.3}-{:.3} ({:.3})",
+                q[0] * scale,
+                q[2] * scale,
+                q[1] * scale
+            )
+        };
+        line("R/G", p(|s| s.r_over_g), 1.0);
+        line("B/R", p(|s| s.b_over_r), 1.0);
+        line("saturation", p(|s| s.saturation), 1.0);
+        line("highlight %", p(|s| s.highlight_share), 100.0);
+        line("speck fraction", p(|s| s.speck_fraction), 1.0);
+        line("fine contrast", p(|s| s.fine_contrast), 1.0);
+        line("clipped %", p(|s| s.clipped_share), 100.0);
+        line("depth ratio", p(|s| s.depth_ratio), 1.0);
+        photo_rows.push((dir.display().to_string(), all));
+    }
+    if let Some(path) = a.json {
+        let photos: Vec<_> = photo_rows
+            .iter()
+            .map(|(d, s)| serde_json::json!({ "folder": d, "stats": s }))
+            .collect();
+        write_json(
+            path,
+            &serde_json::json!({ "views": rows, "photographs": photos }),
+        )?;
+        println!("wrote {}", path.display());
+    }
+    Ok(())
+}
+
+/// The pictures of a folder (JPEG and PNG, by extension, sorted), none of its subfolders.
+fn photographs(dir: &Path) -> Result<Vec<PathBuf>> {
+    let mut out: Vec<PathBuf> = std::fs::read_dir(dir)
+        .with_context(|| format!("{}: cannot read the folder of photographs", dir.display()))?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| {
+            p.extension()
+                .and_then(|e| e.to_str())
+                .is_some_and(|e| ["jpg", "jpeg", "png"].contains(&e.to_ascii_lowercase().as_str()))
+        })
+        .collect();
+    out.sort();
+    if out.is_empty() {
+        bail!("{}: no .jpg, .jpeg or .png pictures in it", dir.display());
+    }
+    Ok(out)
+}
+
+fn slug(caption: &str) -> String {
+    let s: String = caption
+        .chars()
+        .map(|c| {
+            if c.is_ascii_alphanumeric() {
+                c.to_ascii_lowercase()
+            } else {
+                '-'
+            }
+        })
+        .collect();
+    s.split('-')
+        .filter(|p| !p.is_empty())
+        .collect::<Vec<_>>()
+        .join("-")
+}
