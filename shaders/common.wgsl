@@ -36,14 +36,14 @@ fn falloff(d_mm: f32, near_mm: f32, ref_mm: f32) -> f32 {
     return (ref_mm * ref_mm) / (d * d);
 }
 
-// the video processor: the exposure's gain, its tone curve's power (0.85: it compresses the
+// the video processor: the exposure's gain, its tone curve's power (0.7: it compresses the
 // inverse square's range as a real processor does), then a soft shoulder, so a wall at the
 // lens saturates smoothly instead of clipping to white; twin: render::twin::expose
 // (on the luminance, one factor for the three channels: the hue keeps its ratios)
 fn expose(radiance: vec3<f32>) -> vec3<f32> {
     let g = max(radiance * frame.ambient.a, vec3<f32>(0.0));
     let l = dot(g, vec3<f32>(0.2126, 0.7152, 0.0722));
-    let k = pow(max(l, 1e-6), 0.85 - 1.0);
+    let k = pow(max(l, 1e-6), 0.7 - 1.0);
     return vec3<f32>(1.0) - exp(-g * k);
 }
 
@@ -54,7 +54,7 @@ fn expose(radiance: vec3<f32>) -> vec3<f32> {
 // normal keeps `FILM_BUMP` of the normal map's tilt, so a highlight is a spot of a few
 // millimetres where the film faces the lens, not a salt of single texels; twin:
 // render::twin::wet_specular
-const FILM_BUMP: f32 = 0.35;
+const FILM_BUMP: f32 = 0.7;
 
 fn film_normal(n_bumped: vec3<f32>, n_smooth: vec3<f32>) -> vec3<f32> {
     return normalize(n_smooth + (n_bumped - n_smooth) * FILM_BUMP);

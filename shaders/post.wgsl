@@ -8,6 +8,11 @@ override VIGNETTE: bool = true;
 // the case's lens smear (issue 13, `[lens]`): a touch of the wall leaves mucus and blood on
 // the lens, the water button washes it (src/case.rs); off, nothing of it runs
 override SMEAR: bool = false;
+// the video processor (issue 21): the sensor's noise, the processor's sharpening, the lens's
+// colour fringes at the rim; each off unless the scene enables it
+override NOISE: bool = false;
+override SHARPEN: bool = false;
+override CHROMA: bool = false;
 
 struct Post {
     // x: barrel coefficient k, y: aspect (width / height), z: vignette radius, w: vignette
@@ -16,6 +21,9 @@ struct Post {
     // x: how much of the lens is smeared, 0 to 1; y: 1 when the lens is under the gastric
     // lake's surface
     smear: vec4<f32>,
+    // x: the noise's standard deviation (of the encoded signal), y: the sharpening's amount,
+    // z: the colour fringe at the rim (pixels), w: the frame's noise seed
+    video: vec4<f32>,
 };
 @group(0) @binding(0) var<uniform> post: Post;
 @group(0) @binding(1) var src: texture_2d<f32>;
@@ -72,6 +80,36 @@ fn smear_cover(p: vec2<f32>, amount: f32) -> f32 {
     return smoothstep(1.0 - amount, 1.15 - 0.6 * amount, n) * min(amount * 2.0, 1.0);
 }
 
+// the display's gamma, about: the processor works on the signal it sends
+fn encode(c: vec3<f32>) -> vec3<f32> {
+    return pow(max(c, vec3<f32>(0.0)), vec3<f32>(1.0 / 2.2));
+}
+
+fn decode(c: vec3<f32>) -> vec3<f32> {
+    return pow(max(c, vec3<f32>(0.0)), vec3<f32>(2.2));
+}
+
+// a hash of a pixel and the frame's seed, 0 to 1 (pcg-like integer mixing: no pattern)
+fn pixel_hash(p: vec2<u32>, seed: u32, k: u32) -> f32 {
+    var h = p.x * 1973u + p.y * 9277u + seed * 26699u + k * 7919u;
+    h = (h ^ (h >> 16u)) * 0x45d9f3bu;
+    h = (h ^ (h >> 16u)) * 0x45d9f3bu;
+    h = h ^ (h >> 16u);
+    return f32(h & 0xffffffu) / 16777216.0;
+}
+
+// the source's colour at uv, with the lens's colour fringe: red and blue sampled a little
+// out and in along the radius, by `px` pixels at the rim (r = 1) and as r² inside it
+fn fringed(at: vec2<f32>, p: vec2<f32>, aspect: f32, px: f32) -> vec3<f32> {
+    let size = vec2<f32>(textureDimensions(src));
+    let dir = vec2<f32>(p.x / aspect, p.y) * 0.5;
+    let shift = dir * dot(p, p) * px / (0.5 * size.y);
+    let r = textureSampleLevel(src, samp, clamp(at + shift, vec2<f32>(0.0), vec2<f32>(1.0)), 0.0).r;
+    let g = textureSampleLevel(src, samp, at, 0.0).g;
+    let b = textureSampleLevel(src, samp, clamp(at - shift, vec2<f32>(0.0), vec2<f32>(1.0)), 0.0).b;
+    return vec3<f32>(r, g, b);
+}
+
 @fragment
 fn fs_post(i: VertexOut) -> @location(0) vec4<f32> {
     let aspect = post.lens.y;
@@ -84,6 +122,20 @@ fn fs_post(i: VertexOut) -> @location(0) vec4<f32> {
     let inside = all(uv >= vec2<f32>(0.0)) && all(uv <= vec2<f32>(1.0));
     let at = clamp(uv, vec2<f32>(0.0), vec2<f32>(1.0));
     var c = textureSampleLevel(src, samp, at, 0.0).rgb;
+    if (CHROMA) {
+        c = fringed(at, q, aspect, post.video.z);
+    }
+    if (SHARPEN) {
+        // an unsharp mask on the encoded signal: the pixel against its four neighbours
+        let texel = 1.0 / vec2<f32>(textureDimensions(src));
+        var around = vec3<f32>(0.0);
+        around += textureSampleLevel(src, samp, clamp(at + vec2<f32>(texel.x, 0.0), vec2<f32>(0.0), vec2<f32>(1.0)), 0.0).rgb;
+        around += textureSampleLevel(src, samp, clamp(at - vec2<f32>(texel.x, 0.0), vec2<f32>(0.0), vec2<f32>(1.0)), 0.0).rgb;
+        around += textureSampleLevel(src, samp, clamp(at + vec2<f32>(0.0, texel.y), vec2<f32>(0.0), vec2<f32>(1.0)), 0.0).rgb;
+        around += textureSampleLevel(src, samp, clamp(at - vec2<f32>(0.0, texel.y), vec2<f32>(0.0), vec2<f32>(1.0)), 0.0).rgb;
+        let e = encode(c);
+        c = decode(e + (e - encode(around * 0.25)) * post.video.y);
+    }
     if (SMEAR) {
         // under the smear the view is blurred (eight taps round a ring) and veiled by the
         // film's own pale, pinkish colour, lit by the scene behind it
@@ -109,6 +161,17 @@ fn fs_post(i: VertexOut) -> @location(0) vec4<f32> {
             }
             c = mix(c, mix(blur, film, select(0.45, 0.55, fluid)), m);
         }
+    }
+    if (NOISE) {
+        // the sensor's noise on the encoded signal: a grain of its own each frame, mostly in
+        // the luma, a little in the colour (two uniforms summed: near a Gaussian)
+        let px = vec2<u32>(i.clip.xy);
+        let seed = u32(post.video.w);
+        let n = pixel_hash(px, seed, 0u) + pixel_hash(px, seed, 1u) - 1.0;
+        let chroma = pixel_hash(px, seed, 2u) - 0.5;
+        let sigma = post.video.x * 2.45;
+        let e = encode(c) + vec3<f32>(n + 0.3 * chroma, n, n - 0.3 * chroma) * sigma;
+        c = decode(clamp(e, vec3<f32>(0.0), vec3<f32>(1.0)));
     }
     c = select(vec3<f32>(0.0), c, inside);
     if (VIGNETTE) {

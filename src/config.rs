@@ -109,7 +109,7 @@ impl Default for Material {
             ambient: [0.0012, 0.0009, 0.0009],
             diffuse: [1.0, 1.0, 1.0],
             // the wet film's highlights: brighter than the lit tissue, so they clip to white
-            specular: [2.5, 2.5, 2.5],
+            specular: [8.0, 8.0, 8.0],
             shininess: 200.0,
             gloss_map: 1,
             tissue: Tissue::Stomach,
@@ -138,10 +138,17 @@ pub enum Effect {
     AutoExposure,
     /// Gastric folds baked into any mesh as geometry (src/scene/rugae.rs, `[rugae]`).
     Rugae,
+    /// The video processor (issue 21, shaders/post.wgsl): the sensor's noise, changing every
+    /// frame.
+    SensorNoise,
+    /// The video processor's edge enhancement (an unsharp mask).
+    Sharpen,
+    /// The wide-angle lens's colour fringes, growing toward the rim.
+    ChromaticAberration,
 }
 
 impl Effect {
-    pub const ALL: [Effect; 11] = [
+    pub const ALL: [Effect; 14] = [
         Effect::LappedBlending,
         Effect::NormalMap,
         Effect::Gloss,
@@ -153,6 +160,9 @@ impl Effect {
         Effect::Vignette,
         Effect::AutoExposure,
         Effect::Rugae,
+        Effect::SensorNoise,
+        Effect::Sharpen,
+        Effect::ChromaticAberration,
     ];
 }
 

@@ -27,7 +27,7 @@ pub const GAIN_MAX: f32 = 150.0;
 pub const PEAK_KEY: f32 = 1.2;
 /// The most the video signal's bright tenth may reach (0 to 1, gamma-encoded; its mean goes
 /// to `RenderOptions::exposure_key`).
-pub const SIGNAL_PEAK: f32 = 0.97;
+pub const SIGNAL_PEAK: f32 = 0.82;
 /// Rays across the picture's diameter.
 const GRID: usize = 13;
 /// Rays go no farther than this.

@@ -4,6 +4,14 @@
 use super::*;
 
 impl Renderer {
+    /// The post pass's video processor words: the noise, the sharpening, the fringe, and
+    /// the frame's noise seed, from the session's time (a replay draws the same grain).
+    fn video_uniform(&self) -> [f32; 4] {
+        let o = &self.options;
+        let seed = ((self.session_time_s * 1000.0).rem_euclid(65536.0)).floor() as f32;
+        [o.noise_sigma, o.sharpen, o.chroma_px, seed]
+    }
+
     /// Does the scene draw the scope's tube (§4.7)? Without it no tube curve is needed.
     pub fn draws_tube(&self) -> bool {
         self.tube.is_some()
@@ -100,6 +108,9 @@ impl Renderer {
             } else {
                 wgpu::Color::BLACK
             };
+            if blit.lens {
+                blit.pass.set_video(&self.queue, self.video_uniform());
+            }
             if blit.lens
                 && let Some(amount) = self.smear
             {
@@ -399,6 +410,7 @@ impl Renderer {
             }
         }
         if let Some(post) = self.post.as_ref().filter(|_| lens) {
+            post.set_video(&self.queue, self.video_uniform());
             if let Some(amount) = self.smear {
                 post.set_smear(
                     &self.queue,

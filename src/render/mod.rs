@@ -98,6 +98,12 @@ pub struct RenderOptions {
     pub redout: RedoutSource,
     /// Barrel distortion: the corners move outward by this fraction of their radius.
     pub distortion_k: f32,
+    /// The video processor (issue 21): the sensor noise's standard deviation (of the
+    /// gamma-encoded signal, 0 to 1), the sharpening's amount, and the lens's colour fringe at
+    /// the rim, pixels of the output.
+    pub noise_sigma: f32,
+    pub sharpen: f32,
+    pub chroma_px: f32,
     /// Vignette radius and edge, in half-heights from the centre.
     pub vignette_radius: f32,
     pub vignette_edge: f32,
@@ -162,11 +168,14 @@ impl Default for RenderOptions {
             light_near_mm: 3.0,
             light_ref_mm: 11.0,
             exposure_gain: 1.0,
-            exposure_key: 0.52,
+            exposure_key: 0.48,
             exposure_tau_s: 0.25,
             collision_mm: 4.5,
             redout: RedoutSource::WholeBuffer,
             distortion_k: 0.35,
+            noise_sigma: 0.012,
+            sharpen: 0.6,
+            chroma_px: 1.5,
             vignette_radius: 1.0,
             vignette_edge: 0.012,
             debug_view: DebugView::Off,

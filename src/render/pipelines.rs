@@ -121,7 +121,7 @@ pub(super) fn post_pass(
         label: Some("post.wgsl"),
         source: wgpu::ShaderSource::Wgsl(shaders::POST.into()),
     });
-    let mut words = [0f32; 8];
+    let mut words = [0f32; 12];
     words[..4].copy_from_slice(&uniform);
     let ubuf = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
         label: Some("post"),
@@ -227,6 +227,13 @@ impl PostPass {
     pub(super) fn set_smear(&self, queue: &wgpu::Queue, amount: f32, submerged: bool) {
         let w = [amount, f32::from(u8::from(submerged)), 0.0, 0.0];
         queue.write_buffer(&self.uniform, 16, bytemuck::cast_slice(&w));
+    }
+
+    /// The video processor's settings for the next draws: the sensor noise's standard
+    /// deviation (of the gamma-encoded signal), the sharpening's amount, the colour fringe at
+    /// the rim (pixels) and the frame's noise seed.
+    pub(super) fn set_video(&self, queue: &wgpu::Queue, video: [f32; 4]) {
+        queue.write_buffer(&self.uniform, 32, bytemuck::cast_slice(&video));
     }
 
     pub(super) fn draw(&self, pass: &mut wgpu::RenderPass<'_>) {
@@ -527,6 +534,9 @@ pub(super) fn lens(
             ("DISTORT", flag(Effect::LensDistortion)),
             ("VIGNETTE", flag(Effect::Vignette)),
             ("SMEAR", if smear { 1.0 } else { 0.0 }),
+            ("NOISE", flag(Effect::SensorNoise)),
+            ("SHARPEN", flag(Effect::Sharpen)),
+            ("CHROMA", flag(Effect::ChromaticAberration)),
         ],
         format,
     )

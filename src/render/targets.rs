@@ -57,9 +57,12 @@ impl Targets {
             COLOUR_FORMAT,
             rt | wgpu::TextureUsages::TEXTURE_BINDING,
         );
-        // the lens pass: its optics, or the case's smear on it
+        // the lens pass: its optics, the video processor's, or the case's smear on the lens
         let lens = effects.has(Effect::LensDistortion)
             || effects.has(Effect::Vignette)
+            || effects.has(Effect::SensorNoise)
+            || effects.has(Effect::Sharpen)
+            || effects.has(Effect::ChromaticAberration)
             || scene.meta.case.lens.is_some()
             || scene.meta.case.lake.is_some();
         let scene_colour = lens.then(|| {

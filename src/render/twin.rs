@@ -180,7 +180,7 @@ pub fn luminance(rgb: [f64; 3]) -> f64 {
 /// compresses the scene's range as a real video processor does (the light's inverse square
 /// makes the near wall tens of times brighter than the wall 40 mm on; real frames show it a
 /// few times brighter), while the far lumen still stays dark.
-pub const TONE_POWER: f32 = 0.85;
+pub const TONE_POWER: f32 = 0.7;
 
 /// The video processor's exposure (shaders/common.wgsl `expose`) of a grey: the gain, the
 /// tone curve's power, then a soft shoulder, so radiance saturates smoothly toward 1 instead

@@ -74,7 +74,7 @@ impl Default for TextureParams {
     fn default() -> Self {
         Self {
             size: 512,
-            bump_texels: 3.0,
+            bump_texels: 5.0,
             gloss_coverage: 0.2,
             tissue_oesophagus: None,
             tissue_stomach: None,
