@@ -38,10 +38,13 @@ fn lake_colour(world: vec3<f32>) -> vec4<f32> {
     let atten = frame.light.x * falloff(d, frame.light.y, frame.light.z);
     // the light is at the lens: the mirror sends it back where the surface faces the lens
     let glint = pow(c, 400.0) * 3.0 + pow(c, 40.0) * 0.1;
-    let juice = vec3<f32>(0.40, 0.38, 0.14);
-    let wall = vec3<f32>(0.55, 0.17, 0.14);
+    // bile-stained juice, yellow-green (issue 21), and the orange wall it mirrors
+    let juice = vec3<f32>(0.30, 0.40, 0.08);
+    let wall = vec3<f32>(0.75, 0.17, 0.08);
+    // the lamp's glint in white, of its own strength (the tissue's specular colour is the wet
+    // film's, bright enough to clip on the mucosa)
     let radiance = atten
-        * (juice * 0.35 * (1.0 - fresnel) + wall * 0.6 * fresnel + frame.specular.rgb * glint);
+        * (juice * 0.35 * (1.0 - fresnel) + wall * 0.6 * fresnel + vec3<f32>(0.9) * glint);
     return vec4<f32>(expose(radiance), mix(0.5, 0.95, fresnel));
 }
 

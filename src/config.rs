@@ -170,6 +170,11 @@ impl Effect {
 #[serde(deny_unknown_fields)]
 pub struct Effects {
     pub enabled: Vec<Effect>,
+    /// The scene file names no `[effects]`: these are the defaults, not the scene's choice
+    /// (an effect the mesh cannot have, the Z-line without a known junction, is then left
+    /// out with a note instead of failing the bake).
+    #[serde(skip)]
+    pub defaulted: bool,
 }
 
 impl Default for Effects {
@@ -181,6 +186,7 @@ impl Default for Effects {
                 .into_iter()
                 .filter(|e| *e != Effect::Rugae)
                 .collect(),
+            defaulted: true,
         }
     }
 }

@@ -12,6 +12,8 @@
 //! - [`case`] (pure): the case's state over a session from the rig's buttons (insufflation,
 //!   the lens's smear and wash, peristalsis) and the wall's shape it gives, which the
 //!   renderer draws and the contact model touches alike.
+//! - [`look`] (pure): a picture measured as gastroscopy photographs are (colour,
+//!   saturation, highlights, fine contrast, depth), and the gallery's views it is held to.
 //! - [`preview`]: CPU pictures of a baked scene for people (patches, tissues, centre line).
 //! - [`rig`] (IO): transports behind one trait, the link runner (its own real-time thread
 //!   in the daemon), link supervision (pure), calibration; the protocol itself is the

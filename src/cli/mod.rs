@@ -116,6 +116,15 @@ pub(crate) fn print_summary(b: &BakedScene) {
         "edges             {} boundary, {} non-manifold; {} triangles flipped",
         s.boundary_edges, s.nonmanifold_edges, s.flipped_triangles
     );
+    match s.open_turned_over {
+        Some(0) => {
+            println!("orientation       open mesh kept as wound (its normals face the lumen)")
+        }
+        Some(n) => println!(
+            "orientation       open mesh turned over ({n} triangles): its normals pointed out of the lumen (orientation = \"auto\"; \"keep\" keeps the file's winding)"
+        ),
+        None => {}
+    }
     println!(
         "uv stretch        mean {:.3}, max {:.3}",
         s.mean_uv_stretch, s.max_uv_stretch
@@ -136,6 +145,10 @@ pub(crate) fn print_summary(b: &BakedScene) {
     }
     if let Some(z) = s.zline_position_mm {
         println!("z-line            at {z:.1} mm");
+    } else if s.zline_left_out {
+        println!(
+            "z-line            none: the mesh's junction is not known (give [zline] position_mm to draw one)"
+        );
     }
     if s.rugae_max_mm > 0.0 {
         println!("gastric folds     up to {:.1} mm", s.rugae_max_mm);

@@ -105,7 +105,10 @@ mod tests {
 
     #[test]
     fn a_disabled_effect_declares_no_texture() {
-        let none = Effects { enabled: vec![] };
+        let none = Effects {
+            enabled: vec![],
+            defaulted: false,
+        };
         let s = scene(&none, false);
         for t in ["t_oesophagus", "t_mucous", "t_normal", "t_gloss"] {
             assert!(!s.contains(t), "{t} declared with every effect off");
@@ -113,6 +116,7 @@ mod tests {
         // the scene's own tissue is always bound: every mesh is textured
         assert!(s.contains("@binding(2) var t_tissue"));
         let all = Effects {
+            defaulted: false,
             enabled: Effect::ALL.to_vec(),
         };
         let s = scene(&all, false);

@@ -66,11 +66,19 @@ mod tests {
 
     #[test]
     fn the_exposure_saturates_softly_and_follows_its_target_with_tau() {
-        // the shoulder: monotone, never past white, linear near black
+        // the shoulder: monotone, never past white; near black the tone curve's power (a
+        // tenth of the light is 10^-0.7 of the signal, not a tenth)
         assert_eq!(expose(0.0, 3.0), 0.0);
         assert!(expose(1e6, 1.0) <= 1.0 && expose(1e6, 1.0) > 0.999);
-        assert!((expose(0.001, 1.0) - 0.001).abs() < 1e-6);
+        assert!((expose(0.001, 1.0) - 0.001f32.powf(TONE_POWER)).abs() < 1e-5);
+        assert!((expose(0.01, 1.0) / expose(0.001, 1.0) - 10f32.powf(TONE_POWER)).abs() < 0.05);
         assert!(expose(0.5, 1.0) < expose(0.6, 1.0));
+        // a colour keeps its hue's ratios below the shoulder: one factor for the channels
+        let c = expose_rgb([0.002, 0.001, 0.0005], 1.0);
+        assert!(
+            (c[0] / c[1] - 2.0).abs() < 0.01 && (c[1] / c[2] - 2.0).abs() < 0.01,
+            "{c:?}"
+        );
         // after one τ, 1 − 1/e of the way in the log of the gain; after 5 τ, there
         let g = exposure_step(1.0, 8.0, 0.25, 0.25);
         assert!((g.ln() / 8f32.ln() - 0.632).abs() < 1e-3, "{g}");
@@ -82,6 +90,33 @@ mod tests {
         // no time, a negative or non-finite one: no step
         assert_eq!(exposure_step(2.0, 8.0, 0.0, 0.25), 2.0);
         assert_eq!(exposure_step(2.0, 8.0, f32::NAN, 0.25), 2.0);
+    }
+
+    #[test]
+    fn the_signal_target_puts_the_median_at_the_key_unless_the_peak_passes() {
+        let grey = |l: f32| ([l; 3], 1.0);
+        let signal = |l: f32, g: f32| expose(l, g).powf(1.0 / 2.2);
+        // a flat wall: its median (and every ray) at the key
+        let s = vec![grey(0.01); 9];
+        let g = signal_target(&s, 0.5, 0.95, 0.05, 1000.0);
+        assert!((signal(0.01, g) - 0.5).abs() < 1e-3, "{g}");
+        // a bright near tenth caps it: the peak at 0.8, the median under the key
+        let mut s = vec![grey(0.01); 9];
+        s.push(grey(0.5));
+        s.push(grey(0.5));
+        let g = signal_target(&s, 0.5, 0.8, 0.05, 1000.0);
+        assert!(
+            (signal(0.5, g) - 0.8).abs() < 1e-3 && signal(0.01, g) < 0.5,
+            "{g}"
+        );
+        // nothing lit: the most gain; the range's ends
+        assert_eq!(signal_target(&[grey(0.0)], 0.5, 0.8, 0.05, 40.0), 40.0);
+        assert_eq!(signal_target(&[], 0.5, 0.8, 0.05, 40.0), 40.0);
+        assert_eq!(signal_target(&[grey(1e-9)], 0.5, 0.8, 0.05, 40.0), 40.0);
+        assert_eq!(signal_target(&[grey(1e6)], 0.5, 0.8, 0.05, 40.0), 0.05);
+        // a NaN ray is left out, never reaches the gain
+        let g = signal_target(&[grey(f32::NAN), grey(0.01)], 0.5, 0.95, 0.05, 1000.0);
+        assert!(g.is_finite() && (signal(0.01, g) - 0.5).abs() < 1e-3);
     }
 
     #[test]

@@ -82,6 +82,15 @@ pub struct BakeStats {
     #[serde(default)]
     pub centerline_branches: Vec<centerline::Branch>,
     pub mucous_patches: usize,
+    /// An open mesh under `orientation = "auto"`: how many of its triangles were turned over
+    /// so that its normals face the lumen its centre line lies in (0: kept as wound; None: no
+    /// open component, or an orientation the scene gave).
+    #[serde(default)]
+    pub open_turned_over: Option<usize>,
+    /// The Z-line the default effects would draw was left out: the mesh's junction is not
+    /// known (no `[zline] position_mm`) and the scene did not ask for it by name.
+    #[serde(default)]
+    pub zline_left_out: bool,
     pub zline_position_mm: Option<f64>,
     /// The highest gastric fold baked in (the `rugae` effect), mm.
     #[serde(default)]
@@ -401,7 +410,17 @@ pub fn bake_mesh(
 fn bake_source(scene: &Scene, src: SourceMesh, clock: &mut Clock) -> Result<BakedScene, BakeError> {
     use rayon::prelude::*;
     let f = &scene.file;
-    let effects = &f.effects;
+    let mut effects = f.effects.clone();
+    // a scene that names only its mesh gets the default effects; the Z-line among them needs
+    // a junction to stand at, which a bare mesh does not have: left out, and said so
+    let zline_left_out = effects.defaulted
+        && effects.has(Effect::Zline)
+        && f.zline.position_mm.is_none()
+        && src.junction.is_none();
+    if zline_left_out {
+        effects.enabled.retain(|e| *e != Effect::Zline);
+    }
+    let effects = &effects;
     let hash = input_hash(scene, &src.bytes);
     let mut mesh = src.mesh;
     // the folds' heights, for insufflation to flatten (only a scene with it keeps them)
@@ -412,6 +431,7 @@ fn bake_source(scene: &Scene, src: SourceMesh, clock: &mut Clock) -> Result<Bake
         _ => Vec::new(),
     };
     let mut stats = BakeStats {
+        zline_left_out,
         source: src.name.clone(),
         source_vertices: mesh.positions.len(),
         polygons_triangulated: src.report.polygons_triangulated,
@@ -430,7 +450,27 @@ fn bake_source(scene: &Scene, src: SourceMesh, clock: &mut Clock) -> Result<Bake
     stats.components = topology::components(&topo).1;
     clock.lap("orient");
 
-    let (line, q) = centerline::compute_and_measure(&mesh, &topo.boundary, &f.centerline);
+    let (mut line, mut q) = centerline::compute_and_measure(&mesh, &topo.boundary, &f.centerline);
+    // an open mesh's winding says nothing of where its lumen is: with `orientation = "auto"`
+    // it is turned over when its centre line then lies in the lumen and did not before
+    // (issue 21: an open airway wound outward rendered blank or red-out)
+    if src.orientation == topology::Orientation::Auto
+        && stats.boundary_edges > 0
+        && q.inside_fraction < 0.5
+    {
+        let (mut m2, mut t2) = (mesh.clone(), topo.clone());
+        let n = topology::flip_open(&mut m2, &mut t2);
+        let (l2, q2) = centerline::compute_and_measure(&m2, &t2.boundary, &f.centerline);
+        if q2.inside_fraction > q.inside_fraction {
+            stats.open_turned_over = Some(n);
+            stats.flipped_triangles += n;
+            (mesh, topo, line, q) = (m2, t2, l2, q2);
+        } else {
+            stats.open_turned_over = Some(0);
+        }
+    } else if src.orientation == topology::Orientation::Auto && stats.boundary_edges > 0 {
+        stats.open_turned_over = Some(0);
+    }
     stats.centerline_points = line.points.len();
     stats.centerline_length_mm = line.length_mm();
     stats.centerline_inside_fraction = q.inside_fraction;
@@ -890,7 +930,9 @@ pub fn warnings(s: &BakeStats) -> Vec<String> {
         out.push(format!(
             "the centre line is {:.1}% inside the lumen: {}",
             100.0 * s.centerline_inside_fraction,
-            if s.boundary_edges > 0 {
+            if s.open_turned_over.is_some() {
+                "neither winding of this open mesh puts it in the lumen; the lumen may not be where the mesh says"
+            } else if s.boundary_edges > 0 {
                 "an open mesh keeps its winding, and this one's normals point outward; give `orientation = \"flip\"` under [mesh] in a scene file"
             } else {
                 "the lumen may not be where the normals say"
@@ -991,5 +1033,97 @@ mod warning_tests {
         s.centerline_points = 1;
         s.centerline_length_mm = 0.0;
         assert!(warnings(&s)[0].contains("no centre line"));
+    }
+}
+
+#[cfg(test)]
+mod any_mesh {
+    use super::*;
+
+    /// An OFF file of a mesh (what a user's segmentation export gives).
+    fn write_off(path: &std::path::Path, m: &mesh::Mesh) {
+        use std::fmt::Write;
+        let mut s = format!("OFF\n{} {} 0\n", m.positions.len(), m.triangles.len());
+        for p in &m.positions {
+            writeln!(s, "{} {} {}", p.x, p.y, p.z).unwrap();
+        }
+        for t in &m.triangles {
+            writeln!(s, "3 {} {} {}", t[0], t[1], t[2]).unwrap();
+        }
+        std::fs::write(path, s).unwrap();
+    }
+
+    #[test]
+    fn an_open_mesh_wound_outward_is_turned_to_its_lumen_and_a_minimal_scene_bakes() {
+        // issue 21 §7: an open, branching airway far from the origin whose normals point out of
+        // its lumen, in a scene file that names only the mesh
+        let lumen = test_meshes::y_branch();
+        let mut outward = lumen.mesh.clone();
+        for t in &mut outward.triangles {
+            t.swap(1, 2);
+        }
+        let dir = tempfile::tempdir().unwrap();
+        let mut results = Vec::new();
+        for (name, mesh) in [("inward", &lumen.mesh), ("outward", &outward)] {
+            write_off(&dir.path().join(format!("{name}.off")), mesh);
+            let text = format!("[mesh]\npath = \"{name}.off\"\n");
+            let scene = crate::config::Scene::parse(&format!("{name}.toml"), &text, dir.path())
+                .expect("parses");
+            assert!(scene.file.effects.defaulted);
+            let b = bake(&scene, &Silent).expect("a minimal scene file bakes");
+            assert_eq!(b.meta.stats.nonfinite_values, 0);
+            let s = b.meta.stats.clone();
+            // the default effects' Z-line is left out (no junction is known), and said so
+            assert!(s.zline_left_out, "{name}");
+            assert!(!b.meta.effects.has(crate::config::Effect::Zline), "{name}");
+            assert!(s.zline_position_mm.is_none());
+            // the centre line lies in the lumen, whichever way the file was wound
+            assert!(
+                s.centerline_inside_fraction > 0.9,
+                "{name}: {:.2} inside",
+                s.centerline_inside_fraction
+            );
+            assert!(warnings(&s).is_empty(), "{name}: {:?}", warnings(&s));
+            // the scope's entry: the tip in the lumen, clear of the wall, along the first 60 mm
+            let mut scope = crate::scope::Endoscope::new(
+                Default::default(),
+                &b.meta.centerline,
+                b.meta.stats.zline_position_mm,
+            );
+            let wall = crate::contact::Wall::from_baked(&b).unwrap();
+            for ins in [5.0, 20.0, 40.0, 60.0] {
+                let pose = scope.pose(&crate::scope::ScopeInput {
+                    insertion_mm: ins,
+                    ..Default::default()
+                });
+                let hit = wall
+                    .nearest(pose.tip_mm(), crate::contact::Method::Exact, 1e9)
+                    .expect("a wall");
+                assert!(
+                    hit.distance_mm > 5.0,
+                    "{name}: the tip at {ins} mm is {:.1} mm from the wall",
+                    hit.distance_mm
+                );
+            }
+            results.push(s);
+        }
+        // which winding was chosen: the inward file kept, the outward one turned over whole
+        assert_eq!(results[0].open_turned_over, Some(0));
+        assert_eq!(results[0].flipped_triangles, 0);
+        assert_eq!(
+            results[1].open_turned_over,
+            Some(outward.triangles.len()),
+            "{:?}",
+            results[1]
+        );
+        // a scene that names the Z-line itself still fails without a junction, naming the key
+        std::fs::write(
+            dir.path().join("z.toml"),
+            "[mesh]\npath = \"inward.off\"\n[effects]\nenabled = [\"zline\"]\n",
+        )
+        .unwrap();
+        let z = crate::config::Scene::load(&dir.path().join("z.toml")).unwrap();
+        let e = bake(&z, &Silent).unwrap_err().to_string();
+        assert!(e.contains("position_mm"), "{e}");
     }
 }

@@ -75,7 +75,7 @@ impl Default for TextureParams {
         Self {
             size: 512,
             bump_texels: 5.0,
-            gloss_coverage: 0.2,
+            gloss_coverage: 0.15,
             tissue_oesophagus: None,
             tissue_stomach: None,
             mucous: None,
@@ -519,6 +519,65 @@ mod tests {
             inner = inner.max(d(t.pixel(63, y), t.pixel(64, y)));
         }
         assert!(edge <= inner.max(8) * 2, "edge {edge} inner {inner}");
+    }
+
+    fn luma(p: [u8; 4]) -> f64 {
+        0.299 * p[0] as f64 + 0.587 * p[1] as f64 + 0.114 * p[2] as f64
+    }
+
+    #[test]
+    fn the_stomach_has_a_faint_mosaic_and_no_vein_net() {
+        // issue 21: no network of dark vessels (the old texture's grooves darkened a fifth of
+        // the tile to under 0.8 of its mean); a mosaic, faint but there
+        let t = tissue_stomach(256, 2015);
+        let l: Vec<f64> = t
+            .rgba
+            .chunks(4)
+            .map(|p| luma([p[0], p[1], p[2], p[3]]))
+            .collect();
+        let mean = l.iter().sum::<f64>() / l.len() as f64;
+        let dark = l.iter().filter(|&&v| v < 0.8 * mean).count() as f64 / l.len() as f64;
+        assert!(dark < 0.01, "{:.1} % dark veins", 100.0 * dark);
+        let sd = (l.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / l.len() as f64).sqrt();
+        assert!(
+            sd / mean > 0.02 && sd / mean < 0.12,
+            "mosaic contrast {:.3}",
+            sd / mean
+        );
+        // orange-red to salmon: red well over green, little blue
+        let m = |k: usize| t.rgba.chunks(4).map(|p| p[k] as f64).sum::<f64>();
+        assert!((1.8..2.6).contains(&(m(0) / m(1))), "R/G {}", m(0) / m(1));
+        assert!(m(2) / m(0) < 0.4, "B/R {}", m(2) / m(0));
+    }
+
+    #[test]
+    fn the_oesophagus_is_pale_pink_with_red_palisade_vessels() {
+        let t = tissue_oesophagus(256, 2025);
+        let px: Vec<[f64; 3]> = t
+            .rgba
+            .chunks(4)
+            .map(|p| [p[0] as f64, p[1] as f64, p[2] as f64])
+            .collect();
+        // the lining: pink, not white (no channel near 255 on average)
+        let mean = |k: usize| px.iter().map(|p| p[k]).sum::<f64>() / px.len() as f64;
+        assert!(
+            mean(0) < 225.0 && mean(0) / mean(1) > 1.3,
+            "{} {}",
+            mean(0),
+            mean(1)
+        );
+        // the vessels: thin and red, a few percent of the tile
+        let base = mean(0) / mean(1);
+        let red = px
+            .iter()
+            .filter(|p| p[0] / p[1].max(1.0) > 1.25 * base)
+            .count() as f64
+            / px.len() as f64;
+        assert!(
+            red > 0.01 && red < 0.2,
+            "{:.1} % vessel texels",
+            100.0 * red
+        );
     }
 
     #[test]

@@ -122,6 +122,31 @@ fn flip(mesh: &mut Mesh, topo: &mut Topology, t: usize) {
     topo.dual[t].swap(0, 2);
 }
 
+/// Reverse every triangle of the open components (those with a boundary edge or a
+/// non-manifold edge): an open mesh wound outward turned to face its lumen. Returns the number
+/// of triangles reversed.
+pub fn flip_open(mesh: &mut Mesh, topo: &mut Topology) -> usize {
+    let (comp, ncomp) = components(topo);
+    let mut open = vec![false; ncomp];
+    for (t, tri) in mesh.triangles.iter().enumerate() {
+        for k in 0..3 {
+            if topo.dual[t][k] == NO_NEIGHBOUR && tri[k] != tri[(k + 1) % 3] {
+                open[comp[t] as usize] = true;
+            }
+        }
+    }
+    let mut n = 0;
+    for t in 0..mesh.triangles.len() {
+        if open[comp[t] as usize] {
+            flip(mesh, topo, t);
+            n += 1;
+        }
+    }
+    // a boundary edge belongs to an open component: each is walked the other way now
+    topo.boundary.iter_mut().for_each(|e| *e = (e.1, e.0));
+    n
+}
+
 /// Orient the mesh for a camera inside the lumen. Returns the number of triangles whose
 /// winding was reversed. A closed component is one with no boundary and no non-manifold edge
 /// among its triangles; its signed volume is positive when normals point outward, so such a
