@@ -60,8 +60,21 @@ fn film_normal(n_bumped: vec3<f32>, n_smooth: vec3<f32>) -> vec3<f32> {
     return normalize(n_smooth + (n_bumped - n_smooth) * FILM_BUMP);
 }
 
+// A droplet of the wet film is a dome: some point of it faces the lamp whatever the angle of
+// the wall under it, so a droplet glints on a wall seen obliquely too (issue 21: real
+// retroflexion frames glint all over). Where the gloss map says a droplet stands whole (its
+// value near 1: a far droplet, averaged by the map's mip levels, falls under and does not
+// glint as a speck), the film's normal turns toward the lamp by `DROPLET_TURN`; twin:
+// render::twin::droplet_cos
+const DROPLET_TURN: f32 = 0.6;
+
+fn drop_normal(n: vec3<f32>, l: vec3<f32>, gloss: f32) -> vec3<f32> {
+    return normalize(mix(n, l, smoothstep(0.7, 1.0, gloss) * DROPLET_TURN));
+}
+
 fn wet_specular(n_bumped: vec3<f32>, n_smooth: vec3<f32>, l: vec3<f32>, gloss: f32) -> f32 {
-    let sharp = pow(max(dot(film_normal(n_bumped, n_smooth), l), 0.0), frame.specular.a);
+    let n_film = drop_normal(film_normal(n_bumped, n_smooth), l, gloss);
+    let sharp = pow(max(dot(n_film, l), 0.0), frame.specular.a);
     let broad = pow(max(dot(n_smooth, l), 0.0), frame.wet.x);
     return gloss * sharp + frame.diffuse.a * broad;
 }

@@ -68,6 +68,15 @@ pub const PHANTOM_VIEWS: [View; 8] = [
     view("red-out: on the wall", 120.0, 60.0, Region::None, false),
 ];
 
+/// A bare mesh's views (`endobridge gallery --mesh`, `endobridge look --scene MESH`):
+/// caption, where along its centre line as a fraction of its length, the up/down knob (°).
+pub const MESH_VIEWS: [(&str, f64, f64); 4] = [
+    ("entry", 0.3, 0.0),
+    ("middle, folds", 0.55, 0.0),
+    ("far end", 0.8, 0.0),
+    ("retroflexion", 0.6, 180.0),
+];
+
 /// The height every picture is scaled to before it is measured.
 pub const HEIGHT: u32 = 512;
 
@@ -87,7 +96,8 @@ pub struct LookStats {
     /// Share of the highlight pixels in components of 1 to 3 pixels (salt specks).
     pub speck_fraction: f64,
     /// Fine-scale contrast: the standard deviation over the tissue of
-    /// (Y − its 5×5 mean) / its 17×17 mean.
+    /// (Y − its 5×5 mean) / its 17×17 mean (the tissue's means; only where the 17×17
+    /// neighbourhood is the field's, not its rim).
     pub fine_contrast: f64,
     /// Share of the field at 250 or more in every channel (blown out).
     pub clipped_share: f64,
@@ -266,6 +276,12 @@ pub fn stats(img: &RgbaImage) -> LookStats {
         w,
         h,
     );
+    let fbox = Boxes::new(
+        &m.field.iter().map(|&t| t as u8 as f64).collect::<Vec<_>>(),
+        w,
+        h,
+    );
+    let mut nc = 0usize;
     let local = |x: usize, yy: usize, r: usize| ybox.mean(x, yy, r) / tbox.mean(x, yy, r).max(1e-9);
     let field_px = m.field.iter().filter(|&&f| f).count();
     let (mut sr, mut sg, mut sb, mut ssat, mut nt) = (0.0, 0.0, 0.0, 0.0, 0usize);
@@ -291,15 +307,22 @@ pub fn stats(img: &RgbaImage) -> LookStats {
         ssat += value_saturation(p).1;
         nt += 1;
         let (x, yy) = (i % w, i / w);
+        // the grain is measured well inside the field: at its rim a JPEG's ringing against
+        // the black frame is no grain of the mucosa
+        if fbox.mean(x, yy, 8) < 0.98 {
+            continue;
+        }
         let d = (y[i] - local(x, yy, 2)) / local(x, yy, 8).max(1.0);
         c1 += d;
         c2 += d * d;
+        nc += 1;
     }
     let hl = m.highlight.iter().filter(|&&f| f).count();
     let sizes = component_sizes(&m.highlight, w, h);
     let specks = sizes.iter().filter(|&&s| (1..=3).contains(&s)).count();
     let ntf = nt.max(1) as f64;
-    let mean_c = c1 / ntf;
+    let ncf = nc.max(1) as f64;
+    let mean_c = c1 / ncf;
     // the far lumen against the near wall: the field's centre and its outer ring
     let (depth_ratio, _) = if field_px > 0 {
         let (cx, cy) = (cx / field_px as f64, cy / field_px as f64);
@@ -335,7 +358,7 @@ pub fn stats(img: &RgbaImage) -> LookStats {
         } else {
             0.0
         },
-        fine_contrast: (c2 / ntf - mean_c * mean_c).max(0.0).sqrt(),
+        fine_contrast: (c2 / ncf - mean_c * mean_c).max(0.0).sqrt(),
         clipped_share: clipped as f64 / field_px.max(1) as f64,
         depth_ratio,
     }
@@ -498,6 +521,21 @@ mod tests {
         assert_eq!(percentiles(&[]), [0.0; 3]);
         let v: Vec<f64> = (0..=100).map(f64::from).collect();
         assert_eq!(percentiles(&v), [5.0, 50.0, 95.0]);
+    }
+
+    #[test]
+    fn a_flat_disc_saved_as_jpeg_has_no_grain() {
+        // a JPEG rings against the black frame round the field: no grain of the tissue
+        let img = disc(640, 512, |_, _, _| [200, 100, 80, 255]);
+        let rgb = image::DynamicImage::ImageRgba8(img).to_rgb8();
+        let mut jpeg = Vec::new();
+        image::codecs::jpeg::JpegEncoder::new_with_quality(&mut jpeg, 95)
+            .encode_image(&rgb)
+            .unwrap();
+        let back = image::load_from_memory(&jpeg).unwrap().to_rgba8();
+        let s = stats(&back);
+        assert!(s.fine_contrast < 0.005, "{s:?}");
+        assert!((s.r_over_g - 2.0).abs() < 0.03, "{s:?}");
     }
 
     #[test]

@@ -31,14 +31,6 @@ const MOVING: [(&str, f64, f64, f64, f64, f64); 5] = [
     ("lens smeared after a touch", 420.0, 120.0, 0.5, 0.0, 0.7),
 ];
 
-/// A bare mesh's views (baked with gastric folds), as fractions of its centre line's length.
-const MESH: [(&str, f64, f64, f64); 4] = [
-    ("entry", 0.3, 0.0, 0.0),
-    ("middle, folds", 0.55, 0.0, 0.0),
-    ("far end", 0.8, 0.0, 0.0),
-    ("retroflexion", 0.6, 180.0, 0.0),
-];
-
 pub(crate) fn gallery(out: &Path, meshes: &[PathBuf], (width, height): (u32, u32)) -> Result<()> {
     super::render::check_png(out)?;
     if let Some(dir) = out
@@ -108,9 +100,9 @@ pub(crate) fn gallery(out: &Path, meshes: &[PathBuf], (width, height): (u32, u32
             eprintln!("warning: {}: {w}", m.display());
         }
         let len = baked.meta.centerline.length_mm();
-        let views = MESH
+        let views = endobridge::look::MESH_VIEWS
             .iter()
-            .map(|&(c, f, ud, lr)| (c, f * len, ud, lr))
+            .map(|&(c, f, ud)| (c, f * len, ud, 0.0))
             .collect();
         scenes.push((name, baked, views));
     }

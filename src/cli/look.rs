@@ -22,16 +22,26 @@ struct Measured {
     along: bool,
     stats: LookStats,
     outside: Vec<String>,
+    /// False for a view on the wall (red-out) or of nothing lit: not held to the photographs.
+    measured: bool,
 }
 
 pub(crate) fn look(a: LookArgs) -> Result<()> {
     if let Some(d) = a.frames.filter(|d| !d.is_dir()) {
         bail!("{}: no such directory to write the frames in", d.display());
     }
-    // the photographs first: a folder that holds none is said before any bake
+    if let Some(dir) = a
+        .json
+        .and_then(|j| j.parent())
+        .filter(|d| !d.as_os_str().is_empty() && !d.is_dir())
+    {
+        bail!("{}: no such directory to write the JSON in", dir.display());
+    }
+    // the photographs first, read and measured whole: a folder that holds none, or a file
+    // that is no picture, is said before any bake or render
     let mut folders = Vec::new();
     for dir in a.photos {
-        folders.push((dir.clone(), photographs(dir)?));
+        folders.push((dir.clone(), measure_folder(dir)?));
     }
     let scene = if a.scene.ends_with(".ebscene") {
         cache::load(Path::new(a.scene), None)?
@@ -48,8 +58,10 @@ pub(crate) fn look(a: LookArgs) -> Result<()> {
         },
         haptic.probe.wall.clone(),
     )?;
+    let views = views_of(&scene);
     let mut rows = Vec::new();
-    for (k, v) in PHANTOM_VIEWS.iter().enumerate() {
+    let mut written = 0;
+    for (k, v) in views.iter().enumerate() {
         if v.region == Region::None {
             continue;
         }
@@ -61,10 +73,27 @@ pub(crate) fn look(a: LookArgs) -> Result<()> {
         };
         let (f, _, _) = super::render::frame_at(&mut haptic, &mut r, &input)?;
         if let Some(d) = a.frames {
-            let name = format!("{k}-{}.png", slug(v.caption));
+            let name = format!("{k}-{}.png", slug(&v.caption));
             super::render::write_png(&d.join(name), &f.image)?;
+            written += 1;
         }
         let stats = look::stats(&f.image);
+        // a view on the wall (red-out) or of nothing lit is no picture of the mucosa
+        if f.redout || stats.field_px == 0 {
+            rows.push(Measured {
+                caption: v.caption.clone(),
+                region: v.region,
+                along: v.along,
+                stats,
+                outside: vec![if f.redout {
+                    "not measured: red-out (the tip is on the wall)".into()
+                } else {
+                    "not measured: nothing lit in view".into()
+                }],
+                measured: false,
+            });
+            continue;
+        }
         let mut outside = v
             .region
             .ranges()
@@ -89,11 +118,12 @@ pub(crate) fn look(a: LookArgs) -> Result<()> {
             ));
         }
         rows.push(Measured {
-            caption: v.caption.to_string(),
+            caption: v.caption.clone(),
             region: v.region,
             along: v.along,
             stats,
             outside,
+            measured: true,
         });
     }
     println!(
@@ -102,8 +132,17 @@ pub(crate) fn look(a: LookArgs) -> Result<()> {
     );
     for m in &rows {
         let s = &m.stats;
+        let note = if m.outside.is_empty() {
+            "-".to_string()
+        } else {
+            m.outside.join("; ")
+        };
+        if !m.measured {
+            println!("{:<22} {:>50}  {note}", m.caption, "");
+            continue;
+        }
         println!(
-            "{:<22} {:>5.2} {:>5.2} {:>5.2} {:>7.2} {:>6.2} {:>6.3} {:>6.2} {:>5.2}  {}",
+            "{:<22} {:>5.2} {:>5.2} {:>5.2} {:>7.2} {:>6.2} {:>6.3} {:>6.2} {:>5.2}  {note}",
             m.caption,
             s.r_over_g,
             s.b_over_r,
@@ -113,28 +152,15 @@ pub(crate) fn look(a: LookArgs) -> Result<()> {
             s.fine_contrast,
             100.0 * s.clipped_share,
             s.depth_ratio,
-            if m.outside.is_empty() {
-                "-".to_string()
-            } else {
-                m.outside.join("; ")
-            }
         );
     }
-    let mut photo_rows = Vec::new();
-    for (dir, files) in &folders {
-        let bar = indicatif::ProgressBar::new(files.len() as u64);
-        let mut all = Vec::new();
-        for f in files {
-            bar.set_message(f.display().to_string());
-            let img = image::open(f)
-                .with_context(|| format!("{}: cannot read as a picture", f.display()))?
-                .to_rgba8();
-            all.push(look::stats(&img));
-            bar.inc(1);
-        }
-        bar.finish_and_clear();
-        let p =
-            |g: fn(&LookStats) -> f64| look::percentiles(&all.iter().map(g).collect::<Vec<_>>());
+    if let Some(d) = a.frames {
+        println!("wrote {written} frames to {}", d.display());
+    }
+    for (dir, all) in &folders {
+        let p = |g: fn(&LookStats) -> f64| {
+            look::percentiles(&all.iter().map(|(_, s)| g(s)).collect::<Vec<_>>())
+        };
         println!(
             "\n{} ({} photographs): 5th-95th percentile (median)",
             dir.display(),
@@ -156,12 +182,19 @@ pub(crate) fn look(a: LookArgs) -> Result<()> {
         line("fine contrast", p(|s| s.fine_contrast), 1.0);
         line("clipped %", p(|s| s.clipped_share), 100.0);
         line("depth ratio", p(|s| s.depth_ratio), 1.0);
-        photo_rows.push((dir.display().to_string(), all));
     }
     if let Some(path) = a.json {
-        let photos: Vec<_> = photo_rows
+        let photos: Vec<_> = folders
             .iter()
-            .map(|(d, s)| serde_json::json!({ "folder": d, "stats": s }))
+            .map(|(d, all)| {
+                let files: Vec<_> = all
+                    .iter()
+                    .map(
+                        |(f, s)| serde_json::json!({ "file": f.display().to_string(), "stats": s }),
+                    )
+                    .collect();
+                serde_json::json!({ "folder": d.display().to_string(), "photographs": files })
+            })
             .collect();
         write_json(
             path,
@@ -170,6 +203,68 @@ pub(crate) fn look(a: LookArgs) -> Result<()> {
         println!("wrote {}", path.display());
     }
     Ok(())
+}
+
+/// A view of the scene to measure: the phantom's own (`PHANTOM_VIEWS`), or for any other
+/// mesh the gallery's mesh views along its centre line (its own tissue, nothing along).
+struct ViewOf {
+    caption: String,
+    insertion_mm: f64,
+    ud_deg: f64,
+    lr_deg: f64,
+    region: Region,
+    along: bool,
+}
+
+fn views_of(scene: &BakedScene) -> Vec<ViewOf> {
+    // the phantom: it has its junction and pylorus of its own
+    if scene.meta.stats.source.starts_with("builtin:phantom") {
+        return PHANTOM_VIEWS
+            .iter()
+            .map(|v| ViewOf {
+                caption: v.caption.to_string(),
+                insertion_mm: v.insertion_mm,
+                ud_deg: v.ud_deg,
+                lr_deg: v.lr_deg,
+                region: v.region,
+                along: v.along,
+            })
+            .collect();
+    }
+    let len = scene.meta.centerline.length_mm();
+    let region = match scene.meta.material.tissue {
+        endobridge::config::Tissue::Oesophagus => Region::Oesophagus,
+        endobridge::config::Tissue::Stomach => Region::Stomach,
+    };
+    look::MESH_VIEWS
+        .iter()
+        .map(|&(caption, f, ud)| ViewOf {
+            caption: caption.to_string(),
+            insertion_mm: f * len,
+            ud_deg: ud,
+            lr_deg: 0.0,
+            region,
+            along: false,
+        })
+        .collect()
+}
+
+/// Every picture of a folder, read and measured (a file that is no picture is an error
+/// naming it), with a progress bar.
+fn measure_folder(dir: &Path) -> Result<Vec<(PathBuf, LookStats)>> {
+    let files = photographs(dir)?;
+    let bar = indicatif::ProgressBar::new(files.len() as u64);
+    let mut out = Vec::new();
+    for f in files {
+        bar.set_message(f.display().to_string());
+        let img = image::open(&f)
+            .with_context(|| format!("{}: cannot read as a picture", f.display()))?
+            .to_rgba8();
+        out.push((f, look::stats(&img)));
+        bar.inc(1);
+    }
+    bar.finish_and_clear();
+    Ok(out)
 }
 
 /// The pictures of a folder (JPEG and PNG, by extension, sorted), none of its subfolders.

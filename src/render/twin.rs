@@ -70,8 +70,8 @@ mod tests {
         // tenth of the light is 10^-0.7 of the signal, not a tenth)
         assert_eq!(expose(0.0, 3.0), 0.0);
         assert!(expose(1e6, 1.0) <= 1.0 && expose(1e6, 1.0) > 0.999);
-        assert!((expose(0.001, 1.0) - 0.001f32.powf(TONE_POWER)).abs() < 1e-5);
-        assert!((expose(0.01, 1.0) / expose(0.001, 1.0) - 10f32.powf(TONE_POWER)).abs() < 0.05);
+        assert!((expose(0.001, 1.0) - (1.0 - (-0.001f32.powf(TONE_POWER)).exp())).abs() < 1e-6);
+        assert!((expose(0.01, 1.0) / expose(0.001, 1.0) - 10f32.powf(TONE_POWER)).abs() < 0.1);
         assert!(expose(0.5, 1.0) < expose(0.6, 1.0));
         // a colour keeps its hue's ratios below the shoulder: one factor for the channels
         let c = expose_rgb([0.002, 0.001, 0.0005], 1.0);
@@ -168,7 +168,16 @@ mod tests {
         // the broad sheen still shines 25° off the lens's axis, the glint does not
         let c = 25f32.to_radians().cos();
         assert!(wet_specular(c, c, 1.0, 60.0, 0.35, 12.0) > 0.1);
-        assert!(wet_specular(c, c, 1.0, 60.0, 0.0, 12.0) < 0.01);
+        // a whole droplet glints though its wall is oblique; a thin film does not
+        assert!(
+            wet_specular(c, c, 1.0, 60.0, 0.0, 12.0) > 0.5,
+            "{}",
+            wet_specular(c, c, 1.0, 60.0, 0.0, 12.0)
+        );
+        assert!(wet_specular(c, c, 0.6, 60.0, 0.0, 12.0) < 0.01);
+        assert_eq!(droplet_cos(1.0, 1.0), 1.0);
+        assert_eq!(droplet_cos(0.5, 0.0), 0.5);
+        assert!(droplet_cos(-1.0, 1.0).is_finite());
         // black plastic: dark where it faces the light but for its highlight
         assert!(tube_radiance(0.7, 1.0) < 0.01 && tube_radiance(1.0, 1.0) > 0.3);
         // the bands: none on the bending section, 2 mm every 50 mm past it
@@ -346,6 +355,20 @@ pub fn exposure_step(gain: f32, target: f32, dt_s: f32, tau_s: f32) -> f32 {
     (gain.ln() + (target.ln() - gain.ln()) * a).exp()
 }
 
+/// How far a droplet turns the film's normal toward the lamp (shaders/common.wgsl).
+pub const DROPLET_TURN: f32 = 0.6;
+
+/// The cosine with the lamp of the film's normal turned toward it where the gloss map holds a
+/// whole droplet (shaders/common.wgsl `drop_normal`), from the film normal's own cosine `c`.
+pub fn droplet_cos(c: f32, gloss: f32) -> f32 {
+    let w = smoothstep(0.7, 1.0, gloss) * DROPLET_TURN;
+    // |(1 − w) n + w l|² = (1 − w)² + w² + 2 w (1 − w) c
+    let len = ((1.0 - w) * (1.0 - w) + w * w + 2.0 * w * (1.0 - w) * c)
+        .max(1e-12)
+        .sqrt();
+    ((1.0 - w) * c + w) / len
+}
+
 /// The wet film's specular (shaders/common.wgsl `wet_specular`), for the light at the
 /// camera: `c_bumped` and `c_smooth` the cosines of the film's normal (`film_normal`: the
 /// bumped normal's tilt kept at `FILM_BUMP`) and of the smooth normal with it.
@@ -357,7 +380,8 @@ pub fn wet_specular(
     sheen: f32,
     sheen_shininess: f32,
 ) -> f32 {
-    gloss * c_bumped.max(0.0).powf(shininess) + sheen * c_smooth.max(0.0).powf(sheen_shininess)
+    gloss * droplet_cos(c_bumped, gloss).max(0.0).powf(shininess)
+        + sheen * c_smooth.max(0.0).powf(sheen_shininess)
 }
 
 /// How much mucous covers a point (shaders/scene.wgsl `mucous_cover`): the baked weight

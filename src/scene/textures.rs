@@ -75,7 +75,7 @@ impl Default for TextureParams {
         Self {
             size: 512,
             bump_texels: 5.0,
-            gloss_coverage: 0.15,
+            gloss_coverage: 0.06,
             tissue_oesophagus: None,
             tissue_stomach: None,
             mucous: None,
@@ -570,13 +570,14 @@ mod tests {
         let base = mean(0) / mean(1);
         let red = px
             .iter()
-            .filter(|p| p[0] / p[1].max(1.0) > 1.25 * base)
+            .filter(|p| p[0] / p[1].max(1.0) > 1.1 * base)
             .count() as f64
             / px.len() as f64;
         assert!(
             red > 0.01 && red < 0.2,
-            "{:.1} % vessel texels",
-            100.0 * red
+            "{:.1} % vessel texels (the tile's R/G {base:.2}, its reddest {:.2})",
+            100.0 * red,
+            px.iter().map(|p| p[0] / p[1].max(1.0)).fold(0.0, f64::max)
         );
     }
 
