@@ -72,8 +72,10 @@ fn drop_normal(n: vec3<f32>, l: vec3<f32>, gloss: f32) -> vec3<f32> {
     return normalize(mix(n, l, smoothstep(0.7, 1.0, gloss) * DROPLET_TURN));
 }
 
-fn wet_specular(n_bumped: vec3<f32>, n_smooth: vec3<f32>, l: vec3<f32>, gloss: f32) -> f32 {
-    let n_film = drop_normal(film_normal(n_bumped, n_smooth), l, gloss);
+// `droplet`: the gloss map's value where the scene has one (no gloss map, no droplets: a
+// gloss of 1 then means the film everywhere, not a droplet everywhere)
+fn wet_specular(n_bumped: vec3<f32>, n_smooth: vec3<f32>, l: vec3<f32>, gloss: f32, droplet: f32) -> f32 {
+    let n_film = drop_normal(film_normal(n_bumped, n_smooth), l, droplet);
     let sharp = pow(max(dot(n_film, l), 0.0), frame.specular.a);
     let broad = pow(max(dot(n_smooth, l), 0.0), frame.wet.x);
     return gloss * sharp + frame.diffuse.a * broad;

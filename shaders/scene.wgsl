@@ -285,7 +285,7 @@ fn light(
     let l = to_light / max(d, 1e-6);
     let atten = frame.light.x * falloff(d, frame.light.y, frame.light.z);
     let diff = max(dot(n, l), 0.0);
-    let spec = wet_specular(n, n_smooth, l, gloss) * sheen;
+    let spec = wet_specular(n, n_smooth, l, gloss, select(0.0, gloss, GLOSS)) * sheen;
     let radiance = frame.ambient.rgb * albedo
         + atten * (frame.diffuse.rgb * albedo * diff + frame.specular.rgb * spec);
     return expose(radiance);

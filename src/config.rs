@@ -41,10 +41,19 @@ pub struct MeshSource {
     pub weld_tolerance: f64,
     #[serde(default)]
     pub orientation: Orientation,
+    /// Split every edge longer than this at bake, onto the round wall its normals imply
+    /// (issue 21: a coarse mesh's silhouettes drew straight runs of 40-64 px at 1280×1024);
+    /// 0 keeps the mesh as it is.
+    #[serde(default = "default_max_edge")]
+    pub max_edge_mm: f64,
 }
 
 fn default_weld() -> f64 {
     1e-6
+}
+
+fn default_max_edge() -> f64 {
+    2.0
 }
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -477,6 +486,7 @@ impl Scene {
             weld: None,
             weld_tolerance: default_weld(),
             orientation: Orientation::Auto,
+            max_edge_mm: default_max_edge(),
         });
         s.file.effects.enabled.retain(|e| *e != Effect::Zline);
         s.base_dir = PathBuf::from(".");

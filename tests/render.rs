@@ -623,16 +623,26 @@ fn gloss_highlights_and_mucous_patches_are_where_their_effects_put_them() {
         off.render(&at, false).unwrap().image,
     );
     check_golden("gloss", &g1);
-    // the mask only takes specular light away (without it the whole wall shines): with it
-    // never brighter, darker wherever the map is black, and bright spots left where it is white
-    let mut darker = 0;
+    // the mask takes specular light away where the map is black (without it the whole wall
+    // shines), and where it is white its droplets glint (issue 21: a droplet is a dome, some of
+    // it faces the lamp): brighter only in a few pixels, and those are highlights
+    let (mut darker, mut brighter, mut glints) = (0, 0, 0);
     for (p, q) in g1.pixels().zip(g0.pixels()) {
-        assert!(
-            (0..3).all(|c| p[c] as i32 <= q[c] as i32 + 2),
-            "the gloss mask never adds light"
-        );
+        if (0..3).any(|c| p[c] as i32 > q[c] as i32 + 8) {
+            brighter += 1;
+            glints += (p[1] > 150 && p[2] > 120) as usize;
+        }
         darker += (0..3).any(|c| (q[c] as i32 - p[c] as i32) > 8) as usize;
     }
+    assert!(
+        brighter < darker / 4,
+        "{brighter} pixels brighter, {darker} darker"
+    );
+    // (a glint's soft rim is brighter too, not white)
+    assert!(
+        2 * glints >= brighter,
+        "{glints} of the {brighter} brighter pixels are glints"
+    );
     assert!(
         darker > 500,
         "{darker} pixels lost their highlight to the mask"

@@ -381,10 +381,24 @@ fn bodyparts3d_stomach_is_turned_inside_out_and_bakes() {
     let b = scene::bake(&s, &Silent).unwrap();
     check_invariants(&b);
     let st = &b.meta.stats;
-    assert_eq!(
-        (st.triangles, st.boundary_edges, st.nonmanifold_edges),
-        (9384, 0, 0)
+    assert_eq!((st.boundary_edges, st.nonmanifold_edges), (0, 0));
+    // its long edges (up to 26 mm) split to 2 mm at most (issue 21 §8), and every triangle
+    // of the file's flipped before that
+    assert_eq!(st.triangles, 9384 + st.smoothed_triangles_added);
+    assert!(
+        st.smoothed_triangles_added > 9384,
+        "{}",
+        st.smoothed_triangles_added
     );
+    let longest = b
+        .triangles
+        .iter()
+        .flat_map(|t| (0..3).map(move |e| (t[e] as usize, t[(e + 1) % 3] as usize)))
+        .map(|(a, c)| {
+            Vec3::from(b.vertices[a].position).distance(Vec3::from(b.vertices[c].position))
+        })
+        .fold(0.0f32, f32::max);
+    assert!(longest <= 2.0 + 1e-3, "longest edge {longest} mm");
     assert_eq!(
         st.flipped_triangles, 9384,
         "outward-wound closed mesh: every triangle flips"

@@ -116,6 +116,12 @@ pub(crate) fn print_summary(b: &BakedScene) {
         "edges             {} boundary, {} non-manifold; {} triangles flipped",
         s.boundary_edges, s.nonmanifold_edges, s.flipped_triangles
     );
+    if s.smoothed_triangles_added > 0 {
+        println!(
+            "coarse edges      split: {} triangles added ([mesh] max_edge_mm; 0 keeps the mesh)",
+            s.smoothed_triangles_added
+        );
+    }
     match s.open_turned_over {
         Some(0) => {
             println!("orientation       open mesh kept as wound (its normals face the lumen)")

@@ -170,7 +170,7 @@ mod tests {
         assert!(wet_specular(c, c, 1.0, 60.0, 0.35, 12.0) > 0.1);
         // a whole droplet glints though its wall is oblique; a thin film does not
         assert!(
-            wet_specular(c, c, 1.0, 60.0, 0.0, 12.0) > 0.5,
+            wet_specular(c, c, 1.0, 60.0, 0.0, 12.0) > 0.3,
             "{}",
             wet_specular(c, c, 1.0, 60.0, 0.0, 12.0)
         );

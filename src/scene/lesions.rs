@@ -373,81 +373,128 @@ pub fn refine_carrying(mesh: &mut Mesh, placed: &[Placed], carried: &mut Vec<f64
             rho * l.radius_mm < reach && a.abs() < reach
         };
         for _pass in 0..40 {
-            // the edges of triangles near the lesion, and which triangles hold them
-            let mut edges: HashMap<(u32, u32), Vec<u32>> = HashMap::new();
-            for (t, tri) in mesh.triangles.iter().enumerate() {
-                if !tri.iter().any(|&v| near(mesh.positions[v as usize])) {
-                    continue;
-                }
-                for e in 0..3 {
-                    let (a, b) = (tri[e], tri[(e + 1) % 3]);
-                    edges
-                        .entry((a.min(b), a.max(b)))
-                        .or_default()
-                        .push(t as u32);
-                }
-            }
-            // the longest edge of each triangle, where too long, both ends near
-            let mut splits: Vec<((u32, u32), f64)> = Vec::new();
-            for tri in mesh.triangles.iter() {
-                if !tri.iter().all(|&v| near(mesh.positions[v as usize])) {
-                    continue;
-                }
-                let mut best: Option<((u32, u32), f64)> = None;
-                for e in 0..3 {
-                    let (a, b) = (tri[e], tri[(e + 1) % 3]);
-                    let len = mesh.positions[a as usize].distance(mesh.positions[b as usize]);
-                    if len > target && best.is_none_or(|(_, l)| len > l) {
-                        best = Some(((a.min(b), a.max(b)), len));
-                    }
-                }
-                splits.extend(best);
-            }
-            if splits.is_empty() {
+            if !split_pass(mesh, &mut vn, carried, target, &near) {
                 break;
             }
-            splits.sort_by(|x, y| y.1.total_cmp(&x.1).then(x.0.cmp(&y.0)));
-            let mut touched = vec![false; mesh.triangles.len()];
-            for ((a, b), _) in splits {
-                let Some(ts) = edges.get(&(a, b)) else {
-                    continue;
-                };
-                if ts.iter().any(|&t| touched[t as usize]) {
-                    continue;
-                }
-                let m = mesh.positions.len() as u32;
-                let (pa, pb) = (mesh.positions[a as usize], mesh.positions[b as usize]);
-                let (na, nb) = (vn[a as usize], vn[b as usize]);
-                let e = pb - pa;
-                // Hermite: tangents are the edge projected into each end's tangent plane
-                let lift = (nb * e.dot(nb) - na * e.dot(na)) / 8.0;
-                let lift = if lift.is_finite() && lift.length() < 0.25 * e.length() {
-                    lift
-                } else {
-                    DVec3::ZERO
-                };
-                mesh.positions.push((pa + pb) * 0.5 + lift);
-                vn.push((na + nb).normalize_or(na));
-                if carried.len() > a.max(b) as usize {
-                    let v = 0.5 * (carried[a as usize] + carried[b as usize]);
-                    carried.push(v);
-                }
-                for &t in ts {
-                    touched[t as usize] = true;
-                    let tri = mesh.triangles[t as usize];
-                    // the corner opposite the edge, and the edge's direction in this triangle
-                    let e = (0..3)
-                        .find(|&e| {
-                            let (x, y) = (tri[e], tri[(e + 1) % 3]);
-                            (x.min(y), x.max(y)) == (a, b)
-                        })
-                        .unwrap_or(0);
-                    let (x, y, z) = (tri[e], tri[(e + 1) % 3], tri[(e + 2) % 3]);
-                    mesh.triangles[t as usize] = [x, m, z];
-                    mesh.triangles.push([m, y, z]);
-                    touched.push(true);
-                }
+        }
+    }
+    mesh.triangles.len() - before
+}
+
+/// One pass of conforming bisection (the body of [`refine_carrying`]): of each triangle all
+/// of whose corners are `near`, its longest edge if longer than `target` is split at the
+/// Hermite midpoint its ends' normals `vn` imply, both triangles of the edge at once (no
+/// crack); a triangle already split this pass waits for the next. False when nothing was
+/// split.
+fn split_pass(
+    mesh: &mut Mesh,
+    vn: &mut Vec<DVec3>,
+    carried: &mut Vec<f64>,
+    target: f64,
+    near: &dyn Fn(DVec3) -> bool,
+) -> bool {
+    // the edges of triangles near the lesion, and which triangles hold them
+    let mut edges: HashMap<(u32, u32), Vec<u32>> = HashMap::new();
+    for (t, tri) in mesh.triangles.iter().enumerate() {
+        if !tri.iter().any(|&v| near(mesh.positions[v as usize])) {
+            continue;
+        }
+        for e in 0..3 {
+            let (a, b) = (tri[e], tri[(e + 1) % 3]);
+            edges
+                .entry((a.min(b), a.max(b)))
+                .or_default()
+                .push(t as u32);
+        }
+    }
+    // the longest edge of each triangle, where too long, both ends near
+    let mut splits: Vec<((u32, u32), f64)> = Vec::new();
+    for tri in mesh.triangles.iter() {
+        if !tri.iter().all(|&v| near(mesh.positions[v as usize])) {
+            continue;
+        }
+        let mut best: Option<((u32, u32), f64)> = None;
+        for e in 0..3 {
+            let (a, b) = (tri[e], tri[(e + 1) % 3]);
+            let len = mesh.positions[a as usize].distance(mesh.positions[b as usize]);
+            if len > target && best.is_none_or(|(_, l)| len > l) {
+                best = Some(((a.min(b), a.max(b)), len));
             }
+        }
+        splits.extend(best);
+    }
+    if splits.is_empty() {
+        return false;
+    }
+    splits.sort_by(|x, y| y.1.total_cmp(&x.1).then(x.0.cmp(&y.0)));
+    let mut touched = vec![false; mesh.triangles.len()];
+    for ((a, b), _) in splits {
+        let Some(ts) = edges.get(&(a, b)) else {
+            continue;
+        };
+        if ts.iter().any(|&t| touched[t as usize]) {
+            continue;
+        }
+        let m = mesh.positions.len() as u32;
+        let (pa, pb) = (mesh.positions[a as usize], mesh.positions[b as usize]);
+        let (na, nb) = (vn[a as usize], vn[b as usize]);
+        let e = pb - pa;
+        // Hermite: tangents are the edge projected into each end's tangent plane
+        let lift = (nb * e.dot(nb) - na * e.dot(na)) / 8.0;
+        let lift = if lift.is_finite() && lift.length() < 0.25 * e.length() {
+            lift
+        } else {
+            DVec3::ZERO
+        };
+        mesh.positions.push((pa + pb) * 0.5 + lift);
+        vn.push((na + nb).normalize_or(na));
+        if carried.len() > a.max(b) as usize {
+            let v = 0.5 * (carried[a as usize] + carried[b as usize]);
+            carried.push(v);
+        }
+        for &t in ts {
+            touched[t as usize] = true;
+            let tri = mesh.triangles[t as usize];
+            // the corner opposite the edge, and the edge's direction in this triangle
+            let e = (0..3)
+                .find(|&e| {
+                    let (x, y) = (tri[e], tri[(e + 1) % 3]);
+                    (x.min(y), x.max(y)) == (a, b)
+                })
+                .unwrap_or(0);
+            let (x, y, z) = (tri[e], tri[(e + 1) % 3], tri[(e + 2) % 3]);
+            mesh.triangles[t as usize] = [x, m, z];
+            mesh.triangles.push([m, y, z]);
+            touched.push(true);
+        }
+    }
+    true
+}
+
+/// Split every edge of a coarse mesh longer than `max_edge_mm` (issue 21: its silhouettes'
+/// straight runs), at the Hermite midpoints its vertex normals imply, so the refined wall
+/// is as round as its smooth shading showed it; `carried` per vertex as in
+/// [`refine_carrying`]. At most 16 passes; returns the triangles added. Orientation is kept.
+pub fn smooth_coarse(mesh: &mut Mesh, max_edge_mm: f64, carried: &mut Vec<f64>) -> usize {
+    let before = mesh.triangles.len();
+    if !(max_edge_mm > 0.0) || !max_edge_mm.is_finite() {
+        return 0;
+    }
+    // a fine mesh (most: a segmentation's export, the 1M benches) costs one look at its edges
+    let long = mesh.triangles.iter().any(|t| {
+        (0..3).any(|e| {
+            let (a, b) = (t[e] as usize, t[(e + 1) % 3] as usize);
+            mesh.positions[a].distance(mesh.positions[b]) > max_edge_mm
+        })
+    });
+    if !long {
+        return 0;
+    }
+    let faces = super::normals::face_normals(mesh);
+    let mut vn = super::normals::vertex_normals(mesh, &faces);
+    for _pass in 0..16 {
+        if !split_pass(mesh, &mut vn, carried, max_edge_mm, &|_| true) {
+            break;
         }
     }
     mesh.triangles.len() - before
@@ -621,6 +668,72 @@ mod tests {
             .min_by(|a, b| a.0.total_cmp(&b.0))
             .unwrap();
         assert!(top.1.distance(p.apex()) < 0.7, "{} vs {}", top.1, p.apex());
+    }
+
+    #[test]
+    fn a_coarse_tube_is_split_onto_its_round_wall() {
+        // issue 21 §8: a tube of 8 segments around (radius 10 mm: 7.7 mm chords), split to
+        // 2 mm: every new vertex lies near the round wall the normals imply, not on the chords
+        let r = 10.0;
+        let (seg, rings) = (8usize, 6usize);
+        let mut positions = Vec::new();
+        for k in 0..rings {
+            for s in 0..seg {
+                let a = std::f64::consts::TAU * s as f64 / seg as f64;
+                positions.push(DVec3::new(r * a.cos(), r * a.sin(), 8.0 * k as f64));
+            }
+        }
+        let mut triangles = Vec::new();
+        for k in 0..rings - 1 {
+            for s in 0..seg {
+                let a = (k * seg + s) as u32;
+                let b = (k * seg + (s + 1) % seg) as u32;
+                triangles.push([a, b, a + seg as u32]);
+                triangles.push([b, b + seg as u32, a + seg as u32]);
+            }
+        }
+        let mut m = Mesh::new(positions, triangles);
+        let before = m.triangles.len();
+        let area = |m: &Mesh| -> f64 {
+            m.triangles
+                .iter()
+                .map(|t| {
+                    let [a, b, c] = t.map(|v| m.positions[v as usize]);
+                    (b - a)
+                        .cross(c - a)
+                        .dot(DVec3::Z.cross(a).normalize_or_zero())
+                        .signum()
+                })
+                .sum()
+        };
+        let winding = area(&m);
+        let added = smooth_coarse(&mut m, 2.0, &mut Vec::new());
+        assert!(added > 10 * before, "{added} added to {before}");
+        // every edge at most 2 mm (away from the open ends' rings, which have no curve to
+        // follow lengthwise either)
+        let mut longest = 0.0f64;
+        for t in &m.triangles {
+            for e in 0..3 {
+                let (a, b) = (
+                    m.positions[t[e] as usize],
+                    m.positions[t[(e + 1) % 3] as usize],
+                );
+                longest = longest.max(a.distance(b));
+            }
+        }
+        assert!(longest <= 2.0 + 1e-9, "{longest}");
+        // the chords' midpoints sat 0.76 mm inside the circle; the split vertices much nearer it
+        let worst = m.positions[seg * rings..]
+            .iter()
+            .map(|p| (p.truncate().length() - r).abs())
+            .fold(0.0f64, f64::max);
+        assert!(worst < 0.2, "{worst:.3} mm off the round wall");
+        // the winding is kept (each triangle's side to the axis unchanged in sign)
+        assert_eq!(area(&m).signum(), winding.signum());
+        // a fine mesh is left alone
+        let mut fine = Mesh::new(vec![DVec3::ZERO, DVec3::X, DVec3::Y], vec![[0, 1, 2]]);
+        assert_eq!(smooth_coarse(&mut fine, 2.0, &mut Vec::new()), 0);
+        assert_eq!(smooth_coarse(&mut fine, f64::NAN, &mut Vec::new()), 0);
     }
 
     #[test]

@@ -87,6 +87,9 @@ pub struct BakeStats {
     /// open component, or an orientation the scene gave).
     #[serde(default)]
     pub open_turned_over: Option<usize>,
+    /// Triangles the split of a coarse mesh's long edges added (`[mesh] max_edge_mm`).
+    #[serde(default)]
+    pub smoothed_triangles_added: usize,
     /// The Z-line the default effects would draw was left out: the mesh's junction is not
     /// known (no `[zline] position_mm`) and the scene did not ask for it by name.
     #[serde(default)]
@@ -266,10 +269,16 @@ impl<'a> Clock<'a> {
 }
 
 /// Hash of everything a bake depends on.
+/// What the bake makes of the same inputs, named: changed when the bake's own algorithms change
+/// their output (issue 21: the textures rebuilt, coarse meshes split), so that a cache baked
+/// before is stale, not fresh, though its scene file and mesh are the same.
+const BAKE_REVISION: &str = "issue-21 textures, open orientation, coarse edges";
+
 pub fn input_hash(scene: &Scene, mesh_bytes: &[u8]) -> u64 {
     let mut h = crc32fast::Hasher::new();
     h.update(cache::FORMAT_VERSION.to_le_bytes().as_slice());
     h.update(env!("CARGO_PKG_VERSION").as_bytes());
+    h.update(BAKE_REVISION.as_bytes());
     // the assessment's thresholds are not baked into anything: changing one bakes nothing
     // again (the reports read them from the scene file)
     let mut file = scene.file.clone();
@@ -310,6 +319,8 @@ pub struct SourceMesh {
     /// Each vertex's fold height into the lumen (mm), where the maker raised folds (the
     /// phantom's rugae): what insufflation flattens.
     pub folds: Option<Vec<f64>>,
+    /// Split edges longer than this at bake (`[mesh] max_edge_mm`; 0: none).
+    pub max_edge_mm: f64,
     pub name: String,
 }
 
@@ -340,6 +351,7 @@ pub fn read_source(scene: &Scene) -> Result<SourceMesh, BakeError> {
                 junction: None,
                 pylorus: None,
                 folds: None,
+                max_edge_mm: src.max_edge_mm,
                 name: path.display().to_string(),
             })
         }
@@ -354,6 +366,7 @@ pub fn read_source(scene: &Scene) -> Result<SourceMesh, BakeError> {
                 junction: Some(p.gej_point),
                 pylorus: Some(phantom::point_at_arc(&p.axis, p.pylorus_arc_mm)),
                 folds: Some(p.fold_mm),
+                max_edge_mm: 0.0,
                 name: format!("builtin:phantom ({} triangles)", params.triangles),
             })
         }
@@ -402,6 +415,7 @@ pub fn bake_mesh(
         junction: None,
         pylorus: None,
         folds: None,
+        max_edge_mm: 0.0,
         name: scene.name.clone(),
     };
     bake_source(scene, src, &mut clock)
@@ -470,6 +484,15 @@ fn bake_source(scene: &Scene, src: SourceMesh, clock: &mut Clock) -> Result<Bake
         }
     } else if src.orientation == topology::Orientation::Auto && stats.boundary_edges > 0 {
         stats.open_turned_over = Some(0);
+    }
+    // a coarse mesh's long edges split onto its round wall (issue 21 §8: straight silhouettes),
+    // after its orientation and centre line (neither needs them), before everything per vertex
+    if src.max_edge_mm > 0.0 {
+        let added = lesions::smooth_coarse(&mut mesh, src.max_edge_mm, &mut folds);
+        if added > 0 {
+            stats.smoothed_triangles_added = added;
+            topo = topology::dual_graph(&mesh);
+        }
     }
     stats.centerline_points = line.points.len();
     stats.centerline_length_mm = line.length_mm();
