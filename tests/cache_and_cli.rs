@@ -150,11 +150,16 @@ fn bake_writes_cache_and_stats_json() {
     ] {
         assert!(json.get(key).is_some(), "stats lack {key}");
     }
-    assert_eq!(json["triangles"], 2);
+    // the file's two triangles, their long edges split at bake (`[mesh] max_edge_mm`, 2 mm)
+    let added = json["smoothed_triangles_added"]
+        .as_u64()
+        .expect("the split is counted");
+    assert!(added > 0);
+    assert_eq!(json["triangles"].as_u64(), Some(2 + added));
     assert_eq!(json["boundary_edges"], 4);
     assert_eq!(json["nonfinite_values"], 0);
     let baked = cache::load(&out, None).unwrap();
-    assert_eq!(baked.triangles.len(), 2);
+    assert_eq!(baked.triangles.len() as u64, 2 + added);
 }
 
 #[test]

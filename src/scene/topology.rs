@@ -122,11 +122,8 @@ fn flip(mesh: &mut Mesh, topo: &mut Topology, t: usize) {
     topo.dual[t].swap(0, 2);
 }
 
-/// Reverse every triangle of the open components (those with a boundary edge or a
-/// non-manifold edge): an open mesh wound outward turned to face its lumen. Returns the number
-/// of triangles reversed.
-pub fn flip_open(mesh: &mut Mesh, topo: &mut Topology) -> usize {
-    let (comp, ncomp) = components(topo);
+/// Which components are open: a triangle of it lacks a neighbour on a real edge.
+fn open_components(mesh: &Mesh, topo: &Topology, comp: &[u32], ncomp: usize) -> Vec<bool> {
     let mut open = vec![false; ncomp];
     for (t, tri) in mesh.triangles.iter().enumerate() {
         for k in 0..3 {
@@ -135,6 +132,15 @@ pub fn flip_open(mesh: &mut Mesh, topo: &mut Topology) -> usize {
             }
         }
     }
+    open
+}
+
+/// Reverse every triangle of the open components (those with a boundary edge or a
+/// non-manifold edge): an open mesh wound outward turned to face its lumen. Returns the number
+/// of triangles reversed.
+pub fn flip_open(mesh: &mut Mesh, topo: &mut Topology) -> usize {
+    let (comp, ncomp) = components(topo);
+    let open = open_components(mesh, topo, &comp, ncomp);
     let mut n = 0;
     for t in 0..mesh.triangles.len() {
         if open[comp[t] as usize] {
@@ -165,14 +171,7 @@ pub fn orient(mesh: &mut Mesh, topo: &mut Topology, mode: Orientation) -> usize 
         Orientation::Auto => {
             let (comp, ncomp) = components(topo);
             // A component is open if any of its triangles lacks a neighbour on a real edge.
-            let mut open = vec![false; ncomp];
-            for (t, tri) in mesh.triangles.iter().enumerate() {
-                for k in 0..3 {
-                    if topo.dual[t][k] == NO_NEIGHBOUR && tri[k] != tri[(k + 1) % 3] {
-                        open[comp[t] as usize] = true;
-                    }
-                }
-            }
+            let open = open_components(mesh, topo, &comp, ncomp);
             let mut flipped = vec![false; nt];
             // 1. consistent winding inside each closed component (BFS from its first triangle)
             let mut seen = vec![false; nt];
