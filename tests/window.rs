@@ -26,6 +26,12 @@ fn a_fullscreen_window_presents_the_frames_the_headless_renderer_draws() {
         .phantom
         .get_or_insert_with(Default::default)
         .triangles = 20_000;
+    // the sensor's noise draws a grain of its own each frame (from the session's time): the
+    // presented frame is compared pixel for pixel with a headless one, so without it
+    s.file
+        .effects
+        .enabled
+        .retain(|e| *e != endobridge::config::Effect::SensorNoise);
     let b = endobridge::scene::bake(&s, &endobridge::scene::Silent).unwrap();
     let mut scope = Endoscope::new(
         ScopeProfile::default(),

@@ -20,10 +20,16 @@ struct Measured {
     caption: String,
     region: Region,
     along: bool,
-    stats: LookStats,
+    /// None for a view on the wall (red-out) or of nothing lit: not held to the photographs.
+    #[serde(serialize_with = "measured_or_null")]
+    stats: (LookStats, bool),
     outside: Vec<String>,
-    /// False for a view on the wall (red-out) or of nothing lit: not held to the photographs.
-    measured: bool,
+}
+
+/// A view's statistics in the JSON, or null where it was not measured.
+fn measured_or_null<S: serde::Serializer>(v: &(LookStats, bool), s: S) -> Result<S::Ok, S::Error> {
+    use serde::Serialize;
+    if v.1 { Some(&v.0) } else { None }.serialize(s)
 }
 
 pub(crate) fn look(a: LookArgs) -> Result<()> {
@@ -84,13 +90,12 @@ pub(crate) fn look(a: LookArgs) -> Result<()> {
                 caption: v.caption.clone(),
                 region: v.region,
                 along: v.along,
-                stats,
+                stats: (stats, false),
                 outside: vec![if f.redout {
                     "not measured: red-out (the tip is on the wall)".into()
                 } else {
                     "not measured: nothing lit in view".into()
                 }],
-                measured: false,
             });
             continue;
         }
@@ -121,9 +126,8 @@ pub(crate) fn look(a: LookArgs) -> Result<()> {
             caption: v.caption.clone(),
             region: v.region,
             along: v.along,
-            stats,
+            stats: (stats, true),
             outside,
-            measured: true,
         });
     }
     println!(
@@ -131,13 +135,13 @@ pub(crate) fn look(a: LookArgs) -> Result<()> {
         "view", "R/G", "B/R", "sat", "hilite%", "speck", "fine", "clip%", "depth"
     );
     for m in &rows {
-        let s = &m.stats;
+        let (s, measured) = (&m.stats.0, m.stats.1);
         let note = if m.outside.is_empty() {
             "-".to_string()
         } else {
             m.outside.join("; ")
         };
-        if !m.measured {
+        if !measured {
             println!("{:<22} {:>50}  {note}", m.caption, "");
             continue;
         }
@@ -239,7 +243,8 @@ fn views_of(scene: &BakedScene) -> Vec<ViewOf> {
     look::MESH_VIEWS
         .iter()
         .map(|&(caption, f, ud)| ViewOf {
-            caption: caption.to_string(),
+            // (the gallery bakes a bare mesh with folds; `look` measures the scene as it is)
+            caption: caption.trim_end_matches(", folds").to_string(),
             insertion_mm: f * len,
             ud_deg: ud,
             lr_deg: 0.0,
