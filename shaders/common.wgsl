@@ -40,10 +40,12 @@ fn falloff(d_mm: f32, near_mm: f32, ref_mm: f32) -> f32 {
 // inverse square's range as a real processor does), then a soft shoulder, so a wall at the
 // lens saturates smoothly instead of clipping to white; twin: render::twin::expose
 // (on the luminance, one factor for the three channels: the hue keeps its ratios)
+const TONE_POWER: f32 = 0.7;
+
 fn expose(radiance: vec3<f32>) -> vec3<f32> {
     let g = max(radiance * frame.ambient.a, vec3<f32>(0.0));
     let l = dot(g, vec3<f32>(0.2126, 0.7152, 0.0722));
-    let k = pow(max(l, 1e-6), 0.7 - 1.0);
+    let k = pow(max(l, 1e-6), TONE_POWER - 1.0);
     return vec3<f32>(1.0) - exp(-g * k);
 }
 

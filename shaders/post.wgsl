@@ -98,16 +98,18 @@ fn pixel_hash(p: vec2<u32>, seed: u32, k: u32) -> f32 {
     return f32(h & 0xffffffu) / 16777216.0;
 }
 
+// the source's colour at uv, clamped to its edge
+fn tap(uv: vec2<f32>) -> vec3<f32> {
+    return textureSampleLevel(src, samp, clamp(uv, vec2<f32>(0.0), vec2<f32>(1.0)), 0.0).rgb;
+}
+
 // the source's colour at uv, with the lens's colour fringe: red and blue sampled a little
 // out and in along the radius, by `px` pixels at the rim (r = 1) and as r² inside it
 fn fringed(at: vec2<f32>, p: vec2<f32>, aspect: f32, px: f32) -> vec3<f32> {
     let size = vec2<f32>(textureDimensions(src));
     let dir = vec2<f32>(p.x / aspect, p.y) * 0.5;
     let shift = dir * dot(p, p) * px / (0.5 * size.y);
-    let r = textureSampleLevel(src, samp, clamp(at + shift, vec2<f32>(0.0), vec2<f32>(1.0)), 0.0).r;
-    let g = textureSampleLevel(src, samp, at, 0.0).g;
-    let b = textureSampleLevel(src, samp, clamp(at - shift, vec2<f32>(0.0), vec2<f32>(1.0)), 0.0).b;
-    return vec3<f32>(r, g, b);
+    return vec3<f32>(tap(at + shift).r, tap(at).g, tap(at - shift).b);
 }
 
 @fragment
@@ -128,11 +130,9 @@ fn fs_post(i: VertexOut) -> @location(0) vec4<f32> {
     if (SHARPEN) {
         // an unsharp mask on the encoded signal: the pixel against its four neighbours
         let texel = 1.0 / vec2<f32>(textureDimensions(src));
-        var around = vec3<f32>(0.0);
-        around += textureSampleLevel(src, samp, clamp(at + vec2<f32>(texel.x, 0.0), vec2<f32>(0.0), vec2<f32>(1.0)), 0.0).rgb;
-        around += textureSampleLevel(src, samp, clamp(at - vec2<f32>(texel.x, 0.0), vec2<f32>(0.0), vec2<f32>(1.0)), 0.0).rgb;
-        around += textureSampleLevel(src, samp, clamp(at + vec2<f32>(0.0, texel.y), vec2<f32>(0.0), vec2<f32>(1.0)), 0.0).rgb;
-        around += textureSampleLevel(src, samp, clamp(at - vec2<f32>(0.0, texel.y), vec2<f32>(0.0), vec2<f32>(1.0)), 0.0).rgb;
+        let dx = vec2<f32>(texel.x, 0.0);
+        let dy = vec2<f32>(0.0, texel.y);
+        let around = tap(at + dx) + tap(at - dx) + tap(at + dy) + tap(at - dy);
         let e = encode(c);
         c = decode(e + (e - encode(around * 0.25)) * post.video.y);
     }
@@ -151,7 +151,7 @@ fn fs_post(i: VertexOut) -> @location(0) vec4<f32> {
             for (var k = 0; k < 8; k = k + 1) {
                 let a = f32(k) * 0.785398;
                 let o = vec2<f32>(cos(a) / aspect, sin(a)) * r;
-                blur = blur + textureSampleLevel(src, samp, clamp(at + o, vec2<f32>(0.0), vec2<f32>(1.0)), 0.0).rgb;
+                blur = blur + tap(at + o);
             }
             blur = blur / 9.0;
             let luma = dot(blur, vec3<f32>(0.3, 0.59, 0.11));

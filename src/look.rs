@@ -136,6 +136,15 @@ impl Boxes {
         Self { w, h, sat }
     }
 
+    /// The table of a mask, 1 where it is set: its box means are the share of the box set.
+    fn of_mask(mask: &[bool], w: usize, h: usize) -> Self {
+        Self::new(
+            &mask.iter().map(|&m| m as u8 as f64).collect::<Vec<_>>(),
+            w,
+            h,
+        )
+    }
+
     /// Mean over the (2r+1)² box round (x, y), clipped to the picture.
     fn mean(&self, x: usize, y: usize, r: usize) -> f64 {
         let (x0, y0) = (x.saturating_sub(r), y.saturating_sub(r));
@@ -176,15 +185,15 @@ pub fn masks(img: &RgbaImage) -> Masks {
     let v: Vec<f64> = vs.iter().map(|p| p.0).collect();
     // lit pixels, and the dark ones mostly surrounded by lit ones (the dark lumen inside the
     // field), not the black frame round it
-    let lit: Vec<f64> = v.iter().map(|&x| (x > 0.08) as u8 as f64).collect();
-    let boxes = Boxes::new(&lit, w, h);
+    let lit: Vec<bool> = v.iter().map(|&x| x > 0.08).collect();
+    let boxes = Boxes::of_mask(&lit, w, h);
     let mut field = vec![false; w * h];
     let mut highlight = vec![false; w * h];
     let mut tissue = vec![false; w * h];
     for y in 0..h {
         for x in 0..w {
             let i = y * w + x;
-            field[i] = lit[i] > 0.0 || boxes.mean(x, y, 16) > 0.75;
+            field[i] = lit[i] || boxes.mean(x, y, 16) > 0.75;
         }
     }
     // a highlight stands above its neighbourhood within the field: the black frame round the
@@ -193,11 +202,7 @@ pub fn masks(img: &RgbaImage) -> Masks {
         .map(|i| if field[i] { v[i] } else { 0.0 })
         .collect();
     let fbox = Boxes::new(&fv, w, h);
-    let fcount = Boxes::new(
-        &field.iter().map(|&f| f as u8 as f64).collect::<Vec<_>>(),
-        w,
-        h,
-    );
+    let fcount = Boxes::of_mask(&field, w, h);
     for y in 0..h {
         for x in 0..w {
             let i = y * w + x;
@@ -271,16 +276,8 @@ pub fn stats(img: &RgbaImage) -> LookStats {
         .map(|i| if m.tissue[i] { y[i] } else { 0.0 })
         .collect();
     let ybox = Boxes::new(&ymask, w, h);
-    let tbox = Boxes::new(
-        &m.tissue.iter().map(|&t| t as u8 as f64).collect::<Vec<_>>(),
-        w,
-        h,
-    );
-    let fbox = Boxes::new(
-        &m.field.iter().map(|&t| t as u8 as f64).collect::<Vec<_>>(),
-        w,
-        h,
-    );
+    let tbox = Boxes::of_mask(&m.tissue, w, h);
+    let fbox = Boxes::of_mask(&m.field, w, h);
     let mut nc = 0usize;
     let local = |x: usize, yy: usize, r: usize| ybox.mean(x, yy, r) / tbox.mean(x, yy, r).max(1e-9);
     let field_px = m.field.iter().filter(|&&f| f).count();
@@ -324,7 +321,7 @@ pub fn stats(img: &RgbaImage) -> LookStats {
     let ncf = nc.max(1) as f64;
     let mean_c = c1 / ncf;
     // the far lumen against the near wall: the field's centre and its outer ring
-    let (depth_ratio, _) = if field_px > 0 {
+    let depth_ratio = if field_px > 0 {
         let (cx, cy) = (cx / field_px as f64, cy / field_px as f64);
         let radius = (field_px as f64 / std::f64::consts::PI).sqrt();
         let (mut inner, mut ni, mut outer, mut no) = (0.0, 0usize, 0.0, 0usize);
@@ -343,9 +340,9 @@ pub fn stats(img: &RgbaImage) -> LookStats {
         }
         let inner = inner / ni.max(1) as f64;
         let outer = outer / no.max(1) as f64;
-        (if outer > 0.0 { inner / outer } else { 0.0 }, ())
+        if outer > 0.0 { inner / outer } else { 0.0 }
     } else {
-        (0.0, ())
+        0.0
     };
     LookStats {
         field_px,

@@ -1804,11 +1804,10 @@ fn the_gallery_measures_like_real_gastroscopy_photographs() {
             Region::None => {}
         }
     }
-    // crisp wet highlights of 0.1 % or more of the field: at three of the five stomach views
-    // (issue 21 asks all five: the greater curve and the retroflexion stay under, see
-    // docs/PERFORMANCE.md)
+    // crisp wet highlights of 0.1 % or more of the field at every stomach view (the droplets
+    // glint on oblique walls too: the greater curve's and the retroflexion's)
     assert!(
-        stomach_lit >= 3,
+        stomach_lit == 5,
         "{stomach_lit} of 5 stomach views show highlights"
     );
 }

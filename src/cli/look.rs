@@ -3,7 +3,7 @@
 //! photographs, beside their own statistics: the picture against real ones, in numbers.
 
 use super::*;
-use endobridge::look::{self, LookStats, PHANTOM_VIEWS, Region};
+use endobridge::look::{self, LookStats, PHANTOM_VIEWS, Region, View};
 use endobridge::render::{RenderOptions, Renderer};
 use endobridge::rig::calibration::ScopeInput;
 
@@ -21,15 +21,8 @@ struct Measured {
     region: Region,
     along: bool,
     /// None for a view on the wall (red-out) or of nothing lit: not held to the photographs.
-    #[serde(serialize_with = "measured_or_null")]
-    stats: (LookStats, bool),
+    stats: Option<LookStats>,
     outside: Vec<String>,
-}
-
-/// A view's statistics in the JSON, or null where it was not measured.
-fn measured_or_null<S: serde::Serializer>(v: &(LookStats, bool), s: S) -> Result<S::Ok, S::Error> {
-    use serde::Serialize;
-    if v.1 { Some(&v.0) } else { None }.serialize(s)
 }
 
 pub(crate) fn look(a: LookArgs) -> Result<()> {
@@ -79,7 +72,7 @@ pub(crate) fn look(a: LookArgs) -> Result<()> {
         };
         let (f, _, _) = super::render::frame_at(&mut haptic, &mut r, &input)?;
         if let Some(d) = a.frames {
-            let name = format!("{k}-{}.png", slug(&v.caption));
+            let name = format!("{k}-{}.png", slug(v.caption));
             super::render::write_png(&d.join(name), &f.image)?;
             written += 1;
         }
@@ -87,10 +80,10 @@ pub(crate) fn look(a: LookArgs) -> Result<()> {
         // a view on the wall (red-out) or of nothing lit is no picture of the mucosa
         if f.redout || stats.field_px == 0 {
             rows.push(Measured {
-                caption: v.caption.clone(),
+                caption: v.caption.to_string(),
                 region: v.region,
                 along: v.along,
-                stats: (stats, false),
+                stats: None,
                 outside: vec![if f.redout {
                     "not measured: red-out (the tip is on the wall)".into()
                 } else {
@@ -123,10 +116,10 @@ pub(crate) fn look(a: LookArgs) -> Result<()> {
             ));
         }
         rows.push(Measured {
-            caption: v.caption.clone(),
+            caption: v.caption.to_string(),
             region: v.region,
             along: v.along,
-            stats: (stats, true),
+            stats: Some(stats),
             outside,
         });
     }
@@ -135,16 +128,15 @@ pub(crate) fn look(a: LookArgs) -> Result<()> {
         "view", "R/G", "B/R", "sat", "hilite%", "speck", "fine", "clip%", "depth"
     );
     for m in &rows {
-        let (s, measured) = (&m.stats.0, m.stats.1);
         let note = if m.outside.is_empty() {
             "-".to_string()
         } else {
             m.outside.join("; ")
         };
-        if !measured {
+        let Some(s) = &m.stats else {
             println!("{:<22} {:>50}  {note}", m.caption, "");
             continue;
-        }
+        };
         println!(
             "{:<22} {:>5.2} {:>5.2} {:>5.2} {:>7.2} {:>6.2} {:>6.3} {:>6.2} {:>5.2}  {note}",
             m.caption,
@@ -209,31 +201,12 @@ pub(crate) fn look(a: LookArgs) -> Result<()> {
     Ok(())
 }
 
-/// A view of the scene to measure: the phantom's own (`PHANTOM_VIEWS`), or for any other
-/// mesh the gallery's mesh views along its centre line (its own tissue, nothing along).
-struct ViewOf {
-    caption: String,
-    insertion_mm: f64,
-    ud_deg: f64,
-    lr_deg: f64,
-    region: Region,
-    along: bool,
-}
-
-fn views_of(scene: &BakedScene) -> Vec<ViewOf> {
+/// The views of the scene to measure: the phantom's own (`PHANTOM_VIEWS`), or for any other
+/// mesh the gallery's mesh views along its centre line (its own tissue, none along a lumen).
+fn views_of(scene: &BakedScene) -> Vec<View> {
     // the phantom: it has its junction and pylorus of its own
     if scene.meta.stats.source.starts_with("builtin:phantom") {
-        return PHANTOM_VIEWS
-            .iter()
-            .map(|v| ViewOf {
-                caption: v.caption.to_string(),
-                insertion_mm: v.insertion_mm,
-                ud_deg: v.ud_deg,
-                lr_deg: v.lr_deg,
-                region: v.region,
-                along: v.along,
-            })
-            .collect();
+        return PHANTOM_VIEWS.to_vec();
     }
     let len = scene.meta.centerline.length_mm();
     let region = match scene.meta.material.tissue {
@@ -242,9 +215,9 @@ fn views_of(scene: &BakedScene) -> Vec<ViewOf> {
     };
     look::MESH_VIEWS
         .iter()
-        .map(|&(caption, f, ud)| ViewOf {
+        .map(|&(caption, f, ud)| View {
             // (the gallery bakes a bare mesh with folds; `look` measures the scene as it is)
-            caption: caption.trim_end_matches(", folds").to_string(),
+            caption: caption.trim_end_matches(", folds"),
             insertion_mm: f * len,
             ud_deg: ud,
             lr_deg: 0.0,

@@ -6,15 +6,15 @@
 //! Metering is done on the CPU, on the scene itself, not on the rendered frame (no read-back,
 //! no frame of latency): rays from the lens over the picture's circle, centre-weighted, into
 //! the wall's BVH (parry3d, as the contact model uses); each ray's wall gets the light the
-//! tissue shader gives it (the light at the tip, its falloff, the wall's angle, a mean
-//! albedo). The gain brings the weighted mean to `key`, unless that would push the bright
-//! tenth of the picture (the near wall) past `PEAK_KEY` (a processor's peak metering, which
-//! keeps the wall at the lens from blowing out); `twin::exposure_step` follows it with time
-//! constant `tau_s`. Off (the scene does not enable `auto-exposure`), nothing of this is
+//! tissue shader gives it (the light at the tip, its falloff, the wall's angle, the mean
+//! albedo of the tissue it meets). The gain puts the video signal's weighted median at `key`,
+//! unless that would push the bright tenth of the picture (the near wall) past `SIGNAL_PEAK`
+//! (a processor's peak metering, which keeps the wall at the lens from blowing out:
+//! `twin::signal_target`); `twin::exposure_step` follows it with time constant `tau_s`. Off (the scene does not enable `auto-exposure`), nothing of this is
 //! built or run, and the frame uses `RenderOptions::exposure_gain`.
 
 use super::RenderOptions;
-use super::twin::{self, Metered};
+use super::twin;
 use crate::contact::Wall;
 use crate::scene::BakedScene;
 use glam::{DAffine3, DVec3};
@@ -22,10 +22,7 @@ use glam::{DAffine3, DVec3};
 /// The gain's range (a processor's is limited: in the dark it amplifies noise).
 pub const GAIN_MIN: f32 = 0.05;
 pub const GAIN_MAX: f32 = 150.0;
-/// Where the bright part of the picture (the metered 90th percentile) may go at most, before
-/// the shoulder: 1 − e^−1.2 = 0.70 of white, linear, so the near wall keeps its texture.
-pub const PEAK_KEY: f32 = 1.2;
-/// The most the video signal's bright tenth may reach (0 to 1, gamma-encoded; its mean goes
+/// The most the video signal's bright tenth may reach (0 to 1, gamma-encoded; its median goes
 /// to `RenderOptions::exposure_key`).
 pub const SIGNAL_PEAK: f32 = 0.82;
 /// Rays across the picture's diameter.
@@ -50,10 +47,6 @@ pub struct AutoExposure {
     tau_s: f32,
     gain: f32,
     last_t: Option<f64>,
-    /// What the last frame metered (before the gain).
-    pub metered: Metered,
-    /// Its rays' radiance (linear RGB) and weight.
-    samples: Vec<([f32; 3], f64)>,
 }
 
 impl AutoExposure {
@@ -121,17 +114,14 @@ impl AutoExposure {
             tau_s: o.exposure_tau_s,
             gain: 1.0,
             last_t: None,
-            metered: Metered::default(),
-            samples: Vec::new(),
         }
     }
 
-    /// What the lens sees from this pose, before any gain: the weighted mean radiance and
-    /// the weighted 90th percentile (the bright near wall).
-    pub fn meter(&mut self, wall: &Wall, world_from_tip: &DAffine3) -> Metered {
+    /// What the lens sees from this pose, before any gain: each ray's radiance (linear RGB)
+    /// and its weight.
+    pub fn meter(&self, wall: &Wall, world_from_tip: &DAffine3) -> Vec<([f32; 3], f64)> {
         let from = world_from_tip.translation;
-        let lit: Vec<([f32; 3], f64)> = self
-            .rays
+        self.rays
             .iter()
             .map(|(dir, w)| {
                 let d = world_from_tip.matrix3 * *dir;
@@ -158,13 +148,7 @@ impl AutoExposure {
                 };
                 (l, *w)
             })
-            .collect();
-        let mut grey: Vec<(f32, f64)> = lit
-            .iter()
-            .map(|(c, w)| (twin::luminance(c.map(f64::from)) as f32, *w))
-            .collect();
-        self.samples = lit;
-        twin::meter(&mut grey)
+            .collect()
     }
 
     /// Meter this pose and follow the gain toward it; `t_s` the frame's session time. A frame
@@ -175,10 +159,10 @@ impl AutoExposure {
         world_from_tip: &DAffine3,
         t_s: Option<f64>,
     ) -> f32 {
-        self.metered = wall
+        let samples = wall
             .map(|w| self.meter(w, world_from_tip))
             .unwrap_or_default();
-        let target = twin::signal_target(&self.samples, self.key, SIGNAL_PEAK, GAIN_MIN, GAIN_MAX);
+        let target = twin::signal_target(&samples, self.key, SIGNAL_PEAK, GAIN_MIN, GAIN_MAX);
         self.gain = match (self.last_t, t_s) {
             (Some(t0), Some(t)) => {
                 twin::exposure_step(self.gain, target, (t - t0) as f32, self.tau_s)

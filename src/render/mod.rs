@@ -89,7 +89,7 @@ pub struct RenderOptions {
     pub light_ref_mm: f32,
     /// The exposure's gain when the scene has no automatic exposure.
     pub exposure_gain: f32,
-    /// Automatic exposure: the centre-weighted mean of the video signal it aims at (0 to 1,
+    /// Automatic exposure: the centre-weighted median of the video signal it aims at (0 to 1,
     /// gamma-encoded, after the tone curve) and its time constant.
     pub exposure_key: f32,
     pub exposure_tau_s: f32,

@@ -120,34 +120,6 @@ mod tests {
     }
 
     #[test]
-    fn metering_weights_the_mean_and_the_peak_limits_the_gain() {
-        let mut s = vec![(0.1, 1.0), (0.1, 1.0), (0.1, 1.0), (2.0, 1.0)];
-        let m = meter(&mut s);
-        assert!((m.mean - 0.575).abs() < 1e-6 && m.p90 == 2.0, "{m:?}");
-        // the mean alone asks 0.3 / 0.575; the bright quarter caps it at 1.2 / 2
-        assert_eq!(
-            exposure_target(m, 0.3, 1.2, 0.05, 40.0),
-            0.3 / 0.575_f32.max(0.0)
-        );
-        let m = Metered {
-            mean: 0.01,
-            p90: 0.1,
-        };
-        assert_eq!(exposure_target(m, 0.3, 1.2, 0.05, 40.0), 12.0);
-        // nothing lit (no wall in view): the most gain; NaN never reaches the shader
-        assert_eq!(
-            exposure_target(Metered::default(), 0.3, 1.2, 0.05, 40.0),
-            40.0
-        );
-        let nan = Metered {
-            mean: f32::NAN,
-            p90: f32::NAN,
-        };
-        assert_eq!(exposure_target(nan, 0.3, 1.2, 0.05, 40.0), 40.0);
-        assert_eq!(meter(&mut []), Metered::default());
-    }
-
-    #[test]
     fn mucous_cover_is_soft_and_the_sheen_is_broad() {
         // the cover rises over a band of the baked weight, not at a step
         assert_eq!(mucous_cover(0.0, 0.5), 0.0);
@@ -242,49 +214,6 @@ pub fn expose_rgb(radiance: [f32; 3], gain: f32) -> [f32; 3] {
     g.map(|c| 1.0 - (-c * k).exp())
 }
 
-/// What the exposure meters: the weighted mean radiance and the weighted 90th percentile.
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
-pub struct Metered {
-    pub mean: f32,
-    pub p90: f32,
-}
-
-/// Meter (radiance, weight) samples: their weighted mean and 90th percentile.
-pub fn meter(samples: &mut [(f32, f64)]) -> Metered {
-    let total: f64 = samples.iter().map(|s| s.1).sum();
-    if !(total > 0.0) {
-        return Metered::default();
-    }
-    let mean = samples.iter().map(|(l, w)| *l as f64 * w).sum::<f64>() / total;
-    samples.sort_by(|a, b| a.0.total_cmp(&b.0));
-    let mut acc = 0.0;
-    let mut p90 = samples.last().map(|s| s.0).unwrap_or(0.0);
-    for (l, w) in samples.iter() {
-        acc += w;
-        if acc >= 0.9 * total {
-            p90 = *l;
-            break;
-        }
-    }
-    Metered {
-        mean: mean as f32,
-        p90,
-    }
-}
-
-/// The gain that brings the metered mean to `key` without taking the bright tenth past
-/// `peak_key`, within the processor's range (nothing lit: the most gain).
-pub fn exposure_target(m: Metered, key: f32, peak_key: f32, min: f32, max: f32) -> f32 {
-    if !(m.mean > 0.0) || !m.mean.is_finite() {
-        return max;
-    }
-    let mut g = key / m.mean;
-    if m.p90 > 0.0 && m.p90.is_finite() {
-        g = g.min(peak_key / m.p90);
-    }
-    g.clamp(min, max)
-}
-
 /// The gain that puts the video signal (each sample's radiance through [`expose`], then the
 /// display's gamma) at a weighted median of `key`, unless its bright tenth would pass `peak`
 /// (issue 21: a processor meters the signal it sends, not the scene's radiance; metering
@@ -324,7 +253,7 @@ pub fn signal_target(samples: &[([f32; 3], f64)], key: f32, peak: f32, min: f32,
     let (p50, p90) = (quantile(0.5), quantile(0.9));
     let too_bright = |g: f32| signal(p50, g) > key || signal(p90, g) > peak;
     let (mut lo, mut hi) = (min.max(1e-6).ln(), max.max(min).ln());
-    if too_bright(hi.exp()) == false {
+    if !too_bright(hi.exp()) {
         return max;
     }
     if too_bright(lo.exp()) {

@@ -393,20 +393,6 @@ fn split_pass(
     target: f64,
     near: &dyn Fn(DVec3) -> bool,
 ) -> bool {
-    // the edges of triangles near the lesion, and which triangles hold them
-    let mut edges: HashMap<(u32, u32), Vec<u32>> = HashMap::new();
-    for (t, tri) in mesh.triangles.iter().enumerate() {
-        if !tri.iter().any(|&v| near(mesh.positions[v as usize])) {
-            continue;
-        }
-        for e in 0..3 {
-            let (a, b) = (tri[e], tri[(e + 1) % 3]);
-            edges
-                .entry((a.min(b), a.max(b)))
-                .or_default()
-                .push(t as u32);
-        }
-    }
     // the longest edge of each triangle, where too long, both ends near
     let mut splits: Vec<((u32, u32), f64)> = Vec::new();
     for tri in mesh.triangles.iter() {
@@ -425,6 +411,21 @@ fn split_pass(
     }
     if splits.is_empty() {
         return false;
+    }
+    // (only when something is split) the edges of the triangles near, and which triangles
+    // hold them
+    let mut edges: HashMap<(u32, u32), Vec<u32>> = HashMap::new();
+    for (t, tri) in mesh.triangles.iter().enumerate() {
+        if !tri.iter().any(|&v| near(mesh.positions[v as usize])) {
+            continue;
+        }
+        for e in 0..3 {
+            let (a, b) = (tri[e], tri[(e + 1) % 3]);
+            edges
+                .entry((a.min(b), a.max(b)))
+                .or_default()
+                .push(t as u32);
+        }
     }
     splits.sort_by(|x, y| y.1.total_cmp(&x.1).then(x.0.cmp(&y.0)));
     let mut touched = vec![false; mesh.triangles.len()];

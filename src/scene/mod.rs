@@ -268,12 +268,12 @@ impl<'a> Clock<'a> {
     }
 }
 
-/// Hash of everything a bake depends on.
 /// What the bake makes of the same inputs, named: changed when the bake's own algorithms change
 /// their output (issue 21: the textures rebuilt, coarse meshes split), so that a cache baked
 /// before is stale, not fresh, though its scene file and mesh are the same.
 const BAKE_REVISION: &str = "issue-21 textures, open orientation, coarse edges";
 
+/// Hash of everything a bake depends on.
 pub fn input_hash(scene: &Scene, mesh_bytes: &[u8]) -> u64 {
     let mut h = crc32fast::Hasher::new();
     h.update(cache::FORMAT_VERSION.to_le_bytes().as_slice());
@@ -468,22 +468,18 @@ fn bake_source(scene: &Scene, src: SourceMesh, clock: &mut Clock) -> Result<Bake
     // an open mesh's winding says nothing of where its lumen is: with `orientation = "auto"`
     // it is turned over when its centre line then lies in the lumen and did not before
     // (issue 21: an open airway wound outward rendered blank or red-out)
-    if src.orientation == topology::Orientation::Auto
-        && stats.boundary_edges > 0
-        && q.inside_fraction < 0.5
-    {
-        let (mut m2, mut t2) = (mesh.clone(), topo.clone());
-        let n = topology::flip_open(&mut m2, &mut t2);
-        let (l2, q2) = centerline::compute_and_measure(&m2, &t2.boundary, &f.centerline);
-        if q2.inside_fraction > q.inside_fraction {
-            stats.open_turned_over = Some(n);
-            stats.flipped_triangles += n;
-            (mesh, topo, line, q) = (m2, t2, l2, q2);
-        } else {
-            stats.open_turned_over = Some(0);
-        }
-    } else if src.orientation == topology::Orientation::Auto && stats.boundary_edges > 0 {
+    if src.orientation == topology::Orientation::Auto && stats.boundary_edges > 0 {
         stats.open_turned_over = Some(0);
+        if q.inside_fraction < 0.5 {
+            let (mut m2, mut t2) = (mesh.clone(), topo.clone());
+            let n = topology::flip_open(&mut m2, &mut t2);
+            let (l2, q2) = centerline::compute_and_measure(&m2, &t2.boundary, &f.centerline);
+            if q2.inside_fraction > q.inside_fraction {
+                stats.open_turned_over = Some(n);
+                stats.flipped_triangles += n;
+                (mesh, topo, line, q) = (m2, t2, l2, q2);
+            }
+        }
     }
     // a coarse mesh's long edges split onto its round wall (issue 21 §8: straight silhouettes),
     // after its orientation and centre line (neither needs them), before everything per vertex

@@ -267,8 +267,8 @@ pub fn decode_normal(px: [u8; 4]) -> [f64; 3] {
     std::array::from_fn(|k| px[k] as f64 / 255.0 * 2.0 - 1.0)
 }
 
-/// §4.4, first map: round white spots on black, where the wet film stands in droplets (2 to
-/// 6 texels across: a highlight is a spot, not a texel).
+/// §4.4, first map: round white spots on black, where the wet film stands in droplets (4 to
+/// 10 texels across: a highlight is a spot, not a texel).
 pub fn gloss_spots(size: u32, coverage: f64, seed: u64) -> Texture {
     use rand::{RngExt, SeedableRng};
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed ^ 0x676c_6f73_7331);
