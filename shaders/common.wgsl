@@ -40,7 +40,7 @@ fn falloff(d_mm: f32, near_mm: f32, ref_mm: f32) -> f32 {
 // inverse square's range as a real processor does), then a soft shoulder, so a wall at the
 // lens saturates smoothly instead of clipping to white; twin: render::twin::expose
 // (on the luminance, one factor for the three channels: the hue keeps its ratios)
-const TONE_POWER: f32 = 0.7;
+const TONE_POWER: f32 = 0.85;
 
 fn expose(radiance: vec3<f32>) -> vec3<f32> {
     let g = max(radiance * frame.ambient.a, vec3<f32>(0.0));
@@ -68,7 +68,7 @@ fn film_normal(n_bumped: vec3<f32>, n_smooth: vec3<f32>) -> vec3<f32> {
 // value near 1: a far droplet, averaged by the map's mip levels, falls under and does not
 // glint as a speck), the film's normal turns toward the lamp by `DROPLET_TURN`; twin:
 // render::twin::droplet_cos
-const DROPLET_TURN: f32 = 0.6;
+const DROPLET_TURN: f32 = 0.75;
 
 fn drop_normal(n: vec3<f32>, l: vec3<f32>, gloss: f32) -> vec3<f32> {
     return normalize(mix(n, l, smoothstep(0.7, 1.0, gloss) * DROPLET_TURN));

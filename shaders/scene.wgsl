@@ -18,6 +18,10 @@ override ZLINE: bool = true;
 // and which lesion that is (255: every one; the part's triangles reach more than one)
 override LESIONS: bool = false;
 override LESION_ONLY: u32 = 255u;
+// the tissue where ZLINE is folded away is the oesophagus's squamous lining (a part wholly
+// above the Z-line's band, or a scene whose own tissue is the oesophagus): smoother, fewer
+// droplets (issue 21)
+override SQUAMOUS: bool = false;
 
 // What the frame shows instead of the shading, for the tests that hold the GPU to the CPU
 // twins (tests/render.rs): 0 the shading; 1 the §4.2.4 blend factor as interpolated; 2 the
@@ -206,10 +210,15 @@ struct Surface {
     n_smooth: vec3<f32>,
     gloss: f32,
     sheen: f32,
+    // how much of a droplet of the gloss map stands here (its dome glints at any angle)
+    droplet: f32,
 };
 
+const OESOPHAGUS_BUMP: f32 = 0.3;
+
 fn surface(i: VertexOut) -> Surface {
-    var w_stomach = 0.0;
+    // how much of the fragment is the stomach's glandular mucosa (0: the oesophagus's)
+    var w_stomach = select(1.0, 0.0, SQUAMOUS);
     if (ZLINE) {
         w_stomach = zline_weight(i.zline_mm, frame.light.w);
     }
@@ -235,6 +244,11 @@ fn surface(i: VertexOut) -> Surface {
             gloss = mix(sample_gloss(i.uv1), gloss, i.blend);
         }
     }
+    // issue 21: the squamous lining above the Z-line is smooth (the relief is the stomach's
+    // mosaic): it keeps OESOPHAGUS_BUMP of the map's tilt
+    if (NORMAL_MAP) {
+        n = mix(n_smooth, n, mix(OESOPHAGUS_BUMP, 1.0, w_stomach));
+    }
     // the case's lesions (issue 13): their colour, gloss and smoothness over the tissue
     var lesion_sheen = 1.0;
     if (LESIONS) {
@@ -257,17 +271,22 @@ fn surface(i: VertexOut) -> Surface {
         }
         let cover = mucous_cover(i.mucous, m.a) * frame.wet.y;
         // a white translucent film (issue 21): the tissue shows through it, whitened; its
-        // foam's rims bright; wet all over (full gloss: its highlights follow the film)
+        // foam's bubble rims and its strands whiter than the film, and they glint (the
+        // texture's white: its blue, which the film's cream lacks), not the whole film at
+        // once (a film all gloss blew a patch at the lens out to a white sheet)
         albedo = mix(albedo, m.rgb, cover * 0.35);
-        gloss = max(gloss, min(cover * 2.0, 1.0));
-        sheen = 1.0 + 1.5 * cover;
+        gloss = max(gloss, cover * (0.35 + 0.65 * smoothstep(0.90, 0.97, m.b)));
+        sheen = 1.0 + 0.8 * cover;
     }
-    return Surface(albedo, n, n_smooth, gloss, sheen * lesion_sheen);
+    // droplets stand on the stomach's mucus; the oesophagus's thin lining carries few (real
+    // oesophagus frames glint only where the wall faces the lens)
+    let droplet = select(0.0, gloss, GLOSS) * mix(0.85, 1.0, w_stomach);
+    return Surface(albedo, n, n_smooth, gloss, sheen * lesion_sheen, droplet);
 }
 
 fn shade(i: VertexOut) -> vec3<f32> {
     let s = surface(i);
-    return light(s.albedo, s.n, s.n_smooth, s.gloss, s.sheen, i.world);
+    return light(s.albedo, s.n, s.n_smooth, s.gloss, s.sheen, s.droplet, i.world);
 }
 
 // The light at the tip on a surface point, through the exposure: the ambient, the diffuse
@@ -278,6 +297,7 @@ fn light(
     n_smooth: vec3<f32>,
     gloss: f32,
     sheen: f32,
+    droplet: f32,
     world: vec3<f32>,
 ) -> vec3<f32> {
     let to_light = frame.camera.xyz - world;
@@ -285,7 +305,7 @@ fn light(
     let l = to_light / max(d, 1e-6);
     let atten = frame.light.x * falloff(d, frame.light.y, frame.light.z);
     let diff = max(dot(n, l), 0.0);
-    let spec = wet_specular(n, n_smooth, l, gloss, select(0.0, gloss, GLOSS)) * sheen;
+    let spec = wet_specular(n, n_smooth, l, gloss, droplet) * sheen;
     let radiance = frame.ambient.rgb * albedo
         + atten * (frame.diffuse.rgb * albedo * diff + frame.specular.rgb * spec);
     return expose(radiance);
@@ -303,7 +323,7 @@ fn debug_value(i: VertexOut) -> f32 {
         case 4u: {
             // the lighting alone: white tissue, the smooth normal, full gloss
             let n = normalize(i.normal);
-            return light(vec3<f32>(1.0), n, n, 1.0, 1.0, i.world).r;
+            return light(vec3<f32>(1.0), n, n, 1.0, 1.0, select(0.0, 1.0, GLOSS), i.world).r;
         }
         case 5u: {
             // §4.9 3(c)iii: the normal map in the baked tangent frame (own patch), facing the lens

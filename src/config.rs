@@ -115,7 +115,7 @@ impl Default for Material {
         Self {
             // the light scattered in the lumen: very little, the tip's lamp is the light (the
             // exposure's gain multiplies it: more lifted the far lumen to the near wall's level)
-            ambient: [0.0012, 0.0009, 0.0009],
+            ambient: [0.0004, 0.0003, 0.0003],
             diffuse: [1.0, 1.0, 1.0],
             // the wet film's highlights: brighter than the lit tissue, so they clip to white
             specular: [8.0, 8.0, 8.0],

@@ -41,7 +41,7 @@ pub struct View {
 const fn view(
     caption: &'static str,
     insertion_mm: f64,
-    ud_deg: f64,
+    (ud_deg, lr_deg): (f64, f64),
     region: Region,
     along: bool,
 ) -> View {
@@ -49,7 +49,7 @@ const fn view(
         caption,
         insertion_mm,
         ud_deg,
-        lr_deg: 0.0,
+        lr_deg,
         region,
         along,
     }
@@ -57,15 +57,54 @@ const fn view(
 
 /// The gallery's views of the phantom (`endobridge gallery`, `endobridge look`): down the
 /// oesophagus, the junction, the stomach, back at the cardia, and the wall on the lens.
+/// The knobs (up/down, left/right, °) of the views down the stomach aim the lens along its
+/// lumen, as an endoscopist steers it (issue 21: the J's body bends away from the line the
+/// shaft comes in on, so with the knobs at rest the lens looks at the greater curve's wall).
 pub const PHANTOM_VIEWS: [View; 8] = [
-    view("oesophagus", 100.0, 0.0, Region::Oesophagus, true),
-    view("Z-line", 240.0, 0.0, Region::Oesophagus, true),
-    view("stomach body, folds", 420.0, 120.0, Region::Stomach, false),
-    view("body, greater curve", 300.0, 0.0, Region::Stomach, true),
-    view("antrum and pylorus", 470.0, 0.0, Region::Stomach, true),
-    view("retroflexion, shaft", 450.0, 180.0, Region::Stomach, false),
-    view("mucous close-up", 380.0, 60.0, Region::Stomach, false),
-    view("red-out: on the wall", 120.0, 60.0, Region::None, false),
+    view("oesophagus", 100.0, (0.0, 0.0), Region::Oesophagus, true),
+    view("Z-line", 240.0, (0.0, 0.0), Region::Oesophagus, true),
+    view(
+        "stomach body, folds",
+        420.0,
+        (120.0, 0.0),
+        Region::Stomach,
+        false,
+    ),
+    view(
+        "body, down the lumen",
+        330.0,
+        (30.0, 30.0),
+        Region::Stomach,
+        true,
+    ),
+    view(
+        "antrum and pylorus",
+        470.0,
+        (15.0, 30.0),
+        Region::Stomach,
+        true,
+    ),
+    view(
+        "retroflexion, shaft",
+        450.0,
+        (200.0, 0.0),
+        Region::Stomach,
+        false,
+    ),
+    view(
+        "mucous close-up",
+        380.0,
+        (60.0, 0.0),
+        Region::Stomach,
+        false,
+    ),
+    view(
+        "red-out: on the wall",
+        120.0,
+        (60.0, 0.0),
+        Region::None,
+        false,
+    ),
 ];
 
 /// A bare mesh's views (`endobridge gallery --mesh`, `endobridge look --scene MESH`):

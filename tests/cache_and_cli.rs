@@ -135,6 +135,7 @@ fn bake_writes_cache_and_stats_json() {
         "triangles",
         "patches",
         "single_patches_merged",
+        "patches_along",
         "border_triangles",
         "duplicated_vertices",
         "boundary_edges",

@@ -1318,8 +1318,10 @@ fn a_bare_mesh_and_a_scene_without_the_zline_are_stomach_tissue_not_plaster() {
 
 #[test]
 fn nothing_visible_is_cut_no_exact_black_where_the_wall_is() {
-    // the far stomach, where a 250 mm draw distance cut visible wall (0.4 to 0.7 % black)
-    let b = phantom();
+    // the far stomach, where a 250 mm draw distance cut visible wall (0.4 to 0.7 % black);
+    // without the video processor, whose grain and sharpening may take a pixel of the far
+    // lumen, now near black, to exact black
+    let b = &without_processor(phantom());
     let Some(mut r) = renderer(b, opts(320, 256)) else {
         return;
     };
@@ -1620,17 +1622,18 @@ fn golden_views_of_the_gallery() {
 }
 
 /// Sizes (pixels) of the 4-connected spots of a mask.
-fn spots(mask: &[bool], w: usize) -> Vec<usize> {
+/// The pixels of each 4-connected piece of a mask.
+fn pieces(mask: &[bool], w: usize) -> Vec<Vec<usize>> {
     let mut seen = vec![false; mask.len()];
     let mut out = Vec::new();
     for start in 0..mask.len() {
         if !mask[start] || seen[start] {
             continue;
         }
-        let (mut stack, mut n) = (vec![start], 0);
+        let (mut stack, mut piece) = (vec![start], Vec::new());
         seen[start] = true;
         while let Some(i) = stack.pop() {
-            n += 1;
+            piece.push(i);
             let (x, y) = (i % w, i / w);
             let around = [
                 (x > 0).then(|| i - 1),
@@ -1645,9 +1648,20 @@ fn spots(mask: &[bool], w: usize) -> Vec<usize> {
                 }
             }
         }
-        out.push(n);
+        out.push(piece);
     }
     out
+}
+
+fn spots(mask: &[bool], w: usize) -> Vec<usize> {
+    pieces(mask, w).iter().map(Vec::len).collect()
+}
+
+fn biggest_piece(mask: &[bool], w: usize) -> Vec<usize> {
+    pieces(mask, w)
+        .into_iter()
+        .max_by_key(Vec::len)
+        .unwrap_or_default()
 }
 
 #[test]
@@ -1800,12 +1814,28 @@ fn the_gallery_measures_like_real_gastroscopy_photographs() {
             Region::Stomach => {
                 assert!(s.highlight_share <= 0.013, "{}: {s:?}", v.caption);
                 stomach_lit += (s.highlight_share >= 0.001) as usize;
+                // §4: looking along the stomach, the far lumen under half the near wall's
+                // luminance (the field's middle against its outer ring)
+                if v.along {
+                    assert!(
+                        s.depth_ratio < 0.5,
+                        "{}: depth {:.2}",
+                        v.caption,
+                        s.depth_ratio
+                    );
+                }
             }
             Region::None => {}
         }
     }
+    // two views look along the stomach (down the body, into the antrum)
+    let along = looks
+        .iter()
+        .filter(|(v, _, _)| v.along && v.region == Region::Stomach)
+        .count();
+    assert_eq!(along, 2);
     // crisp wet highlights of 0.1 % or more of the field at every stomach view (the droplets
-    // glint on oblique walls too: the greater curve's and the retroflexion's)
+    // glint on oblique walls too: the retroflexion's)
     assert!(
         stomach_lit == 5,
         "{stomach_lit} of 5 stomach views show highlights"
@@ -1816,26 +1846,93 @@ fn the_gallery_measures_like_real_gastroscopy_photographs() {
 fn the_shaft_is_black_beside_the_mucosa() {
     // issue 21 §5: in retroflexion the shaft is under 0.6 of the surrounding mucosa's
     // luminance; its pixels are those the tube changes
+    // (at the gallery's retroflexion), shaded as a cylinder: one narrow bright line where
+    // its side faces the lamp, dark sides; and it comes out of the cardia: one piece from
+    // the field's edge whose far end the mucosa surrounds
     let b = full_phantom();
     let Some(mut r) = renderer(b, opts(640, 512)) else {
         return;
     };
-    let (at, tube) = view(b, 450.0, 180.0, 0.0);
+    let retro = endobridge::look::PHANTOM_VIEWS
+        .iter()
+        .find(|v| v.caption.starts_with("retroflexion"))
+        .unwrap();
+    let (at, tube) = view(b, retro.insertion_mm, retro.ud_deg, retro.lr_deg);
     let with = r.render_view(&at, Some(&tube), false).unwrap().image;
     let without = r.render_view(&at, None, false).unwrap().image;
     let luma =
         |p: &image::Rgba<u8>| 0.299 * p[0] as f64 + 0.587 * p[1] as f64 + 0.114 * p[2] as f64;
-    let (mut shaft, mut ns, mut wall, mut nw) = (0.0, 0usize, 0.0, 0usize);
-    for (a, b) in with.pixels().zip(without.pixels()) {
+    let (w, h) = (with.width() as usize, with.height() as usize);
+    let mut is_shaft = vec![false; w * h];
+    let mut shaft_y = Vec::new();
+    let (mut wall, mut nw) = (0.0, 0usize);
+    for (i, (a, b)) in with.pixels().zip(without.pixels()).enumerate() {
         if (luma(a) - luma(b)).abs() > 30.0 {
-            shaft += luma(a);
-            ns += 1;
+            is_shaft[i] = true;
+            shaft_y.push(luma(a));
         } else if luma(b) > 20.0 {
             wall += luma(b);
             nw += 1;
         }
     }
+    let ns = shaft_y.len();
     assert!(ns > 2000, "the shaft covers {ns} px");
-    let ratio = (shaft / ns as f64) / (wall / nw.max(1) as f64);
+    let mean = shaft_y.iter().sum::<f64>() / ns as f64;
+    let ratio = mean / (wall / nw.max(1) as f64);
     assert!(ratio < 0.6, "shaft / mucosa luminance {ratio:.2}");
+    // the line: a few percent of the shaft's pixels over three times its median, and they
+    // lie in one narrow band (at most a tenth of the shaft's pixels)
+    shaft_y.sort_by(f64::total_cmp);
+    let median = shaft_y[ns / 2];
+    let bright = shaft_y
+        .iter()
+        .filter(|&&y| y > 3.0 * median.max(10.0))
+        .count();
+    let share = bright as f64 / ns as f64;
+    assert!(
+        (0.01..0.10).contains(&share),
+        "{:.1} % of the shaft bright (median luma {median:.0})",
+        100.0 * share
+    );
+    // out of the cardia: the shaft's biggest piece reaches the picture's edge and holds most
+    // of its pixels, and round its far end (the piece's pixel farthest from that edge) the
+    // picture is lit mucosa, not the black of nothing
+    let piece = biggest_piece(&is_shaft, w);
+    let biggest = piece.len();
+    assert!(
+        biggest as f64 > 0.8 * ns as f64,
+        "the shaft in pieces: {biggest} of {ns} px"
+    );
+    let top = piece.iter().map(|&i| i / w).min().unwrap();
+    assert!(
+        top <= 40,
+        "the shaft does not come from the field's edge (top row {top})"
+    );
+    let &end = piece.iter().max_by_key(|&&i| i / w).unwrap();
+    let (ex, ey) = ((end % w) as i64, (end / w) as i64);
+    let (mut lit, mut around) = (0, 0);
+    for dy in -14i64..=14 {
+        for dx in -14i64..=14 {
+            let (x, y) = (ex + dx, ey + dy);
+            let d2 = dx * dx + dy * dy;
+            if !(64..=196).contains(&d2) || x < 0 || y < 0 || x >= w as i64 || y >= h as i64 {
+                continue;
+            }
+            let j = y as usize * w + x as usize;
+            if is_shaft[j] {
+                continue;
+            }
+            around += 1;
+            lit += (luma(with.get_pixel(x as u32, y as u32)) > 40.0) as usize;
+        }
+    }
+    eprintln!(
+        "shaft {ns} px, {ratio:.2} of the mucosa's luminance, {:.1} % bright line; one \
+         piece from row {top}; round its end {lit} of {around} px mucosa",
+        100.0 * share
+    );
+    assert!(
+        around > 50 && lit as f64 > 0.9 * around as f64,
+        "round the shaft's end {lit} of {around} px are mucosa"
+    );
 }

@@ -103,6 +103,13 @@ fn phantom_bakes_clean_and_its_centerline_follows_the_known_axis() {
         "the phantom is already wound into the lumen"
     );
     assert!(st.patches > 50 && st.border_triangles > 0 && st.duplicated_vertices > 0);
+    // the textures' grain runs down the tract: nearly every patch turned along the line
+    assert!(
+        st.patches_along as f64 > 0.95 * st.patches as f64,
+        "{} of {} patches along the centre line",
+        st.patches_along,
+        st.patches
+    );
     assert!(
         st.centerline_inside_fraction > 0.97,
         "{}",

@@ -109,7 +109,8 @@ pub(crate) fn look(a: LookArgs) -> Result<()> {
                 stats.depth_ratio
             ));
         }
-        if stats.highlight_share > 0.0 && stats.speck_fraction > 0.5 {
+        // (a handful of pixels, under a ten-thousandth of the field, is no salt of specks)
+        if stats.highlight_share >= 1e-4 && stats.speck_fraction > 0.5 {
             outside.push(format!(
                 "{:.0} % of the highlights are specks of 1-3 px",
                 100.0 * stats.speck_fraction

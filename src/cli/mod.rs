@@ -108,8 +108,8 @@ pub(crate) fn print_summary(b: &BakedScene) {
         s.vertices, s.duplicated_vertices
     );
     println!(
-        "patches           {} ({} single-triangle patches merged)",
-        s.patches, s.single_patches_merged
+        "patches           {} ({} single-triangle patches merged, {} along the centre line)",
+        s.patches, s.single_patches_merged, s.patches_along
     );
     println!("border triangles  {}", s.border_triangles);
     println!(

@@ -168,7 +168,7 @@ impl Default for RenderOptions {
             light_near_mm: 3.0,
             light_ref_mm: 11.0,
             exposure_gain: 1.0,
-            exposure_key: 0.48,
+            exposure_key: 0.45,
             exposure_tau_s: 0.25,
             collision_mm: 4.5,
             redout: RedoutSource::WholeBuffer,

@@ -269,7 +269,7 @@ pub struct Blit {
 pub(super) struct Tissue {
     module: wgpu::ShaderModule,
     layout: wgpu::PipelineLayout,
-    constants: [(&'static str, f64); 8],
+    constants: [(&'static str, f64); 9],
     targets: Vec<Option<wgpu::ColorTargetState>>,
     redout: bool,
 }
@@ -299,6 +299,14 @@ impl Tissue {
             ("DEBUG_VIEW", options.debug_view as u32 as f64),
             ("LESIONS", 0.0),
             ("LESION_ONLY", 255.0),
+            // a scene whose own tissue is the oesophagus's (no Z-line)
+            (
+                "SQUAMOUS",
+                f64::from(
+                    scene.meta.material.tissue_texture(&scene.meta.effects)
+                        == crate::scene::textures::OESOPHAGUS,
+                ),
+            ),
         ];
         let layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
             label: Some("scene"),
@@ -350,6 +358,9 @@ impl Tissue {
         }
         if region != super::layout::Region::Band {
             c[4].1 = 0.0;
+        }
+        if region == super::layout::Region::Oesophagus {
+            c[8].1 = 1.0;
         }
         if !film {
             c[3].1 = 0.0;

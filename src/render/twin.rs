@@ -196,7 +196,7 @@ pub fn luminance(rgb: [f64; 3]) -> f64 {
 /// compresses the scene's range as a real video processor does (the light's inverse square
 /// makes the near wall tens of times brighter than the wall 40 mm on; real frames show it a
 /// few times brighter), while the far lumen still stays dark.
-pub const TONE_POWER: f32 = 0.7;
+pub const TONE_POWER: f32 = 0.85;
 
 /// The video processor's exposure (shaders/common.wgsl `expose`) of a grey: the gain, the
 /// tone curve's power, then a soft shoulder, so radiance saturates smoothly toward 1 instead
@@ -215,7 +215,8 @@ pub fn expose_rgb(radiance: [f32; 3], gain: f32) -> [f32; 3] {
 }
 
 /// The gain that puts the video signal (each sample's radiance through [`expose`], then the
-/// display's gamma) at a weighted median of `key`, unless its bright tenth would pass `peak`
+/// display's gamma) at a weighted median of `key`, unless its bright tenth (of the samples,
+/// unweighted: of the picture) would pass `peak`
 /// (issue 21: a processor meters the signal it sends, not the scene's radiance; metering
 /// radiance held a stomach whose near wall is tens of times brighter than the rest down to
 /// a dark picture). Bisection in the log of the gain, in [min, max]; `max` when nothing
@@ -238,19 +239,19 @@ pub fn signal_target(samples: &[([f32; 3], f64)], key: f32, peak: f32, min: f32,
         .copied()
         .collect();
     sorted.sort_by(|a, b| lum(&a.0).total_cmp(&lum(&b.0)));
-    let quantile = |q: f64| {
-        let mut acc = 0.0;
-        let mut v = sorted.last().map(|s| s.0).unwrap_or([0.0; 3]);
-        for (c, w) in &sorted {
+    // the median by the rays' (centre) weights; the bright tenth over the picture, each ray
+    // alike (a near wall at the field's rim, where the weights are low, is still a tenth of
+    // the picture blown out)
+    let last = sorted.last().map(|s| s.0).unwrap_or([0.0; 3]);
+    let mut acc = 0.0;
+    let p50 = sorted
+        .iter()
+        .find(|(_, w)| {
             acc += w;
-            if acc >= q * total {
-                v = *c;
-                break;
-            }
-        }
-        v
-    };
-    let (p50, p90) = (quantile(0.5), quantile(0.9));
+            acc >= 0.5 * total
+        })
+        .map_or(last, |s| s.0);
+    let p90 = sorted[((sorted.len() as f64 * 0.9) as usize).min(sorted.len() - 1)].0;
     let too_bright = |g: f32| signal(p50, g) > key || signal(p90, g) > peak;
     let (mut lo, mut hi) = (min.max(1e-6).ln(), max.max(min).ln());
     if !too_bright(hi.exp()) {
@@ -285,7 +286,7 @@ pub fn exposure_step(gain: f32, target: f32, dt_s: f32, tau_s: f32) -> f32 {
 }
 
 /// How far a droplet turns the film's normal toward the lamp (shaders/common.wgsl).
-pub const DROPLET_TURN: f32 = 0.6;
+pub const DROPLET_TURN: f32 = 0.75;
 
 /// The cosine with the lamp of the film's normal turned toward it where the gloss map holds a
 /// whole droplet (shaders/common.wgsl `drop_normal`), from the film normal's own cosine `c`.

@@ -234,6 +234,46 @@ pub fn grow_patches(
     }
 }
 
+/// How far a patch laid along a direction may turn from it, either way (°): enough that
+/// neighbouring patches do not line their texture up into one visible grain.
+pub const ALONG_JITTER_DEG: f64 = 20.0;
+
+/// Turn each patch's texture frame in its plane so that its v axis runs along `along` at the
+/// patch's origin (projected into the plane), within [`ALONG_JITTER_DEG`] drawn from `seed`;
+/// a patch where `along` gives nothing, or lies across the plane, keeps its random turn.
+/// Praun et al.'s lapped textures orient patches by a tangent field for a texture that has a
+/// direction; here the direction is the centre line's, so the oesophagus's palisade vessels
+/// and the mucus's strands run down the tube (issue 21). A turn in the plane keeps every
+/// triangle's stretch: only which way the texture's grain runs changes. Returns how many
+/// patches were turned.
+pub fn orient_along(
+    patches: &mut [Patch],
+    along: impl Fn(DVec3) -> Option<DVec3>,
+    seed: u64,
+) -> usize {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x616c_6f6e_6721);
+    let mut turned = 0;
+    for p in patches.iter_mut() {
+        let jitter = (rng.random::<f64>() * 2.0 - 1.0) * ALONG_JITTER_DEG.to_radians();
+        let f = &mut p.frame;
+        let n = f.u_axis.cross(f.v_axis);
+        // a direction nearly along the normal has no meaningful projection
+        let Some(d) = along(f.origin)
+            .and_then(|a| a.try_normalize())
+            .filter(|a| a.dot(n).abs() < 0.95)
+            .and_then(|a| (a - n * a.dot(n)).try_normalize())
+        else {
+            continue;
+        };
+        let (sn, cs) = jitter.sin_cos();
+        let v = d * cs + n.cross(d) * sn;
+        f.v_axis = v;
+        f.u_axis = v.cross(n);
+        turned += 1;
+    }
+    turned
+}
+
 /// A merged triangle may not be stretched more than this by its new patch's projection.
 pub const MERGE_STRETCH_LIMIT: f64 = 3.0;
 
@@ -501,6 +541,67 @@ pub fn uv_stretch(p: [DVec3; 3], uv: [DVec2; 3]) -> Option<f64> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn patches_laid_along_the_axis_follow_it_and_keep_their_stretch() {
+        // issue 21: the textures' grain (palisade vessels, mucus strands) down the tube
+        use crate::scene::{normals, test_meshes, topology};
+        let lumen = test_meshes::curved_tube();
+        let mesh = &lumen.mesh;
+        let topo = topology::dual_graph(mesh);
+        let faces = normals::face_normals(mesh);
+        let vn = normals::vertex_normals(mesh, &faces);
+        let cover = grow_patches(
+            mesh,
+            &topo.dual,
+            &faces,
+            &vn,
+            &LappedParams::default(),
+            512,
+            3,
+        );
+        let mut turned = cover.patches.clone();
+        let axis = &lumen.axis;
+        let dir = |p: DVec3| {
+            let (_, _, i) = test_meshes::project(p, axis);
+            let i = i.min(axis.len() - 2);
+            Some((axis[i + 1] - axis[i]).normalize())
+        };
+        let n = orient_along(&mut turned, dir, 3);
+        assert!(
+            n as f64 > 0.95 * turned.len() as f64,
+            "{n} of {} turned",
+            turned.len()
+        );
+        let limit = (ALONG_JITTER_DEG + 0.5).to_radians().cos();
+        for (before, after) in cover.patches.iter().zip(&turned) {
+            let (a, b) = (&before.frame, &after.frame);
+            // the same plane, the same handedness, orthonormal
+            let (n0, n1) = (a.u_axis.cross(a.v_axis), b.u_axis.cross(b.v_axis));
+            assert!(n0.distance(n1) < 1e-9, "{n0} {n1}");
+            assert!(b.u_axis.dot(b.v_axis).abs() < 1e-9);
+            assert!((b.v_axis.length() - 1.0).abs() < 1e-9);
+            // v along the axis (projected into the plane), within the jitter
+            let t = dir(b.origin).unwrap();
+            let tp = (t - n1 * t.dot(n1)).normalize();
+            assert!(b.v_axis.dot(tp) >= limit, "{}", b.v_axis.dot(tp));
+        }
+        // every triangle keeps its stretch: the turn is within the plane
+        for (t, &p) in cover.triangle_patch.iter().enumerate() {
+            let c = mesh.corners(t);
+            let (f0, f1) = (&cover.patches[p as usize].frame, &turned[p as usize].frame);
+            let s0 = uv_stretch(c, c.map(|q| f0.uv(q)));
+            let s1 = uv_stretch(c, c.map(|q| f1.uv(q)));
+            match (s0, s1) {
+                (Some(a), Some(b)) => assert!((a - b).abs() < 1e-6 * a.max(1.0), "{a} {b}"),
+                (a, b) => assert_eq!(a.is_some(), b.is_some()),
+            }
+        }
+        // nothing to follow: every patch keeps its turn
+        let mut same = cover.patches.clone();
+        assert_eq!(orient_along(&mut same, |_| None, 3), 0);
+        assert_eq!(same, cover.patches);
+    }
 
     #[test]
     fn stretch_of_a_tilted_projection_is_one_over_cos() {

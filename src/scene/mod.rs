@@ -60,6 +60,9 @@ pub struct BakeStats {
     pub source_vertices: usize,
     pub patches: usize,
     pub single_patches_merged: usize,
+    /// Patches whose texture was turned to run along the centre line (issue 21).
+    #[serde(default)]
+    pub patches_along: usize,
     pub border_triangles: usize,
     pub duplicated_vertices: usize,
     pub boundary_edges: usize,
@@ -271,7 +274,7 @@ impl<'a> Clock<'a> {
 /// What the bake makes of the same inputs, named: changed when the bake's own algorithms change
 /// their output (issue 21: the textures rebuilt, coarse meshes split), so that a cache baked
 /// before is stale, not fresh, though its scene file and mesh are the same.
-const BAKE_REVISION: &str = "issue-21 textures, open orientation, coarse edges";
+const BAKE_REVISION: &str = "issue-21 textures, open orientation, coarse edges, patches along";
 
 /// Hash of everything a bake depends on.
 pub fn input_hash(scene: &Scene, mesh_bytes: &[u8]) -> u64 {
@@ -539,6 +542,16 @@ fn bake_source(scene: &Scene, src: SourceMesh, clock: &mut Clock) -> Result<Bake
     );
     stats.patches = cover.patches.len();
     stats.single_patches_merged = cover.single_patches_merged;
+    // the textures' grain (the palisade vessels, the mucus's strands) down the tube
+    if let Some(proj) =
+        centerline::LineProjector::new(&line, line.points.first().copied().unwrap_or_default())
+    {
+        stats.patches_along = lapped::orient_along(
+            &mut cover.patches,
+            |p| Some(line.tangent_at(proj.arc_of(p))),
+            f.seed,
+        );
+    }
     clock.lap("patches");
 
     if effects.has(Effect::Mucous) {
@@ -1003,7 +1016,8 @@ fn make_textures(
         jobs.push((
             tx::NORMAL_MAP,
             &p.normal_map,
-            Box::new(move || tx::normal_map(p.size, p.bump_texels, s32.wrapping_add(30))),
+            // the stomach's seed: the relief draws its mosaic
+            Box::new(move || tx::normal_map(p.size, p.bump_texels, s32)),
         ));
     }
     if effects.has(Effect::Gloss) {

@@ -75,7 +75,7 @@ impl Default for TextureParams {
         Self {
             size: 512,
             bump_texels: 5.0,
-            gloss_coverage: 0.06,
+            gloss_coverage: 0.05,
             tissue_oesophagus: None,
             tissue_stomach: None,
             mucous: None,
@@ -92,11 +92,12 @@ impl Default for TextureParams {
 /// `period` cells, so a tile of `period` cells repeats without a seam.
 struct Periodic {
     perm: [u8; 512],
-    period: i64,
+    /// Lattice periods across and down the tile (equal but for a stretched tile).
+    period: (i64, i64),
 }
 
 impl Periodic {
-    fn new(seed: u32, period: u32) -> Self {
+    fn new(seed: u32, period: (u32, u32)) -> Self {
         use rand::SeedableRng;
         use rand::seq::SliceRandom;
         let mut p: Vec<u8> = (0..=255).collect();
@@ -109,7 +110,7 @@ impl Periodic {
         }
         Self {
             perm,
-            period: period.max(1) as i64,
+            period: (period.0.max(1) as i64, period.1.max(1) as i64),
         }
     }
 
@@ -137,11 +138,11 @@ impl Periodic {
     fn at(&self, x: f64, y: f64) -> f64 {
         let (x0, y0) = (x.floor(), y.floor());
         let (fx, fy) = (x - x0, y - y0);
-        let p = self.period;
-        let ix = (x0 as i64).rem_euclid(p) as usize;
-        let iy = (y0 as i64).rem_euclid(p) as usize;
-        let jx = if ix + 1 == p as usize { 0 } else { ix + 1 };
-        let jy = if iy + 1 == p as usize { 0 } else { iy + 1 };
+        let (px, py) = self.period;
+        let ix = (x0 as i64).rem_euclid(px) as usize;
+        let iy = (y0 as i64).rem_euclid(py) as usize;
+        let jx = if ix + 1 == px as usize { 0 } else { ix + 1 };
+        let jy = if iy + 1 == py as usize { 0 } else { iy + 1 };
         let fade = |t: f64| t * t * t * (t * (t * 6.0 - 15.0) + 10.0);
         let (u, v) = (fade(fx), fade(fy));
         let n00 = self.grad(ix, iy, fx, fy);
@@ -158,26 +159,34 @@ impl Periodic {
 /// periods across the tile at the first octave, doubling per octave.
 struct Tile {
     octaves: Vec<Periodic>,
-    features: f64,
+    /// Lattice periods across and down the tile at the first octave.
+    features: (f64, f64),
 }
 
 impl Tile {
     fn new(seed: u32, features: f64, octaves: usize) -> Self {
-        let base = features.round().max(1.0) as u32;
+        Self::stretched(seed, (features, features), octaves)
+    }
+    /// A tile whose features are longer down it (`features.1` < `features.0`): lines that
+    /// run along the texture's v axis, which the bake lays along the centre line.
+    fn stretched(seed: u32, features: (f64, f64), octaves: usize) -> Self {
+        let base = |f: f64| f.round().max(1.0) as u32;
+        let (bx, by) = (base(features.0), base(features.1));
         Self {
             octaves: (0..octaves as u32)
-                .map(|o| Periodic::new(seed.wrapping_add(o * 7919), base << o))
+                .map(|o| Periodic::new(seed.wrapping_add(o * 7919), (bx << o, by << o)))
                 .collect(),
-            features: base as f64,
+            features: (bx as f64, by as f64),
         }
     }
     fn at(&self, u: f64, v: f64) -> f64 {
-        let (mut sum, mut amp, mut norm, mut f) = (0.0, 1.0, 0.0, self.features);
+        let (mut sum, mut amp, mut norm, (mut fx, mut fy)) = (0.0, 1.0, 0.0, self.features);
         for o in &self.octaves {
-            sum += amp * o.at(u * f, v * f);
+            sum += amp * o.at(u * fx, v * fy);
             norm += amp;
             amp *= 0.5;
-            f *= 2.0;
+            fx *= 2.0;
+            fy *= 2.0;
         }
         sum / norm.max(1e-12)
     }
@@ -225,8 +234,16 @@ fn smoothstep(e0: f64, e1: f64, x: f64) -> f64 {
 
 /// §4.3.1-4.3.2: the normal map of a tileable Perlin heightfield.
 pub fn normal_map(size: u32, bump_texels: f64, seed: u32) -> Texture {
-    let tile = Tile::new(seed, 24.0, 5);
-    let h = field(size, |u, v| tile.at(u, v) * bump_texels);
+    // issue 21: the relief of the areae gastricae (shallow grooves round rounded cells, the
+    // stomach colour's own mosaic: `seed` is the tissue's) over a fainter fine relief; the
+    // fine fBm alone, at full height, read as a pattern of worms at close range
+    let tile = Tile::new(seed.wrapping_add(30), 24.0, 5);
+    let areae = Areae::new(seed);
+    let h = field(size, |u, v| {
+        // the relief's valleys wider and softer than the colour's grooves: rounded domes
+        let (_, _, _, gap) = areae.cell(u, v);
+        bump_texels * (0.4 * tile.at(u, v) + 0.25 * smoothstep(0.0, 0.6, gap))
+    });
     let n = size as usize;
     let at = |x: isize, y: isize| {
         h[(y.rem_euclid(n as isize) as usize) * n + x.rem_euclid(n as isize) as usize]
@@ -371,10 +388,12 @@ fn hash01(i: usize, seed: u32) -> f64 {
 }
 
 /// Oesophagus (issue 21, against real photographs): pale greyish-pink squamous lining, not
-/// white, with the fine red branching palisade vessels showing through it and a faint grain.
+/// white, with the fine red palisade vessels showing through it, long and running down the
+/// tube (the texture's v axis, which the bake lays along the centre line), joined by short
+/// branching twigs, and a faint grain.
 pub fn tissue_oesophagus(size: u32, seed: u32) -> Texture {
     let tone = Tile::new(seed, 4.0, 3);
-    let vessels = Tile::new(seed.wrapping_add(1), 6.0, 4);
+    let vessels = Tile::stretched(seed.wrapping_add(1), (10.0, 2.0), 4);
     let twigs = Tile::new(seed.wrapping_add(5), 16.0, 2);
     let grain = Tile::new(seed.wrapping_add(6), 96.0, 1);
     let n = size as f64;
@@ -383,8 +402,8 @@ pub fn tissue_oesophagus(size: u32, seed: u32) -> Texture {
         let base = [0.80, 0.52, 0.47];
         let shade = 1.0 + 0.06 * tone.at(u, v) + 0.025 * grain.at(u, v);
         // thin ridges of two scales of noise: branching lines, a few texels wide, red
-        let main = (1.0 - vessels.at(u, v).abs() * 14.0).max(0.0).powi(2) * 0.8;
-        let twig = (1.0 - twigs.at(u, v).abs() * 18.0).max(0.0).powi(2) * 0.5;
+        let main = (1.0 - vessels.at(u, v).abs() * 12.0).max(0.0).powi(2) * 0.8;
+        let twig = (1.0 - twigs.at(u, v).abs() * 18.0).max(0.0).powi(2) * 0.35;
         let vessel = main.max(twig);
         let c = mix(base, [0.72, 0.26, 0.30], 0.55 * vessel);
         [
@@ -402,20 +421,13 @@ pub fn tissue_oesophagus(size: u32, seed: u32) -> Texture {
 /// of its own tone) and the fine grain of the gastric pits.
 pub fn tissue_stomach(size: u32, seed: u32) -> Texture {
     let tone = Tile::new(seed, 5.0, 3);
-    let cells = Cells::new(seed.wrapping_add(2), 18);
+    let areae = Areae::new(seed);
     let grain = Tile::new(seed.wrapping_add(4), 128.0, 1);
-    // the cells' outlines wander (a warp of the lookup): the areae are rounded, not polygons
-    let warp = (
-        Tile::new(seed.wrapping_add(8), 12.0, 2),
-        Tile::new(seed.wrapping_add(9), 12.0, 2),
-    );
     let n = size as f64;
     image(STOMACH, size, |x, y| {
         let (u, v) = (x as f64 / n, y as f64 / n);
         let base = [0.90, 0.41, 0.27];
-        let (wu, wv) = (u + 0.012 * warp.0.at(u, v), v + 0.012 * warp.1.at(u, v));
-        let (f1, f2, id) = cells.at(wu.rem_euclid(1.0), wv.rem_euclid(1.0));
-        let groove = 1.0 - smoothstep(0.0, 0.22, f2 - f1);
+        let (f1, groove, id) = areae.at(u, v);
         let own = 0.05 * (hash01(id, seed) - 0.5);
         // each area a shallow dome: a touch brighter at its middle
         let dome = -0.05 * f1;
@@ -430,17 +442,57 @@ pub fn tissue_stomach(size: u32, seed: u32) -> Texture {
     })
 }
 
+/// The mosaic of the areae gastricae: cells a few millimetres across (18 to the tile)
+/// whose outlines wander (a warp of the lookup: rounded, not polygons). The stomach's colour
+/// and the normal map's relief draw the same cells from the same seed, so a groove that is
+/// darker is also a groove that shades.
+struct Areae {
+    cells: Cells,
+    warp: (Tile, Tile),
+}
+
+impl Areae {
+    fn new(seed: u32) -> Self {
+        Self {
+            cells: Cells::new(seed.wrapping_add(2), 18),
+            warp: (
+                Tile::new(seed.wrapping_add(8), 12.0, 2),
+                Tile::new(seed.wrapping_add(9), 12.0, 2),
+            ),
+        }
+    }
+    /// At (u, v): the distance to the cell's middle (in cells), how deep in a groove between
+    /// cells (0 to 1), and the cell's id.
+    fn at(&self, u: f64, v: f64) -> (f64, f64, usize) {
+        let (f1, _, id, gap) = self.cell(u, v);
+        (f1, 1.0 - smoothstep(0.0, 0.22, gap), id)
+    }
+    /// The two nearest cells' distances, the nearest's id, and the gap between them (0 on
+    /// the border between two cells).
+    fn cell(&self, u: f64, v: f64) -> (f64, f64, usize, f64) {
+        let (wu, wv) = (
+            u + 0.012 * self.warp.0.at(u, v),
+            v + 0.012 * self.warp.1.at(u, v),
+        );
+        let (f1, f2, id) = self.cells.at(wu.rem_euclid(1.0), wv.rem_euclid(1.0));
+        (f1, f2, id, f2 - f1)
+    }
+}
+
 /// Mucous (§4.5, issue 21): a white translucent film in sheets and strands, with foam: small
 /// bubbles, each a bright rim round a clearer middle; alpha is its thickness (the bubbles
 /// thicken it, so foam shows even where the film is thin).
 pub fn mucous(size: u32, seed: u32) -> Texture {
     let body = Tile::new(seed, 6.0, 4);
     let foam = Tile::new(seed.wrapping_add(7), 5.0, 2);
-    let bubbles = Cells::new(seed.wrapping_add(3), 40);
+    let bubbles = Cells::new(seed.wrapping_add(3), 28);
+    // strands: thin ropes of thicker mucus, drawn out along the tube (the texture's v axis)
+    let ropes = Tile::stretched(seed.wrapping_add(11), (6.0, 1.0), 3);
     let n = size as f64;
     image(MUCOUS, size, |x, y| {
         let (u, v) = (x as f64 / n, y as f64 / n);
-        let t = (0.5 + body.at(u, v)).clamp(0.0, 1.0);
+        let strand = (1.0 - ropes.at(u, v).abs() * 16.0).max(0.0);
+        let t = (0.5 + body.at(u, v)).clamp(0.0, 1.0).max(0.9 * strand);
         // foam where its own noise says, bubbles of a size each (a third to half a cell)
         let froth = smoothstep(0.0, 0.25, foam.at(u, v));
         let (f1, _, id) = bubbles.at(u, v);
@@ -451,7 +503,7 @@ pub fn mucous(size: u32, seed: u32) -> Texture {
         let c = mix(
             mix(film, [0.80, 0.78, 0.72], 0.5 * inside),
             [1.0, 1.0, 0.98],
-            rim,
+            rim.max(0.7 * strand),
         );
         [
             to_u8(c[0]),
@@ -578,6 +630,55 @@ mod tests {
             "{:.1} % vessel texels (the tile's R/G {base:.2}, its reddest {:.2})",
             100.0 * red,
             px.iter().map(|p| p[0] / p[1].max(1.0)).fold(0.0, f64::max)
+        );
+        // palisade: the vessels run down the tile (its v axis, laid along the centre line),
+        // so a vessel texel's neighbour 6 texels along v is a vessel far more often than
+        // its neighbour 6 texels across
+        let n = 256usize;
+        let vessel: Vec<bool> = px
+            .iter()
+            .map(|p| p[0] / p[1].max(1.0) > 1.1 * base)
+            .collect();
+        let along = along_and_across(&vessel, n, 6);
+        assert!(
+            along.0 > 2.0 * along.1,
+            "vessels along {:.2}, across {:.2}",
+            along.0,
+            along.1
+        );
+    }
+
+    /// Of a mask's texels, the share whose neighbour `d` texels down (v) is in the mask, and
+    /// the share whose neighbour `d` across (u) is.
+    fn along_and_across(mask: &[bool], n: usize, d: usize) -> (f64, f64) {
+        let (mut all, mut down, mut across) = (0usize, 0usize, 0usize);
+        for y in 0..n {
+            for x in 0..n {
+                if mask[y * n + x] {
+                    all += 1;
+                    down += mask[((y + d) % n) * n + x] as usize;
+                    across += mask[y * n + (x + d) % n] as usize;
+                }
+            }
+        }
+        (
+            down as f64 / all.max(1) as f64,
+            across as f64 / all.max(1) as f64,
+        )
+    }
+
+    #[test]
+    fn mucus_has_strands_down_the_tube_and_foam() {
+        // issue 21 §3: thin ropes of thicker film drawn out along v, beside the bubbles
+        let n = 256usize;
+        let t = mucous(n as u32, 7);
+        let thick: Vec<bool> = t.rgba.chunks(4).map(|p| p[3] >= 215).collect();
+        let share = thick.iter().filter(|&&b| b).count() as f64 / thick.len() as f64;
+        assert!((0.02..0.6).contains(&share), "{:.1} % thick", 100.0 * share);
+        let (down, across) = along_and_across(&thick, n, 8);
+        assert!(
+            down > 1.3 * across,
+            "thick film along {down:.2}, across {across:.2}"
         );
     }
 
