@@ -275,7 +275,7 @@ fn surface(i: VertexOut) -> Surface {
         // texture's white: its blue, which the film's cream lacks), not the whole film at
         // once (a film all gloss blew a patch at the lens out to a white sheet)
         albedo = mix(albedo, m.rgb, cover * 0.35);
-        gloss = max(gloss, cover * (0.35 + 0.65 * smoothstep(0.90, 0.97, m.b)));
+        gloss = max(gloss, cover * (0.25 + 0.75 * smoothstep(0.90, 0.97, m.b)));
         sheen = 1.0 + 0.8 * cover;
     }
     // droplets stand on the stomach's mucus; the oesophagus's thin lining carries few (real

@@ -1690,7 +1690,8 @@ fn highlights_are_sheets_not_salt() {
 
 #[test]
 fn the_normal_map_draws_no_seam_along_patch_borders() {
-    // at 1280×1024, where the issue saw saw-tooth seams: the shading normal (its view, N·L)
+    // at 1280×1024, where the issues saw saw-tooth seams and straight seam runs (issue 21:
+    // 13 runs, 752 px, in the oesophagus): the shading normal (its view, N·L)
     // changes from pixel to pixel no more across the patch borders (the blend factor's view
     // tells where they are) than inside the patches: the maps of both UV sets are blended
     // (measured: 1.20× at 150 mm and 0.71× at 300 mm; with the own patch's map alone, the
@@ -1746,8 +1747,15 @@ fn the_normal_map_draws_no_seam_along_patch_borders() {
             }
         }
         let (border, inside) = (border / nb as f64, inside / ni as f64);
+        // issue 21 §8: the seams as a person sees them, straight runs of the shading's
+        // edges (`look::runs`: 3 levels a pixel, straight to 0.75 px, from 40 px long)
+        let runs = endobridge::look::runs::straight_runs(&img, 3.0, 40.0);
         eprintln!(
-            "at {insertion} mm {ud}°: border {border:.5} ({nb} px), inside {inside:.5} ({ni} px)"
+            "at {insertion} mm {ud}°: border {border:.5} ({nb} px), inside {inside:.5} ({ni} px); {runs:?}"
+        );
+        assert!(
+            runs.count <= 2 && runs.total_px <= 100.0,
+            "at {insertion} mm {ud}°: straight seams {runs:?}"
         );
         assert!(nb > 1000 && ni > 1000, "{nb} border and {ni} inside pixels");
         assert!(

@@ -265,6 +265,9 @@ pub fn orient_along(
         else {
             continue;
         };
+        // the line's sense is no property of the wall (a line traced from the other end is
+        // the same line): of ±d, the one nearer the random frame's v
+        let d = if d.dot(f.v_axis) < 0.0 { -d } else { d };
         let (sn, cs) = jitter.sin_cos();
         let v = d * cs + n.cross(d) * sn;
         f.v_axis = v;
@@ -581,10 +584,10 @@ mod tests {
             assert!(n0.distance(n1) < 1e-9, "{n0} {n1}");
             assert!(b.u_axis.dot(b.v_axis).abs() < 1e-9);
             assert!((b.v_axis.length() - 1.0).abs() < 1e-9);
-            // v along the axis (projected into the plane), within the jitter
+            // v along the axis (projected into the plane, either sense), within the jitter
             let t = dir(b.origin).unwrap();
             let tp = (t - n1 * t.dot(n1)).normalize();
-            assert!(b.v_axis.dot(tp) >= limit, "{}", b.v_axis.dot(tp));
+            assert!(b.v_axis.dot(tp).abs() >= limit, "{}", b.v_axis.dot(tp));
         }
         // every triangle keeps its stretch: the turn is within the plane
         for (t, &p) in cover.triangle_patch.iter().enumerate() {

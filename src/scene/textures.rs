@@ -75,7 +75,7 @@ impl Default for TextureParams {
         Self {
             size: 512,
             bump_texels: 5.0,
-            gloss_coverage: 0.05,
+            gloss_coverage: 0.045,
             tissue_oesophagus: None,
             tissue_stomach: None,
             mucous: None,

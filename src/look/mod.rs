@@ -12,9 +12,12 @@
 //!   33×33 neighbourhood;
 //! - *tissue* is a field pixel that is neither near-black (value under 0.08) nor a highlight.
 //!
-//! Sits beside the renderer, not in it: it reads pixels only, and opens nothing.
+//! Sits beside the renderer, not in it: it reads pixels only, and opens nothing. Its
+//! `runs` counts the straight runs of a picture's edges (a polygon's silhouette, a seam).
 
 use image::RgbaImage;
+
+pub mod runs;
 
 /// Which real photographs a view is held to.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
