@@ -1766,7 +1766,7 @@ fn the_normal_map_draws_no_seam_along_patch_borders() {
 }
 
 /// The gallery's views of the built-in phantom at its size (640×512), each measured as the
-/// real photographs are (src/look.rs), with the frame: issue 21's comparison.
+/// real photographs are (src/look/), with the frame: issue 21's comparison.
 fn gallery_looks() -> Option<
     Vec<(
         endobridge::look::View,

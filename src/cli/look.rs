@@ -1,5 +1,5 @@
 //! `endobridge look`: the gallery's views of a scene measured as one measures gastroscopy
-//! photographs (src/look.rs), beside the real photographs' ranges and, given folders of
+//! photographs (src/look/), beside the real photographs' ranges and, given folders of
 //! photographs, beside their own statistics: the picture against real ones, in numbers.
 
 use super::*;

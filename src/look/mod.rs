@@ -1,6 +1,6 @@
 //! A picture measured as one measures a gastroscopy photograph (issue 21): pure statistics
 //! over an RGBA image, the same for a frame of ours and for a real white-light photograph,
-//! so that the two can be put side by side in numbers (`endobridge look`, tests/look.rs).
+//! so that the two can be put side by side in numbers (`endobridge look`, tests/render.rs).
 //!
 //! Every statistic is taken on the picture scaled to [`HEIGHT`] pixels high (a photograph's
 //! resolution and ours then count alike), over the *lit field*: the pixels of value over
