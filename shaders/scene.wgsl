@@ -214,7 +214,7 @@ struct Surface {
     droplet: f32,
 };
 
-const OESOPHAGUS_BUMP: f32 = 0.3;
+const OESOPHAGUS_BUMP: f32 = 0.2;
 
 fn surface(i: VertexOut) -> Surface {
     // how much of the fragment is the stomach's glandular mucosa (0: the oesophagus's)

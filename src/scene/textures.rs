@@ -242,7 +242,7 @@ pub fn normal_map(size: u32, bump_texels: f64, seed: u32) -> Texture {
     let h = field(size, |u, v| {
         // the relief's valleys wider and softer than the colour's grooves: rounded domes
         let (_, _, _, gap) = areae.cell(u, v);
-        bump_texels * (0.4 * tile.at(u, v) + 0.25 * smoothstep(0.0, 0.6, gap))
+        bump_texels * (0.2 * tile.at(u, v) + 0.35 * smoothstep(0.0, 0.6, gap))
     });
     let n = size as usize;
     let at = |x: isize, y: isize| {
