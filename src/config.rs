@@ -444,7 +444,7 @@ impl Scene {
             let p = base_dir.join(input);
             if !p.exists() {
                 return Err(invalid(
-                    "no such file (give a scene .toml, a mesh .off/.obj/.stl/.esff, or `phantom`)"
+                    "no such file (give a scene .toml, a mesh .off/.obj/.stl/.esff, a baked .ebscene, or `phantom`)"
                         .into(),
                 ));
             }

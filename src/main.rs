@@ -66,7 +66,8 @@ enum Command {
     /// saturation, highlights, fine contrast, blown-out share, depth), against the real
     /// photographs' ranges and, with --photos, against folders of photographs.
     Look {
-        /// The scene: `builtin`, a scene file (.toml), a mesh or a baked .ebscene.
+        /// The scene: `phantom` (the built-in one), a scene file (.toml), a mesh or a baked
+        /// .ebscene.
         #[arg(long, default_value = "phantom")]
         scene: String,
         /// Write each view's frame here (a directory that exists), to look at beside real ones.
@@ -84,7 +85,9 @@ enum Command {
         height: u32,
     },
     /// Render the gallery: fixed, captioned views of the phantom (oesophagus, Z-line, stomach
-    /// with folds, antrum and pylorus, retroflexion, mucous, red-out) and of each --mesh.
+    /// with folds, the body down its lumen, antrum and pylorus, retroflexion, mucous,
+    /// red-out), of the lesions case, of the moving case (distension, peristalsis, the smeared
+    /// lens, the gastric lake) and of each --mesh.
     Gallery {
         /// The picture to write.
         #[arg(long, default_value = "docs/gallery.png")]

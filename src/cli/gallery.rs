@@ -234,6 +234,8 @@ pub(crate) fn gallery(out: &Path, meshes: &[PathBuf], (width, height): (u32, u32
             }
         }
         let _ = len;
+        // the moving case's views on the bar too (it counted the fixed scenes' alone)
+        bar.inc_length(views.len() as u64);
         for (caption, input, state) in views {
             bar.set_message(format!("moving case: {caption}"));
             haptic.case.state = state;

@@ -22,6 +22,9 @@ struct Measured {
     along: bool,
     /// None for a view on the wall (red-out) or of nothing lit: not held to the photographs.
     stats: Option<LookStats>,
+    /// Why a view was not measured (its `stats` are then none).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    not_measured: Option<String>,
     outside: Vec<String>,
 }
 
@@ -84,11 +87,12 @@ pub(crate) fn look(a: LookArgs) -> Result<()> {
                 region: v.region,
                 along: v.along,
                 stats: None,
-                outside: vec![if f.redout {
-                    "not measured: red-out (the tip is on the wall)".into()
+                not_measured: Some(if f.redout {
+                    "red-out (the tip is on the wall)".into()
                 } else {
-                    "not measured: nothing lit in view".into()
-                }],
+                    "nothing lit in view".into()
+                }),
+                outside: Vec::new(),
             });
             continue;
         }
@@ -121,6 +125,7 @@ pub(crate) fn look(a: LookArgs) -> Result<()> {
             region: v.region,
             along: v.along,
             stats: Some(stats),
+            not_measured: None,
             outside,
         });
     }
@@ -135,7 +140,8 @@ pub(crate) fn look(a: LookArgs) -> Result<()> {
             m.outside.join("; ")
         };
         let Some(s) = &m.stats else {
-            println!("{:<22} {:>50}  {note}", m.caption, "");
+            let why = m.not_measured.as_deref().unwrap_or("");
+            println!("{:<22} {:>50}  not measured: {why}", m.caption, "");
             continue;
         };
         println!(
@@ -159,9 +165,10 @@ pub(crate) fn look(a: LookArgs) -> Result<()> {
             look::percentiles(&all.iter().map(|(_, s)| g(s)).collect::<Vec<_>>())
         };
         println!(
-            "\n{} ({} photographs): 5th-95th percentile (median)",
+            "\n{} ({} photograph{}): 5th-95th percentile (median)",
             dir.display(),
-            all.len()
+            all.len(),
+            if all.len() == 1 { "" } else { "s" }
         );
         let line = |name: &str, q: [f64; 3], scale: f64| {
             println!(
@@ -239,10 +246,23 @@ fn measure_folder(dir: &Path) -> Result<Vec<(PathBuf, LookStats)>> {
         let img = image::open(&f)
             .with_context(|| format!("{}: cannot read as a picture", f.display()))?
             .to_rgba8();
-        out.push((f, look::stats(&img)));
+        let stats = look::stats(&img);
         bar.inc(1);
+        // a black picture (a frame between two, a blank) has no field to measure: said, and
+        // left out of the folder's percentiles
+        if stats.field_px == 0 {
+            bar.suspend(|| eprintln!("{}: nothing lit in it, left out", f.display()));
+            continue;
+        }
+        out.push((f, stats));
     }
     bar.finish_and_clear();
+    if out.is_empty() {
+        bail!(
+            "{}: none of its pictures has anything lit to measure",
+            dir.display()
+        );
+    }
     Ok(out)
 }
 
