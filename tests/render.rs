@@ -1944,3 +1944,119 @@ fn the_shaft_is_black_beside_the_mucosa() {
         "round the shaft's end {lit} of {around} px are mucosa"
     );
 }
+
+/// The silhouette edges of a baked mesh seen from `world_from_tip` at 1280×1024 (120° across,
+/// no lens distortion): each mesh edge between a triangle that faces the lens and one that
+/// does not, both ends in front of the lens and in the picture, its middle not hidden by
+/// the wall; their lengths in pixels. A polygon's straight edge on a silhouette is a straight
+/// run of the picture as long as its projection.
+fn silhouette_edges_px(b: &BakedScene, world_from_tip: &DAffine3) -> Vec<f64> {
+    use std::collections::HashMap;
+    let wall = endobridge::contact::Wall::from_baked(b).unwrap();
+    // the baked vertices are split at patch borders: weld them back by position
+    let mut id: HashMap<[i64; 3], u32> = HashMap::new();
+    let mut pos = Vec::new();
+    let weld: Vec<u32> = b
+        .vertices
+        .iter()
+        .map(|v| {
+            let p = glam::Vec3::from(v.position).as_dvec3();
+            let key = (p * 1e3).round().to_array().map(|c| c as i64);
+            *id.entry(key).or_insert_with(|| {
+                pos.push(p);
+                (pos.len() - 1) as u32
+            })
+        })
+        .collect();
+    let cam = world_from_tip.translation;
+    let faces: Vec<bool> = b
+        .triangles
+        .iter()
+        .map(|t| {
+            let [a, b2, c] = t.map(|i| pos[weld[i as usize] as usize]);
+            (b2 - a).cross(c - a).dot(cam - (a + b2 + c) / 3.0) > 0.0
+        })
+        .collect();
+    let mut edges: HashMap<(u32, u32), Vec<usize>> = HashMap::new();
+    for (k, t) in b.triangles.iter().enumerate() {
+        let w = t.map(|i| weld[i as usize]);
+        for (p, q) in [(w[0], w[1]), (w[1], w[2]), (w[2], w[0])] {
+            edges.entry((p.min(q), p.max(q))).or_default().push(k);
+        }
+    }
+    let tip_from_world = world_from_tip.inverse();
+    let f = 640.0 / 60f64.to_radians().tan();
+    let project = |p: DVec3| {
+        let q = tip_from_world.transform_point3(p);
+        (q.z > 1.0).then(|| (f * q.x / q.z + 640.0, f * q.y / q.z + 512.0))
+    };
+    let inside = |(u, v): (f64, f64)| (0.0..1280.0).contains(&u) && (0.0..1024.0).contains(&v);
+    let mut out = Vec::new();
+    for ((p, q), tris) in &edges {
+        if tris.len() != 2 || faces[tris[0]] == faces[tris[1]] {
+            continue;
+        }
+        let (a, c) = (pos[*p as usize], pos[*q as usize]);
+        let (Some(pa), Some(pc)) = (project(a), project(c)) else {
+            continue;
+        };
+        if !inside(pa) || !inside(pc) {
+            continue;
+        }
+        let mid = (a + c) / 2.0;
+        let d = mid.distance(cam);
+        let hidden = wall
+            .cast(cam, (mid - cam) / d, d)
+            .is_some_and(|(t, _)| t < d - 0.3);
+        if !hidden {
+            out.push((pa.0 - pc.0).hypot(pa.1 - pc.1));
+        }
+    }
+    out
+}
+
+#[test]
+fn a_coarse_meshs_silhouette_edges_are_cut_short_once_its_edges_are_split() {
+    // issue 21 §8: the shared BodyParts3D stomach (edges up to 26 mm) drew its silhouettes
+    // as straight runs of 40-64 px at 1280×1024; split at bake to 2 mm (the default `[mesh]
+    // max_edge_mm`), the silhouettes' edges in the gallery's views of a mesh are cut to half
+    // their length or less (measured: 9 edges from 40 px, the longest 137 px, as segmented; 8,
+    // the longest 66 px, split: those within about 18 mm of the lens, where 2 mm is 40 px;
+    // 1 mm would leave 1, 53 px). Not yet the issue's goal of none from 40 px: that wants a
+    // view-dependent refinement. The mesh as segmented and as split, with the gallery's folds
+    let p = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../shared/data/bodyparts3d/FMA7148_Stomach.obj");
+    if !p.exists() {
+        eprintln!("{}: not here, the test is skipped", p.display());
+        return;
+    }
+    let bake_with = |max_edge_mm: f64| {
+        let mut s = Scene::from_source(&p.to_string_lossy(), None, Path::new(".")).unwrap();
+        s.file.mesh.as_mut().unwrap().max_edge_mm = max_edge_mm;
+        s.file.effects.enabled.push(Effect::Rugae);
+        scene::bake(&s, &scene::Silent).unwrap()
+    };
+    let (coarse, split) = (bake_with(0.0), bake_with(2.0));
+    let longest = |b: &BakedScene| -> (usize, f64) {
+        let len = b.meta.centerline.length_mm();
+        let mut all = Vec::new();
+        for &(_, f, ud) in &endobridge::look::MESH_VIEWS {
+            let (at, _) = view(b, f * len, ud, 0.0);
+            all.extend(silhouette_edges_px(b, &at));
+        }
+        (
+            all.iter().filter(|&&l| l >= 40.0).count(),
+            all.iter().copied().fold(0.0, f64::max),
+        )
+    };
+    let (before, after) = (longest(&coarse), longest(&split));
+
+    eprintln!(
+        "silhouette edges from 40 px (count, longest px): as segmented {before:?}, split {after:?}"
+    );
+    assert!(before.0 > 0 && before.1 >= 100.0, "as segmented {before:?}");
+    assert!(
+        after.0 <= before.0 && after.1 < 0.6 * before.1,
+        "split {after:?} against {before:?}"
+    );
+}
