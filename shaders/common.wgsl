@@ -36,8 +36,8 @@ fn falloff(d_mm: f32, near_mm: f32, ref_mm: f32) -> f32 {
     return (ref_mm * ref_mm) / (d * d);
 }
 
-// the video processor: the exposure's gain, its tone curve's power (0.7: it compresses the
-// inverse square's range as a real processor does), then a soft shoulder, so a wall at the
+// the video processor: the exposure's gain, its tone curve's power (TONE_POWER: under 1 it
+// compresses the inverse square's range as a real processor does), then a soft shoulder, so a wall at the
 // lens saturates smoothly instead of clipping to white; twin: render::twin::expose
 // (on the luminance, one factor for the three channels: the hue keeps its ratios)
 const TONE_POWER: f32 = 0.85;

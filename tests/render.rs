@@ -1279,6 +1279,14 @@ fn render_at(
 /// The shared BodyParts3D stomach baked with the built-in scene's parameters and `extra`
 /// effects, or None (with a note) where the shared data is not beside the repository.
 fn shared_stomach_with(extra: &[Effect]) -> Option<BakedScene> {
+    let mut s = shared_stomach_scene()?;
+    s.file.effects.enabled.extend_from_slice(extra);
+    Some(scene::bake(&s, &scene::Silent).unwrap())
+}
+
+/// The shared BodyParts3D stomach's scene as the built-in parameters make it (a bare mesh),
+/// or None (with a note) where the shared data is not beside the repository.
+fn shared_stomach_scene() -> Option<Scene> {
     let p = Path::new(env!("CARGO_MANIFEST_DIR"))
         .join("../shared/data/bodyparts3d/FMA7148_Stomach.obj");
     if !p.exists() {
@@ -1288,9 +1296,7 @@ fn shared_stomach_with(extra: &[Effect]) -> Option<BakedScene> {
         );
         return None;
     }
-    let mut s = Scene::from_source(&p.to_string_lossy(), None, Path::new(".")).unwrap();
-    s.file.effects.enabled.extend_from_slice(extra);
-    Some(scene::bake(&s, &scene::Silent).unwrap())
+    Some(Scene::from_source(&p.to_string_lossy(), None, Path::new(".")).unwrap())
 }
 
 fn shared_stomach() -> Option<BakedScene> {
@@ -2024,24 +2030,21 @@ fn a_coarse_meshs_silhouette_edges_are_cut_short_once_its_edges_are_split() {
     // the longest 66 px, split: those within about 18 mm of the lens, where 2 mm is 40 px;
     // 1 mm would leave 1, 53 px). Not yet the goal of none from 40 px: that wants a
     // view-dependent refinement. The mesh as segmented and as split, with the gallery's folds
-    let p = Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../shared/data/bodyparts3d/FMA7148_Stomach.obj");
-    if !p.exists() {
-        eprintln!("{}: not here, the test is skipped", p.display());
+    let Some(stomach) = shared_stomach_scene() else {
         return;
-    }
+    };
     let bake_with = |max_edge_mm: f64| {
-        let mut s = Scene::from_source(&p.to_string_lossy(), None, Path::new(".")).unwrap();
+        let mut s = stomach.clone();
         s.file.mesh.as_mut().unwrap().max_edge_mm = max_edge_mm;
         s.file.effects.enabled.push(Effect::Rugae);
         scene::bake(&s, &scene::Silent).unwrap()
     };
     let (coarse, split) = (bake_with(0.0), bake_with(2.0));
     let longest = |b: &BakedScene| -> (usize, f64) {
-        let len = b.meta.centerline.length_mm();
         let mut all = Vec::new();
-        for &(_, f, ud) in &endobridge::look::MESH_VIEWS {
-            let (at, _) = view(b, f * len, ud, 0.0);
+        let len = b.meta.centerline.length_mm();
+        for v in endobridge::look::mesh_views(len, endobridge::look::Region::Stomach) {
+            let (at, _) = view(b, v.insertion_mm, v.ud_deg, v.lr_deg);
             all.extend(silhouette_edges_px(b, &at));
         }
         (

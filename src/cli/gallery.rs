@@ -100,9 +100,9 @@ pub(crate) fn gallery(out: &Path, meshes: &[PathBuf], (width, height): (u32, u32
             eprintln!("warning: {}: {w}", m.display());
         }
         let len = baked.meta.centerline.length_mm();
-        let views = endobridge::look::MESH_VIEWS
+        let views = endobridge::look::mesh_views(len, endobridge::look::Region::Stomach)
             .iter()
-            .map(|&(c, f, ud)| (c, f * len, ud, 0.0))
+            .map(|v| (v.caption, v.insertion_mm, v.ud_deg, v.lr_deg))
             .collect();
         scenes.push((name, baked, views));
     }

@@ -221,16 +221,12 @@ fn views_of(scene: &BakedScene) -> Vec<View> {
         endobridge::config::Tissue::Oesophagus => Region::Oesophagus,
         endobridge::config::Tissue::Stomach => Region::Stomach,
     };
-    look::MESH_VIEWS
-        .iter()
-        .map(|&(caption, f, ud)| View {
+    look::mesh_views(len, region)
+        .into_iter()
+        .map(|v| View {
             // (the gallery bakes a bare mesh with folds; `look` measures the scene as it is)
-            caption: caption.trim_end_matches(", folds"),
-            insertion_mm: f * len,
-            ud_deg: ud,
-            lr_deg: 0.0,
-            region,
-            along: false,
+            caption: v.caption.trim_end_matches(", folds"),
+            ..v
         })
         .collect()
 }

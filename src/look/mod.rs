@@ -119,6 +119,22 @@ pub const MESH_VIEWS: [(&str, f64, f64); 4] = [
     ("retroflexion", 0.6, 180.0),
 ];
 
+/// A bare mesh's [`MESH_VIEWS`] along a centre line `length_mm` long, held to `region`'s
+/// photographs (none looks along a lumen: a mesh's shape is not known).
+pub fn mesh_views(length_mm: f64, region: Region) -> Vec<View> {
+    MESH_VIEWS
+        .iter()
+        .map(|&(caption, f, ud_deg)| View {
+            caption,
+            insertion_mm: f * length_mm,
+            ud_deg,
+            lr_deg: 0.0,
+            region,
+            along: false,
+        })
+        .collect()
+}
+
 /// The height every picture is scaled to before it is measured.
 pub const HEIGHT: u32 = 512;
 

@@ -11,6 +11,7 @@
 //! long where R is 270 px. So the runs of a picture are held against a smooth twin (the
 //! same view of the mesh subdivided), not against zero.
 
+use super::luma;
 use image::RgbaImage;
 
 /// How far from the straight line a run's pixels may lie, px.
@@ -25,10 +26,6 @@ pub struct Runs {
     pub total_px: f64,
     /// The longest straight run, px (of any length).
     pub longest_px: f64,
-}
-
-fn luma(p: [u8; 4]) -> f64 {
-    0.299 * p[0] as f64 + 0.587 * p[1] as f64 + 0.114 * p[2] as f64
 }
 
 /// The edge pixels: gradient of `min_step` or more, and its maximum across the edge.

@@ -67,7 +67,7 @@ mod tests {
     #[test]
     fn the_exposure_saturates_softly_and_follows_its_target_with_tau() {
         // the shoulder: monotone, never past white; near black the tone curve's power (a
-        // tenth of the light is 10^-0.7 of the signal, not a tenth)
+        // tenth of the light is 10^-TONE_POWER of the signal, not a tenth)
         assert_eq!(expose(0.0, 3.0), 0.0);
         assert!(expose(1e6, 1.0) <= 1.0 && expose(1e6, 1.0) > 0.999);
         assert!((expose(0.001, 1.0) - (1.0 - (-0.001f32.powf(TONE_POWER)).exp())).abs() < 1e-6);
