@@ -1951,85 +1951,117 @@ fn the_shaft_is_black_beside_the_mucosa() {
     );
 }
 
-/// The silhouette edges of a baked mesh seen from `world_from_tip` at 1280×1024 (120° across,
-/// no lens distortion): each mesh edge between a triangle that faces the lens and one that
-/// does not, both ends in front of the lens and in the picture, its middle not hidden by
-/// the wall; their lengths in pixels. A polygon's straight edge on a silhouette is a straight
-/// run of the picture as long as its projection.
-fn silhouette_edges_px(b: &BakedScene, world_from_tip: &DAffine3) -> Vec<f64> {
-    use std::collections::HashMap;
-    let wall = endobridge::contact::Wall::from_baked(b).unwrap();
-    // the baked vertices are split at patch borders: weld them back by position
-    let mut id: HashMap<[i64; 3], u32> = HashMap::new();
-    let mut pos = Vec::new();
-    let weld: Vec<u32> = b
-        .vertices
-        .iter()
-        .map(|v| {
-            let p = glam::Vec3::from(v.position).as_dvec3();
-            let key = (p * 1e3).round().to_array().map(|c| c as i64);
-            *id.entry(key).or_insert_with(|| {
-                pos.push(p);
-                (pos.len() - 1) as u32
+/// A baked mesh welded back (its vertices are split at patch borders) with its edges and
+/// the two triangles of each, for [`Silhouettes::edges_px`].
+struct Silhouettes {
+    wall: endobridge::contact::Wall,
+    pos: Vec<DVec3>,
+    /// Welded corners of each triangle.
+    tris: Vec<[u32; 3]>,
+    /// Each edge shared by two triangles: its ends and the two.
+    edges: Vec<(u32, u32, usize, usize)>,
+}
+
+impl Silhouettes {
+    fn of(b: &BakedScene) -> Self {
+        use std::collections::HashMap;
+        let mut id: HashMap<[i64; 3], u32> = HashMap::new();
+        let mut pos = Vec::new();
+        let weld: Vec<u32> = b
+            .vertices
+            .iter()
+            .map(|v| {
+                let p = glam::Vec3::from(v.position).as_dvec3();
+                let key = (p * 1e3).round().to_array().map(|c| c as i64);
+                *id.entry(key).or_insert_with(|| {
+                    pos.push(p);
+                    (pos.len() - 1) as u32
+                })
             })
-        })
-        .collect();
-    let cam = world_from_tip.translation;
-    let faces: Vec<bool> = b
-        .triangles
-        .iter()
-        .map(|t| {
-            let [a, b2, c] = t.map(|i| pos[weld[i as usize] as usize]);
-            (b2 - a).cross(c - a).dot(cam - (a + b2 + c) / 3.0) > 0.0
-        })
-        .collect();
-    let mut edges: HashMap<(u32, u32), Vec<usize>> = HashMap::new();
-    for (k, t) in b.triangles.iter().enumerate() {
-        let w = t.map(|i| weld[i as usize]);
-        for (p, q) in [(w[0], w[1]), (w[1], w[2]), (w[2], w[0])] {
-            edges.entry((p.min(q), p.max(q))).or_default().push(k);
+            .collect();
+        let tris: Vec<[u32; 3]> = b
+            .triangles
+            .iter()
+            .map(|t| t.map(|i| weld[i as usize]))
+            .collect();
+        let mut by_edge: HashMap<(u32, u32), Vec<usize>> = HashMap::new();
+        for (k, w) in tris.iter().enumerate() {
+            for (p, q) in [(w[0], w[1]), (w[1], w[2]), (w[2], w[0])] {
+                by_edge.entry((p.min(q), p.max(q))).or_default().push(k);
+            }
+        }
+        let edges = by_edge
+            .into_iter()
+            .filter(|(_, t)| t.len() == 2)
+            .map(|((p, q), t)| (p, q, t[0], t[1]))
+            .collect();
+        Self {
+            wall: endobridge::contact::Wall::from_baked(b).unwrap(),
+            pos,
+            tris,
+            edges,
         }
     }
-    let tip_from_world = world_from_tip.inverse();
-    let f = 640.0 / 60f64.to_radians().tan();
-    let project = |p: DVec3| {
-        let q = tip_from_world.transform_point3(p);
-        (q.z > 1.0).then(|| (f * q.x / q.z + 640.0, f * q.y / q.z + 512.0))
-    };
-    let inside = |(u, v): (f64, f64)| (0.0..1280.0).contains(&u) && (0.0..1024.0).contains(&v);
-    let mut out = Vec::new();
-    for ((p, q), tris) in &edges {
-        if tris.len() != 2 || faces[tris[0]] == faces[tris[1]] {
-            continue;
-        }
-        let (a, c) = (pos[*p as usize], pos[*q as usize]);
-        let (Some(pa), Some(pc)) = (project(a), project(c)) else {
-            continue;
+
+    /// The silhouette edges seen from `world_from_tip` at 1280×1024 (120° across, no lens
+    /// distortion): each mesh edge between a triangle that faces the lens and one that does
+    /// not, both ends in front of the lens and in the picture, its middle not hidden by the
+    /// wall; their lengths in pixels. A polygon's straight edge on a silhouette is a straight
+    /// run of the picture as long as its projection.
+    fn edges_px(&self, world_from_tip: &DAffine3) -> Vec<f64> {
+        let cam = world_from_tip.translation;
+        let pos = &self.pos;
+        let faces: Vec<bool> = self
+            .tris
+            .iter()
+            .map(|t| {
+                let [a, b2, c] = t.map(|i| pos[i as usize]);
+                (b2 - a).cross(c - a).dot(cam - (a + b2 + c) / 3.0) > 0.0
+            })
+            .collect();
+        let tip_from_world = world_from_tip.inverse();
+        let f = 640.0 / 60f64.to_radians().tan();
+        let project = |p: DVec3| {
+            let q = tip_from_world.transform_point3(p);
+            (q.z > 1.0).then(|| (f * q.x / q.z + 640.0, f * q.y / q.z + 512.0))
         };
-        if !inside(pa) || !inside(pc) {
-            continue;
+        let inside = |(u, v): (f64, f64)| (0.0..1280.0).contains(&u) && (0.0..1024.0).contains(&v);
+        let mut out = Vec::new();
+        for &(p, q, t0, t1) in &self.edges {
+            if faces[t0] == faces[t1] {
+                continue;
+            }
+            let (a, c) = (pos[p as usize], pos[q as usize]);
+            let (Some(pa), Some(pc)) = (project(a), project(c)) else {
+                continue;
+            };
+            if !inside(pa) || !inside(pc) {
+                continue;
+            }
+            let mid = (a + c) / 2.0;
+            let d = mid.distance(cam);
+            let hidden = self
+                .wall
+                .cast(cam, (mid - cam) / d, d)
+                .is_some_and(|(t, _)| t < d - 0.3);
+            if !hidden {
+                out.push((pa.0 - pc.0).hypot(pa.1 - pc.1));
+            }
         }
-        let mid = (a + c) / 2.0;
-        let d = mid.distance(cam);
-        let hidden = wall
-            .cast(cam, (mid - cam) / d, d)
-            .is_some_and(|(t, _)| t < d - 0.3);
-        if !hidden {
-            out.push((pa.0 - pc.0).hypot(pa.1 - pc.1));
-        }
+        out
     }
-    out
 }
 
 #[test]
-fn a_coarse_meshs_silhouette_edges_are_cut_short_once_its_edges_are_split() {
+fn a_coarse_meshs_silhouettes_have_no_edge_of_40_px_once_it_is_split_and_rounded() {
     // issue 21 §8: the shared BodyParts3D stomach (edges up to 26 mm) drew its silhouettes
-    // as straight runs of 40-64 px at 1280×1024; split at bake to 2 mm (the default `[mesh]
-    // max_edge_mm`), the silhouettes' edges in the gallery's views of a mesh are cut to half
-    // their length or less (measured: 9 edges from 40 px, the longest 137 px, as segmented; 8,
-    // the longest 66 px, split: those within about 18 mm of the lens, where 2 mm is 40 px;
-    // 1 mm would leave 1, 53 px). Not yet the issue's goal of none from 40 px: that wants a
-    // view-dependent refinement. The mesh as segmented and as split, with the gallery's folds
+    // as straight runs of 40-64 px at 1280×1024. Split at bake to 2 mm (the default `[mesh]
+    // max_edge_mm`) and its crests rounded where the wall turns by more than 12° in a
+    // triangle (`lesions::round_turns`, down to 0.5 mm), no silhouette edge in the gallery's
+    // views of a mesh is 40 px long (measured: 9 from 40 px, the longest 137 px, as
+    // segmented; split to 2 mm alone 8, the longest 66 px, those within about 18 mm of the
+    // lens, where 2 mm is 40 px; split and rounded none, the longest 38 px). The mesh as
+    // segmented and as split, with the gallery's folds
     let Some(stomach) = shared_stomach_scene() else {
         return;
     };
@@ -2041,11 +2073,12 @@ fn a_coarse_meshs_silhouette_edges_are_cut_short_once_its_edges_are_split() {
     };
     let (coarse, split) = (bake_with(0.0), bake_with(2.0));
     let longest = |b: &BakedScene| -> (usize, f64) {
+        let sil = Silhouettes::of(b);
         let mut all = Vec::new();
         let len = b.meta.centerline.length_mm();
         for v in endobridge::look::mesh_views(len, endobridge::look::Region::Stomach) {
             let (at, _) = view(b, v.insertion_mm, v.ud_deg, v.lr_deg);
-            all.extend(silhouette_edges_px(b, &at));
+            all.extend(sil.edges_px(&at));
         }
         (
             all.iter().filter(|&&l| l >= 40.0).count(),
@@ -2053,13 +2086,60 @@ fn a_coarse_meshs_silhouette_edges_are_cut_short_once_its_edges_are_split() {
         )
     };
     let (before, after) = (longest(&coarse), longest(&split));
-
+    // and a sweep of the lumen, every 15 mm with the knobs at rest and 90° each way (180°
+    // up), the tip inside the lumen and not on the wall: what is left, near the lens and on
+    // walls that turn by less than 12° (measured: 257 of 1,066 edges from 40 px, the longest
+    // 318 px, as segmented; 151 of 38,824, the longest 123 px, split and rounded)
+    let sweep = |b: &BakedScene| -> (usize, usize, f64) {
+        let sil = Silhouettes::of(b);
+        let wall = &sil.wall;
+        let len = b.meta.centerline.length_mm();
+        let mut all = Vec::new();
+        let mut ins = 20.0;
+        while ins < len - 10.0 {
+            for (ud, lr) in [
+                (0.0, 0.0),
+                (90.0, 0.0),
+                (0.0, 90.0),
+                (-90.0, 0.0),
+                (0.0, -90.0),
+                (180.0, 0.0),
+            ] {
+                let (at, _) = view(b, ins, ud, lr);
+                let (cam, m) = (at.translation, at.matrix3);
+                let dirs = [
+                    m.x_axis, -m.x_axis, m.y_axis, -m.y_axis, m.z_axis, -m.z_axis,
+                ];
+                let enclosed = dirs.iter().all(|d| wall.cast(cam, *d, 1000.0).is_some());
+                let ahead = wall.cast(cam, m.z_axis, 1000.0).map_or(0.0, |h| h.0);
+                if enclosed && ahead >= 3.0 {
+                    all.extend(sil.edges_px(&at));
+                }
+            }
+            ins += 15.0;
+        }
+        let long = all.iter().filter(|&&l| l >= 40.0).count();
+        (long, all.len(), all.iter().copied().fold(0.0, f64::max))
+    };
+    let (sweep_before, sweep_after) = (sweep(&coarse), sweep(&split));
+    eprintln!(
+        "sweep (from 40 px, of, longest px): as segmented {sweep_before:?}, split and rounded {sweep_after:?}"
+    );
+    let share = |s: (usize, usize, f64)| s.0 as f64 / s.1.max(1) as f64;
+    assert!(
+        share(sweep_after) < 0.02 && share(sweep_before) > 0.1,
+        "{sweep_after:?} against {sweep_before:?}"
+    );
+    assert!(
+        sweep_after.2 < 0.5 * sweep_before.2,
+        "{sweep_after:?} against {sweep_before:?}"
+    );
     eprintln!(
         "silhouette edges from 40 px (count, longest px): as segmented {before:?}, split {after:?}"
     );
     assert!(before.0 > 0 && before.1 >= 100.0, "as segmented {before:?}");
     assert!(
-        after.0 <= before.0 && after.1 < 0.6 * before.1,
+        after.0 == 0 && after.1 < 40.0,
         "split {after:?} against {before:?}"
     );
 }

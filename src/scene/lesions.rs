@@ -373,7 +373,7 @@ pub fn refine_carrying(mesh: &mut Mesh, placed: &[Placed], carried: &mut Vec<f64
             rho * l.radius_mm < reach && a.abs() < reach
         };
         for _pass in 0..40 {
-            if !split_pass(mesh, &mut vn, carried, target, &near) {
+            if !split_pass(mesh, &mut vn, carried, &near, &|_, _, _, len| len > target) {
                 break;
             }
         }
@@ -382,20 +382,20 @@ pub fn refine_carrying(mesh: &mut Mesh, placed: &[Placed], carried: &mut Vec<f64
 }
 
 /// One pass of conforming bisection (the body of [`refine_carrying`]): of each triangle all
-/// of whose corners are `near`, its longest edge if longer than `target` is split at the
-/// Hermite midpoint its ends' normals `vn` imply, both triangles of the edge at once (no
-/// crack); a triangle already split this pass waits for the next. False when nothing was
-/// split.
+/// of whose corners are `near`, its longest edge of those `want(triangle, a, b, length)` picks is
+/// split at the Hermite midpoint its ends' normals `vn` imply, both triangles of the edge at
+/// once (no crack); a triangle already split this pass waits for the next. False when
+/// nothing was split.
 fn split_pass(
     mesh: &mut Mesh,
     vn: &mut Vec<DVec3>,
     carried: &mut Vec<f64>,
-    target: f64,
     near: &dyn Fn(DVec3) -> bool,
+    want: &dyn Fn(usize, usize, usize, f64) -> bool,
 ) -> bool {
-    // the longest edge of each triangle, where too long, both ends near
+    // the longest edge of each triangle, where wanted, both ends near
     let mut splits: Vec<((u32, u32), f64)> = Vec::new();
-    for tri in mesh.triangles.iter() {
+    for (t, tri) in mesh.triangles.iter().enumerate() {
         if !tri.iter().all(|&v| near(mesh.positions[v as usize])) {
             continue;
         }
@@ -403,7 +403,7 @@ fn split_pass(
         for e in 0..3 {
             let (a, b) = (tri[e], tri[(e + 1) % 3]);
             let len = mesh.positions[a as usize].distance(mesh.positions[b as usize]);
-            if len > target && best.is_none_or(|(_, l)| len > l) {
+            if best.is_none_or(|(_, l)| len > l) && want(t, a as usize, b as usize, len) {
                 best = Some(((a.min(b), a.max(b)), len));
             }
         }
@@ -494,7 +494,57 @@ pub fn smooth_coarse(mesh: &mut Mesh, max_edge_mm: f64, carried: &mut Vec<f64>) 
     let faces = super::normals::face_normals(mesh);
     let mut vn = super::normals::vertex_normals(mesh, &faces);
     for _pass in 0..16 {
-        if !split_pass(mesh, &mut vn, carried, max_edge_mm, &|_| true) {
+        if !split_pass(mesh, &mut vn, carried, &|_| true, &|_, _, _, len| {
+            len > max_edge_mm
+        }) {
+            break;
+        }
+    }
+    mesh.triangles.len() - before
+}
+
+/// The most a wall may turn within one triangle once [`round_turns`] has run, degrees. At
+/// 12° the shared BodyParts3D stomach with the gallery's folds draws no silhouette edge from
+/// 40 px at 1280×1024 in the gallery's views (the longest 38 px; 137 px as segmented), for
+/// 255,000 triangles against 74,000 split to 2 mm alone (8°: 309,000; 12° is the cheaper of
+/// the two that reach it; docs/PERFORMANCE.md, issue 21).
+pub const MAX_TURN_DEG: f64 = 12.0;
+
+/// Split where the wall turns by more than `max_turn_deg` within a triangle (between its
+/// corners' normals, or between its own and a corner's: the crest of a sharp ridge), its
+/// longest edge, down to `min_edge_mm`, at the Hermite midpoints: the crests of folds and
+/// the rims of rings, where the silhouettes are (a wall seen from its lumen has none where
+/// it is concave), are made round, and the flat wall is left as it is. `carried` per vertex
+/// as in [`refine_carrying`]; at most 8 passes, the normals made anew for each; returns the
+/// triangles added.
+pub fn round_turns(
+    mesh: &mut Mesh,
+    max_turn_deg: f64,
+    min_edge_mm: f64,
+    carried: &mut Vec<f64>,
+) -> usize {
+    let before = mesh.triangles.len();
+    if !(max_turn_deg > 0.0) || !(min_edge_mm > 0.0) || !min_edge_mm.is_finite() {
+        return 0;
+    }
+    let cos_max = max_turn_deg.to_radians().cos();
+    for _pass in 0..8 {
+        let faces = super::normals::face_normals(mesh);
+        let mut vn = super::normals::vertex_normals(mesh, &faces);
+        let (now, tris, pos) = (vn.clone(), mesh.triangles.clone(), mesh.positions.clone());
+
+        // the wall bulges into the lumen (its normals') between two corners where its normal
+        // turns the way one goes: a crest, not a valley
+        let convex = |a: usize, b: usize| (now[b] - now[a]).dot(pos[b] - pos[a]) > 0.0;
+        let turns = |t: usize, a: usize, b: usize| {
+            let c = tris[t].map(|v| v as usize);
+            let face = faces[t].unwrap_or(now[a]);
+            let bulges = (0..3).any(|e| convex(c[e], c[(e + 1) % 3]));
+            bulges
+                && (now[a].dot(now[b]) < cos_max || c.iter().any(|&v| face.dot(now[v]) < cos_max))
+        };
+        let want = |t: usize, a: usize, b: usize, len: f64| len > min_edge_mm && turns(t, a, b);
+        if !split_pass(mesh, &mut vn, carried, &|_| true, &want) {
             break;
         }
     }
@@ -735,6 +785,105 @@ mod tests {
         let mut fine = Mesh::new(vec![DVec3::ZERO, DVec3::X, DVec3::Y], vec![[0, 1, 2]]);
         assert_eq!(smooth_coarse(&mut fine, 2.0, &mut Vec::new()), 0);
         assert_eq!(smooth_coarse(&mut fine, f64::NAN, &mut Vec::new()), 0);
+    }
+
+    /// A tube of `seg` facets around (radius 10 mm, rings 8 mm apart), its normals outward
+    /// (a crest seen from outside: convex) or, `inward`, into the lumen (concave).
+    fn faceted_tube(seg: usize, inward: bool) -> Mesh {
+        let (r, rings) = (10.0, 6usize);
+        let mut positions = Vec::new();
+        for k in 0..rings {
+            for s in 0..seg {
+                let a = std::f64::consts::TAU * s as f64 / seg as f64;
+                positions.push(DVec3::new(r * a.cos(), r * a.sin(), 8.0 * k as f64));
+            }
+        }
+        let mut triangles = Vec::new();
+        for k in 0..rings - 1 {
+            for s in 0..seg {
+                let a = (k * seg + s) as u32;
+                let b = (k * seg + (s + 1) % seg) as u32;
+                // [a, b, a + seg] faces outward (b follows a anticlockwise about +z)
+                let (t1, t2) = ([a, b, a + seg as u32], [b, b + seg as u32, a + seg as u32]);
+                if inward {
+                    triangles.push([t1[0], t1[2], t1[1]]);
+                    triangles.push([t2[0], t2[2], t2[1]]);
+                } else {
+                    triangles.extend([t1, t2]);
+                }
+            }
+        }
+        Mesh::new(positions, triangles)
+    }
+
+    #[test]
+    fn a_crest_is_made_round_and_a_valley_or_flat_wall_is_left_alone() {
+        // issue 21 §8: a silhouette seen from the lumen is a crest's. An 8-sided tube seen from
+        // outside turns 45° at each corner: rounded until no triangle's corners turn by more
+        // than MAX_TURN_DEG (or its edges are at the shortest), its new vertices on the circle
+        let mut crest = faceted_tube(8, false);
+        let before = crest.triangles.len();
+        let added = round_turns(&mut crest, MAX_TURN_DEG, 0.5, &mut Vec::new());
+        assert!(added > 4 * before, "{added} added to {before}");
+        let faces = super::super::normals::face_normals(&crest);
+        let vn = super::super::normals::vertex_normals(&crest, &faces);
+        let cos_max = (MAX_TURN_DEG + 1.0).to_radians().cos();
+        let (mut sharp, mut all) = (0, 0);
+        for t in &crest.triangles {
+            let c = t.map(|v| v as usize);
+            // the open ends' rings bend their normals lengthwise: judge the middle rings
+            if c.iter()
+                .any(|&v| !(8.0..=32.0).contains(&crest.positions[v].z))
+            {
+                continue;
+            }
+            all += 1;
+            let longest = (0..3)
+                .map(|e| crest.positions[c[e]].distance(crest.positions[c[(e + 1) % 3]]))
+                .fold(0.0, f64::max);
+            let turn = (0..3).any(|e| vn[c[e]].dot(vn[c[(e + 1) % 3]]) < cos_max);
+            if turn && longest > 0.5 {
+                sharp += 1;
+            }
+        }
+        assert!(
+            all > 100 && sharp * 50 < all,
+            "{sharp} of {all} still turn sharply"
+        );
+        let worst = crest.positions[8 * 6..]
+            .iter()
+            .map(|p| (p.truncate().length() - 10.0).abs())
+            .fold(0.0f64, f64::max);
+        assert!(worst < 0.35, "{worst:.3} mm off the round wall");
+        // the same tube seen from its lumen is concave everywhere: nothing to round
+        let mut valley = faceted_tube(8, true);
+        assert_eq!(
+            round_turns(&mut valley, MAX_TURN_DEG, 0.5, &mut Vec::new()),
+            0
+        );
+        // a flat wall: nothing
+        let mut flat = Mesh::new(
+            vec![
+                DVec3::ZERO,
+                DVec3::X * 9.0,
+                DVec3::Y * 9.0,
+                DVec3::new(9.0, 9.0, 0.0),
+            ],
+            vec![[0, 1, 2], [1, 3, 2]],
+        );
+        assert_eq!(
+            round_turns(&mut flat, MAX_TURN_DEG, 0.5, &mut Vec::new()),
+            0
+        );
+        // and nothing asked
+        assert_eq!(
+            round_turns(&mut crest.clone(), 0.0, 0.5, &mut Vec::new()),
+            0
+        );
+        assert_eq!(
+            round_turns(&mut crest.clone(), 8.0, f64::NAN, &mut Vec::new()),
+            0
+        );
     }
 
     #[test]

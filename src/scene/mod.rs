@@ -274,7 +274,12 @@ impl<'a> Clock<'a> {
 /// What the bake makes of the same inputs, named: changed when the bake's own algorithms change
 /// their output (issue 21: the textures rebuilt, coarse meshes split), so that a cache baked
 /// before is stale, not fresh, though its scene file and mesh are the same.
-const BAKE_REVISION: &str = "issue-21 textures, open orientation, coarse edges, patches along";
+const BAKE_REVISION: &str =
+    "issue-21 textures, open orientation, coarse edges, patches along, round crests";
+
+/// The shortest edge [`lesions::round_turns`] splits a split mesh's crests to, mm: a fold's
+/// crest of 2 mm radius turns by 7° across it.
+const ROUND_MIN_EDGE_MM: f64 = 0.5;
 
 /// Hash of everything a bake depends on.
 pub fn input_hash(scene: &Scene, mesh_bytes: &[u8]) -> u64 {
@@ -532,6 +537,22 @@ fn bake_source(scene: &Scene, src: SourceMesh, clock: &mut Clock) -> Result<Bake
         }
         faces = normals::face_normals(&mesh);
         vnormals = normals::vertex_normals(&mesh, &faces);
+    }
+    // where a coarse mesh is split, its final shape's crests made round too (the folds' as
+    // well as the mesh's own): no silhouette drawn as a straight run (issue 21 §8)
+    if src.max_edge_mm > 0.0 {
+        let added = lesions::round_turns(
+            &mut mesh,
+            lesions::MAX_TURN_DEG,
+            ROUND_MIN_EDGE_MM,
+            &mut folds,
+        );
+        if added > 0 {
+            stats.smoothed_triangles_added += added;
+            topo = topology::dual_graph(&mesh);
+            faces = normals::face_normals(&mesh);
+            vnormals = normals::vertex_normals(&mesh, &faces);
+        }
     }
     stats.degenerate_triangles = faces.iter().filter(|n| n.is_none()).count();
     clock.lap("normals");
