@@ -22,6 +22,11 @@ override LESION_ONLY: u32 = 255u;
 // above the Z-line's band, or a scene whose own tissue is the oesophagus): smoother, fewer
 // droplets (issue 21)
 override SQUAMOUS: bool = false;
+// past the pylorus the duodenum's lining (issue 21), from DUODENUM_MM on in the vertices'
+// Z-line coordinate (SceneMeta::duodenum_from_zline_mm); DUODENUM only for the parts that
+// reach it, so the stomach's fragments never weigh it
+override DUODENUM: bool = false;
+override DUODENUM_MM: f32 = 1e9;
 
 // What the frame shows instead of the shading, for the tests that hold the GPU to the CPU
 // twins (tests/render.rs): 0 the shading; 1 the §4.2.4 blend factor as interpolated; 2 the
@@ -216,6 +221,20 @@ struct Surface {
 
 const OESOPHAGUS_BUMP: f32 = 0.2;
 
+// The duodenum's lining (issue 21) over the stomach's colour: paler and yellower (the bulb's
+// mucosa is pale salmon, often bile-tinged), matte (its villi scatter the light: a velvet,
+// no wet sheen but at the lamp), and without the areae gastricae's mosaic.
+const DUODENUM_BLEND_MM: f32 = 6.0;
+const DUODENUM_TINT: vec3<f32> = vec3<f32>(1.0, 1.22, 0.85);
+const DUODENUM_PALE: f32 = 0.18;
+const DUODENUM_GLOSS: f32 = 0.3;
+const DUODENUM_BUMP: f32 = 0.15;
+const DUODENUM_BLUR: f32 = 4.0;
+fn duodenal(a: vec3<f32>) -> vec3<f32> {
+    let y = dot(a, vec3<f32>(0.2126, 0.7152, 0.0722));
+    return mix(a * DUODENUM_TINT, vec3<f32>(1.6, 1.3, 0.8) * y, DUODENUM_PALE);
+}
+
 fn surface(i: VertexOut) -> Surface {
     // how much of the fragment is the stomach's glandular mucosa (0: the oesophagus's)
     var w_stomach = select(1.0, 0.0, SQUAMOUS);
@@ -248,6 +267,16 @@ fn surface(i: VertexOut) -> Surface {
     // mosaic): it keeps OESOPHAGUS_BUMP of the map's tilt
     if (NORMAL_MAP) {
         n = mix(n_smooth, n, mix(OESOPHAGUS_BUMP, 1.0, w_stomach));
+    }
+    if (DUODENUM) {
+        let w_duodenum = smoothstep(DUODENUM_MM, DUODENUM_MM + DUODENUM_BLEND_MM, i.zline_mm);
+        // the stomach texture's mosaic blurred away (its coarse mip level), the colour kept
+        let plain = textureSampleBias(t_tissue, samp, i.uv0, DUODENUM_BLUR).rgb;
+        albedo = mix(albedo, duodenal(mix(albedo, plain, 0.85)), w_duodenum);
+        gloss = gloss * mix(1.0, DUODENUM_GLOSS, w_duodenum);
+        if (NORMAL_MAP) {
+            n = mix(n, n_smooth, (1.0 - DUODENUM_BUMP) * w_duodenum);
+        }
     }
     // the case's lesions (issue 13): their colour, gloss and smoothness over the tissue
     var lesion_sheen = 1.0;

@@ -85,8 +85,8 @@ enum Command {
         height: u32,
     },
     /// Render the gallery: fixed, captioned views of the phantom (oesophagus, Z-line, stomach
-    /// with folds, the body down its lumen, antrum and pylorus, retroflexion, mucous,
-    /// red-out), of the lesions case, of the moving case (distension, peristalsis, the smeared
+    /// with folds, the body down its lumen, antrum and pylorus, retroflexion, mucous, the
+    /// duodenal bulb, red-out), of the lesions case, of the moving case (distension, peristalsis, the smeared
     /// lens, the gastric lake) and of each --mesh.
     Gallery {
         /// The picture to write.

@@ -445,7 +445,10 @@ fn gastric_folds_on_the_bodyparts3d_stomach_rise_into_the_lumen_and_flatten_when
         st.rugae_max_mm
     );
     // every vertex moved into the lumen (its signed distance to the unfolded wall, positive
-    // inside) or stayed, none outward; the valleys, the lesser curvature and the ends stay
+    // inside) or stayed, none outward; the valleys, the lesser curvature and the ends stay.
+    // (Once folded, the crests are rounded (issue 21 §8), the folds' feet with them: those
+    // new vertices lie on the round wall the normals imply, up to 0.16 mm outside the
+    // unfolded wall's flat triangles, its chords; 0.25 mm is far less than a fold)
     let wall = endobridge::contact::Wall::from_baked(&plain).unwrap();
     let moved: Vec<f64> = folded
         .vertices
@@ -459,7 +462,7 @@ fn gastric_folds_on_the_bodyparts3d_stomach_rise_into_the_lumen_and_flatten_when
         .collect();
     let outward = moved.iter().cloned().fold(0.0, f64::min);
     assert!(
-        outward > -0.05,
+        outward > -0.25,
         "a vertex {outward} mm outside the unfolded wall"
     );
     let raised = moved.iter().filter(|d| **d > 0.5).count();

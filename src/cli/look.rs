@@ -134,7 +134,9 @@ pub(crate) fn look(a: LookArgs) -> Result<()> {
         "view", "R/G", "B/R", "sat", "hilite%", "speck", "fine", "clip%", "depth"
     );
     for m in &rows {
-        let note = if m.outside.is_empty() {
+        let note = if m.region.ranges().is_none() {
+            "(no real ranges to hold it to)".to_string()
+        } else if m.outside.is_empty() {
             "-".to_string()
         } else {
             m.outside.join("; ")

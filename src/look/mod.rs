@@ -25,6 +25,8 @@ pub mod runs;
 pub enum Region {
     Oesophagus,
     Stomach,
+    /// Measured, not held to photographs: none of the duodenum were on hand (issue 21).
+    Duodenum,
     /// Not held to photographs (red-out: the wall on the lens).
     None,
 }
@@ -63,7 +65,7 @@ const fn view(
 /// The knobs (up/down, left/right, °) of the views down the stomach aim the lens along its
 /// lumen, as an endoscopist steers it (issue 21: the J's body bends away from the line the
 /// shaft comes in on, so with the knobs at rest the lens looks at the greater curve's wall).
-pub const PHANTOM_VIEWS: [View; 8] = [
+pub const PHANTOM_VIEWS: [View; 9] = [
     view("oesophagus", 100.0, (0.0, 0.0), Region::Oesophagus, true),
     view("Z-line", 240.0, (0.0, 0.0), Region::Oesophagus, true),
     view(
@@ -101,6 +103,7 @@ pub const PHANTOM_VIEWS: [View; 8] = [
         Region::Stomach,
         false,
     ),
+    view("duodenal bulb", 725.0, (0.0, 0.0), Region::Duodenum, false),
     view(
         "red-out: on the wall",
         120.0,
@@ -446,7 +449,7 @@ impl Region {
         match self {
             Region::Oesophagus => Some(&REAL_OESOPHAGUS),
             Region::Stomach => Some(&REAL_STOMACH),
-            Region::None => None,
+            Region::Duodenum | Region::None => None,
         }
     }
 }

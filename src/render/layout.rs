@@ -136,6 +136,9 @@ pub struct Part {
     pub triangles: Vec<[u32; 3]>,
     /// Each triangle's index in the scene's triangles.
     pub source: Vec<u32>,
+    /// The highest Z-line coordinate of its vertices (how far past the Z-line it reaches:
+    /// the duodenum's lining is folded away from the parts that stop short of it).
+    pub zline_max_mm: f32,
 }
 
 impl Part {
@@ -196,6 +199,10 @@ impl Part {
             positions: used.iter().map(|&i| vertices[i].position).collect(),
             triangles: tris,
             source,
+            zline_max_mm: used
+                .iter()
+                .map(|&i| vertices[i].zline_mm)
+                .fold(f32::NEG_INFINITY, f32::max),
         }
     }
 

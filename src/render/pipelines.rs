@@ -269,7 +269,9 @@ pub struct Blit {
 pub(super) struct Tissue {
     module: wgpu::ShaderModule,
     layout: wgpu::PipelineLayout,
-    constants: [(&'static str, f64); 9],
+    constants: [(&'static str, f64); 11],
+    /// Where the duodenum's lining begins, in the vertices' Z-line coordinate.
+    duodenum_mm: Option<f64>,
     targets: Vec<Option<wgpu::ColorTargetState>>,
     redout: bool,
 }
@@ -307,7 +309,15 @@ impl Tissue {
                         == crate::scene::textures::OESOPHAGUS,
                 ),
             ),
+            // past the pylorus the duodenum's lining (issue 21): set per part, for those that
+            // reach it
+            ("DUODENUM", 0.0),
+            (
+                "DUODENUM_MM",
+                scene.meta.duodenum_from_zline_mm().unwrap_or(1e9),
+            ),
         ];
+        let duodenum_mm = scene.meta.duodenum_from_zline_mm();
         let layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
             label: Some("scene"),
             bind_group_layouts: &[Some(group)],
@@ -329,6 +339,7 @@ impl Tissue {
             module,
             layout,
             constants,
+            duodenum_mm,
             targets,
             redout,
         }
@@ -364,6 +375,12 @@ impl Tissue {
         }
         if !film {
             c[3].1 = 0.0;
+        }
+        if self
+            .duodenum_mm
+            .is_some_and(|d| f64::from(part.zline_max_mm) > d)
+        {
+            c[9].1 = 1.0;
         }
         // only the triangles a lesion reaches evaluate the lesions, and only the one that
         // reaches them (the index its part was split by)

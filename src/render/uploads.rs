@@ -56,6 +56,8 @@ pub(super) struct UploadedMesh {
     pub film: bool,
     /// Which lesion reaches its triangles (`layout::Part::lesion`).
     pub lesion: u8,
+    /// `layout::Part::zline_max_mm`.
+    pub zline_max_mm: f32,
     /// The moving wall's attribute (slot 1), when the case deforms the wall.
     pub deform: Option<wgpu::Buffer>,
     pub stride: usize,
@@ -231,6 +233,7 @@ pub(super) fn mesh_parts(
             region: part.region,
             film: part.film,
             lesion: part.lesion,
+            zline_max_mm: part.zline_max_mm,
             deform,
             stride: part.stride,
             vertices,

@@ -1175,6 +1175,27 @@ pub fn march_centres(
             .iter()
             .filter_map(|&(dir, ht)| attempt(&mut slicer, c, dir, r, prev_len, ht))
             .find(|(next, _, _, _)| !doubles_back(&out.centres, *next))
+            .or_else(|| {
+                // Every try along the walk's direction doubled back or found no lumen: where the
+                // lumen turns harder than a step can follow (the antrum rising from the angulus
+                // toward the pylorus), the plane cuts the lumen beside the walk. The directions on
+                // cones of 30° and then 60° round it are tried, and of those that go on, the one
+                // that gets farthest from where the walk was five steps ago is taken. A closed
+                // end fails them all.
+                let (u, v) = d.any_orthonormal_pair();
+                let back = out.centres[out.centres.len().saturating_sub(6)];
+                [30f64, 60.0].iter().find_map(|deg| {
+                    let (sin, cos) = deg.to_radians().sin_cos();
+                    (0..8)
+                        .filter_map(|k| {
+                            let az = std::f64::consts::TAU * k as f64 / 8.0;
+                            let dir = d * cos + (u * az.cos() + v * az.sin()) * sin;
+                            attempt(&mut slicer, c, dir, r, prev_len, h / 2.0)
+                        })
+                        .filter(|(next, _, _, _)| !doubles_back(&out.centres, *next))
+                        .max_by(|a, b| back.distance(a.0).total_cmp(&back.distance(b.0)))
+                })
+            })
         else {
             break;
         };

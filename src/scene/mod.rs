@@ -160,6 +160,17 @@ pub struct SceneMeta {
     pub assessment: crate::assess::Params,
 }
 
+impl SceneMeta {
+    /// Where the duodenum's lining begins (issue 21), in the Z-line coordinate the vertices
+    /// carry (`BakedVertex::zline_mm`): the pylorus's arc length less the Z-line's. None where
+    /// either is not known or the coordinate is not an arc length (no Z-line, or `mode = "z"`).
+    pub fn duodenum_from_zline_mm(&self) -> Option<f64> {
+        let at = self.zline.position_mm?;
+        (self.effects.has(crate::config::Effect::Zline) && self.zline.mode == zline::ZlineMode::Arc)
+            .then_some(self.pylorus_mm? - at)
+    }
+}
+
 /// The baked scene: what the renderer uploads and the contact model queries.
 #[derive(Clone, Debug, PartialEq)]
 pub struct BakedScene {
