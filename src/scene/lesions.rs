@@ -723,25 +723,8 @@ mod tests {
     fn a_coarse_tube_is_split_onto_its_round_wall() {
         // issue 21 §8: a tube of 8 segments around (radius 10 mm: 7.7 mm chords), split to
         // 2 mm: every new vertex lies near the round wall the normals imply, not on the chords
-        let r = 10.0;
-        let (seg, rings) = (8usize, 6usize);
-        let mut positions = Vec::new();
-        for k in 0..rings {
-            for s in 0..seg {
-                let a = std::f64::consts::TAU * s as f64 / seg as f64;
-                positions.push(DVec3::new(r * a.cos(), r * a.sin(), 8.0 * k as f64));
-            }
-        }
-        let mut triangles = Vec::new();
-        for k in 0..rings - 1 {
-            for s in 0..seg {
-                let a = (k * seg + s) as u32;
-                let b = (k * seg + (s + 1) % seg) as u32;
-                triangles.push([a, b, a + seg as u32]);
-                triangles.push([b, b + seg as u32, a + seg as u32]);
-            }
-        }
-        let mut m = Mesh::new(positions, triangles);
+        let (r, seg, rings) = (10.0, 8usize, 6usize);
+        let mut m = faceted_tube(seg, false);
         let before = m.triangles.len();
         let area = |m: &Mesh| -> f64 {
             m.triangles
