@@ -27,11 +27,17 @@ fn main() {
         rows.push((format!("{e:?} alone"), vec![e]));
     }
     rows.push(("all".into(), Effect::ALL.to_vec()));
+    // the duodenum's lining is no effect: it is drawn past a known pylorus (issue 21), and
+    // the stomach's own draw part reaches there; this row is all without it
+    rows.push(("all, no duodenum's lining".into(), Effect::ALL.to_vec()));
     println!("| effects | 640×512 ms | 1280×1024 ms |\n|---|---:|---:|");
     let mut adapter = String::new();
     for (name, effects) in rows {
         let mut b = all.clone();
         b.meta.effects.enabled = effects;
+        if name.contains("duodenum") {
+            b.meta.pylorus_mm = None;
+        }
         let mut cells = Vec::new();
         for (w, h) in [(640, 512), (1280, 1024)] {
             let mut r = Renderer::new(

@@ -24,7 +24,8 @@ override LESION_ONLY: u32 = 255u;
 override SQUAMOUS: bool = false;
 // past the pylorus the duodenum's lining (issue 21), from DUODENUM_MM on in the vertices'
 // Z-line coordinate (SceneMeta::duodenum_from_zline_mm); DUODENUM only for the parts that
-// reach it, so the stomach's fragments never weigh it
+// reach it (src/render/layout.rs splits the parts at DUODENUM_MM: the stomach's fragments
+// never weigh it)
 override DUODENUM: bool = false;
 override DUODENUM_MM: f32 = 1e9;
 
@@ -271,7 +272,11 @@ fn surface(i: VertexOut) -> Surface {
     if (DUODENUM) {
         let w_duodenum = smoothstep(DUODENUM_MM, DUODENUM_MM + DUODENUM_BLEND_MM, i.zline_mm);
         // the stomach texture's mosaic blurred away (its coarse mip level), the colour kept
-        let plain = textureSampleBias(t_tissue, samp, i.uv0, DUODENUM_BLUR).rgb;
+        var plain = textureSampleBias(t_tissue, samp, i.uv0, DUODENUM_BLUR).rgb;
+        if (LAPPED) {
+            let plain1 = textureSampleBias(t_tissue, samp, i.uv1, DUODENUM_BLUR).rgb;
+            plain = mix(plain1, plain, i.blend);
+        }
         albedo = mix(albedo, duodenal(mix(albedo, plain, 0.85)), w_duodenum);
         gloss = gloss * mix(1.0, DUODENUM_GLOSS, w_duodenum);
         if (NORMAL_MAP) {

@@ -2062,9 +2062,9 @@ fn a_coarse_meshs_silhouette_edges_are_cut_short_once_it_is_split_and_rounded() 
     // max_edge_mm`) and its crests rounded where the wall turns by more than 12° in a
     // triangle (`lesions::round_turns`, down to 0.5 mm), the silhouette edges in the
     // gallery's views of a mesh from 40 px are a handful, under 40 % of the longest as
-    // segmented (measured: as segmented 10, the longest 141 px; split to 2 mm alone 8, 66 px;
-    // split and rounded 4, 49 px: near the lens and on walls turning by less than 12°). Not
-    // yet the none from 40 px. The mesh as segmented and as split, with the folds
+    // segmented (measured: as segmented 9, the longest 137 px; split to 2 mm alone 8, 66 px;
+    // split and rounded none, 38 px, but 4, 49 px, with the views 3 mm along: near the lens
+    // and on walls turning by less than 12°). Not yet the none from 40 px anywhere. The mesh as segmented and as split, with the folds
     let Some(stomach) = shared_stomach_scene() else {
         return;
     };
@@ -2092,7 +2092,7 @@ fn a_coarse_meshs_silhouette_edges_are_cut_short_once_it_is_split_and_rounded() 
     // and a sweep of the lumen, every 15 mm with the knobs at rest and 90° each way (180°
     // up), the tip inside the lumen and not on the wall: what is left, near the lens and on
     // walls that turn by less than 12° (measured: 257 of 1,066 edges from 40 px, the longest
-    // 318 px, as segmented; 151 of 38,824, the longest 123 px, split and rounded)
+    // 318 px, as segmented; 157 of 39,045, the longest 123 px, split and rounded)
     let sweep = |b: &BakedScene| -> (usize, usize, f64) {
         let sil = Silhouettes::of(b);
         let wall = &sil.wall;

@@ -131,6 +131,44 @@ fn phantom_bakes_clean_and_its_centerline_follows_the_known_axis() {
         "centre line {:.0} of {axis_len:.0} mm",
         line.length_mm()
     );
+    // issue 21: it runs through the pylorus to the duodenum's closed end (it had stopped in
+    // the antrum's rise, 1 mm past the pylorus), and past the antrum it never turns back:
+    // each point's place along the true axis (the arc of its nearest point there) grows
+    let along = |q: glam::DVec3| {
+        let (mut best, mut at, mut arc) = (f64::INFINITY, 0.0, 0.0);
+        for w in p.axis.windows(2) {
+            let e = w[1] - w[0];
+            let t = ((q - w[0]).dot(e) / e.length_squared()).clamp(0.0, 1.0);
+            let d = q.distance(w[0] + e * t);
+            if d < best {
+                (best, at) = (d, arc + t * e.length());
+            }
+            arc += e.length();
+        }
+        at
+    };
+    let end = *p.axis.last().unwrap();
+    let last = *line.points.last().unwrap();
+    assert!(
+        last.distance(end) < 15.0,
+        "the line ends {:.1} mm from the duodenum's end",
+        last.distance(end)
+    );
+    let past: Vec<f64> = line
+        .points
+        .iter()
+        .map(|q| along(*q))
+        .filter(|a| *a > p.pylorus_arc_mm - 30.0)
+        .collect();
+    assert!(past.len() > 40, "{} points past the antrum", past.len());
+    for w in past.windows(2) {
+        assert!(
+            w[1] > w[0] - 1.0,
+            "turned back: {:.1} after {:.1} mm",
+            w[1],
+            w[0]
+        );
+    }
     // the Z-line sits at the junction: vertices near the mouth are oesophagus (negative)
     let z = st.zline_position_mm.unwrap();
     assert!(

@@ -225,8 +225,9 @@ impl Anatomy {
             total[p as usize] += ar;
             part.push(p);
             area.push(ar);
-            // the duodenum lies past the line's end: on the map, below the pylorus by how far
-            // past its plane each corner is
+            // the duodenum lies past the pylorus (where the mesh's line may end: the phantom's
+            // runs into it): on the map, below the pylorus by how far past its plane each
+            // corner is
             unwrap.push(if p == Part::Duodenum {
                 tri.map(|i| {
                     let [angle, _] = vertex_place[i as usize].0;

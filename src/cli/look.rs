@@ -134,12 +134,14 @@ pub(crate) fn look(a: LookArgs) -> Result<()> {
         "view", "R/G", "B/R", "sat", "hilite%", "speck", "fine", "clip%", "depth"
     );
     for m in &rows {
-        let note = if m.region.ranges().is_none() {
-            "(no real ranges to hold it to)".to_string()
-        } else if m.outside.is_empty() {
+        let mut notes = m.outside.clone();
+        if m.region.ranges().is_none() {
+            notes.insert(0, "(no real ranges to hold it to)".to_string());
+        }
+        let note = if notes.is_empty() {
             "-".to_string()
         } else {
-            m.outside.join("; ")
+            notes.join("; ")
         };
         let Some(s) = &m.stats else {
             let why = m.not_measured.as_deref().unwrap_or("");

@@ -61,7 +61,8 @@ const fn view(
 }
 
 /// The gallery's views of the phantom (`endobridge gallery`, `endobridge look`): down the
-/// oesophagus, the junction, the stomach, back at the cardia, and the wall on the lens.
+/// oesophagus, the junction, the stomach, back at the cardia, the duodenal bulb past the
+/// pylorus, and the wall on the lens.
 /// The knobs (up/down, left/right, °) of the views down the stomach aim the lens along its
 /// lumen, as an endoscopist steers it (issue 21: the J's body bends away from the line the
 /// shaft comes in on, so with the knobs at rest the lens looks at the greater curve's wall).

@@ -223,6 +223,9 @@ pub struct Split {
     /// is 0 and the film covers nothing: shaders/scene.wgsl `mucous_cover`) split off, for a
     /// pipeline that fetches no mucous texture.
     pub film: bool,
+    /// Where the duodenum's lining begins in the Z-line coordinate (issue 21): the triangles
+    /// with a corner past it split off, so that only their pipeline weighs the lining.
+    pub duodenum_mm: Option<f32>,
 }
 
 /// The parts to draw: with lapped blending, one fat part ([`VertexLayout::OnePass`]) or the
@@ -274,6 +277,14 @@ pub fn parts(
         .iter()
         .map(|(_, k)| lesion.get(*k as usize).copied().unwrap_or(0))
         .collect();
+    let past: Vec<bool> = valid
+        .iter()
+        .map(|(t, _)| {
+            split
+                .duodenum_mm
+                .is_some_and(|d| t.iter().any(|&i| vertices[i as usize].zline_mm > d))
+        })
+        .collect();
     let mut lesion_ids: Vec<u8> = on_lesion.clone();
     lesion_ids.push(0);
     lesion_ids.sort_unstable();
@@ -283,16 +294,25 @@ pub fn parts(
         for r in [Region::Own, Region::Band, Region::Oesophagus] {
             for film in [true, false] {
                 for &les in &lesion_ids {
-                    let k: Vec<bool> = (0..valid.len())
-                        .map(|t| {
-                            keep[t] && regions[t] == r && filmed[t] == film && on_lesion[t] == les
-                        })
-                        .collect();
-                    // (unsplit, each layout's parts are there even when empty)
-                    let unsplit =
-                        split == Split::default() && r == Region::Band && film && les == 0;
-                    if unsplit || k.iter().any(|k| *k) {
-                        out.push(Part::of(vertices, &valid, &k, fat, r, film, les, deform));
+                    for duodenal in [false, true] {
+                        let k: Vec<bool> = (0..valid.len())
+                            .map(|t| {
+                                keep[t]
+                                    && regions[t] == r
+                                    && filmed[t] == film
+                                    && on_lesion[t] == les
+                                    && past[t] == duodenal
+                            })
+                            .collect();
+                        // (unsplit, each layout's parts are there even when empty)
+                        let unsplit = split == Split::default()
+                            && r == Region::Band
+                            && film
+                            && les == 0
+                            && !duodenal;
+                        if unsplit || k.iter().any(|k| *k) {
+                            out.push(Part::of(vertices, &valid, &k, fat, r, film, les, deform));
+                        }
                     }
                 }
             }
@@ -389,6 +409,7 @@ mod tests {
             Split {
                 zline_blend_mm: Some(2.0),
                 film: false,
+                duodenum_mm: None,
             },
         );
         let found: Vec<(bool, Region, Vec<u32>)> = p
@@ -408,6 +429,33 @@ mod tests {
     }
 
     #[test]
+    fn triangles_past_the_pylorus_are_split_off_and_know_how_far_they_reach() {
+        // issue 21: vertex k has zline_mm k - 3; the duodenum's lining from 4 mm on: only the
+        // triangles with a corner past it are in the part whose pipeline weighs the lining
+        let v: Vec<BakedVertex> = (0..12).map(vertex).collect();
+        let t = vec![[0, 1, 2], [5, 6, 7], [6, 7, 8], [9, 10, 11]];
+        let p = parts(
+            &v,
+            &t,
+            &[0; 4],
+            &[],
+            &[],
+            false,
+            VertexLayout::TwoPass,
+            Split {
+                zline_blend_mm: None,
+                film: false,
+                duodenum_mm: Some(4.0),
+            },
+        );
+        let found: Vec<(Vec<u32>, f32)> = p
+            .iter()
+            .map(|p| (p.source.clone(), p.zline_max_mm))
+            .collect();
+        assert_eq!(found, vec![(vec![0, 1], 4.0), (vec![2, 3], 8.0)]);
+    }
+
+    #[test]
     fn triangles_the_film_cannot_cover_are_split_off() {
         // vertex k has mucous weight 0 for k < 6, then 0.5
         let mut v: Vec<BakedVertex> = (0..12).map(vertex).collect();
@@ -418,6 +466,7 @@ mod tests {
         let film = Split {
             zline_blend_mm: None,
             film: true,
+            duodenum_mm: None,
         };
         let p = parts(
             &v,

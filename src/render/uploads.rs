@@ -156,6 +156,11 @@ pub(super) fn mesh_parts(
             zline_blend_mm: (scene.meta.effects.has(Effect::Zline) && options.tissue_parts)
                 .then_some(scene.meta.zline.blend_mm as f32),
             film: scene.meta.effects.has(Effect::Mucous) && options.tissue_parts,
+            duodenum_mm: scene
+                .meta
+                .duodenum_from_zline_mm()
+                .filter(|_| options.tissue_parts)
+                .map(|d| d as f32),
         },
     );
     let mut out = Vec::new();

@@ -1036,6 +1036,11 @@ fn choose(
 }
 
 /// Marching centres along the lumen (see the module docs).
+/// The most steps in a row the march may take off its own direction where every try along
+/// it fails (`march_centres`): enough for the antrum's rise to the pylorus (about 60°), not
+/// for walking round a closed end.
+const MAX_TURNING_STEPS: usize = 4;
+
 pub fn march_centres(
     mesh: &Mesh,
     grid: &TriangleGrid,
@@ -1156,6 +1161,7 @@ pub fn march_centres(
             q.distance(next) < q.distance(centres[n - 1]) - h
         }
     };
+    let mut turning = 0;
     for step in 0..max_steps {
         // a step that fails is retried at half and a quarter of the length before the walk
         // ends: a tight bend needs shorter steps, a closed end fails at every length
@@ -1171,19 +1177,29 @@ pub fn march_centres(
             tries.extend([(wall, h), (wall, h / 2.0)]);
         }
         tries.push((d, h / 4.0));
-        let Some((next, d2, l, branch)) = tries
+        let straight = tries
             .iter()
             .filter_map(|&(dir, ht)| attempt(&mut slicer, c, dir, r, prev_len, ht))
-            .find(|(next, _, _, _)| !doubles_back(&out.centres, *next))
-            .or_else(|| {
-                // Every try along the walk's direction doubled back or found no lumen: where the
-                // lumen turns harder than a step can follow (the antrum rising from the angulus
-                // toward the pylorus), the plane cuts the lumen beside the walk. The directions on
-                // cones of 30° and then 60° round it are tried, and of those that go on, the one
-                // that gets farthest from where the walk was five steps ago is taken. A closed
-                // end fails them all.
+            .find(|(next, _, _, _)| !doubles_back(&out.centres, *next));
+        if straight.is_some() {
+            turning = 0;
+        }
+        // Every try along the walk's direction doubled back or found no lumen: where the
+        // lumen turns harder than a step can follow (the antrum rising from the angulus toward
+        // the pylorus), the plane cuts the lumen beside the walk. The directions on cones of
+        // 30° and then 60° round it are tried, and of those that go on along the walk's own
+        // direction and away from where the walk was five steps ago, the one that gets
+        // farthest from there is taken; at most MAX_TURNING_STEPS in a row (a closed end's
+        // cap, cut aslant, is not walked round).
+        let found = match straight {
+            Some(step) => Some(step),
+            None if turning < MAX_TURNING_STEPS => {
+                turning += 1;
                 let (u, v) = d.any_orthonormal_pair();
                 let back = out.centres[out.centres.len().saturating_sub(6)];
+                let goes_on = |next: DVec3| {
+                    (next - c).dot(d) > 0.125 * h && back.distance(next) > back.distance(c)
+                };
                 [30f64, 60.0].iter().find_map(|deg| {
                     let (sin, cos) = deg.to_radians().sin_cos();
                     (0..8)
@@ -1192,11 +1208,15 @@ pub fn march_centres(
                             let dir = d * cos + (u * az.cos() + v * az.sin()) * sin;
                             attempt(&mut slicer, c, dir, r, prev_len, h / 2.0)
                         })
-                        .filter(|(next, _, _, _)| !doubles_back(&out.centres, *next))
+                        .filter(|(next, _, _, _)| {
+                            !doubles_back(&out.centres, *next) && goes_on(*next)
+                        })
                         .max_by(|a, b| back.distance(a.0).total_cmp(&back.distance(b.0)))
                 })
-            })
-        else {
+            }
+            None => None,
+        };
+        let Some((next, d2, l, branch)) = found else {
             break;
         };
         if step > 2 && l.mean_radius < 0.25 * h {

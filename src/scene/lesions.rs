@@ -503,9 +503,10 @@ pub fn smooth_coarse(mesh: &mut Mesh, max_edge_mm: f64, carried: &mut Vec<f64>) 
 }
 
 /// The most a wall may turn within one triangle once [`round_turns`] has run, degrees. At
-/// 12° the shared BodyParts3D stomach with the gallery's folds draws 4 silhouette edges from
-/// 40 px at 1280×1024 in the gallery's views (the longest 49 px; 141 px as segmented), for
-/// 261,000 triangles against 74,000 split to 2 mm alone (docs/PERFORMANCE.md, issue 21).
+/// 12° the shared BodyParts3D stomach with the gallery's folds draws no silhouette edge from
+/// 40 px at 1280×1024 in the gallery's views (the longest 38 px, 137 px as segmented; with
+/// the views 3 mm along, 4 up to 49 px), for 257,000 triangles against 74,000 split to 2 mm
+/// alone (docs/PERFORMANCE.md, issue 21).
 pub const MAX_TURN_DEG: f64 = 12.0;
 
 /// Split where the wall turns by more than `max_turn_deg` within a triangle (between its
@@ -513,8 +514,9 @@ pub const MAX_TURN_DEG: f64 = 12.0;
 /// longest edge, down to `min_edge_mm`, at the Hermite midpoints: the crests of folds and
 /// the rims of rings, where the silhouettes are (a wall seen from its lumen has none where
 /// it is concave), are made round, and the flat wall is left as it is. `carried` per vertex
-/// as in [`refine_carrying`]; at most 16 passes (the shared stomach's folds are done in
-/// about 16), the normals made anew for each; returns the triangles added.
+/// as in [`refine_carrying`]; at most 16 passes, the normals made anew for each (on the
+/// shared stomach with its folds the 16th still found 12 of 261,000 triangles to split: the
+/// cap, not convergence, ends it there); returns the triangles added.
 pub fn round_turns(
     mesh: &mut Mesh,
     max_turn_deg: f64,

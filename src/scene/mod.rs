@@ -90,7 +90,8 @@ pub struct BakeStats {
     /// open component, or an orientation the scene gave).
     #[serde(default)]
     pub open_turned_over: Option<usize>,
-    /// Triangles the split of a coarse mesh's long edges added (`[mesh] max_edge_mm`).
+    /// Triangles the split of a coarse mesh's long edges added (`[mesh] max_edge_mm`), and
+    /// then the rounding of its crests (`lesions::round_turns`).
     #[serde(default)]
     pub smoothed_triangles_added: usize,
     /// The Z-line the default effects would draw was left out: the mesh's junction is not
@@ -160,14 +161,27 @@ pub struct SceneMeta {
     pub assessment: crate::assess::Params,
 }
 
+/// How far past the pylorus the centre line must run for the duodenum's lining to be drawn,
+/// mm (the lining's blend, 6 mm, and a margin).
+pub const DUODENUM_REACH_MM: f64 = 20.0;
+
 impl SceneMeta {
     /// Where the duodenum's lining begins (issue 21), in the Z-line coordinate the vertices
     /// carry (`BakedVertex::zline_mm`): the pylorus's arc length less the Z-line's. None where
     /// either is not known or the coordinate is not an arc length (no Z-line, or `mode = "z"`).
+    /// Also None where the centre line does not reach well past the pylorus (wall past the
+    /// line's end all counts as at its end: the pyloric channel would take the lining).
+    /// The Z-line's serration at the pylorus is added back (the coordinate carries it).
     pub fn duodenum_from_zline_mm(&self) -> Option<f64> {
-        let at = self.zline.position_mm?;
-        (self.effects.has(crate::config::Effect::Zline) && self.zline.mode == zline::ZlineMode::Arc)
-            .then_some(self.pylorus_mm? - at)
+        let (at, pylorus) = (self.zline.position_mm?, self.pylorus_mm?);
+        let line = &self.centerline;
+        let arc = self.effects.has(crate::config::Effect::Zline)
+            && self.zline.mode == zline::ZlineMode::Arc;
+        let reaches = line.length_mm() > pylorus + DUODENUM_REACH_MM;
+        (arc && reaches).then(|| {
+            let p = line.point_at(pylorus);
+            pylorus - at + zline::serration_at(line, at, self.zline.serration_mm, self.seed, p)
+        })
     }
 }
 
@@ -289,7 +303,7 @@ const BAKE_REVISION: &str =
     "issue-21 textures, open orientation, coarse edges, patches along, round crests";
 
 /// The shortest edge [`lesions::round_turns`] splits a split mesh's crests to, mm: a fold's
-/// crest of 2 mm radius turns by 7° across it.
+/// crest of 2.4 mm radius turns by 12° across it (sharper crests stay sharper than that).
 const ROUND_MIN_EDGE_MM: f64 = 0.5;
 
 /// Hash of everything a bake depends on.
@@ -549,9 +563,10 @@ fn bake_source(scene: &Scene, src: SourceMesh, clock: &mut Clock) -> Result<Bake
         faces = normals::face_normals(&mesh);
         vnormals = normals::vertex_normals(&mesh, &faces);
     }
-    // where a coarse mesh is split, its final shape's crests made round too (the folds' as
-    // well as the mesh's own): no silhouette drawn as a straight run (issue 21 §8)
-    if src.max_edge_mm > 0.0 {
+    // where a coarse mesh was split, its final shape's crests made round too (the folds' as
+    // well as the mesh's own): no silhouette drawn as a straight run (issue 21 §8); a fine
+    // mesh (a segmentation's export) is left as it is
+    if stats.smoothed_triangles_added > 0 {
         let added = lesions::round_turns(
             &mut mesh,
             lesions::MAX_TURN_DEG,
@@ -710,16 +725,13 @@ fn bake_source(scene: &Scene, src: SourceMesh, clock: &mut Clock) -> Result<Bake
         zline_coord = match zline.mode {
             zline::ZlineMode::Arc => {
                 // the serrated junction: each vertex's angle around the line at the junction
-                let (c0, t0) = (line.point_at(position), line.tangent_at(position));
-                let e1 = t0.any_orthonormal_vector();
-                let e2 = t0.cross(e1);
                 line.arc_of(&mesh.positions, origin)
                     .into_iter()
                     .zip(&mesh.positions)
                     .map(|(s, p)| {
-                        let q = *p - c0;
-                        let theta = q.dot(e2).atan2(q.dot(e1));
-                        s - position + zline::serration(theta, zline.serration_mm, f.seed)
+                        let tongue =
+                            zline::serration_at(&line, position, zline.serration_mm, f.seed, *p);
+                        s - position + tongue
                     })
                     .collect()
             }

@@ -52,6 +52,22 @@ impl Default for ZlineParams {
     }
 }
 
+/// The serration at wall point `p` for a junction at `position_mm` along `line` (in `mode =
+/// "arc"`): its angle around the line at the junction, in the frame the bake uses.
+pub fn serration_at(
+    line: &crate::scene::centerline::Centerline,
+    position_mm: f64,
+    amplitude_mm: f64,
+    seed: u64,
+    p: glam::DVec3,
+) -> f64 {
+    let (c0, t0) = (line.point_at(position_mm), line.tangent_at(position_mm));
+    let e1 = t0.any_orthonormal_vector();
+    let e2 = t0.cross(e1);
+    let q = p - c0;
+    serration(q.dot(e2).atan2(q.dot(e1)), amplitude_mm, seed)
+}
+
 /// How far the junction is shifted toward the oesophagus at angle `theta` around the tract
 /// (0 to `amplitude_mm`): a few irregular tongues of the stomach's lining, sharp-tipped, from
 /// a sum of harmonics with phases drawn from `seed`. Periodic in `theta` (no seam).
