@@ -270,8 +270,6 @@ pub(super) struct Tissue {
     module: wgpu::ShaderModule,
     layout: wgpu::PipelineLayout,
     constants: [(&'static str, f64); 11],
-    /// Where the duodenum's lining begins, in the vertices' Z-line coordinate.
-    duodenum_mm: Option<f64>,
     targets: Vec<Option<wgpu::ColorTargetState>>,
     redout: bool,
 }
@@ -317,7 +315,6 @@ impl Tissue {
                 scene.meta.duodenum_from_zline_mm().unwrap_or(1e9),
             ),
         ];
-        let duodenum_mm = scene.meta.duodenum_from_zline_mm();
         let layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
             label: Some("scene"),
             bind_group_layouts: &[Some(group)],
@@ -339,7 +336,6 @@ impl Tissue {
             module,
             layout,
             constants,
-            duodenum_mm,
             targets,
             redout,
         }
@@ -376,10 +372,8 @@ impl Tissue {
         if !film {
             c[3].1 = 0.0;
         }
-        if self
-            .duodenum_mm
-            .is_some_and(|d| f64::from(part.zline_max_mm) > d)
-        {
+        // (DUODENUM_MM is 1e9 where the scene has no duodenum's lining: no part reaches it)
+        if f64::from(part.zline_max_mm) > c[10].1 {
             c[9].1 = 1.0;
         }
         // only the triangles a lesion reaches evaluate the lesions, and only the one that
