@@ -531,19 +531,33 @@ pub fn round_turns(
     for _pass in 0..16 {
         let faces = super::normals::face_normals(mesh);
         let mut vn = super::normals::vertex_normals(mesh, &faces);
-        let (now, tris, pos) = (vn.clone(), mesh.triangles.clone(), mesh.positions.clone());
-
+        // which edges of each triangle to split, decided on the mesh as it is before the pass
+        // (each by its first corner: a triangle's three are distinct)
+        let (now, pos) = (&vn, &mesh.positions);
         // the wall bulges into the lumen (its normals') between two corners where its normal
         // turns the way one goes: a crest, not a valley
         let convex = |a: usize, b: usize| (now[b] - now[a]).dot(pos[b] - pos[a]) > 0.0;
-        let turns = |t: usize, a: usize, b: usize| {
-            let c = tris[t].map(|v| v as usize);
-            let face = faces[t].unwrap_or(now[a]);
-            let bulges = (0..3).any(|e| convex(c[e], c[(e + 1) % 3]));
-            bulges
-                && (now[a].dot(now[b]) < cos_max || c.iter().any(|&v| face.dot(now[v]) < cos_max))
-        };
-        let want = |t: usize, a: usize, b: usize, len: f64| len > min_edge_mm && turns(t, a, b);
+        let wanted: Vec<[u32; 3]> = mesh
+            .triangles
+            .iter()
+            .zip(&faces)
+            .map(|(tri, face)| {
+                let c = tri.map(|v| v as usize);
+                let bulges = (0..3).any(|e| convex(c[e], c[(e + 1) % 3]));
+                let mut out = [u32::MAX; 3];
+                for e in 0..3 {
+                    let (a, b) = (c[e], c[(e + 1) % 3]);
+                    let face = face.unwrap_or(now[a]);
+                    let turns = now[a].dot(now[b]) < cos_max
+                        || c.iter().any(|&v| face.dot(now[v]) < cos_max);
+                    if bulges && turns && pos[a].distance(pos[b]) > min_edge_mm {
+                        out[e] = tri[e];
+                    }
+                }
+                out
+            })
+            .collect();
+        let want = |t: usize, a: usize, _: usize, _: f64| wanted[t].contains(&(a as u32));
         if !split_pass(mesh, &mut vn, carried, &|_| true, &want) {
             break;
         }
