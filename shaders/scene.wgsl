@@ -222,18 +222,19 @@ struct Surface {
 
 const OESOPHAGUS_BUMP: f32 = 0.2;
 
-// The duodenum's lining (issue 21) over the stomach's colour: paler and yellower (the bulb's
-// mucosa is pale salmon, often bile-tinged), matte (its villi scatter the light: a velvet,
-// no wet sheen but at the lamp), and without the areae gastricae's mosaic.
+// The duodenum's lining (issue 21) over the stomach's colour: paler and pinker-grey (the
+// bulb's mucosa beside a real one, GastroVision's duodenal bulb: R/G 1.47, B/R 0.62,
+// saturation 0.40 against the stomach's 1.75, 0.43, 0.58), matte (its villi scatter the light:
+// a velvet, no wet sheen but at the lamp), and without the areae gastricae's mosaic.
 const DUODENUM_BLEND_MM: f32 = 6.0;
-const DUODENUM_TINT: vec3<f32> = vec3<f32>(1.0, 1.22, 0.85);
-const DUODENUM_PALE: f32 = 0.18;
+const DUODENUM_TINT: vec3<f32> = vec3<f32>(1.0, 1.28, 1.45);
+const DUODENUM_PALE: f32 = 0.3;
 const DUODENUM_GLOSS: f32 = 0.3;
 const DUODENUM_BUMP: f32 = 0.15;
 const DUODENUM_BLUR: f32 = 4.0;
 fn duodenal(a: vec3<f32>) -> vec3<f32> {
     let y = dot(a, vec3<f32>(0.2126, 0.7152, 0.0722));
-    return mix(a * DUODENUM_TINT, vec3<f32>(1.6, 1.3, 0.8) * y, DUODENUM_PALE);
+    return mix(a * DUODENUM_TINT, vec3<f32>(1.4, 1.0, 1.0) * y, DUODENUM_PALE);
 }
 
 fn surface(i: VertexOut) -> Surface {

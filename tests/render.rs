@@ -2151,9 +2151,10 @@ fn a_coarse_meshs_silhouette_edges_are_cut_short_once_it_is_split_and_rounded() 
 fn past_the_pylorus_the_lining_is_the_duodenums() {
     // issue 21 §1: the phantom's centre line runs through the pylorus into the duodenum (it
     // ended at 706 mm, 1 mm past the pylorus: the march doubled back where the antrum rises),
-    // so the scope reaches the bulb; past the pylorus its lining is the duodenum's: yellower
-    // and paler than the stomach's, matte (villi, no wet sheen) and without the mosaic. The
-    // same view with the stomach's lining everywhere (no pylorus known) is the yardstick
+    // so the scope reaches the bulb; past the pylorus its lining is the duodenum's: paler and
+    // greyer-pink than the stomach's, as a real bulb is beside a real stomach, matte (villi, no
+    // wet sheen) and without the mosaic. The same view with the stomach's lining everywhere
+    // (no pylorus known) is the yardstick
     let b = full_phantom();
     let pylorus = b.meta.pylorus_mm.unwrap();
     let len = b.meta.centerline.length_mm();
@@ -2175,21 +2176,16 @@ fn past_the_pylorus_the_lining_is_the_duodenums() {
     };
     eprintln!("duodenum {duo:?}\nstomach's lining {st:?}");
     assert!(duo.field_px > 100_000, "{duo:?}");
-    // yellower: less red over green, the mean colour's hue turned from red toward yellow
-    // (R the largest: 60° × (G − B) / (R − B), of the ratios)
-    let hue = |s: &endobridge::look::LookStats| {
-        let (g, b) = (1.0 / s.r_over_g, s.b_over_r);
-        60.0 * (g - b) / (1.0 - b.min(g))
-    };
+    // less red over green and more blue over red than the stomach's lining
     assert!(duo.r_over_g < st.r_over_g - 0.1, "R/G {duo:?} vs {st:?}");
-    assert!(
-        hue(&duo) > hue(&st) + 3.0,
-        "hue {:.1} vs {:.1}",
-        hue(&duo),
-        hue(&st)
-    );
+    assert!(duo.b_over_r > st.b_over_r + 0.05, "B/R {duo:?} vs {st:?}");
+    // and near the one real bulb on hand (GastroVision's overview figure, measured by `look
+    // --photos`: R/G 1.47, B/R 0.62, saturation 0.40), within what tells two frames apart
+    assert!((duo.r_over_g - 1.47).abs() < 0.1, "{duo:?}");
+    assert!((duo.b_over_r - 0.62).abs() < 0.08, "{duo:?}");
+    assert!((duo.saturation - 0.40).abs() < 0.08, "{duo:?}");
     // and paler: less saturated
-    assert!(duo.saturation < st.saturation - 0.03, "{duo:?} vs {st:?}");
+    assert!(duo.saturation < st.saturation - 0.1, "{duo:?} vs {st:?}");
     // matte and smooth
     assert!(
         duo.highlight_share <= st.highlight_share,

@@ -25,7 +25,8 @@ pub mod runs;
 pub enum Region {
     Oesophagus,
     Stomach,
-    /// Measured, not held to photographs: none of the duodenum were on hand (issue 21).
+    /// Measured, not held to ranges: one small real frame of a bulb was on hand (issue 21), and
+    /// tests/render.rs holds the view's colour near it.
     Duodenum,
     /// Not held to photographs (red-out: the wall on the lens).
     None,
