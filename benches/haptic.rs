@@ -79,7 +79,7 @@ fn haptic_section(cfg: &DaemonConfig, baked: &endobridge::scene::BakedScene) {
     for method in [Method::MaxDistance, Method::Candidates, Method::Exact] {
         let mut c = cfg.clone();
         c.file.contact.method = method;
-        let mut h = endobridge::service::haptic_path(
+        let mut h = endobridge::service::haptic::haptic_path(
             &c,
             baked,
             endobridge::rig::calibration::Calibration::example(),
@@ -510,7 +510,7 @@ fn allocation_section(cfg: &DaemonConfig, baked: &endobridge::scene::BakedScene)
     use endobridge::rig::link::LinkConfig;
     use endobridge::rig::transport::LinkCore;
     use endobridge::session::{Recorder, SessionInfo};
-    let mut h = endobridge::service::haptic_path(
+    let mut h = endobridge::service::haptic::haptic_path(
         cfg,
         baked,
         endobridge::rig::calibration::Calibration::example(),
@@ -577,7 +577,7 @@ fn main() {
     let mut cfg = DaemonConfig::builtin();
     cfg.file.scene.triangles = Some(triangles);
     let t = Instant::now();
-    let scene = endobridge::service::scene_of(&cfg).unwrap();
+    let scene = endobridge::load::scene_of(&cfg).unwrap();
     let baked = endobridge::scene::bake(&scene, &endobridge::scene::Silent).unwrap();
     eprintln!(
         "baked {} triangles in {:.1} s",

@@ -47,7 +47,7 @@ fn main() {
     let mut poses: Vec<(String, ScopeInput)> = Vec::new();
     {
         let lesions = &scenes[1].1;
-        let h = endobridge::service::haptic_path(
+        let h = endobridge::service::haptic::haptic_path(
             &cfg,
             lesions,
             endobridge::rig::calibration::Calibration::example(),
@@ -55,7 +55,7 @@ fn main() {
         .unwrap();
         let mut scope = h.scope;
         for l in &lesions.meta.lesions {
-            if let Some(a) = endobridge::scope::aim::aim_at_lesion(&mut scope, &h.probe.wall, l) {
+            if let Some(a) = endobridge::contact::aim::aim_at_lesion(&mut scope, &h.probe.wall, l) {
                 poses.push((l.kind.name().to_string(), a.input));
             }
         }
@@ -88,7 +88,7 @@ fn main() {
         // drifts by a third over a minute: one scene after another would measure the drift)
         let mut rigs = Vec::new();
         for (_, baked) in &scenes {
-            let hp = endobridge::service::haptic_path(
+            let hp = endobridge::service::haptic::haptic_path(
                 &cfg,
                 baked,
                 endobridge::rig::calibration::Calibration::example(),
@@ -175,7 +175,7 @@ fn main() {
     for (name, baked) in &scenes {
         let mut best: Option<(f64, f64, f64, u64)> = None;
         for _ in 0..3 {
-            let mut h = endobridge::service::haptic_path(
+            let mut h = endobridge::service::haptic::haptic_path(
                 &cfg,
                 baked,
                 endobridge::rig::calibration::Calibration::example(),

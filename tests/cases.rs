@@ -249,7 +249,7 @@ fn the_regions_are_the_anatomy_not_the_zline_effect() {
     };
     let (o, st) = (count(Region::Oesophagus), count(Region::Stomach));
     assert!(o > 1000 && st > 5000, "oesophagus {o}, stomach {st}");
-    // the scope's "in the stomach" follows the anatomy too (service::haptic_path)
+    // the scope's "in the stomach" follows the anatomy too (service::haptic::haptic_path)
     let cfg = endobridge::service::config::DaemonConfig::parse(
         "d.toml",
         "[rig]\ntransport = \"serial\"\ndevice = \"/dev/null\"\n",
@@ -257,7 +257,7 @@ fn the_regions_are_the_anatomy_not_the_zline_effect() {
     )
     .unwrap();
     let cal = endobridge::rig::calibration::Calibration::example();
-    let mut h = endobridge::service::haptic_path(&cfg, &without, cal).unwrap();
+    let mut h = endobridge::service::haptic::haptic_path(&cfg, &without, cal).unwrap();
     let input = |mm: f64| endobridge::rig::calibration::ScopeInput {
         insertion_mm: mm,
         ..Default::default()
@@ -445,7 +445,7 @@ fn daemon_path(b: &BakedScene) -> endobridge::service::haptic::HapticPath {
         std::path::Path::new("."),
     )
     .unwrap();
-    endobridge::service::haptic_path(
+    endobridge::service::haptic::haptic_path(
         &cfg,
         b,
         endobridge::rig::calibration::Calibration::example(),

@@ -13,6 +13,7 @@
 
 mod common;
 use common::Reaped;
+use endobridge::load;
 use endobridge::service::config::DaemonConfig;
 use endobridge::service::{self, notify::Notifier, replay};
 use endobridge_protocol::*;
@@ -268,12 +269,13 @@ fn a_recorded_session_gives_the_same_contacts_live_in_replay_and_from_the_record
 
     // the same bytes through the same code offline
     let cfg = DaemonConfig::load(&config).unwrap();
-    let (baked, how) = service::load_scene(&cfg, &Notifier::default()).unwrap();
+    let (baked, how) = load::load_scene(&cfg, &Notifier::default()).unwrap();
     assert!(
         how.contains("loaded from"),
         "the daemon left its cache: {how}"
     );
-    let mut h = service::haptic_path(&cfg, &baked, service::calibration_of(&cfg).unwrap()).unwrap();
+    let mut h =
+        service::haptic::haptic_path(&cfg, &baked, load::calibration_of(&cfg).unwrap()).unwrap();
     let link = endobridge::rig::link::LinkConfig {
         stale_after_us: 2_000_000,
         ..Default::default()
@@ -423,8 +425,9 @@ fn a_rough_session_counts_every_fault_and_commands_zero_force_while_stale() {
 
     // the daemon counted what a replay of the sent bytes counts, and the faults were real
     let cfg = DaemonConfig::load(&config).unwrap();
-    let (baked, _) = service::load_scene(&cfg, &Notifier::default()).unwrap();
-    let mut h = service::haptic_path(&cfg, &baked, service::calibration_of(&cfg).unwrap()).unwrap();
+    let (baked, _) = load::load_scene(&cfg, &Notifier::default()).unwrap();
+    let mut h =
+        service::haptic::haptic_path(&cfg, &baked, load::calibration_of(&cfg).unwrap()).unwrap();
     let link = endobridge::rig::link::LinkConfig {
         stale_after_us: 50_000,
         ..Default::default()

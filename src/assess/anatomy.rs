@@ -155,12 +155,12 @@ impl Anatomy {
         let pos = |i: u32| DVec3::from(scene.vertices[i as usize].position.map(f64::from));
         // every vertex's arc and angle in the line's rotation-minimising frame
         let projector = LineProjector::new(line, line.points.first().copied().unwrap_or_default());
-        let tangents = crate::scope::frames::tangents(&line.points, DVec3::Z);
+        let tangents = crate::scene::frames::tangents(&line.points, DVec3::Z);
         let normals = match tangents.first() {
-            Some(t) => crate::scope::frames::rmf_normals(
+            Some(t) => crate::scene::frames::rmf_normals(
                 &line.points,
                 &tangents,
-                crate::scope::frames::any_normal(*t),
+                crate::scene::frames::any_normal(*t),
             ),
             None => Vec::new(),
         };

@@ -13,7 +13,7 @@ pub mod run;
 
 pub use anatomy::{Anatomy, Part};
 
-use crate::service::haptic::FramePose;
+use crate::pose::FramePose;
 use glam::DVec3;
 use serde::{Deserialize, Serialize};
 
@@ -35,53 +35,7 @@ pub const GAP_US: u64 = 200_000;
 /// The timeline's row spacing.
 pub const ROW_US: u64 = 100_000;
 
-/// `[assessment]` in a scene file: the thresholds the report judges by.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct Params {
-    /// A force above this is one the patient would feel as discomfort, N.
-    pub comfort_n: f64,
-    /// Mucosa counts as seen only nearer the lens than this, mm...
-    pub legible_mm: f64,
-    /// ...and at most this far from face-on (the angle between the line of sight and the
-    /// wall's normal), degrees.
-    pub legible_deg: f64,
-    /// A retroflexion: the head bent at least this much with the tip in the stomach.
-    pub retroflexion_deg: f64,
-    /// The cardia counts as inspected when at least this share of it was seen while
-    /// retroflexed.
-    pub cardia_inspected: f64,
-}
-
-impl Default for Params {
-    fn default() -> Self {
-        Self {
-            comfort_n: 1.5,
-            legible_mm: 40.0,
-            legible_deg: 70.0,
-            retroflexion_deg: 150.0,
-            cardia_inspected: 0.5,
-        }
-    }
-}
-
-impl Params {
-    pub fn validate(&self) -> Result<(), String> {
-        let checks = [
-            ("comfort_n", self.comfort_n, 0.0, 20.0),
-            ("legible_mm", self.legible_mm, 1.0, 500.0),
-            ("legible_deg", self.legible_deg, 1.0, 89.0),
-            ("retroflexion_deg", self.retroflexion_deg, 90.0, 270.0),
-            ("cardia_inspected", self.cardia_inspected, 0.0, 1.0),
-        ];
-        for (k, v, lo, hi) in checks {
-            if !(v.is_finite() && (lo..=hi).contains(&v)) {
-                return Err(format!("[assessment] {k} = {v} must be in {lo}..{hi}"));
-            }
-        }
-        Ok(())
-    }
-}
+pub use crate::scene::case_params::Params;
 
 /// What each number means (printed in the report beside it, and in the JSON).
 pub const DEFINITIONS: [(&str, &str); 16] = [
@@ -463,7 +417,7 @@ impl<'a> Assessor<'a> {
         // the renderer's verdict (render::redout): any pixel too near, or most of the view
         // the wall's outer side, or the lens outside the lumen
         let red =
-            near > 0 || crate::render::lens_through_wall(outside, width, height) || lens_outside;
+            near > 0 || crate::contact::lens_through_wall(outside, width, height) || lens_outside;
         self.last_red = red;
         self.red_frames += red as u64;
     }
@@ -626,12 +580,12 @@ mod tests {
             ("cardia_inspected", "1.5"),
         ] {
             let text = format!("[phantom]\ntriangles = 10000\n[assessment]\n{k} = {bad}\n");
-            let e = crate::config::Scene::parse("s.toml", &text, std::path::Path::new("."))
+            let e = crate::scene::file::Scene::parse("s.toml", &text, std::path::Path::new("."))
                 .unwrap_err()
                 .to_string();
             assert!(e.contains(&format!("[assessment] {k}")), "{k}: {e}");
         }
-        let e = crate::config::Scene::parse(
+        let e = crate::scene::file::Scene::parse(
             "s.toml",
             "[phantom]\n[assessment]\ncomfort = 2.0\n",
             std::path::Path::new("."),
@@ -644,7 +598,7 @@ mod tests {
     #[test]
     fn changing_a_threshold_bakes_nothing_again() {
         let at = |extra: &str| {
-            let s = crate::config::Scene::parse(
+            let s = crate::scene::file::Scene::parse(
                 "s.toml",
                 &format!("[phantom]\ntriangles = 10000\n{extra}"),
                 std::path::Path::new("."),
@@ -735,7 +689,7 @@ mod tests {
     fn small_phantom() -> &'static crate::scene::BakedScene {
         static P: std::sync::OnceLock<crate::scene::BakedScene> = std::sync::OnceLock::new();
         P.get_or_init(|| {
-            let s = crate::config::Scene::parse(
+            let s = crate::scene::file::Scene::parse(
                 "p.toml",
                 "seed = 1\n[phantom]\ntriangles = 10000\n[textures]\nsize = 16\n",
                 std::path::Path::new("."),

@@ -6,9 +6,10 @@
 //! the calibration it recorded.
 
 use super::{Anatomy, Assessment, Assessor};
+use crate::load;
 use crate::render::idbuffer::{IdBuffer, IdLimits};
 use crate::scene::BakedScene;
-use crate::service::{self, config::DaemonConfig};
+use crate::service::{config::DaemonConfig, haptic::haptic_path, notify::Notifier};
 use anyhow::{Context, Result};
 use std::path::Path;
 
@@ -40,7 +41,7 @@ impl Default for Options {
 /// baked before they changed: they are not part of the bake), or None for a scene that is a
 /// cache alone.
 pub fn thresholds(cfg: &DaemonConfig) -> Option<super::Params> {
-    let s = service::scene_of(cfg).ok()?;
+    let s = load::scene_of(cfg).ok()?;
     let from_file = s.file.mesh.is_some() || s.file.phantom.is_some();
     from_file.then_some(s.file.assessment)
 }
@@ -63,7 +64,7 @@ impl Assessing {
     /// Load (or bake) the configuration's scene and open the ID buffer. Without a GPU
     /// adapter the other metrics are still assessed and each report says why coverage is not.
     pub fn new(cfg: DaemonConfig, options: Options) -> Result<Self> {
-        let (baked, how) = service::load_scene(&cfg, &service::notify::Notifier::default())?;
+        let (baked, how) = load::load_scene(&cfg, &Notifier::default())?;
         Ok(Self::with_scene(cfg, baked, how, options))
     }
 
@@ -171,7 +172,7 @@ impl Assessing {
                         "{name} records no calibration: the configuration's is used"
                     ));
                 }
-                service::calibration_of(&self.cfg)?
+                load::calibration_of(&self.cfg)?
             }
         };
         let here = format!("{:016x}", self.baked.meta.input_hash);
@@ -186,7 +187,7 @@ impl Assessing {
         if let Some(why) = &self.no_coverage {
             missing.push(why.clone());
         }
-        let mut haptic = service::haptic_path(&self.cfg, &self.baked, cal)?;
+        let mut haptic = haptic_path(&self.cfg, &self.baked, cal)?;
         let wall = haptic.probe.wall.clone();
         let fps = if self.ids.is_some() {
             self.options.fps

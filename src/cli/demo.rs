@@ -72,7 +72,7 @@ pub(crate) fn demo_sessions(baked: &BakedScene, out: &Path, view: glam::Vec3) ->
     use endobridge::preview::Overlay;
     use endobridge::service::{self, config::DaemonConfig, replay};
     let cfg = DaemonConfig::builtin();
-    let mut haptic = service::haptic_path(
+    let mut haptic = service::haptic::haptic_path(
         &cfg,
         baked,
         endobridge::rig::calibration::Calibration::example(),

@@ -66,7 +66,7 @@ pub(crate) fn gallery(out: &Path, meshes: &[PathBuf], (width, height): (u32, u32
         let haptic = super::render::builtin_haptic_path(&case)?;
         let mut scope = haptic.scope;
         for l in &case.meta.lesions {
-            let found = endobridge::scope::aim::aim_at_lesion(&mut scope, &haptic.probe.wall, l);
+            let found = endobridge::contact::aim::aim_at_lesion(&mut scope, &haptic.probe.wall, l);
             match found {
                 Some(a) => case_views.push((
                     lesion_caption(l.kind),
@@ -195,7 +195,7 @@ pub(crate) fn gallery(out: &Path, meshes: &[PathBuf], (width, height): (u32, u32
                 ..Default::default()
             };
             let clearance = haptic.scope.profile.radius_mm + 0.5;
-            if let Some(a) = endobridge::scope::aim::aim_at(
+            if let Some(a) = endobridge::contact::aim::aim_at(
                 &mut haptic.scope,
                 &haptic.probe.wall,
                 surface,

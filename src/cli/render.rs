@@ -64,7 +64,7 @@ pub(crate) fn builtin_haptic_path(
     baked: &BakedScene,
 ) -> Result<endobridge::service::haptic::HapticPath> {
     let cfg = endobridge::service::config::DaemonConfig::builtin();
-    Ok(endobridge::service::haptic_path(
+    Ok(endobridge::service::haptic::haptic_path(
         &cfg,
         baked,
         endobridge::rig::calibration::Calibration::example(),

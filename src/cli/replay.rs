@@ -8,6 +8,7 @@ pub(crate) fn replay(
     realtime: bool,
     frames: Option<(PathBuf, u64, u32, u32)>,
 ) -> Result<()> {
+    use endobridge::load;
     use endobridge::service::{self, config::DaemonConfig, notify::Notifier, replay};
     use endobridge::session::{self, raw::RawStream};
     let name = file.display().to_string();
@@ -47,11 +48,11 @@ pub(crate) fn replay(
         Some(t) => {
             endobridge::rig::calibration::Calibration::parse(&format!("{name} (calibration)"), t)?
         }
-        None => service::calibration_of(&cfg)?,
+        None => load::calibration_of(&cfg)?,
     };
-    let (baked, how) = service::load_scene(&cfg, &Notifier::default())?;
+    let (baked, how) = load::load_scene(&cfg, &Notifier::default())?;
     eprintln!("{how}");
-    let mut haptic = service::haptic_path(&cfg, &baked, cal)?;
+    let mut haptic = service::haptic::haptic_path(&cfg, &baked, cal)?;
     let mut renderer = match &frames {
         Some((dir, _, w, h)) => {
             std::fs::create_dir_all(dir)

@@ -166,8 +166,7 @@ pub(crate) fn report(args: ReportArgs) -> Result<()> {
     // the scene's hash, without loading it: a stored report is reused only for this scene
     let scene = format!(
         "{:016x}",
-        endobridge::service::scene_hash(&cfg)
-            .with_context(|| format!("the scene of {}", cfg.name))?
+        endobridge::load::scene_hash(&cfg).with_context(|| format!("the scene of {}", cfg.name))?
     );
     // the scene and the ID buffer, loaded once, only when something needs assessing
     let mut assessing: Option<run::Assessing> = None;

@@ -10,6 +10,7 @@
 //! radius; its penetration is the radius minus its signed distance to the wall (positive
 //! inside the lumen: baked meshes face inward). The deepest probe is the contact.
 
+pub mod aim;
 pub mod force;
 pub mod gpu_twin;
 
@@ -505,6 +506,12 @@ impl Probe {
         }
         out
     }
+}
+
+/// The lens is through the wall when more than half of the region read back shows the wall's
+/// outer side (a few such pixels are a fold's silhouette, or a mesh's flipped triangle).
+pub fn lens_through_wall(outside: u64, w: u32, h: u32) -> bool {
+    outside * 2 > w as u64 * h as u64
 }
 
 #[cfg(test)]

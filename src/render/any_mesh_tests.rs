@@ -8,7 +8,7 @@
 //! steered.
 
 use super::*;
-use crate::config::{Effect, Scene};
+use crate::scene::file::{Effect, Scene};
 use crate::scene::{self, test_meshes as tm, topology::Orientation};
 
 fn bake(lumen: tm::Lumen) -> BakedScene {

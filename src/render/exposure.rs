@@ -54,7 +54,7 @@ impl AutoExposure {
         let aspect = o.width as f64 / o.height as f64;
         let tan_y = (o.fov_x_deg.to_radians() / 2.0).tan() / aspect;
         // what the picture shows: the vignette's circle, or without one the whole frame
-        let radius = if scene.meta.effects.has(crate::config::Effect::Vignette) {
+        let radius = if scene.meta.effects.has(crate::scene::file::Effect::Vignette) {
             (o.vignette_radius as f64).min(aspect).max(0.1)
         } else {
             (aspect * aspect + 1.0).sqrt()
@@ -85,7 +85,7 @@ impl AutoExposure {
                 .unwrap_or([0.5; 3]),
         );
         let zline = match (
-            scene.meta.effects.has(crate::config::Effect::Zline),
+            scene.meta.effects.has(crate::scene::file::Effect::Zline),
             scene.meta.zline.mode,
             scene.meta.stats.zline_position_mm,
         ) {

@@ -30,8 +30,8 @@ mod uploads;
 #[cfg(feature = "window")]
 pub mod window;
 
-use crate::config::Effect;
 use crate::scene::BakedScene;
+use crate::scene::file::Effect;
 use glam::{DAffine3, DMat4, DVec3};
 pub use layout::VertexLayout;
 pub use pipelines::Blit;
@@ -289,9 +289,9 @@ pub struct Renderer {
     /// The lens post pass, when the scene enables distortion or vignette: the tissue pass
     /// then draws into `targets.scene_colour`, and the post pass from it into `colour`.
     post: Option<PostPass>,
-    material: crate::config::Material,
+    material: crate::scene::file::Material,
     /// The scene's effects (a window's blit is its lens pass when it has one).
-    effects: crate::config::Effects,
+    effects: crate::scene::file::Effects,
     zline_blend_mm: f32,
     /// World positions are sent relative to this, so f32 keeps its digits.
     origin: DVec3,
@@ -317,7 +317,10 @@ pub struct Renderer {
 /// Is the §4.6 collision target drawn? Only for red-out read back from it: with red-out from
 /// the haptic path's contact (`RedoutSource::Cpu`) no pixel of it would be read, so the
 /// tissue and tube pipelines write the colour alone (issue 12 §2).
-pub(crate) fn collision_target(effects: &crate::config::Effects, options: &RenderOptions) -> bool {
+pub(crate) fn collision_target(
+    effects: &crate::scene::file::Effects,
+    options: &RenderOptions,
+) -> bool {
     effects.has(Effect::Redout) && options.redout != RedoutSource::Cpu
 }
 

@@ -537,7 +537,7 @@ impl Tissue {
 pub(super) fn lens(
     device: &wgpu::Device,
     source: &wgpu::Texture,
-    effects: &crate::config::Effects,
+    effects: &crate::scene::file::Effects,
     o: &RenderOptions,
     format: wgpu::TextureFormat,
     smear: bool,

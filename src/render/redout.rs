@@ -102,8 +102,4 @@ impl Renderer {
     }
 }
 
-/// The lens is through the wall when more than half of the region read back shows the wall's
-/// outer side (a few such pixels are a fold's silhouette, or a mesh's flipped triangle).
-pub fn lens_through_wall(outside: u64, w: u32, h: u32) -> bool {
-    outside * 2 > w as u64 * h as u64
-}
+pub use crate::contact::lens_through_wall;

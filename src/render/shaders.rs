@@ -4,7 +4,7 @@
 //! not enable it, a stub that declares no texture), then scene.wgsl. So a disabled effect has
 //! no texture bound and, with the pipeline's `override` constants, no branch per fragment.
 
-use crate::config::{Effect, Effects};
+use crate::scene::file::{Effect, Effects};
 
 const COMMON: &str = include_str!("../../shaders/common.wgsl");
 const SCENE: &str = include_str!("../../shaders/scene.wgsl");

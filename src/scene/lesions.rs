@@ -290,12 +290,12 @@ pub fn place(
         .collect();
     let tri = TriMesh::new(verts, mesh.triangles.clone())
         .map_err(|e| PlaceError::Bvh(format!("{e:?}")))?;
-    let tangents = crate::scope::frames::tangents(&line.points, DVec3::Z);
+    let tangents = crate::scene::frames::tangents(&line.points, DVec3::Z);
     let normals = if n > 0 {
-        crate::scope::frames::rmf_normals(
+        crate::scene::frames::rmf_normals(
             &line.points,
             &tangents,
-            crate::scope::frames::any_normal(tangents[0]),
+            crate::scene::frames::any_normal(tangents[0]),
         )
     } else {
         Vec::new()

@@ -7,7 +7,10 @@
 //! of its inputs and the scene seed, so the same inputs bake to the same bytes.
 
 pub mod cache;
+pub mod case_params;
 pub mod centerline;
+pub mod file;
+pub mod frames;
 pub mod io;
 pub mod lapped;
 pub mod lesions;
@@ -24,7 +27,7 @@ pub mod topology;
 pub mod visibility;
 pub mod zline;
 
-use crate::config::{Effect, Scene};
+use crate::scene::file::{Effect, Scene};
 use glam::{DVec2, DVec3};
 use mesh::{Incidence, Mesh};
 use serde::{Deserialize, Serialize};
@@ -125,8 +128,8 @@ pub struct SceneMeta {
     /// Hash of the scene, mesh bytes and bake version: a cache whose hash differs is stale.
     pub input_hash: u64,
     pub seed: u64,
-    pub material: crate::config::Material,
-    pub effects: crate::config::Effects,
+    pub material: crate::scene::file::Material,
+    pub effects: crate::scene::file::Effects,
     pub zline: zline::ZlineParams,
     pub patches: Vec<lapped::Patch>,
     pub centerline: centerline::Centerline,
@@ -142,13 +145,13 @@ pub struct SceneMeta {
     pub junction_mm: Option<f64>,
     /// The wall's stiffness per region as the scene gives it.
     #[serde(default)]
-    pub stiffness: crate::config::Stiffness,
+    pub stiffness: crate::scene::file::Stiffness,
     #[serde(default)]
     pub patient: lesions::Patient,
     /// What changes over a session (insufflation, the lens, peristalsis), with the
     /// peristaltic wave's ends placed from the anatomy where the scene leaves them out.
     #[serde(default)]
-    pub case: crate::case::CaseParams,
+    pub case: crate::scene::case_params::CaseParams,
     /// The pylorus's arc length along the centre line, when known (the phantom's).
     #[serde(default)]
     pub pylorus_mm: Option<f64>,
@@ -158,7 +161,7 @@ pub struct SceneMeta {
     pub lake_bottom: Option<[f64; 3]>,
     /// `[assessment]`: what the session reports judge by.
     #[serde(default)]
-    pub assessment: crate::assess::Params,
+    pub assessment: crate::scene::case_params::Params,
 }
 
 /// How far past the pylorus the centre line must run for the duodenum's lining to be drawn,
@@ -175,7 +178,7 @@ impl SceneMeta {
     pub fn duodenum_from_zline_mm(&self) -> Option<f64> {
         let (at, pylorus) = (self.zline.position_mm?, self.pylorus_mm?);
         let line = &self.centerline;
-        let arc = self.effects.has(crate::config::Effect::Zline)
+        let arc = self.effects.has(crate::scene::file::Effect::Zline)
             && self.zline.mode == zline::ZlineMode::Arc;
         let reaches = line.length_mm() > pylorus + DUODENUM_REACH_MM;
         (arc && reaches).then(|| {
@@ -1021,7 +1024,7 @@ pub fn warnings(s: &BakeStats) -> Vec<String> {
 /// Generate (or load) the textures the enabled effects need, in parallel.
 fn make_textures(
     scene: &Scene,
-    effects: &crate::config::Effects,
+    effects: &crate::scene::file::Effects,
 ) -> Result<Vec<textures::Texture>, BakeError> {
     use textures as tx;
     let p = &scene.file.textures;
@@ -1144,15 +1147,19 @@ mod any_mesh {
         for (name, mesh) in [("inward", &lumen.mesh), ("outward", &outward)] {
             write_off(&dir.path().join(format!("{name}.off")), mesh);
             let text = format!("[mesh]\npath = \"{name}.off\"\n");
-            let scene = crate::config::Scene::parse(&format!("{name}.toml"), &text, dir.path())
-                .expect("parses");
+            let scene =
+                crate::scene::file::Scene::parse(&format!("{name}.toml"), &text, dir.path())
+                    .expect("parses");
             assert!(scene.file.effects.defaulted);
             let b = bake(&scene, &Silent).expect("a minimal scene file bakes");
             assert_eq!(b.meta.stats.nonfinite_values, 0);
             let s = b.meta.stats.clone();
             // the default effects' Z-line is left out (no junction is known), and said so
             assert!(s.zline_left_out, "{name}");
-            assert!(!b.meta.effects.has(crate::config::Effect::Zline), "{name}");
+            assert!(
+                !b.meta.effects.has(crate::scene::file::Effect::Zline),
+                "{name}"
+            );
             assert!(s.zline_position_mm.is_none());
             // the centre line lies in the lumen, whichever way the file was wound
             assert!(
@@ -1199,7 +1206,7 @@ mod any_mesh {
             "[mesh]\npath = \"inward.off\"\n[effects]\nenabled = [\"zline\"]\n",
         )
         .unwrap();
-        let z = crate::config::Scene::load(&dir.path().join("z.toml")).unwrap();
+        let z = crate::scene::file::Scene::load(&dir.path().join("z.toml")).unwrap();
         let e = bake(&z, &Silent).unwrap_err().to_string();
         assert!(e.contains("position_mm"), "{e}");
     }

@@ -6,7 +6,7 @@
 
 use super::centerline::Centerline;
 use super::lesions::{self, Placed};
-use crate::config::Tissue;
+use crate::scene::file::Tissue;
 use glam::DVec3;
 use rayon::prelude::*;
 

@@ -52,9 +52,9 @@ pub fn heights(positions: &[DVec3], line: &Centerline, p: &RugaeParams) -> Vec<f
     if n < 2 || !(len > 0.0) || !(height > 0.0) || !(p.spacing_mm > 0.0) {
         return vec![0.0; positions.len()];
     }
-    let tangents = crate::scope::frames::tangents(&line.points, DVec3::Z);
-    let first = crate::scope::frames::any_normal(tangents[0]);
-    let normals = crate::scope::frames::rmf_normals(&line.points, &tangents, first);
+    let tangents = crate::scene::frames::tangents(&line.points, DVec3::Z);
+    let first = crate::scene::frames::any_normal(tangents[0]);
+    let normals = crate::scene::frames::rmf_normals(&line.points, &tangents, first);
     let origin = line.points[0];
     let arcs = line.arc_of(positions, origin);
     // the radius the folds are spaced on: the median distance of the wall to the line

@@ -10,9 +10,8 @@
 //! stomach the tube as drawn follows §4.7: the tail runs along the centre line to the stomach
 //! entry, the head is a B-spline through the tail's last three centre points and the tip.
 
-pub mod aim;
 pub mod filter;
-pub mod frames;
+pub use crate::scene::frames;
 
 /// What the scope model receives: the rig's reading in physical units (the calibration in
 /// `rig::calibration` makes it from encoder counts; replays and tests make it directly).

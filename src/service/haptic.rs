@@ -4,30 +4,19 @@
 //! the recording's clock, which is what makes a replay give the same contacts as live.
 
 use crate::case::{Case, CaseParams, CaseState, Deform, Shape};
+use crate::contact::Wall;
 use crate::contact::{Contact, ForceModel, ForceParams, Probe};
-use crate::rig::calibration::{Calibration, Calibrator, ScopeInput};
+use crate::load::ServiceError;
+use crate::rig::calibration::{Calibration, Calibrator};
 use crate::rig::transport::FrameContext;
+use crate::scene::BakedScene;
 use crate::scene::regions::Region;
 use crate::scope::filter::{InputFilter, OneEuroParams};
 use crate::scope::{Endoscope, ScopePose};
+use crate::service::config::DaemonConfig;
 use endobridge_protocol::{Message, RigSample, contact_flags, status};
 
-/// What the frame loop reads: the newest pose and what it touches.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct FramePose {
-    pub pose: ScopePose,
-    pub contact: Contact,
-    pub force_n: f64,
-    pub seq: u16,
-    pub device_us: u64,
-    pub input: ScopeInput,
-    /// The anatomical region of the wall touched (None: no contact, or a wall without
-    /// regions).
-    pub region: Option<Region>,
-    /// The case's state at this sample, and the wall's shape it gives (what the frame draws).
-    pub case: CaseState,
-    pub shape: Shape,
-}
+pub use crate::pose::FramePose;
 
 /// Counts kept by the haptic path (the metrics).
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -279,6 +268,50 @@ impl HapticPath {
         );
         Some(Message::Contact(c))
     }
+}
+
+/// The haptic path for a baked scene and a configuration.
+pub fn haptic_path(
+    cfg: &DaemonConfig,
+    baked: &BakedScene,
+    calibration: Calibration,
+) -> Result<HapticPath, ServiceError> {
+    let f = &cfg.file;
+    // "in the stomach" from the anatomy, not from the Z-line's texture
+    let scope = Endoscope::new(f.scope, &baked.meta.centerline, baked.meta.junction_mm);
+    let mut probe = Probe::new(
+        Wall::from_baked(baked)?,
+        f.scope.radius_mm,
+        f.contact.method,
+    );
+    probe.margin_mm = f.contact.margin_mm;
+    let stiffness = baked.meta.stiffness.resolve(f.force.stiffness_n_per_mm);
+    if stiffness.iter().any(|k| *k != f.force.stiffness_n_per_mm) {
+        tracing::debug!(
+            "the wall's stiffness by region (the scene's [stiffness]): oesophagus {:.2}, stomach {:.2}, lesion {:.2} N/mm",
+            stiffness[0],
+            stiffness[1],
+            stiffness[2]
+        );
+    }
+    Ok(
+        HapticPath::new(calibration, f.filter, scope, probe, f.force)
+            .with_regions(baked.triangle_region.clone(), stiffness)
+            .with_case(
+                baked.meta.case,
+                &baked.meta.centerline,
+                baked.meta.junction_mm,
+            )
+            .with_lake(baked.meta.lake_bottom, baked.meta.patient.down())
+            .with_folds(
+                &baked
+                    .vertices
+                    .iter()
+                    .map(|v| v.position)
+                    .collect::<Vec<_>>(),
+                &baked.vertex_fold_mm,
+            ),
+    )
 }
 
 #[cfg(test)]

@@ -16,11 +16,12 @@ pub mod cpus;
 pub mod haptic;
 pub mod notify;
 pub mod replay;
+
+pub use crate::load::{ServiceError, calibration_of, load_scene, scene_hash, scene_of};
+pub use haptic::haptic_path;
 #[cfg(feature = "demo")]
 pub mod tour;
 
-use crate::config::Scene;
-use crate::contact::{Probe, Wall};
 use crate::rig::calibration::Calibration;
 use crate::rig::link::{Backoff, LinkConfig};
 use crate::rig::transport::{
@@ -35,22 +36,6 @@ use notify::Notifier;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering::Relaxed};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
-
-#[derive(Debug, thiserror::Error)]
-pub enum ServiceError {
-    #[error(transparent)]
-    Config(#[from] config::DaemonConfigError),
-    #[error(transparent)]
-    Scene(#[from] crate::config::ConfigError),
-    #[error(transparent)]
-    Bake(#[from] scene::BakeError),
-    #[error(transparent)]
-    Calibration(#[from] crate::rig::calibration::CalibrationError),
-    #[error("collision wall: {0}")]
-    Wall(#[from] crate::contact::WallError),
-    #[error("{0}")]
-    Other(String),
-}
 
 /// Start logging: to journald when systemd connected our output to it (the fields, such as
 /// `seq` or `stale_after_ms`, become journal fields), to stderr otherwise, through a
@@ -87,124 +72,6 @@ pub fn init_logs(level: tracing::Level) -> Option<tracing_appender::non_blocking
         .with_env_filter(filter)
         .try_init();
     Some(guard)
-}
-
-/// The scene a configuration names (not yet baked).
-pub fn scene_of(cfg: &DaemonConfig) -> Result<Scene, ServiceError> {
-    let s = &cfg.file.scene;
-    Ok(Scene::from_source(&s.source, s.triangles, &cfg.base_dir)?)
-}
-
-/// The hash of the configuration's scene source (what its cache and its recordings carry),
-/// without baking or loading it.
-pub fn scene_hash(cfg: &DaemonConfig) -> Result<u64, ServiceError> {
-    Ok(scene::source_hash(&scene_of(cfg)?)?)
-}
-
-/// Load the cache when it matches the scene; bake (and write the cache) when it does not.
-/// Returns the scene and a line saying which happened.
-pub fn load_scene(
-    cfg: &DaemonConfig,
-    notifier: &Notifier,
-) -> Result<(BakedScene, String), ServiceError> {
-    let scene = scene_of(cfg)?;
-    let hash = scene::source_hash(&scene)?;
-    let cache_path = cfg.file.scene.cache.as_ref().map(|c| cfg.resolve(c));
-    if let Some(p) = &cache_path {
-        let t = Instant::now();
-        match cache::load(p, Some(hash)) {
-            Ok(b) => {
-                let line = format!(
-                    "scene {}: {} triangles, loaded from {} in {:.0} ms",
-                    b.meta.stats.source,
-                    b.triangles.len(),
-                    p.display(),
-                    t.elapsed().as_secs_f64() * 1e3
-                );
-                return Ok((b, line));
-            }
-            Err(e) => tracing::info!("{e}; baking the scene"),
-        }
-    }
-    struct Log<'a>(&'a Notifier);
-    impl scene::Progress for Log<'_> {
-        fn stage(&self, i: usize, name: &'static str) {
-            self.0.status(&format!(
-                "baking the scene: {name} ({}/{})",
-                i + 1,
-                scene::STAGES.len()
-            ));
-        }
-        fn done(&self, i: usize, name: &'static str, ms: f64) {
-            tracing::info!("bake {}/{} {name}: {ms:.0} ms", i + 1, scene::STAGES.len());
-        }
-    }
-    let t = Instant::now();
-    let baked = scene::bake(&scene, &Log(notifier))?;
-    let mut line = format!(
-        "scene {}: {} triangles, baked in {:.1} s",
-        baked.meta.stats.source,
-        baked.triangles.len(),
-        t.elapsed().as_secs_f64()
-    );
-    if let Some(p) = &cache_path {
-        match cache::save(p, &baked) {
-            Ok(()) => line.push_str(&format!("; cache written to {}", p.display())),
-            Err(e) => tracing::warn!("{e}; running without a cache"),
-        }
-    }
-    Ok((baked, line))
-}
-
-pub fn calibration_of(cfg: &DaemonConfig) -> Result<Calibration, ServiceError> {
-    Ok(match &cfg.file.rig.calibration {
-        Some(p) => Calibration::load(&cfg.resolve(p))?,
-        None => Calibration::example(),
-    })
-}
-
-/// The haptic path for a baked scene and a configuration.
-pub fn haptic_path(
-    cfg: &DaemonConfig,
-    baked: &BakedScene,
-    calibration: Calibration,
-) -> Result<HapticPath, ServiceError> {
-    let f = &cfg.file;
-    // "in the stomach" from the anatomy, not from the Z-line's texture
-    let scope = Endoscope::new(f.scope, &baked.meta.centerline, baked.meta.junction_mm);
-    let mut probe = Probe::new(
-        Wall::from_baked(baked)?,
-        f.scope.radius_mm,
-        f.contact.method,
-    );
-    probe.margin_mm = f.contact.margin_mm;
-    let stiffness = baked.meta.stiffness.resolve(f.force.stiffness_n_per_mm);
-    if stiffness.iter().any(|k| *k != f.force.stiffness_n_per_mm) {
-        tracing::debug!(
-            "the wall's stiffness by region (the scene's [stiffness]): oesophagus {:.2}, stomach {:.2}, lesion {:.2} N/mm",
-            stiffness[0],
-            stiffness[1],
-            stiffness[2]
-        );
-    }
-    Ok(
-        HapticPath::new(calibration, f.filter, scope, probe, f.force)
-            .with_regions(baked.triangle_region.clone(), stiffness)
-            .with_case(
-                baked.meta.case,
-                &baked.meta.centerline,
-                baked.meta.junction_mm,
-            )
-            .with_lake(baked.meta.lake_bottom, baked.meta.patient.down())
-            .with_folds(
-                &baked
-                    .vertices
-                    .iter()
-                    .map(|v| v.position)
-                    .collect::<Vec<_>>(),
-                &baked.vertex_fold_mm,
-            ),
-    )
 }
 
 /// What `run` measured, for the exit report and the tests.
@@ -590,7 +457,7 @@ fn window_loop(
     shown: std::sync::mpsc::Sender<()>,
 ) {
     use crate::render::window::{FrameInput, run};
-    let draws_tube = scene.meta.effects.has(crate::config::Effect::Tube);
+    let draws_tube = scene.meta.effects.has(crate::scene::file::Effect::Tube);
     let published = std::cell::Cell::new(None::<Instant>);
     let mut last: Option<Instant> = None;
     let result = run(

@@ -2,8 +2,8 @@
 //! by insertion and the two knobs, not by placing a free camera. The gallery's view of each
 //! case and the tests that look at a lesion use it.
 
-use super::{Endoscope, ScopeInput};
-use crate::contact::Wall;
+use super::Wall;
+use crate::scope::{Endoscope, ScopeInput};
 use glam::DVec3;
 
 /// What a search found: the input, and how far off the image's centre the point is and how

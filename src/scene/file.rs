@@ -12,7 +12,7 @@ use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
 /// The built-in scene: the phantom with every effect on.
-pub const DEFAULT_SCENE: &str = include_str!("../assets/scenes/phantom.toml");
+pub const DEFAULT_SCENE: &str = include_str!("../../assets/scenes/phantom.toml");
 
 #[derive(Debug, thiserror::Error)]
 pub enum ConfigError {
@@ -241,22 +241,22 @@ pub struct SceneFile {
     #[serde(default)]
     pub patient: crate::scene::lesions::Patient,
     /// What the air and suction buttons do (issue 13 §2); absent: the stomach never moves.
-    pub insufflation: Option<crate::case::Insufflation>,
+    pub insufflation: Option<crate::scene::case_params::Insufflation>,
     /// The lens's smear and wash; absent: the lens stays clean.
-    pub lens: Option<crate::case::Lens>,
+    pub lens: Option<crate::scene::case_params::Lens>,
     /// A ring contraction down the antrum; absent: none.
-    pub peristalsis: Option<crate::case::Peristalsis>,
+    pub peristalsis: Option<crate::scene::case_params::Peristalsis>,
     /// The gastric lake; absent: a dry stomach.
-    pub lake: Option<crate::case::Lake>,
+    pub lake: Option<crate::scene::case_params::Lake>,
     /// The thresholds a session's report judges by (issue 14).
     #[serde(default)]
-    pub assessment: crate::assess::Params,
+    pub assessment: crate::scene::case_params::Params,
 }
 
 impl SceneFile {
     /// What changes over a session, as this scene lists it.
-    pub fn case(&self) -> crate::case::CaseParams {
-        crate::case::CaseParams {
+    pub fn case(&self) -> crate::scene::case_params::CaseParams {
+        crate::scene::case_params::CaseParams {
             insufflation: self.insufflation,
             lens: self.lens,
             peristalsis: self.peristalsis,
