@@ -13,9 +13,8 @@ use std::time::Instant;
 #[derive(Debug, thiserror::Error)]
 pub enum ServiceError {
     #[error(transparent)]
-    Config(#[from] crate::service::config::DaemonConfigError),
-    #[error(transparent)]
-    Scene(#[from] crate::scene::file::ConfigError),
+    /// The daemon's configuration or the scene file: both are read one way.
+    Config(#[from] crate::scene::file::ConfigError),
     #[error(transparent)]
     Bake(#[from] scene::BakeError),
     #[error(transparent)]

@@ -318,95 +318,163 @@ pub struct Scene {
     pub name: String,
 }
 
+/// Read a configuration file's TOML as `T` (the scene file, the daemon's configuration),
+/// finding every mistake in one run: a mistake's line (or an unknown table) is taken out and
+/// the text read again, up to 32 mistakes. None where not even the rest could be read.
+pub fn read_toml<T: serde::de::DeserializeOwned>(text: &str) -> (Option<T>, Vec<String>) {
+    let mut errors: Vec<String> = Vec::new();
+    let mut text = text.to_string();
+    loop {
+        match toml::from_str::<T>(&text) {
+            Ok(f) => return (Some(f), errors),
+            Err(e) => {
+                errors.push(e.to_string().trim_end().into());
+                let more = errors.len() < 32 && e.span().is_some_and(|sp| take_out(&mut text, sp));
+                if !more {
+                    return (None, errors);
+                }
+            }
+        }
+    }
+}
+
+/// Comment out what a TOML error points at (the key's line, a value's lines, or a whole
+/// unknown table), so that the rest of the file is still read and its other mistakes found.
+/// False when there is nothing left to take out there.
+fn take_out(text: &mut String, span: std::ops::Range<usize>) -> bool {
+    let start = text[..span.start.min(text.len())]
+        .rfind('\n')
+        .map_or(0, |i| i + 1);
+    let first = text[start..].lines().next().unwrap_or("").trim_start();
+    if first.starts_with('#') || first.is_empty() {
+        return false;
+    }
+    // a table header: the table and its keys, up to the next header
+    let end = if first.starts_with('[') {
+        let mut at = start
+            + text[start..]
+                .find('\n')
+                .map_or(text.len() - start, |i| i + 1);
+        while at < text.len() && !text[at..].trim_start().starts_with('[') {
+            at += text[at..].find('\n').map_or(text.len() - at, |i| i + 1);
+        }
+        at
+    } else {
+        let e = span.end.max(span.start).min(text.len());
+        e + text[e..].find('\n').unwrap_or(text.len() - e)
+    };
+    let cut: String = text[start..end]
+        .split_inclusive('\n')
+        .map(|l| format!("#{l}"))
+        .collect();
+    text.replace_range(start..end, &cut);
+    true
+}
+
 impl Scene {
     /// Parse scene TOML; `name` is used in messages.
     pub fn parse(name: &str, text: &str, base_dir: &Path) -> Result<Self, ConfigError> {
-        let file: SceneFile = toml::from_str(text).map_err(|e| ConfigError::Toml {
-            file: name.to_string(),
-            msg: e.to_string().trim_end().to_string(),
-        })?;
-        let invalid = |msg: String| ConfigError::Invalid {
-            file: name.to_string(),
-            msg,
+        // every mistake of the file in one error, one line each, as the daemon's configuration
+        let (file, toml_errors) = read_toml::<SceneFile>(text);
+        let joined = |errors: Vec<String>| errors.join(&format!("\n{name}: "));
+        let Some(file) = file.filter(|_| toml_errors.is_empty()) else {
+            return Err(ConfigError::Toml {
+                file: name.to_string(),
+                msg: joined(toml_errors),
+            });
         };
+        let mut errors: Vec<String> = Vec::new();
+        let mut invalid = |msg: String| errors.push(msg);
         if file.mesh.is_some() && file.phantom.is_some() {
-            return Err(invalid("give either [mesh] or [phantom], not both".into()));
+            invalid("give either [mesh] or [phantom], not both".into());
         }
         let l = &file.lapped;
         if !(0.0..90.0).contains(&l.angle_tolerance_deg) {
-            return Err(invalid(format!(
+            invalid(format!(
                 "[lapped] angle_tolerance_deg = {} must be in 0..90",
                 l.angle_tolerance_deg
-            )));
-        }
-        if !(l.texels_per_mm > 0.0 && l.texels_per_mm.is_finite()) {
-            return Err(invalid(
-                "[lapped] texels_per_mm must be a positive number".into(),
             ));
         }
+        if !(l.texels_per_mm > 0.0 && l.texels_per_mm.is_finite()) {
+            invalid("[lapped] texels_per_mm must be a positive number".into());
+        }
         if l.blend_rings > 2 {
-            return Err(invalid(format!(
+            invalid(format!(
                 "[lapped] blend_rings = {} must be 0, 1 or 2",
                 l.blend_rings
-            )));
+            ));
         }
         if !(0.0..=1.0).contains(&file.mucous.probability) {
-            return Err(invalid("[mucous] probability must be in 0..1".into()));
+            invalid("[mucous] probability must be in 0..1".into());
         }
         let r = &file.rugae;
         if !(r.height_mm >= 0.0 && r.height_mm.is_finite()) {
-            return Err(invalid(format!(
+            invalid(format!(
                 "[rugae] height_mm = {} must be a number of 0 or more",
                 r.height_mm
-            )));
-        }
-        if !(r.spacing_mm > 0.0 && r.spacing_mm.is_finite()) {
-            return Err(invalid(format!(
-                "[rugae] spacing_mm = {} must be a positive number",
-                r.spacing_mm
-            )));
-        }
-        if !(0.0..=1.0).contains(&r.distension) {
-            return Err(invalid(format!(
-                "[rugae] distension = {} must be in 0..1 (0 collapsed, 1 flat)",
-                r.distension
-            )));
-        }
-        if !(file.centerline.step_mm > 0.0 && file.centerline.sample_mm > 0.0) {
-            return Err(invalid(
-                "[centerline] step_mm and sample_mm must be positive".into(),
             ));
         }
+        if !(r.spacing_mm > 0.0 && r.spacing_mm.is_finite()) {
+            invalid(format!(
+                "[rugae] spacing_mm = {} must be a positive number",
+                r.spacing_mm
+            ));
+        }
+        if !(0.0..=1.0).contains(&r.distension) {
+            invalid(format!(
+                "[rugae] distension = {} must be in 0..1 (0 collapsed, 1 flat)",
+                r.distension
+            ));
+        }
+        if !(file.centerline.step_mm > 0.0 && file.centerline.sample_mm > 0.0) {
+            invalid("[centerline] step_mm and sample_mm must be positive".into());
+        }
         if !(4..=8192).contains(&file.textures.size) {
-            return Err(invalid(format!(
+            invalid(format!(
                 "[textures] size = {} must be in 4..8192",
                 file.textures.size
-            )));
+            ));
         }
         if !(1..=2).contains(&file.material.gloss_map) {
-            return Err(invalid("[material] gloss_map must be 1 or 2".into()));
+            invalid("[material] gloss_map must be 1 or 2".into());
         }
-        file.stiffness.validate().map_err(invalid)?;
-        file.patient.validate().map_err(invalid)?;
-        file.assessment.validate().map_err(invalid)?;
-        file.case().validate().map_err(invalid)?;
+        if let Err(e) = file.stiffness.validate() {
+            invalid(e);
+        }
+        if let Err(e) = file.patient.validate() {
+            invalid(e);
+        }
+        if let Err(e) = file.assessment.validate() {
+            invalid(e);
+        }
+        if let Err(e) = file.case().validate() {
+            invalid(e);
+        }
         if file.lesions.len() > crate::scene::lesions::MAX_LESIONS {
-            return Err(invalid(format!(
+            invalid(format!(
                 "{} [[lesions]]: a scene places at most {}",
                 file.lesions.len(),
                 crate::scene::lesions::MAX_LESIONS
-            )));
+            ));
         }
         for (k, l) in file.lesions.iter().enumerate() {
-            l.validate(k).map_err(invalid)?;
+            if let Err(e) = l.validate(k) {
+                invalid(e);
+            }
         }
         if let Some(p) = &file.phantom
             && !(200..=20_000_000).contains(&p.triangles)
         {
-            return Err(invalid(format!(
+            invalid(format!(
                 "[phantom] triangles = {} must be in 200..20000000",
                 p.triangles
-            )));
+            ));
+        }
+        if !errors.is_empty() {
+            return Err(ConfigError::Invalid {
+                file: name.to_string(),
+                msg: joined(errors),
+            });
         }
         Ok(Self {
             file,
@@ -525,6 +593,33 @@ mod tests {
         for e in Effect::ALL {
             assert_eq!(s.file.effects.has(e), e != Effect::Rugae, "{e:?}");
         }
+    }
+
+    /// Issue 22: the scene file is read as the daemon's configuration is: every mistake in
+    /// one run, TOML's own (with their lines) and the values out of range alike.
+    #[test]
+    fn every_mistake_of_a_scene_file_is_named_in_one_run() {
+        let e = Scene::parse(
+            "s.toml",
+            "[lapped]\nangle_tolerance = 3\n[nonsense]\nx = 1\n",
+            Path::new("."),
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(e.contains("angle_tolerance") && e.contains("line 2"), "{e}");
+        assert!(e.contains("nonsense") && e.contains("line 3"), "{e}");
+        assert_eq!(e.matches("s.toml: ").count(), 2, "{e}");
+        let e = Scene::parse(
+            "s.toml",
+            "[lapped]\nblend_rings = 3\n[textures]\nsize = 2\n[mucous]\nprobability = 2\n",
+            Path::new("."),
+        )
+        .unwrap_err()
+        .to_string();
+        for key in ["blend_rings", "[textures] size", "[mucous] probability"] {
+            assert!(e.contains(key), "{key}: {e}");
+        }
+        assert_eq!(e.lines().count(), 3, "{e}");
     }
 
     #[test]

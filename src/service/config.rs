@@ -5,6 +5,7 @@
 //! SPEC.md §9) is read and checked here, at load, and kept out of everything serialised.
 
 use crate::contact::{ForceParams, Method};
+use crate::scene::file::read_toml;
 use crate::scope::ScopeProfile;
 use crate::scope::filter::OneEuroParams;
 use endobridge_protocol::SigningKey;
@@ -264,17 +265,8 @@ pub struct DaemonConfig {
     pub warnings: Vec<String>,
 }
 
-#[derive(Debug, thiserror::Error)]
-pub enum DaemonConfigError {
-    #[error("{file}: cannot read: {source}")]
-    Io {
-        file: String,
-        #[source]
-        source: std::io::Error,
-    },
-    #[error("{file}: {msg}")]
-    Invalid { file: String, msg: String },
-}
+/// The daemon's configuration is read and its mistakes told as the scene file's are.
+pub use crate::scene::file::ConfigError as DaemonConfigError;
 
 /// How to make a key, for the messages that ask for one.
 pub const MAKE_A_KEY: &str =
@@ -338,39 +330,6 @@ pub fn key_file_mode_warning(key: &str, path: &Path) -> Option<String> {
 /// in 16 bits, and a device drops its force after at most 100 ms without a Contact (§4.4).
 pub const STALE_AFTER_MS: std::ops::RangeInclusive<u64> = 5..=5000;
 
-/// Comment out what a TOML error points at (the key's line, a value's lines, or a whole
-/// unknown table), so that the rest of the file is still read and its other mistakes found.
-/// False when there is nothing left to take out there.
-fn take_out(text: &mut String, span: std::ops::Range<usize>) -> bool {
-    let start = text[..span.start.min(text.len())]
-        .rfind('\n')
-        .map_or(0, |i| i + 1);
-    let first = text[start..].lines().next().unwrap_or("").trim_start();
-    if first.starts_with('#') || first.is_empty() {
-        return false;
-    }
-    // a table header: the table and its keys, up to the next header
-    let end = if first.starts_with('[') {
-        let mut at = start
-            + text[start..]
-                .find('\n')
-                .map_or(text.len() - start, |i| i + 1);
-        while at < text.len() && !text[at..].trim_start().starts_with('[') {
-            at += text[at..].find('\n').map_or(text.len() - at, |i| i + 1);
-        }
-        at
-    } else {
-        let e = span.end.max(span.start).min(text.len());
-        e + text[e..].find('\n').unwrap_or(text.len() - e)
-    };
-    let cut: String = text[start..end]
-        .split_inclusive('\n')
-        .map(|l| format!("#{l}"))
-        .collect();
-    text.replace_range(start..end, &cut);
-    true
-}
-
 impl DaemonConfig {
     /// Parse and validate a configuration: every problem of the file in one error (one line
     /// each), not only the first; what passes but switches a function off is in `warnings`.
@@ -387,22 +346,10 @@ impl DaemonConfig {
     /// The configuration as far as it could be read (None: not even as TOML), and every
     /// error found in it, for `check-config`, which goes on checking what it can.
     pub fn parse_all(name: &str, text: &str, base_dir: &Path) -> (Option<Self>, Vec<String>) {
-        let mut errors: Vec<String> = Vec::new();
         let mut warnings: Vec<String> = Vec::new();
-        // a mistake's line is taken out and the file read again, to find the next one
-        let mut text = text.to_string();
-        let mut file: DaemonFile = loop {
-            match toml::from_str::<DaemonFile>(&text) {
-                Ok(f) => break f,
-                Err(e) => {
-                    errors.push(e.to_string().trim_end().into());
-                    let more =
-                        errors.len() < 32 && e.span().is_some_and(|sp| take_out(&mut text, sp));
-                    if !more {
-                        return (None, errors);
-                    }
-                }
-            }
+        let (file, mut errors) = read_toml::<DaemonFile>(text);
+        let Some(mut file) = file else {
+            return (None, errors);
         };
         errors.extend(file.scope.problems());
         errors.extend(file.force.problems());
