@@ -333,6 +333,15 @@ fn imports_point_down_the_layers() {
         .iter()
         .map(|n| n.split("::").map(String::from).collect())
         .collect();
+    // no name in the list that is not a module (a module moved away leaves its line stale)
+    for m in &list {
+        let base = root.join("src").join(m.join("/"));
+        assert!(
+            base.with_extension("rs").is_file() || base.join("mod.rs").is_file(),
+            "docs/ARCHITECTURE.md's Layers list `{}`, but src/ has no such module",
+            m.join("::")
+        );
+    }
     let (found, unplaced) = imports(&root.join("src"), &list);
     assert!(
         unplaced.is_empty(),

@@ -32,16 +32,23 @@ pub fn open_pair() -> std::io::Result<(std::fs::File, String)> {
     if r != 0 {
         return Err(std::io::Error::last_os_error());
     }
-    // SAFETY: slave is a valid fd from openpty; ttyname returns a static buffer we copy.
-    let name = unsafe {
-        let p = libc::ttyname(slave);
-        if p.is_null() {
+    // ttyname_r, not ttyname: ttyname's static buffer is shared by every thread, and two
+    // tests opening ptys at once read each other's half-written name ("/dev/pts/")
+    let mut buf = [0 as libc::c_char; 128];
+    // SAFETY: slave is a valid fd from openpty; buf is ours and its length is given.
+    let r = unsafe { libc::ttyname_r(slave, buf.as_mut_ptr(), buf.len()) };
+    if r != 0 {
+        // SAFETY: both fds are ours and open
+        unsafe {
             libc::close(slave);
             libc::close(master);
-            return Err(std::io::Error::last_os_error());
         }
-        std::ffi::CStr::from_ptr(p).to_string_lossy().into_owned()
-    };
+        return Err(std::io::Error::from_raw_os_error(r));
+    }
+    // SAFETY: ttyname_r wrote a NUL-terminated name into buf
+    let name = unsafe { std::ffi::CStr::from_ptr(buf.as_ptr()) }
+        .to_string_lossy()
+        .into_owned();
     // SAFETY: termios is plain data; the fds are valid.
     unsafe {
         let mut t: libc::termios = std::mem::zeroed();
