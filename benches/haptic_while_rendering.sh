@@ -14,27 +14,12 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 secs=${1:-20}
 bin=target/release
-[ -n "${NO_BUILD:-}" ] || cargo build --release -q -p endobridge -p endobridge-sim
-work=$(mktemp -d /tmp/endobridge-hwr.XXXX)
-trap 'kill $(jobs -p) 2>/dev/null || true; rm -rf "$work"' EXIT
-cat > "$work/long.toml" <<TOML
-name = "long"
-description = "in and out of the oesophagus, touching the wall"
-rate_hz = 1000
-[[key]]
-t_s = 0.0
-insertion_counts = 8000
-[[key]]
-t_s = $((secs / 2))
-insertion_counts = 13500
-knob_lr_counts = 1745
-[[key]]
-t_s = $secs
-insertion_counts = 8000
-TOML
-"$bin/endobridge" bake phantom --triangles 100000 --out "$work/phantom.ebscene" > /dev/null
-rt=""
-if chrt -f 60 true 2>/dev/null; then rt="chrt -f 60"; fi
+. benches/common/session.sh
+bench_build
+bench_work hwr
+bench_long_scenario "$secs"
+bench_bake 100000
+bench_sim_priority
 echo "| daemon | frames rendered | motion to photon p50 / p99 (ms) | rig round trip p50 / p99 / max (µs) | host latency p50 / p99 / max (µs) | rig thread |"
 echo "|---|---:|---|---|---|---|"
 for conf in "auto|\"auto\"|true|50" "headless, shared|true|false|0" "headless, own CPU|true|true|0" "headless, own CPU, SCHED_FIFO|true|true|50"; do
@@ -51,14 +36,11 @@ realtime_priority = $prio
 [service]
 render = $render
 TOML
-  $rt "$bin/endobridge-sim" play "$work/long.toml" --pty --link "$work/rig" --start-delay-ms 4000 > "$work/sim" 2>&1 &
-  sim=$!
-  WGPU_BACKEND=${WGPU_BACKEND:-vulkan} "$bin/endobridge" run --config "$work/endobridge.toml" --seconds $((secs + 2)) > "$work/run" 2> "$work/run.err" || true
-  wait "$sim" || true
-  frames=$(grep "^metrics: frames" "$work/run" | sed -E 's/metrics: frames ([0-9]+) rendered \(([0-9.]+)\/s\).*/\1 (\2\/s)/' || true)
+  bench_session $((secs + 2))
+  frames=$(bench_frames)
   m2p=$(grep "^metrics: frames" "$work/run" | grep -o "p50 [0-9]* µs, p99 [0-9]* µs" | sed -E 's/p50 ([0-9]+) µs, p99 ([0-9]+) µs/\1 \2/' | awk '{printf "%.1f / %.1f", $1/1000, $2/1000}' || true)
-  rtt=$(grep "^latency" "$work/sim" | sed -E 's/.*answers: p50 ([0-9]+) µs, p99 ([0-9]+) µs, max ([0-9]+) µs/\1 \/ \2 \/ \3/' || true)
-  host=$(grep "^metrics: host latency" "$work/run" | sed -E 's/.*answers: p50 ([0-9]+) µs, p99 ([0-9]+) µs, max ([0-9]+) µs/\1 \/ \2 \/ \3/' || true)
+  rtt=$(bench_latency "$work/sim" "^latency")
+  host=$(bench_latency "$work/run" "^metrics: host latency")
   thread=$( (grep -o "SCHED_FIFO [0-9]*\|on CPU [0-9]* of its own" "$work/run.err" || true) | sort -u | paste -sd, - | sed 's/,/, /g')
   echo "| $name | ${frames:-?} | ${m2p:--} | ${rtt:-?} | ${host:-?} | ${thread:-normal priority, any CPU} |"
 done

@@ -10,9 +10,9 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 secs=${1:-60}
 bin=${2:-target/release}
-[ -n "${NO_BUILD:-}" ] || [ "$bin" != target/release ] || cargo build --release -q -p endobridge -p endobridge-sim
-work=$(mktemp -d /tmp/endobridge-stale.XXXX)
-trap 'kill $(jobs -p) 2>/dev/null || true; rm -rf "$work"' EXIT
+. benches/common/session.sh
+bench_build
+bench_work stale
 cat > "$work/endobridge.toml" <<TOML
 [scene]
 source = "phantom"
@@ -23,37 +23,19 @@ device = "$work/rig"
 [service]
 render = true
 TOML
-cat > "$work/long.toml" <<TOML
-name = "long"
-description = "in and out of the oesophagus for a minute, touching the wall"
-rate_hz = 1000
-[[key]]
-t_s = 0.0
-insertion_counts = 8000
-[[key]]
-t_s = $((secs / 2))
-insertion_counts = 13500
-knob_lr_counts = 1745
-[[key]]
-t_s = $secs
-insertion_counts = 8000
-TOML
-"$bin/endobridge" bake phantom --triangles 100000 --out "$work/phantom.ebscene" > /dev/null
-rt=""
+bench_long_scenario "$secs"
+bench_bake 100000
 # SIM_RT=0: the simulator at normal priority too (a starved rig stand-in: its own pauses
 # then look like a silent device)
-if [ "${SIM_RT:-1}" != 0 ] && chrt -f 60 true 2>/dev/null; then rt="chrt -f 60"; fi
+bench_sim_priority
 for i in 1 2; do
   ( end=$((SECONDS + secs + 15)); while [ $SECONDS -lt $end ]; do :; done ) &
 done
-$rt "$bin/endobridge-sim" play "$work/long.toml" --pty --link "$work/rig" --start-delay-ms 4000 > "$work/sim" 2>&1 &
-sim=$!
-WGPU_BACKEND=${WGPU_BACKEND:-vulkan} "$bin/endobridge" run --config "$work/endobridge.toml" --seconds $((secs + 2)) > "$work/run" 2> "$work/run.err" || true
-wait "$sim" || true
+bench_session $((secs + 2))
 stale=$(grep -o "[0-9]* stale events" "$work/run" | head -1 | cut -d' ' -f1)
-frames=$(grep "^metrics: frames" "$work/run" | sed -E 's/metrics: frames ([0-9]+) rendered \(([0-9.]+)\/s\).*/\1 (\2\/s)/')
-rtt=$(grep "^latency" "$work/sim" | sed -E 's/.*answers: p50 ([0-9]+) µs, p99 ([0-9]+) µs, max ([0-9]+) µs/\1 \/ \2 \/ \3/')
-host=$(grep "^metrics: host latency" "$work/run" | sed -E 's/.*answers: p50 ([0-9]+) µs, p99 ([0-9]+) µs, max ([0-9]+) µs/\1 \/ \2 \/ \3/')
+frames=$(bench_frames)
+rtt=$(bench_latency "$work/sim" "^latency")
+host=$(bench_latency "$work/run" "^metrics: host latency")
 rtprio=$(grep -o "SCHED_FIFO [0-9]*" "$work/run.err" | head -1 || true)
 echo "| build | simulator | seconds | stale events | frames rendered | rig round trip p50 / p99 / max (µs) | host latency p50 / p99 / max (µs) | rig thread |"
 echo "|---|---|---:|---:|---:|---|---|---|"

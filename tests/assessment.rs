@@ -25,23 +25,7 @@ fn tube() -> &'static BakedScene {
     static T: OnceLock<BakedScene> = OnceLock::new();
     T.get_or_init(|| {
         // rings every millimetre, 64 corners each, wound so the normals face the axis
-        let (rings, seg) = (300usize, 64usize);
-        let mut p = Vec::new();
-        for k in 0..=rings {
-            for j in 0..seg {
-                let a = std::f64::consts::TAU * j as f64 / seg as f64;
-                p.push(DVec3::new(TUBE_R * a.cos(), TUBE_R * a.sin(), k as f64));
-            }
-        }
-        let q = |k: usize, j: usize| (k * seg + j % seg) as u32;
-        let mut t = Vec::new();
-        for k in 0..rings {
-            for j in 0..seg {
-                t.push([q(k, j), q(k + 1, j), q(k, j + 1)]);
-                t.push([q(k, j + 1), q(k + 1, j), q(k + 1, j + 1)]);
-            }
-        }
-        let mesh = endobridge::scene::mesh::Mesh::new(p, t);
+        let mesh = endobridge::scene::mesh::Mesh::straight_tube(TUBE_R, 300.0, 300, 64);
         let mut s = Scene::builtin();
         s.file.phantom = None;
         s.file.effects.enabled.retain(|e| *e != Effect::Zline);

@@ -645,26 +645,7 @@ mod tests {
 
     /// A straight tube of radius `r` along +Z, inward-facing, `len` mm long.
     fn tube(r: f64, len: f64, rings: usize, seg: usize) -> Mesh {
-        let mut p = Vec::new();
-        for k in 0..=rings {
-            for s in 0..seg {
-                let a = std::f64::consts::TAU * s as f64 / seg as f64;
-                p.push(DVec3::new(
-                    r * a.cos(),
-                    r * a.sin(),
-                    len * k as f64 / rings as f64,
-                ));
-            }
-        }
-        let id = |k: usize, s: usize| (k * seg + s % seg) as u32;
-        let mut t = Vec::new();
-        for k in 0..rings {
-            for s in 0..seg {
-                t.push([id(k, s), id(k + 1, s), id(k, s + 1)]);
-                t.push([id(k, s + 1), id(k + 1, s), id(k + 1, s + 1)]);
-            }
-        }
-        Mesh::new(p, t)
+        Mesh::straight_tube(r, len, rings, seg)
     }
 
     fn line(len: f64) -> Centerline {

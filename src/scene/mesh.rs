@@ -38,6 +38,29 @@ impl Mesh {
         }
     }
 
+    /// The simplest lumen: a straight tube of `radius_mm` along +Z from 0 to `length_mm`,
+    /// `rings + 1` rings of `segments` corners, open at both ends and wound so that its
+    /// normals face the axis (what a bake expects). The tests', benches' and examples' tube.
+    pub fn straight_tube(radius_mm: f64, length_mm: f64, rings: usize, segments: usize) -> Self {
+        let mut p = Vec::with_capacity((rings + 1) * segments);
+        for k in 0..=rings {
+            for s in 0..segments {
+                let a = std::f64::consts::TAU * s as f64 / segments as f64;
+                let z = length_mm * k as f64 / rings as f64;
+                p.push(DVec3::new(radius_mm * a.cos(), radius_mm * a.sin(), z));
+            }
+        }
+        let id = |k: usize, s: usize| (k * segments + s % segments) as u32;
+        let mut t = Vec::with_capacity(2 * rings * segments);
+        for k in 0..rings {
+            for s in 0..segments {
+                t.push([id(k, s), id(k + 1, s), id(k, s + 1)]);
+                t.push([id(k, s + 1), id(k + 1, s), id(k + 1, s + 1)]);
+            }
+        }
+        Self::new(p, t)
+    }
+
     /// Bounds of the referenced and unreferenced vertices alike; `None` for an empty mesh.
     pub fn bounds(&self) -> Option<Bounds> {
         let first = *self.positions.first()?;

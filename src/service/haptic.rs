@@ -323,26 +323,15 @@ mod tests {
 
     /// A straight tube of radius 10 along +Z (inward-facing), its centre line, and the path.
     fn path() -> HapticPath {
-        let (seg, rings) = (64usize, 100usize);
-        let mut p = Vec::new();
-        for r in 0..=rings {
-            for s in 0..seg {
-                let a = std::f64::consts::TAU * s as f64 / seg as f64;
-                p.push(DVec3::new(10.0 * a.cos(), 10.0 * a.sin(), 5.0 * r as f64));
-            }
-        }
-        let id = |r: usize, s: usize| (r * seg + s % seg) as u32;
-        let mut t = Vec::new();
-        for r in 0..rings {
-            for s in 0..seg {
-                t.push([id(r, s), id(r + 1, s), id(r, s + 1)]);
-                t.push([id(r, s + 1), id(r + 1, s), id(r + 1, s + 1)]);
-            }
-        }
+        let tube = crate::scene::mesh::Mesh::straight_tube(10.0, 500.0, 100, 64);
         let line =
             crate::scene::centerline::resample(&[DVec3::ZERO, DVec3::new(0.0, 0.0, 500.0)], 2.0);
         let scope = Endoscope::new(ScopeProfile::default(), &line, None);
-        let probe = Probe::new(Wall::new(&p, &t).unwrap(), 4.5, Method::Candidates);
+        let probe = Probe::new(
+            Wall::new(&tube.positions, &tube.triangles).unwrap(),
+            4.5,
+            Method::Candidates,
+        );
         HapticPath::new(
             Calibration::example(),
             OneEuroParams::default(),

@@ -156,6 +156,63 @@ pub(crate) fn parse_usize(
     })
 }
 
+/// One face line of an OFF or ESFF file, `k i0 .. ik-1`, fan-triangulated into `out`: face
+/// `f` at line `n`, corners indexing `nv` vertices (counted from 0). Names its mistake: fewer
+/// than 3 corners, fewer listed than announced, an index out of range. Counts a polygon of
+/// more than three corners in `report`.
+pub(crate) fn face(
+    file: &str,
+    n: usize,
+    f: usize,
+    toks: &[&str],
+    nv: usize,
+    out: &mut Vec<[u32; 3]>,
+    report: &mut ReadReport,
+) -> Result<(), MeshError> {
+    let k = parse_usize(
+        file,
+        n,
+        toks.first().copied().unwrap_or(""),
+        "the face's corner count",
+    )?;
+    if k < 3 {
+        return Err(MeshError::parse(
+            file,
+            n,
+            format!("face {f}: a face needs at least 3 corners, found {k}"),
+        ));
+    }
+    if toks.len() < 1 + k {
+        return Err(MeshError::parse(
+            file,
+            n,
+            format!(
+                "face {f}: announces {k} corners but lists {}",
+                toks.len() - 1
+            ),
+        ));
+    }
+    let mut corners = Vec::with_capacity(k);
+    for tok in &toks[1..=k] {
+        let idx = parse_usize(file, n, tok, "a vertex index")?;
+        if idx >= nv {
+            return Err(MeshError::parse(
+                file,
+                n,
+                format!(
+                    "face {f}: vertex index {idx} is out of range (the file has {nv} vertices, numbered from 0)"
+                ),
+            ));
+        }
+        corners.push(idx as u32);
+    }
+    if k > 3 {
+        report.polygons_triangulated += 1;
+    }
+    fan(&corners, out);
+    Ok(())
+}
+
 /// Fan-triangulate a polygon given by its corner indices.
 pub(crate) fn fan(corners: &[u32], out: &mut Vec<[u32; 3]>) {
     for k in 1..corners.len().saturating_sub(1) {

@@ -4,7 +4,7 @@
 //! the next, `COFF`/`NOFF`/`STOFF` extra vertex columns and face colour columns (ignored), and
 //! polygon faces (fan-triangulated). Read strictly: counts must match the content exactly.
 
-use super::{MeshError, ReadReport, content_lines, fan, parse_f64, parse_usize, require_faces};
+use super::{MeshError, ReadReport, content_lines, face, parse_f64, parse_usize, require_faces};
 use crate::scene::mesh::Mesh;
 use glam::DVec3;
 use std::fmt::Write as _;
@@ -98,7 +98,6 @@ pub fn parse(file: &str, text: &str) -> Result<(Mesh, ReadReport), MeshError> {
         source_faces: nf,
         ..Default::default()
     };
-    let mut corners = Vec::new();
     for f in 0..nf {
         let (n, l) = lines.next().ok_or_else(|| {
             MeshError::invalid(
@@ -107,39 +106,7 @@ pub fn parse(file: &str, text: &str) -> Result<(Mesh, ReadReport), MeshError> {
             )
         })?;
         let t: Vec<&str> = l.split_whitespace().collect();
-        let k = parse_usize(file, n, t[0], "the face's corner count")?;
-        if k < 3 {
-            return Err(MeshError::parse(
-                file,
-                n,
-                format!("face {f}: a face needs at least 3 corners, found {k}"),
-            ));
-        }
-        if t.len() < 1 + k {
-            return Err(MeshError::parse(
-                file,
-                n,
-                format!("face {f}: announces {k} corners but lists {}", t.len() - 1),
-            ));
-        }
-        corners.clear();
-        for tok in &t[1..=k] {
-            let idx = parse_usize(file, n, tok, "a vertex index")?;
-            if idx >= nv {
-                return Err(MeshError::parse(
-                    file,
-                    n,
-                    format!(
-                        "face {f}: vertex index {idx} is out of range (the file has {nv} vertices, numbered from 0)"
-                    ),
-                ));
-            }
-            corners.push(idx as u32);
-        }
-        if k > 3 {
-            report.polygons_triangulated += 1;
-        }
-        fan(&corners, &mut triangles);
+        face(file, n, f, &t, nv, &mut triangles, &mut report)?;
     }
     if let Some((n, _)) = lines.next() {
         return Err(MeshError::parse(

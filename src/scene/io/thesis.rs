@@ -9,7 +9,7 @@
 //! - DGFF (A.3): the dual graph, a count then three neighbour triangles per line (`-1` = none).
 //! - GCLFF (A.4): centre-line points, a count then `x y z` per line.
 
-use super::{MeshError, ReadReport, content_lines, fan, parse_f64, parse_usize, require_faces};
+use super::{MeshError, ReadReport, content_lines, face, parse_f64, parse_usize, require_faces};
 use crate::scene::mesh::Mesh;
 use crate::scene::topology::NO_NEIGHBOUR;
 use glam::DVec3;
@@ -184,32 +184,7 @@ pub fn parse_esff(file: &str, text: &str) -> Result<EsffFile, MeshError> {
     };
     for (f, &(n, l)) in body[nv * n_attr..].iter().enumerate() {
         let toks: Vec<&str> = l.split_whitespace().collect();
-        let k = parse_usize(file, n, toks[0], "the face's corner count")?;
-        if k < 3 || toks.len() < k + 1 {
-            return Err(MeshError::parse(
-                file,
-                n,
-                format!("face {f}: expected `k i0 .. ik-1` with k ≥ 3"),
-            ));
-        }
-        let mut corners = Vec::with_capacity(k);
-        for t in &toks[1..=k] {
-            let idx = parse_usize(file, n, t, "a vertex index")?;
-            if idx >= nv {
-                return Err(MeshError::parse(
-                    file,
-                    n,
-                    format!(
-                        "face {f}: vertex index {idx} is out of range (the file has {nv} vertices)"
-                    ),
-                ));
-            }
-            corners.push(idx as u32);
-        }
-        if k > 3 {
-            report.polygons_triangulated += 1;
-        }
-        fan(&corners, &mut triangles);
+        face(file, n, f, &toks, nv, &mut triangles, &mut report)?;
     }
     let mesh = Mesh::new(positions, triangles);
     require_faces(file, &mesh)?;
@@ -244,33 +219,60 @@ pub fn write_esff(mesh: &Mesh, attributes: &[EsffAttribute]) -> String {
     s
 }
 
-/// Read a DGFF dual graph: per triangle, up to three neighbours (`NO_NEIGHBOUR` for none).
-pub fn parse_dgff(file: &str, text: &str) -> Result<Vec<[u32; 3]>, MeshError> {
+/// The rows of a counted file (DGFF, GCLFF): its first line the count `n` of `noun`s (the
+/// plural; `one` the singular), then `n` rows of three fields each, then nothing. Every
+/// mistake is named with its line: a missing or absurd count, a short file, a row that is not
+/// three fields (`three`: what a row should be), content after the last row.
+fn counted_rows<'a>(
+    file: &str,
+    text: &'a str,
+    one: &str,
+    noun: &str,
+    three: &str,
+) -> Result<Vec<(usize, [&'a str; 3])>, MeshError> {
     let mut lines = content_lines(text);
     let (n0, head) = lines
         .next()
-        .ok_or_else(|| MeshError::invalid(file, "empty file: expected the node count"))?;
-    let n = parse_usize(file, n0, head, "the node count")?;
+        .ok_or_else(|| MeshError::invalid(file, format!("empty file: expected the {one} count")))?;
+    let n = parse_usize(file, n0, head, &format!("the {one} count"))?;
     if n > text.len() {
         return Err(MeshError::parse(
             file,
             n0,
-            format!("{n} nodes cannot fit in {} bytes", text.len()),
+            format!("{n} {noun} cannot fit in {} bytes", text.len()),
         ));
     }
-    let mut out = Vec::with_capacity(n);
+    let mut rows = Vec::with_capacity(n);
     for i in 0..n {
         let (ln, l) = lines.next().ok_or_else(|| {
-            MeshError::invalid(file, format!("file ends after {i} of the {n} nodes"))
+            MeshError::invalid(file, format!("file ends after {i} of the {n} {noun}"))
         })?;
         let t: Vec<&str> = l.split_whitespace().collect();
-        if t.len() != 3 {
+        let Ok(row) = <[&str; 3]>::try_from(t.as_slice()) else {
             return Err(MeshError::parse(
                 file,
                 ln,
-                format!("node {i}: expected three neighbours, found {}", t.len()),
+                format!("{one} {i}: expected {three}, found {} fields", t.len()),
             ));
-        }
+        };
+        rows.push((ln, row));
+    }
+    if let Some((ln, _)) = lines.next() {
+        return Err(MeshError::parse(
+            file,
+            ln,
+            format!("unexpected content after the {n} {noun}"),
+        ));
+    }
+    Ok(rows)
+}
+
+/// Read a DGFF dual graph: per triangle, up to three neighbours (`NO_NEIGHBOUR` for none).
+pub fn parse_dgff(file: &str, text: &str) -> Result<Vec<[u32; 3]>, MeshError> {
+    let rows = counted_rows(file, text, "node", "nodes", "three neighbours")?;
+    let n = rows.len();
+    let mut out = Vec::with_capacity(n);
+    for (i, (ln, t)) in rows.into_iter().enumerate() {
         let mut row = [NO_NEIGHBOUR; 3];
         for (k, tok) in t.iter().enumerate() {
             let v: i64 = tok.parse().map_err(|_| {
@@ -294,13 +296,6 @@ pub fn parse_dgff(file: &str, text: &str) -> Result<Vec<[u32; 3]>, MeshError> {
         }
         out.push(row);
     }
-    if let Some((ln, _)) = lines.next() {
-        return Err(MeshError::parse(
-            file,
-            ln,
-            format!("unexpected content after the {n} nodes"),
-        ));
-    }
     Ok(out)
 }
 
@@ -315,45 +310,16 @@ pub fn write_dgff(graph: &[[u32; 3]]) -> String {
 
 /// Read GCLFF centre-line points.
 pub fn parse_gclff(file: &str, text: &str) -> Result<Vec<DVec3>, MeshError> {
-    let mut lines = content_lines(text);
-    let (n0, head) = lines
-        .next()
-        .ok_or_else(|| MeshError::invalid(file, "empty file: expected the point count"))?;
-    let n = parse_usize(file, n0, head, "the point count")?;
-    if n > text.len() {
-        return Err(MeshError::parse(
-            file,
-            n0,
-            format!("{n} points cannot fit in {} bytes", text.len()),
-        ));
-    }
-    let mut pts = Vec::with_capacity(n);
-    for i in 0..n {
-        let (ln, l) = lines.next().ok_or_else(|| {
-            MeshError::invalid(file, format!("file ends after {i} of the {n} points"))
-        })?;
-        let t: Vec<&str> = l.split_whitespace().collect();
-        if t.len() != 3 {
-            return Err(MeshError::parse(
-                file,
-                ln,
-                format!("point {i}: expected `x y z`"),
-            ));
-        }
-        pts.push(DVec3::new(
-            parse_f64(file, ln, t[0], "x")?,
-            parse_f64(file, ln, t[1], "y")?,
-            parse_f64(file, ln, t[2], "z")?,
-        ));
-    }
-    if let Some((ln, _)) = lines.next() {
-        return Err(MeshError::parse(
-            file,
-            ln,
-            format!("unexpected content after the {n} points"),
-        ));
-    }
-    Ok(pts)
+    counted_rows(file, text, "point", "points", "`x y z`")?
+        .into_iter()
+        .map(|(ln, t)| {
+            Ok(DVec3::new(
+                parse_f64(file, ln, t[0], "x")?,
+                parse_f64(file, ln, t[1], "y")?,
+                parse_f64(file, ln, t[2], "z")?,
+            ))
+        })
+        .collect()
 }
 
 pub fn write_gclff(points: &[DVec3]) -> String {
