@@ -12,8 +12,8 @@ use std::time::Instant;
 
 #[derive(Debug, thiserror::Error)]
 pub enum ServiceError {
-    #[error(transparent)]
     /// The daemon's configuration or the scene file: both are read one way.
+    #[error(transparent)]
     Config(#[from] crate::scene::file::ConfigError),
     #[error(transparent)]
     Bake(#[from] scene::BakeError),

@@ -19,6 +19,7 @@ fn rendering_without_xdg_runtime_dir_prints_no_error() {
         .env("WGPU_BACKEND", "vulkan")
         .env_remove("XDG_RUNTIME_DIR")
         .env_remove("WAYLAND_DISPLAY")
+        .env_remove("DISPLAY")
         .env_remove("RUST_BACKTRACE")
         .output()
         .unwrap();

@@ -54,7 +54,10 @@ fn code_only(src: &str) -> String {
             }
             out.extend_from_slice(b"  ");
             i += 2;
-        } else if c == b'r' && matches!(b.get(i + 1), Some(b'#') | Some(b'"')) && !ident(b, i) {
+        } else if c == b'r'
+            && matches!(b.get(i + 1), Some(b'#') | Some(b'"'))
+            && (!ident(b, i) || (b[i - 1] == b'b' && !ident(b, i - 1)))
+        {
             // a raw string: r"…", r#"…"#
             let mut hashes = 0;
             let mut j = i + 1;
@@ -125,25 +128,31 @@ fn without_tests(code: &str) -> (String, Vec<String>) {
     while let Some(k) = code[from..].find("#[cfg(test)]") {
         let start = from + k;
         let b = code.as_bytes();
-        // the item: up to its `;` or its closing brace, whichever comes first at depth 0
+        // the item: up to its `;` (a `mod x;`, a `use`), its `,` (a field, an arm) or its
+        // closing brace at depth 0, brackets of every kind counted (`[u8; 4]` holds no end);
+        // a bracket that closes what it did not open (the last field's struct) ends it before
         let mut j = start + "#[cfg(test)]".len();
         let mut depth = 0i32;
         while j < b.len() {
             match b[j] {
-                b'{' => depth += 1,
-                b'}' => {
+                b'{' | b'(' | b'[' => depth += 1,
+                b'}' | b')' | b']' => {
                     depth -= 1;
-                    if depth == 0 {
+                    if depth < 0 {
+                        break;
+                    }
+                    if depth == 0 && b[j] == b'}' {
+                        j += 1;
                         break;
                     }
                 }
-                b';' if depth == 0 => break,
+                b';' | b',' if depth == 0 => break,
                 _ => {}
             }
             j += 1;
         }
         // the `;` of a `mod x;` is part of the item
-        j = (j + usize::from(b.get(j) == Some(&b';'))).min(b.len());
+        j = (j + usize::from(matches!(b.get(j), Some(b';') | Some(b',')))).min(b.len());
         let item = &code[start..j];
         let words: Vec<&str> = item.split_whitespace().collect();
         if let Some(p) = words.iter().position(|w| *w == "mod")
@@ -248,7 +257,29 @@ struct Import {
     file: PathBuf,
     line: usize,
     from: usize,
-    to: usize,
+    /// Where the path lies on the list; None: nowhere (`crate::*`, a name the root does not
+    /// have as a listed module or an alias of one).
+    to: Option<usize>,
+    path: String,
+}
+
+/// The crate root's aliases of modules (`pub use scene::file as config;` in lib.rs).
+fn root_aliases(src: &Path) -> Vec<(String, Vec<String>)> {
+    let lib = code_only(&std::fs::read_to_string(src.join("lib.rs")).unwrap_or_default());
+    lib.split(';')
+        .filter_map(|st| {
+            let st = st.trim();
+            let rest = st.strip_prefix("pub use ")?;
+            let (path, alias) = rest.split_once(" as ")?;
+            let path: Vec<String> = path
+                .trim()
+                .trim_start_matches("crate::")
+                .split("::")
+                .map(String::from)
+                .collect();
+            Some((alias.trim().to_string(), path))
+        })
+        .collect()
 }
 
 /// Every import in the product code of `src`, placed on the list; files in no listed module.
@@ -269,6 +300,7 @@ fn imports(src: &Path, list: &[Vec<String>]) -> (Vec<Import>, Vec<PathBuf>) {
         }
         code.insert(f.clone(), c);
     }
+    let aliases = root_aliases(src);
     let mut found = Vec::new();
     let mut unplaced = Vec::new();
     for f in &files {
@@ -305,14 +337,16 @@ fn imports(src: &Path, list: &[Vec<String>]) -> (Vec<Import>, Vec<PathBuf>) {
                 for p in use_paths(rest) {
                     let mut full = base.clone();
                     full.extend(p);
-                    if let Some(to) = place(list, &full) {
-                        found.push(Import {
-                            file: f.clone(),
-                            line,
-                            from,
-                            to,
-                        });
+                    if let Some((_, to)) = aliases.iter().find(|(a, _)| full.first() == Some(a)) {
+                        full.splice(0..1, to.iter().cloned());
                     }
+                    found.push(Import {
+                        file: f.clone(),
+                        line,
+                        from,
+                        to: place(list, &full),
+                        path: full.join("::"),
+                    });
                 }
             }
         }
@@ -348,16 +382,33 @@ fn imports_point_down_the_layers() {
         "files in no module of docs/ARCHITECTURE.md's Layers: {unplaced:?}"
     );
     assert!(found.len() > 100, "only {} imports read", found.len());
+    let at = |i: &Import| {
+        format!(
+            "{}:{}",
+            i.file.strip_prefix(root).unwrap().display(),
+            i.line
+        )
+    };
+    let nowhere: Vec<String> = found
+        .iter()
+        .filter(|i| i.to.is_none())
+        .map(|i| format!("{}: `{}` lies in no listed module", at(i), i.path))
+        .collect();
+    assert!(
+        nowhere.is_empty(),
+        "paths the list cannot place:\n{}",
+        nowhere.join("\n")
+    );
     let up: Vec<String> = found
         .iter()
-        .filter(|i| i.to > i.from)
-        .map(|i| {
+        .filter_map(|i| Some((i, i.to?)))
+        .filter(|(i, to)| *to > i.from)
+        .map(|(i, to)| {
             format!(
-                "{}:{}: `{}` uses `{}`, listed above it",
-                i.file.strip_prefix(root).unwrap().display(),
-                i.line,
+                "{}: `{}` uses `{}`, listed above it",
+                at(i),
                 names[i.from],
-                names[i.to]
+                names[to]
             )
         })
         .collect();
@@ -395,26 +446,39 @@ fn the_check_reads_use_trees_and_finds_an_upward_import() {
     let dir = std::env::temp_dir().join(format!("endobridge-layers-{}", std::process::id()));
     std::fs::create_dir_all(dir.join("low")).unwrap();
     std::fs::write(dir.join("lib.rs"), "pub mod low; pub mod high;").unwrap();
+    // a field under cfg(test) ends at its struct's brace: the import after it is read; a
+    // test function's `[u8; 4]` does not end it early: the test's import is not
     std::fs::write(
         dir.join("low/mod.rs"),
-        "pub mod inner;\nuse crate::high::Up;\n",
+        "pub mod inner;\nuse crate::high::Up;\npub struct P { #[cfg(test)] calls: u32 }\n\
+         use crate::high::Hidden;\n#[cfg(test)]\nfn t() -> [u8; 4] { crate::high::in_a_test() }\n",
     )
     .unwrap();
     std::fs::write(dir.join("low/inner.rs"), "use super::Fine;\n").unwrap();
-    std::fs::write(dir.join("high.rs"), "use crate::low::{inner, Down};\n").unwrap();
+    std::fs::write(
+        dir.join("high.rs"),
+        "use crate::low::{inner, Down};\nuse crate::*;\n",
+    )
+    .unwrap();
     let list = vec![vec!["low".to_string()], vec!["high".to_string()]];
     let (found, unplaced) = imports(&dir, &list);
     std::fs::remove_dir_all(&dir).unwrap();
     assert!(unplaced.is_empty());
     let up: Vec<(usize, usize, usize)> = found
         .iter()
-        .filter(|i| i.to > i.from)
-        .map(|i| (i.from, i.to, i.line))
+        .filter_map(|i| Some((i.from, i.to?, i.line)))
+        .filter(|(from, to, _)| to > from)
+        .collect();
+    assert_eq!(up, vec![(0, 1, 2), (0, 1, 4)], "low/mod.rs lines 2 and 4");
+    let nowhere: Vec<&str> = found
+        .iter()
+        .filter(|i| i.to.is_none())
+        .map(|i| i.path.as_str())
         .collect();
     assert_eq!(
-        up,
-        vec![(0, 1, 2)],
-        "the one upward import, low/mod.rs line 2"
+        nowhere,
+        vec!["*"],
+        "the glob of the crate root lies nowhere"
     );
-    assert_eq!(found.len(), 4);
+    assert_eq!(found.len(), 6);
 }

@@ -375,15 +375,17 @@ impl Scene {
     /// Parse scene TOML; `name` is used in messages.
     pub fn parse(name: &str, text: &str, base_dir: &Path) -> Result<Self, ConfigError> {
         // every mistake of the file in one error, one line each, as the daemon's configuration
+        // (TOML's own first, then the values of what the rest of the file gave)
         let (file, toml_errors) = read_toml::<SceneFile>(text);
         let joined = |errors: Vec<String>| errors.join(&format!("\n{name}: "));
-        let Some(file) = file.filter(|_| toml_errors.is_empty()) else {
+        let Some(file) = file else {
             return Err(ConfigError::Toml {
                 file: name.to_string(),
                 msg: joined(toml_errors),
             });
         };
-        let mut errors: Vec<String> = Vec::new();
+        let toml_mistakes = toml_errors.len();
+        let mut errors: Vec<String> = toml_errors;
         let mut invalid = |msg: String| errors.push(msg);
         if file.mesh.is_some() && file.phantom.is_some() {
             invalid("give either [mesh] or [phantom], not both".into());
@@ -469,6 +471,12 @@ impl Scene {
                 "[phantom] triangles = {} must be in 200..20000000",
                 p.triangles
             ));
+        }
+        if toml_mistakes > 0 {
+            return Err(ConfigError::Toml {
+                file: name.to_string(),
+                msg: joined(errors),
+            });
         }
         if !errors.is_empty() {
             return Err(ConfigError::Invalid {
@@ -620,6 +628,18 @@ mod tests {
             assert!(e.contains(key), "{key}: {e}");
         }
         assert_eq!(e.lines().count(), 3, "{e}");
+        // a TOML mistake does not hide a value's
+        let e = Scene::parse(
+            "s.toml",
+            "[lapped]\nangle_tolerance = 3\nblend_rings = 3\n",
+            Path::new("."),
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(
+            e.contains("angle_tolerance") && e.contains("blend_rings"),
+            "{e}"
+        );
     }
 
     #[test]

@@ -1,5 +1,5 @@
-//! The daemon's metrics: what `run` measured, its lines for the exit and `[service] metrics_s`,
-//! and the rig thread's liveness as the supervisor reads it.
+//! The daemon's metrics: what `run` measured, its lines for the exit and every
+//! `[service] metrics_every_s`, and the watchdog's rule of liveness (both loops moved).
 
 use super::*;
 

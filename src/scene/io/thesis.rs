@@ -220,16 +220,16 @@ pub fn write_esff(mesh: &Mesh, attributes: &[EsffAttribute]) -> String {
 }
 
 /// The rows of a counted file (DGFF, GCLFF): its first line the count `n` of `noun`s (the
-/// plural; `one` the singular), then `n` rows of three fields each, then nothing. Every
-/// mistake is named with its line: a missing or absurd count, a short file, a row that is not
-/// three fields (`three`: what a row should be), content after the last row.
-fn counted_rows<'a>(
+/// plural; `one` the singular), then `n` rows of three fields each, each made by `row(n, i,
+/// line, fields)` in turn, then nothing. Every mistake is named with its line, the first in
+/// the file first: a missing or absurd count, a short file, a row that is not three fields
+/// (`three`: what a row should be) or that `row` refuses, content after the last row.
+fn counted_rows<T>(
     file: &str,
-    text: &'a str,
-    one: &str,
-    noun: &str,
-    three: &str,
-) -> Result<Vec<(usize, [&'a str; 3])>, MeshError> {
+    text: &str,
+    (one, noun, three): (&str, &str, &str),
+    mut row: impl FnMut(usize, usize, usize, [&str; 3]) -> Result<T, MeshError>,
+) -> Result<Vec<T>, MeshError> {
     let mut lines = content_lines(text);
     let (n0, head) = lines
         .next()
@@ -248,14 +248,14 @@ fn counted_rows<'a>(
             MeshError::invalid(file, format!("file ends after {i} of the {n} {noun}"))
         })?;
         let t: Vec<&str> = l.split_whitespace().collect();
-        let Ok(row) = <[&str; 3]>::try_from(t.as_slice()) else {
+        let Ok(fields) = <[&str; 3]>::try_from(t.as_slice()) else {
             return Err(MeshError::parse(
                 file,
                 ln,
                 format!("{one} {i}: expected {three}, found {} fields", t.len()),
             ));
         };
-        rows.push((ln, row));
+        rows.push(row(n, i, ln, fields)?);
     }
     if let Some((ln, _)) = lines.next() {
         return Err(MeshError::parse(
@@ -269,10 +269,8 @@ fn counted_rows<'a>(
 
 /// Read a DGFF dual graph: per triangle, up to three neighbours (`NO_NEIGHBOUR` for none).
 pub fn parse_dgff(file: &str, text: &str) -> Result<Vec<[u32; 3]>, MeshError> {
-    let rows = counted_rows(file, text, "node", "nodes", "three neighbours")?;
-    let n = rows.len();
-    let mut out = Vec::with_capacity(n);
-    for (i, (ln, t)) in rows.into_iter().enumerate() {
+    let what = ("node", "nodes", "three neighbours");
+    counted_rows(file, text, what, |n, i, ln, t| {
         let mut row = [NO_NEIGHBOUR; 3];
         for (k, tok) in t.iter().enumerate() {
             let v: i64 = tok.parse().map_err(|_| {
@@ -294,9 +292,8 @@ pub fn parse_dgff(file: &str, text: &str) -> Result<Vec<[u32; 3]>, MeshError> {
                 }
             };
         }
-        out.push(row);
-    }
-    Ok(out)
+        Ok(row)
+    })
 }
 
 pub fn write_dgff(graph: &[[u32; 3]]) -> String {
@@ -310,16 +307,13 @@ pub fn write_dgff(graph: &[[u32; 3]]) -> String {
 
 /// Read GCLFF centre-line points.
 pub fn parse_gclff(file: &str, text: &str) -> Result<Vec<DVec3>, MeshError> {
-    counted_rows(file, text, "point", "points", "`x y z`")?
-        .into_iter()
-        .map(|(ln, t)| {
-            Ok(DVec3::new(
-                parse_f64(file, ln, t[0], "x")?,
-                parse_f64(file, ln, t[1], "y")?,
-                parse_f64(file, ln, t[2], "z")?,
-            ))
-        })
-        .collect()
+    counted_rows(file, text, ("point", "points", "`x y z`"), |_, _, ln, t| {
+        Ok(DVec3::new(
+            parse_f64(file, ln, t[0], "x")?,
+            parse_f64(file, ln, t[1], "y")?,
+            parse_f64(file, ln, t[2], "z")?,
+        ))
+    })
 }
 
 pub fn write_gclff(points: &[DVec3]) -> String {
