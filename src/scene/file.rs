@@ -603,39 +603,30 @@ mod tests {
         }
     }
 
+    /// What parsing `text` as the scene file s.toml refuses, as a user reads it.
+    fn mistakes(text: &str) -> String {
+        Scene::parse("s.toml", text, Path::new("."))
+            .unwrap_err()
+            .to_string()
+    }
+
     /// Issue 22: the scene file is read as the daemon's configuration is: every mistake in
     /// one run, TOML's own (with their lines) and the values out of range alike.
     #[test]
     fn every_mistake_of_a_scene_file_is_named_in_one_run() {
-        let e = Scene::parse(
-            "s.toml",
-            "[lapped]\nangle_tolerance = 3\n[nonsense]\nx = 1\n",
-            Path::new("."),
-        )
-        .unwrap_err()
-        .to_string();
+        let e = mistakes("[lapped]\nangle_tolerance = 3\n[nonsense]\nx = 1\n");
         assert!(e.contains("angle_tolerance") && e.contains("line 2"), "{e}");
         assert!(e.contains("nonsense") && e.contains("line 3"), "{e}");
         assert_eq!(e.matches("s.toml: ").count(), 2, "{e}");
-        let e = Scene::parse(
-            "s.toml",
+        let e = mistakes(
             "[lapped]\nblend_rings = 3\n[textures]\nsize = 2\n[mucous]\nprobability = 2\n",
-            Path::new("."),
-        )
-        .unwrap_err()
-        .to_string();
+        );
         for key in ["blend_rings", "[textures] size", "[mucous] probability"] {
             assert!(e.contains(key), "{key}: {e}");
         }
         assert_eq!(e.lines().count(), 3, "{e}");
         // a TOML mistake does not hide a value's
-        let e = Scene::parse(
-            "s.toml",
-            "[lapped]\nangle_tolerance = 3\nblend_rings = 3\n",
-            Path::new("."),
-        )
-        .unwrap_err()
-        .to_string();
+        let e = mistakes("[lapped]\nangle_tolerance = 3\nblend_rings = 3\n");
         assert!(
             e.contains("angle_tolerance") && e.contains("blend_rings"),
             "{e}"
@@ -644,36 +635,16 @@ mod tests {
 
     #[test]
     fn unknown_keys_and_bad_values_are_named() {
-        let e = Scene::parse(
-            "s.toml",
-            "seed = 1\n[lapped]\nangle_tolerance = 3\n",
-            Path::new("."),
-        )
-        .unwrap_err()
-        .to_string();
+        let e = mistakes("seed = 1\n[lapped]\nangle_tolerance = 3\n");
         assert!(
             e.contains("s.toml") && e.contains("angle_tolerance") && e.contains("line 3"),
             "{e}"
         );
-        let e = Scene::parse(
-            "s.toml",
-            "[effects]\nenabled = [\"sparkles\"]\n",
-            Path::new("."),
-        )
-        .unwrap_err()
-        .to_string();
+        let e = mistakes("[effects]\nenabled = [\"sparkles\"]\n");
         assert!(e.contains("sparkles"), "{e}");
-        let e = Scene::parse(
-            "s.toml",
-            "[mesh]\npath = \"a.off\"\n[phantom]\n",
-            Path::new("."),
-        )
-        .unwrap_err()
-        .to_string();
+        let e = mistakes("[mesh]\npath = \"a.off\"\n[phantom]\n");
         assert!(e.contains("not both"), "{e}");
-        let e = Scene::parse("s.toml", "[lapped]\nblend_rings = 3\n", Path::new("."))
-            .unwrap_err()
-            .to_string();
+        let e = mistakes("[lapped]\nblend_rings = 3\n");
         assert!(e.contains("blend_rings"), "{e}");
     }
 }
