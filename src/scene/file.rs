@@ -318,6 +318,17 @@ pub struct Scene {
     pub name: String,
 }
 
+/// A configuration file from disk (the scene file, the daemon's configuration): its name for
+/// messages, its text, and the folder its relative paths are taken from.
+pub fn read_file(path: &Path) -> Result<(String, String, &Path), ConfigError> {
+    let name = path.display().to_string();
+    let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Io {
+        file: name.clone(),
+        source,
+    })?;
+    Ok((name, text, path.parent().unwrap_or(Path::new("."))))
+}
+
 /// Read a configuration file's TOML as `T` (the scene file, the daemon's configuration),
 /// finding every mistake in one run: a mistake's line (or an unknown table) is taken out and
 /// the text read again, up to 32 mistakes. None where not even the rest could be read.
@@ -493,13 +504,8 @@ impl Scene {
 
     /// Read a scene file from disk.
     pub fn load(path: &Path) -> Result<Self, ConfigError> {
-        let name = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Io {
-            file: name.clone(),
-            source,
-        })?;
-        let base = path.parent().unwrap_or(Path::new(".")).to_path_buf();
-        Self::parse(&name, &text, &base)
+        let (name, text, base) = read_file(path)?;
+        Self::parse(&name, &text, base)
     }
 
     /// A scene from what a user names: `phantom`, a scene file (.toml) or a mesh file,

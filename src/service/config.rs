@@ -5,7 +5,7 @@
 //! SPEC.md §9) is read and checked here, at load, and kept out of everything serialised.
 
 use crate::contact::{ForceParams, Method};
-use crate::scene::file::read_toml;
+use crate::scene::file::{read_file, read_toml};
 use crate::scope::ScopeProfile;
 use crate::scope::filter::OneEuroParams;
 use endobridge_protocol::SigningKey;
@@ -494,21 +494,13 @@ impl DaemonConfig {
 
     /// [`Self::parse_all`] of a file (Err: it cannot be read).
     pub fn load_all(path: &Path) -> Result<(Option<Self>, Vec<String>), DaemonConfigError> {
-        let text = std::fs::read_to_string(path).map_err(|source| DaemonConfigError::Io {
-            file: path.display().to_string(),
-            source,
-        })?;
-        let dir = path.parent().unwrap_or(Path::new("."));
-        Ok(Self::parse_all(&path.display().to_string(), &text, dir))
+        let (name, text, dir) = read_file(path)?;
+        Ok(Self::parse_all(&name, &text, dir))
     }
 
     pub fn load(path: &Path) -> Result<Self, DaemonConfigError> {
-        let text = std::fs::read_to_string(path).map_err(|source| DaemonConfigError::Io {
-            file: path.display().to_string(),
-            source,
-        })?;
-        let dir = path.parent().unwrap_or(Path::new("."));
-        Self::parse(&path.display().to_string(), &text, dir)
+        let (name, text, dir) = read_file(path)?;
+        Self::parse(&name, &text, dir)
     }
 
     /// The built-in configuration: the phantom, a serial rig at the udev rule's path.
