@@ -324,6 +324,18 @@ pub fn parts(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// [`parts`] of a scene without lesions and without a moving wall.
+    fn plain(
+        v: &[BakedVertex],
+        t: &[[u32; 3]],
+        ring: &[u8],
+        lapped: bool,
+        layout: VertexLayout,
+        split: Split,
+    ) -> Vec<Part> {
+        parts(v, t, ring, &[], &[], lapped, layout, split)
+    }
     use proptest::prelude::*;
 
     #[test]
@@ -351,7 +363,7 @@ mod tests {
             let v: Vec<BakedVertex> = (0..40).map(vertex).collect();
             let t: Vec<[u32; 3]> = tris.iter().map(|x| [x.0, x.1, x.2]).collect();
             let ring: Vec<u8> = tris.iter().map(|x| x.3).collect();
-            let parts = parts(&v, &t, &ring, &[], &[], true, VertexLayout::TwoPass, Split::default());
+            let parts = plain(&v, &t, &ring, true, VertexLayout::TwoPass, Split::default());
             prop_assert_eq!(parts.len(), 2);
             let (fat, slim) = (&parts[0], &parts[1]);
             prop_assert!(fat.fat && !slim.fat);
@@ -398,12 +410,10 @@ mod tests {
         // vertex k has zline_mm k - 3: triangles below, across and above the band
         let v: Vec<BakedVertex> = (0..12).map(vertex).collect();
         let t = vec![[0, 1, 2], [2, 3, 4], [8, 9, 10], [9, 10, 11], [1, 2, 3]];
-        let p = parts(
+        let p = plain(
             &v,
             &t,
             &[0, 1, 0, 1, 0],
-            &[],
-            &[],
             true,
             VertexLayout::TwoPass,
             Split {
@@ -434,12 +444,10 @@ mod tests {
         // triangles with a corner past it are in the part whose pipeline weighs the lining
         let v: Vec<BakedVertex> = (0..12).map(vertex).collect();
         let t = vec![[0, 1, 2], [5, 6, 7], [6, 7, 8], [9, 10, 11]];
-        let p = parts(
+        let p = plain(
             &v,
             &t,
             &[0; 4],
-            &[],
-            &[],
             false,
             VertexLayout::TwoPass,
             Split {
@@ -468,26 +476,15 @@ mod tests {
             film: true,
             duodenum_mm: None,
         };
-        let p = parts(
-            &v,
-            &t,
-            &[0; 4],
-            &[],
-            &[],
-            false,
-            VertexLayout::TwoPass,
-            film,
-        );
+        let p = plain(&v, &t, &[0; 4], false, VertexLayout::TwoPass, film);
         let found: Vec<(bool, Vec<u32>)> = p.iter().map(|p| (p.film, p.source.clone())).collect();
         // one corner with film is enough for the part that weighs it
         assert_eq!(found, vec![(true, vec![1, 2]), (false, vec![0, 3])]);
         // not asked: one part, which weighs the film as the scene says
-        let p = parts(
+        let p = plain(
             &v,
             &t,
             &[0; 4],
-            &[],
-            &[],
             false,
             VertexLayout::TwoPass,
             Split::default(),
@@ -499,12 +496,10 @@ mod tests {
     fn without_lapped_blending_every_vertex_is_slim_and_bad_indices_are_dropped() {
         let v: Vec<BakedVertex> = (0..4).map(vertex).collect();
         let t = vec![[0, 1, 2], [1, 2, 9], [1, 2, 3]];
-        let p = parts(
+        let p = plain(
             &v,
             &t,
             &[1, 1, 0],
-            &[],
-            &[],
             false,
             VertexLayout::TwoPass,
             Split::default(),
@@ -515,24 +510,20 @@ mod tests {
         assert_eq!(p[0].bytes.len(), 4 * 56);
         // each kept triangle knows where it came from in the scene
         assert_eq!(p[0].source, [0, 2]);
-        let one = parts(
+        let one = plain(
             &v,
             &t,
             &[1, 1, 0],
-            &[],
-            &[],
             true,
             VertexLayout::OnePass,
             Split::default(),
         );
         assert_eq!((one.len(), one[0].bytes.len()), (1, 4 * 68));
         // the ring of the dropped triangle does not shift onto the next one
-        let two = parts(
+        let two = plain(
             &v,
             &t,
             &[1, 1, 0],
-            &[],
-            &[],
             true,
             VertexLayout::TwoPass,
             Split::default(),
