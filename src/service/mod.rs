@@ -36,7 +36,7 @@ use crate::load::{calibration_of, load_scene};
 pub use check::{CheckReport, check_config};
 pub use frames::FrameStats;
 use frames::*;
-pub use haptic::haptic_path;
+use haptic::haptic_path;
 use live::*;
 pub use metrics::{Liveness, RunReport, metrics_lines};
 use recorder::*;
