@@ -15,10 +15,10 @@ use endobridge::scope::{Endoscope, ScopeInput, TubeCurve};
 use glam::DAffine3;
 use std::time::Instant;
 
-#[path = "common/font.rs"]
-mod font;
 #[path = "common/phantom.rs"]
 mod phantom;
+#[path = "common/plot.rs"]
+mod plot;
 use phantom::bake;
 
 struct Step {
@@ -31,6 +31,26 @@ struct Step {
     surface: Option<f32>,
 }
 
+/// One pass over one vertex layout, the tissue in one part, red-out read from the whole
+/// collision target: the steps before the tissue's parts.
+fn one_pass(o: RenderOptions) -> RenderOptions {
+    RenderOptions {
+        tissue_parts: false,
+        layout: VertexLayout::OnePass,
+        redout: RedoutSource::WholeBuffer,
+        ..o
+    }
+}
+
+/// Two passes, red-out from the haptic path's contact: the steps from there on.
+fn from_contact(o: RenderOptions) -> RenderOptions {
+    RenderOptions {
+        layout: VertexLayout::TwoPass,
+        redout: RedoutSource::Cpu,
+        ..o
+    }
+}
+
 fn steps() -> Vec<Step> {
     vec![
         Step {
@@ -38,32 +58,22 @@ fn steps() -> Vec<Step> {
             short: "issue 11",
             options: |o| RenderOptions {
                 visibility: false,
-                tissue_parts: false,
-                layout: VertexLayout::OnePass,
-                redout: RedoutSource::WholeBuffer,
-                ..o
+                ..one_pass(o)
             },
             surface: None,
         },
         Step {
             name: "+ the bake's visible sets",
             short: "+ visible sets",
-            options: |o| RenderOptions {
-                tissue_parts: false,
-                layout: VertexLayout::OnePass,
-                redout: RedoutSource::WholeBuffer,
-                ..o
-            },
+            options: one_pass,
             surface: None,
         },
         Step {
             name: "+ two passes (interior: own patch only)",
             short: "+ two passes",
             options: |o| RenderOptions {
-                tissue_parts: false,
                 layout: VertexLayout::TwoPass,
-                redout: RedoutSource::WholeBuffer,
-                ..o
+                ..one_pass(o)
             },
             surface: None,
         },
@@ -80,31 +90,19 @@ fn steps() -> Vec<Step> {
         Step {
             name: "+ red-out from contact (no collision target)",
             short: "+ no collision target",
-            options: |o| RenderOptions {
-                layout: VertexLayout::TwoPass,
-                redout: RedoutSource::Cpu,
-                ..o
-            },
+            options: from_contact,
             surface: None,
         },
         Step {
             name: "+ no colour read-back (onto the surface)",
             short: "+ no read-back",
-            options: |o| RenderOptions {
-                layout: VertexLayout::TwoPass,
-                redout: RedoutSource::Cpu,
-                ..o
-            },
+            options: from_contact,
             surface: Some(1.0),
         },
         Step {
             name: "+ rendered at half size, blit scales up",
             short: "+ half size",
-            options: |o| RenderOptions {
-                layout: VertexLayout::TwoPass,
-                redout: RedoutSource::Cpu,
-                ..o
-            },
+            options: from_contact,
             surface: Some(0.5),
         },
         // tried, not taken: a depth pre-pass on the full-size window's path (not plotted)
@@ -180,11 +178,10 @@ fn run(
     frames: usize,
 ) -> (Row, String) {
     let scale = step.surface.unwrap_or(1.0);
-    let options = (step.options)(RenderOptions {
-        width: ((w as f32 * scale).round() as u32).max(1),
-        height: ((h as f32 * scale).round() as u32).max(1),
-        ..Default::default()
-    });
+    let options = (step.options)(RenderOptions::sized(
+        ((w as f32 * scale).round() as u32).max(1),
+        ((h as f32 * scale).round() as u32).max(1),
+    ));
     let mut r = Renderer::new(b, options).expect("a GPU adapter (lavapipe: WGPU_BACKEND=vulkan)");
     let format = wgpu::TextureFormat::Bgra8UnormSrgb;
     let blit = r.blit_to(format);
@@ -271,10 +268,9 @@ fn main() {
 
 fn plot(lines: &[(String, Vec<f64>)], adapter: &str) {
     use plotters::prelude::*;
-    font::register_sans_serif();
+    plot::register_sans_serif();
     let path = concat!(env!("CARGO_MANIFEST_DIR"), "/docs/frame_steps.png");
-    let root = BitMapBackend::new(path, (1000, 560)).into_drawing_area();
-    root.fill(&WHITE).unwrap();
+    let root = plot::canvas(path, (1000, 560));
     let names: Vec<&str> = steps()
         .iter()
         .map(|s| s.short)
@@ -285,19 +281,18 @@ fn plot(lines: &[(String, Vec<f64>)], adapter: &str) {
         .flat_map(|l| l.1.iter().copied())
         .fold(1.0, f64::max)
         * 1.1;
-    let mut chart = ChartBuilder::on(&root)
-        .caption(
-            format!(
-                "Frame time, every effect, step by step ({})",
-                adapter.split(" (").next().unwrap_or("")
-            ),
-            ("sans-serif", 20),
-        )
-        .margin(30)
-        .x_label_area_size(40)
-        .y_label_area_size(60)
-        .build_cartesian_2d(-0.3..names.len() as f64 - 0.7, (10.0..max).log_scale())
-        .unwrap();
+    let mut chart = plot::chart(
+        &root,
+        format!(
+            "Frame time, every effect, step by step ({})",
+            plot::card(adapter)
+        ),
+        20,
+        30,
+        (40, 60),
+    )
+    .build_cartesian_2d(-0.3..names.len() as f64 - 0.7, (10.0..max).log_scale())
+    .unwrap();
     chart
         .configure_mesh()
         .disable_x_mesh()
@@ -345,14 +340,7 @@ fn plot(lines: &[(String, Vec<f64>)], adapter: &str) {
             )
             .unwrap();
     }
-    chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::LowerLeft)
-        .background_style(WHITE.mix(0.9))
-        .border_style(BLACK)
-        .label_font(("sans-serif", 13))
-        .draw()
-        .unwrap();
+    plot::legend(&mut chart, SeriesLabelPosition::LowerLeft);
     root.present().unwrap();
     println!("(plot: docs/frame_steps.png)");
 }

@@ -24,8 +24,8 @@ use glam::{DAffine3, DMat3, DVec3};
 use rand::{RngExt, SeedableRng};
 use std::time::Instant;
 
-#[path = "common/font.rs"]
-mod font;
+#[path = "common/plot.rs"]
+mod plot;
 
 /// Counts the allocations of each thread (the figure of section 5 is the rig path's own
 /// thread, not the recorder's writer thread).
@@ -247,19 +247,17 @@ fn contact_section(baked: &endobridge::scene::BakedScene, per_class: usize, plot
 fn plot_contact(rows: &[(String, f64, usize)], total: usize) {
     use plotters::prelude::*;
     let path = concat!(env!("CARGO_MANIFEST_DIR"), "/docs/contact.png");
-    let root = BitMapBackend::new(path, (900, 560)).into_drawing_area();
-    root.fill(&WHITE).unwrap();
+    let root = plot::canvas(path, (900, 560));
     let xmax = rows.iter().map(|r| r.1).fold(1.0, f64::max) * 3.0;
-    let mut chart = ChartBuilder::on(&root)
-        .caption(
-            "Contact: time per query against contacts missed (1M phantom)",
-            ("sans-serif", 20),
-        )
-        .margin(20)
-        .x_label_area_size(45)
-        .y_label_area_size(60)
-        .build_cartesian_2d((0.05f64..xmax).log_scale(), 0.0f64..100.0)
-        .unwrap();
+    let mut chart = plot::chart(
+        &root,
+        "Contact: time per query against contacts missed (1M phantom)",
+        20,
+        20,
+        (45, 60),
+    )
+    .build_cartesian_2d((0.05f64..xmax).log_scale(), 0.0f64..100.0)
+    .unwrap();
     chart
         .configure_mesh()
         .x_desc("µs per query (CPU; log)")
@@ -277,14 +275,7 @@ fn plot_contact(rows: &[(String, f64, usize)], total: usize) {
             .label(name.clone())
             .legend(move |(x, y)| Circle::new((x + 8, y), 5, c.filled()));
     }
-    chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::UpperLeft)
-        .label_font(("sans-serif", 13))
-        .background_style(WHITE.mix(0.9))
-        .border_style(BLACK)
-        .draw()
-        .unwrap();
+    plot::legend(&mut chart, SeriesLabelPosition::UpperLeft);
     root.present().unwrap();
     println!("\n(plot: docs/contact.png)");
 }
@@ -365,19 +356,17 @@ fn filter_section(plot: bool) {
     if plot {
         use plotters::prelude::*;
         let path = concat!(env!("CARGO_MANIFEST_DIR"), "/docs/filter.png");
-        let root = BitMapBackend::new(path, (900, 560)).into_drawing_area();
-        root.fill(&WHITE).unwrap();
+        let root = plot::canvas(path, (900, 560));
         let xmax = pts.iter().map(|p| p.1).fold(1.0, f64::max) * 1.15;
-        let mut chart = ChartBuilder::on(&root)
-            .caption(
-                "One-Euro filter: jitter removed against lag added",
-                ("sans-serif", 20),
-            )
-            .margin(20)
-            .x_label_area_size(45)
-            .y_label_area_size(60)
-            .build_cartesian_2d(0.0f64..xmax, 0.0f64..100.0)
-            .unwrap();
+        let mut chart = plot::chart(
+            &root,
+            "One-Euro filter: jitter removed against lag added",
+            20,
+            20,
+            (45, 60),
+        )
+        .build_cartesian_2d(0.0f64..xmax, 0.0f64..100.0)
+        .unwrap();
         chart
             .configure_mesh()
             .x_desc("lag while turning (ms)")
@@ -444,18 +433,16 @@ fn ramp_section(plot: bool) {
     if plot {
         use plotters::prelude::*;
         let path = concat!(env!("CARGO_MANIFEST_DIR"), "/docs/ramp.png");
-        let root = BitMapBackend::new(path, (900, 520)).into_drawing_area();
-        root.fill(&WHITE).unwrap();
-        let mut chart = ChartBuilder::on(&root)
-            .caption(
-                "Force after the link comes up, scope 15 mm into the wall",
-                ("sans-serif", 20),
-            )
-            .margin(20)
-            .x_label_area_size(45)
-            .y_label_area_size(60)
-            .build_cartesian_2d(0.0f64..800.0, 0.0f64..3.4)
-            .unwrap();
+        let root = plot::canvas(path, (900, 520));
+        let mut chart = plot::chart(
+            &root,
+            "Force after the link comes up, scope 15 mm into the wall",
+            20,
+            20,
+            (45, 60),
+        )
+        .build_cartesian_2d(0.0f64..800.0, 0.0f64..3.4)
+        .unwrap();
         chart
             .configure_mesh()
             .x_desc("time since the link came up (ms)")
@@ -491,14 +478,7 @@ fn ramp_section(plot: bool) {
             .legend(move |(x, y)| {
                 PathElement::new(vec![(x, y), (x + 20, y)], grey.stroke_width(1))
             });
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::LowerRight)
-            .background_style(WHITE.mix(0.9))
-            .border_style(BLACK)
-            .label_font(("sans-serif", 14))
-            .draw()
-            .unwrap();
+        plot::legend(&mut chart, SeriesLabelPosition::LowerRight);
         root.present().unwrap();
         println!("\n(plot: docs/ramp.png)");
     }
@@ -571,7 +551,7 @@ fn main() {
     // `-- safety`: only the ramp and the allocations (100k phantom), with the ramp's plot
     let safety = std::env::args().any(|a| a == "safety");
     if !quick {
-        font::register_sans_serif();
+        plot::register_sans_serif();
     }
     let triangles = if quick || safety { 100_000 } else { 1_000_000 };
     let mut cfg = DaemonConfig::builtin();

@@ -24,18 +24,8 @@ echo "| daemon | frames rendered | motion to photon p50 / p99 (ms) | rig round t
 echo "|---|---:|---|---|---|---|"
 for conf in "auto|\"auto\"|true|50" "headless, shared|true|false|0" "headless, own CPU|true|true|0" "headless, own CPU, SCHED_FIFO|true|true|50"; do
   IFS='|' read -r name render own prio <<< "$conf"
-  cat > "$work/endobridge.toml" <<TOML
-[scene]
-source = "phantom"
-cache = "$work/phantom.ebscene"
-triangles = 100000
-[rig]
-device = "$work/rig"
-own_cpu = $own
-realtime_priority = $prio
-[service]
-render = $render
-TOML
+  bench_config "own_cpu = $own
+realtime_priority = $prio" "render = $render"
   bench_session $((secs + 2))
   frames=$(bench_frames)
   m2p=$(grep "^metrics: frames" "$work/run" | grep -o "p50 [0-9]* µs, p99 [0-9]* µs" | sed -E 's/p50 ([0-9]+) µs, p99 ([0-9]+) µs/\1 \2/' | awk '{printf "%.1f / %.1f", $1/1000, $2/1000}' || true)

@@ -16,10 +16,10 @@ use endobridge::scene::BakedScene;
 use endobridge::scope::{Endoscope, ScopeProfile};
 use std::time::Instant;
 
-#[path = "common/font.rs"]
-mod font;
 #[path = "common/phantom.rs"]
 mod phantom;
+#[path = "common/plot.rs"]
+mod plot;
 use phantom::bake;
 
 fn with(b: &BakedScene, effects: &[Effect]) -> BakedScene {
@@ -245,14 +245,7 @@ fn main() {
             let frames = if w >= 1280 { 12 } else { 20 };
             for (name, effects) in &configs {
                 let scene = with(&b, effects);
-                let mut r = match Renderer::new(
-                    &scene,
-                    RenderOptions {
-                        width: w,
-                        height: h,
-                        ..Default::default()
-                    },
-                ) {
+                let mut r = match Renderer::new(&scene, RenderOptions::sized(w, h)) {
                     Ok(r) => r,
                     Err(e) => {
                         println!("no adapter: {e}");
@@ -362,24 +355,22 @@ fn main() {
 
 fn plot(rows: &[(String, f64)], adapter: &str) {
     use plotters::prelude::*;
-    font::register_sans_serif();
+    plot::register_sans_serif();
     let path = concat!(env!("CARGO_MANIFEST_DIR"), "/docs/render.png");
-    let root = BitMapBackend::new(path, (900, 520)).into_drawing_area();
-    root.fill(&WHITE).unwrap();
+    let root = plot::canvas(path, (900, 520));
     let max = rows.iter().map(|r| r.1).fold(1.0, f64::max) * 1.15;
-    let mut chart = ChartBuilder::on(&root)
-        .caption(
-            format!(
-                "Frame time per effect, 100k phantom, 640×512 ({})",
-                adapter.split(" (").next().unwrap_or("")
-            ),
-            ("sans-serif", 20),
-        )
-        .margin(20)
-        .x_label_area_size(40)
-        .y_label_area_size(170)
-        .build_cartesian_2d(0.0..max, (0..rows.len()).into_segmented())
-        .unwrap();
+    let mut chart = plot::chart(
+        &root,
+        format!(
+            "Frame time per effect, 100k phantom, 640×512 ({})",
+            plot::card(adapter)
+        ),
+        20,
+        20,
+        (40, 170),
+    )
+    .build_cartesian_2d(0.0..max, (0..rows.len()).into_segmented())
+    .unwrap();
     let names: Vec<String> = rows.iter().map(|r| r.0.clone()).collect();
     chart
         .configure_mesh()

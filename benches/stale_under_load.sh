@@ -13,16 +13,7 @@ bin=${2:-target/release}
 . benches/common/session.sh
 bench_build
 bench_work stale
-cat > "$work/endobridge.toml" <<TOML
-[scene]
-source = "phantom"
-cache = "$work/phantom.ebscene"
-triangles = 100000
-[rig]
-device = "$work/rig"
-[service]
-render = true
-TOML
+bench_config "" "render = true"
 bench_long_scenario "$secs"
 bench_bake 100000
 # SIM_RT=0: the simulator at normal priority too (a starved rig stand-in: its own pauses

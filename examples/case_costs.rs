@@ -94,16 +94,9 @@ fn main() {
                 endobridge::rig::calibration::Calibration::example(),
             )
             .unwrap();
-            let mut r = Renderer::sharing_wall(
-                baked,
-                RenderOptions {
-                    width: w,
-                    height: h,
-                    ..Default::default()
-                },
-                hp.probe.wall.clone(),
-            )
-            .expect("a GPU adapter (lavapipe: WGPU_BACKEND=vulkan)");
+            let mut r =
+                Renderer::sharing_wall(baked, RenderOptions::sized(w, h), hp.probe.wall.clone())
+                    .expect("a GPU adapter (lavapipe: WGPU_BACKEND=vulkan)");
             adapter = r.adapter.clone();
             // the moving case half distended, its ring mid-way, a light smear: all of it runs
             let state = endobridge::case::CaseState {

@@ -5,6 +5,8 @@
 //!
 //!     cargo run --release --example coverage_costs -- [--config CFG] [--plot docs/coverage.png]
 
+#[path = "../benches/common/plot.rs"]
+mod plot;
 use endobridge::assess::run::{Assessing, Options};
 
 fn main() {
@@ -114,29 +116,20 @@ fn main() {
 /// The worst error against the time, one line per size, a point per rate.
 fn plot(path: &str, points: &[((u32, u32), f64, f64, f64)], adapter: &str) {
     use plotters::prelude::*;
-    let font: &'static [u8] = Box::leak(
-        std::fs::read("/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf")
-            .expect("DejaVu Sans for the plot (apt-get install fonts-dejavu-core)")
-            .into_boxed_slice(),
-    );
-    plotters::style::register_font("sans-serif", FontStyle::Normal, font)
-        .map_err(|_| "font")
-        .unwrap();
-    let root = BitMapBackend::new(path, (900, 560)).into_drawing_area();
-    root.fill(&WHITE).unwrap();
+    plot::register_sans_serif();
+    let root = plot::canvas(path, (900, 560));
     let tmax = points.iter().map(|p| p.2).fold(1.0, f64::max) * 1.3;
     let tmin = points.iter().map(|p| p.2).fold(f64::MAX, f64::min) * 0.7;
     let emax = points.iter().map(|p| p.3).fold(1.0, f64::max) * 1.5;
-    let mut chart = ChartBuilder::on(&root)
-        .caption(
-            format!("Coverage: error against time (3 simulated sessions, {adapter})"),
-            ("sans-serif", 18),
-        )
-        .margin(12)
-        .x_label_area_size(45)
-        .y_label_area_size(60)
-        .build_cartesian_2d((tmin..tmax).log_scale(), (0.005f64..emax).log_scale())
-        .unwrap();
+    let mut chart = plot::chart(
+        &root,
+        format!("Coverage: error against time (3 simulated sessions, {adapter})"),
+        18,
+        12,
+        (45, 60),
+    )
+    .build_cartesian_2d((tmin..tmax).log_scale(), (0.005f64..emax).log_scale())
+    .unwrap();
     chart
         .configure_mesh()
         .x_desc("seconds to assess the 3 sessions (35 s of session time)")
@@ -167,12 +160,6 @@ fn plot(path: &str, points: &[((u32, u32), f64, f64, f64)], adapter: &str) {
             }))
             .unwrap();
     }
-    chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::UpperRight)
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .draw()
-        .unwrap();
+    plot::legend(&mut chart, SeriesLabelPosition::UpperRight);
     root.present().unwrap();
 }

@@ -40,15 +40,8 @@ fn main() {
         }
         let mut cells = Vec::new();
         for (w, h) in [(640, 512), (1280, 1024)] {
-            let mut r = Renderer::new(
-                &b,
-                RenderOptions {
-                    width: w,
-                    height: h,
-                    ..Default::default()
-                },
-            )
-            .expect("a GPU adapter (lavapipe: WGPU_BACKEND=vulkan)");
+            let mut r = Renderer::new(&b, RenderOptions::sized(w, h))
+                .expect("a GPU adapter (lavapipe: WGPU_BACKEND=vulkan)");
             adapter = r.adapter.clone();
             let mut ms: Vec<f64> = (0..18)
                 .map(|_| {

@@ -8,7 +8,9 @@
 //! Needs `python3 -m pip install trimesh numpy` for the peer rows (skipped with a note
 //! otherwise) and a TrueType font for the plots (DejaVu Sans, Debian `fonts-dejavu-core`).
 
-use anyhow::{Context, Result, anyhow};
+#[path = "../benches/common/plot.rs"]
+mod plot;
+use anyhow::{Result, anyhow};
 use endobridge::config::Scene;
 use endobridge::scene::centerline::{
     self, CenterlineMethod, CenterlineParams, distance_to_polyline,
@@ -19,8 +21,6 @@ use plotters::prelude::*;
 use std::fmt::Write as _;
 use std::path::Path;
 use std::time::Instant;
-
-const FONT: &str = "/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf";
 
 fn median(mut v: Vec<f64>) -> f64 {
     v.sort_by(|a, b| a.total_cmp(b));
@@ -80,15 +80,7 @@ fn main() -> Result<()> {
     if args.get(1).map(String::as_str) == Some("--peak-child") {
         return peak_child(args[2].parse()?);
     }
-    let font: &'static [u8] = Box::leak(
-        std::fs::read(FONT)
-            .with_context(|| {
-                format!("{FONT}: the plots need DejaVu Sans (apt-get install fonts-dejavu-core)")
-            })?
-            .into_boxed_slice(),
-    );
-    plotters::style::register_font("sans-serif", FontStyle::Normal, font)
-        .map_err(|_| anyhow!("{FONT}: not a usable font"))?;
+    plot::register_sans_serif();
     std::fs::create_dir_all("docs")?;
     let mut md = String::new();
     let cpu = std::fs::read_to_string("/proc/cpuinfo")
@@ -167,18 +159,19 @@ fn main() -> Result<()> {
     )?;
     writeln!(md, "![bake stage scaling](scaling.png)\n")?;
     {
-        let root = BitMapBackend::new("docs/scaling.png", (900, 600)).into_drawing_area();
-        root.fill(&WHITE).map_err(plot_err)?;
-        let mut chart = ChartBuilder::on(&root)
-            .caption("Bake stages on the phantom (2 cores)", ("sans-serif", 22))
-            .margin(12)
-            .x_label_area_size(45)
-            .y_label_area_size(60)
-            .build_cartesian_2d(
-                (5e3f64..2e6f64).log_scale(),
-                (0.1f64..10_000f64).log_scale(),
-            )
-            .map_err(plot_err)?;
+        let root = plot::canvas("docs/scaling.png", (900, 600));
+        let mut chart = plot::chart(
+            &root,
+            "Bake stages on the phantom (2 cores)",
+            22,
+            12,
+            (45, 60),
+        )
+        .build_cartesian_2d(
+            (5e3f64..2e6f64).log_scale(),
+            (0.1f64..10_000f64).log_scale(),
+        )
+        .map_err(plot_err)?;
         chart
             .configure_mesh()
             .x_desc("triangles")
@@ -203,13 +196,7 @@ fn main() -> Result<()> {
                 .label(name.as_str())
                 .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], style));
         }
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::UpperLeft)
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK)
-            .draw()
-            .map_err(plot_err)?;
+        plot::legend(&mut chart, SeriesLabelPosition::UpperLeft);
         root.present().map_err(plot_err)?;
     }
 
@@ -413,14 +400,9 @@ fn main() -> Result<()> {
     }
     writeln!(md, "\n![tolerance sweep](tolerance.png)\n")?;
     {
-        let root = BitMapBackend::new("docs/tolerance.png", (1100, 450)).into_drawing_area();
-        root.fill(&WHITE).map_err(plot_err)?;
+        let root = plot::canvas("docs/tolerance.png", (1100, 450));
         let (a, b) = root.split_horizontally(550);
-        let mut c1 = ChartBuilder::on(&a)
-            .caption("UV stretch against tolerance", ("sans-serif", 20))
-            .margin(12)
-            .x_label_area_size(40)
-            .y_label_area_size(50)
+        let mut c1 = plot::chart(&a, "UV stretch against tolerance", 20, 12, (40, 50))
             .build_cartesian_2d(
                 0f64..85f64,
                 (1f64..(sweep.iter().map(|s| s.3).fold(2.0, f64::max) * 1.2)).log_scale(),
@@ -553,15 +535,10 @@ fn main() -> Result<()> {
     }
     writeln!(md, "\n![centre line sweep](centerline.png)\n")?;
     {
-        let root = BitMapBackend::new("docs/centerline.png", (1100, 450)).into_drawing_area();
-        root.fill(&WHITE).map_err(plot_err)?;
+        let root = plot::canvas("docs/centerline.png", (1100, 450));
         let (a, b) = root.split_horizontally(550);
         let emax = cl_rows.iter().map(|r| r.2).fold(1.0, f64::max) * 1.5;
-        let mut c1 = ChartBuilder::on(&a)
-            .caption("Mean error to the true axis", ("sans-serif", 20))
-            .margin(12)
-            .x_label_area_size(40)
-            .y_label_area_size(50)
+        let mut c1 = plot::chart(&a, "Mean error to the true axis", 20, 12, (40, 50))
             .build_cartesian_2d(0f64..21f64, (0.05f64..emax).log_scale())
             .map_err(plot_err)?;
         c1.configure_mesh()
@@ -570,11 +547,7 @@ fn main() -> Result<()> {
             .draw()
             .map_err(plot_err)?;
         let tmax = cl_rows.iter().map(|r| r.4).fold(1.0, f64::max) * 1.5;
-        let mut c2 = ChartBuilder::on(&b)
-            .caption("Time", ("sans-serif", 20))
-            .margin(12)
-            .x_label_area_size(40)
-            .y_label_area_size(50)
+        let mut c2 = plot::chart(&b, "Time", 20, 12, (40, 50))
             .build_cartesian_2d(0f64..21f64, (0.5f64..tmax).log_scale())
             .map_err(plot_err)?;
         c2.configure_mesh()

@@ -21,34 +21,7 @@ struct Cli {
 enum Command {
     /// Serve the rig link alone (no scene yet): handshake, supervision, calibration, and a
     /// zero-force Contact for every sample; prints the link's counters and host latency.
-    Rig {
-        /// Serial device (or a pty from `endobridge-sim play --pty`).
-        #[arg(long, conflicts_with = "udp")]
-        serial: Option<String>,
-        #[arg(long, default_value_t = 921_600)]
-        baud: u32,
-        /// Local UDP address to listen on (with --peer).
-        #[arg(long, requires = "peer")]
-        udp: Option<String>,
-        /// The rig's UDP address.
-        #[arg(long)]
-        peer: Option<String>,
-        /// Sign and check every UDP frame with this key (64 hex digits, the rig's; SPEC.md §9).
-        #[arg(long, requires = "udp")]
-        key_file: Option<PathBuf>,
-        /// CAN interface (e.g. can0, vcan0): frames as SPEC.md §6 maps them.
-        #[arg(long, conflicts_with_all = ["serial", "udp"])]
-        can: Option<String>,
-        /// Calibration file (TOML); default: the example gastroscope rig.
-        #[arg(long)]
-        calibration: Option<PathBuf>,
-        /// Stop after this many seconds (default: until Ctrl-C).
-        #[arg(long)]
-        seconds: Option<f64>,
-        /// Record the session (MCAP) here.
-        #[arg(long)]
-        record: Option<PathBuf>,
-    },
+    Rig(RigArgs),
     /// Run the daemon: load (or bake) the scene, serve the rig, answer every sample with
     /// contact and force, publish poses to the frame loop; until SIGTERM or SIGINT.
     Run {
@@ -249,27 +222,7 @@ fn main() -> Result<()> {
         tracing::Level::INFO
     });
     match cli.command {
-        Command::Rig {
-            serial,
-            baud,
-            udp,
-            peer,
-            key_file,
-            can,
-            calibration,
-            seconds,
-            record,
-        } => serve_rig(
-            serial,
-            baud,
-            udp,
-            peer,
-            key_file,
-            can,
-            calibration,
-            seconds,
-            record,
-        )?,
+        Command::Rig(args) => serve_rig(args)?,
         Command::Replay {
             file,
             config,

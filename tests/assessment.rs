@@ -57,6 +57,11 @@ fn cfg() -> DaemonConfig {
     .unwrap()
 }
 
+/// The assessment's options: `fps` ID-buffer views a second at `width`×`height`.
+fn at(fps: f64, width: u32, height: u32) -> Options {
+    Options { fps, width, height }
+}
+
 fn assessing(b: &BakedScene, o: Options) -> Option<Assessing> {
     let a = Assessing::with_scene(cfg(), b.clone(), "test".into(), o);
     if a.adapter().is_none() {
@@ -111,12 +116,10 @@ fn tip_at(b: &BakedScene, insertion_mm: f64) -> DVec3 {
 #[test]
 fn a_session_down_a_tube_sees_the_band_the_geometry_says_within_two_percent() {
     let b = tube();
-    let o = Options {
-        fps: 20.0,
-        width: 320,
-        height: 256,
+    let o = at(20.0, 320, 256);
+    let Some(mut s) = assessing(b, o) else {
+        return;
     };
-    let Some(mut s) = assessing(b, o) else { return };
     let dir = tempfile::tempdir().unwrap();
     let (a_mm, b_mm) = (60.0, 180.0);
     let path = record(
@@ -180,12 +183,10 @@ fn a_session_down_a_tube_sees_the_band_the_geometry_says_within_two_percent() {
 #[test]
 fn a_session_in_red_out_for_two_seconds_reports_two_seconds() {
     let b = tube();
-    let o = Options {
-        fps: 50.0,
-        width: 80,
-        height: 64,
+    let o = at(50.0, 80, 64);
+    let Some(mut s) = assessing(b, o) else {
+        return;
     };
-    let Some(mut s) = assessing(b, o) else { return };
     let dir = tempfile::tempdir().unwrap();
     // on the axis, then the head bent 80° right into the wall for 2 s (the lens past it),
     // then straight again; the knob turns in a millisecond
@@ -347,11 +348,7 @@ fn the_tour_sampled_at_20_and_60_views_a_second_sees_the_same_within_one_percent
 #[test]
 fn a_damaged_recording_gives_a_report_that_says_what_is_missing_never_a_panic() {
     let b = tube();
-    let o = Options {
-        fps: 10.0,
-        width: 64,
-        height: 52,
-    };
+    let o = at(10.0, 64, 52);
     let mut s = Assessing::with_scene(cfg(), b.clone(), "test".into(), o);
     let dir = tempfile::tempdir().unwrap();
     let path = record(

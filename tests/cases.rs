@@ -299,38 +299,27 @@ fn lesions_on_the_zline_and_across_patch_borders_bake_clean() {
 
 #[test]
 fn a_lesion_the_scene_gets_wrong_is_an_error_that_names_it() {
-    let e = Scene::parse(
-        "case.toml",
-        "[[lesions]]\nkind = \"tumour\"\nat_mm = 10.0\nsize_mm = 5.0\n",
-        std::path::Path::new("."),
-    )
-    .unwrap_err()
-    .to_string();
-    assert!(e.contains("case.toml") && e.contains("tumour"), "{e}");
-    let e = Scene::parse(
-        "case.toml",
-        "[[lesions]]\nkind = \"polyp\"\nat_mm = 10.0\nsize_mm = 80.0\n",
-        std::path::Path::new("."),
-    )
-    .unwrap_err()
-    .to_string();
-    assert!(e.contains("#1 (polyp): size_mm = 80"), "{e}");
-    let e = Scene::parse(
-        "case.toml",
-        "[stiffness]\nlesion_n_per_mm = 9.0\n",
-        std::path::Path::new("."),
-    )
-    .unwrap_err()
-    .to_string();
-    assert!(e.contains("[stiffness] lesion_n_per_mm = 9"), "{e}");
-    let e = Scene::parse(
-        "case.toml",
-        "[patient]\ndown = [0.0, 0.0, 0.0]\n",
-        std::path::Path::new("."),
-    )
-    .unwrap_err()
-    .to_string();
-    assert!(e.contains("[patient] down"), "{e}");
+    // each scene file's mistake, and what its error must name
+    for (text, says) in [
+        (
+            "[[lesions]]\nkind = \"tumour\"\nat_mm = 10.0\nsize_mm = 5.0\n",
+            &["case.toml", "tumour"][..],
+        ),
+        (
+            "[[lesions]]\nkind = \"polyp\"\nat_mm = 10.0\nsize_mm = 80.0\n",
+            &["#1 (polyp): size_mm = 80"],
+        ),
+        (
+            "[stiffness]\nlesion_n_per_mm = 9.0\n",
+            &["[stiffness] lesion_n_per_mm = 9"],
+        ),
+        ("[patient]\ndown = [0.0, 0.0, 0.0]\n", &["[patient] down"]),
+    ] {
+        let e = Scene::parse("case.toml", text, std::path::Path::new("."))
+            .unwrap_err()
+            .to_string();
+        assert!(says.iter().all(|w| e.contains(w)), "{text:?}: {e}");
+    }
     // placed past the line's end: the bake says so, and nothing is written
     let mut s = small_phantom();
     s.file.lesions = vec![lesion(LesionKind::Polyp, 5000.0, 0.0, 10.0)];
@@ -776,14 +765,7 @@ fn the_lake_lies_at_the_lowest_point_and_under_it_the_view_is_the_fluid_s() {
     let x = z.cross(glam::DVec3::X).normalize();
     let y = z.cross(x);
     let cam = glam::DAffine3::from_mat3_translation(glam::DMat3::from_cols(x, y, z), eye);
-    let mut r = match Renderer::new(
-        &b,
-        RenderOptions {
-            width: 160,
-            height: 128,
-            ..Default::default()
-        },
-    ) {
+    let mut r = match Renderer::new(&b, RenderOptions::sized(160, 128)) {
         Ok(r) => r,
         Err(RenderError::NoAdapter(e)) if std::env::var_os("ENDOBRIDGE_REQUIRE_GPU").is_none() => {
             eprintln!("no GPU adapter ({e}): the lake's render skipped");

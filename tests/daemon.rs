@@ -191,6 +191,27 @@ fn metric(out: &str, key: &str) -> u64 {
     panic!("no `{key}` in the metrics:\n{out}");
 }
 
+/// `chunks` replayed offline through the haptic path of the daemon's configuration `config`
+/// (its scene as `load_scene` gives it, and how), a link stale after `stale_after_us`.
+fn replayed(
+    config: &Path,
+    chunks: &[(u64, Vec<u8>)],
+    stale_after_us: u64,
+) -> (replay::ReplayReport, String) {
+    let cfg = DaemonConfig::load(config).unwrap();
+    let (baked, how) = load::load_scene(&cfg, &Notifier::default()).unwrap();
+    let mut h =
+        service::haptic::haptic_path(&cfg, &baked, load::calibration_of(&cfg).unwrap()).unwrap();
+    let link = endobridge::rig::link::LinkConfig {
+        stale_after_us,
+        ..Default::default()
+    };
+    (
+        replay::replay(chunks, link, &mut |ctx| h.answer(&ctx), false),
+        how,
+    )
+}
+
 #[test]
 fn a_recorded_session_gives_the_same_contacts_live_in_replay_and_from_the_recording() {
     let _one = PTY_TESTS.lock().unwrap_or_else(|e| e.into_inner());
@@ -268,19 +289,11 @@ fn a_recorded_session_gives_the_same_contacts_live_in_replay_and_from_the_record
     }
 
     // the same bytes through the same code offline
-    let cfg = DaemonConfig::load(&config).unwrap();
-    let (baked, how) = load::load_scene(&cfg, &Notifier::default()).unwrap();
+    let (r, how) = replayed(&config, &chunks, 2_000_000);
     assert!(
         how.contains("loaded from"),
         "the daemon left its cache: {how}"
     );
-    let mut h =
-        service::haptic::haptic_path(&cfg, &baked, load::calibration_of(&cfg).unwrap()).unwrap();
-    let link = endobridge::rig::link::LinkConfig {
-        stale_after_us: 2_000_000,
-        ..Default::default()
-    };
-    let r = replay::replay(&chunks, link, &mut |ctx| h.answer(&ctx), false);
     assert_eq!(
         r.contacts, live,
         "replay gives the contacts the live run gave"
@@ -424,15 +437,7 @@ fn a_rough_session_counts_every_fault_and_commands_zero_force_while_stale() {
     assert!(!err.contains("panicked"), "{err}");
 
     // the daemon counted what a replay of the sent bytes counts, and the faults were real
-    let cfg = DaemonConfig::load(&config).unwrap();
-    let (baked, _) = load::load_scene(&cfg, &Notifier::default()).unwrap();
-    let mut h =
-        service::haptic::haptic_path(&cfg, &baked, load::calibration_of(&cfg).unwrap()).unwrap();
-    let link = endobridge::rig::link::LinkConfig {
-        stale_after_us: 50_000,
-        ..Default::default()
-    };
-    let r = replay::replay(&sent, link, &mut |ctx| h.answer(&ctx), false);
+    let (r, _) = replayed(&config, &sent, 50_000);
     let c = inj.counters;
     assert!(
         c.bit_flips + c.dropped_bytes + c.garbage_bursts > 20 && c.wrong_versions > 0,

@@ -5,6 +5,7 @@
 //! The recordings are made by the real recorder; the oracle for "what each chunk holds" is
 //! the mcap crate's own reader on the undamaged file.
 
+mod common;
 use endobridge::session::{self, Event, Recorder, SessionInfo, read};
 use endobridge_protocol::*;
 use proptest::prelude::*;
@@ -767,11 +768,7 @@ fn replay_cli(file: &Path) -> (i32, String, String) {
 
 fn samples_in(out: &str) -> u64 {
     let l = out.lines().find(|l| l.starts_with("frames ")).unwrap_or("");
-    l.split("(samples ")
-        .nth(1)
-        .and_then(|s| s.split(')').next())
-        .and_then(|s| s.parse().ok())
-        .unwrap_or_else(|| panic!("no sample count in\n{out}"))
+    common::number_after(l, "(samples")
 }
 
 #[test]

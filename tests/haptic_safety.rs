@@ -21,7 +21,6 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 /// One pty test at a time (pty numbers are reused as soon as they are freed).
-static PTY_TESTS: Mutex<()> = Mutex::new(());
 
 const MAX_FORCE_N: f64 = 3.0;
 const RAMP_MS: f64 = 300.0;
@@ -224,8 +223,7 @@ fn assert_ramped(seen: &[Seen], since: Instant) {
 
 #[test]
 fn a_daemon_killed_and_restarted_while_the_rig_streams_gets_force_back_ramped_within_1_s() {
-    let _one = PTY_TESTS.lock().unwrap_or_else(|e| e.into_inner());
-    let dir = tempfile::tempdir().unwrap();
+    let (_one, dir) = common::pty_test();
     let link = dir.path().join("rig");
     let cfg = config(dir.path(), &link);
     let rig = Rig::start(&link, Instant::now());
@@ -267,8 +265,7 @@ fn a_daemon_killed_and_restarted_while_the_rig_streams_gets_force_back_ramped_wi
 
 #[test]
 fn a_rig_away_for_4_s_is_answered_within_1_s_of_coming_back() {
-    let _one = PTY_TESTS.lock().unwrap_or_else(|e| e.into_inner());
-    let dir = tempfile::tempdir().unwrap();
+    let (_one, dir) = common::pty_test();
     let link = dir.path().join("rig");
     let cfg = config(dir.path(), &link);
     let device_start = Instant::now();
@@ -319,8 +316,7 @@ fn a_rig_away_for_4_s_is_answered_within_1_s_of_coming_back() {
 /// of the signal, with neither).
 #[test]
 fn rig_with_seconds_stops_cleanly_on_sigint_with_a_zero_force_goodbye_and_its_counters() {
-    let _one = PTY_TESTS.lock().unwrap_or_else(|e| e.into_inner());
-    let dir = tempfile::tempdir().unwrap();
+    let (_one, dir) = common::pty_test();
     let link = dir.path().join("rig");
     let rig = Rig::start(&link, Instant::now());
     let child = Command::new(env!("CARGO_BIN_EXE_endobridge"))

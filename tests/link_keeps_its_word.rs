@@ -21,7 +21,6 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 /// One pty test at a time (pty numbers are reused as soon as they are freed).
-static PTY_TESTS: Mutex<()> = Mutex::new(());
 
 // ---- frames, from SPEC.md §2-§4 ----
 
@@ -292,11 +291,11 @@ fn config(dir: &Path, render: bool) -> PathBuf {
 }
 
 /// A test's folder, and the runtime directory systemd would give the daemon inside it.
-fn folders() -> (tempfile::TempDir, PathBuf) {
-    let dir = tempfile::tempdir().unwrap();
+/// The `run` folder in a test's folder.
+fn run_dir_in(dir: &tempfile::TempDir) -> PathBuf {
     let run_dir = dir.path().join("run");
     std::fs::create_dir(&run_dir).unwrap();
-    (dir, run_dir)
+    run_dir
 }
 
 struct Daemon {
@@ -377,8 +376,8 @@ fn first_answer_and_first_force(frames: &[(Instant, Frame)]) -> (Option<Instant>
 /// HelloRequests at most every 100 ms, until its Hello.
 #[test]
 fn a_10_rig_gets_its_force_back_after_a_daemon_restart_and_a_restarted_rig_never_does() {
-    let _one = PTY_TESTS.lock().unwrap_or_else(|e| e.into_inner());
-    let (dir, run_dir) = folders();
+    let (_one, dir) = common::pty_test();
+    let run_dir = run_dir_in(&dir);
     let cfg = config(dir.path(), false);
     let rig = Rig::new();
     let streamer = Streamer::start(&rig, 0);
@@ -553,7 +552,7 @@ fn a_10_rig_gets_its_force_back_after_a_daemon_restart_and_a_restarted_rig_never
 /// are no gap; after a Heartbeat and silence the stale Contact answers the last RigSample.
 #[test]
 fn unknown_ids_are_no_gaps_and_the_stale_contact_answers_the_last_sample() {
-    let _one = PTY_TESTS.lock().unwrap_or_else(|e| e.into_inner());
+    let (_one, _dir) = common::pty_test();
     let rig = Rig::new();
     let mut child = Reaped(
         Command::new(env!("CARGO_BIN_EXE_endobridge"))
@@ -619,8 +618,8 @@ fn unknown_ids_are_no_gaps_and_the_stale_contact_answers_the_last_sample() {
 /// answered before READY=1, which comes once the renderer is ready, and STATUS= says both.
 #[test]
 fn the_rig_is_answered_while_the_renderer_starts() {
-    let _one = PTY_TESTS.lock().unwrap_or_else(|e| e.into_inner());
-    let (dir, run_dir) = folders();
+    let (_one, dir) = common::pty_test();
+    let run_dir = run_dir_in(&dir);
     let cfg = config(dir.path(), true);
     let rig = Rig::new();
     let d = Daemon::start(dir.path(), &cfg, &rig, &run_dir, "render");

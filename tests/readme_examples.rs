@@ -8,6 +8,8 @@
 //! the 1M phantom in minutes, not the release build's 18 s). The order is the README's: the
 //! simulator starts first and waits for the daemon, which bakes before it opens the rig.
 
+mod common;
+use common::{number_after, number_before, sim_bin};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
@@ -16,16 +18,15 @@ fn root() -> &'static Path {
     Path::new(env!("CARGO_MANIFEST_DIR"))
 }
 
-fn sim_bin() -> PathBuf {
-    let exe = std::env::current_exe().unwrap();
-    let dir = exe.parent().and_then(|d| d.parent()).unwrap().to_path_buf();
-    let status = Command::new(env!("CARGO"))
-        .args(["build", "-p", "endobridge-sim", "--bin", "endobridge-sim"])
-        .current_dir(root())
-        .status()
-        .expect("cargo runs");
-    assert!(status.success(), "cargo build -p endobridge-sim");
-    dir.join("endobridge-sim")
+/// A README line with the test build's binaries for `cargo run --release [-p endobridge-sim]
+/// --` and the rig's link in `dir` for `/tmp/rig`.
+fn as_built(line: &str, sim: &Path, dir: &Path) -> String {
+    line.replace(
+        "cargo run --release -p endobridge-sim --",
+        &sim.display().to_string(),
+    )
+    .replace("cargo run --release --", env!("CARGO_BIN_EXE_endobridge"))
+    .replace("/tmp/rig", &dir.join("rig").display().to_string())
 }
 
 /// The `sh` blocks of the README section titled `title`.
@@ -126,24 +127,10 @@ fn output_of<'a>(outs: &'a [(String, String)], needle: &str) -> &'a str {
         .1
 }
 
-/// The number before `after` in `text` ("6001 samples" → 6001).
-fn number_before(text: &str, after: &str) -> u64 {
-    let i = text
-        .find(after)
-        .unwrap_or_else(|| panic!("no {after:?} in:\n{text}"));
-    text[..i]
-        .trim_end()
-        .rsplit(' ')
-        .next()
-        .and_then(|n| n.parse().ok())
-        .unwrap_or_else(|| panic!("no number before {after:?} in:\n{text}"))
-}
-
 #[test]
 fn the_daemon_example_plays_the_simulator_through_the_daemon_as_pasted() {
     let dir = tempfile::tempdir().unwrap();
     let sim = sim_bin();
-    let bin = env!("CARGO_BIN_EXE_endobridge");
     let shipped = std::fs::read_to_string(root().join("systemd/endobridge.toml")).unwrap();
     let d = dir.path().display().to_string();
     let cfg = shipped
@@ -159,15 +146,9 @@ fn the_daemon_example_plays_the_simulator_through_the_daemon_as_pasted() {
     );
     let cfg_path = dir.path().join("endobridge.toml");
     std::fs::write(&cfg_path, cfg).unwrap();
-    let rig = dir.path().join("rig").display().to_string();
     let subst = |l: &str| {
-        l.replace(
-            "cargo run --release -p endobridge-sim --",
-            &sim.display().to_string(),
-        )
-        .replace("cargo run --release --", bin)
-        .replace("systemd/endobridge.toml", &cfg_path.display().to_string())
-        .replace("/tmp/rig", &rig)
+        as_built(l, &sim, dir.path())
+            .replace("systemd/endobridge.toml", &cfg_path.display().to_string())
     };
     let block = &blocks("The daemon")[0];
     let outs = run_block(block, &subst, dir.path(), Duration::from_secs(300));
@@ -194,28 +175,14 @@ fn the_daemon_example_plays_the_simulator_through_the_daemon_as_pasted() {
 fn the_simulator_example_runs_against_the_rig_command_as_pasted() {
     let dir = tempfile::tempdir().unwrap();
     let sim = sim_bin();
-    let bin = env!("CARGO_BIN_EXE_endobridge");
-    let rig = dir.path().join("rig").display().to_string();
-    let subst = |l: &str| {
-        l.replace(
-            "cargo run --release -p endobridge-sim --",
-            &sim.display().to_string(),
-        )
-        .replace("cargo run --release --", bin)
-        .replace("/tmp/rig", &rig)
-    };
+    let subst = |l: &str| as_built(l, &sim, dir.path());
     let block = &blocks("The rig simulator")[0];
     let outs = run_block(block, &subst, dir.path(), Duration::from_secs(120));
     assert!(output_of(&outs, "-- list").contains("intubation"));
     let sim_out = output_of(&outs, "play intubation");
     let rig_out = output_of(&outs, "rig --serial");
     assert!(sim_out.contains("played intubation"), "{sim_out}");
-    let samples: u64 = rig_out
-        .split("(samples ")
-        .nth(1)
-        .and_then(|r| r.split(')').next())
-        .and_then(|n| n.parse().ok())
-        .unwrap_or_else(|| panic!("no samples count:\n{rig_out}"));
+    let samples = number_after(rig_out, "(samples");
     assert!(
         samples > 15_000,
         "the rig answered the scenario: {samples}\n{rig_out}"

@@ -143,11 +143,7 @@ fn renderer(scene: &BakedScene, options: RenderOptions) -> Option<Renderer> {
 }
 
 fn opts(w: u32, h: u32) -> RenderOptions {
-    RenderOptions {
-        width: w,
-        height: h,
-        ..Default::default()
-    }
+    RenderOptions::sized(w, h)
 }
 
 fn pose(scene: &BakedScene, insertion_mm: f64, ud_deg: f64, lr_deg: f64) -> DAffine3 {

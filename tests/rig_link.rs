@@ -2,6 +2,8 @@
 //! UDP on loopback: handshake, the haptic reply to every sample, garbage survived and
 //! counted, and reconnection after the device disappears and comes back.
 
+mod common;
+use common::{number_after, sim_bin};
 use endobridge::rig::link::{Backoff, LinkConfig};
 use endobridge::rig::transport::{SerialTransport, UdpTransport, run_link};
 use endobridge_protocol::*;
@@ -86,19 +88,32 @@ fn collect(mut src: impl Read, want: usize, deadline: Duration) -> Vec<Frame> {
     frames
 }
 
-#[test]
-fn serial_link_over_a_pty_answers_every_sample_and_survives_garbage() {
-    let _one_at_a_time = PTY_TESTS.lock().unwrap_or_else(|e| e.into_inner());
-    let rt = tokio::runtime::Runtime::new().unwrap();
-    let (master, path) = pty();
+/// A serial link on `rt` answering with [`answer`], opening the pty that `path` names at each
+/// try (none: the device is unplugged), retrying up to `retry_max_ms` apart; each open that
+/// succeeded is told on the receiver.
+fn serial_link(
+    rt: &tokio::runtime::Runtime,
+    path: impl Fn() -> Option<String> + Send + 'static,
+    baud: u32,
+    retry_max_ms: u64,
+) -> (
+    tokio::task::JoinHandle<endobridge::rig::transport::LinkReport>,
+    tokio::sync::watch::Sender<bool>,
+    std::sync::mpsc::Receiver<()>,
+) {
     let (stop_tx, stop_rx) = tokio::sync::watch::channel(false);
-    let p = path.clone();
     let (opened_tx, opened_rx) = std::sync::mpsc::channel();
     let link = rt.spawn(run_link(
         move || {
-            let (p, tx) = (p.clone(), opened_tx.clone());
+            let (path, tx) = (path(), opened_tx.clone());
             async move {
-                let t = SerialTransport::open(&p, 921_600);
+                let t = match path {
+                    Some(p) => SerialTransport::open(&p, baud),
+                    None => Err(std::io::Error::new(
+                        std::io::ErrorKind::NotFound,
+                        "unplugged",
+                    )),
+                };
                 if t.is_ok() {
                     let _ = tx.send(());
                 }
@@ -106,11 +121,21 @@ fn serial_link_over_a_pty_answers_every_sample_and_survives_garbage() {
             }
         },
         LinkConfig::default(),
-        Backoff::new(10, 100),
+        Backoff::new(10, retry_max_ms),
         answer,
         stop_rx,
         None,
     ));
+    (link, stop_tx, opened_rx)
+}
+
+#[test]
+fn serial_link_over_a_pty_answers_every_sample_and_survives_garbage() {
+    let _one_at_a_time = PTY_TESTS.lock().unwrap_or_else(|e| e.into_inner());
+    let rt = tokio::runtime::Runtime::new().unwrap();
+    let (master, path) = pty();
+    let p = path.clone();
+    let (link, stop_tx, opened_rx) = serial_link(&rt, move || Some(p.clone()), 921_600, 100);
     // a pty master reads EIO until the slave is open: wait for the link to open it
     opened_rx
         .recv_timeout(Duration::from_secs(10))
@@ -152,25 +177,8 @@ fn udp_link_on_loopback() {
     device
         .set_read_timeout(Some(Duration::from_millis(100)))
         .unwrap();
-    let dev_addr = device.local_addr().unwrap();
-    let (addr_tx, addr_rx) = std::sync::mpsc::channel();
-    let (stop_tx, stop_rx) = tokio::sync::watch::channel(false);
-    let link = rt.spawn(run_link(
-        move || {
-            let addr_tx = addr_tx.clone();
-            async move {
-                let t = UdpTransport::connect("127.0.0.1:0".parse().unwrap(), dev_addr).await?;
-                addr_tx.send(t.local_addr()?).ok();
-                Ok::<_, std::io::Error>(t)
-            }
-        },
-        LinkConfig::default(),
-        Backoff::new(10, 100),
-        answer,
-        stop_rx,
-        None,
-    ));
-    let host = addr_rx.recv_timeout(Duration::from_secs(5)).unwrap();
+    let (host, stop_tx, link) =
+        spawn_udp_host(&rt, device.local_addr().unwrap(), LinkConfig::default());
     device.connect(host).unwrap();
     device.send(&wire(0, &hello())).unwrap();
     for i in 1..=50u16 {
@@ -215,56 +223,29 @@ fn serial_link_reconnects_when_the_device_comes_back() {
     let current: Arc<Mutex<Option<String>>> = Arc::new(Mutex::new(None));
     let (m1, p1) = pty();
     *current.lock().unwrap() = Some(p1);
-    let (stop_tx, stop_rx) = tokio::sync::watch::channel(false);
     let c2 = current.clone();
-    let (opened_tx, opened_rx) = std::sync::mpsc::channel();
-    let link = rt.spawn(run_link(
-        move || {
-            let path = c2.lock().unwrap().clone();
-            let tx = opened_tx.clone();
-            async move {
-                let t = match path {
-                    Some(p) => SerialTransport::open(&p, 115_200),
-                    None => Err(std::io::Error::new(
-                        std::io::ErrorKind::NotFound,
-                        "unplugged",
-                    )),
-                };
-                if t.is_ok() {
-                    let _ = tx.send(());
-                }
-                t
-            }
-        },
-        LinkConfig::default(),
-        Backoff::new(10, 80),
-        answer,
-        stop_rx,
-        None,
-    ));
-    opened_rx
-        .recv_timeout(Duration::from_secs(10))
-        .expect("the link opened the first pty");
-    let mut w1 = m1.try_clone().unwrap();
-    w1.write_all(&wire(0, &hello())).unwrap();
-    w1.write_all(&wire(1, &sample(1))).unwrap();
-    let got1 = collect(m1.try_clone().unwrap(), 2, Duration::from_secs(5));
+    let (link, stop_tx, opened_rx) =
+        serial_link(&rt, move || c2.lock().unwrap().clone(), 115_200, 80);
+    // once the link has opened the device's pty, a Hello and one sample, and what came back
+    let serve = |which: &str, master: &std::fs::File, i: i32| {
+        opened_rx
+            .recv_timeout(Duration::from_secs(10))
+            .unwrap_or_else(|_| panic!("the link opened the {which} pty"));
+        let mut w = master.try_clone().unwrap();
+        w.write_all(&wire(0, &hello())).unwrap();
+        w.write_all(&wire(1, &sample(i))).unwrap();
+        collect(master.try_clone().unwrap(), 2, Duration::from_secs(5))
+    };
+    let got1 = serve("first", &m1, 1);
     assert_eq!(got1.len(), 2);
     // unplug: the path goes first, then the pty disappears with its master
     *current.lock().unwrap() = None;
-    drop(w1);
     drop(m1);
     std::thread::sleep(Duration::from_millis(300));
     // plug back in, under another name
     let (m2, p2) = pty();
     *current.lock().unwrap() = Some(p2);
-    opened_rx
-        .recv_timeout(Duration::from_secs(10))
-        .expect("the link opened the second pty");
-    let mut w2 = m2.try_clone().unwrap();
-    w2.write_all(&wire(0, &hello())).unwrap();
-    w2.write_all(&wire(1, &sample(2))).unwrap();
-    let got2 = collect(m2.try_clone().unwrap(), 2, Duration::from_secs(5));
+    let got2 = serve("second", &m2, 2);
     stop_tx.send(true).unwrap();
     let counters = rt.block_on(link).unwrap().counters;
     drop(m2);
@@ -501,19 +482,6 @@ fn a_keyed_host_never_answers_a_device_without_the_key() {
 
 // ---- the binaries end to end: endobridge-sim with --key-file against endobridge rig ----
 
-/// The simulator's binary, built next to this test's (target/debug/endobridge-sim).
-fn sim_bin() -> std::path::PathBuf {
-    let exe = std::env::current_exe().unwrap();
-    let dir = exe.parent().and_then(|d| d.parent()).unwrap().to_path_buf();
-    let status = std::process::Command::new(env!("CARGO"))
-        .args(["build", "-p", "endobridge-sim", "--bin", "endobridge-sim"])
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .status()
-        .expect("cargo runs");
-    assert!(status.success(), "cargo build -p endobridge-sim");
-    dir.join("endobridge-sim")
-}
-
 fn free_udp_port() -> u16 {
     std::net::UdpSocket::bind("127.0.0.1:0")
         .unwrap()
@@ -596,20 +564,6 @@ fn rig_and_sim(
     (text(&rig), text(&sim))
 }
 
-/// The number after `name` in `text` (`(samples 2480`, `auth failures 0`, `latency 1990
-/// answers`, `auth    0 frames`).
-fn count_after(text: &str, name: &str) -> u64 {
-    let at = text
-        .find(name)
-        .unwrap_or_else(|| panic!("no '{name}' in:\n{text}"));
-    text[at + name.len()..]
-        .trim_start()
-        .split(|c: char| !c.is_ascii_digit())
-        .next()
-        .and_then(|d| d.parse().ok())
-        .unwrap_or_else(|| panic!("no number after '{name}' in:\n{text}"))
-}
-
 #[test]
 fn the_simulator_and_the_rig_command_run_a_signed_udp_session_and_refuse_another_key() {
     let sim = sim_bin();
@@ -622,28 +576,28 @@ fn the_simulator_and_the_rig_command_run_a_signed_udp_session_and_refuse_another
     let (rig, sim_out) = rig_and_sim(&sim, &scenario, &k1, &k1);
     let both = format!("rig:\n{rig}\nsimulator:\n{sim_out}");
     assert!(
-        count_after(&rig, "(samples") > 1500,
+        number_after(&rig, "(samples") > 1500,
         "2 s at 1 kHz answered: {both}"
     );
-    assert_eq!(count_after(&rig, "auth failures"), 0, "{both}");
+    assert_eq!(number_after(&rig, "auth failures"), 0, "{both}");
     // the simulator's Contacts verified with the key and matched its samples
-    assert!(count_after(&sim_out, "latency") > 1500, "{both}");
-    assert_eq!(count_after(&sim_out, "\nauth"), 0, "{both}");
+    assert!(number_after(&sim_out, "latency") > 1500, "{both}");
+    assert_eq!(number_after(&sim_out, "\nauth"), 0, "{both}");
 
     let (rig, sim_out) = rig_and_sim(&sim, &scenario, &k1, &k2);
     let both = format!("rig:\n{rig}\nsimulator:\n{sim_out}");
     assert_eq!(
-        count_after(&rig, "(samples"),
+        number_after(&rig, "(samples"),
         0,
         "another key: no sample taken: {both}"
     );
     assert!(
-        count_after(&rig, "auth failures") > 0,
+        number_after(&rig, "auth failures") > 0,
         "its Hellos are refused: {both}"
     );
     assert!(sim_out.contains("latency no answers"), "{both}");
     assert!(
-        count_after(&sim_out, "\nauth") > 0,
+        number_after(&sim_out, "\nauth") > 0,
         "the host's HelloRequests are refused: {both}"
     );
 }

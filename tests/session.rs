@@ -53,13 +53,7 @@ fn record_then_read_back_and_replay_deterministically() {
     let mut sent = Vec::new();
     for i in 0..500u16 {
         let m = if i == 0 {
-            Message::Hello(Hello {
-                device_id: 1,
-                firmware_version: 0x010000,
-                capabilities: 0,
-                max_rate_hz: 1000,
-                hello_nonce: 0,
-            })
+            endobridge_sim::hello()
         } else {
             Message::RigSample(RigSample {
                 insertion_counts: i as i32,

@@ -97,16 +97,7 @@ fn systemd_analyze_verify_finds_nothing() {
         .replace("/usr/bin/endobridge", env!("CARGO_BIN_EXE_endobridge"));
     let path = dir.path().join("endobridge.service");
     std::fs::write(&path, unit).unwrap();
-    let out = Command::new("systemd-analyze")
-        .arg("verify")
-        .arg(&path)
-        .output()
-        .unwrap();
-    let said = format!(
-        "{}{}",
-        String::from_utf8_lossy(&out.stdout),
-        String::from_utf8_lossy(&out.stderr)
-    );
+    let (out, said) = verify(&path);
     assert!(out.status.success(), "{said}");
     // verify exits 0 on unknown keys and bad values: any line about our unit is a finding
     let findings = findings_of(&said);
@@ -121,12 +112,8 @@ fn systemd_analyze_verify_finds_nothing() {
             .replace("WatchdogSec", "WatchdogSex"),
     )
     .unwrap();
-    let out = Command::new("systemd-analyze")
-        .arg("verify")
-        .arg(&bad)
-        .output()
-        .unwrap();
-    assert!(String::from_utf8_lossy(&out.stderr).contains("WatchdogSex"));
+    let (_, said) = verify(&bad);
+    assert!(said.contains("WatchdogSex"), "{said}");
 }
 
 /// Whether `systemd-analyze` runs here. Where it does not, `what` is skipped, except where
@@ -166,6 +153,17 @@ fn install(dir: &Path, unit: &str, window: Option<&str>) -> PathBuf {
         std::fs::write(d.join("window.conf"), window).unwrap();
     }
     path
+}
+
+/// `systemd-analyze verify` of the unit at `path`: its exit, and all it said.
+fn verify(path: &Path) -> (Output, String) {
+    let out = Command::new("systemd-analyze")
+        .arg("verify")
+        .arg(path)
+        .output()
+        .unwrap();
+    let said = output_text(&out);
+    (out, said)
 }
 
 fn output_text(out: &Output) -> String {
@@ -276,12 +274,7 @@ fn systemd_analyze_verify_finds_nothing_with_the_window_drop_in() {
     let dir = tempfile::tempdir().unwrap();
     let window = shipped("endobridge.service.d/window.conf");
     let path = install(&dir.path().join("window"), &unit_here(), Some(&window));
-    let out = Command::new("systemd-analyze")
-        .arg("verify")
-        .arg(&path)
-        .output()
-        .unwrap();
-    let said = output_text(&out);
+    let (out, said) = verify(&path);
     assert!(out.status.success(), "{said}");
     // any line about the unit or its drop-in (endobridge.service.d/window.conf) is a finding
     let findings = findings_of(&said);
@@ -293,12 +286,7 @@ fn systemd_analyze_verify_finds_nothing_with_the_window_drop_in() {
         &unit_here(),
         Some(&window.replace("BindReadOnlyPaths", "BindReadOnlyPathz")),
     );
-    let out = Command::new("systemd-analyze")
-        .arg("verify")
-        .arg(&bad)
-        .output()
-        .unwrap();
-    let said = output_text(&out);
+    let (_, said) = verify(&bad);
     assert!(
         said.contains("window.conf") && said.contains("BindReadOnlyPathz"),
         "{said}"
@@ -376,12 +364,7 @@ fn the_report_template_unit_verifies_and_runs_one_report_per_instance() {
         .join("endobridge-report@var-lib-endobridge-sessions-s\\x2d1.mcap.service");
     std::os::unix::fs::symlink(&path, &instance).unwrap();
     for p in [&path, &instance] {
-        let out = Command::new("systemd-analyze")
-            .arg("verify")
-            .arg(p)
-            .output()
-            .unwrap();
-        let said = output_text(&out);
+        let (out, said) = verify(p);
         assert!(out.status.success(), "{said}");
         let findings: Vec<&str> = said
             .lines()

@@ -115,15 +115,7 @@ fn a_fullscreen_window_presents_the_frames_the_headless_renderer_draws() {
         return;
     };
     let (w, h) = report.surface_size;
-    let mut r = Renderer::new(
-        &b,
-        RenderOptions {
-            width: w,
-            height: h,
-            ..Default::default()
-        },
-    )
-    .unwrap();
+    let mut r = Renderer::new(&b, RenderOptions::sized(w, h)).unwrap();
     let want = r
         .render_view(&input.world_from_tip, input.tube.as_ref(), false)
         .unwrap()

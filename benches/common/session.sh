@@ -19,6 +19,22 @@ bench_bake() {
   "$bin/endobridge" bake phantom --triangles "$1" --out "$work/phantom.ebscene" > /dev/null
 }
 
+# The daemon's configuration $work/endobridge.toml: the baked phantom, the rig at $work/rig, and
+# the [rig] and [service] keys given as $1 and $2 (each a TOML line or lines; "" for none).
+bench_config() {
+  cat > "$work/endobridge.toml" <<TOML
+[scene]
+source = "phantom"
+cache = "$work/phantom.ebscene"
+triangles = 100000
+[rig]
+device = "$work/rig"
+$1
+[service]
+$2
+TOML
+}
+
 # The scenario $work/long.toml: $1 seconds at 1 kHz, in to the stomach and back, the knob
 # turned against the wall half-way.
 bench_long_scenario() {

@@ -6,8 +6,11 @@
 //! Every field ranges over its whole type; an error's text is 0 to 80 characters of
 //! `[a-z0-9 ]`, so that texts longer than [`ERROR_TEXT_MAX`] are cut.
 
+extern crate std;
+
 use crate::messages::*;
 use proptest::prelude::*;
+use std::vec::Vec;
 
 /// Any [`Hello`].
 pub fn hello() -> impl Strategy<Value = Hello> {
@@ -115,4 +118,17 @@ pub fn message() -> impl Strategy<Value = Message> {
         time_pong().prop_map(Message::TimePong),
         error_msg().prop_map(Message::Error),
     ]
+}
+
+/// Everything a fresh [`crate::Decoder`] (checking `auth`, where given) makes of `bytes`, in
+/// order: what the property tests compare.
+pub fn decode_all(
+    auth: Option<crate::auth::LinkAuth>,
+    bytes: &[u8],
+) -> Vec<Result<crate::Frame, crate::DecodeError>> {
+    let mut d = crate::Decoder::new();
+    d.set_auth(auth);
+    let mut out = Vec::new();
+    d.push_slice(bytes, |r| out.push(r));
+    out
 }

@@ -3,7 +3,7 @@
 //! frame, a frame of another nonce or key, a reflected frame and an unsigned frame are
 //! refused; a keyless receiver refuses signed frames.
 
-use endobridge_protocol::strategies::message;
+use endobridge_protocol::strategies::{decode_all, message};
 use endobridge_protocol::*;
 use proptest::prelude::*;
 
@@ -37,14 +37,6 @@ fn wire(tx: &LinkAuth, seq: u16, t: u64, m: &Message) -> Vec<u8> {
     let mut out = [0u8; MAX_FRAME];
     let n = tx.encode(seq, t, m, &mut out).unwrap();
     out[..n].to_vec()
-}
-
-fn decode_all(rx: Option<LinkAuth>, bytes: &[u8]) -> Vec<Result<Frame, DecodeError>> {
-    let mut d = Decoder::new();
-    d.set_auth(rx);
-    let mut out = Vec::new();
-    d.push_slice(bytes, |r| out.push(r));
-    out
 }
 
 proptest! {

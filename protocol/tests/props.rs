@@ -13,10 +13,7 @@ fn wire(seq: u16, t: u64, m: &Message) -> Vec<u8> {
 }
 
 fn decode_all(bytes: &[u8]) -> Vec<Result<Frame, DecodeError>> {
-    let mut d = Decoder::new();
-    let mut out = Vec::new();
-    d.push_slice(bytes, |r| out.push(r));
-    out
+    strategies::decode_all(None, bytes)
 }
 
 proptest! {

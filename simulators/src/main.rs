@@ -76,36 +76,66 @@ enum Cmd {
         /// never came is an error (exit 2); one that went away ends the play.
         #[arg(long, default_value_t = 120.0)]
         wait_host_s: f64,
-        #[arg(long)]
-        bit_flip: Option<f64>,
-        #[arg(long)]
-        drop_byte: Option<f64>,
-        #[arg(long)]
-        garbage: Option<f64>,
-        #[arg(long)]
-        duplicate: Option<f64>,
-        #[arg(long)]
-        reorder: Option<f64>,
-        #[arg(long)]
-        wrong_version: Option<f64>,
-        /// Stall for --stall-ms every this many seconds.
-        #[arg(long)]
-        stall_every_s: Option<f64>,
-        #[arg(long)]
-        stall_ms: Option<u64>,
-        /// Disconnect at these seconds (pty and serial), reconnecting after --reconnect-ms.
-        #[arg(long, value_delimiter = ',')]
-        disconnect_at_s: Vec<f64>,
-        #[arg(long)]
-        reconnect_ms: Option<u64>,
-        /// Fault RNG seed.
-        #[arg(long)]
-        seed: Option<u64>,
+        #[command(flatten)]
+        faults: FaultFlags,
         /// Sign every frame and check the host's with this key (64 hex digits, the host's
         /// `[rig] udp_key_file`; SPEC.md §9). UDP only.
         #[arg(long)]
         key_file: Option<std::path::PathBuf>,
     },
+}
+
+// The faults `play` injects over the scenario's own `[faults]` (a plain comment: clap would
+// take a doc comment for the subcommand's help)
+#[derive(clap::Args)]
+struct FaultFlags {
+    #[arg(long)]
+    bit_flip: Option<f64>,
+    #[arg(long)]
+    drop_byte: Option<f64>,
+    #[arg(long)]
+    garbage: Option<f64>,
+    #[arg(long)]
+    duplicate: Option<f64>,
+    #[arg(long)]
+    reorder: Option<f64>,
+    #[arg(long)]
+    wrong_version: Option<f64>,
+    /// Stall for --stall-ms every this many seconds.
+    #[arg(long)]
+    stall_every_s: Option<f64>,
+    #[arg(long)]
+    stall_ms: Option<u64>,
+    /// Disconnect at these seconds (pty and serial), reconnecting after --reconnect-ms.
+    #[arg(long, value_delimiter = ',')]
+    disconnect_at_s: Vec<f64>,
+    #[arg(long)]
+    reconnect_ms: Option<u64>,
+    /// Fault RNG seed.
+    #[arg(long)]
+    seed: Option<u64>,
+}
+
+impl FaultFlags {
+    /// The scenario's faults with these flags' over them.
+    fn apply(self, f: &mut FaultConfig) {
+        macro_rules! set { ($($x:ident),*) => { $(if let Some(v) = self.$x { f.$x = v; })* } }
+        set!(
+            bit_flip,
+            drop_byte,
+            garbage,
+            duplicate,
+            reorder,
+            wrong_version,
+            stall_every_s,
+            stall_ms,
+            reconnect_ms,
+            seed
+        );
+        if !self.disconnect_at_s.is_empty() {
+            f.disconnect_at_s = self.disconnect_at_s;
+        }
+    }
 }
 
 enum Out {
@@ -525,17 +555,7 @@ fn main() -> Result<()> {
         rate,
         baud,
         start_delay_ms,
-        bit_flip,
-        drop_byte,
-        garbage,
-        duplicate,
-        reorder,
-        wrong_version,
-        stall_every_s,
-        stall_ms,
-        disconnect_at_s,
-        reconnect_ms,
-        seed,
+        faults,
         key_file,
         udp_bind,
         wait_host_s,
@@ -588,22 +608,7 @@ fn main() -> Result<()> {
         sc.rate_hz = r;
     }
     let f: &mut FaultConfig = &mut sc.faults;
-    macro_rules! set { ($($x:ident),*) => { $(if let Some(v) = $x { f.$x = v; })* } }
-    set!(
-        bit_flip,
-        drop_byte,
-        garbage,
-        duplicate,
-        reorder,
-        wrong_version,
-        stall_every_s,
-        stall_ms,
-        reconnect_ms,
-        seed
-    );
-    if !disconnect_at_s.is_empty() {
-        f.disconnect_at_s = disconnect_at_s;
-    }
+    faults.apply(f);
     f.validate().map_err(anyhow::Error::msg)?;
     let mut out = match (use_pty, serial, udp) {
         _ if can.is_some() => {
@@ -643,15 +648,20 @@ fn main() -> Result<()> {
     let mut stop = Arc::new(std::sync::atomic::AtomicBool::new(false));
     let device = Arc::new(DeviceState::default());
     let reader_auth = || key.clone().map(|k| LinkAuth::new(k, Side::Device));
-    spawn_reader(
-        out.reader()?,
-        sent.clone(),
-        hist.clone(),
-        errors.clone(),
-        stop.clone(),
-        device.clone(),
-        reader_auth(),
-    );
+    // a reader of the host's answers on `out` until `stop`, into the shared tallies
+    let read_answers = |out: &Out, stop: &Arc<std::sync::atomic::AtomicBool>| -> Result<()> {
+        spawn_reader(
+            out.reader()?,
+            sent.clone(),
+            hist.clone(),
+            errors.clone(),
+            stop.clone(),
+            device.clone(),
+            reader_auth(),
+        );
+        Ok(())
+    };
+    read_answers(&out, &stop)?;
     std::thread::sleep(Duration::from_millis(start_delay_ms));
 
     let mut inj = FaultInjector::new(sc.faults.clone());
@@ -779,15 +789,7 @@ fn main() -> Result<()> {
                 device
                     .acked
                     .store(false, std::sync::atomic::Ordering::Relaxed);
-                spawn_reader(
-                    out.reader()?,
-                    sent.clone(),
-                    hist.clone(),
-                    errors.clone(),
-                    stop.clone(),
-                    device.clone(),
-                    reader_auth(),
-                );
+                read_answers(&out, &stop)?;
                 let hello = signer.hello(&device);
                 let n = signer.encode(seq.next(), (t * 1e6) as u64, &hello, &mut buf)?;
                 out.write(&buf[..n])?;

@@ -572,6 +572,11 @@ mod tests {
     #[test]
     fn thresholds_out_of_range_are_refused_naming_the_key() {
         assert!(Params::default().validate().is_ok());
+        let mistake = |text: &str| {
+            crate::scene::file::Scene::parse("s.toml", text, std::path::Path::new("."))
+                .unwrap_err()
+                .to_string()
+        };
         for (k, bad) in [
             ("comfort_n", "-1.0"),
             ("legible_mm", "0.0"),
@@ -580,18 +585,10 @@ mod tests {
             ("cardia_inspected", "1.5"),
         ] {
             let text = format!("[phantom]\ntriangles = 10000\n[assessment]\n{k} = {bad}\n");
-            let e = crate::scene::file::Scene::parse("s.toml", &text, std::path::Path::new("."))
-                .unwrap_err()
-                .to_string();
+            let e = mistake(&text);
             assert!(e.contains(&format!("[assessment] {k}")), "{k}: {e}");
         }
-        let e = crate::scene::file::Scene::parse(
-            "s.toml",
-            "[phantom]\n[assessment]\ncomfort = 2.0\n",
-            std::path::Path::new("."),
-        )
-        .unwrap_err()
-        .to_string();
+        let e = mistake("[phantom]\n[assessment]\ncomfort = 2.0\n");
         assert!(e.contains("comfort"), "{e}");
     }
 
@@ -659,20 +656,16 @@ mod tests {
         assert_eq!(a.clock_us(), 1_000_000 + 500_000 + 300_000 + 200_000);
         let r = a.finish("t", Vec::new());
         assert!((r.time.total_s - 2.0).abs() < 1e-9, "{}", r.time.total_s);
-        assert!(
-            r.missing
-                .iter()
-                .any(|m| m.contains("clock went back 6.000 s at 1.00 s")),
-            "{:?}",
-            r.missing
-        );
-        assert!(
-            r.missing
-                .iter()
-                .any(|m| m.contains("no samples for 0.30 s from 1.50 s")),
-            "{:?}",
-            r.missing
-        );
+        for said in [
+            "clock went back 6.000 s at 1.00 s",
+            "no samples for 0.30 s from 1.50 s",
+        ] {
+            assert!(
+                r.missing.iter().any(|m| m.contains(said)),
+                "{:?}",
+                r.missing
+            );
+        }
         // the timeline's rows go on through both, 10 a second
         assert!(
             (19..=21).contains(&r.timeline.len()),

@@ -124,25 +124,16 @@ fn fill(p: &[[f32; 2]; 3], w: usize, h: usize, mut put: impl FnMut(usize)) -> bo
     if area.abs() < 1e-9 {
         return false;
     }
-    let x0 = p
-        .iter()
-        .map(|q| q[0])
-        .fold(f32::MAX, f32::min)
-        .floor()
-        .max(0.0) as usize;
-    let x1 = (p.iter().map(|q| q[0]).fold(f32::MIN, f32::max).ceil() as isize).clamp(0, w as isize)
-        as usize;
-    let y0 = p
-        .iter()
-        .map(|q| q[1])
-        .fold(f32::MAX, f32::min)
-        .floor()
-        .max(0.0) as usize;
-    let y1 = (p.iter().map(|q| q[1]).fold(f32::MIN, f32::max).ceil() as isize).clamp(0, h as isize)
-        as usize;
+    // the pixel columns (k = 0) or rows (k = 1) the triangle spans, within 0..n
+    let span = |k: usize, n: usize| {
+        let lo = p.iter().map(|q| q[k]).fold(f32::MAX, f32::min).floor();
+        let hi = p.iter().map(|q| q[k]).fold(f32::MIN, f32::max).ceil();
+        lo.max(0.0) as usize..(hi as isize).clamp(0, n as isize) as usize
+    };
+    let (xs, ys) = (span(0, w), span(1, h));
     let mut any = false;
-    for y in y0..y1 {
-        for x in x0..x1 {
+    for y in ys {
+        for x in xs.clone() {
             let c = [x as f32 + 0.5, y as f32 + 0.5];
             let (a, b, d) = (
                 edge(p[1], p[2], c),

@@ -125,26 +125,14 @@ impl Assessing {
         path: &Path,
         progress: Option<&indicatif::ProgressBar>,
     ) -> Result<Assessment> {
-        use crate::session::{self, raw::RawStream};
+        use crate::session::Source;
         let name = path.display().to_string();
         let mut missing = Vec::new();
-        enum Source {
-            Mcap(session::Recording),
-            Raw(RawStream),
+        let source = Source::read(path)?;
+        if let Source::Mcap(r) = &source {
+            missing.extend(r.health.lines(&name).iter().map(|l| l.trim().to_string()));
         }
-        let source = if path.extension().and_then(|e| e.to_str()) == Some("bin") {
-            Source::Raw(RawStream::read(path, 1000)?)
-        } else {
-            Source::Mcap(session::read_recording(path)?)
-        };
-        let no_meta = std::collections::BTreeMap::new();
-        let (meta, pieces) = match &source {
-            Source::Mcap(r) => {
-                missing.extend(r.health.lines(&name).iter().map(|l| l.trim().to_string()));
-                (&r.metadata, r.rx.len())
-            }
-            Source::Raw(s) => (&no_meta, s.len()),
-        };
+        let (meta, pieces) = (source.metadata(), source.pieces());
         if let Some(pb) = progress {
             pb.set_length(pieces as u64);
             pb.set_position(0);
@@ -161,7 +149,7 @@ impl Assessing {
                 }
             );
         }
-        let cal = match meta.get("calibration").filter(|t| !t.is_empty()) {
+        let cal = match source.recorded_calibration() {
             Some(t) => {
                 crate::rig::calibration::Calibration::parse(&format!("{name} (calibration)"), t)
                     .with_context(|| format!("{name}: its recorded calibration does not parse"))?
@@ -254,26 +242,15 @@ impl Assessing {
                 pb.set_position(k as u64);
             }
         };
-        let r = match &source {
-            Source::Mcap(rec) => crate::service::replay::replay(
-                rec.rx.iter().enumerate().map(|(k, c)| {
-                    counted(k);
-                    c
-                }),
-                link,
-                &mut on_frame,
-                false,
-            ),
-            Source::Raw(s) => crate::service::replay::replay(
-                s.chunks().enumerate().map(|(k, c)| {
-                    counted(k);
-                    c
-                }),
-                link,
-                &mut on_frame,
-                false,
-            ),
-        };
+        let r = crate::service::replay::replay(
+            source.chunks().enumerate().map(|(k, c)| {
+                counted(k);
+                c
+            }),
+            link,
+            &mut on_frame,
+            false,
+        );
         if let Some(pb) = progress {
             pb.set_position(pieces as u64);
         }
@@ -296,10 +273,7 @@ impl Assessing {
         if c.frames == 0 {
             anyhow::bail!(
                 "{name}: nothing in it decodes as the rig's frames ({} bytes): not a recording of a session",
-                match &source {
-                    Source::Mcap(r) => r.rx.iter().map(|c| c.1.len()).sum::<usize>(),
-                    Source::Raw(s) => s.len_bytes(),
-                }
+                source.bytes()
             );
         }
         let seen = a.seen().to_vec();

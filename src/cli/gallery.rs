@@ -54,13 +54,7 @@ pub(crate) fn gallery(out: &Path, meshes: &[PathBuf], (width, height): (u32, u32
             .collect(),
     ));
     // the case: each lesion as the scope finds it, by insertion and knobs
-    eprintln!("baking the lesions case");
-    let case = Scene::parse(
-        "builtin:assets/scenes/lesions.toml",
-        LESIONS_CASE,
-        Path::new("."),
-    )?;
-    let case = run_bake(&case)?;
+    let case = bake_case("lesions", LESIONS_CASE)?;
     let mut case_views = Vec::new();
     {
         let haptic = super::render::builtin_haptic_path(&case)?;
@@ -116,11 +110,7 @@ pub(crate) fn gallery(out: &Path, meshes: &[PathBuf], (width, height): (u32, u32
         let mut haptic = super::render::builtin_haptic_path(baked)?;
         let mut r = Renderer::sharing_wall(
             baked,
-            RenderOptions {
-                width,
-                height,
-                ..Default::default()
-            },
+            RenderOptions::sized(width, height),
             haptic.probe.wall.clone(),
         )?;
         for &(caption, insertion_mm, ud, lr) in views {
@@ -142,21 +132,11 @@ pub(crate) fn gallery(out: &Path, meshes: &[PathBuf], (width, height): (u32, u32
     }
     // the moving case: each view at a state of the case set by hand
     {
-        eprintln!("baking the moving case");
-        let case = Scene::parse(
-            "builtin:assets/scenes/insufflation.toml",
-            MOVING_CASE,
-            Path::new("."),
-        )?;
-        let baked = run_bake(&case)?;
+        let baked = bake_case("insufflation", MOVING_CASE)?;
         let mut haptic = super::render::builtin_haptic_path(&baked)?;
         let mut r = Renderer::sharing_wall(
             &baked,
-            RenderOptions {
-                width,
-                height,
-                ..Default::default()
-            },
+            RenderOptions::sized(width, height),
             haptic.probe.wall.clone(),
         )?;
         let len = baked.meta.centerline.length_mm();
@@ -284,4 +264,14 @@ fn lesion_caption(k: endobridge::scene::lesions::LesionKind) -> &'static str {
         Erythema => "erythema",
         Bleeding => "bleeding point",
     }
+}
+
+/// One of the built-in case scenes (`assets/scenes/{name}.toml`, its text `toml`), baked.
+fn bake_case(name: &str, toml: &str) -> Result<BakedScene> {
+    eprintln!("baking the {name} case");
+    run_bake(&Scene::parse(
+        &format!("builtin:assets/scenes/{name}.toml"),
+        toml,
+        Path::new("."),
+    )?)
 }

@@ -53,11 +53,7 @@ pub(crate) fn look(a: LookArgs) -> Result<()> {
     let mut haptic = super::render::builtin_haptic_path(&scene)?;
     let mut r = Renderer::sharing_wall(
         &scene,
-        RenderOptions {
-            width: a.size.0,
-            height: a.size.1,
-            ..Default::default()
-        },
+        RenderOptions::sized(a.size.0, a.size.1),
         haptic.probe.wall.clone(),
     )?;
     let views = views_of(&scene);

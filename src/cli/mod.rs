@@ -28,7 +28,7 @@ pub(crate) use look::{LookArgs, look};
 pub(crate) use render::render_one;
 pub(crate) use replay::replay;
 pub(crate) use report::{ReportArgs, report};
-pub(crate) use rig::serve_rig;
+pub(crate) use rig::{RigArgs, serve_rig};
 
 /// indicatif bar over the bake stages (hidden when stderr is not a terminal).
 pub(crate) struct Bars {

@@ -10,33 +10,17 @@ pub(crate) fn replay(
 ) -> Result<()> {
     use endobridge::load;
     use endobridge::service::{self, config::DaemonConfig, notify::Notifier, replay};
-    use endobridge::session::{self, raw::RawStream};
+    use endobridge::session::{self, Source};
     let name = file.display().to_string();
     // an MCAP recording is read whole, damaged parts skipped and named; a raw stream is
     // replayed from the file's bytes as read
-    enum Source {
-        Mcap(session::Recording),
-        Raw(RawStream),
-    }
-    let source = if file.extension().and_then(|e| e.to_str()) == Some("bin") {
-        Source::Raw(RawStream::read(file, 1000)?)
-    } else {
-        Source::Mcap(session::read_recording(file)?)
-    };
-    let no_meta = std::collections::BTreeMap::new();
-    let (meta, pieces_total, bytes) = match &source {
-        Source::Mcap(r) => {
-            for l in r.health.lines(&name) {
-                eprintln!("warning: {l}");
-            }
-            (
-                &r.metadata,
-                r.rx.len(),
-                r.rx.iter().map(|c| c.1.len()).sum::<usize>(),
-            )
+    let source = Source::read(file)?;
+    if let Source::Mcap(r) = &source {
+        for l in r.health.lines(&name) {
+            eprintln!("warning: {l}");
         }
-        Source::Raw(s) => (&no_meta, s.len(), s.len_bytes()),
-    };
+    }
+    let (pieces_total, bytes) = (source.pieces(), source.bytes());
     if pieces_total == 0 {
         bail!("{name}: no received bytes to replay")
     }
@@ -44,7 +28,7 @@ pub(crate) fn replay(
         Some(p) => DaemonConfig::load(p)?,
         None => DaemonConfig::builtin(),
     };
-    let cal = match meta.get("calibration").filter(|t| !t.is_empty()) {
+    let cal = match source.recorded_calibration() {
         Some(t) => {
             endobridge::rig::calibration::Calibration::parse(&format!("{name} (calibration)"), t)?
         }
@@ -127,10 +111,7 @@ pub(crate) fn replay(
         }
         answer
     };
-    let r = match &source {
-        Source::Mcap(rec) => replay::replay(&rec.rx, link, &mut on_frame, realtime),
-        Source::Raw(s) => replay::replay(s.chunks(), link, &mut on_frame, realtime),
-    };
+    let r = replay::replay(source.chunks(), link, &mut on_frame, realtime);
     bar.finish_and_clear();
     if let Some(e) = frame_error {
         return Err(e);

@@ -2,18 +2,49 @@
 
 use super::*;
 
-#[allow(clippy::too_many_arguments)]
-pub(crate) fn serve_rig(
-    serial: Option<String>,
-    baud: u32,
-    udp: Option<String>,
-    peer: Option<String>,
-    key_file: Option<PathBuf>,
-    can: Option<String>,
-    calibration: Option<PathBuf>,
-    seconds: Option<f64>,
-    record: Option<PathBuf>,
-) -> Result<()> {
+// `endobridge rig`'s flags (the subcommand's help is its doc in main.rs)
+#[derive(clap::Args)]
+pub(crate) struct RigArgs {
+    /// Serial device (or a pty from `endobridge-sim play --pty`).
+    #[arg(long, conflicts_with = "udp")]
+    pub serial: Option<String>,
+    #[arg(long, default_value_t = 921_600)]
+    pub baud: u32,
+    /// Local UDP address to listen on (with --peer).
+    #[arg(long, requires = "peer")]
+    pub udp: Option<String>,
+    /// The rig's UDP address.
+    #[arg(long)]
+    pub peer: Option<String>,
+    /// Sign and check every UDP frame with this key (64 hex digits, the rig's; SPEC.md §9).
+    #[arg(long, requires = "udp")]
+    pub key_file: Option<PathBuf>,
+    /// CAN interface (e.g. can0, vcan0): frames as SPEC.md §6 maps them.
+    #[arg(long, conflicts_with_all = ["serial", "udp"])]
+    pub can: Option<String>,
+    /// Calibration file (TOML); default: the example gastroscope rig.
+    #[arg(long)]
+    pub calibration: Option<PathBuf>,
+    /// Stop after this many seconds (default: until Ctrl-C).
+    #[arg(long)]
+    pub seconds: Option<f64>,
+    /// Record the session (MCAP) here.
+    #[arg(long)]
+    pub record: Option<PathBuf>,
+}
+
+pub(crate) fn serve_rig(args: RigArgs) -> Result<()> {
+    let RigArgs {
+        serial,
+        baud,
+        udp,
+        peer,
+        key_file,
+        can,
+        calibration,
+        seconds,
+        record,
+    } = args;
     use endobridge::rig::calibration::{Calibration, Calibrator};
     use endobridge::rig::link::{Backoff, LinkConfig};
     use endobridge::rig::transport::FrameContext;

@@ -28,14 +28,7 @@ fn every_view_along_a_hard_mesh_looks_down_its_lumen() {
     ] {
         let b = bake(lumen);
         let (w, h) = (96, 96);
-        let mut r = match Renderer::new(
-            &b,
-            RenderOptions {
-                width: w,
-                height: h,
-                ..Default::default()
-            },
-        ) {
+        let mut r = match Renderer::new(&b, RenderOptions::sized(w, h)) {
             Ok(r) => r,
             Err(RenderError::NoAdapter(e)) => {
                 eprintln!("no GPU adapter ({e}): skipped");

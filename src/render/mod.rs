@@ -156,6 +156,17 @@ pub enum DebugView {
     ShadingNormal = 7,
 }
 
+impl RenderOptions {
+    /// The defaults at `width`×`height`.
+    pub fn sized(width: u32, height: u32) -> Self {
+        Self {
+            width,
+            height,
+            ..Default::default()
+        }
+    }
+}
+
 impl Default for RenderOptions {
     fn default() -> Self {
         Self {
@@ -312,6 +323,27 @@ pub struct Renderer {
     /// its level now (mm over the bottom).
     lake: Option<pipelines::LakeGpu>,
     lake_mm: f64,
+}
+
+/// The reverse-Z depth attachment of a pass: `view` cleared to 0 (the far plane), or its
+/// earlier pass's depth loaded, and kept for a later pass or discarded.
+pub(crate) fn depth_attachment(
+    view: &wgpu::TextureView,
+    clear: bool,
+    store: wgpu::StoreOp,
+) -> Option<wgpu::RenderPassDepthStencilAttachment<'_>> {
+    Some(wgpu::RenderPassDepthStencilAttachment {
+        view,
+        depth_ops: Some(wgpu::Operations {
+            load: if clear {
+                wgpu::LoadOp::Clear(0.0)
+            } else {
+                wgpu::LoadOp::Load
+            },
+            store,
+        }),
+        stencil_ops: None,
+    })
 }
 
 /// Is the §4.6 collision target drawn? Only for red-out read back from it: with red-out from

@@ -22,33 +22,26 @@ pub struct TexturePiece {
     pub off: &'static str,
 }
 
+/// A [`TexturePiece`] for `Effect::$effect` at `binding`, its pieces
+/// `shaders/effect/{$file}.wgsl` and `{$file}_off.wgsl`.
+macro_rules! piece {
+    ($effect:ident, $binding:literal, $file:literal) => {
+        TexturePiece {
+            effect: Effect::$effect,
+            binding: $binding,
+            on: include_str!(concat!("../../shaders/effect/", $file, ".wgsl")),
+            off: include_str!(concat!("../../shaders/effect/", $file, "_off.wgsl")),
+        }
+    };
+}
+
 /// The effects that bind a texture, in binding order (the scene's own tissue, binding 2, is
 /// always bound; the Z-line adds the oesophagus's above it).
 pub const TEXTURE_PIECES: [TexturePiece; 4] = [
-    TexturePiece {
-        effect: Effect::Zline,
-        binding: 3,
-        on: include_str!("../../shaders/effect/zline.wgsl"),
-        off: include_str!("../../shaders/effect/zline_off.wgsl"),
-    },
-    TexturePiece {
-        effect: Effect::Mucous,
-        binding: 4,
-        on: include_str!("../../shaders/effect/mucous.wgsl"),
-        off: include_str!("../../shaders/effect/mucous_off.wgsl"),
-    },
-    TexturePiece {
-        effect: Effect::NormalMap,
-        binding: 5,
-        on: include_str!("../../shaders/effect/normal_map.wgsl"),
-        off: include_str!("../../shaders/effect/normal_map_off.wgsl"),
-    },
-    TexturePiece {
-        effect: Effect::Gloss,
-        binding: 6,
-        on: include_str!("../../shaders/effect/gloss.wgsl"),
-        off: include_str!("../../shaders/effect/gloss_off.wgsl"),
-    },
+    piece!(Zline, 3, "zline"),
+    piece!(Mucous, 4, "mucous"),
+    piece!(NormalMap, 5, "normal_map"),
+    piece!(Gloss, 6, "gloss"),
 ];
 
 /// The lesions' piece (a uniform at binding 7) when the scene places any, and its stub.

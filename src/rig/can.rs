@@ -33,6 +33,15 @@ pub(crate) fn body_of_wire(frame: &[u8]) -> std::io::Result<Vec<u8>> {
     Ok(body[..r.frame_size()].to_vec())
 }
 
+/// Hand out as much of a whole wire frame waiting in `pending` as `buf` holds (a
+/// transport's `read` of a frame that arrived in one piece: a CAN reassembly, a HID report).
+pub(crate) fn hand_out(pending: &mut Vec<u8>, buf: &mut [u8]) -> usize {
+    let n = pending.len().min(buf.len());
+    buf[..n].copy_from_slice(&pending[..n]);
+    pending.drain(..n);
+    n
+}
+
 /// A body as a COBS wire frame, so the link runner's decoder sees what a serial line gives.
 pub(crate) fn wire_of_body(body: &[u8]) -> Vec<u8> {
     let mut w = vec![0u8; cobs::max_encoding_length(body.len()) + 1];
@@ -129,10 +138,7 @@ impl super::transport::Transport for CanTransport {
             };
             self.pending = wire_of_body(&body);
         }
-        let n = self.pending.len().min(buf.len());
-        buf[..n].copy_from_slice(&self.pending[..n]);
-        self.pending.drain(..n);
-        Ok(n)
+        Ok(hand_out(&mut self.pending, buf))
     }
 
     async fn write_frame(&mut self, frame: &[u8]) -> std::io::Result<()> {

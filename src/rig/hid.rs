@@ -6,7 +6,7 @@
 //! segmentation as CAN with 62-byte chunks (a RigSample body fits in one report). Input
 //! reports (device → host) have id 0x01, output reports id 0x02.
 
-use super::can::{Reassembler, SegmentError, body_of_wire, segment, wire_of_body};
+use super::can::{Reassembler, SegmentError, body_of_wire, hand_out, segment, wire_of_body};
 use endobridge_protocol::Frame;
 
 pub const REPORT_LEN: usize = 64;
@@ -114,10 +114,7 @@ impl super::transport::Transport for HidTransport {
                 None => return Ok(0),
             }
         }
-        let n = self.pending.len().min(buf.len());
-        buf[..n].copy_from_slice(&self.pending[..n]);
-        self.pending.drain(..n);
-        Ok(n)
+        Ok(hand_out(&mut self.pending, buf))
     }
 
     async fn write_frame(&mut self, frame: &[u8]) -> std::io::Result<()> {

@@ -888,6 +888,17 @@ mod tests {
         out
     }
 
+    /// The session a signed Hello (its seq, time and hello_nonce) opens at `now_us`.
+    fn hello_session(
+        core: &mut LinkCore,
+        now_us: u64,
+        dev: &mut LinkAuth,
+        (seq, time_us, nonce): (u16, u64, u64),
+    ) -> u64 {
+        let h = signed(dev, seq, time_us, &hello(nonce));
+        session_of(&feed(core, now_us, &h, dev))
+    }
+
     fn session_of(replies: &[Message]) -> u64 {
         match replies {
             [Message::HelloAck(a)] => a.session_nonce,
@@ -900,21 +911,11 @@ mod tests {
         let mut core = keyed_core();
         let mut dev = device();
         dev.set_hello_nonce(11);
-        let s1 = session_of(&feed(
-            &mut core,
-            10,
-            &signed(&dev, 0, 1, &hello(11)),
-            &mut dev,
-        ));
+        let s1 = hello_session(&mut core, 10, &mut dev, (0, 1, 11));
         assert_ne!(s1, 0);
         assert_eq!(core.session_nonce(), Some(s1));
         // the same Hello again (its HelloAck lost): the same session
-        let again = session_of(&feed(
-            &mut core,
-            20,
-            &signed(&dev, 1, 2, &hello(11)),
-            &mut dev,
-        ));
+        let again = hello_session(&mut core, 20, &mut dev, (1, 2, 11));
         assert_eq!(again, s1);
         dev.start_session(s1);
         // two samples in one read, answered within the same microsecond: both answers verify
@@ -933,12 +934,7 @@ mod tests {
         );
         // a replayed Hello of this session keeps the session and its replay guard: the
         // samples recorded after it stay refused
-        let again = session_of(&feed(
-            &mut core,
-            3500,
-            &signed(&dev, 1, 2, &hello(11)),
-            &mut dev,
-        ));
+        let again = hello_session(&mut core, 3500, &mut dev, (1, 2, 11));
         assert_eq!(again, s1);
         assert_eq!(
             feed(&mut core, 3600, &two, &mut dev),
@@ -948,12 +944,7 @@ mod tests {
         assert_eq!(core.supervisor.counters.auth_failures, 2);
         // a new hello_nonce: a new session; a sample of the old one is refused
         dev.set_hello_nonce(12);
-        let s2 = session_of(&feed(
-            &mut core,
-            4000,
-            &signed(&dev, 0, 3, &hello(12)),
-            &mut dev,
-        ));
+        let s2 = hello_session(&mut core, 4000, &mut dev, (0, 3, 12));
         assert_ne!(s2, s1);
         let old = signed(&dev, 1, 5000, &Message::RigSample(RigSample::default()));
         assert_eq!(feed(&mut core, 5000, &old, &mut dev), []);
@@ -968,12 +959,7 @@ mod tests {
             [Message::HelloRequest],
             "no session: the device is asked for its Hello, and no Contact"
         );
-        let s3 = session_of(&feed(
-            &mut core,
-            7000,
-            &signed(&dev, 0, 4, &hello(12)),
-            &mut dev,
-        ));
+        let s3 = hello_session(&mut core, 7000, &mut dev, (0, 4, 12));
         assert!(s3 != s2 && s3 != 0);
         assert_eq!(core.supervisor.counters.samples, 2);
         assert_eq!(core.supervisor.counters.auth_failures, 4);

@@ -166,17 +166,11 @@ pub fn from_bytes(
             expected: e,
         });
     }
-    let mut at = 0usize;
-    let mut next = |what: &str| -> Result<&[u8], CacheError> {
-        let n = payload
-            .get(at..at + 8)
-            .map(|b| u64::from_le_bytes(b.try_into().unwrap()) as usize)
-            .ok_or_else(|| corrupt(&format!("missing section {what}")))?;
-        let s = payload
-            .get(at + 8..at + 8 + n)
-            .ok_or_else(|| corrupt(&format!("section {what} overruns the file")))?;
-        at += 8 + n;
-        Ok(s)
+    let mut sections = Sections { payload, at: 0 };
+    let mut next = |what: &str| {
+        sections
+            .take(&format!("section {what}"))
+            .map_err(|e| corrupt(&e))
     };
     let meta: SceneMeta =
         serde_json::from_slice(next("meta")?).map_err(|e| corrupt(&format!("meta: {e}")))?;
@@ -207,32 +201,19 @@ pub fn from_bytes(
         return Err(cast_err("vertex_fold_mm"));
     }
     let vertex_fold_mm: Vec<f32> = bytemuck::pod_collect_to_vec(fb);
-    let ntex = payload
-        .get(at..at + 8)
-        .map(|b| u64::from_le_bytes(b.try_into().unwrap()) as usize)
-        .ok_or_else(|| corrupt("missing texture count"))?;
-    at += 8;
+    let ntex = sections.len("texture count").map_err(|e| corrupt(&e))?;
     let mut texture_data = Vec::with_capacity(ntex.min(64));
     for i in 0..ntex {
-        let n = payload
-            .get(at..at + 8)
-            .map(|b| u64::from_le_bytes(b.try_into().unwrap()) as usize)
-            .ok_or_else(|| corrupt(&format!("missing texture {i}")))?;
-        let s = payload
-            .get(at + 8..at + 8 + n)
-            .ok_or_else(|| corrupt(&format!("texture {i} overruns the file")))?;
+        let s = sections
+            .take(&format!("texture {i}"))
+            .map_err(|e| corrupt(&e))?;
         texture_data.push(s.to_vec());
-        at += 8 + n;
     }
-    let n = payload
-        .get(at..at + 8)
-        .map(|b| u64::from_le_bytes(b.try_into().unwrap()) as usize)
-        .ok_or_else(|| corrupt("missing visibility section"))?;
-    let visibility = payload
-        .get(at + 8..at + 8 + n)
-        .ok_or_else(|| corrupt("visibility overruns the file"))
+    let visibility = sections
+        .take("visibility section")
+        .map_err(|e| corrupt(&e))
         .and_then(|s| super::visibility::Visibility::from_bytes(s).map_err(|e| corrupt(&e)))?;
-    if at + 8 + n != payload.len() {
+    if sections.at != payload.len() {
         return Err(corrupt("bytes after the last section"));
     }
     let nv = vertices.len() as u32;
@@ -420,6 +401,37 @@ pub fn load(path: &Path, expected_hash: Option<u64>) -> Result<BakedScene, Cache
         source,
     })?;
     from_bytes(&file, &bytes, expected_hash)
+}
+
+/// The cache's payload read front to back: each piece a little-endian u64 length, a section
+/// that many bytes long after it.
+struct Sections<'a> {
+    payload: &'a [u8],
+    at: usize,
+}
+
+impl<'a> Sections<'a> {
+    /// The next u64 (a length or a count); what is missing is named `what`.
+    fn len(&mut self, what: &str) -> Result<usize, String> {
+        let n = self
+            .payload
+            .get(self.at..self.at + 8)
+            .map(|b| u64::from_le_bytes(b.try_into().unwrap()) as usize)
+            .ok_or_else(|| format!("missing {what}"))?;
+        self.at += 8;
+        Ok(n)
+    }
+
+    /// The next length-prefixed section, named `what` where it is missing or overruns.
+    fn take(&mut self, what: &str) -> Result<&'a [u8], String> {
+        let n = self.len(what)?;
+        let s = self
+            .payload
+            .get(self.at..self.at.saturating_add(n))
+            .ok_or_else(|| format!("{what} overruns the file"))?;
+        self.at += n;
+        Ok(s)
+    }
 }
 
 #[cfg(test)]

@@ -1561,21 +1561,16 @@ mod tests {
     }
 
     #[test]
-    fn march_follows_a_curved_open_tube_far_from_the_origin() {
-        let line = assert_follows("curved", &tm::curved_tube().far(), true, 0.9);
-        assert!(line.branches.is_empty(), "{:?}", line.branches);
-    }
-
-    #[test]
-    fn march_passes_a_narrowing_far_from_the_origin() {
-        let line = assert_follows("narrowing", &tm::narrowing().far(), true, 0.85);
-        assert!(line.branches.is_empty(), "{:?}", line.branches);
-    }
-
-    #[test]
-    fn march_crosses_holes_in_the_wall_far_from_the_origin() {
-        let line = assert_follows("holes", &tm::holed_tube().far(), true, 0.9);
-        assert!(line.branches.is_empty(), "{:?}", line.branches);
+    fn march_follows_a_curved_narrowing_or_holed_open_tube_far_from_the_origin() {
+        // each without a branch, the share of the true axis it must follow
+        for (name, mesh, share) in [
+            ("curved", tm::curved_tube(), 0.9),
+            ("narrowing", tm::narrowing(), 0.85),
+            ("holes", tm::holed_tube(), 0.9),
+        ] {
+            let line = assert_follows(name, &mesh.far(), true, share);
+            assert!(line.branches.is_empty(), "{name}: {:?}", line.branches);
+        }
     }
 
     #[test]

@@ -641,16 +641,17 @@ mod tests {
 
     #[test]
     fn unknown_keys_and_bad_values_are_named() {
-        let e = mistakes("seed = 1\n[lapped]\nangle_tolerance = 3\n");
-        assert!(
-            e.contains("s.toml") && e.contains("angle_tolerance") && e.contains("line 3"),
-            "{e}"
-        );
-        let e = mistakes("[effects]\nenabled = [\"sparkles\"]\n");
-        assert!(e.contains("sparkles"), "{e}");
-        let e = mistakes("[mesh]\npath = \"a.off\"\n[phantom]\n");
-        assert!(e.contains("not both"), "{e}");
-        let e = mistakes("[lapped]\nblend_rings = 3\n");
-        assert!(e.contains("blend_rings"), "{e}");
+        for (text, says) in [
+            (
+                "seed = 1\n[lapped]\nangle_tolerance = 3\n",
+                &["s.toml", "angle_tolerance", "line 3"][..],
+            ),
+            ("[effects]\nenabled = [\"sparkles\"]\n", &["sparkles"]),
+            ("[mesh]\npath = \"a.off\"\n[phantom]\n", &["not both"]),
+            ("[lapped]\nblend_rings = 3\n", &["blend_rings"]),
+        ] {
+            let e = mistakes(text);
+            assert!(says.iter().all(|w| e.contains(w)), "{text:?}: {e}");
+        }
     }
 }

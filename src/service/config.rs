@@ -541,33 +541,24 @@ mod tests {
 
     #[test]
     fn errors_name_the_file_key_and_line() {
-        let e = DaemonConfig::parse("a.toml", "[rig]\nbaud = 9600\nstale = 3\n", Path::new("."))
-            .unwrap_err()
-            .to_string();
-        assert!(
-            e.starts_with("a.toml:") && e.contains("stale") && e.contains("line 3"),
-            "{e}"
-        );
-        let e = DaemonConfig::parse("a.toml", "[force]\nmax_force_n = 100\n", Path::new("."))
-            .unwrap_err()
-            .to_string();
-        assert!(e.contains("max_force_n"), "{e}");
-        let e = DaemonConfig::parse(
-            "a.toml",
-            "[rig]\ntransport = \"udp\"\nudp_peer = \"nowhere\"\n",
-            Path::new("."),
-        )
-        .unwrap_err()
-        .to_string();
-        assert!(e.contains("udp_peer"), "{e}");
-        let e = DaemonConfig::parse("a.toml", "[rig]\ntransport = \"usb\"\n", Path::new("."))
-            .unwrap_err()
-            .to_string();
-        assert!(e.contains("usb"), "{e}");
-        let e = DaemonConfig::parse("a.toml", "[scope]\nbending_length_mm = 0\n", Path::new("."))
-            .unwrap_err()
-            .to_string();
-        assert!(e.contains("bending_length_mm"), "{e}");
+        for (text, says) in [
+            (
+                "[rig]\nbaud = 9600\nstale = 3\n",
+                &["a.toml:", "stale", "line 3"][..],
+            ),
+            ("[force]\nmax_force_n = 100\n", &["max_force_n"]),
+            (
+                "[rig]\ntransport = \"udp\"\nudp_peer = \"nowhere\"\n",
+                &["udp_peer"],
+            ),
+            ("[rig]\ntransport = \"usb\"\n", &["usb"]),
+            ("[scope]\nbending_length_mm = 0\n", &["bending_length_mm"]),
+        ] {
+            let e = DaemonConfig::parse("a.toml", text, Path::new("."))
+                .unwrap_err()
+                .to_string();
+            assert!(says.iter().all(|w| e.contains(w)), "{text:?}: {e}");
+        }
     }
 
     /// Issue 20: a file with several mistakes names every one in one run, each with its key

@@ -29,8 +29,10 @@
 
 pub mod raw;
 pub mod read;
+pub mod source;
 
 pub use read::{Damage, Health, Recording};
+pub use source::Source;
 
 use endobridge_protocol::{Contact, RigSample};
 use std::collections::BTreeMap;

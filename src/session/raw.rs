@@ -73,17 +73,11 @@ mod tests {
 
     #[test]
     fn pieces_end_at_delimiters_on_the_rate_clock() {
-        let s = RawStream::from_bytes(vec![1, 2, 0, 3, 0, 0, 4], 1000);
+        // the cut the simulator makes of what it records (its own test holds it to values)
+        let bytes = [1, 2, 0, 3, 0, 0, 4];
+        let s = RawStream::from_bytes(bytes.to_vec(), 1000);
         let c: Vec<(u64, Vec<u8>)> = s.chunks().map(|(t, b)| (t, b.to_vec())).collect();
-        assert_eq!(
-            c,
-            vec![
-                (0, vec![1, 2, 0]),
-                (1000, vec![3, 0]),
-                (2000, vec![0]),
-                (3000, vec![4])
-            ]
-        );
+        assert_eq!(c, endobridge_sim::recording::split_raw(&bytes, 1000));
         assert_eq!(s.len(), 4);
         assert_eq!(s.offset_of(0), Some(0));
         assert_eq!(s.offset_of(1), Some(3));

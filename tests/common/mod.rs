@@ -7,6 +7,7 @@ use std::time::{Duration, Instant};
 
 /// A child process (a daemon, `endobridge rig`), killed if a test fails before it is stopped:
 /// a panicking test must not leave a process running on the machine.
+#[allow(dead_code)]
 pub struct Reaped(pub Child);
 
 impl Drop for Reaped {
@@ -18,6 +19,7 @@ impl Drop for Reaped {
     }
 }
 
+#[allow(dead_code)]
 impl Reaped {
     /// Send `signal` (`"TERM"`, `"INT"`) and wait at most `limit` for the exit (a test failure
     /// naming `signal` otherwise).
@@ -133,4 +135,73 @@ pub fn check_config(dir: &std::path::Path, text: &str) -> (Option<i32>, String) 
         o.status.code(),
         String::from_utf8_lossy(&o.stdout).into_owned() + &String::from_utf8_lossy(&o.stderr),
     )
+}
+
+/// The rig simulator's binary (target/debug/endobridge-sim), built as the test build's own
+/// dependencies were: the whole workspace with its dev-dependencies (what `cargo test
+/// --workspace` resolves, so this test's own target is named), and the window feature where
+/// this test has it. So only the simulator's `main` is compiled; a plain `cargo build -p
+/// endobridge-sim` resolves other features of a dozen shared crates and builds them all again.
+#[allow(dead_code)]
+pub fn sim_bin() -> std::path::PathBuf {
+    let exe = std::env::current_exe().unwrap();
+    let dir = exe.parent().and_then(|d| d.parent()).unwrap().to_path_buf();
+    let mut args = vec![
+        "build",
+        "--workspace",
+        "--bin",
+        "endobridge-sim",
+        "--test",
+        env!("CARGO_CRATE_NAME"),
+    ];
+    if cfg!(feature = "window") {
+        args.extend(["--features", "endobridge/window"]);
+    }
+    let status = Command::new(env!("CARGO"))
+        .args(&args)
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .status()
+        .expect("cargo runs");
+    assert!(status.success(), "cargo {}", args.join(" "));
+    dir.join("endobridge-sim")
+}
+
+/// This test binary's pty tests one at a time (each of them runs a daemon and a rig on
+/// pseudo-terminals, and a freed pty number goes to the next pty opened), each in a folder of
+/// its own: the turn is held, and the folder kept, while both live.
+#[allow(dead_code)]
+pub fn pty_test() -> (std::sync::MutexGuard<'static, ()>, tempfile::TempDir) {
+    static PTY_TESTS: std::sync::Mutex<()> = std::sync::Mutex::new(());
+    let turn = PTY_TESTS.lock().unwrap_or_else(|e| e.into_inner());
+    (turn, tempfile::tempdir().unwrap())
+}
+
+/// The number right after the first `name` in `text` (a command's counters: "(samples 6001"),
+/// a test failure naming both where there is none.
+#[allow(dead_code)]
+pub fn number_after(text: &str, name: &str) -> u64 {
+    let at = text
+        .find(name)
+        .unwrap_or_else(|| panic!("no '{name}' in:\n{text}"));
+    text[at + name.len()..]
+        .trim_start()
+        .split(|c: char| !c.is_ascii_digit())
+        .next()
+        .and_then(|d| d.parse().ok())
+        .unwrap_or_else(|| panic!("no number after '{name}' in:\n{text}"))
+}
+
+/// The number right before the first `name` in `text` ("6001 samples ("), a test failure
+/// naming both where there is none.
+#[allow(dead_code)]
+pub fn number_before(text: &str, name: &str) -> u64 {
+    let i = text
+        .find(name)
+        .unwrap_or_else(|| panic!("no {name:?} in:\n{text}"));
+    text[..i]
+        .trim_end()
+        .rsplit(' ')
+        .next()
+        .and_then(|n| n.parse().ok())
+        .unwrap_or_else(|| panic!("no number before {name:?} in:\n{text}"))
 }

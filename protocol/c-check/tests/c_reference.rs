@@ -386,10 +386,7 @@ fn c_time_sync() {
 }
 
 fn rust_decode_all(bytes: &[u8]) -> Vec<Result<ebp::Frame, ebp::DecodeError>> {
-    let mut d = ebp::Decoder::new();
-    let mut got = Vec::new();
-    d.push_slice(bytes, |r| got.push(r));
-    got
+    ebp::strategies::decode_all(None, bytes)
 }
 
 proptest! {

@@ -140,6 +140,43 @@ pub(crate) fn parse_f64(file: &str, line: usize, tok: &str, what: &str) -> Resul
     Ok(v)
 }
 
+/// A point from the first three of `toks` (an OFF vertex line, an OBJ `v` line): `who` names
+/// the line where it has fewer than three values.
+pub(crate) fn point(
+    file: &str,
+    line: usize,
+    toks: &[&str],
+    who: &str,
+) -> Result<glam::DVec3, MeshError> {
+    let [x, y, z, ..] = toks else {
+        return Err(MeshError::parse(
+            file,
+            line,
+            format!("{who}: expected `x y z`, found {} value(s)", toks.len()),
+        ));
+    };
+    Ok(glam::DVec3::new(
+        parse_f64(file, line, x, "x")?,
+        parse_f64(file, line, y, "y")?,
+        parse_f64(file, line, z, "z")?,
+    ))
+}
+
+/// The vertex and face counts of an OFF or ESFF header line (`vertices faces edges`).
+pub(crate) fn counts(file: &str, line: usize, toks: &[&str]) -> Result<(usize, usize), MeshError> {
+    let [v, f, ..] = toks else {
+        return Err(MeshError::parse(
+            file,
+            line,
+            "expected the counts `vertices faces edges`",
+        ));
+    };
+    Ok((
+        parse_usize(file, line, v, "the vertex count")?,
+        parse_usize(file, line, f, "the face count")?,
+    ))
+}
+
 /// Parse a count or index.
 pub(crate) fn parse_usize(
     file: &str,

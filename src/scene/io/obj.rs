@@ -3,9 +3,8 @@
 //! recomputes normals and texture coordinates. Hand-written rather than taken from a crate so
 //! that every error carries the line number and the file is never half-read.
 
-use super::{MeshError, ReadReport, content_lines, fan, parse_f64, require_faces};
+use super::{MeshError, ReadReport, content_lines, fan, point, require_faces};
 use crate::scene::mesh::Mesh;
-use glam::DVec3;
 
 pub fn parse(file: &str, text: &str) -> Result<(Mesh, ReadReport), MeshError> {
     let mut positions = Vec::new();
@@ -19,18 +18,7 @@ pub fn parse(file: &str, text: &str) -> Result<(Mesh, ReadReport), MeshError> {
         match t.next() {
             Some("v") => {
                 let c: Vec<&str> = t.collect();
-                if c.len() < 3 {
-                    return Err(MeshError::parse(
-                        file,
-                        n,
-                        format!("`v` needs x y z, found {} value(s)", c.len()),
-                    ));
-                }
-                positions.push(DVec3::new(
-                    parse_f64(file, n, c[0], "x")?,
-                    parse_f64(file, n, c[1], "y")?,
-                    parse_f64(file, n, c[2], "z")?,
-                ));
+                positions.push(point(file, n, &c, "`v`")?);
             }
             Some("f") => {
                 corners.clear();

@@ -4,9 +4,8 @@
 //! the next, `COFF`/`NOFF`/`STOFF` extra vertex columns and face colour columns (ignored), and
 //! polygon faces (fan-triangulated). Read strictly: counts must match the content exactly.
 
-use super::{MeshError, ReadReport, content_lines, face, parse_f64, parse_usize, require_faces};
+use super::{MeshError, ReadReport, content_lines, counts, face, point, require_faces};
 use crate::scene::mesh::Mesh;
-use glam::DVec3;
 use std::fmt::Write as _;
 
 /// Shortest possible vertex line (`0 0 0\n`) and face line (`3 0 1 2\n`), in bytes: a header
@@ -49,15 +48,7 @@ pub fn parse(file: &str, text: &str) -> Result<(Mesh, ReadReport), MeshError> {
     } else {
         (line_no, rest)
     };
-    if count_toks.len() < 2 {
-        return Err(MeshError::parse(
-            file,
-            count_line,
-            "expected the counts `vertices faces edges`",
-        ));
-    }
-    let nv = parse_usize(file, count_line, count_toks[0], "the vertex count")?;
-    let nf = parse_usize(file, count_line, count_toks[1], "the face count")?;
+    let (nv, nf) = counts(file, count_line, &count_toks)?;
     let needed = nv
         .saturating_mul(MIN_VERTEX_BYTES)
         .saturating_add(nf.saturating_mul(MIN_FACE_BYTES));
@@ -71,27 +62,20 @@ pub fn parse(file: &str, text: &str) -> Result<(Mesh, ReadReport), MeshError> {
             ),
         ));
     }
-    let mut positions = Vec::with_capacity(nv);
-    for i in 0..nv {
-        let (n, l) = lines.next().ok_or_else(|| {
+    // the next line of the `nv` vertices or `nf` faces the header announced, after `i` of them
+    let mut next = |i: usize, of: usize, what: &str| {
+        lines.next().ok_or_else(|| {
             MeshError::invalid(
                 file,
-                format!("file ends after {i} of the {nv} vertices the header announced"),
+                format!("file ends after {i} of the {of} {what} the header announced"),
             )
-        })?;
+        })
+    };
+    let mut positions = Vec::with_capacity(nv);
+    for i in 0..nv {
+        let (n, l) = next(i, nv, "vertices")?;
         let t: Vec<&str> = l.split_whitespace().collect();
-        if t.len() < 3 {
-            return Err(MeshError::parse(
-                file,
-                n,
-                format!("vertex {i}: expected `x y z`, found {} value(s)", t.len()),
-            ));
-        }
-        positions.push(DVec3::new(
-            parse_f64(file, n, t[0], "x")?,
-            parse_f64(file, n, t[1], "y")?,
-            parse_f64(file, n, t[2], "z")?,
-        ));
+        positions.push(point(file, n, &t, &format!("vertex {i}"))?);
     }
     let mut triangles = Vec::with_capacity(nf);
     let mut report = ReadReport {
@@ -99,12 +83,7 @@ pub fn parse(file: &str, text: &str) -> Result<(Mesh, ReadReport), MeshError> {
         ..Default::default()
     };
     for f in 0..nf {
-        let (n, l) = lines.next().ok_or_else(|| {
-            MeshError::invalid(
-                file,
-                format!("file ends after {f} of the {nf} faces the header announced"),
-            )
-        })?;
+        let (n, l) = next(f, nf, "faces")?;
         let t: Vec<&str> = l.split_whitespace().collect();
         face(file, n, f, &t, nv, &mut triangles, &mut report)?;
     }
@@ -173,38 +152,54 @@ mod tests {
 
     #[test]
     fn bad_inputs_name_file_line_and_expectation() {
-        assert!(err("").contains("empty file"));
-        assert!(err("PLY\n").contains("bad.off:1: expected the keyword OFF"));
-        let e = err("OFF\n4000000000 1 0\n");
-        assert!(
-            e.contains("bad.off:2:") && e.contains("4000000000 vertices"),
-            "{e}"
-        );
-        let e = err("OFF\n3 1 0\n0 0 0\n1 0 0\n");
-        assert!(e.contains("need at least 26 bytes"), "{e}");
-        let e = err("OFF\n3 1 0\n0.000000 0.000000 0.000000\n1.000000 0.000000 0.000000\n");
-        assert!(e.contains("file ends after 2 of the 3 vertices"), "{e}");
-        let e = err("OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 5\n");
-        assert!(
-            e.contains("bad.off:6:") && e.contains("out of range"),
-            "{e}"
-        );
-        let e = err("OFF\n3 1 0\n0 0 0\n1 x 0\n0 1 0\n3 0 1 2\n");
-        assert!(e.contains("bad.off:4:") && e.contains("`x`"), "{e}");
-        let e = err("OFF\n3 1 0\n0 0 0\n1 nan 0\n0 1 0\n3 0 1 2\n");
-        assert!(e.contains("must be finite"), "{e}");
-        let e = err("OFF\n3 1 0\n0 0 0\n1 inf 0\n0 1 0\n3 0 1 2\n");
-        assert!(e.contains("must be finite"), "{e}");
-        let e = err("OFF\n3 0 0\n0 0 0\n1 0 0\n0 1 0\n");
-        assert!(e.contains("no faces"), "{e}");
-        let e = err("OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n3 0 1 2\n");
-        assert!(e.contains("bad.off:7: unexpected content"), "{e}");
-        let e = err("OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n2 0 1\n");
-        assert!(e.contains("at least 3 corners"), "{e}");
-        let e = err("OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n4 0 1 2\n");
-        assert!(e.contains("announces 4 corners but lists 3"), "{e}");
-        let e = err("OFF\n3 1 0\n0 0\n1 0 0\n0 1 0\n3 0 1 2\n");
-        assert!(e.contains("expected `x y z`"), "{e}");
+        // each file, and what its error must say
+        let v3 = "OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n";
+        for (text, says) in [
+            ("".to_string(), &["empty file"][..]),
+            ("PLY\n".into(), &["bad.off:1: expected the keyword OFF"]),
+            (
+                "OFF\n4000000000 1 0\n".into(),
+                &["bad.off:2:", "4000000000 vertices"],
+            ),
+            (
+                "OFF\n3 1 0\n0 0 0\n1 0 0\n".into(),
+                &["need at least 26 bytes"],
+            ),
+            (
+                "OFF\n3 1 0\n0.000000 0.000000 0.000000\n1.000000 0.000000 0.000000\n".into(),
+                &["file ends after 2 of the 3 vertices"],
+            ),
+            (format!("{v3}3 0 1 5\n"), &["bad.off:6:", "out of range"]),
+            (
+                "OFF\n3 1 0\n0 0 0\n1 x 0\n0 1 0\n3 0 1 2\n".into(),
+                &["bad.off:4:", "`x`"],
+            ),
+            (
+                "OFF\n3 1 0\n0 0 0\n1 nan 0\n0 1 0\n3 0 1 2\n".into(),
+                &["must be finite"],
+            ),
+            (
+                "OFF\n3 1 0\n0 0 0\n1 inf 0\n0 1 0\n3 0 1 2\n".into(),
+                &["must be finite"],
+            ),
+            ("OFF\n3 0 0\n0 0 0\n1 0 0\n0 1 0\n".into(), &["no faces"]),
+            (
+                format!("{v3}3 0 1 2\n3 0 1 2\n"),
+                &["bad.off:7: unexpected content"],
+            ),
+            (format!("{v3}2 0 1\n"), &["at least 3 corners"]),
+            (
+                format!("{v3}4 0 1 2\n"),
+                &["announces 4 corners but lists 3"],
+            ),
+            (
+                "OFF\n3 1 0\n0 0\n1 0 0\n0 1 0\n3 0 1 2\n".into(),
+                &["expected `x y z`"],
+            ),
+        ] {
+            let e = err(&text);
+            assert!(says.iter().all(|w| e.contains(w)), "{text:?}: {e}");
+        }
     }
 
     #[test]

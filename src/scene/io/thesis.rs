@@ -79,15 +79,7 @@ pub fn parse_esff(file: &str, text: &str) -> Result<EsffFile, MeshError> {
         )
     })?;
     let c: Vec<&str> = counts.split_whitespace().collect();
-    if c.len() < 2 {
-        return Err(MeshError::parse(
-            file,
-            n1,
-            "expected the counts `vertices faces edges`",
-        ));
-    }
-    let nv = parse_usize(file, n1, c[0], "the vertex count")?;
-    let nf = parse_usize(file, n1, c[1], "the face count")?;
+    let (nv, nf) = super::counts(file, n1, &c)?;
     let body = &lines[2..];
     if nv == 0 {
         return Err(MeshError::parse(file, n1, "the vertex count is 0"));
@@ -377,18 +369,13 @@ mod tests {
         let text = write_dgff(&g);
         assert_eq!(text, "2\n1 -1 -1\n0 -1 -1\n");
         assert_eq!(parse_dgff("g.dgff", &text).unwrap(), g);
-        assert!(
-            parse_dgff("g.dgff", "2\n1 -1 -1\n")
-                .unwrap_err()
-                .to_string()
-                .contains("after 1 of the 2")
-        );
-        assert!(
-            parse_dgff("g.dgff", "1\n5 -1 -1\n")
-                .unwrap_err()
-                .to_string()
-                .contains("out of range")
-        );
+        for (text, says) in [
+            ("2\n1 -1 -1\n", "after 1 of the 2"),
+            ("1\n5 -1 -1\n", "out of range"),
+        ] {
+            let e = parse_dgff("g.dgff", text).unwrap_err().to_string();
+            assert!(e.contains(says), "{text:?}: {e}");
+        }
         let pts = vec![DVec3::new(1.0, 2.0, 3.5), DVec3::new(-1.0, 0.0, 1100.25)];
         let text = write_gclff(&pts);
         assert_eq!(parse_gclff("c.gclff", &text).unwrap(), pts);
