@@ -1274,10 +1274,22 @@ fn render_at(
 
 /// The shared BodyParts3D stomach baked with the built-in scene's parameters and `extra`
 /// effects, or None (with a note) where the shared data is not beside the repository.
-fn shared_stomach_with(extra: &[Effect]) -> Option<BakedScene> {
-    let mut s = shared_stomach_scene()?;
-    s.file.effects.enabled.extend_from_slice(extra);
-    Some(scene::bake(&s, &scene::Silent).unwrap())
+/// Baked once for this test binary, plain and with folds (several tests look at both, and
+/// each bake of the folded stomach takes a while in the tests' build).
+fn shared_stomach_with(extra: &[Effect]) -> Option<&'static BakedScene> {
+    static PLAIN: OnceLock<Option<BakedScene>> = OnceLock::new();
+    static FOLDED: OnceLock<Option<BakedScene>> = OnceLock::new();
+    let once = match extra {
+        [] => &PLAIN,
+        [Effect::Rugae] => &FOLDED,
+        _ => panic!("the shared stomach is baked plain or with rugae, not {extra:?}"),
+    };
+    once.get_or_init(|| {
+        let mut s = shared_stomach_scene()?;
+        s.file.effects.enabled.extend_from_slice(extra);
+        Some(scene::bake(&s, &scene::Silent).unwrap())
+    })
+    .as_ref()
 }
 
 /// The shared BodyParts3D stomach's scene as the built-in parameters make it (a bare mesh),
@@ -1295,7 +1307,7 @@ fn shared_stomach_scene() -> Option<Scene> {
     Some(Scene::from_source(&p.to_string_lossy(), None, Path::new(".")).unwrap())
 }
 
-fn shared_stomach() -> Option<BakedScene> {
+fn shared_stomach() -> Option<&'static BakedScene> {
     shared_stomach_with(&[])
 }
 
@@ -1312,8 +1324,8 @@ fn a_bare_mesh_and_a_scene_without_the_zline_are_stomach_tissue_not_plaster() {
     assert!(l.red_over_green > 1.5, "phantom without the Z-line: {l:?}");
     if let Some(s) = shared_stomach() {
         assert!(s.meta.stats.textures.iter().any(|t| t == "tissue_stomach"));
-        let mut r = renderer(&s, opts(256, 256)).unwrap();
-        let l = judge(&render_at(&mut r, &s, 110.0, 0.0).image);
+        let mut r = renderer(s, opts(256, 256)).unwrap();
+        let l = judge(&render_at(&mut r, s, 110.0, 0.0).image);
         assert!(l.red_over_green > 1.5, "shared stomach at 110 mm: {l:?}");
     }
 }
@@ -1354,9 +1366,9 @@ fn the_far_lumen_is_dark_and_the_near_wall_is_not_blown_out() {
         assert!(l.blown < 0.03, "at {insertion} mm: {l:?}");
     }
     if let Some(s) = shared_stomach() {
-        let mut r = renderer(&s, opts(320, 256)).unwrap();
+        let mut r = renderer(s, opts(320, 256)).unwrap();
         for f in [0.3, 0.55, 0.8] {
-            let l = judge(&render_at(&mut r, &s, f * s.meta.centerline.length_mm(), 0.0).image);
+            let l = judge(&render_at(&mut r, s, f * s.meta.centerline.length_mm(), 0.0).image);
             assert!(
                 l.blown < 0.03 && l.black == 0.0,
                 "shared stomach at {f} of its line: {l:?}"
@@ -1539,7 +1551,7 @@ fn gastric_folds_on_a_real_mesh_are_shaded_ridges() {
         return;
     };
     // the shading alone: the processor's grain would add detail to both
-    let (plain, folded) = (without_processor(&plain), without_processor(&folded));
+    let (plain, folded) = (without_processor(plain), without_processor(folded));
     let detail = |b: &BakedScene| {
         let mut r = renderer(b, opts(320, 256)).unwrap();
         let img = render_at(&mut r, b, 0.55 * b.meta.centerline.length_mm(), 0.0).image;
@@ -1610,7 +1622,7 @@ fn golden_views_of_the_gallery() {
         return;
     };
     // the shading alone: the processor's grain would add detail to both
-    let (plain, folded) = (without_processor(&plain), without_processor(&folded));
+    let (plain, folded) = (without_processor(plain), without_processor(folded));
     let len = plain.meta.centerline.length_mm();
     let mut r = renderer(&folded, opts(256, 256)).unwrap();
     check_golden(
@@ -2070,7 +2082,11 @@ fn a_coarse_meshs_silhouette_edges_are_cut_short_once_it_is_split_and_rounded() 
         s.file.effects.enabled.push(Effect::Rugae);
         scene::bake(&s, &scene::Silent).unwrap()
     };
-    let (coarse, split) = (bake_with(0.0), bake_with(2.0));
+    // split to the default 2 mm: the folded stomach the other tests share
+    let (coarse, split) = (
+        bake_with(0.0),
+        shared_stomach_with(&[Effect::Rugae]).unwrap(),
+    );
     let longest = |b: &BakedScene| -> (usize, f64) {
         let sil = Silhouettes::of(b);
         let mut all = Vec::new();
@@ -2084,7 +2100,7 @@ fn a_coarse_meshs_silhouette_edges_are_cut_short_once_it_is_split_and_rounded() 
             all.iter().copied().fold(0.0, f64::max),
         )
     };
-    let (before, after) = (longest(&coarse), longest(&split));
+    let (before, after) = (longest(&coarse), longest(split));
     // and a sweep of the lumen, every 15 mm with the knobs at rest and 90° each way (180°
     // up), the tip inside the lumen and not on the wall: what is left, near the lens and on
     // walls that turn by less than 12° (measured: 257 of 1,066 edges from 40 px, the longest
@@ -2120,7 +2136,7 @@ fn a_coarse_meshs_silhouette_edges_are_cut_short_once_it_is_split_and_rounded() 
         let long = all.iter().filter(|&&l| l >= 40.0).count();
         (long, all.len(), all.iter().copied().fold(0.0, f64::max))
     };
-    let (sweep_before, sweep_after) = (sweep(&coarse), sweep(&split));
+    let (sweep_before, sweep_after) = (sweep(&coarse), sweep(split));
     eprintln!(
         "sweep (from 40 px, of, longest px): as segmented {sweep_before:?}, split and rounded {sweep_after:?}"
     );
