@@ -559,6 +559,9 @@ mod tests {
                 .to_string();
             assert!(says.iter().all(|w| e.contains(w)), "{text:?}: {e}");
         }
+        // the file's name first, as an editor's jump list reads it
+        let e = DaemonConfig::parse("a.toml", "[rig]\nstale = 3\n", Path::new("."));
+        assert!(e.unwrap_err().to_string().starts_with("a.toml:"));
     }
 
     /// Issue 20: a file with several mistakes names every one in one run, each with its key
