@@ -767,8 +767,11 @@ fn replay_cli(file: &Path) -> (i32, String, String) {
 }
 
 fn samples_in(out: &str) -> u64 {
-    let l = out.lines().find(|l| l.starts_with("frames ")).unwrap_or("");
-    common::number_after(l, "(samples")
+    let l = out.lines().find(|l| l.starts_with("frames "));
+    common::number_after(
+        l.unwrap_or_else(|| panic!("no line of frames in\n{out}")),
+        "(samples",
+    )
 }
 
 #[test]

@@ -20,8 +20,6 @@ use std::sync::atomic::{AtomicBool, Ordering::Relaxed};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
-/// One pty test at a time (pty numbers are reused as soon as they are freed).
-
 const MAX_FORCE_N: f64 = 3.0;
 const RAMP_MS: f64 = 300.0;
 

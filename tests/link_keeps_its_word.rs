@@ -20,8 +20,6 @@ use std::sync::atomic::{AtomicBool, Ordering::Relaxed};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
-/// One pty test at a time (pty numbers are reused as soon as they are freed).
-
 // ---- frames, from SPEC.md §2-§4 ----
 
 fn crc32c(data: &[u8]) -> u32 {
@@ -290,8 +288,7 @@ fn config(dir: &Path, render: bool) -> PathBuf {
     p
 }
 
-/// A test's folder, and the runtime directory systemd would give the daemon inside it.
-/// The `run` folder in a test's folder.
+/// The runtime directory systemd would give the daemon, `run` in a test's folder.
 fn run_dir_in(dir: &tempfile::TempDir) -> PathBuf {
     let run_dir = dir.path().join("run");
     std::fs::create_dir(&run_dir).unwrap();

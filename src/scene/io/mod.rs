@@ -141,18 +141,18 @@ pub(crate) fn parse_f64(file: &str, line: usize, tok: &str, what: &str) -> Resul
 }
 
 /// A point from the first three of `toks` (an OFF vertex line, an OBJ `v` line): `who` names
-/// the line where it has fewer than three values.
+/// the line where it has fewer than three values (made only then: a mesh has a million).
 pub(crate) fn point(
     file: &str,
     line: usize,
     toks: &[&str],
-    who: &str,
+    who: impl FnOnce() -> String,
 ) -> Result<glam::DVec3, MeshError> {
     let [x, y, z, ..] = toks else {
         return Err(MeshError::parse(
             file,
             line,
-            format!("{who}: expected `x y z`, found {} value(s)", toks.len()),
+            format!("{}: expected `x y z`, found {} value(s)", who(), toks.len()),
         ));
     };
     Ok(glam::DVec3::new(

@@ -18,7 +18,7 @@ pub fn parse(file: &str, text: &str) -> Result<(Mesh, ReadReport), MeshError> {
         match t.next() {
             Some("v") => {
                 let c: Vec<&str> = t.collect();
-                positions.push(point(file, n, &c, "`v`")?);
+                positions.push(point(file, n, &c, || "`v`".into())?);
             }
             Some("f") => {
                 corners.clear();

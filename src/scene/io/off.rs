@@ -75,7 +75,7 @@ pub fn parse(file: &str, text: &str) -> Result<(Mesh, ReadReport), MeshError> {
     for i in 0..nv {
         let (n, l) = next(i, nv, "vertices")?;
         let t: Vec<&str> = l.split_whitespace().collect();
-        positions.push(point(file, n, &t, &format!("vertex {i}"))?);
+        positions.push(point(file, n, &t, || format!("vertex {i}"))?);
     }
     let mut triangles = Vec::with_capacity(nf);
     let mut report = ReadReport {
