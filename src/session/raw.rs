@@ -73,11 +73,18 @@ mod tests {
 
     #[test]
     fn pieces_end_at_delimiters_on_the_rate_clock() {
-        // the cut the simulator makes of what it records (its own test holds it to values)
         let bytes = [1, 2, 0, 3, 0, 0, 4];
         let s = RawStream::from_bytes(bytes.to_vec(), 1000);
-        let c: Vec<(u64, Vec<u8>)> = s.chunks().map(|(t, b)| (t, b.to_vec())).collect();
-        assert_eq!(c, endobridge_sim::recording::split_raw(&bytes, 1000));
+        // each piece's time and length, and together the stream whole: the cut exactly
+        let c: Vec<(u64, usize)> = s.chunks().map(|(t, b)| (t, b.len())).collect();
+        assert_eq!(c, [(0, 3), (1000, 2), (2000, 1), (3000, 1)]);
+        assert_eq!(
+            s.chunks().flat_map(|(_, b)| b.to_vec()).collect::<Vec<_>>(),
+            bytes
+        );
+        // the cut the simulator makes of what it records
+        let sim = endobridge_sim::recording::split_raw(&bytes, 1000);
+        assert!(s.chunks().eq(sim.iter().map(|(t, b)| (*t, b.as_slice()))));
         assert_eq!(s.len(), 4);
         assert_eq!(s.offset_of(0), Some(0));
         assert_eq!(s.offset_of(1), Some(3));
