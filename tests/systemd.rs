@@ -112,8 +112,11 @@ fn systemd_analyze_verify_finds_nothing() {
             .replace("WatchdogSec", "WatchdogSex"),
     )
     .unwrap();
-    let (_, said) = verify(&bad);
-    assert!(said.contains("WatchdogSex"), "{said}");
+    let (out, said) = verify(&bad);
+    assert!(
+        String::from_utf8_lossy(&out.stderr).contains("WatchdogSex"),
+        "{said}"
+    );
 }
 
 /// Whether `systemd-analyze` runs here. Where it does not, `what` is skipped, except where
