@@ -29,9 +29,20 @@ fn main() {
         (params.rays, params.gap_mm, params.cell_mm) = (rays as usize, gap, cell);
     }
     let positions: Vec<[f32; 3]> = b.vertices.iter().map(|v| v.position).collect();
-    let t0 = std::time::Instant::now();
-    b.visibility = compute(&positions, &b.triangles, &b.meta.centerline, &params);
-    let stage = t0.elapsed().as_secs_f64() * 1e3;
+    // `VISIBILITY_RUNS=N`: the stage alone, N times (its median), and no sweep
+    let runs: usize = std::env::var("VISIBILITY_RUNS")
+        .ok()
+        .and_then(|r| r.parse().ok())
+        .unwrap_or(1);
+    let mut times: Vec<f64> = (0..runs)
+        .map(|_| {
+            let t0 = std::time::Instant::now();
+            b.visibility = compute(&positions, &b.triangles, &b.meta.centerline, &params);
+            t0.elapsed().as_secs_f64() * 1e3
+        })
+        .collect();
+    times.sort_by(f64::total_cmp);
+    let stage = times[times.len() / 2];
     let vis = b
         .visibility
         .as_ref()
@@ -50,6 +61,10 @@ fn main() {
         b.meta.stats.total_ms,
         mean * 100.0
     );
+    if runs > 1 {
+        println!("stage ms, each run: {times:.0?}");
+        return;
+    }
     let mut scope = endobridge::scope::Endoscope::new(
         Default::default(),
         &b.meta.centerline,

@@ -412,15 +412,26 @@ fn split_pass(
     if splits.is_empty() {
         return false;
     }
-    // (only when something is split) the edges of the triangles near, and which triangles
-    // hold them
+    // (only when something is split) the edges of the triangles near that may be split
+    // (both ends on an edge to split: a late pass splits a few hundred of 250,000), and
+    // which triangles hold them
+    let mut ends = vec![false; mesh.positions.len()];
+    for ((a, b), _) in &splits {
+        ends[*a as usize] = true;
+        ends[*b as usize] = true;
+    }
     let mut edges: HashMap<(u32, u32), Vec<u32>> = HashMap::new();
     for (t, tri) in mesh.triangles.iter().enumerate() {
-        if !tri.iter().any(|&v| near(mesh.positions[v as usize])) {
+        if tri.iter().filter(|&&v| ends[v as usize]).count() < 2
+            || !tri.iter().any(|&v| near(mesh.positions[v as usize]))
+        {
             continue;
         }
         for e in 0..3 {
             let (a, b) = (tri[e], tri[(e + 1) % 3]);
+            if !(ends[a as usize] && ends[b as usize]) {
+                continue;
+            }
             edges
                 .entry((a.min(b), a.max(b)))
                 .or_default()
@@ -527,6 +538,7 @@ pub fn round_turns(
     if !(max_turn_deg > 0.0) || !(min_edge_mm > 0.0) || !min_edge_mm.is_finite() {
         return 0;
     }
+    use rayon::prelude::*;
     let cos_max = max_turn_deg.to_radians().cos();
     for _pass in 0..16 {
         let faces = super::normals::face_normals(mesh);
@@ -539,7 +551,7 @@ pub fn round_turns(
         let convex = |a: usize, b: usize| (now[b] - now[a]).dot(pos[b] - pos[a]) > 0.0;
         let wanted: Vec<[u32; 3]> = mesh
             .triangles
-            .iter()
+            .par_iter()
             .zip(&faces)
             .map(|(tri, face)| {
                 let c = tri.map(|v| v as usize);

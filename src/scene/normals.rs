@@ -13,7 +13,9 @@ pub const FALLBACK_NORMAL: DVec3 = DVec3::Z;
 
 /// Unit face normal per triangle; `None` for a degenerate triangle.
 pub fn face_normals(mesh: &Mesh) -> Vec<Option<DVec3>> {
+    use rayon::prelude::*;
     (0..mesh.triangles.len())
+        .into_par_iter()
         .map(|t| {
             if is_degenerate(mesh, t) {
                 None
@@ -34,15 +36,27 @@ fn corner_angle(p: DVec3, a: DVec3, b: DVec3) -> f64 {
 /// Angle-weighted vertex normals (§4.9 1c): each triangle adds its unit normal times its
 /// interior angle at the vertex.
 pub fn vertex_normals(mesh: &Mesh, faces: &[Option<DVec3>]) -> Vec<DVec3> {
+    use rayon::prelude::*;
+    // each triangle's share at its corners, on both cores (the angles' atan2 is most of the
+    // cost); then summed per vertex in the triangles' order, so the sums are the same to the
+    // bit however the shares were made
+    let shares: Vec<Option<[DVec3; 3]>> = (0..mesh.triangles.len())
+        .into_par_iter()
+        .map(|t| {
+            let n = faces[t]?;
+            let c = mesh.corners(t);
+            Some(std::array::from_fn(|k| {
+                n * corner_angle(c[k], c[(k + 1) % 3], c[(k + 2) % 3])
+            }))
+        })
+        .collect();
     let mut acc = vec![DVec3::ZERO; mesh.positions.len()];
     let mut area_acc = vec![DVec3::ZERO; mesh.positions.len()];
-    for (t, tri) in mesh.triangles.iter().enumerate() {
-        let c = mesh.corners(t);
-        match faces[t] {
-            Some(n) => {
+    for (t, (tri, share)) in mesh.triangles.iter().zip(&shares).enumerate() {
+        match share {
+            Some(w) => {
                 for k in 0..3 {
-                    let w = corner_angle(c[k], c[(k + 1) % 3], c[(k + 2) % 3]);
-                    acc[tri[k] as usize] += n * w;
+                    acc[tri[k] as usize] += w[k];
                 }
             }
             None => {

@@ -199,35 +199,168 @@ fn cube_directions() -> Vec<Vec3> {
     d
 }
 
-/// For each triangle, the others that share a corner with it, by position (the bake splits
-/// vertices along patch seams: the copies are one corner).
-fn corner_neighbours(positions: &[[f32; 3]], triangles: &[[u32; 3]]) -> Vec<Vec<u32>> {
-    let mut by_corner: std::collections::HashMap<[u32; 3], Vec<u32>> = Default::default();
-    for (t, tri) in triangles.iter().enumerate() {
-        for &i in tri {
-            if let Some(p) = positions.get(i as usize) {
-                by_corner
-                    .entry(p.map(f32::to_bits))
-                    .or_default()
-                    .push(t as u32);
+/// Each vertex's corner, by position: vertices at the same point (the bake splits vertices
+/// along patch seams: the copies are one corner) get the same number. Returns the numbers and
+/// how many corners there are.
+fn corners_by_position(positions: &[[f32; 3]]) -> (Vec<u32>, usize) {
+    use rayon::prelude::*;
+    let mut order: Vec<u32> = (0..positions.len() as u32).collect();
+    let key = |v: &u32| positions[*v as usize].map(f32::to_bits);
+    order.par_sort_unstable_by_key(key);
+    let mut corner = vec![0u32; positions.len()];
+    let mut n = 0u32;
+    for (i, v) in order.iter().enumerate() {
+        if i > 0 && key(v) != key(&order[i - 1]) {
+            n += 1;
+        }
+        corner[*v as usize] = n;
+    }
+    (
+        corner,
+        if positions.is_empty() {
+            0
+        } else {
+            n as usize + 1
+        },
+    )
+}
+
+/// What one cell's samples saw: triangles hit, voxels of wall between rays, and how far from
+/// the cell's centre its samples lay.
+#[derive(Clone)]
+struct Seen {
+    triangles: Vec<u64>,
+    voxels: Vec<u64>,
+    reach: f32,
+}
+
+impl Seen {
+    fn join(&mut self, other: &Seen) {
+        for (x, y) in self.triangles.iter_mut().zip(&other.triangles) {
+            *x |= y;
+        }
+        for (x, y) in self.voxels.iter_mut().zip(&other.voxels) {
+            *x |= y;
+        }
+        self.reach = self.reach.max(other.reach);
+    }
+}
+
+/// The wall's triangles by the cubes of a grid over the mesh: each cube lists the triangles
+/// whose bounding boxes reach into it. Marking the cubes a box around a hit overlaps, and the
+/// cubes' triangles once per cell afterwards, sees every triangle whose bounding box meets
+/// the box (the point they share lies in a cube both reach), and a few around it: never
+/// fewer than a query of the wall's tree per hit, at a few bit sets per hit instead of a
+/// walk of the tree.
+struct Voxels {
+    min: Vec3,
+    size: f32,
+    dims: [usize; 3],
+    /// each cube's number among the cubes some triangle reaches (u32::MAX: none)
+    index: Vec<u32>,
+    /// the numbered cubes' offsets into `listed`, one more than there are
+    start: Vec<u32>,
+    listed: Vec<u32>,
+}
+
+impl Voxels {
+    /// Cubes of `size` mm (larger where the grid would pass 2^22 cubes) over the triangles of
+    /// `vertices` and `indices`, numbered in that order.
+    fn new(vertices: &[Vec3], indices: &[[u32; 3]], size: f32) -> Self {
+        let boxes: Vec<(Vec3, Vec3)> = indices
+            .iter()
+            .map(|t| {
+                let c = t.map(|i| vertices[i as usize]);
+                (c[0].min(c[1]).min(c[2]), c[0].max(c[1]).max(c[2]))
+            })
+            .collect();
+        let (lo, hi) = boxes.iter().fold(
+            (Vec3::splat(f32::MAX), Vec3::splat(f32::MIN)),
+            |(lo, hi), b| (lo.min(b.0), hi.max(b.1)),
+        );
+        let mut grid = Self {
+            min: lo,
+            size: 1.0,
+            dims: [0; 3],
+            index: Vec::new(),
+            start: vec![0],
+            listed: Vec::new(),
+        };
+        if boxes.is_empty() || !(size > 0.0) || !(hi - lo).is_finite() {
+            return grid;
+        }
+        let extent = (hi - lo).max(Vec3::splat(1e-3));
+        grid.size = size.max((extent.x * extent.y * extent.z / (1 << 22) as f32).cbrt());
+        grid.dims = (extent / grid.size)
+            .floor()
+            .to_array()
+            .map(|d| d as usize + 1);
+        // the cubes some triangle reaches, numbered; then how many each holds, then which
+        let mut count: Vec<u32> = vec![0; grid.dims.iter().product()];
+        for b in &boxes {
+            grid.each_cube(b.0, b.1, |c| count[c] += 1);
+        }
+        let mut start = vec![0u32];
+        grid.index = count
+            .iter()
+            .map(|&n| {
+                if n == 0 {
+                    return u32::MAX;
+                }
+                start.push(start.last().unwrap() + n);
+                start.len() as u32 - 2
+            })
+            .collect();
+        let mut fill = start.clone();
+        let mut listed = vec![0u32; *start.last().unwrap() as usize];
+        for (t, b) in boxes.iter().enumerate() {
+            grid.each_cube(b.0, b.1, |c| {
+                let i = grid.index[c] as usize;
+                listed[fill[i] as usize] = t as u32;
+                fill[i] += 1;
+            });
+        }
+        (grid.start, grid.listed) = (start, listed);
+        grid
+    }
+
+    /// How many cubes some triangle reaches.
+    fn len(&self) -> usize {
+        self.start.len() - 1
+    }
+
+    /// Every cube of the grid the box `lo..=hi` overlaps, by its place in the grid.
+    fn each_cube(&self, lo: Vec3, hi: Vec3, mut f: impl FnMut(usize)) {
+        let at = |p: Vec3, d: usize| {
+            let q = (p[d] - self.min[d]) / self.size;
+            // (outside the grid: clamped, so that a box wholly outside meets no cube)
+            q.floor().clamp(-1.0, self.dims[d] as f32) as i64
+        };
+        let r: [(i64, i64); 3] =
+            std::array::from_fn(|d| (at(lo, d).max(0), at(hi, d).min(self.dims[d] as i64 - 1)));
+        for z in r[2].0..=r[2].1 {
+            for y in r[1].0..=r[1].1 {
+                for x in r[0].0..=r[0].1 {
+                    f(x as usize + self.dims[0] * (y as usize + self.dims[1] * z as usize));
+                }
             }
         }
     }
-    triangles
-        .iter()
-        .enumerate()
-        .map(|(t, tri)| {
-            let mut n: Vec<u32> = tri
-                .iter()
-                .filter_map(|&i| positions.get(i as usize))
-                .flat_map(|p| by_corner[&p.map(f32::to_bits)].iter().copied())
-                .filter(|&u| u as usize != t)
-                .collect();
-            n.sort_unstable();
-            n.dedup();
-            n
-        })
-        .collect()
+
+    /// Mark the numbered cubes within `half` of `at` (a box).
+    fn mark(&self, at: Vec3, half: f32, bits: &mut [u64]) {
+        self.each_cube(at - Vec3::splat(half), at + Vec3::splat(half), |c| {
+            let i = self.index[c];
+            if i != u32::MAX {
+                bits[i as usize / 64] |= 1 << (i % 64);
+            }
+        });
+    }
+
+    /// The triangles that reach into a numbered cube.
+    fn triangles(&self, cube: usize) -> &[u32] {
+        &self.listed[self.start[cube] as usize..self.start[cube + 1] as usize]
+    }
 }
 
 /// The sets for a mesh (its normals need not point anywhere: rays see both sides) and its
@@ -259,7 +392,7 @@ pub fn compute(
         .map(|p| local(Vec3::from(*p).as_dvec3()))
         .collect();
     let idx: Vec<[u32; 3]> = valid.iter().map(|&t| triangles[t]).collect();
-    let mesh = parry3d::shape::TriMesh::new(verts, idx).ok()?;
+    let mesh = parry3d::shape::TriMesh::new(verts.clone(), idx.clone()).ok()?;
     let cells = (length / params.cell_mm).ceil().max(1.0) as usize;
     let centres: Vec<DVec3> = (0..cells)
         .map(|k| line.point_at(((k as f64 + 0.5) * params.cell_mm).min(length)))
@@ -298,60 +431,58 @@ pub fn compute(
     // the angle between neighbouring rays
     let spacing = (4.0 * std::f32::consts::PI / rays.len() as f32).sqrt();
     let words = triangles.len().div_ceil(64);
-    // each sample's ID buffer, folded into its cell's set
-    let raw: Vec<(Vec<u64>, f32)> = samples
+    let grid = Voxels::new(&verts, &idx, params.gap_mm as f32);
+    let voxel_words = grid.len().div_ceil(64);
+    // each sample's ID buffer, folded into its cell's set: the triangles its rays hit, and
+    // the voxels of the wall between neighbouring rays (each voxel stands for the triangles
+    // that reach into it; they are marked once per cell below, not once per ray)
+    let empty = || Seen {
+        triangles: vec![0u64; words],
+        voxels: vec![0u64; voxel_words],
+        reach: 0.0,
+    };
+    let raw: Vec<Seen> = samples
         .par_iter()
         .fold(
-            || vec![(vec![0u64; words], 0f32); cells],
+            || vec![empty(); cells],
             |mut acc, p| {
                 let (k, d) = nearest(*p);
-                let (set, reach) = &mut acc[k];
-                *reach = reach.max(d);
-                let mut mark = |f: usize| {
-                    if let Some(&t) = valid.get(f) {
-                        set[t / 64] |= 1 << (t % 64);
-                    }
-                };
+                let seen = &mut acc[k];
+                seen.reach = seen.reach.max(d);
                 // a hit, and where it lands farther than half a millimetre from its
                 // neighbours' hits, every triangle within that distance of it: the wall
                 // between neighbouring rays
-                let see = |dir: Vec3, angle: f32, mark: &mut dyn FnMut(usize)| {
-                    let hit = cast(*p, dir);
-                    if let Some((t, f)) = hit {
-                        mark(f);
-                        let gap = t * angle;
-                        if gap > 0.5 {
-                            let at = *p + dir * t;
-                            let b = parry3d::bounding_volume::Aabb::from_half_extents(
-                                at,
-                                Vec3::splat(gap),
-                            );
-                            for leaf in mesh.bvh().intersect_aabb(&b) {
-                                mark(leaf as usize);
-                            }
-                        }
+                let mut see = |dir: Vec3, angle: f32, hit: (f32, usize)| {
+                    let (t, f) = hit;
+                    if let Some(&tri) = valid.get(f) {
+                        seen.triangles[tri / 64] |= 1 << (tri % 64);
                     }
-                    hit
+                    let gap = t * angle;
+                    if gap > 0.5 {
+                        grid.mark(*p + dir * t, gap, &mut seen.voxels);
+                    }
                 };
                 for dir in &rays {
                     // a far hit is looked at again more finely: between the rays a far
                     // wall is wide, and a small piece of it can show in a few pixels
-                    let Some((t, _)) = cast(*p, *dir) else {
+                    let Some(hit) = cast(*p, *dir) else {
                         continue;
                     };
-                    let k = ((t * spacing / params.gap_mm as f32).ceil() as usize).clamp(1, 8);
+                    let k = ((hit.0 * spacing / params.gap_mm as f32).ceil() as usize).clamp(1, 8);
+                    if k == 1 {
+                        see(*dir, spacing, hit);
+                        continue;
+                    }
                     let u = dir.any_orthonormal_vector();
                     let v = dir.cross(u);
                     for i in 0..k {
                         for j in 0..k {
                             let a = ((i as f32 + 0.5) / k as f32 - 0.5) * spacing;
                             let b = ((j as f32 + 0.5) / k as f32 - 0.5) * spacing;
-                            let d = if k == 1 {
-                                *dir
-                            } else {
-                                (*dir + u * a + v * b).normalize()
-                            };
-                            see(d, spacing / k as f32, &mut mark);
+                            let d = (*dir + u * a + v * b).normalize();
+                            if let Some(hit) = cast(*p, d) {
+                                see(d, spacing / k as f32, hit);
+                            }
                         }
                     }
                 }
@@ -359,39 +490,61 @@ pub fn compute(
             },
         )
         .reduce(
-            || vec![(vec![0u64; words], 0f32); cells],
+            || vec![empty(); cells],
             |mut a, b| {
-                for ((sa, ra), (sb, rb)) in a.iter_mut().zip(b) {
-                    for (x, y) in sa.iter_mut().zip(sb) {
-                        *x |= y;
-                    }
-                    *ra = ra.max(rb);
+                for (x, y) in a.iter_mut().zip(b) {
+                    x.join(&y);
                 }
                 a
             },
         );
+    // each cell's voxels as the triangles that reach into them (in the mesh's order)
+    let raw: Vec<(Vec<u64>, f32)> = raw
+        .into_par_iter()
+        .map(|mut seen| {
+            for (wi, word) in seen.voxels.iter().enumerate() {
+                let mut m = *word;
+                while m != 0 {
+                    let cell = wi * 64 + m.trailing_zeros() as usize;
+                    m &= m - 1;
+                    for &f in grid.triangles(cell) {
+                        let t = valid[f as usize];
+                        seen.triangles[t / 64] |= 1 << (t % 64);
+                    }
+                }
+            }
+            (seen.triangles, seen.reach)
+        })
+        .collect();
     // conservative: each cell also sees what its neighbours see, and every triangle that
     // shares a corner with a seen one (a sliver beside a seen triangle can show between rays)
-    let around = corner_neighbours(positions, triangles);
+    let (corner, corners) = corners_by_position(positions);
+    let corner_of = |i: u32| corner.get(i as usize).copied();
     let mut bits = vec![0u64; cells * words];
     bits.par_chunks_mut(words.max(1))
         .enumerate()
         .for_each(|(k, out)| {
-            let mut joined = vec![0u64; words];
+            // the corners of what the cell and its neighbours saw, then every triangle at one
+            let mut at = vec![0u64; corners.div_ceil(64)];
             for j in k.saturating_sub(1)..=(k + 1).min(cells - 1) {
-                for (w, b) in joined.iter_mut().zip(&raw[j].0) {
-                    *w |= b;
+                for (wi, word) in raw[j].0.iter().enumerate() {
+                    let mut m = *word;
+                    while m != 0 {
+                        let t = wi * 64 + m.trailing_zeros() as usize;
+                        m &= m - 1;
+                        for c in triangles[t].iter().filter_map(|&i| corner_of(i)) {
+                            at[c as usize / 64] |= 1 << (c % 64);
+                        }
+                    }
                 }
             }
-            for (wi, word) in joined.iter().enumerate() {
-                let mut m = *word;
-                while m != 0 {
-                    let t = wi * 64 + m.trailing_zeros() as usize;
-                    m &= m - 1;
+            for (t, tri) in triangles.iter().enumerate() {
+                if tri
+                    .iter()
+                    .filter_map(|&i| corner_of(i))
+                    .any(|c| at[c as usize / 64] & (1 << (c % 64)) != 0)
+                {
                     out[t / 64] |= 1 << (t % 64);
-                    for &u in &around[t] {
-                        out[u as usize / 64] |= 1 << (u % 64);
-                    }
                 }
             }
         });
