@@ -9,20 +9,6 @@
 
 use crate::scene::BakedVertex;
 
-/// A vertex with the lapped textures' second UV set and blend factor (shader locations 0-7).
-#[repr(C)]
-#[derive(Clone, Copy, Debug, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
-pub struct Fat {
-    pub position: [f32; 3],
-    pub normal: [f32; 3],
-    pub tangent: [f32; 4],
-    pub uv0: [f32; 2],
-    pub uv1: [f32; 2],
-    pub blend: f32,
-    pub mucous: f32,
-    pub zline_mm: f32,
-}
-
 /// A vertex of the own patch only (shader locations 0-3, 6, 7: `vs_slim`).
 #[repr(C)]
 #[derive(Clone, Copy, Debug, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
@@ -35,19 +21,14 @@ pub struct Slim {
     pub zline_mm: f32,
 }
 
-impl From<&BakedVertex> for Fat {
-    fn from(v: &BakedVertex) -> Self {
-        Self {
-            position: v.position,
-            normal: v.normal,
-            tangent: v.tangent,
-            uv0: v.uv0,
-            uv1: v.uv1,
-            blend: v.blend,
-            mucous: v.mucous,
-            zline_mm: v.zline_mm,
-        }
-    }
+/// A slim vertex and the lapped textures' second UV set and blend factor after it (shader
+/// locations 4 and 5: every location 0-7).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
+pub struct Fat {
+    pub slim: Slim,
+    pub uv1: [f32; 2],
+    pub blend: f32,
 }
 
 impl From<&BakedVertex> for Slim {
@@ -59,6 +40,16 @@ impl From<&BakedVertex> for Slim {
             uv0: v.uv0,
             mucous: v.mucous,
             zline_mm: v.zline_mm,
+        }
+    }
+}
+
+impl From<&BakedVertex> for Fat {
+    fn from(v: &BakedVertex) -> Self {
+        Self {
+            slim: v.into(),
+            uv1: v.uv1,
+            blend: v.blend,
         }
     }
 }

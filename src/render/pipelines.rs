@@ -351,9 +351,10 @@ impl Tissue {
         depth: Depth,
     ) -> wgpu::RenderPipeline {
         let (fat, region, film, stride) = (part.fat, part.region, part.film, part.stride);
+        // (`layout::Fat` is a slim vertex, then the second UV set and the blend factor)
         let fat_attrs = wgpu::vertex_attr_array![
             0 => Float32x3, 1 => Float32x3, 2 => Float32x4, 3 => Float32x2,
-            4 => Float32x2, 5 => Float32, 6 => Float32, 7 => Float32
+            6 => Float32, 7 => Float32, 4 => Float32x2, 5 => Float32
         ];
         let slim_attrs = wgpu::vertex_attr_array![
             0 => Float32x3, 1 => Float32x3, 2 => Float32x4, 3 => Float32x2,
