@@ -15,6 +15,8 @@ use endobridge::scope::{Endoscope, ScopeInput, TubeCurve};
 use glam::DAffine3;
 use std::time::Instant;
 
+#[path = "common/outputs.rs"]
+mod outputs;
 #[path = "common/phantom.rs"]
 mod phantom;
 #[path = "common/plot.rs"]
@@ -237,7 +239,7 @@ fn main() {
     for &n in sizes {
         let b = bake(n);
         let views = poses(&b);
-        for (w, h) in [(640, 512), (1280, 1024)] {
+        for (w, h) in outputs::outputs(&[(640, 512), (1280, 1024)]) {
             println!(
                 "\n| {} triangles, {w}×{h}, every effect | triangles drawn | median ms | FPS | pixels off by > 8 | pixels off at all |\n|---|---:|---:|---:|---:|---:|",
                 b.triangles.len()

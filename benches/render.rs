@@ -16,6 +16,8 @@ use endobridge::scene::BakedScene;
 use endobridge::scope::{Endoscope, ScopeProfile};
 use std::time::Instant;
 
+#[path = "common/outputs.rs"]
+mod outputs;
 #[path = "common/phantom.rs"]
 mod phantom;
 #[path = "common/plot.rs"]
@@ -199,11 +201,11 @@ fn main() {
     } else {
         &[100_000, 1_000_000]
     };
-    let res: &[(u32, u32)] = if quick {
+    let res = &outputs::outputs(if quick {
         &[(160, 128), (640, 512)]
     } else {
         &[(640, 512), (1280, 1024)]
-    };
+    })[..];
     let mut rows_for_plot: Vec<(String, f64)> = Vec::new();
     let mut adapter = String::new();
     for &n in sizes {

@@ -2208,3 +2208,40 @@ fn past_the_pylorus_the_lining_is_the_duodenums() {
         "{duo:?} vs {st:?}"
     );
 }
+
+/// Issue 23 §3: a frame says what it cost the thread that drew it, step by step. The tube is
+/// swept and the exposure metered each frame; red-out from the contact model counts no
+/// pixels, so it costs far less than counting the whole collision target; the wait for the
+/// GPU is apart from the CPU's total.
+#[test]
+fn a_frame_reports_its_cpu_steps() {
+    let b = phantom();
+    let (at, tube) = view(b, 300.0, 60.0, 0.0);
+    let mut redout_us = Vec::new();
+    for redout in [RedoutSource::Cpu, RedoutSource::WholeBuffer] {
+        let Some(mut r) = renderer(
+            b,
+            RenderOptions {
+                redout,
+                ..opts(640, 512)
+            },
+        ) else {
+            return;
+        };
+        r.render_view(&at, Some(&tube), false).unwrap();
+        let c = r.last_cpu;
+        let steps = [
+            c.tube, c.exposure, c.uniforms, c.culling, c.encode, c.submit, c.redout, c.copy_out,
+        ];
+        assert!(steps.iter().all(|s| s.is_finite() && *s >= 0.0), "{c:?}");
+        assert!(
+            c.tube > 0.0 && c.exposure > 0.0 && c.encode > 0.0 && c.copy_out > 0.0,
+            "{c:?}"
+        );
+        assert_eq!(c.total(), steps.iter().sum::<f64>());
+        assert!(c.wait > 0.0, "{c:?}");
+        redout_us.push(c.redout);
+    }
+    // (counting 640×512 pixels takes hundreds of µs; the contact model's answer, one)
+    assert!(redout_us[0] * 4.0 < redout_us[1], "{redout_us:?}");
+}

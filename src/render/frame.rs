@@ -99,7 +99,7 @@ impl Renderer {
             self.queue.submit([enc.finish()]);
             enc = self.device.create_command_encoder(&Default::default());
         }
-        let (_, redout) = self.read_collision(world_from_tip, cpu_contact)?;
+        let (_, redout, _) = self.read_collision(world_from_tip, cpu_contact)?;
         let view = target.create_view(&Default::default());
         {
             let [r, g, b, _] = REDOUT_RGBA.map(|v| srgb_to_linear(v as f64 / 255.0));
@@ -237,6 +237,8 @@ impl Renderer {
         tube_curve: Option<&crate::scope::TubeCurve>,
         lens: bool,
     ) -> wgpu::CommandEncoder {
+        let mut lap = Lap::new();
+        let mut cpu = super::CpuSteps::default();
         let mut tube_rings = 0;
         if let (Some((_, vb, _)), Some(curve)) = (&self.tube, tube_curve) {
             let v = tube::sweep(curve, self.origin, 8.0);
@@ -245,6 +247,7 @@ impl Renderer {
                 self.queue.write_buffer(vb, 0, bytemuck::cast_slice(&v));
             }
         }
+        cpu.tube = lap.us();
         let o = self.options;
         // the video processor's exposure: metered on the scene (exposure.rs), or fixed
         let gain = match &mut self.exposure {
@@ -255,6 +258,7 @@ impl Renderer {
             ),
             None => o.exposure_gain,
         };
+        cpu.exposure = lap.us();
         let m = &self.material;
         let cam = world_from_tip.translation - self.origin;
         let clip_from_world = self.clip_from_world(world_from_tip).as_mat4();
@@ -306,6 +310,7 @@ impl Renderer {
         };
         self.queue
             .write_buffer(&self.uniform, 0, bytemuck::bytes_of(&u));
+        cpu.uniforms = lap.us();
         let colour_view = match &self.targets.scene_colour {
             Some(scene_colour) => scene_colour.create_view(&Default::default()),
             None => self.targets.colour.create_view(&Default::default()),
@@ -325,6 +330,7 @@ impl Renderer {
         self.last_cell = cell;
         let visible = self.visible_chunks(&planes, cam.as_vec3(), cell);
         self.last_drawn_triangles = visible.iter().map(|c| c.3 as u64 / 3).sum();
+        cpu.culling = lap.us();
         let prepass = self.parts.iter().any(|p| p.prepass.is_some());
         let mut enc = self.device.create_command_encoder(&Default::default());
         if prepass {
@@ -412,6 +418,8 @@ impl Renderer {
             let mut pass = colour_pass(&mut enc, &out, "lens", wgpu::Color::BLACK);
             post.draw(&mut pass);
         }
+        cpu.encode = lap.us();
+        self.last_cpu = cpu;
         enc
     }
 
@@ -530,21 +538,30 @@ impl Renderer {
             },
         );
         self.copy_collision(&mut enc);
-        self.queue.submit([enc.finish()]);
+        let mut lap = Lap::new();
+        let cmd = enc.finish();
+        self.last_cpu.encode += lap.us();
+        self.queue.submit([cmd]);
+        self.last_cpu.submit = lap.us();
         let tc = Instant::now();
         let read_collision = self.collision_region().is_some();
-        let (collision_pixels, redout) = self.read_collision(world_from_tip, cpu_contact)?;
+        let (collision_pixels, redout, waited) =
+            self.read_collision(world_from_tip, cpu_contact)?;
         let collision_ms = if read_collision {
             tc.elapsed().as_secs_f64() * 1e3
         } else {
             0.0
         };
+        self.last_cpu.redout = lap.us() - waited;
         let data = self.map(&self.targets.readback)?;
+        let colour_wait = lap.us();
         let mut image = image::RgbaImage::new(w, h);
         for y in 0..h as usize {
             let src = &data[y * row as usize..y * row as usize + w as usize * 4];
             image.as_mut()[y * w as usize * 4..(y + 1) * w as usize * 4].copy_from_slice(src);
         }
+        self.last_cpu.copy_out = lap.us();
+        self.last_cpu.wait = waited + colour_wait;
         if redout {
             // §4.6: "make the screen red"
             for p in image.pixels_mut() {
@@ -558,5 +575,21 @@ impl Renderer {
             ms: t0.elapsed().as_secs_f64() * 1e3,
             collision_ms,
         })
+    }
+}
+
+/// Microseconds since the last lap (a frame's steps, `CpuSteps`).
+struct Lap(Instant);
+
+impl Lap {
+    fn new() -> Self {
+        Self(Instant::now())
+    }
+
+    fn us(&mut self) -> f64 {
+        let now = Instant::now();
+        let us = now.duration_since(self.0).as_secs_f64() * 1e6;
+        self.0 = now;
+        us
     }
 }

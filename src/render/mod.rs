@@ -268,6 +268,46 @@ struct GpuPart {
     lods: Vec<(u32, u32)>,
 }
 
+/// The CPU time of one frame on the thread that renders it, µs, by step (issue 23 §3: on a
+/// GPU this, not the rasteriser, is the limit). `wait` is not CPU work: the time the thread
+/// waited for the GPU's frame (red-out's and the colour's read-back), the rasteriser itself on
+/// a software adapter.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct CpuSteps {
+    /// The tube's sweep (§4.7) and its upload.
+    pub tube: f64,
+    /// The exposure's metering rays (`exposure.rs`).
+    pub exposure: f64,
+    /// The frame's uniforms and the lake's quad, written to the queue.
+    pub uniforms: f64,
+    /// The camera's cell of the visible sets, and the chunks in the frustum and the set.
+    pub culling: f64,
+    /// Recording the passes' commands.
+    pub encode: f64,
+    /// Handing them to the queue.
+    pub submit: f64,
+    /// Red-out: counting the collision target's pixels, the lens-outside test.
+    pub redout: f64,
+    /// Copying the colour read-back into the frame's image (headless only).
+    pub copy_out: f64,
+    /// Waiting for the GPU (not CPU work).
+    pub wait: f64,
+}
+
+impl CpuSteps {
+    /// Everything the thread spent, less the wait.
+    pub fn total(&self) -> f64 {
+        self.tube
+            + self.exposure
+            + self.uniforms
+            + self.culling
+            + self.encode
+            + self.submit
+            + self.redout
+            + self.copy_out
+    }
+}
+
 pub struct Renderer {
     device: wgpu::Device,
     queue: wgpu::Queue,
@@ -286,6 +326,8 @@ pub struct Renderer {
     /// The cell of the potentially visible sets the last frame used (None: every chunk
     /// was a candidate: no sets, off, or the camera beyond every cell's reach).
     pub last_cell: Option<usize>,
+    /// What the last frame cost the calling thread, step by step (issue 23 §3).
+    pub last_cpu: CpuSteps,
     /// The cells of the scene's potentially visible sets (their bits are in the parts).
     cells: Option<crate::scene::visibility::Visibility>,
     targets: targets::Targets,
@@ -544,6 +586,7 @@ impl Renderer {
             vertex_count,
             last_drawn_triangles: 0,
             last_cell: None,
+            last_cpu: CpuSteps::default(),
             cells: scene
                 .visibility
                 .as_ref()

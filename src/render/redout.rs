@@ -57,10 +57,14 @@ impl Renderer {
         &self,
         world_from_tip: &DAffine3,
         cpu_contact: bool,
-    ) -> Result<(Option<u64>, bool), RenderError> {
+    ) -> Result<(Option<u64>, bool, f64), RenderError> {
+        // (how long the read-back waited for the GPU, µs: not the CPU's work)
+        let mut waited = 0.0;
         let pixels = match (self.collision_region(), &self.targets.collision_readback) {
             (Some((_, _, cw, ch)), Some(b)) => {
+                let t = std::time::Instant::now();
                 let data = self.map(b)?;
+                waited = t.elapsed().as_secs_f64() * 1e6;
                 let prow = padded_row(cw, 1) as usize;
                 let (mut near, mut outside) = (0u64, 0u64);
                 for y in 0..ch as usize {
@@ -84,7 +88,7 @@ impl Renderer {
                 RedoutSource::Cpu => cpu_contact,
                 _ => pixels.unwrap_or(0) > 0 || self.lens_is_outside(world_from_tip),
             };
-        Ok((pixels, redout))
+        Ok((pixels, redout, waited))
     }
 
     /// Is the lens past the wall, outside the lumen? Its signed distance to the nearest wall
