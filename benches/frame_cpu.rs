@@ -12,7 +12,6 @@
 //! Prints the Markdown table of docs/PERFORMANCE.md ("The CPU budget of a frame").
 
 use endobridge::render::{CpuSteps, RedoutSource, RenderOptions, Renderer};
-use endobridge::scope::{Endoscope, ScopeInput};
 
 #[path = "common/outputs.rs"]
 mod outputs;
@@ -39,22 +38,7 @@ fn main() {
     let mut adapter = String::new();
     for &n in sizes {
         let b = phantom::bake(n);
-        let mut scope = Endoscope::new(
-            Default::default(),
-            &b.meta.centerline,
-            b.meta.stats.zline_position_mm,
-        );
-        let poses: Vec<_> = [(150.0, 0.0), (300.0, 60.0), (420.0, 120.0), (520.0, 190.0)]
-            .into_iter()
-            .map(|(insertion_mm, ud)| {
-                let p = scope.pose(&ScopeInput {
-                    insertion_mm,
-                    bend_ud_rad: f64::to_radians(ud),
-                    ..Default::default()
-                });
-                (p.world_from_tip, scope.tube(&p, 2.0))
-            })
-            .collect();
+        let poses = phantom::poses(&b);
         let runs = outputs::outputs(&[(640, 512), (1280, 1024)])
             .into_iter()
             .flat_map(|s| [(s, RedoutSource::Cpu), (s, RedoutSource::WholeBuffer)]);

@@ -11,7 +11,7 @@
 
 use endobridge::render::{RedoutSource, RenderOptions, Renderer, VertexLayout};
 use endobridge::scene::BakedScene;
-use endobridge::scope::{Endoscope, ScopeInput, TubeCurve};
+use endobridge::scope::TubeCurve;
 use glam::DAffine3;
 use std::time::Instant;
 
@@ -122,26 +122,6 @@ fn steps() -> Vec<Step> {
     ]
 }
 
-fn poses(b: &BakedScene) -> Vec<(DAffine3, TubeCurve)> {
-    let mut scope = Endoscope::new(
-        Default::default(),
-        &b.meta.centerline,
-        b.meta.stats.zline_position_mm,
-    );
-    [(150.0, 0.0), (300.0, 60.0), (420.0, 120.0), (520.0, 190.0)]
-        .into_iter()
-        .map(|(insertion_mm, ud)| {
-            let p = scope.pose(&ScopeInput {
-                insertion_mm,
-                bend_ud_rad: f64::to_radians(ud),
-                ..Default::default()
-            });
-            let tube = scope.tube(&p, 2.0);
-            (p.world_from_tip, tube)
-        })
-        .collect()
-}
-
 fn median(mut v: Vec<f64>) -> f64 {
     v.sort_by(f64::total_cmp);
     v[v.len() / 2]
@@ -238,7 +218,7 @@ fn main() {
     let mut plotted: Vec<(String, Vec<f64>)> = Vec::new();
     for &n in sizes {
         let b = bake(n);
-        let views = poses(&b);
+        let views = phantom::poses(&b);
         for (w, h) in outputs::outputs(&[(640, 512), (1280, 1024)]) {
             println!(
                 "\n| {} triangles, {w}×{h}, every effect | triangles drawn | median ms | FPS | pixels off by > 8 | pixels off at all |\n|---|---:|---:|---:|---:|---:|",
@@ -271,7 +251,7 @@ fn main() {
 fn plot(lines: &[(String, Vec<f64>)], adapter: &str) {
     use plotters::prelude::*;
     plot::register_sans_serif();
-    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/docs/frame_steps.png");
+    let path = &plot::plot_path("frame_steps.png");
     let root = plot::canvas(path, (1000, 560));
     let names: Vec<&str> = steps()
         .iter()

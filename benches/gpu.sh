@@ -18,12 +18,16 @@
 #   - the daemon's tour (`endobridge-sim play tour` over a pty, 1 kHz) on the 100k phantom at
 #     1280×1024 and 240 Hz: frames presented, motion to photon, host latency.
 # Everything goes to OUT (default target/gpu, or $OUT where it is set) as one log a part,
-# and a summary at the end of the output.
+# with the plots (render.png, frame_steps.png), and a summary at the end of the output.
 set -euo pipefail
-cd "$(dirname "$0")/.."
 mode=${1:-all}
-out=${OUT:-target/gpu}
+# (the folders given are the caller's, before the script moves to the checkout's root)
+dir=${2:+$(realpath -m "$2")}
+out=$(realpath -m "${OUT:-$(dirname "$0")/../target/gpu}")
+cd "$(dirname "$0")/.."
 mkdir -p "$out"
+# the benches' plots go with the logs, not over this checkout's docs/
+export ENDOBRIDGE_PLOTS_DIR=$out
 export WGPU_BACKEND=${WGPU_BACKEND:-vulkan} ENDOBRIDGE_REQUIRE_GPU=1
 if [ -n "${GPU_QUICK:-}" ]; then
   sizes=640x512 tris=quick
@@ -36,7 +40,7 @@ tour_s=13 # the tour scenario's length
 # the bench executables cargo builds, by name (harness = false: each takes the bench's args)
 bench_paths() {
   cargo bench --no-run -p endobridge --bench render \
-    --bench frame_steps --bench frame_cpu --message-format=json 2>/dev/null |
+    --bench frame_steps --bench frame_cpu --message-format=json |
     python3 -c 'import json,sys
 for l in sys.stdin:
     m = json.loads(l)
@@ -46,7 +50,7 @@ for l in sys.stdin:
 
 case "$mode" in
   pack)
-    dir=${2:?pack DIR}
+    [ -n "$dir" ] || { echo "usage: bash benches/gpu.sh pack DIR" >&2; exit 2; }
     mkdir -p "$dir"
     cargo build --release -q -p endobridge -p endobridge-sim
     cp target/release/endobridge target/release/endobridge-sim "$dir/"
@@ -58,7 +62,7 @@ case "$mode" in
     exit 0
     ;;
   run)
-    dir=${2:?run DIR}
+    [ -n "$dir" ] || { echo "usage: bash benches/gpu.sh run DIR" >&2; exit 2; }
     bin=$(mktemp -d /tmp/endobridge-gpu-bin.XXXX)
     for f in "$dir"/*.xz; do xz -dc "$f" > "$bin/$(basename "$f" .xz)"; done
     chmod +x "$bin"/*
@@ -74,41 +78,31 @@ case "$mode" in
     exit 2
     ;;
 esac
+trap 'rm -rf "$bin"' EXIT
 
 start=$SECONDS
 {
   echo "machine: $(nproc) CPUs, $(uname -r)"
-  command -v nvidia-smi > /dev/null && nvidia-smi --query-gpu=name,driver_version,memory.total --format=csv,noheader
+  (command -v nvidia-smi > /dev/null && nvidia-smi --query-gpu=name,driver_version,memory.total --format=csv,noheader) || true
   (command -v vulkaninfo > /dev/null && vulkaninfo --summary 2> /dev/null | grep -E 'deviceName|driverName') || true
 } | tee "$out/machine.txt"
 
-# the benches write their plots under docs/: keep this checkout's
-(cd docs && tar cf "$out/../docs-plots.tar" ./*.png 2> /dev/null) || true
 for b in render frame_steps frame_cpu; do
   echo "== $b ($sizes${tris:+, $tris})"
   # shellcheck disable=SC2086
   (timeout 600 "$bin/$b" $tris 2>&1 || echo "$b failed: exit $?") | tee "$out/$b.md"
 done
-(cd docs && tar xf "$out/../docs-plots.tar" 2> /dev/null && rm -f "$out/../docs-plots.tar") || true
 
 # the daemon's tour, over a pseudo-terminal, as a cabinet runs it
 echo "== the daemon's tour (100k, 1280×1024, 240 Hz, ${tour_s} s)"
-work=$(mktemp -d /tmp/endobridge-gpu.XXXX)
+. benches/common/session.sh
+bench_work gpu
 trap 'kill $(jobs -p) 2> /dev/null || true; rm -rf "$work" "$bin"' EXIT
-"$bin/endobridge" bake phantom --triangles 100000 --out "$work/phantom.ebscene" > /dev/null
-cat > "$work/endobridge.toml" << TOML
-[scene]
-source = "phantom"
-cache = "$work/phantom.ebscene"
-triangles = 100000
-[rig]
-device = "$work/rig"
-[service]
-render = true
+bench_bake 100000
+bench_config "" "render = true
 render_width = 1280
 render_height = 1024
-frame_hz = 240.0
-TOML
+frame_hz = 240.0"
 "$bin/endobridge-sim" play tour --pty --link "$work/rig" --start-delay-ms 4000 > "$work/sim" 2>&1 &
 "$bin/endobridge" run --config "$work/endobridge.toml" --seconds $((tour_s + 5)) > "$work/run" 2> "$work/run.err" || true
 wait || true

@@ -358,7 +358,7 @@ fn main() {
 fn plot(rows: &[(String, f64)], adapter: &str) {
     use plotters::prelude::*;
     plot::register_sans_serif();
-    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/docs/render.png");
+    let path = &plot::plot_path("render.png");
     let root = plot::canvas(path, (900, 520));
     let max = rows.iter().map(|r| r.1).fold(1.0, f64::max) * 1.15;
     let mut chart = plot::chart(

@@ -33,7 +33,8 @@ fn main() {
     let runs: usize = std::env::var("VISIBILITY_RUNS")
         .ok()
         .and_then(|r| r.parse().ok())
-        .unwrap_or(1);
+        .unwrap_or(1)
+        .max(1);
     let mut times: Vec<f64> = (0..runs)
         .map(|_| {
             let t0 = std::time::Instant::now();

@@ -2228,7 +2228,12 @@ fn a_frame_reports_its_cpu_steps() {
         ) else {
             return;
         };
-        r.render_view(&at, Some(&tube), false).unwrap();
+        // (the least of three frames: a frame may find the thread off its CPU)
+        let mut least = f64::INFINITY;
+        for _ in 0..3 {
+            r.render_view(&at, Some(&tube), false).unwrap();
+            least = least.min(r.last_cpu.redout);
+        }
         let c = r.last_cpu;
         let steps = [
             c.tube, c.exposure, c.uniforms, c.culling, c.encode, c.submit, c.redout, c.copy_out,
@@ -2240,7 +2245,7 @@ fn a_frame_reports_its_cpu_steps() {
         );
         assert_eq!(c.total(), steps.iter().sum::<f64>());
         assert!(c.wait > 0.0, "{c:?}");
-        redout_us.push(c.redout);
+        redout_us.push(least);
     }
     // (counting 640×512 pixels takes hundreds of µs; the contact model's answer, one)
     assert!(redout_us[0] * 4.0 < redout_us[1], "{redout_us:?}");

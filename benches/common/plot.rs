@@ -67,3 +67,13 @@ pub fn legend<'a, DB: DrawingBackend + 'a, CT: CoordTranslate>(
         .draw()
         .expect("the legend drawn");
 }
+
+/// Where a bench's plot `name` goes: `ENDOBRIDGE_PLOTS_DIR` when it is set (benches/gpu.sh:
+/// its output folder, on a machine where this checkout's path does not exist), else docs/.
+#[allow(dead_code)]
+pub fn plot_path(name: &str) -> String {
+    match std::env::var("ENDOBRIDGE_PLOTS_DIR") {
+        Ok(dir) => format!("{dir}/{name}"),
+        Err(_) => format!("{}/docs/{name}", env!("CARGO_MANIFEST_DIR")),
+    }
+}

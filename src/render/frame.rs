@@ -219,6 +219,11 @@ impl Renderer {
         read_back(&self.device, buffer)
     }
 
+    /// [`Self::map`], and how long it waited for the GPU, µs.
+    pub(super) fn map_timed(&self, buffer: &wgpu::Buffer) -> Result<(Vec<u8>, f64), RenderError> {
+        super::read_back_timed(&self.device, buffer)
+    }
+
     /// Render one frame for a tip pose; `cpu_contact` is the haptic path's contact flag (used
     /// when red-out is driven by the CPU).
     pub fn render(
@@ -553,21 +558,26 @@ impl Renderer {
             0.0
         };
         self.last_cpu.redout = lap.us() - waited;
-        let data = self.map(&self.targets.readback)?;
-        let colour_wait = lap.us();
-        let mut image = image::RgbaImage::new(w, h);
-        for y in 0..h as usize {
-            let src = &data[y * row as usize..y * row as usize + w as usize * 4];
-            image.as_mut()[y * w as usize * 4..(y + 1) * w as usize * 4].copy_from_slice(src);
-        }
-        self.last_cpu.copy_out = lap.us();
-        self.last_cpu.wait = waited + colour_wait;
+        // the rows copied straight out of the mapped buffer, without their padding
+        let (mut image, colour_wait) =
+            super::read_back_with(&self.device, &self.targets.readback, |data| {
+                let mut image = image::RgbaImage::new(w, h);
+                for y in 0..h as usize {
+                    let src = &data[y * row as usize..y * row as usize + w as usize * 4];
+                    image.as_mut()[y * w as usize * 4..(y + 1) * w as usize * 4]
+                        .copy_from_slice(src);
+                }
+                image
+            })?;
         if redout {
             // §4.6: "make the screen red"
             for p in image.pixels_mut() {
                 *p = image::Rgba(REDOUT_RGBA);
             }
         }
+        // (the copy out of the mapped buffer into the image, and red-out's fill)
+        self.last_cpu.copy_out = lap.us() - colour_wait;
+        self.last_cpu.wait = waited + colour_wait;
         Ok(Frame {
             image,
             redout,

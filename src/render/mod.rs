@@ -288,7 +288,8 @@ pub struct CpuSteps {
     pub submit: f64,
     /// Red-out: counting the collision target's pixels, the lens-outside test.
     pub redout: f64,
-    /// Copying the colour read-back into the frame's image (headless only).
+    /// Copying the colour read-back out of the mapped buffer into the frame's image, and
+    /// red-out's fill (headless only).
     pub copy_out: f64,
     /// Waiting for the GPU (not CPU work).
     pub wait: f64,
@@ -326,7 +327,8 @@ pub struct Renderer {
     /// The cell of the potentially visible sets the last frame used (None: every chunk
     /// was a candidate: no sets, off, or the camera beyond every cell's reach).
     pub last_cell: Option<usize>,
-    /// What the last frame cost the calling thread, step by step (issue 23 §3).
+    /// What the last frame cost the calling thread, step by step (issue 23 §3): every step
+    /// after `render_view`; after `draw_to` (the window's path) the steps up to the submit.
     pub last_cpu: CpuSteps,
     /// The cells of the scene's potentially visible sets (their bits are in the parts).
     cells: Option<crate::scene::visibility::Visibility>,
@@ -407,6 +409,26 @@ pub(crate) fn read_back(
     device: &wgpu::Device,
     buffer: &wgpu::Buffer,
 ) -> Result<Vec<u8>, RenderError> {
+    read_back_timed(device, buffer).map(|(data, _)| data)
+}
+
+/// [`read_back`], and how long it waited for the GPU, µs (the copy out of the mapped range
+/// after it is CPU work, not counted).
+pub(crate) fn read_back_timed(
+    device: &wgpu::Device,
+    buffer: &wgpu::Buffer,
+) -> Result<(Vec<u8>, f64), RenderError> {
+    read_back_with(device, buffer, <[u8]>::to_vec)
+}
+
+/// What `f` makes of a buffer's bytes read back from the GPU, read in the mapped range itself
+/// (no copy of the whole buffer first), and how long it waited for the GPU, µs.
+pub(crate) fn read_back_with<R>(
+    device: &wgpu::Device,
+    buffer: &wgpu::Buffer,
+    f: impl FnOnce(&[u8]) -> R,
+) -> Result<(R, f64), RenderError> {
+    let t = Instant::now();
     let (tx, rx) = std::sync::mpsc::channel();
     buffer.map_async(wgpu::MapMode::Read, .., move |r| {
         let _ = tx.send(r);
@@ -417,12 +439,12 @@ pub(crate) fn read_back(
     rx.recv()
         .map_err(|e| RenderError::Readback(e.to_string()))?
         .map_err(|e| RenderError::Readback(e.to_string()))?;
-    let data = buffer
+    let waited = t.elapsed().as_secs_f64() * 1e6;
+    let out = f(&buffer
         .get_mapped_range(..)
-        .map_err(|e| RenderError::Readback(format!("{e:?}")))?
-        .to_vec();
+        .map_err(|e| RenderError::Readback(format!("{e:?}")))?);
     buffer.unmap();
-    Ok(data)
+    Ok((out, waited))
 }
 
 fn padded_row(width: u32, bytes_per_pixel: u32) -> u32 {

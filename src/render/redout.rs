@@ -62,9 +62,8 @@ impl Renderer {
         let mut waited = 0.0;
         let pixels = match (self.collision_region(), &self.targets.collision_readback) {
             (Some((_, _, cw, ch)), Some(b)) => {
-                let t = std::time::Instant::now();
-                let data = self.map(b)?;
-                waited = t.elapsed().as_secs_f64() * 1e6;
+                let (data, w) = self.map_timed(b)?;
+                waited = w;
                 let prow = padded_row(cw, 1) as usize;
                 let (mut near, mut outside) = (0u64, 0u64);
                 for y in 0..ch as usize {

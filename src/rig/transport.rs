@@ -520,24 +520,32 @@ impl LinkProbe {
     }
 }
 
+/// How a link opens its transport, again after each loss: a closure that returns the opening
+/// (`|| async { SerialTransport::open(..) }`).
+pub trait Opener<T>: FnMut() -> Self::Opening {
+    type Opening: std::future::Future<Output = io::Result<T>>;
+}
+
+impl<T, O, Fut> Opener<T> for O
+where
+    O: FnMut() -> Fut,
+    Fut: std::future::Future<Output = io::Result<T>>,
+{
+    type Opening = Fut;
+}
+
 /// Runs a link until `shutdown` turns true: opens the transport (retrying with capped
 /// exponential backoff), decodes, supervises, answers the handshake and version errors, and
 /// hands every valid frame to `on_frame`, whose reply is encoded and written at once.
 /// Everything it sees and sends goes to `recorder` when one is given. Returns what it measured.
-pub async fn run_link<T, O, Fut, H>(
-    open: O,
+pub async fn run_link<T: Transport>(
+    open: impl Opener<T>,
     config: LinkConfig,
     backoff: Backoff,
-    on_frame: H,
+    on_frame: impl FnMut(FrameContext) -> Option<Message>,
     shutdown: tokio::sync::watch::Receiver<bool>,
     recorder: Option<RecorderHandle>,
-) -> LinkReport
-where
-    T: Transport,
-    O: FnMut() -> Fut,
-    Fut: std::future::Future<Output = io::Result<T>>,
-    H: FnMut(FrameContext) -> Option<Message>,
-{
+) -> LinkReport {
     let probe = std::sync::Arc::new(LinkProbe::default());
     run_link_probed(
         open, config, backoff, on_frame, shutdown, recorder, probe, None,
@@ -626,22 +634,16 @@ async fn flush<T: Transport>(t: &mut T, q: &TxQueue) -> bool {
 /// `watch` names the device node of a serial rig: while the runner waits to reconnect, a node
 /// that appears there is opened at once instead of after the backoff.
 #[allow(clippy::too_many_arguments)]
-pub async fn run_link_probed<T, O, Fut, H>(
-    mut open: O,
+pub async fn run_link_probed<T: Transport>(
+    mut open: impl Opener<T>,
     config: LinkConfig,
     mut backoff: Backoff,
-    mut on_frame: H,
+    mut on_frame: impl FnMut(FrameContext) -> Option<Message>,
     mut shutdown: tokio::sync::watch::Receiver<bool>,
     recorder: Option<RecorderHandle>,
     probe: std::sync::Arc<LinkProbe>,
     mut watch: Option<PathWatch>,
-) -> LinkReport
-where
-    T: Transport,
-    O: FnMut() -> Fut,
-    Fut: std::future::Future<Output = io::Result<T>>,
-    H: FnMut(FrameContext) -> Option<Message>,
-{
+) -> LinkReport {
     use std::sync::atomic::Ordering::Relaxed;
     let start = Instant::now();
     let now_us = move || start.elapsed().as_micros() as u64;

@@ -286,9 +286,15 @@ impl Voxels {
             start: vec![0],
             listed: Vec::new(),
         };
-        if boxes.is_empty() || !(size > 0.0) || !(hi - lo).is_finite() {
+        if boxes.is_empty() || !(hi - lo).is_finite() {
             return grid;
         }
+        // (any size keeps the sets conservative: a size that is none is 1 mm)
+        let size = if size > 0.0 && size.is_finite() {
+            size
+        } else {
+            1.0
+        };
         let extent = (hi - lo).max(Vec3::splat(1e-3));
         grid.size = size.max((extent.x * extent.y * extent.z / (1 << 22) as f32).cbrt());
         grid.dims = (extent / grid.size)
@@ -432,6 +438,10 @@ pub fn compute(
     let spacing = (4.0 * std::f32::consts::PI / rays.len() as f32).sqrt();
     let words = triangles.len().div_ceil(64);
     let grid = Voxels::new(&verts, &idx, params.gap_mm as f32);
+    if grid.len() == 0 {
+        // a wall with no finite extent: no sets (every chunk drawn), never fewer than right
+        return None;
+    }
     let voxel_words = grid.len().div_ceil(64);
     // each sample's ID buffer, folded into its cell's set: the triangles its rays hit, and
     // the voxels of the wall between neighbouring rays (each voxel stands for the triangles
