@@ -7,21 +7,24 @@
 #   headless, shared render = true, [rig] own_cpu = false: frames nobody sees, on every CPU
 #   headless, own    render = true, own_cpu = true: the rig thread alone on the last CPU
 #   headless, own+rt the same with the rig thread at SCHED_FIFO (where allowed)
-# and prints a Markdown table: the simulator's round trip, the daemon's host latency, frames
-# rendered and their motion to photon (pose published → frame read back).
-#   bash benches/haptic_while_rendering.sh [seconds]
+# and prints a Markdown table: the simulator's round trip, the daemon's host latency, its
+# stale events (the daemon stops before the scenario ends, so every one is spurious), frames
+# rendered and their motion to photon (pose published → frame read back). Issue 23 §4: the
+# two headless rows with and without the rig's own CPU are the two choices, in one run.
+#   bash benches/haptic_while_rendering.sh [seconds] [triangles]
 set -euo pipefail
 cd "$(dirname "$0")/.."
 secs=${1:-20}
+tri=${2:-100000}
 bin=target/release
 . benches/common/session.sh
 bench_build
 bench_work hwr
 bench_long_scenario "$secs"
-bench_bake 100000
+bench_bake "$tri"
 bench_sim_priority
-echo "| daemon | frames rendered | motion to photon p50 / p99 (ms) | rig round trip p50 / p99 / max (µs) | host latency p50 / p99 / max (µs) | rig thread |"
-echo "|---|---:|---|---|---|---|"
+echo "| daemon ($tri triangles) | frames rendered | motion to photon p50 / p99 (ms) | rig round trip p50 / p99 / max (µs) | host latency p50 / p99 / max (µs) | stale events | rig thread |"
+echo "|---|---:|---|---|---|---:|---|"
 for conf in "auto|\"auto\"|true|50" "headless, shared|true|false|0" "headless, own CPU|true|true|0" "headless, own CPU, SCHED_FIFO|true|true|50"; do
   IFS='|' read -r name render own prio <<< "$conf"
   bench_config "own_cpu = $own
@@ -32,5 +35,6 @@ realtime_priority = $prio" "render = $render"
   rtt=$(bench_latency "$work/sim" "^latency")
   host=$(bench_latency "$work/run" "^metrics: host latency")
   thread=$( (grep -o "SCHED_FIFO [0-9]*\|on CPU [0-9]* of its own" "$work/run.err" || true) | sort -u | paste -sd, - | sed 's/,/, /g')
-  echo "| $name | ${frames:-?} | ${m2p:--} | ${rtt:-?} | ${host:-?} | ${thread:-normal priority, any CPU} |"
+  stale=$(grep -o "[0-9]* stale events" "$work/run" | head -1 | cut -d' ' -f1)
+  echo "| $name | ${frames:-?} | ${m2p:--} | ${rtt:-?} | ${host:-?} | ${stale:-?} | ${thread:-normal priority, any CPU} |"
 done

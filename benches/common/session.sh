@@ -20,13 +20,14 @@ bench_bake() {
 }
 
 # The daemon's configuration $work/endobridge.toml: the baked phantom, the rig at $work/rig, and
-# the [rig] and [service] keys given as $1 and $2 (each a TOML line or lines; "" for none).
+# the [rig] and [service] keys given as $1 and $2 (each a TOML line or lines; "" for none); the
+# phantom of $tri triangles (100000 unless set), as baked by bench_bake.
 bench_config() {
   cat > "$work/endobridge.toml" <<TOML
 [scene]
 source = "phantom"
 cache = "$work/phantom.ebscene"
-triangles = 100000
+triangles = ${tri:-100000}
 [rig]
 device = "$work/rig"
 $1
