@@ -335,30 +335,45 @@ pub fn read_file(path: &Path) -> Result<(String, String, &Path), ConfigError> {
 pub fn read_toml<T: serde::de::DeserializeOwned>(text: &str) -> (Option<T>, Vec<String>) {
     let mut errors: Vec<String> = Vec::new();
     let mut text = text.to_string();
-    loop {
+    // the keys whose lines were taken out: a table that then misses one of them is the same
+    // mistake again, not a second one (an unknown effect's name made `[effects]` miss
+    // `enabled`)
+    let mut taken: Vec<String> = Vec::new();
+    for _ in 0..64 {
         match toml::from_str::<T>(&text) {
             Ok(f) => return (Some(f), errors),
             Err(e) => {
-                errors.push(e.to_string().trim_end().into());
-                let more = errors.len() < 32 && e.span().is_some_and(|sp| take_out(&mut text, sp));
+                let again = taken
+                    .iter()
+                    .any(|k| e.message() == format!("missing field `{k}`"));
+                if !again {
+                    errors.push(e.to_string().trim_end().into());
+                }
+                let more = errors.len() < 32
+                    && e.span()
+                        .is_some_and(|sp| take_out(&mut text, sp, &mut taken));
                 if !more {
-                    return (None, errors);
+                    break;
                 }
             }
         }
     }
+    (None, errors)
 }
 
 /// Comment out what a TOML error points at (the key's line, a value's lines, or a whole
 /// unknown table), so that the rest of the file is still read and its other mistakes found.
 /// False when there is nothing left to take out there.
-fn take_out(text: &mut String, span: std::ops::Range<usize>) -> bool {
+fn take_out(text: &mut String, span: std::ops::Range<usize>, taken: &mut Vec<String>) -> bool {
     let start = text[..span.start.min(text.len())]
         .rfind('\n')
         .map_or(0, |i| i + 1);
     let first = text[start..].lines().next().unwrap_or("").trim_start();
     if first.starts_with('#') || first.is_empty() {
         return false;
+    }
+    if let Some((key, _)) = first.split_once('=') {
+        taken.push(key.trim().trim_matches('"').to_string());
     }
     // a table header: the table and its keys, up to the next header
     let end = if first.starts_with('[') {
@@ -631,6 +646,12 @@ mod tests {
             assert!(e.contains(key), "{key}: {e}");
         }
         assert_eq!(e.lines().count(), 3, "{e}");
+        // an unknown effect is one mistake: the table it leaves without `enabled` is not a
+        // second (it was one more, "missing field `enabled`", pointing at `[effects]`)
+        let e = mistakes("[effects]\nenabled = [\"lapped-blending\", \"glos\"]\n");
+        assert!(e.contains("glos") && e.contains("line 2"), "{e}");
+        assert!(!e.contains("missing field"), "{e}");
+        assert_eq!(e.matches("s.toml: ").count(), 1, "{e}");
         // a TOML mistake does not hide a value's
         let e = mistakes("[lapped]\nangle_tolerance = 3\nblend_rings = 3\n");
         assert!(
