@@ -219,11 +219,6 @@ impl Renderer {
         read_back(&self.device, buffer)
     }
 
-    /// [`Self::map`], and how long it waited for the GPU, µs.
-    pub(super) fn map_timed(&self, buffer: &wgpu::Buffer) -> Result<(Vec<u8>, f64), RenderError> {
-        super::read_back_timed(&self.device, buffer)
-    }
-
     /// Render one frame for a tip pose; `cpu_contact` is the haptic path's contact flag (used
     /// when red-out is driven by the CPU).
     pub fn render(
@@ -548,16 +543,16 @@ impl Renderer {
         self.last_cpu.encode += lap.us();
         self.queue.submit([cmd]);
         self.last_cpu.submit = lap.us();
-        let tc = Instant::now();
         let read_collision = self.collision_region().is_some();
         let (collision_pixels, redout, waited) =
             self.read_collision(world_from_tip, cpu_contact)?;
+        let collision_us = lap.us();
         let collision_ms = if read_collision {
-            tc.elapsed().as_secs_f64() * 1e3
+            collision_us / 1e3
         } else {
             0.0
         };
-        self.last_cpu.redout = lap.us() - waited;
+        self.last_cpu.redout = collision_us - waited;
         // the rows copied straight out of the mapped buffer, without their padding
         let (mut image, colour_wait) =
             super::read_back_with(&self.device, &self.targets.readback, |data| {

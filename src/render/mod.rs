@@ -409,20 +409,12 @@ pub(crate) fn read_back(
     device: &wgpu::Device,
     buffer: &wgpu::Buffer,
 ) -> Result<Vec<u8>, RenderError> {
-    read_back_timed(device, buffer).map(|(data, _)| data)
-}
-
-/// [`read_back`], and how long it waited for the GPU, µs (the copy out of the mapped range
-/// after it is CPU work, not counted).
-pub(crate) fn read_back_timed(
-    device: &wgpu::Device,
-    buffer: &wgpu::Buffer,
-) -> Result<(Vec<u8>, f64), RenderError> {
-    read_back_with(device, buffer, <[u8]>::to_vec)
+    read_back_with(device, buffer, <[u8]>::to_vec).map(|(data, _)| data)
 }
 
 /// What `f` makes of a buffer's bytes read back from the GPU, read in the mapped range itself
-/// (no copy of the whole buffer first), and how long it waited for the GPU, µs.
+/// (no copy of the whole buffer first), and how long it waited for the GPU, µs (`f`'s own
+/// work is not counted there).
 pub(crate) fn read_back_with<R>(
     device: &wgpu::Device,
     buffer: &wgpu::Buffer,

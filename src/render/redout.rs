@@ -62,16 +62,19 @@ impl Renderer {
         let mut waited = 0.0;
         let pixels = match (self.collision_region(), &self.targets.collision_readback) {
             (Some((_, _, cw, ch)), Some(b)) => {
-                let (data, w) = self.map_timed(b)?;
-                waited = w;
                 let prow = padded_row(cw, 1) as usize;
-                let (mut near, mut outside) = (0u64, 0u64);
-                for y in 0..ch as usize {
-                    for v in &data[y * prow..y * prow + cw as usize] {
-                        near += (*v < 64) as u64;
-                        outside += (64..192).contains(v) as u64;
+                // counted in the mapped range itself
+                let ((near, outside), w) = read_back_with(&self.device, b, |data| {
+                    let (mut near, mut outside) = (0u64, 0u64);
+                    for y in 0..ch as usize {
+                        for v in &data[y * prow..y * prow + cw as usize] {
+                            near += (*v < 64) as u64;
+                            outside += (64..192).contains(v) as u64;
+                        }
                     }
-                }
+                    (near, outside)
+                })?;
+                waited = w;
                 Some(
                     near + if lens_through_wall(outside, cw, ch) {
                         outside
