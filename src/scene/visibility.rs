@@ -88,7 +88,7 @@ impl Visibility {
 
     /// May triangle `t` be seen from cell `cell`?
     pub fn visible(&self, cell: usize, t: usize) -> bool {
-        t < self.triangles && self.bits[cell * self.words() + t / 64] >> (t % 64) & 1 == 1
+        t < self.triangles && has(&self.bits[cell * self.words()..], t)
     }
 
     /// Triangles potentially visible from a cell.
@@ -197,6 +197,30 @@ fn cube_directions() -> Vec<Vec3> {
         }
     }
     d
+}
+
+/// Set bit `i` of a set of 64-bit words.
+fn set(bits: &mut [u64], i: usize) {
+    bits[i / 64] |= 1 << (i % 64);
+}
+
+/// Is bit `i` of a set of 64-bit words set?
+fn has(bits: &[u64], i: usize) -> bool {
+    bits[i / 64] >> (i % 64) & 1 == 1
+}
+
+/// The set bits of a set of 64-bit words, in order.
+fn ones(bits: &[u64]) -> impl Iterator<Item = usize> + '_ {
+    bits.iter().enumerate().flat_map(|(wi, &word)| {
+        let mut m = word;
+        std::iter::from_fn(move || {
+            (m != 0).then(|| {
+                let b = m.trailing_zeros() as usize;
+                m &= m - 1;
+                wi * 64 + b
+            })
+        })
+    })
 }
 
 /// Each vertex's corner, by position: vertices at the same point (the bake splits vertices
@@ -358,7 +382,7 @@ impl Voxels {
         self.each_cube(at - Vec3::splat(half), at + Vec3::splat(half), |c| {
             let i = self.index[c];
             if i != u32::MAX {
-                bits[i as usize / 64] |= 1 << (i % 64);
+                set(bits, i as usize);
             }
         });
     }
@@ -465,7 +489,7 @@ pub fn compute(
                 let mut see = |dir: Vec3, angle: f32, hit: (f32, usize)| {
                     let (t, f) = hit;
                     if let Some(&tri) = valid.get(f) {
-                        seen.triangles[tri / 64] |= 1 << (tri % 64);
+                        set(&mut seen.triangles, tri);
                     }
                     let gap = t * angle;
                     if gap > 0.5 {
@@ -512,15 +536,9 @@ pub fn compute(
     let raw: Vec<(Vec<u64>, f32)> = raw
         .into_par_iter()
         .map(|mut seen| {
-            for (wi, word) in seen.voxels.iter().enumerate() {
-                let mut m = *word;
-                while m != 0 {
-                    let cell = wi * 64 + m.trailing_zeros() as usize;
-                    m &= m - 1;
-                    for &f in grid.triangles(cell) {
-                        let t = valid[f as usize];
-                        seen.triangles[t / 64] |= 1 << (t % 64);
-                    }
+            for cube in ones(&seen.voxels) {
+                for &f in grid.triangles(cube) {
+                    set(&mut seen.triangles, valid[f as usize]);
                 }
             }
             (seen.triangles, seen.reach)
@@ -537,14 +555,9 @@ pub fn compute(
             // the corners of what the cell and its neighbours saw, then every triangle at one
             let mut at = vec![0u64; corners.div_ceil(64)];
             for j in k.saturating_sub(1)..=(k + 1).min(cells - 1) {
-                for (wi, word) in raw[j].0.iter().enumerate() {
-                    let mut m = *word;
-                    while m != 0 {
-                        let t = wi * 64 + m.trailing_zeros() as usize;
-                        m &= m - 1;
-                        for c in triangles[t].iter().filter_map(|&i| corner_of(i)) {
-                            at[c as usize / 64] |= 1 << (c % 64);
-                        }
+                for t in ones(&raw[j].0) {
+                    for c in triangles[t].iter().filter_map(|&i| corner_of(i)) {
+                        set(&mut at, c as usize);
                     }
                 }
             }
@@ -552,9 +565,9 @@ pub fn compute(
                 if tri
                     .iter()
                     .filter_map(|&i| corner_of(i))
-                    .any(|c| at[c as usize / 64] & (1 << (c % 64)) != 0)
+                    .any(|c| has(&at, c as usize))
                 {
-                    out[t / 64] |= 1 << (t % 64);
+                    set(out, t);
                 }
             }
         });
