@@ -37,16 +37,27 @@ fn falloff(d_mm: f32, near_mm: f32, ref_mm: f32) -> f32 {
 }
 
 // the video processor: the exposure's gain, its tone curve's power (TONE_POWER: under 1 it
-// compresses the inverse square's range as a real processor does), then a soft shoulder, so a wall at the
-// lens saturates smoothly instead of clipping to white; twin: render::twin::expose
-// (on the luminance, one factor for the three channels: the hue keeps its ratios)
+// compresses the inverse square's range as a real processor does), then a soft shoulder, so a
+// wall at the lens saturates smoothly instead of clipping to white; all on the luminance, one
+// factor for the three channels (the hue and saturation keep their ratios: issue 21, a
+// shoulder per channel turned the near wall milky), a channel past 1 held there by mixing
+// toward the grey of the same luminance; twin: render::twin::expose_rgb
 const TONE_POWER: f32 = 0.85;
 
 fn expose(radiance: vec3<f32>) -> vec3<f32> {
     let g = max(radiance * frame.ambient.a, vec3<f32>(0.0));
     let l = dot(g, vec3<f32>(0.2126, 0.7152, 0.0722));
+    if (l <= 0.0) {
+        return vec3<f32>(0.0);
+    }
     let k = pow(max(l, 1e-6), TONE_POWER - 1.0);
-    return vec3<f32>(1.0) - exp(-g * k);
+    let toned = 1.0 - exp(-l * k);
+    let c = g * (toned / l);
+    let top = max(c.r, max(c.g, c.b));
+    if (top <= 1.0) {
+        return c;
+    }
+    return mix(c, vec3<f32>(toned), (top - 1.0) / (top - toned));
 }
 
 // Blinn-Phong with the light at the camera (V = L = H): the wet film's broad sheen, on the

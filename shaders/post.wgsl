@@ -1,5 +1,6 @@
 // Beyond the thesis, the optics of a real endoscope as a post pass over the tissue pass:
-// the wide-angle lens's barrel distortion and its circular vignette. Each is an `override`
+// the wide-angle lens's barrel distortion and the field's mask (round, or the octagon of a
+// video processor). Each is an `override`
 // constant; a scene with neither never runs this pass. CPU twins: src/render/twin.rs
 // (`distort_source`, `vignette`).
 
@@ -13,6 +14,10 @@ override SMEAR: bool = false;
 override NOISE: bool = false;
 override SHARPEN: bool = false;
 override CHROMA: bool = false;
+// the field's shape (issue 21): the octagon of a real video processor's mask, or a circle
+override OCTAGON: bool = false;
+const OCTAGON_WIDTH: f32 = 1.18;
+const OCTAGON_CORNER: f32 = 1.75;
 
 struct Post {
     // x: barrel coefficient k, y: aspect (width / height), z: vignette radius, w: vignette
@@ -50,6 +55,16 @@ fn vs_full(@builtin(vertex_index) i: u32) -> VertexOut {
 fn distort_source(p: vec2<f32>, k: f32, aspect: f32) -> vec2<f32> {
     let d2 = aspect * aspect + 1.0;
     return p * (1.0 + k * dot(p, p) / d2);
+}
+
+// how far out in the field a centred point lies, 1 on the edge of a field of radius 1; twin:
+// render::twin::field_radius
+fn field_radius(p: vec2<f32>) -> f32 {
+    if (!OCTAGON) {
+        return length(p);
+    }
+    let a = abs(p);
+    return max(max(a.y, a.x / OCTAGON_WIDTH), (a.x + a.y) / OCTAGON_CORNER);
 }
 
 fn vignette(r: f32, radius: f32, edge: f32) -> f32 {
@@ -175,7 +190,7 @@ fn fs_post(i: VertexOut) -> @location(0) vec4<f32> {
     }
     c = select(vec3<f32>(0.0), c, inside);
     if (VIGNETTE) {
-        c = c * vignette(length(p), post.lens.z, post.lens.w);
+        c = c * vignette(field_radius(p), post.lens.z, post.lens.w);
     }
     return vec4<f32>(c, 1.0);
 }

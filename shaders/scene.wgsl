@@ -227,8 +227,8 @@ const OESOPHAGUS_BUMP: f32 = 0.2;
 // saturation 0.40 against the stomach's 1.75, 0.43, 0.58), matte (its villi scatter the light:
 // a velvet, no wet sheen but at the lamp), and without the areae gastricae's mosaic.
 const DUODENUM_BLEND_MM: f32 = 6.0;
-const DUODENUM_TINT: vec3<f32> = vec3<f32>(1.0, 1.28, 1.45);
-const DUODENUM_PALE: f32 = 0.3;
+const DUODENUM_TINT: vec3<f32> = vec3<f32>(1.0, 1.32, 1.6);
+const DUODENUM_PALE: f32 = 0.4;
 const DUODENUM_GLOSS: f32 = 0.3;
 const DUODENUM_BUMP: f32 = 0.15;
 const DUODENUM_BLUR: f32 = 4.0;
@@ -309,8 +309,11 @@ fn surface(i: VertexOut) -> Surface {
         // foam's bubble rims and its strands whiter than the film, and they glint (the
         // texture's white: its blue, which the film's cream lacks), not the whole film at
         // once (a film all gloss blew a patch at the lens out to a white sheet)
-        albedo = mix(albedo, m.rgb, cover * 0.35);
-        gloss = max(gloss, cover * (0.25 + 0.75 * smoothstep(0.90, 0.97, m.b)));
+        // the foam's rims and the strands (the texture's white) all but hide the tissue: white
+        // flecks and froth, where the thin film only veils it
+        let white = smoothstep(0.90, 0.97, m.b);
+        albedo = mix(albedo, m.rgb, cover * mix(0.3, 0.9, white));
+        gloss = max(gloss, cover * (0.25 + 0.75 * white));
         sheen = 1.0 + 0.8 * cover;
     }
     // droplets stand on the stomach's mucus; the oesophagus's thin lining carries few (real

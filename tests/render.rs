@@ -438,8 +438,10 @@ fn with_effects(b: &BakedScene, keep: impl Fn(Effect) -> bool) -> BakedScene {
 }
 
 #[test]
-fn lens_distortion_matches_its_cpu_twin_and_the_vignette_is_round() {
-    use endobridge::render::twin::{distort_source, pixel_to_point, point_to_pixel, vignette};
+fn lens_distortion_matches_its_cpu_twin_and_the_field_is_an_octagon() {
+    use endobridge::render::twin::{
+        distort_source, field_radius, pixel_to_point, point_to_pixel, vignette,
+    };
     let b = phantom();
     // (one fixed exposure: metering follows what the lens shows, which the vignette changes)
     let fixed = |e: Effect| e != Effect::AutoExposure;
@@ -521,14 +523,17 @@ fn lens_distortion_matches_its_cpu_twin_and_the_vignette_is_round() {
     let v = rv.render(&at, false).unwrap().image;
     assert_eq!(&v.get_pixel(0, 0).0[..3], &[0, 0, 0]);
     assert_eq!(v.get_pixel(w / 2, h / 2), a.get_pixel(w / 2, h / 2));
-    for x in (0..w).step_by(7) {
-        let y = h / 2;
+    // (across the middle, down it, and along a diagonal through the octagon's cut corner)
+    assert!(o.octagon, "the default field is the processor's octagon");
+    let across = (0..w).step_by(7).map(|x| (x, h / 2));
+    let down = (0..h).step_by(5).map(|y| (w / 2, y));
+    let diagonal = (0..h).step_by(3).map(|y| (y * w / h, y));
+    let mut cut = 0;
+    for (x, y) in across.chain(down).chain(diagonal) {
         let p = pixel_to_point(x, y, w, h);
-        let f = vignette(
-            (p[0] * p[0] + p[1] * p[1]).sqrt(),
-            o.vignette_radius,
-            o.vignette_edge,
-        );
+        let f = vignette(field_radius(p, true), o.vignette_radius, o.vignette_edge);
+        // a corner the octagon cuts off, which a circle as high as the field keeps
+        cut += (f == 0.0 && vignette(field_radius(p, false), 1.2, o.vignette_edge) == 1.0) as usize;
         for c in 0..3 {
             let want = a.get_pixel(x, y)[c] as f32 * f;
             // the GPU multiplies in linear light, the twin here in sRGB bytes: equal at 0 and 1
@@ -541,6 +546,7 @@ fn lens_distortion_matches_its_cpu_twin_and_the_vignette_is_round() {
             }
         }
     }
+    assert!(cut > 0, "no sample in a cut corner");
 }
 
 #[test]
@@ -634,9 +640,10 @@ fn gloss_highlights_and_mucous_patches_are_where_their_effects_put_them() {
         brighter < darker / 4,
         "{brighter} pixels brighter, {darker} darker"
     );
-    // (a glint's soft rim is brighter too, not white)
+    // (a glint's soft rim is brighter too, not white: the droplets are small, 1.5 to 5 texels
+    // in radius, so their rims are much of them, and the tone curve keeps a rim's colour)
     assert!(
-        2 * glints >= brighter,
+        3 * glints >= brighter,
         "{glints} of the {brighter} brighter pixels are glints"
     );
     assert!(
@@ -1379,8 +1386,10 @@ fn the_far_lumen_is_dark_and_the_near_wall_is_not_blown_out() {
 
 #[test]
 fn wet_mucosa_shows_a_sheen_of_a_few_percent_not_salt() {
-    // a stomach view with the wall facing the lens: highlights cover a few percent of the
-    // lens (not a sprinkle of single pixels), and with gloss and sheen off, none
+    // a stomach view with the wall facing the lens: highlights cover some tenths of a percent
+    // to a few percent of the lens (real stomach frames: up to 1.3 % of the field, issue 21;
+    // not a sprinkle of single pixels, nor a near wall washed out to white), and with gloss and
+    // sheen off, none
     let b = full_phantom();
     let Some(mut r) = renderer(b, opts(320, 256)) else {
         return;
@@ -1398,7 +1407,7 @@ fn wet_mucosa_shows_a_sheen_of_a_few_percent_not_salt() {
     .max_by(|a, b| a.1.highlight.total_cmp(&b.1.highlight))
     .unwrap();
     assert!(
-        l.highlight > 0.01 && l.highlight < 0.10,
+        l.highlight > 0.003 && l.highlight < 0.05,
         "stomach at {at:?}: {:.2} % highlights",
         l.highlight * 100.0
     );
@@ -1815,8 +1824,9 @@ fn the_gallery_measures_like_real_gastroscopy_photographs() {
         let Some(ranges) = v.region.ranges() else {
             continue;
         };
-        // colour, saturation and fine contrast inside the real photographs' 5th-95th
-        // percentiles, at every view (the highlights' share is held below)
+        // colour, saturation, the near wall's saturation (not washed out to a milky white)
+        // and fine contrast inside the real photographs' 5th-95th percentiles, at every view
+        // (the highlights' share and clustering are held below)
         let outside: Vec<String> = ranges
             .outside(s)
             .into_iter()
@@ -1853,6 +1863,23 @@ fn the_gallery_measures_like_real_gastroscopy_photographs() {
             Region::Duodenum | Region::None => {}
         }
     }
+    // the wet highlights lie in clusters and trails, as in real frames (Clark and Evans's
+    // index of their spots: real stomach frames 0.38-0.70, median 0.53), not strewn evenly
+    // like snow (the droplets placed at random gave 0.56-0.97 over the gallery, median 0.75):
+    // under 0.75 at every stomach view with spots enough, and their median inside the real range
+    let mut clustering: Vec<f64> = looks
+        .iter()
+        .filter(|(v, _, _)| v.region == Region::Stomach)
+        .filter_map(|(v, s, _)| s.clustering.map(|c| (v, c)))
+        .map(|(v, c)| {
+            assert!(c < 0.75, "{}: highlights strewn evenly ({c:.2})", v.caption);
+            c
+        })
+        .collect();
+    assert!(clustering.len() >= 4, "{clustering:?}");
+    clustering.sort_by(f64::total_cmp);
+    let median = clustering[clustering.len() / 2];
+    assert!((0.38..=0.70).contains(&median), "{clustering:?}");
     // two views look along the stomach (down the body, into the antrum)
     let along = looks
         .iter()

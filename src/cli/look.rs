@@ -126,8 +126,18 @@ pub(crate) fn look(a: LookArgs) -> Result<()> {
         });
     }
     println!(
-        "{:<22} {:>5} {:>5} {:>5} {:>7} {:>6} {:>6} {:>6} {:>5}  outside the real ranges",
-        "view", "R/G", "B/R", "sat", "hilite%", "speck", "fine", "clip%", "depth"
+        "{:<22} {:>5} {:>5} {:>5} {:>7} {:>6} {:>6} {:>6} {:>5} {:>6} {:>5}  outside the real ranges",
+        "view",
+        "R/G",
+        "B/R",
+        "sat",
+        "hilite%",
+        "speck",
+        "fine",
+        "clip%",
+        "depth",
+        "bright",
+        "clust"
     );
     for m in &rows {
         let mut notes = m.outside.clone();
@@ -141,11 +151,12 @@ pub(crate) fn look(a: LookArgs) -> Result<()> {
         };
         let Some(s) = &m.stats else {
             let why = m.not_measured.as_deref().unwrap_or("");
-            println!("{:<22} {:>50}  not measured: {why}", m.caption, "");
+            println!("{:<22} {:>63}  not measured: {why}", m.caption, "");
             continue;
         };
+        let clust = s.clustering.map_or("-".to_string(), |c| format!("{c:.2}"));
         println!(
-            "{:<22} {:>5.2} {:>5.2} {:>5.2} {:>7.2} {:>6.2} {:>6.3} {:>6.2} {:>5.2}  {note}",
+            "{:<22} {:>5.2} {:>5.2} {:>5.2} {:>7.2} {:>6.2} {:>6.3} {:>6.2} {:>5.2} {:>6.2} {clust:>5}  {note}",
             m.caption,
             s.r_over_g,
             s.b_over_r,
@@ -155,6 +166,7 @@ pub(crate) fn look(a: LookArgs) -> Result<()> {
             s.fine_contrast,
             100.0 * s.clipped_share,
             s.depth_ratio,
+            s.bright_saturation,
         );
     }
     if let Some(d) = a.frames {
@@ -186,6 +198,16 @@ pub(crate) fn look(a: LookArgs) -> Result<()> {
         line("fine contrast", p(|s| s.fine_contrast), 1.0);
         line("clipped %", p(|s| s.clipped_share), 100.0);
         line("depth ratio", p(|s| s.depth_ratio), 1.0);
+        line("near wall sat", p(|s| s.bright_saturation), 1.0);
+        line(
+            "clustering",
+            look::percentiles(
+                &all.iter()
+                    .filter_map(|(_, s)| s.clustering)
+                    .collect::<Vec<_>>(),
+            ),
+            1.0,
+        );
     }
     if let Some(path) = a.json {
         let photos: Vec<_> = folders

@@ -168,6 +168,14 @@ pub struct LookStats {
     /// outer ring (0.6 to 0.9 of its radius): looking along a lumen, the far lumen against
     /// the near wall.
     pub depth_ratio: f64,
+    /// Mean HSV saturation of the brightest tenth of the tissue (by value): the near wall's
+    /// colour, which a processor that runs the channels together washes out to a milky white.
+    pub bright_saturation: f64,
+    /// How the highlights lie (Clark and Evans's index of their spots' middles: the mean
+    /// distance to the nearest other spot over what spots strewn at random at the same
+    /// density would give): under 1 clustered, 1 at random, over 1 evenly spread; none for
+    /// fewer than 5 spots.
+    pub clustering: Option<f64>,
 }
 
 /// The picture scaled to [`HEIGHT`] pixels high (kept as it is when it already is).
@@ -289,6 +297,53 @@ pub fn masks(img: &RgbaImage) -> Masks {
 
 /// Sizes of the 8-connected components of a mask, one per pixel of the mask (0 off it).
 fn component_sizes(mask: &[bool], w: usize, h: usize) -> Vec<usize> {
+    let (label, sizes) = components(mask, w, h);
+    label
+        .iter()
+        .map(|&l| if l == usize::MAX { 0 } else { sizes[l] })
+        .collect()
+}
+
+/// Clark and Evans's index of points in an area of `area` pixels (see
+/// [`LookStats::clustering`]); none for fewer than 5 points.
+fn clark_evans(points: &[(f64, f64)], area: f64) -> Option<f64> {
+    if points.len() < 5 || !(area > 0.0) {
+        return None;
+    }
+    let nearest = |i: usize| {
+        let (x, y) = points[i];
+        points
+            .iter()
+            .enumerate()
+            .filter(|&(j, _)| j != i)
+            .map(|(_, &(u, v))| (u - x).powi(2) + (v - y).powi(2))
+            .fold(f64::INFINITY, f64::min)
+            .sqrt()
+    };
+    let mean = (0..points.len()).map(nearest).sum::<f64>() / points.len() as f64;
+    let expected = 0.5 / (points.len() as f64 / area).sqrt();
+    Some(mean / expected)
+}
+
+/// The middles of a mask's 8-connected components.
+fn component_middles(mask: &[bool], w: usize, h: usize) -> Vec<(f64, f64)> {
+    let (label, sizes) = components(mask, w, h);
+    let mut sums = vec![(0.0, 0.0); sizes.len()];
+    for (i, &l) in label.iter().enumerate() {
+        if l != usize::MAX {
+            sums[l].0 += (i % w) as f64;
+            sums[l].1 += (i / w) as f64;
+        }
+    }
+    sums.iter()
+        .zip(&sizes)
+        .map(|(&(x, y), &n)| (x / n as f64, y / n as f64))
+        .collect()
+}
+
+/// The 8-connected components of a mask: each pixel's component (usize::MAX off the mask)
+/// and each component's size.
+fn components(mask: &[bool], w: usize, h: usize) -> (Vec<usize>, Vec<usize>) {
     let mut label = vec![usize::MAX; w * h];
     let mut sizes = Vec::new();
     let mut stack = Vec::new();
@@ -319,10 +374,7 @@ fn component_sizes(mask: &[bool], w: usize, h: usize) -> Vec<usize> {
         }
         sizes.push(n);
     }
-    label
-        .iter()
-        .map(|&l| if l == usize::MAX { 0 } else { sizes[l] })
-        .collect()
+    (label, sizes)
 }
 
 /// The statistics of a picture (any size: it is scaled to [`HEIGHT`] first).
@@ -377,6 +429,19 @@ pub fn stats(img: &RgbaImage) -> LookStats {
         c2 += d * d;
         nc += 1;
     }
+    // the near wall's colour: the brightest tenth of the tissue
+    let mut by_value: Vec<(f64, f64)> = (0..w * h)
+        .filter(|&i| m.tissue[i])
+        .map(|i| value_saturation(px(i)))
+        .collect();
+    by_value.sort_by(|a, b| b.0.total_cmp(&a.0));
+    let tenth = by_value.len().div_ceil(10);
+    let bright_saturation = if tenth > 0 {
+        by_value[..tenth].iter().map(|p| p.1).sum::<f64>() / tenth as f64
+    } else {
+        0.0
+    };
+    let clustering = clark_evans(&component_middles(&m.highlight, w, h), field_px as f64);
     let hl = m.highlight.iter().filter(|&&f| f).count();
     let sizes = component_sizes(&m.highlight, w, h);
     let specks = sizes.iter().filter(|&&s| (1..=3).contains(&s)).count();
@@ -421,6 +486,8 @@ pub fn stats(img: &RgbaImage) -> LookStats {
         fine_contrast: (c2 / ncf - mean_c * mean_c).max(0.0).sqrt(),
         clipped_share: clipped as f64 / field_px.max(1) as f64,
         depth_ratio,
+        bright_saturation,
+        clustering,
     }
 }
 
@@ -436,13 +503,16 @@ pub fn percentiles(values: &[f64]) -> [f64; 3] {
 }
 
 /// The real photographs' ranges (5th to 95th percentile) that issue 21 measured, by region:
-/// (R/G, B/R, saturation, highlight share, fine contrast).
+/// (R/G, B/R, saturation, highlight share, fine contrast), and those measured since (the near
+/// wall's saturation, the highlights' clustering; none where too few photographs hold them).
 pub struct Ranges {
     pub r_over_g: (f64, f64),
     pub b_over_r: (f64, f64),
     pub saturation: (f64, f64),
     pub highlight_share: (f64, f64),
     pub fine_contrast: (f64, f64),
+    pub bright_saturation: Option<(f64, f64)>,
+    pub clustering: Option<(f64, f64)>,
 }
 
 impl Region {
@@ -463,6 +533,10 @@ pub const REAL_STOMACH: Ranges = Ranges {
     saturation: (0.48, 0.70),
     highlight_share: (0.0, 0.013),
     fine_contrast: (0.031, 0.10),
+    // 38 stomach and retroflexion frames (EGD-Barcelona, Kvasir/GastroVision samples), median
+    // 0.48 and 0.53 (35 with 5 spots or more)
+    bright_saturation: Some((0.29, 0.61)),
+    clustering: Some((0.38, 0.70)),
 };
 
 /// 15 real oesophagus and Z-line photographs.
@@ -472,6 +546,10 @@ pub const REAL_OESOPHAGUS: Ranges = Ranges {
     saturation: (0.25, 0.54),
     highlight_share: (0.0, 0.006),
     fine_contrast: (0.018, 0.075),
+    // the 6 frames on hand are too few for a range (their near wall's saturation 0.11-0.20:
+    // pale, the wall at the lens near white; their highlights 5 with spots enough)
+    bright_saturation: None,
+    clustering: None,
 };
 
 impl Ranges {
@@ -488,6 +566,12 @@ impl Ranges {
         check("saturation", s.saturation, self.saturation);
         check("highlight share", s.highlight_share, self.highlight_share);
         check("fine contrast", s.fine_contrast, self.fine_contrast);
+        if let Some(r) = self.bright_saturation {
+            check("near wall's saturation", s.bright_saturation, r);
+        }
+        if let (Some(r), Some(c)) = (self.clustering, s.clustering) {
+            check("highlights' clustering", c, r);
+        }
         out
     }
 }
@@ -525,6 +609,61 @@ mod tests {
         let out = REAL_STOMACH.outside(&s);
         assert_eq!(out.len(), 1, "{out:?}");
         assert!(out[0].starts_with("fine contrast 0.000"), "{out:?}");
+    }
+
+    #[test]
+    fn a_washed_out_near_wall_and_evenly_strewn_highlights_are_told() {
+        // the same salmon, its bright rim kept in colour or run together into a milky pink
+        let wall = |milky: bool| {
+            disc(640, 512, move |_, _, d| {
+                if d < 0.6 {
+                    [150, 80, 55, 255]
+                } else if milky {
+                    [240, 200, 190, 255]
+                } else {
+                    [240, 128, 88, 255]
+                }
+            })
+        };
+        let (kept, milky) = (stats(&wall(false)), stats(&wall(true)));
+        assert!((kept.bright_saturation - 0.633).abs() < 0.01, "{kept:?}");
+        assert!(milky.bright_saturation < 0.25, "{milky:?}");
+        assert!(
+            REAL_STOMACH
+                .outside(&milky)
+                .iter()
+                .any(|o| o.starts_with("near wall"))
+        );
+        // white 3×3 spots: on a regular grid (even: the index over 1, though the grid fills only
+        // the middle of the field), in a few tight groups
+        // (clustered: well under 1); fewer than 5 spots say nothing
+        let spots = |at: &dyn Fn(u32, u32) -> bool| {
+            let mut img = disc(640, 512, |_, _, _| [200, 110, 80, 255]);
+            for y in 0..512 {
+                for x in 0..640 {
+                    if at(x, y) {
+                        img.put_pixel(x, y, image::Rgba([255, 255, 255, 255]));
+                    }
+                }
+            }
+            stats(&img)
+        };
+        let grid =
+            spots(&|x, y| (x % 40) < 3 && (y % 40) < 3 && x > 200 && x < 440 && y > 140 && y < 380);
+        let groups = spots(&|x, y| {
+            [(260, 200), (380, 300), (300, 330)]
+                .iter()
+                .any(|&(cx, cy): &(u32, u32)| {
+                    let (dx, dy) = (x.abs_diff(cx), y.abs_diff(cy));
+                    dx < 30 && dy < 30 && dx % 8 < 3 && dy % 8 < 3
+                })
+        });
+        let few =
+            spots(&|x, y| (x % 40) < 3 && (y % 40) < 3 && x > 300 && x < 340 && y > 240 && y < 300);
+        let (g, c) = (grid.clustering.unwrap(), groups.clustering.unwrap());
+        assert!(g > 1.05, "grid {g:.2}");
+        assert!(c < 0.5, "groups {c:.2}");
+        assert_eq!(few.clustering, None, "{few:?}");
     }
 
     #[test]

@@ -53,20 +53,31 @@ impl AutoExposure {
     pub fn new(scene: &BakedScene, o: &RenderOptions) -> Self {
         let aspect = o.width as f64 / o.height as f64;
         let tan_y = (o.fov_x_deg.to_radians() / 2.0).tan() / aspect;
-        // what the picture shows: the vignette's circle, or without one the whole frame
-        let radius = if scene.meta.effects.has(crate::scene::file::Effect::Vignette) {
+        // what the picture shows: the vignette's field (round or octagonal), or without one
+        // the whole frame
+        let vignette = scene.meta.effects.has(crate::scene::file::Effect::Vignette);
+        let radius = if vignette {
             (o.vignette_radius as f64).min(aspect).max(0.1)
         } else {
             (aspect * aspect + 1.0).sqrt()
+        };
+        let across = if vignette && o.octagon {
+            (radius * twin::OCTAGON_WIDTH as f64).min(aspect)
+        } else {
+            radius
         };
         let mut rays = Vec::new();
         for j in 0..GRID {
             for i in 0..GRID {
                 let p = [
-                    ((i as f64 + 0.5) / GRID as f64 * 2.0 - 1.0) * radius,
+                    ((i as f64 + 0.5) / GRID as f64 * 2.0 - 1.0) * across,
                     ((j as f64 + 0.5) / GRID as f64 * 2.0 - 1.0) * radius,
                 ];
-                let r = (p[0] * p[0] + p[1] * p[1]).sqrt();
+                let r = if vignette {
+                    twin::field_radius([p[0] as f32, p[1] as f32], o.octagon) as f64
+                } else {
+                    (p[0] * p[0] + p[1] * p[1]).sqrt()
+                };
                 if r > radius || p[0].abs() > aspect || p[1].abs() > 1.0 {
                     continue;
                 }

@@ -107,6 +107,9 @@ pub struct RenderOptions {
     /// Vignette radius and edge, in half-heights from the centre.
     pub vignette_radius: f32,
     pub vignette_edge: f32,
+    /// The field's shape: the octagon of a real video processor's mask (issue 21; its
+    /// half-height `vignette_radius`, `twin::field_radius`), or a circle.
+    pub octagon: bool,
     /// What the frame shows: the shading, or a value the tests compare with a CPU twin.
     pub debug_view: DebugView,
     /// §5.1: one pass of fat vertices, or the patch borders fat and the rest slim.
@@ -187,8 +190,11 @@ impl Default for RenderOptions {
             noise_sigma: 0.012,
             sharpen: 0.6,
             chroma_px: 1.5,
-            vignette_radius: 1.0,
+            // the octagon inside what the barrel distortion's source covers (k 0.35 at 5:4
+            // takes the output's top edge from 0.89 half-heights on past the source's)
+            vignette_radius: 0.88,
             vignette_edge: 0.012,
+            octagon: true,
             debug_view: DebugView::Off,
             layout: VertexLayout::TwoPass,
             front_to_back: true,

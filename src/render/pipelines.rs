@@ -560,6 +560,7 @@ pub(super) fn lens(
             ("NOISE", flag(Effect::SensorNoise)),
             ("SHARPEN", flag(Effect::Sharpen)),
             ("CHROMA", flag(Effect::ChromaticAberration)),
+            ("OCTAGON", if o.octagon { 1.0 } else { 0.0 }),
         ],
         format,
     )

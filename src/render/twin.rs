@@ -22,6 +22,24 @@ pub fn vignette(r: f32, radius: f32, edge: f32) -> f32 {
     1.0 - t * t * (3.0 - 2.0 * t)
 }
 
+/// The octagonal field's half-width and the reach of its corners' cuts (|x| + |y|), in units of
+/// its half-height (issue 21: the field masks of real video processors, measured on
+/// GastroVision's and EGD-Barcelona's frames: 1.17 to 1.26 and 1.64 to 1.93).
+pub const OCTAGON_WIDTH: f32 = 1.18;
+pub const OCTAGON_CORNER: f32 = 1.75;
+
+/// How far a centred point (half-heights) lies out in the field, scaled so that its edge lies
+/// at 1 for a field of radius 1 (shaders/post.wgsl `field_radius`): the distance from the
+/// centre for a round field; for an octagonal one, the largest of |y|, |x| over
+/// [`OCTAGON_WIDTH`] and (|x| + |y|) over [`OCTAGON_CORNER`].
+pub fn field_radius(p: [f32; 2], octagon: bool) -> f32 {
+    if !octagon {
+        return (p[0] * p[0] + p[1] * p[1]).sqrt();
+    }
+    let (x, y) = (p[0].abs(), p[1].abs());
+    y.max(x / OCTAGON_WIDTH).max((x + y) / OCTAGON_CORNER)
+}
+
 /// The output pixel (x, y) of a `w`×`h` target, as the centred point the post pass sees.
 pub fn pixel_to_point(x: u32, y: u32, w: u32, h: u32) -> [f32; 2] {
     let aspect = w as f32 / h as f32;
@@ -57,6 +75,19 @@ mod tests {
     }
 
     #[test]
+    fn the_octagonal_field_has_flat_sides_and_cut_corners() {
+        // a round field: the distance; an octagon: flat top and sides, corners cut
+        assert!((field_radius([0.6, 0.8], false) - 1.0).abs() < 1e-6);
+        assert_eq!(field_radius([0.0, 0.9], true), 0.9);
+        assert!((field_radius([OCTAGON_WIDTH, 0.0], true) - 1.0).abs() < 1e-6);
+        assert!((field_radius([1.0, OCTAGON_CORNER - 1.0], true) - 1.0).abs() < 1e-6);
+        // wider than the circle across, the corners nearer than the square's
+        assert!(field_radius([1.1, 0.0], true) < 1.0 && field_radius([1.1, 0.0], false) > 1.0);
+        assert!(field_radius([0.95, 0.95], true) > 1.0);
+        assert!(field_radius([0.7, 0.7], true) < 1.0);
+    }
+
+    #[test]
     fn vignette_is_one_inside_and_zero_outside() {
         assert_eq!(vignette(0.0, 1.0, 0.1), 1.0);
         assert_eq!(vignette(0.9, 1.0, 0.1), 1.0);
@@ -79,6 +110,34 @@ mod tests {
             (c[0] / c[1] - 2.0).abs() < 0.01 && (c[1] / c[2] - 2.0).abs() < 0.01,
             "{c:?}"
         );
+        // issue 21: and at the shoulder too. A bright orange wall keeps its ratios where it
+        // fits under 1, and past that only the channel that would pass 1 is held there: its
+        // saturation stays an orange's; its luminance is the tone curve's; a white highlight
+        // still clips to white
+        let orange = [0.6, 0.2, 0.12];
+        for gain in [1.0, 3.0, 10.0, 100.0] {
+            let c = expose_rgb(orange, gain);
+            assert!(c.iter().all(|&v| (0.0..=1.0 + 1e-6).contains(&v)), "{c:?}");
+            let l = luminance(c.map(f64::from)) as f32;
+            assert!((l - expose(luminance(orange.map(f64::from)) as f32, gain)).abs() < 1e-5);
+            assert!(c[0] >= c[1] && c[1] >= c[2], "{c:?}");
+        }
+        let c = expose_rgb(orange, 1.0);
+        assert!(
+            (c[0] / c[1] - 3.0).abs() < 0.01 && (c[1] / c[2] - 5.0 / 3.0).abs() < 0.01,
+            "{c:?}"
+        );
+        // red past 1 at three times that: held at 1, still an orange (each channel's own
+        // shoulder gave 0.84, 0.46, 0.31 here, as saturated, but it squeezes the channels'
+        // ratios from the middle tones up: the gallery's near walls were 0.1 less saturated);
+        // far past the metered exposure (ten times) it runs toward white, as a sensor's do
+        let c = expose_rgb(orange, 3.0);
+        assert!(c[0] > 0.999 && (c[0] - c[2]) / c[0] > 0.6, "{c:?}");
+        let c = expose_rgb(orange, 10.0);
+        assert!(c[2] > 0.8, "{c:?}");
+        let c = expose_rgb([8.0, 8.2, 7.9], 10.0);
+        assert!(c.iter().all(|&v| v > 0.99), "{c:?}");
+        assert_eq!(expose_rgb([0.0; 3], 5.0), [0.0; 3]);
         // after one τ, 1 − 1/e of the way in the log of the gain; after 5 τ, there
         let g = exposure_step(1.0, 8.0, 0.25, 0.25);
         assert!((g.ln() / 8f32.ln() - 0.632).abs() < 1e-3, "{g}");
@@ -205,13 +264,27 @@ pub fn expose(radiance: f32, gain: f32) -> f32 {
     expose_rgb([radiance; 3], gain)[0]
 }
 
-/// The exposure of a colour: the tone curve's power acts on its luminance (one factor for
-/// the three channels, so the hue keeps its ratios), the shoulder on each channel.
+/// The exposure of a colour: the tone curve (its power, then the shoulder) acts on the
+/// luminance alone, and the colour is scaled by one factor, so the hue and the saturation
+/// keep their ratios up to the shoulder (issue 21: a shoulder on each channel ran the near
+/// wall's three channels together into a milky white, where a real processor shows a bright
+/// orange). Only a channel the factor would take past 1 is held at 1: the colour is mixed
+/// toward the grey of the same luminance just so far, so a highlight still clips to white.
 pub fn expose_rgb(radiance: [f32; 3], gain: f32) -> [f32; 3] {
     let g = radiance.map(|c| (c * gain).max(0.0));
     let l = luminance(g.map(f64::from)) as f32;
+    if !(l > 0.0) {
+        return [0.0; 3];
+    }
     let k = l.max(1e-6).powf(TONE_POWER - 1.0);
-    g.map(|c| 1.0 - (-c * k).exp())
+    let toned = 1.0 - (-l * k).exp();
+    let c = g.map(|c| c * toned / l);
+    let top = c[0].max(c[1]).max(c[2]);
+    if top <= 1.0 {
+        return c;
+    }
+    let t = (top - 1.0) / (top - toned);
+    c.map(|v| v + (toned - v) * t)
 }
 
 /// The gain that puts the video signal (each sample's radiance through [`expose`], then the

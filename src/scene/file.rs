@@ -123,7 +123,7 @@ impl Default for Material {
             gloss_map: 1,
             tissue: Tissue::Stomach,
             // a faint broad sheen: a strong one painted the near wall milky white
-            sheen: 0.06,
+            sheen: 0.02,
             sheen_shininess: 20.0,
             mucous_opacity: 0.5,
         }

@@ -242,7 +242,9 @@ pub fn normal_map(size: u32, bump_texels: f64, seed: u32) -> Texture {
     let h = field(size, |u, v| {
         // the relief's valleys wider and softer than the colour's grooves: rounded domes
         let (_, _, _, gap) = areae.cell(u, v);
-        bump_texels * (0.2 * tile.at(u, v) + 0.35 * smoothstep(0.0, 0.6, gap))
+        // (issue 21: at 0.35 the cells stood out as a regular crinkled net; real mucosa is
+        // smooth with a fine grain and only a faint mosaic)
+        bump_texels * (0.2 * tile.at(u, v) + 0.1 * smoothstep(0.0, 0.6, gap))
     });
     let n = size as usize;
     let at = |x: isize, y: isize| {
@@ -284,32 +286,47 @@ pub fn decode_normal(px: [u8; 4]) -> [f64; 3] {
     std::array::from_fn(|k| px[k] as f64 / 255.0 * 2.0 - 1.0)
 }
 
-/// §4.4, first map: round white spots on black, where the wet film stands in droplets (4 to
-/// 10 texels across: a highlight is a spot, not a texel).
+/// §4.4, first map: round white spots on black, where the wet film stands in droplets (1.5 to
+/// 5 texels in radius, most of them small: a highlight is a spot, not a texel). The droplets
+/// lie in clusters (issue 21: real frames glint in groups and trails where mucus lies, with
+/// bare mucosa between; drops strewn evenly read as snow): cluster centres at random over the
+/// tile, each with 3 to 19 drops scattered round it (a Gaussian of 4 to 12 texels).
 pub fn gloss_spots(size: u32, coverage: f64, seed: u64) -> Texture {
     use rand::{RngExt, SeedableRng};
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed ^ 0x676c_6f73_7331);
     let n = size as usize;
     let mut v = vec![0f64; n * n];
-    let mean_area = std::f64::consts::PI * 3.6f64.powi(2);
-    let spots = ((coverage.clamp(0.0, 1.0) * (n * n) as f64) / mean_area).round() as usize;
-    for _ in 0..spots {
-        let (cx, cy) = (
+    // the radius 1.5 + 3.5 u² (u uniform): E[r²] = 2.25 + 3.5 + 2.45
+    let mean_area = std::f64::consts::PI * (2.25 + 3.5 + 2.45);
+    let mut spots = ((coverage.clamp(0.0, 1.0) * (n * n) as f64) / mean_area).round() as usize;
+    while spots > 0 {
+        let (ox, oy) = (
             rng.random::<f64>() * n as f64,
             rng.random::<f64>() * n as f64,
         );
-        let r = 2.0 + rng.random::<f64>() * 3.0;
-        let reach = (r + 1.0).ceil() as isize;
-        for dy in -reach..=reach {
-            for dx in -reach..=reach {
-                let px = (cx.floor() as isize + dx).rem_euclid(n as isize) as usize;
-                let py = (cy.floor() as isize + dy).rem_euclid(n as isize) as usize;
-                let d = ((cx.floor() + dx as f64 + 0.5 - cx).powi(2)
-                    + (cy.floor() + dy as f64 + 0.5 - cy).powi(2))
-                .sqrt();
-                let w = 1.0 - smoothstep(r - 0.5, r + 0.5, d);
-                let slot = &mut v[py * n + px];
-                *slot = slot.max(w);
+        let spread = 4.0 + 8.0 * rng.random::<f64>();
+        let members = (3 + (rng.random::<f64>() * 17.0) as usize).min(spots);
+        spots -= members;
+        for _ in 0..members {
+            // Box-Muller: a drop's offset from its cluster's centre
+            let (a, b) = (rng.random::<f64>().max(1e-12), rng.random::<f64>());
+            let rho = spread * (-2.0 * a.ln()).sqrt();
+            let theta = std::f64::consts::TAU * b;
+            let (cx, cy) = (ox + rho * theta.cos(), oy + rho * theta.sin());
+            let u = rng.random::<f64>();
+            let r = 1.5 + 3.5 * u * u;
+            let reach = (r + 1.0).ceil() as isize;
+            for dy in -reach..=reach {
+                for dx in -reach..=reach {
+                    let px = (cx.floor() as isize + dx).rem_euclid(n as isize) as usize;
+                    let py = (cy.floor() as isize + dy).rem_euclid(n as isize) as usize;
+                    let d = ((cx.floor() + dx as f64 + 0.5 - cx).powi(2)
+                        + (cy.floor() + dy as f64 + 0.5 - cy).powi(2))
+                    .sqrt();
+                    let w = 1.0 - smoothstep(r - 0.5, r + 0.5, d);
+                    let slot = &mut v[py * n + px];
+                    *slot = slot.max(w);
+                }
             }
         }
     }
@@ -421,18 +438,27 @@ pub fn tissue_oesophagus(size: u32, seed: u32) -> Texture {
 /// of its own tone) and the fine grain of the gastric pits.
 pub fn tissue_stomach(size: u32, seed: u32) -> Texture {
     let tone = Tile::new(seed, 5.0, 3);
+    let blotch = Tile::new(seed.wrapping_add(12), 3.0, 3);
     let areae = Areae::new(seed);
     let grain = Tile::new(seed.wrapping_add(4), 128.0, 1);
     let n = size as f64;
     image(STOMACH, size, |x, y| {
         let (u, v) = (x as f64 / n, y as f64 / n);
-        let base = [0.90, 0.41, 0.27];
+        let base = [0.90, 0.45, 0.29];
         let (f1, groove, id) = areae.at(u, v);
-        let own = 0.05 * (hash01(id, seed) - 0.5);
+        let own = 0.04 * (hash01(id, seed) - 0.5);
         // each area a shallow dome: a touch brighter at its middle
-        let dome = -0.05 * f1;
-        let shade = 1.0 + 0.07 * tone.at(u, v) + own + dome + 0.05 * grain.at(u, v);
-        let c = mix(base, [0.74, 0.30, 0.22], 0.30 * groove);
+        let dome = -0.04 * f1;
+        let shade = 1.0 + 0.07 * tone.at(u, v) + own + dome + 0.06 * grain.at(u, v);
+        // the mucosa mottled (issue 21: real frames are patchy, salmon beside deeper red):
+        // soft blotches a third of the tile across, redder and darker; the areae's grooves
+        // only a shade darker (a net drawn in them read as crocodile skin)
+        let red = 0.4 * smoothstep(-0.05, 0.3, blotch.at(u, v));
+        let c = mix(
+            mix(base, [0.80, 0.30, 0.21], red),
+            [0.74, 0.31, 0.22],
+            0.12 * groove,
+        );
         [
             to_u8(c[0] * shade),
             to_u8(c[1] * shade),
@@ -485,7 +511,9 @@ impl Areae {
 pub fn mucous(size: u32, seed: u32) -> Texture {
     let body = Tile::new(seed, 6.0, 4);
     let foam = Tile::new(seed.wrapping_add(7), 5.0, 2);
-    let bubbles = Cells::new(seed.wrapping_add(3), 28);
+    // bubbles a millimetre or two across at the bake's 8 texels/mm (issue 21: real foam's
+    // bubbles are seen one by one; 28 to the tile averaged into a grey haze)
+    let bubbles = Cells::new(seed.wrapping_add(3), 16);
     // strands: thin ropes of thicker mucus, drawn out along the tube (the texture's v axis)
     let ropes = Tile::stretched(seed.wrapping_add(11), (6.0, 1.0), 3);
     let n = size as f64;
@@ -494,14 +522,15 @@ pub fn mucous(size: u32, seed: u32) -> Texture {
         let strand = (1.0 - ropes.at(u, v).abs() * 16.0).max(0.0);
         let t = (0.5 + body.at(u, v)).clamp(0.0, 1.0).max(0.9 * strand);
         // foam where its own noise says, bubbles of a size each (a third to half a cell)
-        let froth = smoothstep(0.0, 0.25, foam.at(u, v));
+        let froth = smoothstep(-0.1, 0.15, foam.at(u, v));
         let (f1, _, id) = bubbles.at(u, v);
         let r = 0.18 + 0.22 * hash01(id, seed);
-        let rim = (1.0 - ((f1 - r) / 0.07).abs()).max(0.0) * froth * (f1 < r + 0.07) as u8 as f64;
+        let rim = (1.0 - ((f1 - r) / 0.06).abs()).max(0.0) * froth * (f1 < r + 0.06) as u8 as f64;
         let inside = (f1 < r) as u8 as f64 * froth;
-        let film = [0.93, 0.92, 0.86];
+        // the film cream, the foam's mass of bubbles white (its walls scatter the light)
+        let film = mix([0.93, 0.92, 0.86], [0.97, 0.96, 0.94], froth);
         let c = mix(
-            mix(film, [0.80, 0.78, 0.72], 0.5 * inside),
+            mix(film, [0.84, 0.82, 0.77], 0.5 * inside),
             [1.0, 1.0, 0.98],
             rim.max(0.7 * strand),
         );
@@ -545,7 +574,13 @@ mod tests {
                 tilted += (n[2] < 0.99) as usize;
             }
         }
-        assert!(tilted > 64 * 64 / 4, "the map is nearly flat: {tilted}");
+        // (issue 21: the relief is faint, a fine grain over a shallow mosaic; a flat map has
+        // no texel tilted at all)
+        assert!(
+            tilted > 64 * 64 / 8,
+            "the map is nearly flat: {tilted} of {}",
+            64 * 64
+        );
     }
 
     #[test]
@@ -680,6 +715,73 @@ mod tests {
             down > 1.3 * across,
             "thick film along {down:.2}, across {across:.2}"
         );
+    }
+
+    #[test]
+    fn gloss_droplets_lie_in_clusters() {
+        // issue 21: the drops' middles (local peaks of the map, on the tile's torus) are
+        // clustered: Clark and Evans's index (mean distance to the nearest other drop over
+        // what drops at random at that density give) well under 1, where drops strewn at
+        // random give about 1 (1.1 for the drops strewn evenly before, their merged ones
+        // counted once as here; 0.59 now)
+        let n = 512usize;
+        let g = gloss_spots(n as u32, 0.045, 2015);
+        let at = |x: isize, y: isize| {
+            g.rgba
+                [((y.rem_euclid(n as isize) as usize) * n + x.rem_euclid(n as isize) as usize) * 4]
+        };
+        // the drops' whole middles (value 255, 4-connected), each one's mean position
+        let mut seen = vec![false; n * n];
+        let mut peaks = Vec::new();
+        for start in 0..n * n {
+            if seen[start] || g.rgba[start * 4] < 255 {
+                continue;
+            }
+            seen[start] = true;
+            let (mut stack, mut sum, mut count) = (vec![start], (0.0, 0.0), 0.0);
+            let first = ((start % n) as f64, (start / n) as f64);
+            while let Some(i) = stack.pop() {
+                let (x, y) = ((i % n) as isize, (i / n) as isize);
+                // unwrapped about the first pixel (a drop may cross the tile's edge)
+                let wrap = |v: f64, o: f64| v - n as f64 * ((v - o) / n as f64).round();
+                sum.0 += wrap(x as f64, first.0);
+                sum.1 += wrap(y as f64, first.1);
+                count += 1.0;
+                for (dx, dy) in [(1, 0), (-1, 0), (0, 1), (0, -1)] {
+                    let (u, v) = (
+                        (x + dx).rem_euclid(n as isize) as usize,
+                        (y + dy).rem_euclid(n as isize) as usize,
+                    );
+                    let j = v * n + u;
+                    if !seen[j] && at(u as isize, v as isize) == 255 {
+                        seen[j] = true;
+                        stack.push(j);
+                    }
+                }
+            }
+            peaks.push((sum.0 / count, sum.1 / count));
+        }
+        assert!(peaks.len() > 200, "{} drops", peaks.len());
+        let torus = |a: f64, b: f64| {
+            let d = (a - b).abs();
+            d.min(n as f64 - d)
+        };
+        let mean_nn = peaks
+            .iter()
+            .enumerate()
+            .map(|(i, &(x, y))| {
+                peaks
+                    .iter()
+                    .enumerate()
+                    .filter(|&(j, _)| j != i)
+                    .map(|(_, &(u, v))| torus(x, u).hypot(torus(y, v)))
+                    .fold(f64::INFINITY, f64::min)
+            })
+            .sum::<f64>()
+            / peaks.len() as f64;
+        let index = mean_nn / (0.5 / (peaks.len() as f64 / (n * n) as f64).sqrt());
+        eprintln!("{} drops, clustering index {index:.2}", peaks.len());
+        assert!(index < 0.75, "drops strewn evenly: index {index:.2}");
     }
 
     #[test]
