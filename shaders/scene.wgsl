@@ -224,8 +224,9 @@ const OESOPHAGUS_BUMP: f32 = 0.2;
 
 // The duodenum's lining (issue 21) over the stomach's colour: paler and pinker-grey (the
 // bulb's mucosa beside a real one, GastroVision's duodenal bulb: R/G 1.47, B/R 0.62,
-// saturation 0.40 against the stomach's 1.75, 0.43, 0.58), matte (its villi scatter the light:
-// a velvet, no wet sheen but at the lamp), and without the areae gastricae's mosaic.
+// saturation 0.40 against the stomach's 1.75, 0.43, 0.58), matte between its drops (its villi
+// scatter the light: a velvet, no wet sheen but at the lamp), and without the areae gastricae's
+// mosaic.
 const DUODENUM_BLEND_MM: f32 = 6.0;
 const DUODENUM_TINT: vec3<f32> = vec3<f32>(1.0, 1.32, 1.6);
 const DUODENUM_PALE: f32 = 0.4;
@@ -279,7 +280,10 @@ fn surface(i: VertexOut) -> Surface {
             plain = mix(plain1, plain, i.blend);
         }
         albedo = mix(albedo, duodenal(mix(albedo, plain, 0.85)), w_duodenum);
-        gloss = gloss * mix(1.0, DUODENUM_GLOSS, w_duodenum);
+        // the velvet is matte between the drops; the drops on it still glint (issue 21: the
+        // real bulb's small white glints, 0.77 % of its field)
+        let drop = smoothstep(0.7, 1.0, gloss);
+        gloss = gloss * mix(1.0, DUODENUM_GLOSS, w_duodenum * (1.0 - drop));
         if (NORMAL_MAP) {
             n = mix(n, n_smooth, (1.0 - DUODENUM_BUMP) * w_duodenum);
         }

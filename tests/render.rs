@@ -1068,12 +1068,14 @@ fn level_of_detail_draws_fewer_triangles_and_opens_no_crack() {
         );
         // (few on the 20k phantom: its chunks are small and the patch seams, split vertices,
         // are borders that stay; the bench measures the 100k and 1M ones)
-        // a crack would show the black clear colour through the wall
-        let lit = |p: &image::Rgba<u8>| p[0] as u32 + p[1] as u32 + p[2] as u32 > 30;
+        // a crack would show the black clear colour through the wall (black give or take the
+        // sensor noise's few levels: the dark far lumen, a few levels darker where the copy is
+        // simplified, is no crack)
+        let sum = |p: &image::Rgba<u8>| p[0] as u32 + p[1] as u32 + p[2] as u32;
         let cracks = a
             .pixels()
             .zip(c.pixels())
-            .filter(|(p, q)| lit(p) && !lit(q))
+            .filter(|(p, q)| sum(p) > 30 && sum(q) <= 12)
             .count();
         let off = a
             .pixels()
@@ -2192,7 +2194,7 @@ fn past_the_pylorus_the_lining_is_the_duodenums() {
     // ended at 706 mm, 1 mm past the pylorus: the march doubled back where the antrum rises),
     // so the scope reaches the bulb; past the pylorus its lining is the duodenum's: paler and
     // greyer-pink than the stomach's, as a real bulb is beside a real stomach, matte (villi, no
-    // wet sheen) and without the mosaic. The same view with the stomach's lining everywhere
+    // wet sheen) but for its drops, and without the mosaic. The same view with the stomach's lining everywhere
     // (no pylorus known) is the yardstick
     let b = full_phantom();
     let pylorus = b.meta.pylorus_mm.unwrap();
@@ -2225,15 +2227,21 @@ fn past_the_pylorus_the_lining_is_the_duodenums() {
     assert!((duo.saturation - 0.40).abs() < 0.08, "{duo:?}");
     // and paler: less saturated
     assert!(duo.saturation < st.saturation - 0.1, "{duo:?} vs {st:?}");
-    // matte and smooth
+    // matte between the drops, and smooth; the drops still glint (the real bulb: 0.77 % of
+    // its field), none as salt
     assert!(
-        duo.highlight_share <= st.highlight_share,
+        (0.0002..=0.013).contains(&duo.highlight_share) && duo.speck_fraction <= 0.5,
+        "{duo:?}"
+    );
+    // (under 0.9 of the stomach lining's: that lining's own relief is fainter since issue
+    // 21 lowered the mosaic's relief: 0.038 here where it was 0.053), so the margin is less
+    assert!(
+        duo.fine_contrast < 0.9 * st.fine_contrast,
         "{duo:?} vs {st:?}"
     );
-    assert!(
-        duo.fine_contrast < 0.8 * st.fine_contrast,
-        "{duo:?} vs {st:?}"
-    );
+    // the bulb's far end darkens as a lumen going on does: the phantom's cap is a deep cone,
+    // not a flat disc facing the lamp (that shone as a plate in the middle: 0.43-0.48)
+    assert!(duo.depth_ratio < 0.41, "{duo:?}");
 }
 
 /// Issue 23 §3: a frame says what it cost the thread that drew it, step by step. The tube is

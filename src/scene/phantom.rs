@@ -2,7 +2,7 @@
 //! benchmark input. Mouth (open) → oesophagus (~250 mm, ~20 mm across, gently S-curved) →
 //! the lower sphincter and gastro-oesophageal junction (where the Z-line sits) → a J-shaped
 //! stomach (fundus bulge, body ~84 mm across with longitudinal rugae, antrum) → pylorus → a
-//! short duodenum closed by a cap.
+//! short duodenum closed by a deep conical cap.
 //!
 //! The tract is swept along a Catmull-Rom axis with rotation-minimising frames (so the rings
 //! never twist), then tilted off every coordinate axis so that no slicing direction is free.
@@ -38,7 +38,8 @@ impl Default for PhantomParams {
 #[derive(Clone, Debug)]
 pub struct Phantom {
     pub mesh: Mesh,
-    /// The true axis, densely sampled (world coordinates), from the mouth to the cap.
+    /// The true axis, densely sampled (world coordinates), from the mouth to the cap's base
+    /// (its cone narrows past where a scope could go).
     pub axis: Vec<DVec3>,
     /// Arc length of the gastro-oesophageal junction along `axis`.
     pub gej_arc_mm: f64,
@@ -83,6 +84,8 @@ const CONTROL: [[f64; 3]; 14] = [
     [130.0, -14.0, -390.0],
     [134.0, -30.0, -356.0],
 ];
+/// How far the cap's tip stands past the last ring, along the axis.
+const CAP_DEPTH_MM: f64 = 30.0;
 const GEJ_INDEX: usize = 4;
 const PYLORUS_INDEX: usize = 11;
 
@@ -280,7 +283,12 @@ pub fn build(params: &PhantomParams) -> Phantom {
             triangles.push([b, c, d]);
         }
     }
-    let (end, _) = at(total);
+    // the cap: a deep cone, its tip 30 mm on along the axis, not a flat disc (issue 21: the
+    // disc faced the lamp square on and shone as a bright plate at the end of the bulb's view;
+    // the cone's wall is seen aslant and darkens into its tip, as a lumen going on does). One
+    // vertex moves: the mesh before it is the same to the bit.
+    let (last_ring, k_end) = at(total);
+    let end = last_ring + frames[k_end].0 * CAP_DEPTH_MM;
     let (gej_point, _) = at(s_gej);
     let cap = positions.len() as u32;
     positions.push(end);

@@ -444,7 +444,7 @@ pub fn tissue_stomach(size: u32, seed: u32) -> Texture {
     let n = size as f64;
     image(STOMACH, size, |x, y| {
         let (u, v) = (x as f64 / n, y as f64 / n);
-        let base = [0.90, 0.45, 0.29];
+        let base = [0.88, 0.46, 0.31];
         let (f1, groove, id) = areae.at(u, v);
         let own = 0.04 * (hash01(id, seed) - 0.5);
         // each area a shallow dome: a touch brighter at its middle
