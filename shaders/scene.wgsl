@@ -316,7 +316,9 @@ fn surface(i: VertexOut) -> Surface {
         // the foam's rims and the strands (the texture's white) all but hide the tissue: white
         // flecks and froth, where the thin film only veils it
         let white = smoothstep(0.90, 0.97, m.b);
-        albedo = mix(albedo, m.rgb, cover * mix(0.3, 0.9, white));
+        // (the film scatters light of its own: a veil that brightens, milky, not a grey that
+        // only desaturates the tissue, which beside orange read as a blue-grey stain)
+        albedo = mix(albedo, m.rgb, cover * mix(0.3, 0.9, white)) + m.rgb * (0.3 * cover);
         gloss = max(gloss, cover * (0.25 + 0.75 * white));
         sheen = 1.0 + 0.8 * cover;
     }

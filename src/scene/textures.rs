@@ -528,7 +528,7 @@ pub fn mucous(size: u32, seed: u32) -> Texture {
         let rim = (1.0 - ((f1 - r) / 0.06).abs()).max(0.0) * froth * (f1 < r + 0.06) as u8 as f64;
         let inside = (f1 < r) as u8 as f64 * froth;
         // the film cream, the foam's mass of bubbles white (its walls scatter the light)
-        let film = mix([0.93, 0.92, 0.86], [0.97, 0.96, 0.94], froth);
+        let film = mix([0.95, 0.91, 0.80], [0.97, 0.96, 0.94], froth);
         let c = mix(
             mix(film, [0.84, 0.82, 0.77], 0.5 * inside),
             [1.0, 1.0, 0.98],
