@@ -47,7 +47,7 @@ const TONE_POWER: f32 = 0.85;
 fn expose(radiance: vec3<f32>) -> vec3<f32> {
     let g = max(radiance * frame.ambient.a, vec3<f32>(0.0));
     let l = dot(g, vec3<f32>(0.2126, 0.7152, 0.0722));
-    if (l <= 0.0) {
+    if (!(l > 0.0)) {
         return vec3<f32>(0.0);
     }
     let k = pow(max(l, 1e-6), TONE_POWER - 1.0);

@@ -2,7 +2,7 @@
 // the wide-angle lens's barrel distortion and the field's mask (round, or the octagon of a
 // video processor). Each is an `override`
 // constant; a scene with neither never runs this pass. CPU twins: src/render/twin.rs
-// (`distort_source`, `vignette`).
+// (`distort_source`, `vignette`, `field_radius`).
 
 override DISTORT: bool = true;
 override VIGNETTE: bool = true;

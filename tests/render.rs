@@ -532,7 +532,8 @@ fn lens_distortion_matches_its_cpu_twin_and_the_field_is_an_octagon() {
     for (x, y) in across.chain(down).chain(diagonal) {
         let p = pixel_to_point(x, y, w, h);
         let f = vignette(field_radius(p, true), o.vignette_radius, o.vignette_edge);
-        // a corner the octagon cuts off, which a circle as high as the field keeps
+        // a corner the octagon cuts off, which a circle of 1.2 half-heights (about the
+        // octagon's width) keeps
         cut += (f == 0.0 && vignette(field_radius(p, false), 1.2, o.vignette_edge) == 1.0) as usize;
         for c in 0..3 {
             let want = a.get_pixel(x, y)[c] as f32 * f;
@@ -1136,12 +1137,14 @@ fn the_visible_sets_lose_no_pixel_on_a_sweep_of_poses() {
     let b = &plain;
     let vis = b.visibility.as_ref().expect("the phantom has sets");
     assert!(vis.cells() >= 20, "{} cells", vis.cells());
-    // the field the sets were measured for (issue 12: a vignette of 0.85 half-heights); issue
-    // 21 widened the field to the frame's height, and at 740 mm, past the centre line's end,
-    // 260 pixels at its rim then differ by up to 14 levels (noted in the README)
+    // the field the sets were measured for (issue 12: a round vignette of 0.85 half-heights);
+    // issue 21 widened the field (to the frame's height, then to the processor's octagon,
+    // 1.0 half-heights across), and at 740 mm, past the centre line's end, 260 pixels at the
+    // round field's rim then differed by up to 14 levels (noted in the README)
     let field = |o: RenderOptions| RenderOptions {
         vignette_radius: 0.85,
         vignette_edge: 0.06,
+        octagon: false,
         ..o
     };
     let Some(mut all) = renderer(

@@ -59,10 +59,8 @@ pub(crate) fn look(a: LookArgs) -> Result<()> {
     let views = views_of(&scene);
     let mut rows = Vec::new();
     let mut written = 0;
+    // (every view, the red-out one too: it is listed as not measured)
     for (k, v) in views.iter().enumerate() {
-        if v.region == Region::None {
-            continue;
-        }
         let input = ScopeInput {
             insertion_mm: v.insertion_mm,
             bend_ud_rad: v.ud_deg.to_radians(),
@@ -105,7 +103,7 @@ pub(crate) fn look(a: LookArgs) -> Result<()> {
         }
         if v.along && v.region == Region::Stomach && stats.depth_ratio >= 0.5 {
             outside.push(format!(
-                "far lumen {:.2} of the near wall (real: under 0.5)",
+                "far lumen {:.3} of the near wall (real: under 0.5)",
                 stats.depth_ratio
             ));
         }
@@ -151,7 +149,7 @@ pub(crate) fn look(a: LookArgs) -> Result<()> {
         };
         let Some(s) = &m.stats else {
             let why = m.not_measured.as_deref().unwrap_or("");
-            println!("{:<22} {:>63}  not measured: {why}", m.caption, "");
+            println!("{:<22} {:>65}  not measured: {why}", m.caption, "");
             continue;
         };
         let clust = s.clustering.map_or("-".to_string(), |c| format!("{c:.2}"));
@@ -198,16 +196,16 @@ pub(crate) fn look(a: LookArgs) -> Result<()> {
         line("fine contrast", p(|s| s.fine_contrast), 1.0);
         line("clipped %", p(|s| s.clipped_share), 100.0);
         line("depth ratio", p(|s| s.depth_ratio), 1.0);
-        line("near wall sat", p(|s| s.bright_saturation), 1.0);
-        line(
-            "clustering",
-            look::percentiles(
-                &all.iter()
-                    .filter_map(|(_, s)| s.clustering)
-                    .collect::<Vec<_>>(),
-            ),
-            1.0,
-        );
+        line("bright", p(|s| s.bright_saturation), 1.0);
+        let clust: Vec<f64> = all.iter().filter_map(|(_, s)| s.clustering).collect();
+        if clust.is_empty() {
+            println!(
+                "  {:<16} - (no photograph with 5 highlight spots or more)",
+                "clust"
+            );
+        } else {
+            line("clust", look::percentiles(&clust), 1.0);
+        }
     }
     if let Some(path) = a.json {
         let photos: Vec<_> = folders

@@ -435,9 +435,16 @@ pub fn stats(img: &RgbaImage) -> LookStats {
         .map(|i| value_saturation(px(i)))
         .collect();
     by_value.sort_by(|a, b| b.0.total_cmp(&a.0));
+    // (every pixel at the tenth's value or brighter: ties are not cut by their place)
     let tenth = by_value.len().div_ceil(10);
     let bright_saturation = if tenth > 0 {
-        by_value[..tenth].iter().map(|p| p.1).sum::<f64>() / tenth as f64
+        let at = by_value[tenth - 1].0;
+        let top: Vec<f64> = by_value
+            .iter()
+            .take_while(|p| p.0 >= at)
+            .map(|p| p.1)
+            .collect();
+        top.iter().sum::<f64>() / top.len() as f64
     } else {
         0.0
     };
@@ -556,21 +563,36 @@ impl Ranges {
     /// What of `s` lies outside these ranges, one line each (empty: all inside).
     pub fn outside(&self, s: &LookStats) -> Vec<String> {
         let mut out = Vec::new();
-        let mut check = |name: &str, v: f64, (lo, hi): (f64, f64)| {
+        // (a share in percent, as `endobridge look` prints it)
+        let mut check = |name: &str, v: f64, (lo, hi): (f64, f64), percent: bool| {
             if !(lo..=hi).contains(&v) {
-                out.push(format!("{name} {v:.3} outside {lo}..{hi}"));
+                out.push(if percent {
+                    format!(
+                        "{name} {:.2} % outside {:.1}..{:.1} %",
+                        100.0 * v,
+                        100.0 * lo,
+                        100.0 * hi
+                    )
+                } else {
+                    format!("{name} {v:.3} outside {lo}..{hi}")
+                });
             }
         };
-        check("R/G", s.r_over_g, self.r_over_g);
-        check("B/R", s.b_over_r, self.b_over_r);
-        check("saturation", s.saturation, self.saturation);
-        check("highlight share", s.highlight_share, self.highlight_share);
-        check("fine contrast", s.fine_contrast, self.fine_contrast);
+        check("R/G", s.r_over_g, self.r_over_g, false);
+        check("B/R", s.b_over_r, self.b_over_r, false);
+        check("saturation", s.saturation, self.saturation, false);
+        check(
+            "highlight share",
+            s.highlight_share,
+            self.highlight_share,
+            true,
+        );
+        check("fine contrast", s.fine_contrast, self.fine_contrast, false);
         if let Some(r) = self.bright_saturation {
-            check("near wall's saturation", s.bright_saturation, r);
+            check("near wall's saturation", s.bright_saturation, r, false);
         }
         if let (Some(r), Some(c)) = (self.clustering, s.clustering) {
-            check("highlights' clustering", c, r);
+            check("highlights' clustering", c, r, false);
         }
         out
     }

@@ -4,7 +4,7 @@
 //! a change in a fraction of a second, it does not jump).
 //!
 //! Metering is done on the CPU, on the scene itself, not on the rendered frame (no read-back,
-//! no frame of latency): rays from the lens over the picture's circle, centre-weighted, into
+//! no frame of latency): rays from the lens over the picture's field (round or octagonal), centre-weighted, into
 //! the wall's BVH (parry3d, as the contact model uses); each ray's wall gets the light the
 //! tissue shader gives it (the light at the tip, its falloff, the wall's angle, the mean
 //! albedo of the tissue it meets). The gain puts the video signal's weighted median at `key`,

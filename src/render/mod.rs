@@ -190,9 +190,10 @@ impl Default for RenderOptions {
             noise_sigma: 0.012,
             sharpen: 0.6,
             chroma_px: 1.5,
-            // the octagon inside what the barrel distortion's source covers (k 0.35 at 5:4
-            // takes the output's top edge from 0.89 half-heights on past the source's)
-            vignette_radius: 0.88,
+            // the octagon inside what the barrel distortion's source covers (k 0.35 at 5:4:
+            // the corner of its flat top, R × 1.18 - (1.75 - 1) R across, maps inside while
+            // R (1 + 0.2134 R²) ≤ 1)
+            vignette_radius: 0.86,
             vignette_edge: 0.012,
             octagon: true,
             debug_view: DebugView::Off,

@@ -16,7 +16,8 @@ pub fn distort_source(p: [f32; 2], k: f32, aspect: f32) -> [f32; 2] {
     [p[0] * s, p[1] * s]
 }
 
-/// The lens's circular vignette: 1 inside, 0 beyond `radius`, smooth over `edge`.
+/// The field's vignette: 1 inside, 0 beyond `radius`, smooth over `edge`, of `r` the
+/// distance out in the field ([`field_radius`]: round or octagonal).
 pub fn vignette(r: f32, radius: f32, edge: f32) -> f32 {
     let t = ((r - (radius - edge)) / edge).clamp(0.0, 1.0);
     1.0 - t * t * (3.0 - 2.0 * t)

@@ -59,7 +59,8 @@ pub struct TextureParams {
     pub size: u32,
     /// Height of the normal map's heightfield, in texels: more is bumpier.
     pub bump_texels: f64,
-    /// Fraction of the first gloss map covered by white spots.
+    /// Fraction of the first gloss map covered by white spots (before their clusters'
+    /// overlaps, which cover some of it twice).
     pub gloss_coverage: f64,
     /// User images that replace a generated texture, by name (paths relative to the scene).
     pub tissue_oesophagus: Option<String>,
@@ -449,7 +450,7 @@ pub fn tissue_stomach(size: u32, seed: u32) -> Texture {
         let own = 0.04 * (hash01(id, seed) - 0.5);
         // each area a shallow dome: a touch brighter at its middle
         let dome = -0.04 * f1;
-        let shade = 1.0 + 0.07 * tone.at(u, v) + own + dome + 0.06 * grain.at(u, v);
+        let shade = 1.0 + 0.07 * tone.at(u, v) + own + dome + 0.12 * grain.at(u, v);
         // the mucosa mottled (issue 21: real frames are patchy, salmon beside deeper red):
         // soft blotches a third of the tile across, redder and darker; the areae's grooves
         // only a shade darker (a net drawn in them read as crocodile skin)
@@ -725,7 +726,7 @@ mod tests {
         // random give about 1 (1.1 for the drops strewn evenly before, their merged ones
         // counted once as here; 0.59 now)
         let n = 512usize;
-        let g = gloss_spots(n as u32, 0.045, 2015);
+        let g = gloss_spots(n as u32, 0.04, 2015);
         let at = |x: isize, y: isize| {
             g.rgba
                 [((y.rem_euclid(n as isize) as usize) * n + x.rem_euclid(n as isize) as usize) * 4]
