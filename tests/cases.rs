@@ -774,6 +774,14 @@ fn the_lake_lies_at_the_lowest_point_and_under_it_the_view_is_the_fluid_s() {
         Err(e) => panic!("{e}"),
     };
     assert!(r.under_the_lake(eye));
+    // the lake stands in the stomach: a lens in the oesophagus below the surface's plane (the
+    // patient on the left side puts part of it lower than the lake's level) is not under it
+    // (issue 21: the moving case's view down the oesophagus was drawn through the fluid)
+    let low = (0..j as usize)
+        .map(|s| line.point_at(s as f64))
+        .find(|p| (*p - bottom).dot(glam::DVec3::X) < 15.0 - 1.0)
+        .expect("the phantom's oesophagus dips below the lake's level, on the left side");
+    assert!(!r.under_the_lake(low), "{low} in the oesophagus");
     let wet = r.render_view(&cam, None, false).unwrap().image;
     r.set_lake_level(0.0);
     assert!(!r.under_the_lake(eye));

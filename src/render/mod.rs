@@ -374,6 +374,10 @@ pub struct Renderer {
     /// its level now (mm over the bottom).
     lake: Option<pipelines::LakeGpu>,
     lake_mm: f64,
+    /// The lake stands in the stomach: the centre line and the junction's arc along it, where
+    /// the scene knows its junction (a lens in the oesophagus is never under the lake, though
+    /// its surface's plane, with the patient on the side, may lie above it)
+    lake_in: Option<(crate::scene::centerline::LineProjector, f64)>,
 }
 
 /// The reverse-Z depth attachment of a pass: `view` cleared to 0 (the far plane), or its
@@ -636,6 +640,11 @@ impl Renderer {
             smear: (scene.meta.case.lens.is_some() || scene.meta.case.lake.is_some())
                 .then_some(0.0),
             lake_mm: scene.meta.case.lake.map(|l| l.level_mm).unwrap_or(0.0),
+            lake_in: lake.as_ref().and(scene.meta.junction_mm).and_then(|j| {
+                let line = &scene.meta.centerline;
+                let origin = line.points.first().copied().unwrap_or_default();
+                crate::scene::centerline::LineProjector::new(line, origin).map(|p| (p, j))
+            }),
             lake,
         })
     }
@@ -668,11 +677,16 @@ impl Renderer {
         }
     }
 
-    /// Is a camera at `p` (world, mm) under the lake's surface?
+    /// Is a camera at `p` (world, mm) under the lake's surface? Only in the stomach: past the
+    /// junction along the centre line, where the scene knows it.
     pub fn under_the_lake(&self, p: DVec3) -> bool {
         self.lake
             .as_ref()
             .is_some_and(|l| self.lake_mm > 0.0 && (p - l.bottom).dot(l.up) < self.lake_mm)
+            && self
+                .lake_in
+                .as_ref()
+                .is_none_or(|(line, junction_mm)| line.arc_of(p) > *junction_mm)
     }
 
     /// The next frame is a view of its own (a gallery's, a single render): the automatic
