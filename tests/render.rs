@@ -2197,8 +2197,8 @@ fn past_the_pylorus_the_lining_is_the_duodenums() {
     // ended at 706 mm, 1 mm past the pylorus: the march doubled back where the antrum rises),
     // so the scope reaches the bulb; past the pylorus its lining is the duodenum's: paler and
     // greyer-pink than the stomach's, as a real bulb is beside a real stomach, matte (villi, no
-    // wet sheen) but for its drops, and without the mosaic. The same view with the stomach's lining everywhere
-    // (no pylorus known) is the yardstick
+    // wet sheen) but for its drops, and without the mosaic. The same view with the stomach's
+    // lining everywhere (no pylorus known) is the yardstick
     let b = full_phantom();
     let pylorus = b.meta.pylorus_mm.unwrap();
     let len = b.meta.centerline.length_mm();

@@ -295,15 +295,6 @@ pub fn masks(img: &RgbaImage) -> Masks {
     }
 }
 
-/// Sizes of the 8-connected components of a mask, one per pixel of the mask (0 off it).
-fn component_sizes(mask: &[bool], w: usize, h: usize) -> Vec<usize> {
-    let (label, sizes) = components(mask, w, h);
-    label
-        .iter()
-        .map(|&l| if l == usize::MAX { 0 } else { sizes[l] })
-        .collect()
-}
-
 /// Clark and Evans's index of points in an area of `area` pixels (see
 /// [`LookStats::clustering`]); none for fewer than 5 points.
 fn clark_evans(points: &[(f64, f64)], area: f64) -> Option<f64> {
@@ -325,9 +316,8 @@ fn clark_evans(points: &[(f64, f64)], area: f64) -> Option<f64> {
     Some(mean / expected)
 }
 
-/// The middles of a mask's 8-connected components.
-fn component_middles(mask: &[bool], w: usize, h: usize) -> Vec<(f64, f64)> {
-    let (label, sizes) = components(mask, w, h);
+/// The middles of the components [`components`] labelled, in a picture `w` wide.
+fn component_middles(label: &[usize], sizes: &[usize], w: usize) -> Vec<(f64, f64)> {
     let mut sums = vec![(0.0, 0.0); sizes.len()];
     for (i, &l) in label.iter().enumerate() {
         if l != usize::MAX {
@@ -336,7 +326,7 @@ fn component_middles(mask: &[bool], w: usize, h: usize) -> Vec<(f64, f64)> {
         }
     }
     sums.iter()
-        .zip(&sizes)
+        .zip(sizes)
         .map(|(&(x, y), &n)| (x / n as f64, y / n as f64))
         .collect()
 }
@@ -448,10 +438,14 @@ pub fn stats(img: &RgbaImage) -> LookStats {
     } else {
         0.0
     };
-    let clustering = clark_evans(&component_middles(&m.highlight, w, h), field_px as f64);
+    // the highlights' spots, labelled once: their middles, and the pixels in specks of 1-3
+    let (label, sizes) = components(&m.highlight, w, h);
+    let clustering = clark_evans(&component_middles(&label, &sizes, w), field_px as f64);
     let hl = m.highlight.iter().filter(|&&f| f).count();
-    let sizes = component_sizes(&m.highlight, w, h);
-    let specks = sizes.iter().filter(|&&s| (1..=3).contains(&s)).count();
+    let specks = label
+        .iter()
+        .filter(|&&l| l != usize::MAX && (1..=3).contains(&sizes[l]))
+        .count();
     let ntf = nt.max(1) as f64;
     let ncf = nc.max(1) as f64;
     let mean_c = c1 / ncf;

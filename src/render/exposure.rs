@@ -61,7 +61,8 @@ impl AutoExposure {
         } else {
             (aspect * aspect + 1.0).sqrt()
         };
-        let across = if vignette && o.octagon {
+        let octagon = vignette && o.octagon;
+        let across = if octagon {
             (radius * twin::OCTAGON_WIDTH as f64).min(aspect)
         } else {
             radius
@@ -73,11 +74,7 @@ impl AutoExposure {
                     ((i as f64 + 0.5) / GRID as f64 * 2.0 - 1.0) * across,
                     ((j as f64 + 0.5) / GRID as f64 * 2.0 - 1.0) * radius,
                 ];
-                let r = if vignette {
-                    twin::field_radius([p[0] as f32, p[1] as f32], o.octagon) as f64
-                } else {
-                    (p[0] * p[0] + p[1] * p[1]).sqrt()
-                };
+                let r = twin::field_radius([p[0] as f32, p[1] as f32], octagon) as f64;
                 if r > radius || p[0].abs() > aspect || p[1].abs() > 1.0 {
                     continue;
                 }
