@@ -534,8 +534,9 @@ pub const REAL_STOMACH: Ranges = Ranges {
     saturation: (0.48, 0.70),
     highlight_share: (0.0, 0.013),
     fine_contrast: (0.031, 0.10),
-    // 38 stomach and retroflexion frames (EGD-Barcelona, Kvasir/GastroVision samples), median
-    // 0.48 and 0.53 (35 with 5 spots or more)
+    // 38 stomach and retroflexion frames (EGD-Barcelona, Kvasir/GastroVision samples): the
+    // near wall 0.29-0.60 (median 0.46; the upper bound is the 22 stomach frames' own 95th,
+    // 0.61), the clustering 0.38-0.70 (median 0.53, of the 35 with 5 spots or more)
     bright_saturation: Some((0.29, 0.61)),
     clustering: Some((0.38, 0.70)),
 };
