@@ -29,6 +29,9 @@ struct Post {
     // x: the noise's standard deviation (of the encoded signal), y: the sharpening's amount,
     // z: the colour fringe at the rim (pixels), w: the frame's noise seed
     video: vec4<f32>,
+    // xy: the part of the source the tissue pass drew, from its top left corner (dynamic
+    // resolution, issue 23 §2: 1, 1 unless it drew smaller); the pass scales it to the target
+    view: vec4<f32>,
 };
 @group(0) @binding(0) var<uniform> post: Post;
 @group(0) @binding(1) var src: texture_2d<f32>;
@@ -113,15 +116,23 @@ fn pixel_hash(p: vec2<u32>, seed: u32, k: u32) -> f32 {
     return f32(h & 0xffffffu) / 16777216.0;
 }
 
-// the source's colour at uv, clamped to its edge
+// the source's colour at uv (0 to 1 over the part drawn), clamped to its edge: the bilinear
+// filter never reaches past the part drawn
 fn tap(uv: vec2<f32>) -> vec3<f32> {
-    return textureSampleLevel(src, samp, clamp(uv, vec2<f32>(0.0), vec2<f32>(1.0)), 0.0).rgb;
+    let half = 0.5 / vec2<f32>(textureDimensions(src));
+    let at = clamp(uv * post.view.xy, half, post.view.xy - half);
+    return textureSampleLevel(src, samp, at, 0.0).rgb;
+}
+
+// the size of the part drawn, in texels
+fn drawn_size() -> vec2<f32> {
+    return vec2<f32>(textureDimensions(src)) * post.view.xy;
 }
 
 // the source's colour at uv, with the lens's colour fringe: red and blue sampled a little
 // out and in along the radius, by `px` pixels at the rim (r = 1) and as r² inside it
 fn fringed(at: vec2<f32>, p: vec2<f32>, aspect: f32, px: f32) -> vec3<f32> {
-    let size = vec2<f32>(textureDimensions(src));
+    let size = drawn_size();
     let dir = vec2<f32>(p.x / aspect, p.y) * 0.5;
     let shift = dir * dot(p, p) * px / (0.5 * size.y);
     return vec3<f32>(tap(at + shift).r, tap(at).g, tap(at - shift).b);
@@ -138,13 +149,13 @@ fn fs_post(i: VertexOut) -> @location(0) vec4<f32> {
     let uv = vec2<f32>(q.x / aspect, q.y) * 0.5 + 0.5;
     let inside = all(uv >= vec2<f32>(0.0)) && all(uv <= vec2<f32>(1.0));
     let at = clamp(uv, vec2<f32>(0.0), vec2<f32>(1.0));
-    var c = textureSampleLevel(src, samp, at, 0.0).rgb;
+    var c = tap(at);
     if (CHROMA) {
         c = fringed(at, q, aspect, post.video.z);
     }
     if (SHARPEN) {
         // an unsharp mask on the encoded signal: the pixel against its four neighbours
-        let texel = 1.0 / vec2<f32>(textureDimensions(src));
+        let texel = 1.0 / drawn_size();
         let dx = vec2<f32>(texel.x, 0.0);
         let dy = vec2<f32>(0.0, texel.y);
         let around = tap(at + dx) + tap(at - dx) + tap(at + dy) + tap(at - dy);

@@ -103,6 +103,10 @@ enum Command {
         /// §5.1's vertex layout: one-pass or two-pass.
         #[arg(long, default_value = "two-pass")]
         layout: String,
+        /// Draw the tissue at this fraction of the width and height (0.1 to 1) and scale it
+        /// up, as the daemon's dynamic resolution does on a slow machine.
+        #[arg(long, default_value_t = 1.0)]
+        render_scale: f64,
         #[arg(long, default_value = "frame.png")]
         out: PathBuf,
     },
@@ -295,6 +299,7 @@ fn main() -> Result<()> {
             height,
             redout,
             layout,
+            render_scale,
             out,
         } => render_one(
             &scene,
@@ -306,7 +311,7 @@ fn main() -> Result<()> {
                 bend_lr_rad: lr_deg.to_radians(),
                 buttons: 0,
             },
-            (width, height),
+            (width, height, render_scale),
             (&redout, &layout),
             &out,
         )?,

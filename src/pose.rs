@@ -15,6 +15,9 @@ pub struct FramePose {
     pub force_n: f64,
     pub seq: u16,
     pub device_us: u64,
+    /// When the sample arrived, on the link's host clock (µs; 0 where there is no link):
+    /// what the recording's frame events are timed by.
+    pub host_us: u64,
     pub input: ScopeInput,
     /// The anatomical region of the wall touched (None: no contact, or a wall without
     /// regions).

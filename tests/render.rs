@@ -2288,3 +2288,107 @@ fn a_frame_reports_its_cpu_steps() {
     // (counting 640×512 pixels takes hundreds of µs; the contact model's answer, one)
     assert!(redout_us[0] * 4.0 < redout_us[1], "{redout_us:?}");
 }
+
+/// Mean luminance of each quarter of a frame (top left, top right, bottom left, bottom right).
+fn quarters(img: &image::RgbaImage) -> [f64; 4] {
+    let (w, h) = img.dimensions();
+    let mut sum = [0.0; 4];
+    let mut n = [0.0; 4];
+    for (x, y, p) in img.enumerate_pixels() {
+        let q = (x >= w / 2) as usize + 2 * (y >= h / 2) as usize;
+        sum[q] += luminance(p);
+        n[q] += 1.0;
+    }
+    std::array::from_fn(|k| sum[k] / n[k])
+}
+
+#[test]
+fn dynamic_resolution_draws_the_tissue_smaller_and_scales_it_up_to_the_output() {
+    // issue 23 §2: a scalable renderer draws its tissue at a fraction of the output's size
+    // into the top left of its targets, and the lens pass scales that part up to the whole
+    // output (the field, the mask and the effects at the output's size)
+    let b = phantom();
+    let at = pose(b, 120.0, 0.0, 0.0);
+    let scalable = RenderOptions {
+        scalable: true,
+        ..opts(320, 256)
+    };
+    let (Some(mut r), Some(mut plain)) = (renderer(b, scalable), renderer(b, opts(320, 256)))
+    else {
+        return;
+    };
+    // at its full size it is the renderer it always was
+    let (full, same) = (
+        r.render(&at, false).unwrap(),
+        plain.render(&at, false).unwrap(),
+    );
+    assert_eq!(full.internal, (320, 256));
+    assert_eq!(
+        full.image.as_raw(),
+        same.image.as_raw(),
+        "scale 1 draws the same frame"
+    );
+    for (scale, size) in [(0.5, (160, 128)), (0.3, (96, 76))] {
+        let mut r = renderer(b, scalable).unwrap();
+        assert_eq!(r.set_render_scale(scale), size);
+        let f = r.render(&at, false).unwrap();
+        assert_eq!((f.internal, f.image.dimensions()), (size, (320, 256)));
+        // the whole field is drawn, not a corner of it: each quarter as bright as at full
+        // size (a frame drawn into a corner and not scaled is black in three quarters)
+        let (q, q_full) = (quarters(&f.image), quarters(&full.image));
+        for k in 0..4 {
+            assert!(
+                (q[k] - q_full[k]).abs() < 0.12 * q_full[k] + 2.0,
+                "{scale}: quarter {k} {:.1} against {:.1}",
+                q[k],
+                q_full[k]
+            );
+        }
+        // and close to the full frame pixel by pixel: softer, not moved
+        let diff: f64 = f
+            .image
+            .pixels()
+            .zip(full.image.pixels())
+            .map(|(a, c)| (luminance(a) - luminance(c)).abs())
+            .sum::<f64>()
+            / (320.0 * 256.0);
+        assert!(diff < 12.0, "{scale}: mean |ΔY| {diff:.1}");
+        // the mask stays sharp at the output's size: the corners are black
+        assert_eq!(f.image.get_pixel(0, 0).0[..3], [0, 0, 0]);
+        assert_eq!(f.image.get_pixel(319, 255).0[..3], [0, 0, 0]);
+    }
+    // red-out from the whole collision target counts the part drawn
+    let (tip, n) = wall_point(b);
+    let mut r = renderer(b, scalable).unwrap();
+    r.set_render_scale(0.5);
+    let near = r.render(&look(tip + n * 2.0, -n), false).unwrap();
+    assert!(near.redout && near.collision_pixels.unwrap() > 0);
+    assert!(near.collision_pixels.unwrap() <= 160 * 128);
+    let clear = r.render(&at, false).unwrap();
+    assert!(!clear.redout, "{:?}", clear.collision_pixels);
+    // a scene without the lens: scaled by the lens pass with its effects off, only when made
+    // scalable; a renderer that is not stays at its size (it has no pass to scale with)
+    let bare = with_effects(b, |e| {
+        !matches!(
+            e,
+            Effect::LensDistortion
+                | Effect::Vignette
+                | Effect::SensorNoise
+                | Effect::Sharpen
+                | Effect::ChromaticAberration
+        )
+    });
+    let mut fixed = renderer(&bare, opts(320, 256)).unwrap();
+    assert_eq!(fixed.set_render_scale(0.5), (320, 256));
+    let mut bare_r = renderer(&bare, scalable).unwrap();
+    let bare_full = bare_r.render(&at, false).unwrap();
+    assert_eq!(bare_r.set_render_scale(0.5), (160, 128));
+    let f = bare_r.render(&at, false).unwrap();
+    let (q, q_full) = (quarters(&f.image), quarters(&bare_full.image));
+    for k in 0..4 {
+        assert!(
+            (q[k] - q_full[k]).abs() < 0.12 * q_full[k] + 2.0,
+            "bare, quarter {k}"
+        );
+    }
+}

@@ -632,6 +632,7 @@ mod tests {
                 force_n: 0.0,
                 seq: 0,
                 device_us: t,
+                host_us: 0,
                 input,
                 region: None,
                 case: Default::default(),

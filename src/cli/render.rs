@@ -6,7 +6,7 @@ pub(crate) fn render_one(
     scene: &str,
     triangles: Option<usize>,
     input: endobridge::rig::calibration::ScopeInput,
-    (width, height): (u32, u32),
+    (width, height, scale): (u32, u32, f64),
     (redout, layout): (&str, &str),
     out: &Path,
 ) -> Result<()> {
@@ -16,6 +16,9 @@ pub(crate) fn render_one(
     let layout: VertexLayout = serde_json::from_value(serde_json::Value::String(layout.into()))
         .map_err(|_| anyhow::anyhow!("--layout {layout}: give one-pass or two-pass"))?;
     check_finite(&input)?;
+    if !(scale.is_finite() && (0.1..=1.0).contains(&scale)) {
+        anyhow::bail!("--render-scale {scale}: give a fraction between 0.1 and 1");
+    }
     check_png(out)?;
     let baked = if scene.ends_with(".ebscene") {
         if triangles.is_some() {
@@ -33,17 +36,24 @@ pub(crate) fn render_one(
             height,
             redout,
             layout,
+            scalable: scale < 1.0,
             ..Default::default()
         },
         haptic.probe.wall.clone(),
     )?;
+    r.set_render_scale(scale);
     let (f, pose, contact) = frame_at(&mut haptic, &mut r, &input)?;
     for warning in clamp_warnings(&input, &pose) {
         eprintln!("warning: {warning}");
     }
     write_png(out, &f.image)?;
     println!(
-        "rendered {width}×{height} on {} in {:.1} ms{} ({} vertices, {:.2} MB of vertex buffers, {layout:?}); tip at {:.1} mm, {}; wrote {}",
+        "rendered {width}×{height}{} on {} in {:.1} ms{} ({} vertices, {:.2} MB of vertex buffers, {layout:?}); tip at {:.1} mm, {}; wrote {}",
+        if f.internal != (width, height) {
+            format!(" (the tissue drawn at {}×{})", f.internal.0, f.internal.1)
+        } else {
+            String::new()
+        },
         r.adapter,
         f.ms,
         if f.redout { " (red-out)" } else { "" },

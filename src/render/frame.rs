@@ -111,6 +111,9 @@ impl Renderer {
             if blit.lens {
                 blit.pass.set_video(&self.queue, self.video_uniform());
             }
+            let o = &self.options;
+            blit.pass
+                .set_view(&self.queue, self.internal_size(), (o.width, o.height));
             if blit.lens
                 && let Some(amount) = self.smear
             {
@@ -332,6 +335,8 @@ impl Renderer {
         self.last_drawn_triangles = visible.iter().map(|c| c.3 as u64 / 3).sum();
         cpu.culling = lap.us();
         let prepass = self.parts.iter().any(|p| p.prepass.is_some());
+        // dynamic resolution: the tissue draws into the top left of its targets
+        let (iw, ih) = self.internal_size();
         let mut enc = self.device.create_command_encoder(&Default::default());
         if prepass {
             // the depth alone first: the shading pass then shades each pixel once, the
@@ -348,6 +353,7 @@ impl Renderer {
                 occlusion_query_set: None,
                 multiview_mask: None,
             });
+            pass.set_viewport(0.0, 0.0, iw as f32, ih as f32, 0.0, 1.0);
             self.draw_chunks(&mut pass, &visible, true);
         }
         {
@@ -383,6 +389,7 @@ impl Renderer {
                 occlusion_query_set: None,
                 multiview_mask: None,
             });
+            pass.set_viewport(0.0, 0.0, iw as f32, ih as f32, 0.0, 1.0);
             // the tube first: in retroflexion it is the nearest thing in view, and the early
             // depth test then rejects the wall behind it before it is shaded (after a depth
             // pre-pass too: the wall's Equal test fails where the tube is nearer)
@@ -407,6 +414,11 @@ impl Renderer {
         }
         if let Some(post) = self.post.as_ref().filter(|_| lens) {
             post.set_video(&self.queue, self.video_uniform());
+            post.set_view(
+                &self.queue,
+                (iw, ih),
+                (self.options.width, self.options.height),
+            );
             if let Some(amount) = self.smear {
                 post.set_smear(
                     &self.queue,
@@ -579,6 +591,7 @@ impl Renderer {
             collision_pixels,
             ms: t0.elapsed().as_secs_f64() * 1e3,
             collision_ms,
+            internal: self.internal_size(),
         })
     }
 }

@@ -19,6 +19,7 @@ mod frame;
 pub mod idbuffer;
 mod instance;
 pub mod layout;
+pub mod pacing;
 mod pipelines;
 mod redout;
 pub mod shaders;
@@ -133,6 +134,11 @@ pub struct RenderOptions {
     /// test Equal): no fragment is shaded to be hidden, for the price of a second vertex pass
     /// (docs/PERFORMANCE.md measures it: on lavapipe it does not win).
     pub depth_prepass: bool,
+    /// Dynamic resolution (issue 23 §2): the tissue pass may draw at a fraction of this size
+    /// ([`Renderer::set_render_scale`]), which the lens pass scales up to it. A scene without
+    /// the lens then gets the lens pass with its effects off, as a scaler; off (the default),
+    /// nothing of it runs.
+    pub scalable: bool,
 }
 
 /// shaders/scene.wgsl's DEBUG_VIEW: the value written to red instead of the shading.
@@ -204,6 +210,7 @@ impl Default for RenderOptions {
             visibility: true,
             tissue_parts: true,
             depth_prepass: false,
+            scalable: false,
         }
     }
 }
@@ -219,6 +226,8 @@ pub struct Frame {
     pub ms: f64,
     /// Of which the collision read-back.
     pub collision_ms: f64,
+    /// The size the tissue pass drew at (the output's, unless dynamic resolution scaled it).
+    pub internal: (u32, u32),
 }
 
 /// GPU memory the scene uses, by what it is for.
@@ -370,6 +379,9 @@ pub struct Renderer {
     shape: crate::case::Shape,
     /// How much of the lens is smeared, for a scene with `[lens]` (None: no smear pass).
     smear: Option<f64>,
+    /// The fraction of the output's size the tissue pass draws at (dynamic resolution,
+    /// `RenderOptions::scalable`; 1 otherwise).
+    scale: f64,
     /// The gastric lake, for a scene with `[lake]`: its pipeline and quad, where it lies, and
     /// its level now (mm over the bottom).
     lake: Option<pipelines::LakeGpu>,
@@ -637,6 +649,7 @@ impl Renderer {
             frame_time_s: None,
             session_time_s: 0.0,
             shape: crate::case::Shape::REST,
+            scale: 1.0,
             smear: (scene.meta.case.lens.is_some() || scene.meta.case.lake.is_some())
                 .then_some(0.0),
             lake_mm: scene.meta.case.lake.map(|l| l.level_mm).unwrap_or(0.0),
@@ -675,6 +688,22 @@ impl Renderer {
         if mm.is_finite() {
             self.lake_mm = mm.max(0.0);
         }
+    }
+
+    /// Dynamic resolution (issue 23 §2): the tissue pass of the next frames draws at `scale` of
+    /// the output's width and height (`pacing::internal_size`), and the lens pass scales it up
+    /// to the output. Only a renderer made `scalable` (or whose scene has the lens) scales;
+    /// another stays at 1. Returns the internal size.
+    pub fn set_render_scale(&mut self, scale: f64) -> (u32, u32) {
+        if self.post.is_some() && scale.is_finite() {
+            self.scale = scale.clamp(0.05, 1.0);
+        }
+        self.internal_size()
+    }
+
+    /// The size the tissue pass draws at.
+    pub fn internal_size(&self) -> (u32, u32) {
+        pacing::internal_size(self.options.width, self.options.height, self.scale)
     }
 
     /// Is a camera at `p` (world, mm) under the lake's surface? Only in the stomach: past the

@@ -121,8 +121,10 @@ pub(super) fn post_pass(
         label: Some("post.wgsl"),
         source: wgpu::ShaderSource::Wgsl(shaders::POST.into()),
     });
-    let mut words = [0f32; 12];
+    let mut words = [0f32; 16];
     words[..4].copy_from_slice(&uniform);
+    // the source's region: all of it until dynamic resolution says otherwise
+    words[12..14].copy_from_slice(&[1.0, 1.0]);
     let ubuf = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
         label: Some("post"),
         contents: bytemuck::cast_slice(&words),
@@ -234,6 +236,18 @@ impl PostPass {
     /// the rim (pixels) and the frame's noise seed.
     pub(super) fn set_video(&self, queue: &wgpu::Queue, video: [f32; 4]) {
         queue.write_buffer(&self.uniform, 32, bytemuck::cast_slice(&video));
+    }
+
+    /// The part of the source the tissue pass drew (dynamic resolution): its width and height
+    /// over the source texture's, from its top left corner; the pass scales it to the target.
+    pub(super) fn set_view(&self, queue: &wgpu::Queue, drawn: (u32, u32), source: (u32, u32)) {
+        let w = [
+            drawn.0 as f32 / source.0.max(1) as f32,
+            drawn.1 as f32 / source.1.max(1) as f32,
+            0.0,
+            0.0,
+        ];
+        queue.write_buffer(&self.uniform, 48, bytemuck::cast_slice(&w));
     }
 
     pub(super) fn draw(&self, pass: &mut wgpu::RenderPass<'_>) {

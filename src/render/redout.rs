@@ -8,7 +8,8 @@ impl Renderer {
     /// width, height), or None when red-out is off or comes from the CPU.
     pub(super) fn collision_region(&self) -> Option<(u32, u32, u32, u32)> {
         let o = &self.options;
-        let (w, h) = (o.width, o.height);
+        // the part the tissue pass drew (all of it unless dynamic resolution scaled it)
+        let (w, h) = self.internal_size();
         (self.redout_enabled && o.redout != RedoutSource::Cpu).then(|| match o.redout {
             RedoutSource::Centre2x2 => {
                 let (cw, ch) = (w.min(2), h.min(2));

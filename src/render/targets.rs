@@ -64,7 +64,8 @@ impl Targets {
             || effects.has(Effect::Sharpen)
             || effects.has(Effect::ChromaticAberration)
             || scene.meta.case.lens.is_some()
-            || scene.meta.case.lake.is_some();
+            || scene.meta.case.lake.is_some()
+            || options.scalable;
         let scene_colour = lens.then(|| {
             target(
                 "scene colour",

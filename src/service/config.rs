@@ -219,6 +219,12 @@ pub struct ServiceSection {
     pub window_render_scale: f32,
     /// Level of detail: wall chunks farther than this are drawn simplified (absent: off).
     pub lod_beyond_mm: Option<f32>,
+    /// Dynamic resolution (headless frames): the tissue is drawn at the largest fraction of
+    /// `render_width`×`render_height` that holds `frame_hz` on this machine, scaled up to it
+    /// (`render::pacing`); false: always the full size.
+    pub dynamic_resolution: bool,
+    /// The smallest fraction of the render size dynamic resolution goes down to (0.1 to 1).
+    pub min_render_scale: f64,
 }
 
 impl Default for ServiceSection {
@@ -238,6 +244,8 @@ impl Default for ServiceSection {
             window_fullscreen: true,
             window_render_scale: 1.0,
             lod_beyond_mm: None,
+            dynamic_resolution: true,
+            min_render_scale: 0.5,
         }
     }
 }
@@ -446,6 +454,12 @@ impl DaemonConfig {
                 s.frame_hz
             ));
         }
+        if !(s.min_render_scale.is_finite() && (0.1..=1.0).contains(&s.min_render_scale)) {
+            errors.push(format!(
+                "[service] min_render_scale = {} must be between 0.1 and 1",
+                s.min_render_scale
+            ));
+        }
         if let Some(d) = s.lod_beyond_mm
             && !(d.is_finite() && d > 0.0)
         {
@@ -566,6 +580,32 @@ mod tests {
 
     /// Issue 20: a file with several mistakes names every one in one run, each with its key
     /// (and its line, for TOML's own); safety settings are bounded; off switches warn.
+    #[test]
+    fn the_smallest_render_scale_is_between_a_tenth_and_one() {
+        let scale = |v: &str| {
+            DaemonConfig::parse(
+                "a.toml",
+                &format!("[service]\nmin_render_scale = {v}\n"),
+                Path::new("."),
+            )
+            .map(|c| c.file.service.min_render_scale)
+            .map_err(|e| e.to_string())
+        };
+        assert_eq!(scale("0.1"), Ok(0.1));
+        assert_eq!(scale("1.0"), Ok(1.0));
+        for bad in ["0.09", "1.01", "0", "-0.5", "nan"] {
+            let e = scale(bad).unwrap_err();
+            assert!(
+                e.contains("min_render_scale") && e.contains("between 0.1 and 1"),
+                "{bad}: {e}"
+            );
+        }
+        // on by default, at half the size at the least
+        let d = ServiceSection::default();
+        assert!(d.dynamic_resolution);
+        assert_eq!(d.min_render_scale, 0.5);
+    }
+
     #[test]
     fn every_mistake_of_a_file_is_named_in_one_run() {
         let text = "[rig]\nstale_after_ms = 100000\nbaud = \"fast\"\nstale = 3\n\

@@ -14,6 +14,13 @@ pub struct FrameStats {
     pub rendered: u64,
     /// The renderer in use, or why there is none.
     pub renderer: String,
+    /// Dynamic resolution (issue 23 §2): the last frame's internal size, the smallest and
+    /// the largest scale it drew at, and how often the size changed (None: not scaling).
+    pub internal: Option<(u32, u32)>,
+    pub scale_range: Option<(f64, f64)>,
+    pub scale_changes: u64,
+    /// A frame's own time (encode, submit, wait, read back), µs.
+    pub frame_time: LatencyHistogram,
 }
 
 /// The frame loop: at up to `frame_hz` it takes the newest pose (with the time the haptic
@@ -32,6 +39,10 @@ pub(super) fn frame_loop(
         std::sync::mpsc::Sender<crate::render::sheet::SheetFrame>,
         u64,
     )>,
+    (mut pacing, recorder): (
+        Option<crate::render::pacing::Pacing>,
+        Option<crate::session::RecorderHandle>,
+    ),
 ) {
     let mut next_sheet_us = 0u64;
     let period = Duration::from_secs_f64(1.0 / frame_hz);
@@ -54,11 +65,37 @@ pub(super) fn frame_loop(
                 let touching = p.contact.in_contact && !p.case.submerged;
                 match r.render_view(&p.pose.world_from_tip, tube.as_ref(), touching) {
                     Ok(f) => {
+                        let photon_us = published.elapsed().as_micros() as u64;
+                        // the next frame's size, from this one's time
+                        let scale = pacing.as_mut().map(|c| {
+                            let s = c.scale();
+                            r.set_render_scale(c.frame(f.ms));
+                            (s, c.changes)
+                        });
                         if let Ok(mut s) = stats.lock() {
-                            s.motion_to_photon
-                                .record(published.elapsed().as_micros() as u64);
+                            s.motion_to_photon.record(photon_us);
+                            s.frame_time.record((f.ms * 1e3) as u64);
                             s.redout_frames += f.redout as u64;
                             s.rendered += 1;
+                            if let Some((scale, changes)) = scale {
+                                s.internal = Some(f.internal);
+                                s.scale_changes = changes;
+                                s.scale_range = Some(match s.scale_range {
+                                    Some((lo, hi)) => (lo.min(scale), hi.max(scale)),
+                                    None => (scale, scale),
+                                });
+                            }
+                        }
+                        if let Some(rec) = &recorder {
+                            rec.record(crate::session::Event::Frame {
+                                host_us: p.host_us + photon_us,
+                                device_us: p.device_us,
+                                width: f.internal.0,
+                                height: f.internal.1,
+                                ms: f.ms,
+                                motion_to_photon_us: photon_us,
+                                redout: f.redout,
+                            });
                         }
                         if let Some((tx, every_ms)) = &sheet
                             && p.device_us >= next_sheet_us
@@ -187,6 +224,8 @@ pub(super) fn start_renderer(
     let options = crate::render::RenderOptions {
         width: sv.render_width,
         height: sv.render_height,
+        // headless frames hold the rate by their size (a window keeps its render scale)
+        scalable: sv.dynamic_resolution && !sv.window,
         redout: sv.redout,
         collision_mm: cfg.file.scope.radius_mm as f32,
         layout: sv.vertex_layout,
@@ -265,6 +304,7 @@ pub(super) fn start_frame_thread(
     scope: Endoscope,
     pose_rx: tokio::sync::watch::Receiver<Option<(FramePose, Instant)>>,
     notifier: &Notifier,
+    recorder: Option<crate::session::RecorderHandle>,
 ) -> Result<FrameThread, ServiceError> {
     let sv = &cfg.file.service;
     let turns = Arc::new(AtomicU64::new(0));
@@ -290,6 +330,12 @@ pub(super) fn start_frame_thread(
         )
     });
     let (t2, s2, fs, hz) = (turns.clone(), stop.clone(), stats.clone(), sv.frame_hz);
+    let pacing = (sv.dynamic_resolution && frames.renderer.is_some()).then(|| {
+        crate::render::pacing::Pacing::new(crate::render::pacing::PacingParams::holding(
+            hz,
+            sv.min_render_scale,
+        ))
+    });
     let (renderer, _options) = (frames.renderer, frames.options);
     let thread = std::thread::Builder::new()
         .name("endobridge-frame".into())
@@ -311,7 +357,17 @@ pub(super) fn start_frame_thread(
             drop(shown_tx);
             // headless (or after the window closed: the haptic path goes on, and the frames
             // go on counting for the watchdog)
-            frame_loop(pose_rx, scope, renderer, hz, t2, fs, s2, sheet)
+            frame_loop(
+                pose_rx,
+                scope,
+                renderer,
+                hz,
+                t2,
+                fs,
+                s2,
+                sheet,
+                (pacing, recorder),
+            )
         })
         .map_err(|e| ServiceError::Other(format!("frame thread: {e}")))?;
     if sv.window && sv.render.renders(true) {

@@ -241,6 +241,7 @@ impl HapticPath {
             force_n,
             seq,
             device_us,
+            host_us: 0,
             input,
             region,
             case,

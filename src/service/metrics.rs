@@ -75,6 +75,17 @@ pub fn metrics_lines(
                 .summary()
                 .replace("answers", "frames")
         ),
+        format!(
+            "metrics: frame time {}; {}",
+            frame.frame_time.summary().replace("answers", "frames"),
+            match (frame.internal, frame.scale_range) {
+                (Some((w, h)), Some((lo, hi))) => format!(
+                    "dynamic resolution: now {w}×{h}, scale {lo:.3} to {hi:.3}, {} changes",
+                    frame.scale_changes
+                ),
+                _ => "dynamic resolution off".into(),
+            }
+        ),
     ]
 }
 

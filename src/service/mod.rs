@@ -182,7 +182,15 @@ pub fn run(cfg: &DaemonConfig, opts: &RunOptions) -> Result<RunReport, ServiceEr
         .lock()
         .map(|s| s.renderer.clone())
         .unwrap_or_default();
-    let mut frame = start_frame_thread(cfg, opts, frames, scope, rig.pose_rx.clone(), &notifier)?;
+    let mut frame = start_frame_thread(
+        cfg,
+        opts,
+        frames,
+        scope,
+        rig.pose_rx.clone(),
+        &notifier,
+        recorder.as_ref().map(|(r, _)| r.handle.clone()),
+    )?;
     let live = anatomy.map(|a| start_live(a, rig.pose_rx.clone(), frame.stop.clone()));
     frame.assessment = live.as_ref().map(|l| l.line.clone());
     let times = format!(
@@ -328,7 +336,8 @@ impl Owned {
         ctx: &crate::rig::transport::FrameContext,
     ) -> Option<endobridge_protocol::Message> {
         let reply = self.path.answer(ctx);
-        if let (Some(_), Some(p)) = (&reply, self.path.last) {
+        if let (Some(_), Some(mut p)) = (&reply, self.path.last) {
+            p.host_us = ctx.now_us;
             self.pose_tx.send_replace(Some((p, Instant::now())));
             // the case's state, ten times a second and at every change of the buttons
             if let Some(r) = &self.case_recorder {

@@ -87,6 +87,18 @@ pub enum Event {
         host_us: u64,
         state: crate::case::CaseState,
     },
+    /// A frame the daemon rendered (issue 23 §2): the size its tissue was drawn at (dynamic
+    /// resolution), its own time and its motion to photon; timed at its completion, on the
+    /// host clock of the sample it drew (`device_us` that sample's).
+    Frame {
+        host_us: u64,
+        device_us: u64,
+        width: u32,
+        height: u32,
+        ms: f64,
+        motion_to_photon_us: u64,
+        redout: bool,
+    },
 }
 
 /// Written once at the start of a recording.
@@ -347,6 +359,8 @@ fn write_session<W: Write + Seek>(
     let kc = w.add_channel(clock_schema, "/rig/clock", "json", &none)?;
     let case_schema = w.add_schema("endobridge.CaseState", "jsonschema", br#"{"type":"object","properties":{"buttons":{"type":"integer"},"distension":{"type":"number"},"soil":{"type":"number"},"time_s":{"type":"number"},"lake_mm":{"type":"number"},"submerged":{"type":"boolean"}}}"#)?;
     let casec = w.add_channel(case_schema, "/case/state", "json", &none)?;
+    let frame_schema = w.add_schema("endobridge.Frame", "jsonschema", br#"{"type":"object","properties":{"width":{"type":"integer"},"height":{"type":"integer"},"ms":{"type":"number"},"motion_to_photon_us":{"type":"integer"},"redout":{"type":"boolean"}}}"#)?;
+    let framec = w.add_channel(frame_schema, "/render/frame", "json", &none)?;
     let mut meta = BTreeMap::new();
     meta.insert(
         "protocol".to_string(),
@@ -366,7 +380,7 @@ fn write_session<W: Write + Seek>(
     meta.insert(
         "channels".to_string(),
         format!(
-            "{rx}=/rig/rx,{txc}=/rig/tx,{sc}=/rig/sample,{cc}=/rig/contact,{kc}=/rig/clock,{casec}=/case/state"
+            "{rx}=/rig/rx,{txc}=/rig/tx,{sc}=/rig/sample,{cc}=/rig/contact,{kc}=/rig/clock,{casec}=/case/state,{framec}=/render/frame"
         ),
     );
     w.write_metadata(&mcap::records::Metadata {
@@ -374,7 +388,7 @@ fn write_session<W: Write + Seek>(
         metadata: meta,
     })?;
     w.flush()?;
-    let mut seq = [0u32; 6];
+    let mut seq = [0u32; 7];
     let mut last_flush = Instant::now();
     let mut put = |w: &mut mcap::Writer<W>, ch: u16, k: usize, t: u64, p: u64, data: &[u8]| {
         seq[k] += 1;
@@ -462,6 +476,20 @@ fn write_session<W: Write + Seek>(
                         state.submerged
                     );
                     put(&mut w, casec, 5, *host_us, state.device_us, j.as_bytes())?
+                }
+                Event::Frame {
+                    host_us,
+                    device_us,
+                    width,
+                    height,
+                    ms,
+                    motion_to_photon_us,
+                    redout,
+                } => {
+                    let j = format!(
+                        r#"{{"width":{width},"height":{height},"ms":{ms:.3},"motion_to_photon_us":{motion_to_photon_us},"redout":{redout}}}"#
+                    );
+                    put(&mut w, framec, 6, *host_us, *device_us, j.as_bytes())?
                 }
             }
             shared.written.fetch_add(1, Ordering::Relaxed);
