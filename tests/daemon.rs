@@ -319,6 +319,46 @@ fn a_recorded_session_gives_the_same_contacts_live_in_replay_and_from_the_record
         "{text}{}",
         String::from_utf8_lossy(&cli.stderr)
     );
+    // every rendered frame is on the recording's /render/frame channel with the size its
+    // tissue was drawn at: dynamic resolution (on by default) between a quarter of each side
+    // (`min_render_scale` 0.25) and the full 160×128, and the metrics say the same
+    if std::env::var_os("ENDOBRIDGE_REQUIRE_GPU").is_some() {
+        let bytes = std::fs::read(&session).unwrap();
+        let mut sizes = Vec::new();
+        for m in mcap::MessageStream::new(&bytes).unwrap() {
+            let m = m.unwrap();
+            if m.channel.topic == "/render/frame" {
+                let v: serde_json::Value = serde_json::from_slice(&m.data).unwrap();
+                let size = (v["width"].as_u64().unwrap(), v["height"].as_u64().unwrap());
+                assert!(v["ms"].as_f64().unwrap() > 0.0, "{v}");
+                assert!(v["motion_to_photon_us"].as_u64().unwrap() > 0, "{v}");
+                assert!(v["cpu_us"].as_f64().unwrap() > 0.0, "{v}");
+                sizes.push(size);
+            }
+        }
+        let rendered = metric(&out, "rendered") as usize;
+        assert!(
+            rendered > 0 && sizes.len() == rendered,
+            "{} of {rendered}",
+            sizes.len()
+        );
+        assert!(
+            sizes
+                .iter()
+                .all(|&(w, h)| (40..=160).contains(&w) && (32..=128).contains(&h)),
+            "{sizes:?}"
+        );
+        let line = out
+            .lines()
+            .find(|l| l.starts_with("metrics: frame time"))
+            .unwrap_or_else(|| panic!("{out}"));
+        assert!(line.contains("dynamic resolution: now"), "{line}");
+        assert!(
+            out.lines()
+                .any(|l| l.starts_with("metrics: frame CPU per frame") && l.contains("exposure")),
+            "{out}"
+        );
+    }
     // the recording's replay also sends the goodbye-less answers: compare the answers' digest
     let want = format!("contacts {} sent", samples);
     assert!(text.contains(&want), "{text}");

@@ -413,12 +413,18 @@ impl Renderer {
             }
         }
         if let Some(post) = self.post.as_ref().filter(|_| lens) {
-            post.set_video(&self.queue, self.video_uniform());
-            post.set_view(
-                &self.queue,
-                (iw, ih),
-                (self.options.width, self.options.height),
-            );
+            let full = (self.options.width, self.options.height);
+            // scaled: the lens pass (and the video processor's noise, sharpening and fringe)
+            // at the internal size too, then one bilinear pass up to the output; their cost
+            // per pixel of the output was most of a small frame's
+            let upscale = self.upscale.as_ref().filter(|_| (iw, ih) != full);
+            let mut video = self.video_uniform();
+            if upscale.is_some() {
+                // the fringe is given in pixels of the output
+                video[2] *= iw as f32 / full.0 as f32;
+            }
+            post.set_video(&self.queue, video);
+            post.set_view(&self.queue, (iw, ih), full);
             if let Some(amount) = self.smear {
                 post.set_smear(
                     &self.queue,
@@ -427,8 +433,23 @@ impl Renderer {
                 );
             }
             let out = self.targets.colour.create_view(&Default::default());
-            let mut pass = colour_pass(&mut enc, &out, "lens", wgpu::Color::BLACK);
-            post.draw(&mut pass);
+            match (upscale, &self.targets.scaled) {
+                (Some(up), Some(scaled)) => {
+                    let mid = scaled.create_view(&Default::default());
+                    {
+                        let mut pass = colour_pass(&mut enc, &mid, "lens", wgpu::Color::BLACK);
+                        pass.set_viewport(0.0, 0.0, iw as f32, ih as f32, 0.0, 1.0);
+                        post.draw(&mut pass);
+                    }
+                    up.set_view(&self.queue, (iw, ih), full);
+                    let mut pass = colour_pass(&mut enc, &out, "upscale", wgpu::Color::BLACK);
+                    up.draw(&mut pass);
+                }
+                _ => {
+                    let mut pass = colour_pass(&mut enc, &out, "lens", wgpu::Color::BLACK);
+                    post.draw(&mut pass);
+                }
+            }
         }
         cpu.encode = lap.us();
         self.last_cpu = cpu;

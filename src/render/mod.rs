@@ -312,6 +312,19 @@ pub struct CpuSteps {
 }
 
 impl CpuSteps {
+    /// Sums another frame's steps into these.
+    pub fn add(&mut self, o: &CpuSteps) {
+        self.tube += o.tube;
+        self.exposure += o.exposure;
+        self.uniforms += o.uniforms;
+        self.culling += o.culling;
+        self.encode += o.encode;
+        self.submit += o.submit;
+        self.redout += o.redout;
+        self.copy_out += o.copy_out;
+        self.wait += o.wait;
+    }
+
     /// Everything the thread spent, less the wait.
     pub fn total(&self) -> f64 {
         self.tube
@@ -360,6 +373,8 @@ pub struct Renderer {
     /// The lens post pass, when the scene enables distortion or vignette: the tissue pass
     /// then draws into `targets.scene_colour`, and the post pass from it into `colour`.
     post: Option<PostPass>,
+    /// Dynamic resolution: the bilinear scaler from `targets.scaled` to `colour`.
+    upscale: Option<PostPass>,
     material: crate::scene::file::Material,
     /// The scene's effects (a window's blit is its lens pass when it has one).
     effects: crate::scene::file::Effects,
@@ -590,6 +605,15 @@ impl Renderer {
                 scene.meta.case.lens.is_some() || scene.meta.case.lake.is_some(),
             )
         });
+        let upscale = targets.scaled.as_ref().map(|source| {
+            pipelines::post_pass(
+                &device,
+                source,
+                [0.0, options.width as f32 / options.height as f32, 0.0, 0.0],
+                &[("DISTORT", 0.0), ("VIGNETTE", 0.0)],
+                COLOUR_FORMAT,
+            )
+        });
         let lake = match (scene.meta.case.lake, scene.meta.lake_bottom) {
             (Some(_), Some(b)) => Some(pipelines.lake(
                 &device,
@@ -640,6 +664,7 @@ impl Renderer {
             redout_enabled,
             tube,
             post,
+            upscale,
             material: scene.meta.material.clone(),
             effects: scene.meta.effects.clone(),
             zline_blend_mm: scene.meta.zline.blend_mm as f32,

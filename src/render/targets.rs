@@ -8,6 +8,9 @@ pub(super) struct Targets {
     pub colour: wgpu::Texture,
     /// The tissue pass's target when the lens post pass runs (it then draws into `colour`).
     pub scene_colour: Option<wgpu::Texture>,
+    /// Dynamic resolution (`RenderOptions::scalable`): the lens pass's output at the internal
+    /// size, in its top left, which the upscale pass scales to `colour`.
+    pub scaled: Option<wgpu::Texture>,
     pub depth: wgpu::Texture,
     /// §4.6, when red-out is on.
     pub collision: Option<wgpu::Texture>,
@@ -73,6 +76,13 @@ impl Targets {
                 wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::TEXTURE_BINDING,
             )
         });
+        let scaled = (lens && options.scalable).then(|| {
+            target(
+                "scaled",
+                COLOUR_FORMAT,
+                wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::TEXTURE_BINDING,
+            )
+        });
         let depth = target(
             "depth",
             DEPTH_FORMAT,
@@ -95,12 +105,16 @@ impl Targets {
             })
         });
         bytes.targets = (w as u64 * h as u64)
-            * (4 + 4 + if redout { 1 } else { 0 } + if lens { 4 } else { 0 })
+            * (4 + 4
+                + if redout { 1 } else { 0 }
+                + if lens { 4 } else { 0 }
+                + if scaled.is_some() { 4 } else { 0 })
             + readback.size()
             + collision_readback.as_ref().map(|b| b.size()).unwrap_or(0);
         Self {
             colour,
             scene_colour,
+            scaled,
             depth,
             collision,
             readback,

@@ -245,7 +245,7 @@ impl Default for ServiceSection {
             window_render_scale: 1.0,
             lod_beyond_mm: None,
             dynamic_resolution: true,
-            min_render_scale: 0.5,
+            min_render_scale: 0.25,
         }
     }
 }
@@ -600,10 +600,10 @@ mod tests {
                 "{bad}: {e}"
             );
         }
-        // on by default, at half the size at the least
+        // on by default, down to a quarter of each side
         let d = ServiceSection::default();
         assert!(d.dynamic_resolution);
-        assert_eq!(d.min_render_scale, 0.5);
+        assert_eq!(d.min_render_scale, 0.25);
     }
 
     #[test]

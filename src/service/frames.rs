@@ -21,6 +21,9 @@ pub struct FrameStats {
     pub scale_changes: u64,
     /// A frame's own time (encode, submit, wait, read back), µs.
     pub frame_time: LatencyHistogram,
+    /// The frame thread's own CPU time by step (issue 23 §3), summed over the frames
+    /// (`render::CpuSteps`; its `wait` the time it waited for the rasteriser).
+    pub cpu_steps: crate::render::CpuSteps,
 }
 
 /// The frame loop: at up to `frame_hz` it takes the newest pose (with the time the haptic
@@ -75,6 +78,7 @@ pub(super) fn frame_loop(
                         if let Ok(mut s) = stats.lock() {
                             s.motion_to_photon.record(photon_us);
                             s.frame_time.record((f.ms * 1e3) as u64);
+                            s.cpu_steps.add(&r.last_cpu);
                             s.redout_frames += f.redout as u64;
                             s.rendered += 1;
                             if let Some((scale, changes)) = scale {
@@ -94,6 +98,7 @@ pub(super) fn frame_loop(
                                 height: f.internal.1,
                                 ms: f.ms,
                                 motion_to_photon_us: photon_us,
+                                cpu_us: r.last_cpu.total(),
                                 redout: f.redout,
                             });
                         }

@@ -86,6 +86,23 @@ pub fn metrics_lines(
                 _ => "dynamic resolution off".into(),
             }
         ),
+        {
+            // the frame thread's own CPU time per frame, by step, means in µs
+            let (c, n) = (&frame.cpu_steps, frame.rendered.max(1) as f64);
+            format!(
+                "metrics: frame CPU per frame (mean µs) {:.0}: tube {:.0}, exposure {:.0}, uniforms {:.0}, culling {:.0}, encode {:.0}, submit {:.0}, red-out {:.0}, copy out {:.0}; waited for the rasteriser {:.0}",
+                c.total() / n,
+                c.tube / n,
+                c.exposure / n,
+                c.uniforms / n,
+                c.culling / n,
+                c.encode / n,
+                c.submit / n,
+                c.redout / n,
+                c.copy_out / n,
+                c.wait / n
+            )
+        },
     ]
 }
 

@@ -97,6 +97,8 @@ pub enum Event {
         height: u32,
         ms: f64,
         motion_to_photon_us: u64,
+        /// The frame thread's own CPU time for it (`render::CpuSteps::total`), µs.
+        cpu_us: f64,
         redout: bool,
     },
 }
@@ -359,7 +361,7 @@ fn write_session<W: Write + Seek>(
     let kc = w.add_channel(clock_schema, "/rig/clock", "json", &none)?;
     let case_schema = w.add_schema("endobridge.CaseState", "jsonschema", br#"{"type":"object","properties":{"buttons":{"type":"integer"},"distension":{"type":"number"},"soil":{"type":"number"},"time_s":{"type":"number"},"lake_mm":{"type":"number"},"submerged":{"type":"boolean"}}}"#)?;
     let casec = w.add_channel(case_schema, "/case/state", "json", &none)?;
-    let frame_schema = w.add_schema("endobridge.Frame", "jsonschema", br#"{"type":"object","properties":{"width":{"type":"integer"},"height":{"type":"integer"},"ms":{"type":"number"},"motion_to_photon_us":{"type":"integer"},"redout":{"type":"boolean"}}}"#)?;
+    let frame_schema = w.add_schema("endobridge.Frame", "jsonschema", br#"{"type":"object","properties":{"width":{"type":"integer"},"height":{"type":"integer"},"ms":{"type":"number"},"motion_to_photon_us":{"type":"integer"},"cpu_us":{"type":"number"},"redout":{"type":"boolean"}}}"#)?;
     let framec = w.add_channel(frame_schema, "/render/frame", "json", &none)?;
     let mut meta = BTreeMap::new();
     meta.insert(
@@ -484,10 +486,11 @@ fn write_session<W: Write + Seek>(
                     height,
                     ms,
                     motion_to_photon_us,
+                    cpu_us,
                     redout,
                 } => {
                     let j = format!(
-                        r#"{{"width":{width},"height":{height},"ms":{ms:.3},"motion_to_photon_us":{motion_to_photon_us},"redout":{redout}}}"#
+                        r#"{{"width":{width},"height":{height},"ms":{ms:.3},"motion_to_photon_us":{motion_to_photon_us},"cpu_us":{cpu_us:.1},"redout":{redout}}}"#
                     );
                     put(&mut w, framec, 6, *host_us, *device_us, j.as_bytes())?
                 }
