@@ -8,7 +8,7 @@
 # frame read back), the frame's own time, the internal size's range, the haptic path's host
 # latency and its stale events (every one spurious: the daemon stops before the tour ends).
 # Each session is recorded; the frames' trace (`/render/frame`) of the dynamic runs is drawn
-# (`cargo run --release --example frame_trace`) as docs/frame_pacing_WxH.png (PLOTS=DIR for
+# (`cargo run --release --example frame_trace`) as docs/frame_pacing_WxH_HZhz.png (PLOTS=DIR for
 # another folder; KEEP_CSV=1 copies the trace's CSV there too): the internal size, the frame
 # time and motion to photon over the tour.
 #   bash benches/frame_pacing.sh [triangles] [min_render_scale]
@@ -30,7 +30,10 @@ mkdir -p "$plots"
 echo "| output ($tri triangles) | dynamic resolution | frames presented | motion to photon p50 / p99 (ms) | frame time p50 / p99 (ms) | internal size | host latency p50 / p99 / max (µs) | stale events |"
 echo "|---|---|---:|---|---|---|---|---:|"
 steps=()
-for conf in "640|512|60|false" "640|512|60|true" "1280|1024|120|false" "1280|1024|120|true"; do
+# W|H|frame_hz|dynamic; the last row a rate this machine can hold at a smaller size, where the
+# controller moves inside its range (CONFIGS="..." for others)
+read -r -a configs <<< "${CONFIGS:-640|512|60|false 640|512|60|true 1280|1024|120|false 1280|1024|120|true 640|512|10|true}"
+for conf in "${configs[@]}"; do
   IFS='|' read -r w h hz dynamic <<< "$conf"
   rm -rf "$work/rec"
   bench_config "realtime_priority = 50
@@ -54,9 +57,9 @@ report = false"
   if [ "$dynamic" = true ]; then
     rec=$(ls "$work"/rec/*.mcap 2> /dev/null | head -1 || true)
     if [ -n "$rec" ]; then
-      size=$("$bin/examples/frame_trace" "$rec" "$work/frame_pacing_${w}x${h}" "$w×$h output, $hz Hz, $tri triangles" 2> /dev/null | tail -1)
-      cp "$work/frame_pacing_${w}x${h}.png" "$plots/" 2> /dev/null || true
-      [ -z "${KEEP_CSV:-}" ] || cp "$work/frame_pacing_${w}x${h}.csv" "$plots/"
+      size=$("$bin/examples/frame_trace" "$rec" "$work/frame_pacing_${w}x${h}_${hz}hz" "$w×$h output, $hz Hz, $tri triangles" 2> /dev/null | tail -1)
+      cp "$work/frame_pacing_${w}x${h}_${hz}hz.png" "$plots/" 2> /dev/null || true
+      [ -z "${KEEP_CSV:-}" ] || cp "$work/frame_pacing_${w}x${h}_${hz}hz.csv" "$plots/"
     fi
   fi
   steps+=("$w×$h, dynamic $dynamic: $(grep "^metrics: frame CPU" "$work/run" | sed 's/^metrics: //' || true)")

@@ -255,6 +255,22 @@ fn pictures_are_png_written_whole_or_not_at_all() {
         .unwrap();
     assert!(!r.status.success());
     assert_eq!(std::fs::read(&p).unwrap(), b"precious");
+    // a render scale outside 0.1 to 1, or no number, is refused naming the flag
+    for bad in ["0.09", "1.5", "nan", "0"] {
+        let r = endobridge()
+            .args(["render", "--render-scale", bad, "--out"])
+            .arg(&p)
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&r.stderr);
+        assert!(
+            !r.status.success()
+                && err.contains("--render-scale")
+                && err.contains("between 0.1 and 1"),
+            "{bad}: {err}"
+        );
+        assert_eq!(std::fs::read(&p).unwrap(), b"precious");
+    }
     // the gallery does not make directories it is not given
     let missing = dir.path().join("no/such/dir/g.png");
     let r = endobridge()

@@ -1,8 +1,14 @@
 //! PURE: dynamic resolution (issue 23 §2). The frame loop tells the controller how long each
 //! frame took; the controller answers with the fraction of the output's width and height the
 //! next frame renders at ([`super::Renderer::set_render_scale`]), scaled up to the output by
-//! the lens pass. It holds the configured frame rate when the machine cannot: a frame's cost
-//! on a rasteriser is mostly per pixel, so it goes as the scale squared.
+//! the lens pass. It holds the configured frame rate when the machine cannot.
+//!
+//! **The cost model**: a frame costs `a + b·s²` at scale `s`, a part that does not shrink with
+//! the size (the vertices, the pass at the output's size, the read-back) and a part per pixel
+//! drawn. The two are fitted to the frames seen, by least squares with forgetting, once frames
+//! at two sizes have been seen; before that the whole cost is taken to go as `s²`. On lavapipe
+//! the fixed part is a third or more of a small frame: a model of `s²` alone would cut far
+//! below the size that fits.
 //!
 //! - **Down at once.** A frame over the budget (the period less a margin) cuts the scale to
 //!   what the cost model says fits, in one step, and then waits a few frames for the new size's
@@ -61,6 +67,10 @@ pub struct Pacing {
     under: u32,
     /// Changes made (up or down).
     pub changes: u64,
+    /// The model's sums with forgetting: weight, x = s², y = ms, x², x·y.
+    sums: [f64; 5],
+    /// The last fit (a, b), once two sizes were seen.
+    fit: Option<(f64, f64)>,
 }
 
 impl Pacing {
@@ -73,6 +83,50 @@ impl Pacing {
             since_change: 0,
             under: 0,
             changes: 0,
+            sums: [0.0; 5],
+            fit: None,
+        }
+    }
+
+    /// The cost model's fixed part and its part per unit of s², ms (None: one size seen).
+    pub fn model(&self) -> Option<(f64, f64)> {
+        self.fit
+    }
+
+    /// The cost per unit of s² at the current scale: the fit's, else all of it.
+    fn per_pixel(&self, smoothed: f64) -> f64 {
+        let x = self.scale * self.scale;
+        match self.fit {
+            Some((_, b)) => b,
+            None => smoothed / x,
+        }
+    }
+
+    /// A frame of `ms` at the current scale into the model's sums (forgetting 1 % a frame).
+    fn learn(&mut self, ms: f64) {
+        let x = self.scale * self.scale;
+        for v in &mut self.sums {
+            *v *= 0.99;
+        }
+        let [w, sx, sy, sxx, sxy] = &mut self.sums;
+        *w += 1.0;
+        *sx += x;
+        *sy += ms;
+        *sxx += x * x;
+        *sxy += x * ms;
+        let var = *sxx / *w - (*sx / *w).powi(2);
+        // two sizes apart enough to tell the parts (a step of 0.05 near 0.5 is 0.05 in s²)
+        if var > 1e-4 {
+            let b = (*w * *sxy - *sx * *sy) / (*w * *sxx - *sx * *sx);
+            let a = (*sy - b * *sx) / *w;
+            self.fit = Some(if b <= 0.0 {
+                // no cost per pixel seen (noise): take a little, so that a cut still helps
+                (a.max(0.0), 0.05 * *sy / *sx)
+            } else if a < 0.0 {
+                (0.0, *sxy / *sxx)
+            } else {
+                (a, b)
+            });
         }
     }
 
@@ -100,14 +154,17 @@ impl Pacing {
             None => ms,
         };
         self.smoothed_ms = Some(smoothed);
+        self.learn(ms);
         self.since_change = self.since_change.saturating_add(1);
         let at = |s: f64| s.clamp(p.min_scale, p.max_scale);
-        // the cost at scale s, by the model ms ∝ s² (the per-pixel work dominates)
-        let predict = |s: f64| smoothed * (s / self.scale).powi(2);
+        // the cost at scale s, from the smoothed cost here and the model's part per pixel
+        let b = self.per_pixel(smoothed);
+        let x = self.scale * self.scale;
+        let predict = |s: f64| smoothed + b * (s * s - x);
         if smoothed > budget && self.scale > p.min_scale {
             // wait for a cut's new size to show its cost, unless this frame alone is far over
             if self.since_change > 2 || ms > 2.0 * budget {
-                let fits = self.scale * (budget / smoothed).sqrt() * 0.97;
+                let fits = (x - (smoothed - 0.97 * budget) / b).max(0.0).sqrt();
                 return self.change(at(quantise_down(fits)));
             }
             self.under = 0;
@@ -129,7 +186,10 @@ impl Pacing {
     fn change(&mut self, to: f64) -> f64 {
         if to != self.scale {
             // the smoothed time carried over to the new size by the model
-            self.smoothed_ms = self.smoothed_ms.map(|s| s * (to / self.scale).powi(2));
+            let x = self.scale * self.scale;
+            self.smoothed_ms = self
+                .smoothed_ms
+                .map(|s| (s + self.per_pixel(s) * (to * to - x)).max(0.0));
             self.scale = to;
             self.changes += 1;
             self.since_change = 0;
@@ -193,6 +253,31 @@ mod tests {
         // settled within the first 60 frames, and no change after that
         assert!(scales[60..].iter().all(|&x| x == s), "{:?}", &scales[..80]);
         assert!(c.changes <= 6, "{}", c.changes);
+    }
+
+    #[test]
+    fn a_large_fixed_cost_is_learnt_and_the_size_stays_as_large_as_fits() {
+        // lavapipe at 640×512 with 100k triangles: about 30 ms whatever the size, 100 more at
+        // full size; a 50 ms period (45 ms budget) fits at s = √(15 / 100) ≈ 0.39. A model of
+        // s² alone would cut to the floor (0.25) and stay there.
+        let p = PacingParams::holding(20.0, 0.25);
+        let (c, scales) = run(p, 30.0, 130.0, 400);
+        let s = c.scale();
+        let fits = ((p.period_ms * p.budget - 30.0) / 100.0).sqrt();
+        assert!(
+            s > fits - 2.0 * p.step && s <= fits + 1e-9,
+            "{s} against {fits}"
+        );
+        assert!(
+            scales[100..].iter().all(|&x| x == s),
+            "{:?}",
+            &scales[..120]
+        );
+        let (a, b) = c.model().expect("two sizes seen");
+        assert!(
+            (a - 30.0).abs() < 3.0 && (b - 100.0).abs() < 10.0,
+            "{a} + {b} s²"
+        );
     }
 
     #[test]
