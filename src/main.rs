@@ -134,6 +134,18 @@ enum Command {
         width: u32,
         #[arg(long, default_value_t = 384)]
         height: u32,
+        /// Write a copy to open in Foxglove (an .mcap): the received bytes, the samples and
+        /// the answers, and the scope's tip, tube and force, the wall and (with --camera-hz)
+        /// the camera in Foxglove's well-known schemas; `replay` and `report` read it too.
+        #[arg(long)]
+        export: Option<PathBuf>,
+        /// With --export: the scope, tube and force this often (Hz of session time).
+        #[arg(long, default_value_t = 30.0)]
+        export_hz: f64,
+        /// With --export: the camera rendered (at --width × --height) and stored as JPEG this
+        /// often (Hz of session time; 0: no camera).
+        #[arg(long, default_value_t = 0.0)]
+        camera_hz: f64,
     },
     /// Assess recorded sessions: for each recording (MCAP, or a raw .bin stream at 1 kHz), the
     /// page a trainer reads (PNG, HTML: seen and missed mucosa on the unwrapped stomach and
@@ -235,11 +247,20 @@ fn main() -> Result<()> {
             frame_every_ms,
             width,
             height,
+            export,
+            export_hz,
+            camera_hz,
         } => replay(
             &file,
             config.as_deref(),
             realtime,
             frames.map(|d| (d, frame_every_ms.max(1), width, height)),
+            export.map(|out| ExportArgs {
+                out,
+                scene_hz: export_hz,
+                camera_hz,
+                size: (width, height),
+            }),
         )?,
         Command::Run {
             config,

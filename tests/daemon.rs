@@ -359,6 +359,39 @@ fn a_recorded_session_gives_the_same_contacts_live_in_replay_and_from_the_record
             "{out}"
         );
     }
+    // the scope for Foxglove (issue 24): the tip, the tube and the force at 30 Hz on a thread
+    // of their own while the poses change (the stream's 2.5 s of samples sent at 2 kHz: 1.25
+    // s, about 38), and the wall once, in Foxglove's schemas
+    {
+        let bytes = std::fs::read(&session).unwrap();
+        let mut n: std::collections::BTreeMap<String, (String, usize)> = Default::default();
+        for m in mcap::MessageStream::new(&bytes).unwrap() {
+            let m = m.unwrap();
+            let schema = m
+                .channel
+                .schema
+                .as_ref()
+                .map(|s| s.name.clone())
+                .unwrap_or_default();
+            n.entry(m.channel.topic.clone()).or_insert((schema, 0)).1 += 1;
+        }
+        let count = |t: &str, schema: &str| match n.get(t) {
+            Some((s, k)) if s == schema => *k,
+            other => panic!("{t}: {other:?}"),
+        };
+        let tips = count("/scope/world_from_tip", "foxglove.FrameTransform");
+        assert!(
+            (25..=50).contains(&tips),
+            "{tips} tips in about 1.25 s at 30 Hz"
+        );
+        assert_eq!(count("/scope/tube", "foxglove.SceneUpdate"), tips);
+        assert_eq!(count("/contact/force", "foxglove.SceneUpdate"), tips);
+        assert_eq!(count("/scene/wall", "foxglove.SceneUpdate"), 1);
+        assert!(
+            !n.contains_key("/scope/camera"),
+            "the camera is off by default"
+        );
+    }
     // the recording's replay also sends the goodbye-less answers: compare the answers' digest
     let want = format!("contacts {} sent", samples);
     assert!(text.contains(&want), "{text}");

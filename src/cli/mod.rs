@@ -26,7 +26,7 @@ pub(crate) use demo::demo;
 pub(crate) use gallery::gallery;
 pub(crate) use look::{LookArgs, look};
 pub(crate) use render::render_one;
-pub(crate) use replay::replay;
+pub(crate) use replay::{ExportArgs, replay};
 pub(crate) use report::{ReportArgs, report};
 pub(crate) use rig::{RigArgs, serve_rig};
 

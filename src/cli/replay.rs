@@ -2,16 +2,42 @@
 
 use super::*;
 
+/// `replay --export`: where, and how often the scope and the camera.
+pub(crate) struct ExportArgs {
+    pub out: PathBuf,
+    pub scene_hz: f64,
+    pub camera_hz: f64,
+    pub size: (u32, u32),
+}
+
 pub(crate) fn replay(
     file: &Path,
     config: Option<&Path>,
     realtime: bool,
     frames: Option<(PathBuf, u64, u32, u32)>,
+    export: Option<ExportArgs>,
 ) -> Result<()> {
     use endobridge::load;
     use endobridge::service::{self, config::DaemonConfig, notify::Notifier, replay};
     use endobridge::session::{self, Source};
     let name = file.display().to_string();
+    if let Some(e) = &export {
+        if e.out.extension().is_none_or(|x| x != "mcap") {
+            bail!("--export {}: give a path ending in .mcap", e.out.display());
+        }
+        for (flag, hz) in [("--export-hz", e.scene_hz), ("--camera-hz", e.camera_hz)] {
+            if !(hz.is_finite() && (0.0..=1000.0).contains(&hz)) {
+                bail!("{flag} {hz}: give a rate between 0 (none) and 1000");
+            }
+        }
+        if std::fs::canonicalize(&e.out).ok() == std::fs::canonicalize(file).ok() && e.out.exists()
+        {
+            bail!(
+                "--export {}: that is the recording being replayed",
+                e.out.display()
+            );
+        }
+    }
     // an MCAP recording is read whole, damaged parts skipped and named; a raw stream is
     // replayed from the file's bytes as read
     let source = Source::read(file)?;
@@ -36,24 +62,71 @@ pub(crate) fn replay(
     };
     let (baked, how) = load::load_scene(&cfg, &Notifier::default())?;
     eprintln!("{how}");
+    let calibration_toml = toml::to_string(&cal).unwrap_or_default();
     let mut haptic = service::haptic::haptic_path(&cfg, &baked, cal)?;
-    let mut renderer = match &frames {
-        Some((dir, _, w, h)) => {
-            std::fs::create_dir_all(dir)
-                .with_context(|| format!("{}: cannot create", dir.display()))?;
-            Some(endobridge::render::Renderer::sharing_wall(
-                &baked,
-                endobridge::render::RenderOptions {
-                    width: *w,
-                    height: *h,
-                    redout: cfg.file.service.redout,
-                    ..Default::default()
+    if let Some((dir, ..)) = &frames {
+        std::fs::create_dir_all(dir)
+            .with_context(|| format!("{}: cannot create", dir.display()))?;
+    }
+    let camera = export.as_ref().is_some_and(|e| e.camera_hz > 0.0);
+    let size = match (&frames, &export) {
+        (Some((_, _, w, h)), _) => (*w, *h),
+        (None, Some(e)) => e.size,
+        _ => (0, 0),
+    };
+    let mut renderer = if frames.is_some() || camera {
+        Some(endobridge::render::Renderer::sharing_wall(
+            &baked,
+            endobridge::render::RenderOptions {
+                width: size.0,
+                height: size.1,
+                redout: cfg.file.service.redout,
+                ..Default::default()
+            },
+            haptic.probe.wall.clone(),
+        )?)
+    } else {
+        None
+    };
+    // the viewable copy: endobridge's channels (the received bytes first, as recorded) and
+    // Foxglove's, written through the daemon's own recorder, waiting rather than dropping
+    let exporter = match &export {
+        Some(e) => {
+            let rec = session::Recorder::start(
+                &e.out,
+                &session::SessionInfo {
+                    calibration_toml,
+                    scene_hash: format!("{:016x}", baked.meta.input_hash),
                 },
-                haptic.probe.wall.clone(),
-            )?)
+                4096,
+            )?;
+            let h = rec.handle.clone();
+            use endobridge::session::foxglove as fox;
+            h.record_waiting(session::Event::Foxglove {
+                host_us: 0,
+                topic: fox::Topic::Wall,
+                data: fox::encode(&fox::wall_of(
+                    0,
+                    &baked,
+                    cfg.file.service.foxglove_wall_triangles,
+                ))
+                .into(),
+            });
+            for (t, b) in source.chunks() {
+                h.record_waiting(session::Event::Rx {
+                    host_us: t,
+                    bytes: bytes::Bytes::copy_from_slice(b),
+                });
+            }
+            Some((rec, h))
         }
         None => None,
     };
+    let every = |hz: f64| (hz > 0.0).then(|| (1e6 / hz) as u64);
+    let scene_every = export.as_ref().and_then(|e| every(e.scene_hz));
+    let camera_every = export.as_ref().and_then(|e| every(e.camera_hz));
+    let (mut next_scene_us, mut next_camera_us) = (0u64, 0u64);
+    let mut cameras = 0usize;
     drop(baked);
     let bar = indicatif::ProgressBar::new(pieces_total as u64);
     bar.set_style(
@@ -63,7 +136,7 @@ pub(crate) fn replay(
         .expect("valid template")
         .progress_chars("=> "),
     );
-    if renderer.is_none() {
+    if renderer.is_none() && exporter.is_none() {
         bar.set_draw_target(indicatif::ProgressDrawTarget::hidden());
     }
     let mut sheet: Vec<endobridge::render::sheet::SheetFrame> = Vec::new();
@@ -78,6 +151,80 @@ pub(crate) fn replay(
     let mut on_frame = |ctx: endobridge::rig::transport::FrameContext| {
         let answer = haptic.answer(&ctx);
         bar.inc(1);
+        if let Some((_, h)) = &exporter {
+            use endobridge::session::foxglove as fox;
+            let t = ctx.now_us;
+            if let endobridge_protocol::Message::RigSample(s) = ctx.frame.message {
+                h.record_waiting(session::Event::Sample {
+                    host_us: t,
+                    device_us: ctx.frame.header.time_us,
+                    seq: ctx.frame.header.seq,
+                    sample: s,
+                });
+            }
+            if let (Some(endobridge_protocol::Message::Contact(c)), Some(p)) =
+                (&answer, haptic.last)
+            {
+                h.record_waiting(session::Event::Contact {
+                    host_us: t,
+                    contact: *c,
+                });
+                if let Some(every) = scene_every
+                    && p.device_us >= next_scene_us
+                {
+                    next_scene_us = p.device_us + every;
+                    let curve = haptic.scope.tube(&p.pose, 2.0);
+                    for (topic, data) in [
+                        (
+                            fox::Topic::Tip,
+                            fox::encode(&fox::tip(t, &p.pose.world_from_tip)),
+                        ),
+                        (fox::Topic::Tube, fox::encode(&fox::tube(t, &curve))),
+                        (
+                            fox::Topic::Force,
+                            fox::encode(&fox::force(
+                                t,
+                                &p.pose.world_from_tip,
+                                &p.contact,
+                                p.force_n,
+                            )),
+                        ),
+                    ] {
+                        h.record_waiting(session::Event::Foxglove {
+                            host_us: t,
+                            topic,
+                            data: data.into(),
+                        });
+                    }
+                }
+                if let (Some(r), Some(every)) = (renderer.as_mut(), camera_every)
+                    && p.device_us >= next_camera_us
+                    && frame_error.is_none()
+                {
+                    next_camera_us = p.device_us + every;
+                    let tube = haptic.scope.tube(&p.pose, 2.0);
+                    r.set_frame_time(p.device_us as f64 * 1e-6);
+                    r.set_shape(p.shape);
+                    r.set_lens_smear(p.case.soil);
+                    r.set_lake_level(p.case.lake_mm);
+                    let touching = p.contact.in_contact && !p.case.submerged;
+                    match r.render_view(&p.pose.world_from_tip, Some(&tube), touching) {
+                        Ok(f) => {
+                            if let Some(jpeg) = endobridge::render::jpeg(&f.image, 80) {
+                                h.record_waiting(session::Event::Foxglove {
+                                    host_us: t,
+                                    topic: fox::Topic::Camera,
+                                    data: fox::encode(&fox::camera(t, jpeg)).into(),
+                                });
+                                cameras += 1;
+                                bar.set_message(format!("{cameras} camera frames"));
+                            }
+                        }
+                        Err(e) => frame_error = Some(e.into()),
+                    }
+                }
+            }
+        }
         if let (Some(r), Some(p), Some((dir, every, _, _))) =
             (renderer.as_mut(), haptic.last, &frames)
             && answer.is_some()
@@ -115,6 +262,25 @@ pub(crate) fn replay(
     bar.finish_and_clear();
     if let Some(e) = frame_error {
         return Err(e);
+    }
+    if let (Some((rec, h)), Some(e)) = (exporter, &export) {
+        drop(h);
+        let report = rec.finish();
+        if report.failed() {
+            bail!("--export {}: {report}", e.out.display());
+        }
+        let size = std::fs::metadata(&e.out).map(|m| m.len()).unwrap_or(0);
+        println!(
+            "exported {} ({} messages, {:.1} MB{}): open it in Foxglove",
+            e.out.display(),
+            report.written,
+            size as f64 / 1e6,
+            if cameras > 0 {
+                format!(", {cameras} camera frames")
+            } else {
+                String::new()
+            }
+        );
     }
     if let Some((dir, ..)) = &frames {
         // at most 48 thumbnails, evenly through the session

@@ -225,6 +225,14 @@ pub struct ServiceSection {
     pub dynamic_resolution: bool,
     /// The smallest fraction of the render size dynamic resolution goes down to (0.1 to 1).
     pub min_render_scale: f64,
+    /// Foxglove (issue 24): the scope's tip, tube and force recorded in Foxglove's schemas
+    /// this often (Hz; 0: not recorded), beside the lumen wall once at the start.
+    pub foxglove_hz: f64,
+    /// The scope camera recorded as JPEG for Foxglove this often (Hz; 0, the default: off;
+    /// only frames the daemon renders).
+    pub foxglove_camera_hz: f64,
+    /// The lumen wall for Foxglove's 3D panel, decimated to at most this many triangles.
+    pub foxglove_wall_triangles: usize,
 }
 
 impl Default for ServiceSection {
@@ -246,6 +254,9 @@ impl Default for ServiceSection {
             lod_beyond_mm: None,
             dynamic_resolution: true,
             min_render_scale: 0.25,
+            foxglove_hz: 30.0,
+            foxglove_camera_hz: 0.0,
+            foxglove_wall_triangles: 20_000,
         }
     }
 }
@@ -459,6 +470,16 @@ impl DaemonConfig {
                 "[service] min_render_scale = {} must be between 0.1 and 1",
                 s.min_render_scale
             ));
+        }
+        for (key, hz) in [
+            ("foxglove_hz", s.foxglove_hz),
+            ("foxglove_camera_hz", s.foxglove_camera_hz),
+        ] {
+            if !(hz.is_finite() && (0.0..=1000.0).contains(&hz)) {
+                errors.push(format!(
+                    "[service] {key} = {hz} must be between 0 (off) and 1000"
+                ));
+            }
         }
         if let Some(d) = s.lod_beyond_mm
             && !(d.is_finite() && d > 0.0)

@@ -42,12 +42,17 @@ pub(super) fn frame_loop(
         std::sync::mpsc::Sender<crate::render::sheet::SheetFrame>,
         u64,
     )>,
-    (mut pacing, recorder): (
+    (mut pacing, recorder, camera_hz): (
         Option<crate::render::pacing::Pacing>,
         Option<crate::session::RecorderHandle>,
+        f64,
     ),
 ) {
+    use crate::session::foxglove as fox;
     let mut next_sheet_us = 0u64;
+    // the camera for Foxglove: its period (device µs; None: off) and next due time
+    let camera_every = (camera_hz > 0.0).then(|| (1e6 / camera_hz) as u64);
+    let mut next_camera_us = 0u64;
     let period = Duration::from_secs_f64(1.0 / frame_hz);
     let mut next = Instant::now();
     let started = next;
@@ -87,6 +92,19 @@ pub(super) fn frame_loop(
                                 s.scale_range = Some(match s.scale_range {
                                     Some((lo, hi)) => (lo.min(scale), hi.max(scale)),
                                     None => (scale, scale),
+                                });
+                            }
+                        }
+                        // the camera for Foxglove, JPEG, at its rate (off by default)
+                        if let (Some(rec), Some(every)) = (&recorder, camera_every)
+                            && p.device_us >= next_camera_us
+                        {
+                            next_camera_us = p.device_us + every;
+                            if let Some(jpeg) = crate::render::jpeg(&f.image, 80) {
+                                rec.record(crate::session::Event::Foxglove {
+                                    host_us: p.host_us + photon_us,
+                                    topic: fox::Topic::Camera,
+                                    data: fox::encode(&fox::camera(p.host_us, jpeg)).into(),
                                 });
                             }
                         }
@@ -335,6 +353,7 @@ pub(super) fn start_frame_thread(
         )
     });
     let (t2, s2, fs, hz) = (turns.clone(), stop.clone(), stats.clone(), sv.frame_hz);
+    let camera_hz = sv.foxglove_camera_hz;
     let pacing = (sv.dynamic_resolution && frames.renderer.is_some()).then(|| {
         crate::render::pacing::Pacing::new(crate::render::pacing::PacingParams::holding(
             hz,
@@ -371,7 +390,7 @@ pub(super) fn start_frame_thread(
                 fs,
                 s2,
                 sheet,
-                (pacing, recorder),
+                (pacing, recorder, camera_hz),
             )
         })
         .map_err(|e| ServiceError::Other(format!("frame thread: {e}")))?;

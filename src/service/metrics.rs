@@ -83,6 +83,7 @@ pub fn metrics_lines(
                     "dynamic resolution: now {w}×{h}, scale {lo:.3} to {hi:.3}, {} changes",
                     frame.scale_changes
                 ),
+                _ if frame.rendered == 0 => "dynamic resolution: no frame drawn".into(),
                 _ => "dynamic resolution off".into(),
             }
         ),

@@ -21,6 +21,7 @@
 mod check;
 pub mod config;
 pub mod cpus;
+mod foxglove;
 mod frames;
 pub mod haptic;
 mod live;
@@ -34,6 +35,7 @@ mod supervise;
 pub use crate::load::ServiceError;
 use crate::load::{calibration_of, load_scene};
 pub use check::{CheckReport, check_config};
+use foxglove::*;
 pub use frames::FrameStats;
 use frames::*;
 use haptic::haptic_path;
@@ -137,6 +139,7 @@ pub fn run(cfg: &DaemonConfig, opts: &RunOptions) -> Result<RunReport, ServiceEr
         cfg.file.contact.method
     );
     let scope = haptic.scope.clone();
+    let fox_scope = scope.clone();
     let wall = haptic.probe.wall.clone();
     let scene_hash = format!("{:016x}", baked.meta.input_hash);
     // before the recorder's and the rig's threads are made: they start off the rig's CPU
@@ -145,6 +148,18 @@ pub fn run(cfg: &DaemonConfig, opts: &RunOptions) -> Result<RunReport, ServiceEr
         leave_the_rig_its_cpu("before the rig and the renderer");
     }
     let recorder = start_recorder(cfg, &calibration, scene_hash)?;
+    // the lumen wall for Foxglove's 3D panel, once (issue 24)
+    if let Some((r, _)) = &recorder
+        && cfg.file.service.foxglove_hz > 0.0
+    {
+        let wall =
+            crate::session::foxglove::wall_of(0, &baked, cfg.file.service.foxglove_wall_triangles);
+        r.handle.record(crate::session::Event::Foxglove {
+            host_us: 0,
+            topic: crate::session::foxglove::Topic::Wall,
+            data: crate::session::foxglove::encode(&wall).into(),
+        });
+    }
     // the link first (issue 20): the rig's Hello is answered while the renderer starts (and
     // a renderer that cannot start holds nothing up); force stays inhibited until the
     // handshake, as always
@@ -192,6 +207,13 @@ pub fn run(cfg: &DaemonConfig, opts: &RunOptions) -> Result<RunReport, ServiceEr
         recorder.as_ref().map(|(r, _)| r.handle.clone()),
     )?;
     let live = anatomy.map(|a| start_live(a, rig.pose_rx.clone(), frame.stop.clone()));
+    let foxglove = start_foxglove(
+        cfg,
+        fox_scope,
+        rig.pose_rx.clone(),
+        recorder.as_ref().map(|(r, _)| r.handle.clone()),
+        frame.stop.clone(),
+    );
     frame.assessment = live.as_ref().map(|l| l.line.clone());
     let times = format!(
         "rig link serving from {link_started_ms:.0} ms after start, renderer ({renderer_said}) \
@@ -225,6 +247,9 @@ pub fn run(cfg: &DaemonConfig, opts: &RunOptions) -> Result<RunReport, ServiceEr
     frame.stop.store(true, Relaxed);
     let link_report = thread.finish();
     let _ = frame.thread.join();
+    if let Some(f) = foxglove {
+        let _ = f.join();
+    }
     let (assessment, parts) = match live {
         Some(l) => {
             let parts = l.thread.join().ok();

@@ -27,6 +27,7 @@
 //! Reading back ([`read_recording`], [`read::parse`]) survives damage: see [`read`]. Raw
 //! `.bin` streams are read by [`raw`].
 
+pub mod foxglove;
 pub mod raw;
 pub mod read;
 pub mod source;
@@ -101,7 +102,23 @@ pub enum Event {
         cpu_us: f64,
         redout: bool,
     },
+    /// A message in one of Foxglove's well-known schemas (issue 24, `foxglove.rs`): the tip,
+    /// the tube, the force, the wall, the camera; timed on the host clock.
+    Foxglove {
+        host_us: u64,
+        topic: foxglove::Topic,
+        data: bytes::Bytes,
+    },
 }
+
+/// The Foxglove topics in the order of `foxglove::TOPICS`.
+const FOX_TOPICS: [foxglove::Topic; 5] = [
+    foxglove::Topic::Tip,
+    foxglove::Topic::Tube,
+    foxglove::Topic::Force,
+    foxglove::Topic::Wall,
+    foxglove::Topic::Camera,
+];
 
 /// Written once at the start of a recording.
 #[derive(Clone, Debug, Default, PartialEq)]
@@ -151,6 +168,20 @@ impl RecorderHandle {
             }
         }
     }
+    /// Queue an event, waiting while the queue is full: for a writer that must lose nothing
+    /// and may wait (an export), never for the rig thread. False once the recording stopped.
+    pub fn record_waiting(&self, e: Event) -> bool {
+        if self.shared.failed.load(Ordering::Relaxed) {
+            self.shared.unrecorded.fetch_add(1, Ordering::Relaxed);
+            return false;
+        }
+        let sent = self.tx.send(e).is_ok();
+        if !sent {
+            self.shared.unrecorded.fetch_add(1, Ordering::Relaxed);
+        }
+        sent
+    }
+
     /// Events dropped because the queue was full.
     pub fn dropped(&self) -> u64 {
         self.shared.dropped.load(Ordering::Relaxed)
@@ -363,6 +394,14 @@ fn write_session<W: Write + Seek>(
     let casec = w.add_channel(case_schema, "/case/state", "json", &none)?;
     let frame_schema = w.add_schema("endobridge.Frame", "jsonschema", br#"{"type":"object","properties":{"width":{"type":"integer"},"height":{"type":"integer"},"ms":{"type":"number"},"motion_to_photon_us":{"type":"integer"},"cpu_us":{"type":"number"},"redout":{"type":"boolean"}}}"#)?;
     let framec = w.add_channel(frame_schema, "/render/frame", "json", &none)?;
+    // Foxglove's well-known schemas (issue 24), protobuf, from the SDK's descriptors
+    let mut fox = Vec::new();
+    for (k, (topic, _)) in foxglove::TOPICS.iter().enumerate() {
+        let t = FOX_TOPICS[k];
+        let s = foxglove::schema(t);
+        let id = w.add_schema(&s.name, &s.encoding, &s.data)?;
+        fox.push(w.add_channel(id, topic, foxglove::MESSAGE_ENCODING, &none)?);
+    }
     let mut meta = BTreeMap::new();
     meta.insert(
         "protocol".to_string(),
@@ -382,7 +421,11 @@ fn write_session<W: Write + Seek>(
     meta.insert(
         "channels".to_string(),
         format!(
-            "{rx}=/rig/rx,{txc}=/rig/tx,{sc}=/rig/sample,{cc}=/rig/contact,{kc}=/rig/clock,{casec}=/case/state,{framec}=/render/frame"
+            "{rx}=/rig/rx,{txc}=/rig/tx,{sc}=/rig/sample,{cc}=/rig/contact,{kc}=/rig/clock,{casec}=/case/state,{framec}=/render/frame{}",
+            fox.iter()
+                .zip(foxglove::TOPICS)
+                .map(|(id, (topic, _))| format!(",{id}={topic}"))
+                .collect::<String>()
         ),
     );
     w.write_metadata(&mcap::records::Metadata {
@@ -390,7 +433,7 @@ fn write_session<W: Write + Seek>(
         metadata: meta,
     })?;
     w.flush()?;
-    let mut seq = [0u32; 7];
+    let mut seq = [0u32; 7 + foxglove::TOPICS.len()];
     let mut last_flush = Instant::now();
     let mut put = |w: &mut mcap::Writer<W>, ch: u16, k: usize, t: u64, p: u64, data: &[u8]| {
         seq[k] += 1;
@@ -493,6 +536,14 @@ fn write_session<W: Write + Seek>(
                         r#"{{"width":{width},"height":{height},"ms":{ms:.3},"motion_to_photon_us":{motion_to_photon_us},"cpu_us":{cpu_us:.1},"redout":{redout}}}"#
                     );
                     put(&mut w, framec, 6, *host_us, *device_us, j.as_bytes())?
+                }
+                Event::Foxglove {
+                    host_us,
+                    topic,
+                    data,
+                } => {
+                    let k = *topic as usize;
+                    put(&mut w, fox[k], 7 + k, *host_us, *host_us, data)?
                 }
             }
             shared.written.fetch_add(1, Ordering::Relaxed);

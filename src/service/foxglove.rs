@@ -1,0 +1,76 @@
+//! The scope for Foxglove (issue 24): a thread of its own that takes the newest pose the
+//! haptic path publishes at `[service] foxglove_hz` and records the tip, the tube and the
+//! force in Foxglove's schemas (`session::foxglove`). Off the rig thread and off the frame
+//! thread: a slow renderer does not slow it, and it never makes the rig wait (the pose is
+//! copied out of the watch at once; the recorder's queue drops rather than blocks).
+
+use super::*;
+use crate::session::foxglove as fox;
+
+/// Start the thread, when the session is recorded and the rate is above 0.
+pub(super) fn start_foxglove(
+    cfg: &DaemonConfig,
+    scope: Endoscope,
+    poses: tokio::sync::watch::Receiver<Option<(FramePose, Instant)>>,
+    recorder: Option<crate::session::RecorderHandle>,
+    stop: Arc<AtomicBool>,
+) -> Option<std::thread::JoinHandle<()>> {
+    let hz = cfg.file.service.foxglove_hz;
+    let rec = recorder.filter(|_| hz > 0.0)?;
+    std::thread::Builder::new()
+        .name("endobridge-foxglove".into())
+        .spawn(move || follow(scope, poses, &rec, hz, &stop))
+        .map_err(|e| tracing::warn!("no thread for the Foxglove channels: {e}"))
+        .ok()
+}
+
+fn follow(
+    scope: Endoscope,
+    mut poses: tokio::sync::watch::Receiver<Option<(FramePose, Instant)>>,
+    rec: &crate::session::RecorderHandle,
+    hz: f64,
+    stop: &AtomicBool,
+) {
+    let period = Duration::from_secs_f64(1.0 / hz);
+    let mut next = Instant::now();
+    while !stop.load(Relaxed) {
+        let pose = if poses.has_changed().unwrap_or(false) {
+            *poses.borrow_and_update()
+        } else {
+            None
+        };
+        if let Some((p, _)) = pose {
+            let t = p.host_us;
+            let curve = scope.tube(&p.pose, 2.0);
+            for (topic, data) in [
+                (
+                    fox::Topic::Tip,
+                    fox::encode(&fox::tip(t, &p.pose.world_from_tip)),
+                ),
+                (fox::Topic::Tube, fox::encode(&fox::tube(t, &curve))),
+                (
+                    fox::Topic::Force,
+                    fox::encode(&fox::force(
+                        t,
+                        &p.pose.world_from_tip,
+                        &p.contact,
+                        p.force_n,
+                    )),
+                ),
+            ] {
+                rec.record(crate::session::Event::Foxglove {
+                    host_us: t,
+                    topic,
+                    data: data.into(),
+                });
+            }
+        }
+        next += period;
+        let now = Instant::now();
+        if next > now {
+            std::thread::sleep(next - now);
+        } else {
+            next = now;
+        }
+    }
+}

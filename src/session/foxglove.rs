@@ -1,0 +1,426 @@
+//! What an engineer opens a recording with (issue 24): the scope, its tube, the contact's force
+//! and the lumen wall as Foxglove's well-known schemas, beside endobridge's own channels. The
+//! messages are the official SDK's types (`foxglove` crate, protobuf, its own schema
+//! descriptors), so Foxglove's 3D panel draws them as they are.
+//!
+//! Frames: `world` (the scene's, as baked) and `tip` (the scope's tip: x right, y down, z
+//! forward, as `ScopePose::world_from_tip` says); the transform on `/scope/world_from_tip`
+//! places `tip` in `world`. Units: Foxglove's metres (the project's millimetres × 0.001), its
+//! nanoseconds of the recording's host clock.
+
+use crate::contact::Contact;
+use crate::scope::TubeCurve;
+use foxglove::Encode;
+use foxglove::schemas::{
+    ArrowPrimitive, Color, CompressedImage, FrameTransform, LinePrimitive, Point3, Pose,
+    Quaternion, SceneEntity, SceneUpdate, Timestamp, TriangleListPrimitive, Vector3,
+};
+use glam::{DAffine3, DQuat, DVec3};
+
+/// The world's frame.
+pub const WORLD: &str = "world";
+/// The tip's frame.
+pub const TIP: &str = "tip";
+/// mm → m.
+const M: f64 = 1e-3;
+/// The force arrow's length per newton, m (10 mm a newton: the comfort limit's 3 N is 30 mm).
+pub const ARROW_M_PER_N: f64 = 0.010;
+
+/// The Foxglove channels a recording may hold, by index into [`TOPICS`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Topic {
+    /// foxglove.FrameTransform: `tip` in `world`.
+    Tip = 0,
+    /// foxglove.SceneUpdate: the tube's curve as a line of its diameter.
+    Tube = 1,
+    /// foxglove.SceneUpdate: the contact's force as an arrow from the tip along the push.
+    Force = 2,
+    /// foxglove.SceneUpdate: the lumen wall, once, decimated.
+    Wall = 3,
+    /// foxglove.CompressedImage (JPEG): the scope camera.
+    Camera = 4,
+}
+
+/// Each topic's name and schema name, in [`Topic`]'s order.
+pub const TOPICS: [(&str, &str); 5] = [
+    ("/scope/world_from_tip", "foxglove.FrameTransform"),
+    ("/scope/tube", "foxglove.SceneUpdate"),
+    ("/contact/force", "foxglove.SceneUpdate"),
+    ("/scene/wall", "foxglove.SceneUpdate"),
+    ("/scope/camera", "foxglove.CompressedImage"),
+];
+
+/// The topic's schema (name, encoding, descriptor set), from the SDK.
+pub fn schema(t: Topic) -> foxglove::Schema {
+    match t {
+        Topic::Tip => FrameTransform::get_schema(),
+        Topic::Tube | Topic::Force | Topic::Wall => SceneUpdate::get_schema(),
+        Topic::Camera => CompressedImage::get_schema(),
+    }
+    .expect("the SDK's well-known schemas have a schema")
+}
+
+/// The message encoding of every topic.
+pub const MESSAGE_ENCODING: &str = "protobuf";
+
+/// A message's bytes.
+pub fn encode(m: &impl Encode) -> Vec<u8> {
+    let mut buf = Vec::with_capacity(m.encoded_len().unwrap_or(256));
+    // a Vec grows: encoding into it cannot run out of room
+    let _ = m.encode(&mut buf);
+    buf
+}
+
+fn stamp(host_us: u64) -> Option<Timestamp> {
+    Some(Timestamp::new(
+        (host_us / 1_000_000).min(u32::MAX as u64) as u32,
+        (host_us % 1_000_000) as u32 * 1000,
+    ))
+}
+
+fn point(p: DVec3) -> Point3 {
+    Point3 {
+        x: p.x * M,
+        y: p.y * M,
+        z: p.z * M,
+    }
+}
+
+fn colour(r: f64, g: f64, b: f64, a: f64) -> Option<Color> {
+    Some(Color { r, g, b, a })
+}
+
+fn pose(at: DVec3, q: DQuat) -> Option<Pose> {
+    Some(Pose {
+        position: Some(Vector3 {
+            x: at.x * M,
+            y: at.y * M,
+            z: at.z * M,
+        }),
+        orientation: Some(Quaternion {
+            x: q.x,
+            y: q.y,
+            z: q.z,
+            w: q.w,
+        }),
+    })
+}
+
+fn entity(host_us: u64, id: &str) -> SceneEntity {
+    SceneEntity {
+        timestamp: stamp(host_us),
+        frame_id: WORLD.into(),
+        id: id.into(),
+        ..Default::default()
+    }
+}
+
+/// The tip in the world, on the sample's host time.
+pub fn tip(host_us: u64, world_from_tip: &DAffine3) -> FrameTransform {
+    let (_, q, t) = world_from_tip.to_scale_rotation_translation();
+    let p = pose(t, q.normalize()).unwrap_or_default();
+    FrameTransform {
+        timestamp: stamp(host_us),
+        parent_frame_id: WORLD.into(),
+        child_frame_id: TIP.into(),
+        translation: p.position,
+        rotation: p.orientation,
+    }
+}
+
+/// The tube's curve (§4.7: the inserted tube behind the bending head) as a black line of
+/// its diameter, and the bending head, the last part, grey.
+pub fn tube(host_us: u64, curve: &TubeCurve) -> SceneUpdate {
+    let line = |points: &[DVec3], c: Option<Color>| LinePrimitive {
+        r#type: foxglove::schemas::line_primitive::Type::LineStrip as i32,
+        pose: pose(DVec3::ZERO, DQuat::IDENTITY),
+        thickness: 2.0 * curve.radius_mm * M,
+        scale_invariant: false,
+        points: points.iter().map(|p| point(*p)).collect(),
+        color: c,
+        ..Default::default()
+    };
+    let n = curve.points.len();
+    let tail = curve.tail_points.min(n);
+    let mut e = entity(host_us, "tube");
+    // the shaft, then the head (sharing the point where they meet)
+    if tail >= 2 {
+        e.lines
+            .push(line(&curve.points[..tail], colour(0.05, 0.05, 0.05, 1.0)));
+    }
+    if n >= 2 {
+        e.lines.push(line(
+            &curve.points[tail.saturating_sub(1).min(n - 2)..],
+            colour(0.45, 0.45, 0.5, 1.0),
+        ));
+    }
+    SceneUpdate {
+        entities: vec![e],
+        ..Default::default()
+    }
+}
+
+/// The contact's force as an arrow from the tip along the push on the scope (the wall's
+/// normal), [`ARROW_M_PER_N`] long per newton, red; out of contact the arrow is deleted.
+pub fn force(
+    host_us: u64,
+    world_from_tip: &DAffine3,
+    contact: &Contact,
+    force_n: f64,
+) -> SceneUpdate {
+    use foxglove::schemas::{SceneEntityDeletion, scene_entity_deletion};
+    let n = contact.normal_world;
+    if !(contact.in_contact && force_n.is_finite() && force_n > 0.0 && n.length_squared() > 0.0) {
+        return SceneUpdate {
+            deletions: vec![SceneEntityDeletion {
+                timestamp: stamp(host_us),
+                r#type: scene_entity_deletion::Type::MatchingId as i32,
+                id: "force".into(),
+            }],
+            ..Default::default()
+        };
+    }
+    // an arrow points along +x
+    let q = DQuat::from_rotation_arc(DVec3::X, n.normalize());
+    let length = force_n * ARROW_M_PER_N;
+    let mut e = entity(host_us, "force");
+    e.arrows.push(ArrowPrimitive {
+        pose: pose(world_from_tip.translation, q),
+        shaft_length: length * 0.8,
+        shaft_diameter: 0.0015,
+        head_length: length * 0.2,
+        head_diameter: 0.004,
+        color: colour(0.9, 0.1, 0.1, 1.0),
+    });
+    e.metadata.push(foxglove::schemas::KeyValuePair {
+        key: "force_n".into(),
+        value: format!("{force_n:.3}"),
+    });
+    SceneUpdate {
+        entities: vec![e],
+        ..Default::default()
+    }
+}
+
+/// The lumen wall, once: its triangles (world, mm) decimated to at most `max_triangles` by
+/// meshoptimizer's simplifier, as one translucent pink triangle list.
+pub fn wall(
+    host_us: u64,
+    positions: &[[f32; 3]],
+    indices: &[u32],
+    max_triangles: usize,
+) -> SceneUpdate {
+    let target = (max_triangles * 3).min(indices.len()) / 3 * 3;
+    let kept: Vec<u32> = if indices.len() > target && target > 0 {
+        let adapter = meshopt::VertexDataAdapter::new(bytemuck::cast_slice(positions), 12, 0).ok();
+        match adapter {
+            Some(a) => meshopt::simplify(
+                indices,
+                &a,
+                target,
+                f32::MAX,
+                meshopt::SimplifyOptions::None,
+                None,
+            ),
+            None => indices.to_vec(),
+        }
+    } else {
+        indices.to_vec()
+    };
+    // only the vertices the kept triangles use, renumbered
+    let mut remap = vec![u32::MAX; positions.len()];
+    let mut points = Vec::new();
+    let mut out = Vec::with_capacity(kept.len());
+    for &i in &kept {
+        let r = &mut remap[i as usize];
+        if *r == u32::MAX {
+            *r = points.len() as u32;
+            let p = positions[i as usize];
+            points.push(point(DVec3::new(p[0] as f64, p[1] as f64, p[2] as f64)));
+        }
+        out.push(*r);
+    }
+    let mut e = entity(host_us, "wall");
+    e.triangles.push(TriangleListPrimitive {
+        pose: pose(DVec3::ZERO, DQuat::IDENTITY),
+        points,
+        color: colour(0.85, 0.45, 0.4, 0.35),
+        indices: out,
+        ..Default::default()
+    });
+    SceneUpdate {
+        entities: vec![e],
+        ..Default::default()
+    }
+}
+
+/// The baked scene's lumen wall ([`wall`]): its vertices welded where the lapped patches
+/// split them (the same position), so that the simplifier sees one surface.
+pub fn wall_of(
+    host_us: u64,
+    scene: &crate::scene::BakedScene,
+    max_triangles: usize,
+) -> SceneUpdate {
+    let mut at: std::collections::HashMap<[u32; 3], u32> = std::collections::HashMap::new();
+    let mut positions = Vec::new();
+    let welded: Vec<u32> = scene
+        .vertices
+        .iter()
+        .map(|v| {
+            *at.entry(v.position.map(f32::to_bits)).or_insert_with(|| {
+                positions.push(v.position);
+                positions.len() as u32 - 1
+            })
+        })
+        .collect();
+    let indices: Vec<u32> = scene
+        .triangles
+        .iter()
+        .flat_map(|t| t.map(|i| welded[i as usize]))
+        .collect();
+    wall(host_us, &positions, &indices, max_triangles)
+}
+
+/// A camera frame already compressed as JPEG, in the tip's frame.
+pub fn camera(host_us: u64, jpeg: Vec<u8>) -> CompressedImage {
+    CompressedImage {
+        timestamp: stamp(host_us),
+        frame_id: TIP.into(),
+        data: jpeg.into(),
+        format: "jpeg".into(),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use prost::Message;
+
+    #[test]
+    fn every_topic_has_the_sdks_protobuf_schema_of_its_name() {
+        for (k, t) in [
+            Topic::Tip,
+            Topic::Tube,
+            Topic::Force,
+            Topic::Wall,
+            Topic::Camera,
+        ]
+        .into_iter()
+        .enumerate()
+        {
+            let s = schema(t);
+            assert_eq!(s.name, TOPICS[k].1);
+            assert_eq!(s.encoding, "protobuf");
+            // a FileDescriptorSet that names the message
+            let set = prost_types::FileDescriptorSet::decode(&*s.data).unwrap();
+            assert!(
+                set.file
+                    .iter()
+                    .flat_map(|f| f.message_type.iter())
+                    .any(|m| Some(m.name()) == s.name.strip_prefix("foxglove.")),
+                "{}",
+                s.name
+            );
+        }
+    }
+
+    #[test]
+    fn the_tip_is_placed_in_metres_and_decodes_as_it_was_built() {
+        let at = DAffine3::from_rotation_translation(
+            DQuat::from_rotation_z(0.5),
+            DVec3::new(10.0, -20.0, 300.0),
+        );
+        let bytes = encode(&tip(1_500_000, &at));
+        let t = FrameTransform::decode(&*bytes).unwrap();
+        assert_eq!(
+            (t.parent_frame_id.as_str(), t.child_frame_id.as_str()),
+            (WORLD, TIP)
+        );
+        let p = t.translation.unwrap();
+        assert!(
+            (p.x - 0.010).abs() < 1e-12 && (p.y + 0.020).abs() < 1e-12 && (p.z - 0.3).abs() < 1e-12
+        );
+        let q = t.rotation.unwrap();
+        assert!((q.z - (0.25f64).sin()).abs() < 1e-12 && (q.w - (0.25f64).cos()).abs() < 1e-12);
+        let s = t.timestamp.unwrap();
+        assert_eq!((s.sec(), s.nsec()), (1, 500_000_000));
+    }
+
+    #[test]
+    fn the_force_arrow_points_along_the_push_and_is_as_long_as_the_force() {
+        let at = DAffine3::from_translation(DVec3::new(0.0, 0.0, 100.0));
+        let c = Contact {
+            in_contact: true,
+            depth_mm: 1.0,
+            normal_world: DVec3::new(0.0, 2.0, 0.0),
+            ..Default::default()
+        };
+        let u = SceneUpdate::decode(&*encode(&force(0, &at, &c, 2.0))).unwrap();
+        let a = u.entities[0].arrows[0];
+        assert!((a.shaft_length + a.head_length - 0.020).abs() < 1e-12);
+        // +x turned onto +y
+        let q = a.pose.unwrap().orientation.unwrap();
+        let dir = DQuat::from_xyzw(q.x, q.y, q.z, q.w) * DVec3::X;
+        assert!((dir - DVec3::Y).length() < 1e-9, "{dir}");
+        assert!((a.pose.unwrap().position.unwrap().z - 0.1).abs() < 1e-12);
+        // out of contact, or no force, or a force that is no number: the arrow is deleted
+        for (c, f) in [(Contact::default(), 2.0), (c, 0.0), (c, f64::NAN)] {
+            let u = force(0, &at, &c, f);
+            assert!(u.entities.is_empty() && u.deletions[0].id == "force");
+        }
+    }
+
+    #[test]
+    fn the_tube_is_a_line_of_its_diameter_through_its_points() {
+        let curve = TubeCurve {
+            points: (0..10)
+                .map(|k| DVec3::new(0.0, 0.0, k as f64 * 10.0))
+                .collect(),
+            tangents: vec![DVec3::Z; 10],
+            normals: vec![DVec3::X; 10],
+            tail_points: 6,
+            radius_mm: 4.5,
+        };
+        let u = SceneUpdate::decode(&*encode(&tube(0, &curve))).unwrap();
+        let lines = &u.entities[0].lines;
+        assert_eq!(lines.len(), 2);
+        assert_eq!(lines[0].points.len() + lines[1].points.len(), 11);
+        assert!((lines[0].thickness - 0.009).abs() < 1e-12);
+        assert!((lines[1].points.last().unwrap().z - 0.09).abs() < 1e-12);
+    }
+
+    #[test]
+    fn the_wall_is_decimated_to_its_limit_and_keeps_only_used_vertices() {
+        // a grid of 40×40 quads: 3200 triangles
+        let n = 41;
+        let positions: Vec<[f32; 3]> = (0..n * n)
+            .map(|k| [(k % n) as f32, (k / n) as f32, ((k % n) as f32 * 0.3).sin()])
+            .collect();
+        let mut indices = Vec::new();
+        for y in 0..n - 1 {
+            for x in 0..n - 1 {
+                let i = (y * n + x) as u32;
+                indices.extend([
+                    i,
+                    i + 1,
+                    i + n as u32,
+                    i + 1,
+                    i + n as u32 + 1,
+                    i + n as u32,
+                ]);
+            }
+        }
+        let u = wall(0, &positions, &indices, 800);
+        let t = &u.entities[0].triangles[0];
+        assert!(
+            t.indices.len() / 3 <= 800 && t.indices.len() / 3 > 100,
+            "{}",
+            t.indices.len()
+        );
+        assert!(t.indices.iter().all(|&i| (i as usize) < t.points.len()));
+        assert!(t.points.len() < positions.len());
+        // under the limit it is kept whole
+        let u = wall(0, &positions, &indices, 10_000);
+        assert_eq!(u.entities[0].triangles[0].indices.len(), indices.len());
+    }
+}

@@ -1,0 +1,236 @@
+//! Recordings an engineer opens in Foxglove (issue 24): `endobridge replay FILE --export
+//! OUT.mcap` writes the viewable copy of a recording, read back here with the mcap crate (the
+//! MCAP project's own Rust reader) and every Foxglove message decoded as the SDK's type
+//! against the schema in the file; the copy replays to the same contacts.
+
+use foxglove::schemas::{CompressedImage, FrameTransform, SceneUpdate};
+use prost::Message;
+use std::collections::BTreeMap;
+use std::path::Path;
+use std::process::Command;
+
+fn endobridge() -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_endobridge"));
+    c.env_remove("RUST_BACKTRACE");
+    c
+}
+
+fn fixture(name: &str) -> String {
+    format!("{}/tests/fixtures/{name}", env!("CARGO_MANIFEST_DIR"))
+}
+
+/// (topic → (schema name, schema encoding, message encoding, messages' data)).
+type Channels = BTreeMap<String, (String, String, String, Vec<Vec<u8>>)>;
+
+fn channels(path: &Path) -> Channels {
+    let bytes = std::fs::read(path).unwrap();
+    let mut out: Channels = BTreeMap::new();
+    for m in mcap::MessageStream::new(&bytes).unwrap() {
+        let m = m.unwrap();
+        let (name, enc) = m
+            .channel
+            .schema
+            .as_ref()
+            .map(|s| (s.name.clone(), s.encoding.clone()))
+            .unwrap_or_default();
+        out.entry(m.channel.topic.clone())
+            .or_insert((name, enc, m.channel.message_encoding.clone(), Vec::new()))
+            .3
+            .push(m.data.to_vec());
+    }
+    out
+}
+
+fn digest(out: &str) -> String {
+    out.split("contact digest ")
+        .nth(1)
+        .and_then(|s| s.split(',').next())
+        .unwrap_or_default()
+        .to_string()
+}
+
+#[test]
+fn an_exported_recording_holds_foxglove_schemas_and_replays_the_same() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("wall_push.mcap");
+    // the camera only where there is an adapter to render it
+    let gpu = std::env::var_os("ENDOBRIDGE_REQUIRE_GPU").is_some();
+    let mut cmd = endobridge();
+    cmd.args(["replay", &fixture("wall_push.bin"), "--export"])
+        .arg(&out);
+    if gpu {
+        cmd.args(["--camera-hz", "5", "--width", "160", "--height", "128"]);
+    }
+    let r = cmd.output().unwrap();
+    let text = String::from_utf8_lossy(&r.stdout);
+    assert!(
+        r.status.success(),
+        "{text}{}",
+        String::from_utf8_lossy(&r.stderr)
+    );
+    assert!(
+        text.contains("exported") && text.contains("open it in Foxglove"),
+        "{text}"
+    );
+    let ch = channels(&out);
+    // Foxglove's well-known schemas, protobuf, with the SDK's descriptor sets
+    for (topic, schema) in [
+        ("/scope/world_from_tip", "foxglove.FrameTransform"),
+        ("/scope/tube", "foxglove.SceneUpdate"),
+        ("/contact/force", "foxglove.SceneUpdate"),
+        ("/scene/wall", "foxglove.SceneUpdate"),
+    ] {
+        let (name, enc, msg_enc, data) = &ch[topic];
+        assert_eq!(
+            (name.as_str(), enc.as_str(), msg_enc.as_str()),
+            (schema, "protobuf", "protobuf")
+        );
+        assert!(!data.is_empty(), "{topic}");
+    }
+    // 2.5 s of session at 30 Hz: 75 tips, tubes and forces
+    let tips: Vec<FrameTransform> = ch["/scope/world_from_tip"]
+        .3
+        .iter()
+        .map(|d| FrameTransform::decode(&d[..]).unwrap())
+        .collect();
+    assert!((74..=76).contains(&tips.len()), "{}", tips.len());
+    assert!(
+        tips.iter()
+            .all(|t| t.parent_frame_id == "world" && t.child_frame_id == "tip")
+    );
+    // the scope is inside the phantom: metres, a few tenths from the scene's origin at most
+    assert!(tips.iter().all(|t| {
+        let p = t.translation.unwrap();
+        (p.x * p.x + p.y * p.y + p.z * p.z).sqrt() < 1.0
+    }));
+    let times: Vec<u64> = tips
+        .iter()
+        .map(|t| {
+            let s = t.timestamp.unwrap();
+            s.sec() as u64 * 1_000_000_000 + s.nsec() as u64
+        })
+        .collect();
+    assert!(times.windows(2).all(|w| w[1] > w[0]), "timestamps grow");
+    for d in &ch["/scope/tube"].3 {
+        let u = SceneUpdate::decode(&d[..]).unwrap();
+        assert!(
+            u.entities[0]
+                .lines
+                .iter()
+                .all(|l| (l.thickness - 0.009).abs() < 1e-9)
+        );
+    }
+    // the wall push presses on the wall: an arrow while in contact, at most 3 N (30 mm)
+    let arrows: Vec<f64> = ch["/contact/force"]
+        .3
+        .iter()
+        .filter_map(|d| {
+            let u = SceneUpdate::decode(&d[..]).unwrap();
+            u.entities
+                .first()
+                .map(|e| e.arrows[0].shaft_length + e.arrows[0].head_length)
+        })
+        .collect();
+    assert!(arrows.len() > 40, "{}", arrows.len());
+    assert!(
+        arrows.iter().all(|&l| l > 0.0 && l <= 0.030 + 1e-9),
+        "{arrows:?}"
+    );
+    // the wall once, decimated to the default 20,000 triangles
+    let walls = &ch["/scene/wall"].3;
+    assert_eq!(walls.len(), 1);
+    let w = SceneUpdate::decode(&walls[0][..]).unwrap();
+    let t = &w.entities[0].triangles[0];
+    assert!(
+        (15_000..=20_000).contains(&(t.indices.len() / 3)),
+        "{}",
+        t.indices.len() / 3
+    );
+    assert!(t.indices.iter().all(|&i| (i as usize) < t.points.len()));
+    // endobridge's own channels beside them: the samples and the answers, every one
+    assert_eq!(ch["/rig/sample"].3.len(), 2500);
+    assert_eq!(ch["/rig/contact"].3.len(), 2500);
+    if gpu {
+        let (name, ..) = &ch["/scope/camera"];
+        assert_eq!(name, "foxglove.CompressedImage");
+        let cams: Vec<CompressedImage> = ch["/scope/camera"]
+            .3
+            .iter()
+            .map(|d| CompressedImage::decode(&d[..]).unwrap())
+            .collect();
+        assert!((12..=14).contains(&cams.len()), "{}", cams.len());
+        for c in &cams {
+            assert_eq!((c.format.as_str(), c.frame_id.as_str()), ("jpeg", "tip"));
+            let img = image::load_from_memory(&c.data).unwrap();
+            assert_eq!((img.width(), img.height()), (160, 128));
+        }
+    }
+    // the copy replays to the same contacts as the recording
+    let replayed = |p: &str| {
+        let r = endobridge().args(["replay", p]).output().unwrap();
+        assert!(r.status.success());
+        digest(&String::from_utf8_lossy(&r.stdout))
+    };
+    let (a, b) = (
+        replayed(&fixture("wall_push.bin")),
+        replayed(out.to_str().unwrap()),
+    );
+    assert!(!a.is_empty());
+    assert_eq!(a, b);
+}
+
+#[test]
+fn an_export_that_is_no_mcap_or_the_recording_itself_is_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let rec = dir.path().join("r.bin");
+    std::fs::copy(fixture("wall_push.bin"), &rec).unwrap();
+    for (out, says) in [
+        (dir.path().join("x.png"), "give a path ending in .mcap"),
+        (rec.clone(), "give a path ending in .mcap"),
+    ] {
+        let r = endobridge()
+            .args(["replay", rec.to_str().unwrap(), "--export"])
+            .arg(&out)
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&r.stderr);
+        assert!(!r.status.success() && err.contains(says), "{err}");
+    }
+    // an .mcap recording exported onto itself is refused and left as it was
+    let mcap = dir.path().join("r.mcap");
+    assert!(
+        endobridge()
+            .args(["replay", rec.to_str().unwrap(), "--export"])
+            .arg(&mcap)
+            .output()
+            .unwrap()
+            .status
+            .success()
+    );
+    let before = std::fs::read(&mcap).unwrap();
+    let r = endobridge()
+        .args(["replay", mcap.to_str().unwrap(), "--export"])
+        .arg(&mcap)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&r.stderr);
+    assert!(
+        !r.status.success() && err.contains("the recording being replayed"),
+        "{err}"
+    );
+    assert_eq!(std::fs::read(&mcap).unwrap(), before);
+    // a rate that is no number
+    let r = endobridge()
+        .args([
+            "replay",
+            rec.to_str().unwrap(),
+            "--camera-hz",
+            "nan",
+            "--export",
+        ])
+        .arg(dir.path().join("y.mcap"))
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&r.stderr);
+    assert!(!r.status.success() && err.contains("--camera-hz"), "{err}");
+}
