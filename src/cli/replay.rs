@@ -2,6 +2,22 @@
 
 use super::*;
 
+/// One pose's frame with its tube, the case's state as recorded, the exposure on the
+/// recording's clock.
+fn draw(
+    r: &mut endobridge::render::Renderer,
+    scope: &endobridge::scope::Endoscope,
+    p: &endobridge::pose::FramePose,
+) -> Result<endobridge::render::Frame, endobridge::render::RenderError> {
+    let tube = scope.tube(&p.pose, 2.0);
+    r.set_frame_time(p.device_us as f64 * 1e-6);
+    r.set_shape(p.shape);
+    r.set_lens_smear(p.case.soil);
+    r.set_lake_level(p.case.lake_mm);
+    let touching = p.contact.in_contact && !p.case.submerged;
+    r.render_view(&p.pose.world_from_tip, Some(&tube), touching)
+}
+
 /// `replay --export`: where, and how often the scope and the camera.
 pub(crate) struct ExportArgs {
     pub out: PathBuf,
@@ -174,22 +190,7 @@ pub(crate) fn replay(
                 {
                     next_scene_us = p.device_us + every;
                     let curve = haptic.scope.tube(&p.pose, 2.0);
-                    for (topic, data) in [
-                        (
-                            fox::Topic::Tip,
-                            fox::encode(&fox::tip(t, &p.pose.world_from_tip)),
-                        ),
-                        (fox::Topic::Tube, fox::encode(&fox::tube(t, &curve))),
-                        (
-                            fox::Topic::Force,
-                            fox::encode(&fox::force(
-                                t,
-                                &p.pose.world_from_tip,
-                                &p.contact,
-                                p.force_n,
-                            )),
-                        ),
-                    ] {
+                    for (topic, data) in fox::scope(t, &p, &curve) {
                         h.record_waiting(session::Event::Foxglove {
                             host_us: t,
                             topic,
@@ -202,13 +203,7 @@ pub(crate) fn replay(
                     && frame_error.is_none()
                 {
                     next_camera_us = p.device_us + every;
-                    let tube = haptic.scope.tube(&p.pose, 2.0);
-                    r.set_frame_time(p.device_us as f64 * 1e-6);
-                    r.set_shape(p.shape);
-                    r.set_lens_smear(p.case.soil);
-                    r.set_lake_level(p.case.lake_mm);
-                    let touching = p.contact.in_contact && !p.case.submerged;
-                    match r.render_view(&p.pose.world_from_tip, Some(&tube), touching) {
+                    match draw(r, &haptic.scope, &p) {
                         Ok(f) => {
                             if let Some(jpeg) = endobridge::render::jpeg(&f.image, 80) {
                                 h.record_waiting(session::Event::Foxglove {
@@ -232,14 +227,7 @@ pub(crate) fn replay(
             && frame_error.is_none()
         {
             next_frame_us = p.device_us + every * 1000;
-            let tube = haptic.scope.tube(&p.pose, 2.0);
-            // the exposure's time constant on the recording's clock
-            r.set_frame_time(p.device_us as f64 * 1e-6);
-            r.set_shape(p.shape);
-            r.set_lens_smear(p.case.soil);
-            r.set_lake_level(p.case.lake_mm);
-            let touching = p.contact.in_contact && !p.case.submerged;
-            match r.render_view(&p.pose.world_from_tip, Some(&tube), touching) {
+            match draw(r, &haptic.scope, &p) {
                 Ok(f) => {
                     let path = dir.join(format!("frame_{:08}.png", p.device_us / 1000));
                     if let Err(e) = f.image.save(&path) {

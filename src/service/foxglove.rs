@@ -42,22 +42,7 @@ fn follow(
         if let Some((p, _)) = pose {
             let t = p.host_us;
             let curve = scope.tube(&p.pose, 2.0);
-            for (topic, data) in [
-                (
-                    fox::Topic::Tip,
-                    fox::encode(&fox::tip(t, &p.pose.world_from_tip)),
-                ),
-                (fox::Topic::Tube, fox::encode(&fox::tube(t, &curve))),
-                (
-                    fox::Topic::Force,
-                    fox::encode(&fox::force(
-                        t,
-                        &p.pose.world_from_tip,
-                        &p.contact,
-                        p.force_n,
-                    )),
-                ),
-            ] {
+            for (topic, data) in fox::scope(t, &p, &curve) {
                 rec.record(crate::session::Event::Foxglove {
                     host_us: t,
                     topic,

@@ -254,6 +254,20 @@ pub fn wall(
     }
 }
 
+/// One sample's scope for Foxglove: the tip, the tube along `curve`, and the force, each
+/// encoded, timed at the sample's host time (`FramePose::host_us`) or `host_us`.
+pub fn scope(host_us: u64, p: &crate::pose::FramePose, curve: &TubeCurve) -> [(Topic, Vec<u8>); 3] {
+    let at = &p.pose.world_from_tip;
+    [
+        (Topic::Tip, encode(&tip(host_us, at))),
+        (Topic::Tube, encode(&tube(host_us, curve))),
+        (
+            Topic::Force,
+            encode(&force(host_us, at, &p.contact, p.force_n)),
+        ),
+    ]
+}
+
 /// The baked scene's lumen wall ([`wall`]): its vertices welded where the lapped patches
 /// split them (the same position), so that the simplifier sees one surface.
 pub fn wall_of(
