@@ -2305,8 +2305,8 @@ fn quarters(img: &image::RgbaImage) -> [f64; 4] {
 #[test]
 fn dynamic_resolution_draws_the_tissue_smaller_and_scales_it_up_to_the_output() {
     // issue 23 §2: a scalable renderer draws its tissue at a fraction of the output's size
-    // into the top left of its targets, and the lens pass scales that part up to the whole
-    // output (the field, the mask and the effects at the output's size)
+    // into the top left of its targets; the lens pass (the field, the mask, the processor's
+    // effects) runs at that size too, and one bilinear pass scales it up to the whole output
     let b = phantom();
     let at = pose(b, 120.0, 0.0, 0.0);
     let scalable = RenderOptions {

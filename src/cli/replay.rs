@@ -167,7 +167,9 @@ pub(crate) fn replay(
     let mut on_frame = |ctx: endobridge::rig::transport::FrameContext| {
         let answer = haptic.answer(&ctx);
         bar.inc(1);
-        if let Some((_, h)) = &exporter {
+        // a copy whose writing failed (a full disk) is not fed further: the failure is said
+        // at the end
+        if let Some((_, h)) = exporter.as_ref().filter(|(_, h)| h.failed().is_none()) {
             use endobridge::session::foxglove as fox;
             let t = ctx.now_us;
             if let endobridge_protocol::Message::RigSample(s) = ctx.frame.message {
@@ -186,9 +188,11 @@ pub(crate) fn replay(
                     contact: *c,
                 });
                 if let Some(every) = scene_every
-                    && p.device_us >= next_scene_us
+                    && t >= next_scene_us
                 {
-                    next_scene_us = p.device_us + every;
+                    // on the host's clock, which only moves forward (a rig that restarts
+                    // starts its own again)
+                    next_scene_us = t + every;
                     let curve = haptic.scope.tube(&p.pose, 2.0);
                     for (topic, data) in fox::scope(t, &p, &curve) {
                         h.record_waiting(session::Event::Foxglove {
@@ -199,10 +203,10 @@ pub(crate) fn replay(
                     }
                 }
                 if let (Some(r), Some(every)) = (renderer.as_mut(), camera_every)
-                    && p.device_us >= next_camera_us
+                    && t >= next_camera_us
                     && frame_error.is_none()
                 {
-                    next_camera_us = p.device_us + every;
+                    next_camera_us = t + every;
                     match draw(r, &haptic.scope, &p) {
                         Ok(f) => {
                             if let Some(jpeg) = endobridge::render::jpeg(&f.image, 80) {

@@ -728,10 +728,10 @@ impl Renderer {
 
     /// Dynamic resolution (issue 23 §2): the tissue pass of the next frames draws at `scale` of
     /// the output's width and height (`pacing::internal_size`), and the lens pass scales it up
-    /// to the output. Only a renderer made `scalable` (or whose scene has the lens) scales;
-    /// another stays at 1. Returns the internal size.
+    /// to the output. Only a renderer made `scalable` scales; another stays at 1. Returns the
+    /// internal size.
     pub fn set_render_scale(&mut self, scale: f64) -> (u32, u32) {
-        if self.post.is_some() && scale.is_finite() {
+        if self.upscale.is_some() && scale.is_finite() {
             self.scale = scale.clamp(0.05, 1.0);
         }
         self.internal_size()

@@ -37,6 +37,9 @@ pub struct PacingParams {
     pub step: f64,
     /// Frames under the budget before a growth, and frames after any change before the next.
     pub settle_frames: u32,
+    /// The first frames, not counted: a renderer's first frames compile pipelines and fill
+    /// caches (265 ms where the next took 50 on lavapipe).
+    pub warmup_frames: u32,
 }
 
 impl PacingParams {
@@ -50,6 +53,7 @@ impl PacingParams {
             hysteresis: 0.2,
             step: 0.05,
             settle_frames: 8,
+            warmup_frames: 3,
         }
     }
 }
@@ -67,6 +71,8 @@ pub struct Pacing {
     under: u32,
     /// Changes made (up or down).
     pub changes: u64,
+    /// Frames seen (the warm-up's included).
+    seen: u32,
     /// The model's sums with forgetting: weight, x = s², y = ms, x², x·y.
     sums: [f64; 5],
     /// The last fit (a, b), once two sizes were seen.
@@ -83,6 +89,7 @@ impl Pacing {
             since_change: 0,
             under: 0,
             changes: 0,
+            seen: 0,
             sums: [0.0; 5],
             fit: None,
         }
@@ -146,6 +153,10 @@ impl Pacing {
             return self.scale;
         }
         let p = self.params;
+        if self.seen < p.warmup_frames {
+            self.seen += 1;
+            return self.scale;
+        }
         let budget = p.period_ms * p.budget;
         // a spike counts at once (the trainee sees it); a fast frame is averaged in
         let smoothed = match self.smoothed_ms {
@@ -327,6 +338,19 @@ mod tests {
             c.frame(60.0 * s * s * noise);
         }
         assert!(c.changes < 25, "{} changes in 1000 frames", c.changes);
+    }
+
+    #[test]
+    fn the_first_frames_warm_up_and_cut_nothing() {
+        let mut c = Pacing::new(PacingParams::holding(10.0, 0.25));
+        // pipelines compiling: far over the 90 ms budget, then 50 ms frames that fit
+        for ms in [265.0, 180.0, 140.0] {
+            assert_eq!(c.frame(ms), 1.0);
+        }
+        for _ in 0..50 {
+            assert_eq!(c.frame(50.0), 1.0);
+        }
+        assert_eq!(c.changes, 0);
     }
 
     #[test]

@@ -231,7 +231,8 @@ pub struct ServiceSection {
     /// The scope camera recorded as JPEG for Foxglove this often (Hz; 0, the default: off;
     /// only frames the daemon renders).
     pub foxglove_camera_hz: f64,
-    /// The lumen wall for Foxglove's 3D panel, decimated to at most this many triangles.
+    /// The lumen wall for Foxglove's 3D panel, decimated to at most this many triangles (0:
+    /// no wall; at most 1,000,000).
     pub foxglove_wall_triangles: usize,
 }
 
@@ -481,6 +482,12 @@ impl DaemonConfig {
                 ));
             }
         }
+        if s.foxglove_wall_triangles > 1_000_000 {
+            errors.push(format!(
+                "[service] foxglove_wall_triangles = {} must be at most 1000000 (0: no wall)",
+                s.foxglove_wall_triangles
+            ));
+        }
         if let Some(d) = s.lod_beyond_mm
             && !(d.is_finite() && d > 0.0)
         {
@@ -625,6 +632,48 @@ mod tests {
         let d = ServiceSection::default();
         assert!(d.dynamic_resolution);
         assert_eq!(d.min_render_scale, 0.25);
+    }
+
+    #[test]
+    fn the_foxglove_rates_and_the_walls_size_are_checked() {
+        let parse = |line: &str| {
+            DaemonConfig::parse("a.toml", &format!("[service]\n{line}\n"), Path::new("."))
+                .map(|c| c.file.service)
+                .map_err(|e| e.to_string())
+        };
+        for ok in [
+            "foxglove_hz = 0.0",
+            "foxglove_hz = 1000.0",
+            "foxglove_camera_hz = 10.0",
+            "foxglove_wall_triangles = 0",
+            "foxglove_wall_triangles = 1000000",
+        ] {
+            assert!(parse(ok).is_ok(), "{ok}");
+        }
+        for (bad, says) in [
+            (
+                "foxglove_hz = -1.0",
+                "foxglove_hz = -1 must be between 0 (off) and 1000",
+            ),
+            ("foxglove_hz = nan", "foxglove_hz = NaN"),
+            ("foxglove_camera_hz = 1000.5", "foxglove_camera_hz = 1000.5"),
+            (
+                "foxglove_wall_triangles = 1000001",
+                "must be at most 1000000",
+            ),
+        ] {
+            let e = parse(bad).unwrap_err();
+            assert!(e.contains(says), "{bad}: {e}");
+        }
+        let d = ServiceSection::default();
+        assert_eq!(
+            (
+                d.foxglove_hz,
+                d.foxglove_camera_hz,
+                d.foxglove_wall_triangles
+            ),
+            (30.0, 0.0, 20_000)
+        );
     }
 
     #[test]

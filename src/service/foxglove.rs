@@ -1,4 +1,5 @@
-//! The scope for Foxglove (issue 24): a thread of its own that takes the newest pose the
+//! The scope for Foxglove (issue 24): a thread of its own that records the lumen wall once
+//! (decimated here, not on the thread that starts the link), then takes the newest pose the
 //! haptic path publishes at `[service] foxglove_hz` and records the tip, the tube and the
 //! force in Foxglove's schemas (`session::foxglove`). Off the rig thread and off the frame
 //! thread: a slow renderer does not slow it, and it never makes the rig wait (the pose is
@@ -10,16 +11,26 @@ use crate::session::foxglove as fox;
 /// Start the thread, when the session is recorded and the rate is above 0.
 pub(super) fn start_foxglove(
     cfg: &DaemonConfig,
-    scope: Endoscope,
+    (scope, wall): (Endoscope, Option<fox::WallSource>),
     poses: tokio::sync::watch::Receiver<Option<(FramePose, Instant)>>,
     recorder: Option<crate::session::RecorderHandle>,
     stop: Arc<AtomicBool>,
 ) -> Option<std::thread::JoinHandle<()>> {
     let hz = cfg.file.service.foxglove_hz;
     let rec = recorder.filter(|_| hz > 0.0)?;
+    let triangles = cfg.file.service.foxglove_wall_triangles;
     std::thread::Builder::new()
         .name("endobridge-foxglove".into())
-        .spawn(move || follow(scope, poses, &rec, hz, &stop))
+        .spawn(move || {
+            if let Some(w) = wall {
+                rec.record(crate::session::Event::Foxglove {
+                    host_us: 0,
+                    topic: fox::Topic::Wall,
+                    data: fox::encode(&w.decimated(0, triangles)).into(),
+                });
+            }
+            follow(scope, poses, &rec, hz, &stop)
+        })
         .map_err(|e| tracing::warn!("no thread for the Foxglove channels: {e}"))
         .ok()
 }

@@ -97,8 +97,10 @@ pub(super) fn frame_loop(
                         }
                         // the camera for Foxglove, JPEG, at its rate (off by default)
                         if let (Some(rec), Some(every)) = (&recorder, camera_every)
-                            && p.device_us >= next_camera_us
+                            && (p.device_us >= next_camera_us
+                                || p.device_us + every < next_camera_us)
                         {
+                            // (the second: the rig's clock started again, after its restart)
                             next_camera_us = p.device_us + every;
                             if let Some(jpeg) = crate::render::jpeg(&f.image, 80) {
                                 rec.record(crate::session::Event::Foxglove {

@@ -148,18 +148,6 @@ pub fn run(cfg: &DaemonConfig, opts: &RunOptions) -> Result<RunReport, ServiceEr
         leave_the_rig_its_cpu("before the rig and the renderer");
     }
     let recorder = start_recorder(cfg, &calibration, scene_hash)?;
-    // the lumen wall for Foxglove's 3D panel, once (issue 24)
-    if let Some((r, _)) = &recorder
-        && cfg.file.service.foxglove_hz > 0.0
-    {
-        let wall =
-            crate::session::foxglove::wall_of(0, &baked, cfg.file.service.foxglove_wall_triangles);
-        r.handle.record(crate::session::Event::Foxglove {
-            host_us: 0,
-            topic: crate::session::foxglove::Topic::Wall,
-            data: crate::session::foxglove::encode(&wall).into(),
-        });
-    }
     // the link first (issue 20): the rig's Hello is answered while the renderer starts (and
     // a renderer that cannot start holds nothing up); force stays inhibited until the
     // handshake, as always
@@ -180,6 +168,12 @@ pub fn run(cfg: &DaemonConfig, opts: &RunOptions) -> Result<RunReport, ServiceEr
     if cfg.file.rig.own_cpu && frames.renderer.is_some() {
         leave_the_rig_its_cpu("after the renderer");
     }
+    // the lumen wall for Foxglove's 3D panel (issue 24): its positions copied out here, after
+    // the link serves, and welded and decimated on the Foxglove thread
+    let wall_source = (recorder.is_some()
+        && cfg.file.service.foxglove_hz > 0.0
+        && cfg.file.service.foxglove_wall_triangles > 0)
+        .then(|| crate::session::foxglove::WallSource::of(&baked));
     // what the live assessment needs of the scene (issue 14), before the scene is let go
     let anatomy = cfg.file.service.report.then(|| {
         (
@@ -209,7 +203,7 @@ pub fn run(cfg: &DaemonConfig, opts: &RunOptions) -> Result<RunReport, ServiceEr
     let live = anatomy.map(|a| start_live(a, rig.pose_rx.clone(), frame.stop.clone()));
     let foxglove = start_foxglove(
         cfg,
-        fox_scope,
+        (fox_scope, wall_source),
         rig.pose_rx.clone(),
         recorder.as_ref().map(|(r, _)| r.handle.clone()),
         frame.stop.clone(),

@@ -268,31 +268,52 @@ pub fn scope(host_us: u64, p: &crate::pose::FramePose, curve: &TubeCurve) -> [(T
     ]
 }
 
-/// The baked scene's lumen wall ([`wall`]): its vertices welded where the lapped patches
-/// split them (the same position), so that the simplifier sees one surface.
+/// The lumen wall's positions and triangles copied out of a baked scene, to be decimated
+/// elsewhere ([`WallSource::decimated`]).
+pub struct WallSource {
+    positions: Vec<[f32; 3]>,
+    triangles: Vec<[u32; 3]>,
+}
+
+impl WallSource {
+    pub fn of(scene: &crate::scene::BakedScene) -> Self {
+        Self {
+            positions: scene.vertices.iter().map(|v| v.position).collect(),
+            triangles: scene.triangles.clone(),
+        }
+    }
+
+    /// The wall ([`wall`]), its vertices welded where the lapped patches split them (the same
+    /// position), so that the simplifier sees one surface.
+    pub fn decimated(&self, host_us: u64, max_triangles: usize) -> SceneUpdate {
+        let mut at: std::collections::HashMap<[u32; 3], u32> = std::collections::HashMap::new();
+        let mut positions = Vec::new();
+        let welded: Vec<u32> = self
+            .positions
+            .iter()
+            .map(|p| {
+                *at.entry(p.map(f32::to_bits)).or_insert_with(|| {
+                    positions.push(*p);
+                    positions.len() as u32 - 1
+                })
+            })
+            .collect();
+        let indices: Vec<u32> = self
+            .triangles
+            .iter()
+            .flat_map(|t| t.map(|i| welded[i as usize]))
+            .collect();
+        wall(host_us, &positions, &indices, max_triangles)
+    }
+}
+
+/// The baked scene's lumen wall, decimated to at most `max_triangles` ([`WallSource`]).
 pub fn wall_of(
     host_us: u64,
     scene: &crate::scene::BakedScene,
     max_triangles: usize,
 ) -> SceneUpdate {
-    let mut at: std::collections::HashMap<[u32; 3], u32> = std::collections::HashMap::new();
-    let mut positions = Vec::new();
-    let welded: Vec<u32> = scene
-        .vertices
-        .iter()
-        .map(|v| {
-            *at.entry(v.position.map(f32::to_bits)).or_insert_with(|| {
-                positions.push(v.position);
-                positions.len() as u32 - 1
-            })
-        })
-        .collect();
-    let indices: Vec<u32> = scene
-        .triangles
-        .iter()
-        .flat_map(|t| t.map(|i| welded[i as usize]))
-        .collect();
-    wall(host_us, &positions, &indices, max_triangles)
+    WallSource::of(scene).decimated(host_us, max_triangles)
 }
 
 /// A camera frame already compressed as JPEG, in the tip's frame.
