@@ -234,3 +234,45 @@ fn an_export_that_is_no_mcap_or_the_recording_itself_is_refused() {
     let err = String::from_utf8_lossy(&r.stderr);
     assert!(!r.status.success() && err.contains("--camera-hz"), "{err}");
 }
+
+#[test]
+fn a_recording_replayed_on_another_scene_is_warned_about() {
+    // the export records the scene it was made on (the built-in phantom's hash)
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("r.mcap");
+    let r = endobridge()
+        .args([
+            "replay",
+            &fixture("wall_push.bin"),
+            "--export-hz",
+            "0",
+            "--export",
+        ])
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let same = endobridge()
+        .args(["replay", out.to_str().unwrap()])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&same.stderr);
+    assert!(
+        same.status.success() && !err.contains("another scene"),
+        "{err}"
+    );
+    // a configuration whose phantom is smaller: another scene
+    let cfg = dir.path().join("small.toml");
+    std::fs::write(&cfg, "[scene]\nsource = \"phantom\"\ntriangles = 20000\n").unwrap();
+    let other = endobridge()
+        .args(["replay", out.to_str().unwrap(), "--config"])
+        .arg(&cfg)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&other.stderr);
+    assert!(other.status.success(), "{err}");
+    assert!(
+        err.contains("was recorded on another scene") && err.contains("small.toml"),
+        "{err}"
+    );
+}

@@ -78,6 +78,21 @@ pub(crate) fn replay(
     };
     let (baked, how) = load::load_scene(&cfg, &Notifier::default())?;
     eprintln!("{how}");
+    // a recording of another scene replays, but its contacts are not the live run's
+    let scene_hash = format!("{:016x}", baked.meta.input_hash);
+    if let Some(recorded) = source
+        .metadata()
+        .get("scene_hash")
+        // (a hash as the daemon writes it: 16 hex digits; another was not made by a bake)
+        .filter(|h| h.len() == 16 && h.chars().all(|c| c.is_ascii_hexdigit()) && **h != scene_hash)
+    {
+        eprintln!(
+            "warning: {name} was recorded on another scene (hash {recorded}) than {} gives ({scene_hash}): the contacts will differ from the live run's; give the daemon's configuration with --config",
+            config.map_or("the built-in configuration".to_string(), |p| p
+                .display()
+                .to_string())
+        );
+    }
     let calibration_toml = toml::to_string(&cal).unwrap_or_default();
     let mut haptic = service::haptic::haptic_path(&cfg, &baked, cal)?;
     if let Some((dir, ..)) = &frames {
