@@ -127,22 +127,15 @@ pub(crate) fn replay(
                 &e.out,
                 &session::SessionInfo {
                     calibration_toml,
-                    scene_hash: format!("{:016x}", baked.meta.input_hash),
+                    scene_hash: scene_hash.clone(),
                 },
                 4096,
             )?;
             let h = rec.handle.clone();
             use endobridge::session::foxglove as fox;
-            h.record_waiting(session::Event::Foxglove {
-                host_us: 0,
-                topic: fox::Topic::Wall,
-                data: fox::encode(&fox::wall_of(
-                    0,
-                    &baked,
-                    cfg.file.service.foxglove_wall_triangles,
-                ))
-                .into(),
-            });
+            if let Some(w) = fox::wall_of(0, &baked, cfg.file.service.foxglove_wall_triangles) {
+                h.record_waiting(fox::event(0, fox::Topic::Wall, &w));
+            }
             for (t, b) in source.chunks() {
                 h.record_waiting(session::Event::Rx {
                     host_us: t,
@@ -209,12 +202,8 @@ pub(crate) fn replay(
                     // starts its own again)
                     next_scene_us = t + every;
                     let curve = haptic.scope.tube(&p.pose, 2.0);
-                    for (topic, data) in fox::scope(t, &p, &curve) {
-                        h.record_waiting(session::Event::Foxglove {
-                            host_us: t,
-                            topic,
-                            data: data.into(),
-                        });
+                    for e in fox::scope(t, &p, &curve) {
+                        h.record_waiting(e);
                     }
                 }
                 if let (Some(r), Some(every)) = (renderer.as_mut(), camera_every)
@@ -224,12 +213,8 @@ pub(crate) fn replay(
                     next_camera_us = t + every;
                     match draw(r, &haptic.scope, &p) {
                         Ok(f) => {
-                            if let Some(jpeg) = endobridge::render::jpeg(&f.image, 80) {
-                                h.record_waiting(session::Event::Foxglove {
-                                    host_us: t,
-                                    topic: fox::Topic::Camera,
-                                    data: fox::encode(&fox::camera(t, jpeg)).into(),
-                                });
+                            if let Some(c) = fox::camera(t, &f.image) {
+                                h.record_waiting(fox::event(t, fox::Topic::Camera, &c));
                                 cameras += 1;
                                 bar.set_message(format!("{cameras} camera frames"));
                             }

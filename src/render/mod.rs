@@ -215,17 +215,6 @@ impl Default for RenderOptions {
     }
 }
 
-/// A frame as JPEG at `quality` (1 to 100), its alpha dropped: the camera's picture for
-/// Foxglove (`session::foxglove::camera`). None if the encoder fails.
-pub fn jpeg(image: &image::RgbaImage, quality: u8) -> Option<Vec<u8>> {
-    let rgb = image::DynamicImage::ImageRgba8(image.clone()).to_rgb8();
-    let mut out = Vec::new();
-    image::codecs::jpeg::JpegEncoder::new_with_quality(&mut out, quality.clamp(1, 100))
-        .encode_image(&rgb)
-        .ok()?;
-    Some(out)
-}
-
 /// One rendered frame.
 pub struct Frame {
     pub image: image::RgbaImage,

@@ -22,12 +22,8 @@ pub(super) fn start_foxglove(
     std::thread::Builder::new()
         .name("endobridge-foxglove".into())
         .spawn(move || {
-            if let Some(w) = wall {
-                rec.record(crate::session::Event::Foxglove {
-                    host_us: 0,
-                    topic: fox::Topic::Wall,
-                    data: fox::encode(&w.decimated(0, triangles)).into(),
-                });
+            if let Some(w) = wall.and_then(|w| w.decimated(0, triangles)) {
+                rec.record(fox::event(0, fox::Topic::Wall, &w));
             }
             follow(scope, poses, &rec, hz, &stop)
         })
@@ -53,12 +49,8 @@ fn follow(
         if let Some((p, _)) = pose {
             let t = p.host_us;
             let curve = scope.tube(&p.pose, 2.0);
-            for (topic, data) in fox::scope(t, &p, &curve) {
-                rec.record(crate::session::Event::Foxglove {
-                    host_us: t,
-                    topic,
-                    data: data.into(),
-                });
+            for e in fox::scope(t, &p, &curve) {
+                rec.record(e);
             }
         }
         next += period;

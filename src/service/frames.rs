@@ -50,7 +50,7 @@ pub(super) fn frame_loop(
 ) {
     use crate::session::foxglove as fox;
     let mut next_sheet_us = 0u64;
-    // the camera for Foxglove: its period (device µs; None: off) and next due time
+    // the camera for Foxglove: its period (host µs; None: off) and next due time
     let camera_every = (camera_hz > 0.0).then(|| (1e6 / camera_hz) as u64);
     let mut next_camera_us = 0u64;
     let period = Duration::from_secs_f64(1.0 / frame_hz);
@@ -96,18 +96,18 @@ pub(super) fn frame_loop(
                             }
                         }
                         // the camera for Foxglove, JPEG, at its rate (off by default)
+                        // (on the host's clock, which only moves forward: the rig's starts
+                        // again when it restarts)
                         if let (Some(rec), Some(every)) = (&recorder, camera_every)
-                            && (p.device_us >= next_camera_us
-                                || p.device_us + every < next_camera_us)
+                            && p.host_us >= next_camera_us
                         {
-                            // (the second: the rig's clock started again, after its restart)
-                            next_camera_us = p.device_us + every;
-                            if let Some(jpeg) = crate::render::jpeg(&f.image, 80) {
-                                rec.record(crate::session::Event::Foxglove {
-                                    host_us: p.host_us + photon_us,
-                                    topic: fox::Topic::Camera,
-                                    data: fox::encode(&fox::camera(p.host_us, jpeg)).into(),
-                                });
+                            next_camera_us = p.host_us + every;
+                            if let Some(c) = fox::camera(p.host_us, &f.image) {
+                                rec.record(fox::event(
+                                    p.host_us + photon_us,
+                                    fox::Topic::Camera,
+                                    &c,
+                                ));
                             }
                         }
                         if let Some(rec) = &recorder {

@@ -170,9 +170,7 @@ pub fn run(cfg: &DaemonConfig, opts: &RunOptions) -> Result<RunReport, ServiceEr
     }
     // the lumen wall for Foxglove's 3D panel (issue 24): its positions copied out here, after
     // the link serves, and welded and decimated on the Foxglove thread
-    let wall_source = (recorder.is_some()
-        && cfg.file.service.foxglove_hz > 0.0
-        && cfg.file.service.foxglove_wall_triangles > 0)
+    let wall_source = (recorder.is_some() && cfg.file.service.foxglove_hz > 0.0)
         .then(|| crate::session::foxglove::WallSource::of(&baked));
     // what the live assessment needs of the scene (issue 14), before the scene is let go
     let anatomy = cfg.file.service.report.then(|| {

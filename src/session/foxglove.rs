@@ -41,6 +41,17 @@ pub enum Topic {
     Camera = 4,
 }
 
+impl Topic {
+    /// Every topic, in the order of [`TOPICS`].
+    pub const ALL: [Topic; 5] = [
+        Topic::Tip,
+        Topic::Tube,
+        Topic::Force,
+        Topic::Wall,
+        Topic::Camera,
+    ];
+}
+
 /// Each topic's name and schema name, in [`Topic`]'s order.
 pub const TOPICS: [(&str, &str); 5] = [
     ("/scope/world_from_tip", "foxglove.FrameTransform"),
@@ -69,6 +80,15 @@ pub fn encode(m: &impl Encode) -> Vec<u8> {
     // a Vec grows: encoding into it cannot run out of room
     let _ = m.encode(&mut buf);
     buf
+}
+
+/// A message on `topic` as the recorder's event, logged at `host_us`.
+pub fn event(host_us: u64, topic: Topic, m: &impl Encode) -> crate::session::Event {
+    crate::session::Event::Foxglove {
+        host_us,
+        topic,
+        data: encode(m).into(),
+    }
 }
 
 fn stamp(host_us: u64) -> Option<Timestamp> {
@@ -254,16 +274,21 @@ pub fn wall(
     }
 }
 
-/// One sample's scope for Foxglove: the tip, the tube along `curve`, and the force, each
-/// encoded, timed at the sample's host time (`FramePose::host_us`) or `host_us`.
-pub fn scope(host_us: u64, p: &crate::pose::FramePose, curve: &TubeCurve) -> [(Topic, Vec<u8>); 3] {
+/// One sample's scope for Foxglove as the recorder's events: the tip, the tube along
+/// `curve`, and the force, each timed and logged at `host_us`.
+pub fn scope(
+    host_us: u64,
+    p: &crate::pose::FramePose,
+    curve: &TubeCurve,
+) -> [crate::session::Event; 3] {
     let at = &p.pose.world_from_tip;
     [
-        (Topic::Tip, encode(&tip(host_us, at))),
-        (Topic::Tube, encode(&tube(host_us, curve))),
-        (
+        event(host_us, Topic::Tip, &tip(host_us, at)),
+        event(host_us, Topic::Tube, &tube(host_us, curve)),
+        event(
+            host_us,
             Topic::Force,
-            encode(&force(host_us, at, &p.contact, p.force_n)),
+            &force(host_us, at, &p.contact, p.force_n),
         ),
     ]
 }
@@ -284,8 +309,12 @@ impl WallSource {
     }
 
     /// The wall ([`wall`]), its vertices welded where the lapped patches split them (the same
-    /// position), so that the simplifier sees one surface.
-    pub fn decimated(&self, host_us: u64, max_triangles: usize) -> SceneUpdate {
+    /// position), so that the simplifier sees one surface; None for `max_triangles` 0 (`[service]
+    /// foxglove_wall_triangles = 0`: no wall).
+    pub fn decimated(&self, host_us: u64, max_triangles: usize) -> Option<SceneUpdate> {
+        if max_triangles == 0 {
+            return None;
+        }
         let mut at: std::collections::HashMap<[u32; 3], u32> = std::collections::HashMap::new();
         let mut positions = Vec::new();
         let welded: Vec<u32> = self
@@ -303,27 +332,37 @@ impl WallSource {
             .iter()
             .flat_map(|t| t.map(|i| welded[i as usize]))
             .collect();
-        wall(host_us, &positions, &indices, max_triangles)
+        Some(wall(host_us, &positions, &indices, max_triangles))
     }
 }
 
-/// The baked scene's lumen wall, decimated to at most `max_triangles` ([`WallSource`]).
+/// The baked scene's lumen wall, decimated to at most `max_triangles` ([`WallSource`]; None
+/// for 0).
 pub fn wall_of(
     host_us: u64,
     scene: &crate::scene::BakedScene,
     max_triangles: usize,
-) -> SceneUpdate {
+) -> Option<SceneUpdate> {
     WallSource::of(scene).decimated(host_us, max_triangles)
 }
 
-/// A camera frame already compressed as JPEG, in the tip's frame.
-pub fn camera(host_us: u64, jpeg: Vec<u8>) -> CompressedImage {
-    CompressedImage {
+/// The JPEG quality of the camera's frames.
+const CAMERA_JPEG_QUALITY: u8 = 80;
+
+/// A camera frame, compressed as JPEG (its alpha dropped), in the tip's frame; None if the
+/// encoder fails.
+pub fn camera(host_us: u64, image: &image::RgbaImage) -> Option<CompressedImage> {
+    let rgb = image::DynamicImage::ImageRgba8(image.clone()).to_rgb8();
+    let mut jpeg = Vec::new();
+    image::codecs::jpeg::JpegEncoder::new_with_quality(&mut jpeg, CAMERA_JPEG_QUALITY)
+        .encode_image(&rgb)
+        .ok()?;
+    Some(CompressedImage {
         timestamp: stamp(host_us),
         frame_id: TIP.into(),
         data: jpeg.into(),
         format: "jpeg".into(),
-    }
+    })
 }
 
 #[cfg(test)]
@@ -333,16 +372,7 @@ mod tests {
 
     #[test]
     fn every_topic_has_the_sdks_protobuf_schema_of_its_name() {
-        for (k, t) in [
-            Topic::Tip,
-            Topic::Tube,
-            Topic::Force,
-            Topic::Wall,
-            Topic::Camera,
-        ]
-        .into_iter()
-        .enumerate()
-        {
+        for (k, t) in Topic::ALL.into_iter().enumerate() {
             let s = schema(t);
             assert_eq!(s.name, TOPICS[k].1);
             assert_eq!(s.encoding, "protobuf");
@@ -457,5 +487,13 @@ mod tests {
         // under the limit it is kept whole
         let u = wall(0, &positions, &indices, 10_000);
         assert_eq!(u.entities[0].triangles[0].indices.len(), indices.len());
+        // a limit of 0 is no wall at all (`foxglove_wall_triangles = 0`), not the whole mesh
+        let source = WallSource {
+            positions: positions.clone(),
+            triangles: indices.chunks(3).map(|t| [t[0], t[1], t[2]]).collect(),
+        };
+        assert!(source.decimated(0, 0).is_none());
+        let d = source.decimated(0, 800).unwrap();
+        assert!(d.entities[0].triangles[0].indices.len() / 3 <= 800);
     }
 }

@@ -111,15 +111,6 @@ pub enum Event {
     },
 }
 
-/// The Foxglove topics in the order of `foxglove::TOPICS`.
-const FOX_TOPICS: [foxglove::Topic; 5] = [
-    foxglove::Topic::Tip,
-    foxglove::Topic::Tube,
-    foxglove::Topic::Force,
-    foxglove::Topic::Wall,
-    foxglove::Topic::Camera,
-];
-
 /// Written once at the start of a recording.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct SessionInfo {
@@ -396,8 +387,8 @@ fn write_session<W: Write + Seek>(
     let framec = w.add_channel(frame_schema, "/render/frame", "json", &none)?;
     // Foxglove's well-known schemas (issue 24), protobuf, from the SDK's descriptors
     let mut fox = Vec::new();
-    for (k, (topic, _)) in foxglove::TOPICS.iter().enumerate() {
-        let t = FOX_TOPICS[k];
+    for t in foxglove::Topic::ALL {
+        let (topic, _) = foxglove::TOPICS[t as usize];
         let s = foxglove::schema(t);
         let id = w.add_schema(&s.name, &s.encoding, &s.data)?;
         fox.push(w.add_channel(id, topic, foxglove::MESSAGE_ENCODING, &none)?);
