@@ -262,6 +262,50 @@ impl Default for ServiceSection {
     }
 }
 
+/// `[foxglove]`: the session live in Foxglove (issue 24 §2), off unless `listen` is given.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct FoxgloveSection {
+    /// Serve the session's channels live over Foxglove's WebSocket protocol here: a port
+    /// alone (`"8765"`) listens on the loopback only; an address and port (`"0.0.0.0:8765"`
+    /// for every interface, `"192.168.1.20:8765"` for one) where it says. Absent: off.
+    pub listen: Option<String>,
+    /// Each client's queue, in messages: a client that falls this far behind loses its
+    /// oldest messages (the rig never waits for it).
+    pub backlog: usize,
+}
+
+impl Default for FoxgloveSection {
+    fn default() -> Self {
+        Self {
+            listen: None,
+            backlog: 1024,
+        }
+    }
+}
+
+/// `[foxglove] listen`'s address: a port alone is the loopback's.
+pub fn listen_addr(listen: &str) -> Result<std::net::SocketAddr, String> {
+    use std::net::{Ipv4Addr, SocketAddr, ToSocketAddrs};
+    let l = listen.trim();
+    if let Ok(port) = l.trim_start_matches(':').parse::<u16>() {
+        return Ok(SocketAddr::from((Ipv4Addr::LOCALHOST, port)));
+    }
+    if let Ok(a) = l.parse::<SocketAddr>() {
+        return Ok(a);
+    }
+    let bad = |why: String| {
+        format!(
+            "[foxglove] listen = {listen:?}: {why} (a port alone, \"8765\", listens on the \
+             loopback; \"0.0.0.0:8765\" on every interface)"
+        )
+    };
+    match l.to_socket_addrs() {
+        Ok(mut a) => a.next().ok_or_else(|| bad("names no address".into())),
+        Err(e) => Err(bad(e.to_string())),
+    }
+}
+
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct DaemonFile {
@@ -272,6 +316,7 @@ pub struct DaemonFile {
     pub filter: OneEuroParams,
     pub contact: ContactSection,
     pub service: ServiceSection,
+    pub foxglove: FoxgloveSection,
 }
 
 /// A loaded daemon configuration and the folder its relative paths start from.
@@ -486,6 +531,17 @@ impl DaemonConfig {
             errors.push(format!(
                 "[service] foxglove_wall_triangles = {} must be at most 1000000 (0: no wall)",
                 s.foxglove_wall_triangles
+            ));
+        }
+        if let Some(l) = &file.foxglove.listen
+            && let Err(e) = listen_addr(l)
+        {
+            errors.push(e);
+        }
+        if !(1..=1_000_000).contains(&file.foxglove.backlog) {
+            errors.push(format!(
+                "[foxglove] backlog = {} must be 1 to 1000000 messages",
+                file.foxglove.backlog
             ));
         }
         if let Some(d) = s.lod_beyond_mm

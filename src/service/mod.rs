@@ -151,12 +151,7 @@ pub fn run(cfg: &DaemonConfig, opts: &RunOptions) -> Result<RunReport, ServiceEr
     // the link first (issue 20): the rig's Hello is answered while the renderer starts (and
     // a renderer that cannot start holds nothing up); force stays inhibited until the
     // handshake, as always
-    let rig = start_rig(
-        cfg,
-        opts,
-        haptic,
-        recorder.as_ref().map(|(r, _)| r.handle.clone()),
-    )?;
+    let rig = start_rig(cfg, opts, haptic, recorder.as_ref().map(Recording::handle))?;
     let link_started_ms = started.elapsed().as_secs_f64() * 1e3;
     notifier.status(&format!(
         "{how}; rig link serving (from {link_started_ms:.0} ms after start); renderer starting"
@@ -196,14 +191,14 @@ pub fn run(cfg: &DaemonConfig, opts: &RunOptions) -> Result<RunReport, ServiceEr
         scope,
         rig.pose_rx.clone(),
         &notifier,
-        recorder.as_ref().map(|(r, _)| r.handle.clone()),
+        recorder.as_ref().map(Recording::handle),
     )?;
     let live = anatomy.map(|a| start_live(a, rig.pose_rx.clone(), frame.stop.clone()));
     let foxglove = start_foxglove(
         cfg,
         (fox_scope, wall_source),
         rig.pose_rx.clone(),
-        recorder.as_ref().map(|(r, _)| r.handle.clone()),
+        recorder.as_ref().map(Recording::handle),
         frame.stop.clone(),
     );
     frame.assessment = live.as_ref().map(|l| l.line.clone());
@@ -224,17 +219,19 @@ pub fn run(cfg: &DaemonConfig, opts: &RunOptions) -> Result<RunReport, ServiceEr
         haptic,
         ..
     } = rig;
-    let recording = recorder.as_ref().map(|(r, _)| r.handle.clone());
+    let recording = recorder.as_ref().and_then(Recording::recorded);
+    let live_server = recorder.as_ref().and_then(|r| r.live.clone());
     let link_died = rt.block_on(supervise(
         cfg,
         opts,
         &notifier,
         (started, &probe, &haptic, &frame, recording.as_ref()),
+        live_server.as_deref(),
         &mut thread.done,
     ));
     // stop in order: the rig commands zero force and closes, the frames stop, the
     // recording is finished
-    notifier.stopping(recorder.is_some());
+    notifier.stopping(recording.is_some());
     let _ = stop_tx.send(true);
     frame.stop.store(true, Relaxed);
     let link_report = thread.finish();
@@ -256,14 +253,12 @@ pub fn run(cfg: &DaemonConfig, opts: &RunOptions) -> Result<RunReport, ServiceEr
         }));
     }
     let link_report = link_report?;
-    let recorded = match recorder {
-        Some((r, path)) => {
-            let n = r.finish().warn_on_failure();
-            tracing::info!("recorded {n} events to {}", path.display());
-            Some((path, n))
-        }
-        None => None,
-    };
+    let recorded = recorder.and_then(|r| {
+        let n = r.recorder.finish().warn_on_failure();
+        let path = r.path?;
+        tracing::info!("recorded {n} events to {}", path.display());
+        Some((path, n))
+    });
     // the rig is at zero force and closed: the session's report, from its recording
     let report = match (&recorded, for_report) {
         (Some((path, _)), Some((baked, how))) => {

@@ -3,29 +3,69 @@
 
 use super::*;
 
-/// One MCAP file per start in `record_dir`, when configured.
+/// The recorder's thread and what it writes to: a file, the live server, or both.
+pub(super) struct Recording {
+    pub recorder: crate::session::Recorder,
+    /// The MCAP file, one per start in `record_dir`, when configured.
+    pub path: Option<std::path::PathBuf>,
+    /// The live server (`[foxglove] listen`), when it is configured and serving.
+    pub live: Option<Arc<crate::session::websocket::LiveServer>>,
+}
+
+impl Recording {
+    pub fn handle(&self) -> crate::session::RecorderHandle {
+        self.recorder.handle.clone()
+    }
+    /// The handle, when the session goes to a file (for the metrics and STATUS=).
+    pub fn recorded(&self) -> Option<crate::session::RecorderHandle> {
+        self.path.as_ref().map(|_| self.handle())
+    }
+}
+
+/// The recorder, when `record_dir` or `[foxglove] listen` is configured. A live server that
+/// cannot listen (the port taken) is an error in the log, not a stop: the rig is served.
 pub(super) fn start_recorder(
     cfg: &DaemonConfig,
     calibration: &Calibration,
     scene_hash: String,
-) -> Result<Option<(crate::session::Recorder, std::path::PathBuf)>, ServiceError> {
-    let Some(dir) = &cfg.file.service.record_dir else {
-        return Ok(None);
+) -> Result<Option<Recording>, ServiceError> {
+    let live = cfg.file.foxglove.listen.as_deref().and_then(|l| {
+        let addr = config::listen_addr(l).map_err(|e| tracing::error!("{e}")).ok()?;
+        match crate::session::websocket::LiveServer::start(addr, cfg.file.foxglove.backlog) {
+            Ok(live) => {
+                tracing::info!(
+                    "Foxglove live on ws://{} (open it in Foxglove: Open connection, Foxglove WebSocket)",
+                    live.addr()
+                );
+                Some(Arc::new(live))
+            }
+            Err(e) => {
+                tracing::error!("{e}; the session goes on without the live view");
+                None
+            }
+        }
+    });
+    let path = match &cfg.file.service.record_dir {
+        Some(dir) => {
+            let dir = cfg.resolve(dir);
+            std::fs::create_dir_all(&dir).map_err(|e| {
+                ServiceError::Other(format!(
+                    "[service] record_dir = {}: cannot create: {e}",
+                    dir.display()
+                ))
+            })?;
+            let stamp = std::time::SystemTime::now()
+                .duration_since(std::time::UNIX_EPOCH)
+                .map(|d| d.as_secs())
+                .unwrap_or(0);
+            Some(dir.join(format!("session-{stamp}-{}.mcap", std::process::id())))
+        }
+        None if live.is_some() => None,
+        None => return Ok(None),
     };
-    let dir = cfg.resolve(dir);
-    std::fs::create_dir_all(&dir).map_err(|e| {
-        ServiceError::Other(format!(
-            "[service] record_dir = {}: cannot create: {e}",
-            dir.display()
-        ))
-    })?;
-    let stamp = std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map(|d| d.as_secs())
-        .unwrap_or(0);
-    let path = dir.join(format!("session-{stamp}-{}.mcap", std::process::id()));
-    let r = crate::session::Recorder::start(
-        &path,
+    let recorder = crate::session::Recorder::start_live(
+        path.as_deref(),
+        live.clone(),
         &crate::session::SessionInfo {
             calibration_toml: toml::to_string(calibration).unwrap_or_default(),
             scene_hash,
@@ -33,8 +73,14 @@ pub(super) fn start_recorder(
         65_536,
     )
     .map_err(|e| ServiceError::Other(e.to_string()))?;
-    tracing::info!(path = %path.display(), "recording the session to {}", path.display());
-    Ok(Some((r, path)))
+    if let Some(path) = &path {
+        tracing::info!(path = %path.display(), "recording the session to {}", path.display());
+    }
+    Ok(Some(Recording {
+        recorder,
+        path,
+        live,
+    }))
 }
 
 /// What is wrong with a `record_dir`: Err when the daemon cannot record there, Ok(warning)

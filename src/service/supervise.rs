@@ -18,6 +18,7 @@ pub(super) async fn supervise(
         &FrameThread,
         Option<&crate::session::RecorderHandle>,
     ),
+    live: Option<&crate::session::websocket::LiveServer>,
     rig_done: &mut tokio::sync::oneshot::Receiver<()>,
 ) -> bool {
     use tokio::signal::unix::{SignalKind, signal};
@@ -35,6 +36,9 @@ pub(super) async fn supervise(
         );
         if let Some(r) = recording {
             lines.push(r.status().metrics_line());
+        }
+        if let Some(l) = live {
+            lines.push(l.metrics_line());
         }
         if let Some(l) = frame.assessment.as_ref().and_then(|l| l.lock().ok()) {
             lines.push(l.clone());

@@ -27,10 +27,12 @@
 //! Reading back ([`read_recording`], [`read::parse`]) survives damage: see [`read`]. Raw
 //! `.bin` streams are read by [`raw`].
 
+pub mod channels;
 pub mod foxglove;
 pub mod raw;
 pub mod read;
 pub mod source;
+pub mod websocket;
 
 pub use read::{Damage, Health, Recording};
 pub use source::Source;
@@ -131,6 +133,9 @@ struct Shared {
     failure: OnceLock<String>,
     /// `finish` was called: drain the queue and end the file even if handles are alive.
     stop: AtomicBool,
+    /// The events are streamed live too (`websocket.rs`): they go on reaching the thread after
+    /// the file has failed.
+    live: bool,
 }
 
 /// The rig task's end of the recorder: never blocks.
@@ -145,7 +150,7 @@ impl RecorderHandle {
     /// Queue an event; if the queue is full the event is dropped and counted, and once the
     /// recording has failed it is only counted.
     pub fn record(&self, e: Event) {
-        if self.shared.failed.load(Ordering::Relaxed) {
+        if self.shared.failed.load(Ordering::Relaxed) && !self.shared.live {
             self.shared.unrecorded.fetch_add(1, Ordering::Relaxed);
             return;
         }
@@ -261,8 +266,6 @@ pub struct SessionError {
     pub msg: String,
 }
 
-const RAW: &str = "application/octet-stream";
-
 /// An error with its sources, the way a user reads it (the mcap crate's I/O error says only
 /// "I/O error from writing": the OS's reason is its source).
 fn chain(e: &dyn std::error::Error) -> String {
@@ -287,17 +290,7 @@ impl Recorder {
     /// cannot be created; a write that fails later (even the first) stops the recording and
     /// is reported, the caller goes on.
     pub fn start(path: &Path, info: &SessionInfo, capacity: usize) -> Result<Self, SessionError> {
-        let file = path.display().to_string();
-        let f = std::fs::File::create(path).map_err(|e| SessionError {
-            file: file.clone(),
-            msg: format!("cannot create the recording: {e}"),
-        })?;
-        Ok(Self::start_with_writer(
-            std::io::BufWriter::new(f),
-            &file,
-            info,
-            capacity,
-        ))
+        Self::start_live(Some(path), None, info, capacity)
     }
 
     /// Record into any seekable writer; `file` names it in the log and the reports.
@@ -307,28 +300,78 @@ impl Recorder {
         info: &SessionInfo,
         capacity: usize,
     ) -> Self {
+        Self::start_to(Some(w), file, None, info, capacity)
+    }
+
+    /// Record to `path` (when given) and stream live (when given): one thread, one queue,
+    /// the same messages (`channels.rs`). `file` names the output in the reports.
+    pub fn start_live(
+        path: Option<&Path>,
+        live: Option<Arc<websocket::LiveServer>>,
+        info: &SessionInfo,
+        capacity: usize,
+    ) -> Result<Self, SessionError> {
+        let Some(path) = path else {
+            let name = live
+                .as_ref()
+                .map_or("nothing".into(), |l| format!("live on {}", l.addr()));
+            return Ok(Self::start_to(
+                None::<std::io::Cursor<Vec<u8>>>,
+                &name,
+                live,
+                info,
+                capacity,
+            ));
+        };
+        let file = path.display().to_string();
+        let f = std::fs::File::create(path).map_err(|e| SessionError {
+            file: file.clone(),
+            msg: format!("cannot create the recording: {e}"),
+        })?;
+        Ok(Self::start_to(
+            Some(std::io::BufWriter::new(f)),
+            &file,
+            live,
+            info,
+            capacity,
+        ))
+    }
+
+    fn start_to<W: Write + Seek + Send + 'static>(
+        w: Option<W>,
+        file: &str,
+        live: Option<Arc<websocket::LiveServer>>,
+        info: &SessionInfo,
+        capacity: usize,
+    ) -> Self {
         let capacity = capacity.max(1);
         let (tx, rx_q) = std::sync::mpsc::sync_channel::<Event>(capacity);
-        let shared = Arc::new(Shared::default());
+        let shared = Arc::new(Shared {
+            live: live.is_some(),
+            ..Shared::default()
+        });
         let s2 = shared.clone();
         let info = info.clone();
         let name = file.to_string();
-        let thread = std::thread::spawn(move || {
-            if let Err(e) = write_session(w, &info, &rx_q, capacity, &s2) {
-                let e = describe(&e);
-                tracing::error!(
-                    "recording to {name} stopped: {e}; the session goes on without recording"
-                );
-                // handles count from now on; what was queued will not be written either
-                s2.failed.store(true, Ordering::Relaxed);
-                let mut n = 0u64;
-                while rx_q.try_recv().is_ok() {
-                    n += 1;
+        let thread = std::thread::Builder::new()
+            .name("endobridge-recorder".into())
+            .spawn(move || {
+                if let Err(e) = write_session(w, &name, live, &info, &rx_q, capacity, &s2) {
+                    let e = describe(&e);
+                    tracing::error!(
+                        "recording to {name} stopped: {e}; the session goes on without recording"
+                    );
+                    // handles count from now on; what was queued will not be written either
+                    s2.failed.store(true, Ordering::Relaxed);
+                    let mut n = 0u64;
+                    while rx_q.try_recv().is_ok() {
+                        n += 1;
+                    }
+                    s2.unrecorded.fetch_add(n, Ordering::Relaxed);
+                    let _ = s2.failure.set(e);
                 }
-                s2.unrecorded.fetch_add(n, Ordering::Relaxed);
-                let _ = s2.failure.set(e);
-            }
-        });
+            })
+            .expect("a thread for the recorder");
         Self {
             handle: RecorderHandle {
                 tx,
@@ -360,12 +403,97 @@ impl Recorder {
 }
 
 fn write_session<W: Write + Seek>(
-    w: W,
+    w: Option<W>,
+    name: &str,
+    live: Option<Arc<websocket::LiveServer>>,
     info: &SessionInfo,
     rx_q: &std::sync::mpsc::Receiver<Event>,
     capacity: usize,
     shared: &Shared,
 ) -> Result<(), mcap::McapError> {
+    let table = channels::table();
+    let (mut w, ids) = match w {
+        Some(w) => {
+            let (w, ids) = start_file(w, info, &table)?;
+            (Some(w), ids)
+        }
+        None => (None, Vec::new()),
+    };
+    let mut seq = [0u32; channels::COUNT];
+    let mut last_flush = Instant::now();
+    // after `finish`, what is queued is written (at most a queue's worth, in case a handle
+    // still records) and the file is ended
+    let mut after_stop = 0usize;
+    loop {
+        let ev = if shared.stop.load(Ordering::Relaxed) {
+            after_stop += 1;
+            match rx_q.try_recv() {
+                Ok(e) if after_stop <= capacity => Some(e),
+                _ => break,
+            }
+        } else {
+            match rx_q.recv_timeout(Duration::from_millis(200)) {
+                Ok(e) => Some(e),
+                Err(std::sync::mpsc::RecvTimeoutError::Timeout) => None,
+                Err(std::sync::mpsc::RecvTimeoutError::Disconnected) => break,
+            }
+        };
+        if let Some(ev) = ev {
+            let m = channels::message(&ev);
+            if let Some(l) = &live {
+                l.log(&m);
+            }
+            seq[m.channel] += 1;
+            let written = w.as_mut().map(|w| {
+                w.write_to_known_channel(
+                    &mcap::records::MessageHeader {
+                        channel_id: ids[m.channel],
+                        sequence: seq[m.channel],
+                        log_time: m.log_us * 1000,
+                        publish_time: m.publish_us * 1000,
+                    },
+                    &m.data,
+                )
+            });
+            match written {
+                Some(Ok(())) => {
+                    shared.written.fetch_add(1, Ordering::Relaxed);
+                }
+                Some(Err(e)) if live.is_some() => {
+                    // the live clients go on being served; the file stops here
+                    fail(shared, name, &e);
+                    w = None;
+                }
+                Some(Err(e)) => return Err(e),
+                None if shared.failed.load(Ordering::Relaxed) => {
+                    shared.unrecorded.fetch_add(1, Ordering::Relaxed);
+                }
+                None => {}
+            }
+        }
+        if last_flush.elapsed() >= Duration::from_secs(1) {
+            if let Some(Err(e)) = w.as_mut().map(|w| w.flush()) {
+                if live.is_none() {
+                    return Err(e);
+                }
+                fail(shared, name, &e);
+                w = None;
+            }
+            last_flush = Instant::now();
+        }
+    }
+    if let Some(w) = w.as_mut() {
+        w.finish()?;
+    }
+    Ok(())
+}
+
+/// The recording's header, channels and metadata: the file as far as a reader needs it.
+fn start_file<W: Write + Seek>(
+    w: W,
+    info: &SessionInfo,
+    table: &[channels::Channel],
+) -> Result<(mcap::Writer<W>, Vec<u16>), mcap::McapError> {
     // small chunks as well as a flush a second: a burst cannot pile up a large unfinished
     // chunk that a crash would lose
     let mut w = mcap::WriteOptions::new()
@@ -373,25 +501,13 @@ fn write_session<W: Write + Seek>(
         .library(format!("endobridge {}", env!("CARGO_PKG_VERSION")))
         .create(w)?;
     let none = BTreeMap::new();
-    let rx = w.add_channel(0, "/rig/rx", RAW, &none)?;
-    let txc = w.add_channel(0, "/rig/tx", RAW, &none)?;
-    let sample_schema = w.add_schema("endobridge.RigSample", "jsonschema", br#"{"type":"object","properties":{"seq":{"type":"integer"},"insertion_counts":{"type":"integer"},"roll_counts":{"type":"integer"},"knob_ud_counts":{"type":"integer"},"knob_lr_counts":{"type":"integer"},"buttons":{"type":"integer"},"status":{"type":"integer"}}}"#)?;
-    let contact_schema = w.add_schema("endobridge.Contact", "jsonschema", br#"{"type":"object","properties":{"answers_seq":{"type":"integer"},"in_contact":{"type":"boolean"},"depth_um":{"type":"integer"},"force_mn":{"type":"integer"},"normal_q15":{"type":"array"}}}"#)?;
-    let sc = w.add_channel(sample_schema, "/rig/sample", "json", &none)?;
-    let cc = w.add_channel(contact_schema, "/rig/contact", "json", &none)?;
-    let clock_schema = w.add_schema("endobridge.Clock", "jsonschema", br#"{"type":"object","properties":{"offset_us":{"type":"integer"},"round_trip_us":{"type":"integer"}}}"#)?;
-    let kc = w.add_channel(clock_schema, "/rig/clock", "json", &none)?;
-    let case_schema = w.add_schema("endobridge.CaseState", "jsonschema", br#"{"type":"object","properties":{"buttons":{"type":"integer"},"distension":{"type":"number"},"soil":{"type":"number"},"time_s":{"type":"number"},"lake_mm":{"type":"number"},"submerged":{"type":"boolean"}}}"#)?;
-    let casec = w.add_channel(case_schema, "/case/state", "json", &none)?;
-    let frame_schema = w.add_schema("endobridge.Frame", "jsonschema", br#"{"type":"object","properties":{"width":{"type":"integer"},"height":{"type":"integer"},"ms":{"type":"number"},"motion_to_photon_us":{"type":"integer"},"cpu_us":{"type":"number"},"redout":{"type":"boolean"}}}"#)?;
-    let framec = w.add_channel(frame_schema, "/render/frame", "json", &none)?;
-    // Foxglove's well-known schemas (issue 24), protobuf, from the SDK's descriptors
-    let mut fox = Vec::new();
-    for t in foxglove::Topic::ALL {
-        let (topic, _) = foxglove::TOPICS[t as usize];
-        let s = foxglove::schema(t);
-        let id = w.add_schema(&s.name, &s.encoding, &s.data)?;
-        fox.push(w.add_channel(id, topic, foxglove::MESSAGE_ENCODING, &none)?);
+    let mut ids = Vec::with_capacity(table.len());
+    for c in table {
+        let schema = match &c.schema {
+            Some(s) => w.add_schema(&s.name, &s.encoding, &s.data)?,
+            None => 0,
+        };
+        ids.push(w.add_channel(schema, c.topic, c.encoding, &none)?);
     }
     let mut meta = BTreeMap::new();
     meta.insert(
@@ -411,141 +527,26 @@ fn write_session<W: Write + Seek>(
     // a second copy of the channel table, outside the chunk that holds the channel records
     meta.insert(
         "channels".to_string(),
-        format!(
-            "{rx}=/rig/rx,{txc}=/rig/tx,{sc}=/rig/sample,{cc}=/rig/contact,{kc}=/rig/clock,{casec}=/case/state,{framec}=/render/frame{}",
-            fox.iter()
-                .zip(foxglove::TOPICS)
-                .map(|(id, (topic, _))| format!(",{id}={topic}"))
-                .collect::<String>()
-        ),
+        ids.iter()
+            .zip(table)
+            .map(|(id, c)| format!("{id}={}", c.topic))
+            .collect::<Vec<_>>()
+            .join(","),
     );
     w.write_metadata(&mcap::records::Metadata {
         name: "endobridge".into(),
         metadata: meta,
     })?;
     w.flush()?;
-    let mut seq = [0u32; 7 + foxglove::TOPICS.len()];
-    let mut last_flush = Instant::now();
-    let mut put = |w: &mut mcap::Writer<W>, ch: u16, k: usize, t: u64, p: u64, data: &[u8]| {
-        seq[k] += 1;
-        w.write_to_known_channel(
-            &mcap::records::MessageHeader {
-                channel_id: ch,
-                sequence: seq[k],
-                log_time: t * 1000,
-                publish_time: p * 1000,
-            },
-            data,
-        )
-    };
-    // after `finish`, what is queued is written (at most a queue's worth, in case a handle
-    // still records) and the file is ended
-    let mut after_stop = 0usize;
-    loop {
-        let ev = if shared.stop.load(Ordering::Relaxed) {
-            after_stop += 1;
-            match rx_q.try_recv() {
-                Ok(e) if after_stop <= capacity => Some(e),
-                _ => break,
-            }
-        } else {
-            match rx_q.recv_timeout(Duration::from_millis(200)) {
-                Ok(e) => Some(e),
-                Err(std::sync::mpsc::RecvTimeoutError::Timeout) => None,
-                Err(std::sync::mpsc::RecvTimeoutError::Disconnected) => break,
-            }
-        };
-        if let Some(ev) = ev {
-            match &ev {
-                Event::Rx { host_us, bytes } => put(&mut w, rx, 0, *host_us, *host_us, bytes)?,
-                Event::Tx { host_us, bytes } => put(&mut w, txc, 1, *host_us, *host_us, bytes)?,
-                Event::Sample {
-                    host_us,
-                    device_us,
-                    seq: s,
-                    sample: m,
-                } => {
-                    let j = format!(
-                        r#"{{"seq":{s},"insertion_counts":{},"roll_counts":{},"knob_ud_counts":{},"knob_lr_counts":{},"buttons":{},"status":{}}}"#,
-                        m.insertion_counts,
-                        m.roll_counts,
-                        m.knob_ud_counts,
-                        m.knob_lr_counts,
-                        m.buttons,
-                        m.status
-                    );
-                    put(&mut w, sc, 2, *host_us, *device_us, j.as_bytes())?
-                }
-                Event::Contact {
-                    host_us,
-                    contact: c,
-                } => {
-                    let j = format!(
-                        r#"{{"answers_seq":{},"in_contact":{},"depth_um":{},"force_mn":{},"normal_q15":[{},{},{}]}}"#,
-                        c.answers_seq,
-                        c.flags & endobridge_protocol::contact_flags::IN_CONTACT != 0,
-                        c.depth_um,
-                        c.force_mn,
-                        c.normal_q15[0],
-                        c.normal_q15[1],
-                        c.normal_q15[2]
-                    );
-                    put(&mut w, cc, 3, *host_us, *host_us, j.as_bytes())?
-                }
-                Event::Clock {
-                    host_us,
-                    offset_us,
-                    round_trip_us,
-                } => {
-                    let j =
-                        format!(r#"{{"offset_us":{offset_us},"round_trip_us":{round_trip_us}}}"#);
-                    put(&mut w, kc, 4, *host_us, *host_us, j.as_bytes())?
-                }
-                Event::Case { host_us, state } => {
-                    let j = format!(
-                        r#"{{"buttons":{},"distension":{:.6},"soil":{:.6},"time_s":{:.6},"lake_mm":{:.4},"submerged":{}}}"#,
-                        state.buttons,
-                        state.distension,
-                        state.soil,
-                        state.time_s,
-                        state.lake_mm,
-                        state.submerged
-                    );
-                    put(&mut w, casec, 5, *host_us, state.device_us, j.as_bytes())?
-                }
-                Event::Frame {
-                    host_us,
-                    device_us,
-                    width,
-                    height,
-                    ms,
-                    motion_to_photon_us,
-                    cpu_us,
-                    redout,
-                } => {
-                    let j = format!(
-                        r#"{{"width":{width},"height":{height},"ms":{ms:.3},"motion_to_photon_us":{motion_to_photon_us},"cpu_us":{cpu_us:.1},"redout":{redout}}}"#
-                    );
-                    put(&mut w, framec, 6, *host_us, *device_us, j.as_bytes())?
-                }
-                Event::Foxglove {
-                    host_us,
-                    topic,
-                    data,
-                } => {
-                    let k = *topic as usize;
-                    put(&mut w, fox[k], 7 + k, *host_us, *host_us, data)?
-                }
-            }
-            shared.written.fetch_add(1, Ordering::Relaxed);
-        }
-        if last_flush.elapsed() >= Duration::from_secs(1) {
-            w.flush()?;
-            last_flush = Instant::now();
-        }
-    }
-    w.finish()?;
-    Ok(())
+    Ok((w, ids))
+}
+
+/// A write failed: said once, and the later events are counted as not recorded.
+fn fail(shared: &Shared, name: &str, e: &mcap::McapError) {
+    let e = describe(e);
+    tracing::error!("recording to {name} stopped: {e}; the session goes on without recording");
+    shared.failed.store(true, Ordering::Relaxed);
+    let _ = shared.failure.set(e);
 }
 
 /// Read a whole file whose size the filesystem states, refusing what is no regular file (a

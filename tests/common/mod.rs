@@ -1,6 +1,8 @@
 //! What the process-level integration tests share: a child process that is killed if the test
 //! fails first, and the signal-then-wait a test uses to stop one.
 
+pub mod ws;
+
 use std::io::Read;
 use std::process::{Child, Command, ExitStatus};
 use std::time::{Duration, Instant};
