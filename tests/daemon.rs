@@ -17,6 +17,7 @@ use endobridge::load;
 use endobridge::service::config::DaemonConfig;
 use endobridge::service::{self, notify::Notifier, replay};
 use endobridge_protocol::*;
+use prost::Message as _;
 use std::io::{Read, Write};
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
@@ -53,9 +54,18 @@ fn config_text(dir: &Path, stale_ms: u64, render: bool) -> String {
 
 impl Daemon {
     fn start(stale_ms: u64, render: bool) -> Daemon {
+        Self::start_with(stale_ms, render, "")
+    }
+
+    /// With `more` appended to the configuration (further sections).
+    fn start_with(stale_ms: u64, render: bool, more: &str) -> Daemon {
         let dir = tempfile::tempdir().unwrap();
         let config = dir.path().join("endobridge.toml");
-        std::fs::write(&config, config_text(dir.path(), stale_ms, render)).unwrap();
+        std::fs::write(
+            &config,
+            config_text(dir.path(), stale_ms, render) + "\n" + more,
+        )
+        .unwrap();
         let notes = common::Notes::listen(&dir.path().join("notify.sock"));
         let (master, pty) = endobridge_sim::pty::open_pair().unwrap();
         let child = Command::new(env!("CARGO_BIN_EXE_endobridge"))
@@ -436,6 +446,121 @@ fn a_recorded_session_gives_the_same_contacts_live_in_replay_and_from_the_record
     let ready = notes.iter().position(|n| n.contains("READY=1")).unwrap();
     let baking = notes.iter().position(|n| n.contains("baking")).unwrap();
     assert!(baking < ready, "READY=1 only after the scene is loaded");
+}
+
+/// Issue 24 §2: the session live in Foxglove while the rig runs. A client (tests/common/ws.rs,
+/// from the published protocol) subscribed to the samples, the contacts, the tip and the wall
+/// gets every sample the rig sent, as the recording holds it, and the wall; a second client
+/// subscribed to everything stops reading; the rig is answered for every sample, nothing
+/// goes stale, and the metrics count both clients.
+#[test]
+fn the_session_is_live_in_foxglove_and_a_stalled_client_never_holds_up_the_rig() {
+    let _one = PTY_TESTS.lock().unwrap_or_else(|e| e.into_inner());
+    let port = std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port();
+    // a stale limit a loaded machine keeps (and the 300 ms after the stream within it); a
+    // queue of 64 messages for each client
+    let d = Daemon::start_with(
+        1000,
+        false,
+        &format!("[foxglove]\nlisten = \"{port}\"\nbacklog = 64\n"),
+    );
+    let wait = Duration::from_secs(20);
+    let mut stalled = common::ws::Client::connect(port, 12, wait);
+    let all: Vec<String> = stalled.channels.iter().map(|c| c.topic.clone()).collect();
+    stalled.subscribe(&all.iter().map(|t| t.as_str()).collect::<Vec<_>>());
+    let mut c = common::ws::Client::connect(port, 12, wait);
+    let topics = [
+        "/rig/sample",
+        "/rig/contact",
+        "/scope/world_from_tip",
+        "/scene/wall",
+    ];
+    c.subscribe(&topics);
+    let stop = Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let watcher = {
+        let stop = stop.clone();
+        std::thread::spawn(move || {
+            let mut got: Vec<Vec<common::ws::Data>> = vec![Vec::new(); 4];
+            while !stop.load(std::sync::atomic::Ordering::Relaxed) && !c.closed {
+                c.next(|d| got[d.subscription as usize].push(d));
+            }
+            got
+        })
+    };
+    let chunks =
+        endobridge_sim::recording::chunks(fixture("wall_push.bin").to_str().unwrap(), 1000)
+            .unwrap();
+    let samples = chunks.len() - 1;
+    let rx = reader(d.master.try_clone().unwrap(), stop.clone());
+    let mut w = d.master.try_clone().unwrap();
+    let t0 = Instant::now();
+    for (k, (_, bytes)) in chunks.iter().enumerate() {
+        send(&mut w, bytes);
+        let due = Duration::from_micros(k as u64 * 500);
+        if let Some(wait) = due.checked_sub(t0.elapsed()) {
+            std::thread::sleep(wait);
+        }
+    }
+    std::thread::sleep(Duration::from_millis(300));
+    let pid = d.child.0.id().to_string();
+    assert!(
+        Command::new("kill")
+            .args(["-USR1", &pid])
+            .status()
+            .unwrap()
+            .success()
+    );
+    std::thread::sleep(Duration::from_millis(300));
+    let (status, out, _notes, err, dir, _config) = d.stop();
+    stop.store(true, std::sync::atomic::Ordering::Relaxed);
+    let got = watcher.join().unwrap();
+    let frames = rx.join().unwrap();
+    drop(stalled);
+    assert!(status.success(), "exit {status:?}\n{err}");
+    assert!(
+        out.contains(&format!(
+            "metrics: Foxglove live on ws://127.0.0.1:{port}: 2 client(s) connected"
+        )),
+        "{out}"
+    );
+    // the rig answered for every sample, never stale for a client that does not read
+    assert_eq!(contacts(&frames).len(), samples + 1, "{out}\n{err}");
+    assert_eq!(metric(&out, "stale events"), 0, "{out}");
+    // every sample live, as the recording holds it (bytes and log time)
+    let session = std::fs::read_dir(dir.path().join("sessions"))
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .find(|p| p.extension().is_some_and(|e| e == "mcap"))
+        .expect("the daemon recorded the session too");
+    let bytes = std::fs::read(&session).unwrap();
+    let recorded: Vec<(u64, Vec<u8>)> = mcap::MessageStream::new(&bytes)
+        .unwrap()
+        .map(|m| m.unwrap())
+        .filter(|m| m.channel.topic == "/rig/sample")
+        .map(|m| (m.log_time, m.data.to_vec()))
+        .collect();
+    assert_eq!(recorded.len(), samples);
+    let live: Vec<(u64, Vec<u8>)> = got[0]
+        .iter()
+        .map(|d| (d.log_time_ns, d.payload.clone()))
+        .collect();
+    assert_eq!(live, recorded, "the live samples are the recording's");
+    assert_eq!(got[1].len(), samples, "a contact for every sample");
+    assert!(
+        got[2].len() >= 10,
+        "the tip at 30 Hz over the session: {}",
+        got[2].len()
+    );
+    assert_eq!(got[3].len(), 1, "the wall, once");
+    let tip = foxglove::schemas::FrameTransform::decode(&*got[2][0].payload).unwrap();
+    assert_eq!(
+        (tip.parent_frame_id.as_str(), tip.child_frame_id.as_str()),
+        ("world", "tip")
+    );
 }
 
 #[test]

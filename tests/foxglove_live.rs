@@ -241,3 +241,53 @@ fn a_client_that_stops_reading_is_dropped_from_and_never_waited_for() {
     assert_eq!(rec.handle.dropped(), 0);
     rec.finish();
 }
+
+#[test]
+fn a_recording_that_fails_leaves_the_live_view_running() {
+    let live = Arc::new(LiveServer::start("127.0.0.1:0".parse().unwrap(), 1024).unwrap());
+    let port = live.addr().port();
+    // /dev/full: created, and every write fails with "No space left on device"
+    let rec = session::Recorder::start_live(
+        Some(std::path::Path::new("/dev/full")),
+        Some(live.clone()),
+        &info(),
+        1024,
+    )
+    .unwrap();
+    let mut c = Client::connect(port, channels::COUNT, Duration::from_secs(10));
+    c.subscribe(&["/rig/sample"]);
+    std::thread::sleep(Duration::from_millis(200));
+    for k in 0..50u16 {
+        rec.handle.record(sample(k as u64, k));
+    }
+    let mut n = 0;
+    read_until(&mut c, Duration::from_secs(10), |d| {
+        n += (d.subscription == 0) as usize;
+        n == 50
+    });
+    assert_eq!(n, 50, "every sample live, though nothing reached the file");
+    let report = rec.finish();
+    assert!(
+        report
+            .failure
+            .as_deref()
+            .is_some_and(|f| f.contains("No space left on device")),
+        "{report:?}"
+    );
+    assert_eq!(report.unrecorded, 50, "{report:?}");
+}
+
+#[test]
+fn a_port_in_use_is_an_error_that_names_it() {
+    let taken = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+    let addr = taken.local_addr().unwrap();
+    let e = LiveServer::start(addr, 16)
+        .err()
+        .expect("the port is taken");
+    let text = e.to_string();
+    assert!(
+        text.starts_with(&format!("[foxglove] listen = {addr}: ")),
+        "{text}"
+    );
+    assert!(text.to_lowercase().contains("in use"), "{text}");
+}

@@ -733,6 +733,57 @@ mod tests {
     }
 
     #[test]
+    fn the_live_servers_address_is_the_loopbacks_unless_one_is_named() {
+        use std::net::SocketAddr;
+        let addr = |s: &str| listen_addr(s).unwrap();
+        assert_eq!(
+            addr("8765"),
+            "127.0.0.1:8765".parse::<SocketAddr>().unwrap()
+        );
+        assert_eq!(
+            addr(":8765"),
+            "127.0.0.1:8765".parse::<SocketAddr>().unwrap()
+        );
+        assert_eq!(addr("0"), "127.0.0.1:0".parse::<SocketAddr>().unwrap());
+        assert_eq!(
+            addr("0.0.0.0:9000"),
+            "0.0.0.0:9000".parse::<SocketAddr>().unwrap()
+        );
+        assert_eq!(
+            addr("[::1]:8765"),
+            "[::1]:8765".parse::<SocketAddr>().unwrap()
+        );
+        assert!(addr("localhost:8765").ip().is_loopback());
+        for bad in ["65536", "eth0", "8765:", "no.such.host.invalid:8765", ""] {
+            let e = listen_addr(bad).unwrap_err();
+            assert!(
+                e.starts_with("[foxglove] listen = ") && e.contains("a port alone"),
+                "{bad}: {e}"
+            );
+        }
+        let parse = |text: &str| {
+            DaemonConfig::parse("a.toml", text, Path::new("."))
+                .map(|c| c.file.foxglove)
+                .map_err(|e| e.to_string())
+        };
+        assert_eq!(parse("").unwrap(), FoxgloveSection::default());
+        assert_eq!(FoxgloveSection::default().listen, None, "off by default");
+        let f = parse("[foxglove]\nlisten = \"8765\"\nbacklog = 16\n").unwrap();
+        assert_eq!((f.listen.as_deref(), f.backlog), (Some("8765"), 16));
+        for (bad, says) in [
+            ("[foxglove]\nlisten = \"x\"\n", "[foxglove] listen = \"x\""),
+            (
+                "[foxglove]\nbacklog = 0\n",
+                "backlog = 0 must be 1 to 1000000",
+            ),
+            ("[foxglove]\nport = 1\n", "port"),
+        ] {
+            let e = parse(bad).unwrap_err();
+            assert!(e.contains(says), "{bad}: {e}");
+        }
+    }
+
+    #[test]
     fn every_mistake_of_a_file_is_named_in_one_run() {
         let text = "[rig]\nstale_after_ms = 100000\nbaud = \"fast\"\nstale = 3\n\
                     [force]\nstiffness_n_per_mm = 0\nmax_force_n = 50\n\

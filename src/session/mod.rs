@@ -412,11 +412,14 @@ fn write_session<W: Write + Seek>(
     shared: &Shared,
 ) -> Result<(), mcap::McapError> {
     let table = channels::table();
-    let (mut w, ids) = match w {
-        Some(w) => {
-            let (w, ids) = start_file(w, info, &table)?;
-            (Some(w), ids)
+    let (mut w, ids) = match w.map(|w| start_file(w, info, &table)) {
+        Some(Ok((w, ids))) => (Some(w), ids),
+        // the live clients are served even when the file cannot be started
+        Some(Err(e)) if live.is_some() => {
+            fail(shared, name, &e);
+            (None, Vec::new())
         }
+        Some(Err(e)) => return Err(e),
         None => (None, Vec::new()),
     };
     let mut seq = [0u32; channels::COUNT];

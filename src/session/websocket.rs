@@ -70,7 +70,7 @@ impl LiveServer {
         };
         let runtime = tokio::runtime::Builder::new_multi_thread()
             .worker_threads(1)
-            .thread_name("endobridge-foxglove-ws")
+            .thread_name("endobridge-ws")
             .enable_all()
             .build()
             .map_err(|e| err(format!("no runtime for the server: {e}")))?;

@@ -33,6 +33,8 @@ pub struct Client {
     pub ws: WebSocket<TcpStream>,
     pub server_info: serde_json::Value,
     pub channels: Vec<Advertised>,
+    /// The server closed the connection (it stopped, or it dropped this client).
+    pub closed: bool,
 }
 
 impl Client {
@@ -69,15 +71,20 @@ impl Client {
             ws,
             server_info: serde_json::Value::Null,
             channels: Vec::new(),
+            closed: false,
         };
-        while (c.server_info.is_null() || c.channels.len() < want) && t.elapsed() < wait {
+        while (c.server_info.is_null() || c.channels.len() < want)
+            && t.elapsed() < wait
+            && !c.closed
+        {
             c.next(|_| ());
         }
         c
     }
 
     /// Read one frame (or time out after the socket's 200 ms): JSON control messages update
-    /// the server info and the channels; a data frame goes to `data`. False on a timeout.
+    /// the server info and the channels; a data frame goes to `data`. False on a timeout and
+    /// once the server has closed the connection.
     pub fn next(&mut self, mut data: impl FnMut(Data)) -> bool {
         match self.ws.read() {
             Ok(Message::Text(t)) => {
@@ -125,6 +132,10 @@ impl Client {
                     std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut
                 ) =>
             {
+                false
+            }
+            Err(tungstenite::Error::ConnectionClosed | tungstenite::Error::AlreadyClosed) => {
+                self.closed = true;
                 false
             }
             Err(e) => panic!("the connection: {e}"),
