@@ -24,7 +24,11 @@ fn main() {
         .and_then(|s| s.parse().ok())
         .unwrap_or(10.0);
     let stall = args.iter().any(|a| a == "--stall");
-    let mut c = ws::Client::connect(port, 12, Duration::from_secs(30));
+    let mut c = ws::Client::connect(
+        port,
+        endobridge::session::channels::COUNT,
+        Duration::from_secs(30),
+    );
     let topics: Vec<String> = c.channels.iter().map(|ch| ch.topic.clone()).collect();
     let refs: Vec<&str> = topics.iter().map(|t| t.as_str()).collect();
     c.subscribe(&refs);

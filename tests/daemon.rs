@@ -396,6 +396,7 @@ fn a_recorded_session_gives_the_same_contacts_live_in_replay_and_from_the_record
         );
         assert_eq!(count("/scope/tube", "foxglove.SceneUpdate"), tips);
         assert_eq!(count("/contact/force", "foxglove.SceneUpdate"), tips);
+        assert_eq!(count("/scope/state", "endobridge.ScopeState"), tips);
         assert_eq!(count("/scene/wall", "foxglove.SceneUpdate"), 1);
         assert!(
             !n.contains_key("/scope/camera"),
@@ -469,10 +470,10 @@ fn the_session_is_live_in_foxglove_and_a_stalled_client_never_holds_up_the_rig()
         &format!("[foxglove]\nlisten = \"{port}\"\nbacklog = 64\n"),
     );
     let wait = Duration::from_secs(20);
-    let mut stalled = common::ws::Client::connect(port, 12, wait);
+    let mut stalled = common::ws::Client::connect(port, endobridge::session::channels::COUNT, wait);
     let all: Vec<String> = stalled.channels.iter().map(|c| c.topic.clone()).collect();
     stalled.subscribe(&all.iter().map(|t| t.as_str()).collect::<Vec<_>>());
-    let mut c = common::ws::Client::connect(port, 12, wait);
+    let mut c = common::ws::Client::connect(port, endobridge::session::channels::COUNT, wait);
     let topics = [
         "/rig/sample",
         "/rig/contact",

@@ -147,6 +147,35 @@ fn an_exported_recording_holds_foxglove_schemas_and_replays_the_same() {
         t.indices.len() / 3
     );
     assert!(t.indices.iter().all(|&i| (i as usize) < t.points.len()));
+    // the plots' state beside each tip, in mm, degrees and N, with the force's two lines:
+    // the phantom's comfort (the [assessment] default, 1.5 N) and [force] max_force_n (3 N)
+    let (name, enc, msg_enc, _) = &ch["/scope/state"];
+    assert_eq!(
+        (name.as_str(), enc.as_str(), msg_enc.as_str()),
+        ("endobridge.ScopeState", "jsonschema", "json")
+    );
+    let states: Vec<serde_json::Value> = ch["/scope/state"]
+        .3
+        .iter()
+        .map(|d| serde_json::from_slice(d).unwrap())
+        .collect();
+    assert_eq!(states.len(), tips.len());
+    for v in &states {
+        assert_eq!(
+            (v["comfort_n"].as_f64(), v["max_force_n"].as_f64()),
+            (Some(1.5), Some(3.0))
+        );
+        let f = v["force_n"].as_f64().unwrap();
+        assert!((0.0..=3.0).contains(&f), "{v}");
+        if v["in_contact"] == false {
+            assert_eq!((v["depth_mm"].as_f64(), f), (Some(0.0), 0.0), "{v}");
+        }
+        assert!(v["insertion_mm"].as_f64().unwrap() > 0.0, "{v}");
+    }
+    assert!(
+        states.iter().any(|v| v["force_n"].as_f64().unwrap() > 1.5),
+        "the wall push goes past the comfort line"
+    );
     // endobridge's own channels beside them: the samples and the answers, every one
     assert_eq!(ch["/rig/sample"].3.len(), 2500);
     assert_eq!(ch["/rig/contact"].3.len(), 2500);

@@ -100,6 +100,9 @@ fn a_client_is_told_every_channel_and_gets_what_it_subscribed_to_live() {
     }
     // Foxglove's schemas as descriptor sets that name the message the panels look for
     for (topic, name) in fox::TOPICS {
+        if name.starts_with("endobridge.") {
+            continue;
+        }
         let a = c.channel(topic);
         assert_eq!(a.schema_name, name);
         let set = prost_types::FileDescriptorSet::decode(&*a.schema).unwrap();

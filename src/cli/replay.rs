@@ -80,6 +80,13 @@ pub(crate) fn replay(
     eprintln!("{how}");
     // a recording of another scene replays, but its contacts are not the live run's
     let scene_hash = format!("{:016x}", baked.meta.input_hash);
+    // the force's lines on the plots, as the daemon gives them
+    let limits = endobridge::session::foxglove::Limits {
+        comfort_n: endobridge::assess::run::thresholds(&cfg)
+            .unwrap_or(baked.meta.assessment)
+            .comfort_n,
+        max_force_n: cfg.file.force.max_force_n,
+    };
     if let Some(recorded) = source
         .metadata()
         .get("scene_hash")
@@ -202,7 +209,7 @@ pub(crate) fn replay(
                     // starts its own again)
                     next_scene_us = t + every;
                     let curve = haptic.scope.tube(&p.pose, 2.0);
-                    for e in fox::scope(t, &p, &curve) {
+                    for e in fox::scope(t, &p, &curve, &limits) {
                         h.record_waiting(e);
                     }
                 }

@@ -1,7 +1,7 @@
 //! The scope for Foxglove (issue 24): a thread of its own that records the lumen wall once
 //! (decimated here, not on the thread that starts the link), then takes the newest pose the
 //! haptic path publishes at `[service] foxglove_hz` and records the tip, the tube and the
-//! force in Foxglove's schemas (`session::foxglove`). Off the rig thread and off the frame
+//! force in Foxglove's schemas and the state for the plots (`session::foxglove`). Off the rig thread and off the frame
 //! thread: a slow renderer does not slow it, and it never makes the rig wait (the pose is
 //! copied out of the watch at once; the recorder's queue drops rather than blocks).
 
@@ -11,7 +11,7 @@ use crate::session::foxglove as fox;
 /// Start the thread, when the session is recorded and the rate is above 0.
 pub(super) fn start_foxglove(
     cfg: &DaemonConfig,
-    (scope, wall): (Endoscope, Option<fox::WallSource>),
+    (scope, wall, limits): (Endoscope, Option<fox::WallSource>, fox::Limits),
     poses: tokio::sync::watch::Receiver<Option<(FramePose, Instant)>>,
     recorder: Option<crate::session::RecorderHandle>,
     stop: Arc<AtomicBool>,
@@ -25,14 +25,14 @@ pub(super) fn start_foxglove(
             if let Some(w) = wall.and_then(|w| w.decimated(0, triangles)) {
                 rec.record(fox::event(0, fox::Topic::Wall, &w));
             }
-            follow(scope, poses, &rec, hz, &stop)
+            follow((scope, limits), poses, &rec, hz, &stop)
         })
         .map_err(|e| tracing::warn!("no thread for the Foxglove channels: {e}"))
         .ok()
 }
 
 fn follow(
-    scope: Endoscope,
+    (scope, limits): (Endoscope, fox::Limits),
     mut poses: tokio::sync::watch::Receiver<Option<(FramePose, Instant)>>,
     rec: &crate::session::RecorderHandle,
     hz: f64,
@@ -49,7 +49,7 @@ fn follow(
         if let Some((p, _)) = pose {
             let t = p.host_us;
             let curve = scope.tube(&p.pose, 2.0);
-            for e in fox::scope(t, &p, &curve) {
+            for e in fox::scope(t, &p, &curve, &limits) {
                 rec.record(e);
             }
         }

@@ -167,6 +167,12 @@ pub fn run(cfg: &DaemonConfig, opts: &RunOptions) -> Result<RunReport, ServiceEr
     // the link serves, and welded and decimated on the Foxglove thread
     let wall_source = (recorder.is_some() && cfg.file.service.foxglove_hz > 0.0)
         .then(|| crate::session::foxglove::WallSource::of(&baked));
+    let limits = crate::session::foxglove::Limits {
+        comfort_n: crate::assess::run::thresholds(cfg)
+            .unwrap_or(baked.meta.assessment)
+            .comfort_n,
+        max_force_n: cfg.file.force.max_force_n,
+    };
     // what the live assessment needs of the scene (issue 14), before the scene is let go
     let anatomy = cfg.file.service.report.then(|| {
         (
@@ -196,7 +202,7 @@ pub fn run(cfg: &DaemonConfig, opts: &RunOptions) -> Result<RunReport, ServiceEr
     let live = anatomy.map(|a| start_live(a, rig.pose_rx.clone(), frame.stop.clone()));
     let foxglove = start_foxglove(
         cfg,
-        (fox_scope, wall_source),
+        (fox_scope, wall_source, limits),
         rig.pose_rx.clone(),
         recorder.as_ref().map(Recording::handle),
         frame.stop.clone(),

@@ -74,7 +74,7 @@ pub fn table() -> Vec<Channel> {
     }));
     t.extend(foxglove::Topic::ALL.iter().map(|&k| Channel {
         topic: foxglove::TOPICS[k as usize].0,
-        encoding: foxglove::MESSAGE_ENCODING,
+        encoding: k.encoding(),
         schema: Some(foxglove::schema(k)),
     }));
     debug_assert_eq!(t.len(), COUNT);

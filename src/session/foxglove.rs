@@ -39,27 +39,51 @@ pub enum Topic {
     Wall = 3,
     /// foxglove.CompressedImage (JPEG): the scope camera.
     Camera = 4,
+    /// endobridge.ScopeState (JSON): what the plots show, in the project's units (mm,
+    /// degrees, N), with the force's comfort and maximum on every message.
+    State = 5,
 }
 
 impl Topic {
     /// Every topic, in the order of [`TOPICS`].
-    pub const ALL: [Topic; 5] = [
+    pub const ALL: [Topic; 6] = [
         Topic::Tip,
         Topic::Tube,
         Topic::Force,
         Topic::Wall,
         Topic::Camera,
+        Topic::State,
     ];
+
+    /// Its message encoding: Foxglove's schemas are protobuf, the state JSON.
+    pub fn encoding(self) -> &'static str {
+        match self {
+            Topic::State => "json",
+            _ => "protobuf",
+        }
+    }
 }
 
 /// Each topic's name and schema name, in [`Topic`]'s order.
-pub const TOPICS: [(&str, &str); 5] = [
+pub const TOPICS: [(&str, &str); 6] = [
     ("/scope/world_from_tip", "foxglove.FrameTransform"),
     ("/scope/tube", "foxglove.SceneUpdate"),
     ("/contact/force", "foxglove.SceneUpdate"),
     ("/scene/wall", "foxglove.SceneUpdate"),
     ("/scope/camera", "foxglove.CompressedImage"),
+    ("/scope/state", "endobridge.ScopeState"),
 ];
+
+/// `/scope/state`'s JSON schema.
+const STATE_SCHEMA: &str = r#"{"type":"object","properties":{"insertion_mm":{"type":"number"},"roll_deg":{"type":"number"},"knob_ud_deg":{"type":"number"},"knob_lr_deg":{"type":"number"},"bend_deg":{"type":"number"},"in_contact":{"type":"boolean"},"depth_mm":{"type":"number"},"force_n":{"type":"number"},"comfort_n":{"type":"number"},"max_force_n":{"type":"number"},"buttons":{"type":"integer"}}}"#;
+
+/// The force's lines on the plots: the comfort limit (the scene's `[assessment] comfort_n`)
+/// and the most the rig is commanded (`[force] max_force_n`), N.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Limits {
+    pub comfort_n: f64,
+    pub max_force_n: f64,
+}
 
 /// The topic's schema (name, encoding, descriptor set), from the SDK.
 pub fn schema(t: Topic) -> foxglove::Schema {
@@ -67,12 +91,14 @@ pub fn schema(t: Topic) -> foxglove::Schema {
         Topic::Tip => FrameTransform::get_schema(),
         Topic::Tube | Topic::Force | Topic::Wall => SceneUpdate::get_schema(),
         Topic::Camera => CompressedImage::get_schema(),
+        Topic::State => Some(foxglove::Schema::new(
+            TOPICS[Topic::State as usize].1,
+            "jsonschema",
+            STATE_SCHEMA.as_bytes().to_vec(),
+        )),
     }
     .expect("the SDK's well-known schemas have a schema")
 }
-
-/// The message encoding of every topic.
-pub const MESSAGE_ENCODING: &str = "protobuf";
 
 /// A message's bytes.
 pub fn encode(m: &impl Encode) -> Vec<u8> {
@@ -274,13 +300,35 @@ pub fn wall(
     }
 }
 
+/// The scope's state for the plots (`/scope/state`): the insertion and the bend used, the
+/// roll and the knobs as calibrated, the contact and its force, and the force's limits.
+pub fn state(p: &crate::pose::FramePose, limits: &Limits) -> Vec<u8> {
+    let deg = f64::to_degrees;
+    format!(
+        r#"{{"insertion_mm":{:.3},"roll_deg":{:.3},"knob_ud_deg":{:.3},"knob_lr_deg":{:.3},"bend_deg":{:.3},"in_contact":{},"depth_mm":{:.3},"force_n":{:.4},"comfort_n":{},"max_force_n":{},"buttons":{}}}"#,
+        p.pose.insertion_mm,
+        deg(p.input.roll_rad),
+        deg(p.input.bend_ud_rad),
+        deg(p.input.bend_lr_rad),
+        deg(p.pose.bend_rad),
+        p.contact.in_contact,
+        p.contact.depth_mm,
+        if p.force_n.is_finite() { p.force_n } else { 0.0 },
+        limits.comfort_n,
+        limits.max_force_n,
+        p.input.buttons
+    )
+    .into_bytes()
+}
+
 /// One sample's scope for Foxglove as the recorder's events: the tip, the tube along
-/// `curve`, and the force, each timed and logged at `host_us`.
+/// `curve`, the force and the state, each timed and logged at `host_us`.
 pub fn scope(
     host_us: u64,
     p: &crate::pose::FramePose,
     curve: &TubeCurve,
-) -> [crate::session::Event; 3] {
+    limits: &Limits,
+) -> [crate::session::Event; 4] {
     let at = &p.pose.world_from_tip;
     [
         event(host_us, Topic::Tip, &tip(host_us, at)),
@@ -290,6 +338,11 @@ pub fn scope(
             Topic::Force,
             &force(host_us, at, &p.contact, p.force_n),
         ),
+        crate::session::Event::Foxglove {
+            host_us,
+            topic: Topic::State,
+            data: state(p, limits).into(),
+        },
     ]
 }
 
@@ -375,7 +428,16 @@ mod tests {
         for (k, t) in Topic::ALL.into_iter().enumerate() {
             let s = schema(t);
             assert_eq!(s.name, TOPICS[k].1);
-            assert_eq!(s.encoding, "protobuf");
+            if t == Topic::State {
+                assert_eq!((s.encoding.as_str(), t.encoding()), ("jsonschema", "json"));
+                let v: serde_json::Value = serde_json::from_slice(&s.data).unwrap();
+                assert_eq!(v["properties"]["comfort_n"]["type"], "number");
+                continue;
+            }
+            assert_eq!(
+                (s.encoding.as_str(), t.encoding()),
+                ("protobuf", "protobuf")
+            );
             // a FileDescriptorSet that names the message
             let set = prost_types::FileDescriptorSet::decode(&*s.data).unwrap();
             assert!(
