@@ -176,6 +176,20 @@ fn an_exported_recording_holds_foxglove_schemas_and_replays_the_same() {
         states.iter().any(|v| v["force_n"].as_f64().unwrap() > 1.5),
         "the wall push goes past the comfort line"
     );
+    // the link's counters once a second of the session (2.5 s: at 0, 1 and 2 s), growing
+    let links: Vec<serde_json::Value> = ch["/rig/link"]
+        .3
+        .iter()
+        .map(|d| serde_json::from_slice(d).unwrap())
+        .collect();
+    assert_eq!(links.len(), 3, "{links:?}");
+    assert!(
+        links
+            .windows(2)
+            .all(|w| w[1]["samples"].as_u64() > w[0]["samples"].as_u64()),
+        "{links:?}"
+    );
+    assert_eq!(ch["/rig/link"].0, "endobridge.LinkCounters");
     // endobridge's own channels beside them: the samples and the answers, every one
     assert_eq!(ch["/rig/sample"].3.len(), 2500);
     assert_eq!(ch["/rig/contact"].3.len(), 2500);

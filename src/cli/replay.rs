@@ -263,6 +263,13 @@ pub(crate) fn replay(
         return Err(e);
     }
     if let (Some((rec, h)), Some(e)) = (exporter, &export) {
+        // the link's counters over the session, as the daemon records them
+        for (t, c) in &r.counters_over_time {
+            h.record_waiting(session::Event::Link {
+                host_us: *t,
+                json: c.to_json(),
+            });
+        }
         drop(h);
         let report = rec.finish();
         if report.failed() {

@@ -68,7 +68,7 @@ pub enum LinkState {
     Stale,
 }
 
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize)]
 pub struct LinkCounters {
     pub frames: u64,
     pub samples: u64,
@@ -113,6 +113,14 @@ pub struct LinkCounters {
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct Every {
     last_us: Option<u64>,
+}
+
+impl LinkCounters {
+    /// As the recording's `/rig/link` holds them (`session::channels`): one JSON object,
+    /// a field each.
+    pub fn to_json(&self) -> bytes::Bytes {
+        serde_json::to_vec(self).expect("counters serialize").into()
+    }
 }
 
 impl Every {

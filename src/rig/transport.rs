@@ -203,6 +203,7 @@ pub struct LinkCore {
     last_contact: Option<endobridge_protocol::Contact>,
     last_tx_us: Option<u64>,
     time_ping: super::link::Every,
+    counters_every: super::link::Every,
     replies: Vec<Message>,
     /// What the recorder is handed is cut from this buffer: a view, not a new allocation
     /// (a new block only when the recorder still holds the whole of the last one).
@@ -216,6 +217,8 @@ const ARENA_BLOCK: usize = 64 * 1024;
 /// sent nothing else for `HEARTBEAT_US` (SPEC.md §4.5, §4.6).
 pub const TIME_PING_US: u64 = 1_000_000;
 pub const HEARTBEAT_US: u64 = 100_000;
+/// The link's counters are recorded this often (`/rig/link`).
+pub const COUNTERS_US: u64 = 1_000_000;
 
 impl LinkCore {
     pub fn new(config: LinkConfig, recorder: Option<RecorderHandle>) -> Self {
@@ -232,6 +235,7 @@ impl LinkCore {
             last_contact: None,
             last_tx_us: None,
             time_ping: Default::default(),
+            counters_every: Default::default(),
             replies: Vec::with_capacity(4),
             arena: bytes::BytesMut::new(),
         }
@@ -317,6 +321,18 @@ impl LinkCore {
         };
         if let Some(k) = self.emit(now_us, &m, &mut out) {
             send(&out[..k]);
+        }
+    }
+
+    /// The link's counters to the recording (`/rig/link`), at most every [`COUNTERS_US`].
+    pub fn record_counters(&mut self, now_us: u64) {
+        if let Some(r) = &self.recorder
+            && self.counters_every.ready(now_us, COUNTERS_US)
+        {
+            r.record(Event::Link {
+                host_us: now_us,
+                json: self.supervisor.counters.to_json(),
+            });
         }
     }
 
@@ -784,6 +800,7 @@ pub async fn run_link_probed<T: Transport>(
                     // a TimePing every second while the rig streams, too (the tick branch
                     // runs only when nothing arrived for 5 ms)
                     core.housekeeping(now_us(), |w| queue.push(w));
+                    core.record_counters(now_us());
                     // a device that stops taking bytes must not stall the haptic path: after
                     // WRITE_TIMEOUT the link counts as lost
                     if !flush(&mut t, &queue).await {
@@ -799,6 +816,7 @@ pub async fn run_link_probed<T: Transport>(
                         queue.push(&w);
                     }
                     core.housekeeping(now, |w| queue.push(w));
+                    core.record_counters(now);
                     let _ = flush(&mut t, &queue).await;
                 }
                 Turn::Stop => {

@@ -26,6 +26,9 @@ pub struct ReplayReport {
     /// Where frames were refused by the decoder: (piece index, its time in µs, frames
     /// refused in it), in order; at most [`UNDECODED_KEPT`] entries.
     pub undecoded: Vec<(usize, u64, u64)>,
+    /// The counters once a second of the recording's clock (`COUNTERS_US`), as the daemon
+    /// records them on `/rig/link`: (µs from the start, counters).
+    pub counters_over_time: Vec<(u64, LinkCounters)>,
 }
 
 /// How many places of undecodable frames a report keeps (the counters count them all).
@@ -81,6 +84,7 @@ where
 {
     let mut core = LinkCore::new(link, None);
     let mut report = ReplayReport::default();
+    let mut counters_every = crate::rig::link::Every::default();
     let mut chunks = chunks.into_iter().peekable();
     let Some(t0) = chunks.peek().map(|c| c.at_us()) else {
         return report;
@@ -112,6 +116,11 @@ where
         // time passes first: a gap in the recording makes the link stale before the next bytes
         if let Some(w) = core.tick(now) {
             take(&w, &mut report);
+        }
+        if counters_every.ready(now, crate::rig::transport::COUNTERS_US) {
+            report
+                .counters_over_time
+                .push((now, core.supervisor.counters));
         }
         let mut out: Vec<Vec<u8>> = Vec::new();
         let refused = core.supervisor.counters.decode_errors;

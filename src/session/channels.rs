@@ -19,7 +19,7 @@ pub struct Channel {
 pub const RAW: &str = "application/octet-stream";
 
 /// endobridge's own JSON channels: topic, schema name, JSON schema.
-const JSON: [(&str, &str, &str); 5] = [
+const JSON: [(&str, &str, &str); 6] = [
     (
         "/rig/sample",
         "endobridge.RigSample",
@@ -44,6 +44,11 @@ const JSON: [(&str, &str, &str); 5] = [
         "/render/frame",
         "endobridge.Frame",
         r#"{"type":"object","properties":{"width":{"type":"integer"},"height":{"type":"integer"},"ms":{"type":"number"},"motion_to_photon_us":{"type":"integer"},"cpu_us":{"type":"number"},"redout":{"type":"boolean"}}}"#,
+    ),
+    (
+        "/rig/link",
+        "endobridge.LinkCounters",
+        r#"{"type":"object","properties":{"frames":{"type":"integer"},"samples":{"type":"integer"},"crc_errors":{"type":"integer"},"decode_errors":{"type":"integer"},"resyncs":{"type":"integer"},"version_errors":{"type":"integer"},"unknown_messages":{"type":"integer"},"bad_payloads":{"type":"integer"},"sequence_gaps":{"type":"integer"},"duplicates":{"type":"integer"},"stale_events":{"type":"integer"},"reconnects":{"type":"integer"},"hello_requests":{"type":"integer"},"errors_sent":{"type":"integer"},"auth_failures":{"type":"integer"},"auth_unexpected":{"type":"integer"},"resumes":{"type":"integer"},"resume_refused":{"type":"integer"},"stale_input_bytes":{"type":"integer"}}}"#,
     ),
 ];
 
@@ -190,6 +195,12 @@ pub fn message(ev: &Event) -> Message<'_> {
                 r#"{{"width":{width},"height":{height},"ms":{ms:.3},"motion_to_photon_us":{motion_to_photon_us},"cpu_us":{cpu_us:.1},"redout":{redout}}}"#
             ),
         ),
+        Event::Link { host_us, json } => Message {
+            channel: 7,
+            log_us: *host_us,
+            publish_us: *host_us,
+            data: Cow::Borrowed(json),
+        },
         Event::Foxglove {
             host_us,
             topic,
@@ -231,8 +242,38 @@ mod tests {
     }
 
     #[test]
+    fn the_link_counters_schema_names_every_counter() {
+        let t = table();
+        let link = t.iter().find(|c| c.topic == "/rig/link").unwrap();
+        let schema: serde_json::Value =
+            serde_json::from_slice(&link.schema.as_ref().unwrap().data).unwrap();
+        let json = crate::rig::link::LinkCounters {
+            samples: 7,
+            ..Default::default()
+        }
+        .to_json();
+        let v: serde_json::Value = serde_json::from_slice(&json).unwrap();
+        let keys = |o: &serde_json::Value| {
+            let mut k: Vec<String> = o.as_object().unwrap().keys().cloned().collect();
+            k.sort();
+            k
+        };
+        assert_eq!(keys(&schema["properties"]), keys(&v));
+        assert_eq!(v["samples"], 7);
+    }
+
+    #[test]
     fn each_event_lands_on_its_topic_with_its_times() {
         let t = table();
+        // the JSON channels' numbers as the match gives them
+        for (k, (topic, ..)) in JSON.iter().enumerate() {
+            assert_eq!(t[2 + k].topic, *topic);
+        }
+        let e = Event::Link {
+            host_us: 3,
+            json: bytes::Bytes::from_static(b"{}"),
+        };
+        assert_eq!(t[message(&e).channel].topic, "/rig/link");
         let e = Event::Clock {
             host_us: 7,
             offset_us: -3,

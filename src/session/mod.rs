@@ -104,6 +104,12 @@ pub enum Event {
         cpu_us: f64,
         redout: bool,
     },
+    /// The link's counters (`rig::link::LinkCounters`, as its JSON), once a second on the rig
+    /// thread's clock: what the engineer's layout shows beside the plots (issue 24).
+    Link {
+        host_us: u64,
+        json: bytes::Bytes,
+    },
     /// A message in one of Foxglove's well-known schemas (issue 24, `foxglove.rs`): the tip,
     /// the tube, the force, the wall, the camera; timed on the host clock.
     Foxglove {
