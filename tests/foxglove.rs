@@ -319,3 +319,97 @@ fn a_recording_replayed_on_another_scene_is_warned_about() {
         "{err}"
     );
 }
+
+/// docs/foxglove-layout.json, the layout the README tells an engineer to import: every panel
+/// of its mosaic is configured and every configured panel placed; every topic a panel reads
+/// is one a recording (and the live server) holds; every plotted field is in its channel's
+/// schema; the 3D panel follows the tip's frame.
+#[test]
+fn the_shipped_layout_reads_only_what_a_session_holds() {
+    let text = std::fs::read_to_string(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("docs/foxglove-layout.json"),
+    )
+    .unwrap();
+    let l: serde_json::Value = serde_json::from_str(&text).unwrap();
+    fn leaves(n: &serde_json::Value, out: &mut Vec<String>) {
+        match n {
+            serde_json::Value::String(s) => out.push(s.clone()),
+            _ => {
+                assert!(
+                    matches!(n["direction"].as_str(), Some("row" | "column")),
+                    "{n}"
+                );
+                leaves(&n["first"], out);
+                leaves(&n["second"], out);
+            }
+        }
+    }
+    let mut placed = Vec::new();
+    leaves(&l["layout"], &mut placed);
+    placed.sort();
+    let by_id = l["configById"].as_object().unwrap();
+    let mut configured: Vec<String> = by_id.keys().cloned().collect();
+    configured.sort();
+    assert_eq!(placed, configured);
+    let table = endobridge::session::channels::table();
+    let schema_of = |topic: &str| {
+        let c = table
+            .iter()
+            .find(|c| c.topic == topic)
+            .unwrap_or_else(|| panic!("the layout reads {topic}, which no session holds"));
+        c.schema.clone()
+    };
+    let mut read = Vec::new();
+    for (id, cfg) in by_id {
+        let kind = id.split('!').next().unwrap();
+        match kind {
+            "3D" => {
+                assert_eq!(cfg["followTf"], endobridge::session::foxglove::TIP);
+                for (t, v) in cfg["topics"].as_object().unwrap() {
+                    assert_eq!(v["visible"], true);
+                    read.push(t.clone());
+                }
+            }
+            "Image" => read.push(cfg["imageMode"]["imageTopic"].as_str().unwrap().into()),
+            "RawMessages" => read.push(cfg["topicPath"].as_str().unwrap().into()),
+            "Plot" => {
+                for path in cfg["paths"].as_array().unwrap() {
+                    let (topic, field) = path["value"].as_str().unwrap().split_once('.').unwrap();
+                    let s = schema_of(topic).expect("a plotted channel has a schema");
+                    let s: serde_json::Value = serde_json::from_slice(&s.data).unwrap();
+                    assert_eq!(
+                        s["properties"][field]["type"], "number",
+                        "{topic}.{field} is a number of its schema"
+                    );
+                    read.push(topic.into());
+                }
+            }
+            other => panic!("a panel of kind {other}"),
+        }
+    }
+    for t in &read {
+        schema_of(t);
+    }
+    // what the issue asks the layout to show
+    for t in [
+        "/scene/wall",
+        "/scope/tube",
+        "/scope/world_from_tip",
+        "/contact/force",
+        "/scope/camera",
+        "/scope/state",
+        "/rig/link",
+    ] {
+        assert!(read.iter().any(|r| r == t), "the layout shows {t}");
+    }
+    let plotted: Vec<&str> = by_id["Plot!force"]["paths"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|p| p["value"].as_str().unwrap())
+        .collect();
+    assert!(
+        plotted.contains(&"/scope/state.comfort_n"),
+        "the comfort line"
+    );
+}
