@@ -2,8 +2,8 @@
 //! path, never in it: the rig task hands events to a bounded queue with `try_send`, a
 //! writer thread turns them into MCAP, and a full queue drops the event and counts it.
 //!
-//! Channels (open the file in Foxglove Studio and look at `/rig/sample` and
-//! `/rig/contact`, both JSON with a JSON schema, to plot insertion, knobs, force):
+//! The channels, once, in `channels.rs` (the writer adds them in its order; the live server,
+//! `websocket.rs`, advertises the same, and the writer's thread feeds both from one queue):
 //! - `/rig/rx`, `/rig/tx`: raw bytes in each direction (`application/octet-stream`), with the
 //!   host receive/send time as log time; replay feeds `/rig/rx` to the real decoder.
 //! - `/rig/sample`: decoded RigSamples with the device time as publish time.
@@ -12,6 +12,10 @@
 //! - `/case/state`: the case's state (buttons, distension, the lens's smear, its time), with
 //!   the device time as publish time; only a scene with insufflation, a lens or peristalsis
 //!   writes it. Replay recomputes it from `/rig/rx` (the same samples give the same state).
+//! - `/render/frame`: each rendered frame's size, time and motion to photon.
+//! - `/rig/link`: the link's counters, once a second.
+//! - Foxglove's (`foxglove.rs`, issue 24): the tip, the tube, the force, the wall, the camera
+//!   in Foxglove's well-known schemas, and `/scope/state` for the plots.
 //!
 //! A metadata record `endobridge` holds the protocol version, the calibration (TOML), the
 //! scene hash and the channel table (`channels`: `1=/rig/rx,2=/rig/tx,...`); the header
