@@ -818,3 +818,27 @@ fn the_lake_lies_at_the_lowest_point_and_under_it_the_view_is_the_fluid_s() {
         "blurred: {sharp_wet:.4} against {sharp_dry:.4}"
     );
 }
+
+/// Issue 24: the case's lesions go to Foxglove with the wall, each where the bake put it.
+#[test]
+fn the_lesions_are_in_the_foxglove_wall_where_the_bake_put_them() {
+    let b = bake_tube(vec![
+        lesion(LesionKind::Polyp, 100.0, 0.0, 12.0),
+        lesion(LesionKind::Erythema, 150.0, 90.0, 8.0),
+    ]);
+    let u = endobridge::session::foxglove::wall_of(0, &b, 20_000).unwrap();
+    let ids: Vec<&str> = u.entities.iter().map(|e| e.id.as_str()).collect();
+    assert_eq!(ids, ["wall", "lesion-0", "lesion-1"]);
+    for (e, l) in u.entities[1..].iter().zip(&b.meta.lesions) {
+        let p = e.spheres[0]
+            .pose
+            .as_ref()
+            .unwrap()
+            .position
+            .as_ref()
+            .unwrap();
+        let at = glam::DVec3::new(p.x, p.y, p.z) * 1000.0;
+        assert!(at.distance(l.apex()) < 1e-9, "{at} against {}", l.apex());
+        assert_eq!(e.texts[0].text, l.kind.name());
+    }
+}

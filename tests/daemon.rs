@@ -98,6 +98,19 @@ impl Daemon {
         d
     }
 
+    /// SIGUSR1: the metrics on stdout now; 300 ms for them to be written.
+    fn metrics_now(&self) {
+        let pid = self.child.0.id().to_string();
+        assert!(
+            Command::new("kill")
+                .args(["-USR1", &pid])
+                .status()
+                .unwrap()
+                .success()
+        );
+        std::thread::sleep(Duration::from_millis(300));
+    }
+
     fn wait_note(&self, f: impl Fn(&str) -> bool, what: &str) {
         if self.notes.wait_for(f, Duration::from_secs(120)).is_none() {
             panic!(
@@ -172,6 +185,20 @@ fn send(w: &mut std::fs::File, mut bytes: &[u8]) {
     }
 }
 
+/// A recorded stream's chunks on the pty at 2 kHz (one every 500 µs, as the simulator
+/// recorded them), then 300 ms for the last answers.
+fn play_2khz(w: &mut std::fs::File, chunks: &[(u64, Vec<u8>)]) {
+    let t0 = Instant::now();
+    for (k, (_, bytes)) in chunks.iter().enumerate() {
+        send(w, bytes);
+        let due = Duration::from_micros(k as u64 * 500);
+        if let Some(wait) = due.checked_sub(t0.elapsed()) {
+            std::thread::sleep(wait);
+        }
+    }
+    std::thread::sleep(Duration::from_millis(300));
+}
+
 fn contacts(frames: &[Frame]) -> Vec<Contact> {
     frames
         .iter()
@@ -236,25 +263,9 @@ fn a_recorded_session_gives_the_same_contacts_live_in_replay_and_from_the_record
     let rx = reader(d.master.try_clone().unwrap(), stop.clone());
     let mut w = d.master.try_clone().unwrap();
     // the simulator's recorded stream at 2 kHz
-    let t0 = Instant::now();
-    for (k, (_, bytes)) in chunks.iter().enumerate() {
-        send(&mut w, bytes);
-        let due = Duration::from_micros(k as u64 * 500);
-        if let Some(wait) = due.checked_sub(t0.elapsed()) {
-            std::thread::sleep(wait);
-        }
-    }
-    std::thread::sleep(Duration::from_millis(300));
+    play_2khz(&mut w, &chunks);
     // metrics on SIGUSR1 while running, and again at exit
-    let pid = d.child.0.id().to_string();
-    assert!(
-        Command::new("kill")
-            .args(["-USR1", &pid])
-            .status()
-            .unwrap()
-            .success()
-    );
-    std::thread::sleep(Duration::from_millis(300));
+    d.metrics_now();
     let (status, out, notes, err, dir, config) = d.stop();
     assert_eq!(out.matches("metrics: uptime").count(), 2, "{out}");
     stop.store(true, std::sync::atomic::Ordering::Relaxed);
@@ -503,24 +514,8 @@ fn the_session_is_live_in_foxglove_and_a_stalled_client_never_holds_up_the_rig()
     let samples = chunks.len() - 1;
     let rx = reader(d.master.try_clone().unwrap(), stop.clone());
     let mut w = d.master.try_clone().unwrap();
-    let t0 = Instant::now();
-    for (k, (_, bytes)) in chunks.iter().enumerate() {
-        send(&mut w, bytes);
-        let due = Duration::from_micros(k as u64 * 500);
-        if let Some(wait) = due.checked_sub(t0.elapsed()) {
-            std::thread::sleep(wait);
-        }
-    }
-    std::thread::sleep(Duration::from_millis(300));
-    let pid = d.child.0.id().to_string();
-    assert!(
-        Command::new("kill")
-            .args(["-USR1", &pid])
-            .status()
-            .unwrap()
-            .success()
-    );
-    std::thread::sleep(Duration::from_millis(300));
+    play_2khz(&mut w, &chunks);
+    d.metrics_now();
     let (status, out, _notes, err, dir, _config) = d.stop();
     stop.store(true, std::sync::atomic::Ordering::Relaxed);
     let got = watcher.join().unwrap();

@@ -351,6 +351,7 @@ pub fn scope(
 pub struct WallSource {
     positions: Vec<[f32; 3]>,
     triangles: Vec<[u32; 3]>,
+    lesions: Vec<crate::scene::lesions::Placed>,
 }
 
 impl WallSource {
@@ -358,12 +359,14 @@ impl WallSource {
         Self {
             positions: scene.vertices.iter().map(|v| v.position).collect(),
             triangles: scene.triangles.clone(),
+            lesions: scene.meta.lesions.clone(),
         }
     }
 
     /// The wall ([`wall`]), its vertices welded where the lapped patches split them (the same
-    /// position), so that the simplifier sees one surface; None for `max_triangles` 0 (`[service]
-    /// foxglove_wall_triangles = 0`: no wall).
+    /// position), so that the simplifier sees one surface, and the case's lesions
+    /// ([`lesions`]); None for `max_triangles` 0 (`[service] foxglove_wall_triangles = 0`: no
+    /// wall).
     pub fn decimated(&self, host_us: u64, max_triangles: usize) -> Option<SceneUpdate> {
         if max_triangles == 0 {
             return None;
@@ -385,8 +388,50 @@ impl WallSource {
             .iter()
             .flat_map(|t| t.map(|i| welded[i as usize]))
             .collect();
-        Some(wall(host_us, &positions, &indices, max_triangles))
+        let mut u = wall(host_us, &positions, &indices, max_triangles);
+        u.entities.extend(lesions(host_us, &self.lesions));
+        Some(u)
     }
+}
+
+/// The case's lesions where the bake put them (issue 13): each an entity `lesion-K` with a
+/// sphere of its diameter at its apex, coloured by its kind, and its kind's name beside it.
+pub fn lesions(host_us: u64, placed: &[crate::scene::lesions::Placed]) -> Vec<SceneEntity> {
+    use crate::scene::lesions::LesionKind;
+    use foxglove::schemas::{SpherePrimitive, TextPrimitive};
+    placed
+        .iter()
+        .enumerate()
+        .map(|(k, l)| {
+            let (r, g, b) = match l.kind {
+                LesionKind::Polyp => (0.95, 0.75, 0.3),
+                LesionKind::Ulcer => (0.95, 0.95, 0.9),
+                LesionKind::Erosion => (0.9, 0.9, 0.55),
+                LesionKind::Erythema => (0.9, 0.15, 0.2),
+                LesionKind::Bleeding => (0.55, 0.0, 0.0),
+            };
+            let d = 2.0 * l.radius_mm * M;
+            let mut e = entity(host_us, &format!("lesion-{k}"));
+            e.spheres.push(SpherePrimitive {
+                pose: pose(l.apex(), DQuat::IDENTITY),
+                size: Some(Vector3 { x: d, y: d, z: d }),
+                color: colour(r, g, b, 0.9),
+            });
+            e.texts.push(TextPrimitive {
+                pose: pose(l.apex() + l.axis() * (l.radius_mm + 2.0), DQuat::IDENTITY),
+                billboard: true,
+                font_size: 14.0,
+                scale_invariant: true,
+                color: colour(1.0, 1.0, 1.0, 1.0),
+                text: l.kind.name().into(),
+            });
+            e.metadata.push(foxglove::schemas::KeyValuePair {
+                key: "at_mm".into(),
+                value: format!("{:.1}", l.at_mm),
+            });
+            e
+        })
+        .collect()
 }
 
 /// The baked scene's lumen wall, decimated to at most `max_triangles` ([`WallSource`]; None
@@ -449,6 +494,34 @@ mod tests {
                 s.name
             );
         }
+    }
+
+    #[test]
+    fn a_lesion_is_a_sphere_of_its_diameter_at_its_apex_named_by_its_kind() {
+        use crate::scene::lesions::{LesionKind, Placed};
+        let placed = [Placed {
+            kind: LesionKind::Polyp,
+            centre: [10.0, 20.0, 30.0],
+            axis: [0.0, 0.0, 1.0],
+            radius_mm: 4.0,
+            relief_mm: 2.4,
+            at_mm: 250.0,
+        }];
+        let e = lesions(7, &placed);
+        assert_eq!(e.len(), 1);
+        assert_eq!(
+            (e[0].id.as_str(), e[0].frame_id.as_str()),
+            ("lesion-0", WORLD)
+        );
+        let s = &e[0].spheres[0];
+        let p = s.pose.as_ref().unwrap().position.as_ref().unwrap();
+        assert!(
+            (p.x - 0.010).abs() < 1e-12 && (p.z - 0.0324).abs() < 1e-12,
+            "{p:?}"
+        );
+        assert!((s.size.as_ref().unwrap().x - 0.008).abs() < 1e-12);
+        assert_eq!(e[0].texts[0].text, "polyp");
+        assert!(lesions(7, &[]).is_empty());
     }
 
     #[test]
@@ -553,6 +626,7 @@ mod tests {
         let source = WallSource {
             positions: positions.clone(),
             triangles: indices.chunks(3).map(|t| [t[0], t[1], t[2]]).collect(),
+            lesions: Vec::new(),
         };
         assert!(source.decimated(0, 0).is_none());
         let d = source.decimated(0, 800).unwrap();
