@@ -564,6 +564,29 @@ fn the_session_is_live_in_foxglove_and_a_stalled_client_never_holds_up_the_rig()
     );
 }
 
+/// A `[foxglove] listen` port that is taken: an error in the log and in the metrics, and the
+/// session goes on (the rig is served, the daemon stops cleanly).
+#[test]
+fn a_live_port_in_use_is_said_and_the_session_goes_on() {
+    let _one = PTY_TESTS.lock().unwrap_or_else(|e| e.into_inner());
+    let taken = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+    let port = taken.local_addr().unwrap().port();
+    let d = Daemon::start_with(1000, false, &format!("[foxglove]\nlisten = {port}\n"));
+    d.metrics_now();
+    let (status, out, _notes, err, ..) = d.stop();
+    assert!(status.success(), "exit {status:?}\n{err}");
+    let said = format!("[foxglove] listen = 127.0.0.1:{port}: Failed to bind port");
+    assert!(
+        err.contains(&said) && err.contains("the session goes on without the live view"),
+        "{err}"
+    );
+    assert!(
+        out.contains(&format!("metrics: Foxglove live off: {said}")),
+        "{out}"
+    );
+    drop(taken);
+}
+
 #[test]
 fn a_rough_session_counts_every_fault_and_commands_zero_force_while_stale() {
     let _one = PTY_TESTS.lock().unwrap_or_else(|e| e.into_inner());

@@ -197,7 +197,8 @@ pub struct ServiceSection {
     /// Also print the metrics this often (0: only on SIGUSR1 and at exit).
     pub metrics_every_s: f64,
     /// When to render (wgpu): `"auto"` (the default) only where the frames are seen, in the
-    /// window (`window = true`) or taken by the demo's contact sheet; `true` every frame,
+    /// window (`window = true`), taken by the demo's contact sheet, or as the Foxglove camera
+    /// (`foxglove_camera_hz` above 0, recorded or live); `true` every frame,
     /// headless too (frames nobody sees still cost the haptic path its CPU); `false` never.
     /// Without an adapter the daemon says so and serves the haptic path alone.
     pub render: RenderMode,
@@ -268,7 +269,9 @@ impl Default for ServiceSection {
 pub struct FoxgloveSection {
     /// Serve the session's channels live over Foxglove's WebSocket protocol here: a port
     /// alone (`"8765"`) listens on the loopback only; an address and port (`"0.0.0.0:8765"`
-    /// for every interface, `"192.168.1.20:8765"` for one) where it says. Absent: off.
+    /// for every interface, `"192.168.1.20:8765"` for one) where it says (a bare number, `listen
+    /// = 8765`, is a port too). Absent: off.
+    #[serde(deserialize_with = "string_or_port", default)]
     pub listen: Option<String>,
     /// Each client's queue, in messages: a client that falls this far behind loses its
     /// oldest messages (the rig never waits for it).
@@ -284,22 +287,53 @@ impl Default for FoxgloveSection {
     }
 }
 
+/// `listen` as a string, or a bare port number.
+fn string_or_port<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Option<String>, D::Error> {
+    #[derive(Deserialize)]
+    #[serde(untagged)]
+    enum Listen {
+        Text(String),
+        Port(i64),
+    }
+    Ok(Option::<Listen>::deserialize(d)?.map(|l| match l {
+        Listen::Text(s) => s,
+        Listen::Port(p) => p.to_string(),
+    }))
+}
+
 /// `[foxglove] listen`'s address: a port alone is the loopback's.
 pub fn listen_addr(listen: &str) -> Result<std::net::SocketAddr, String> {
     use std::net::{Ipv4Addr, SocketAddr, ToSocketAddrs};
     let l = listen.trim();
-    if let Ok(port) = l.trim_start_matches(':').parse::<u16>() {
-        return Ok(SocketAddr::from((Ipv4Addr::LOCALHOST, port)));
-    }
-    if let Ok(a) = l.parse::<SocketAddr>() {
-        return Ok(a);
-    }
     let bad = |why: String| {
         format!(
             "[foxglove] listen = {listen:?}: {why} (a port alone, \"8765\", listens on the \
              loopback; \"0.0.0.0:8765\" on every interface)"
         )
     };
+    let digits = |t: &str| !t.is_empty() && t.bytes().all(|b| b.is_ascii_digit());
+    let port = l.trim_start_matches(':');
+    if digits(port) {
+        return match port.parse::<u16>() {
+            Ok(p) => Ok(SocketAddr::from((Ipv4Addr::LOCALHOST, p))),
+            Err(_) => Err(bad(format!("port {port} is past 65535"))),
+        };
+    }
+    if let Ok(a) = l.parse::<SocketAddr>() {
+        return Ok(a);
+    }
+    match l.rsplit_once(':') {
+        None if !l.is_empty() => {
+            return Err(bad(format!(
+                "no port: give an address and a port (an interface's name such as {l:?} is \
+                 not taken: give its address)"
+            )));
+        }
+        Some((_, p)) if digits(p) && p.parse::<u16>().is_err() => {
+            return Err(bad(format!("port {p} is past 65535")));
+        }
+        _ => {}
+    }
     match l.to_socket_addrs() {
         Ok(mut a) => a.next().ok_or_else(|| bad("names no address".into())),
         Err(e) => Err(bad(e.to_string())),
@@ -317,6 +351,18 @@ pub struct DaemonFile {
     pub contact: ContactSection,
     pub service: ServiceSection,
     pub foxglove: FoxgloveSection,
+}
+
+impl DaemonFile {
+    /// Does anyone see the frames (what `render = "auto"` asks)? The window, a taker of
+    /// frames (`frames_taken`: the demo's contact sheet), or the Foxglove camera
+    /// (`foxglove_camera_hz` above 0, recorded or live).
+    pub fn frames_seen(&self, frames_taken: bool) -> bool {
+        let s = &self.service;
+        let camera = s.foxglove_camera_hz > 0.0
+            && (s.record_dir.is_some() || self.foxglove.listen.is_some());
+        s.window || frames_taken || camera
+    }
 }
 
 /// A loaded daemon configuration and the folder its relative paths start from.
@@ -733,6 +779,26 @@ mod tests {
     }
 
     #[test]
+    fn the_foxglove_camera_is_a_place_the_frames_are_seen() {
+        let file = |text: &str| {
+            DaemonConfig::parse("a.toml", text, Path::new("."))
+                .unwrap()
+                .file
+        };
+        assert!(!file("").frames_seen(false));
+        assert!(file("").frames_seen(true));
+        // the camera asked for, and somewhere for it to go
+        let cam = "[service]\nfoxglove_camera_hz = 10.0\n";
+        assert!(
+            !file(cam).frames_seen(false),
+            "not recorded, not live: nowhere"
+        );
+        assert!(file(&format!("{cam}record_dir = \"/tmp/x\"\n")).frames_seen(false));
+        assert!(file(&format!("{cam}[foxglove]\nlisten = 8765\n")).frames_seen(false));
+        assert!(!file("[service]\nrecord_dir = \"/tmp/x\"\n").frames_seen(false));
+    }
+
+    #[test]
     fn the_live_servers_address_is_the_loopbacks_unless_one_is_named() {
         use std::net::SocketAddr;
         let addr = |s: &str| listen_addr(s).unwrap();
@@ -754,12 +820,20 @@ mod tests {
             "[::1]:8765".parse::<SocketAddr>().unwrap()
         );
         assert!(addr("localhost:8765").ip().is_loopback());
-        for bad in ["65536", "eth0", "8765:", "no.such.host.invalid:8765", ""] {
+        for (bad, says) in [
+            ("65536", "port 65536 is past 65535"),
+            ("127.0.0.1:99999", "port 99999 is past 65535"),
+            ("eth0", "an interface's name such as \"eth0\" is not taken"),
+            ("8765:", "listen"),
+            ("no.such.host.invalid:8765", "listen"),
+            ("", "listen"),
+        ] {
             let e = listen_addr(bad).unwrap_err();
             assert!(
                 e.starts_with("[foxglove] listen = ") && e.contains("a port alone"),
                 "{bad}: {e}"
             );
+            assert!(e.contains(says), "{bad}: {e}");
         }
         let parse = |text: &str| {
             DaemonConfig::parse("a.toml", text, Path::new("."))
@@ -770,6 +844,11 @@ mod tests {
         assert_eq!(FoxgloveSection::default().listen, None, "off by default");
         let f = parse("[foxglove]\nlisten = \"8765\"\nbacklog = 16\n").unwrap();
         assert_eq!((f.listen.as_deref(), f.backlog), (Some("8765"), 16));
+        // a bare number is a port
+        let f = parse("[foxglove]\nlisten = 8765\n").unwrap();
+        assert_eq!(f.listen.as_deref(), Some("8765"));
+        let e = parse("[foxglove]\nlisten = 70000\n").unwrap_err();
+        assert!(e.contains("port 70000 is past 65535"), "{e}");
         for (bad, says) in [
             ("[foxglove]\nlisten = \"x\"\n", "[foxglove] listen = \"x\""),
             (

@@ -235,8 +235,9 @@ pub(super) struct Frames {
 /// Open the headless renderer and draw one frame before READY=1: drivers compile the
 /// pipelines' shaders at their first draw (lavapipe: hundreds of ms), which must not fall into
 /// the session. Without an adapter the haptic path goes on alone. `[service] render = "auto"`
-/// renders only where the frames are seen: in the window, or by a taker of frames
-/// (`frames_taken`: the demo's contact sheet).
+/// renders only where the frames are seen: in the window, by a taker of frames
+/// (`frames_taken`: the demo's contact sheet), or as the recorded or live camera
+/// (`foxglove_camera_hz` above 0 with `record_dir` or `[foxglove] listen`).
 pub(super) fn start_renderer(
     cfg: &DaemonConfig,
     baked: &BakedScene,
@@ -245,7 +246,7 @@ pub(super) fn start_renderer(
     frames_taken: bool,
 ) -> Frames {
     let sv = &cfg.file.service;
-    let render = sv.render.renders(sv.window || frames_taken);
+    let render = sv.render.renders(cfg.file.frames_seen(frames_taken));
     let options = crate::render::RenderOptions {
         width: sv.render_width,
         height: sv.render_height,
@@ -294,7 +295,7 @@ pub(super) fn start_renderer(
             Some(r) => r.adapter.clone(),
             None if render => "none (no adapter: see the log)".into(),
             None if sv.render == crate::service::config::RenderMode::Auto => {
-                "none (nothing shows the frames: [service] render = \"auto\" renders for a window; true renders headless)".into()
+                "none (nothing shows the frames: [service] render = \"auto\" renders for a window or the Foxglove camera; true renders headless)".into()
             }
             None => "none ([service] render = false)".into(),
         },

@@ -147,7 +147,7 @@ pub fn run(cfg: &DaemonConfig, opts: &RunOptions) -> Result<RunReport, ServiceEr
     if cfg.file.rig.own_cpu {
         leave_the_rig_its_cpu("before the rig and the renderer");
     }
-    let recorder = start_recorder(cfg, &calibration, scene_hash)?;
+    let (recorder, live_view) = start_recorder(cfg, &calibration, scene_hash)?;
     // the link first (issue 20): the rig's Hello is answered while the renderer starts (and
     // a renderer that cannot start holds nothing up); force stays inhibited until the
     // handshake, as always
@@ -226,13 +226,12 @@ pub fn run(cfg: &DaemonConfig, opts: &RunOptions) -> Result<RunReport, ServiceEr
         ..
     } = rig;
     let recording = recorder.as_ref().and_then(Recording::recorded);
-    let live_server = recorder.as_ref().and_then(|r| r.live.clone());
     let link_died = rt.block_on(supervise(
         cfg,
         opts,
         &notifier,
         (started, &probe, &haptic, &frame, recording.as_ref()),
-        live_server.as_deref(),
+        &live_view,
         &mut thread.done,
     ));
     // stop in order: the rig commands zero force and closes, the frames stop, the

@@ -8,8 +8,24 @@ pub(super) struct Recording {
     pub recorder: crate::session::Recorder,
     /// The MCAP file, one per start in `record_dir`, when configured.
     pub path: Option<std::path::PathBuf>,
-    /// The live server (`[foxglove] listen`), when it is configured and serving.
-    pub live: Option<Arc<crate::session::websocket::LiveServer>>,
+}
+
+/// The live view (`[foxglove] listen`) as the metrics tell it.
+pub(super) enum LiveView {
+    Off,
+    Serving(Arc<crate::session::websocket::LiveServer>),
+    /// Configured, but it could not listen: why.
+    Failed(String),
+}
+
+impl LiveView {
+    pub fn metrics_line(&self) -> Option<String> {
+        match self {
+            LiveView::Off => None,
+            LiveView::Serving(l) => Some(l.metrics_line()),
+            LiveView::Failed(e) => Some(format!("metrics: Foxglove live off: {e}")),
+        }
+    }
 }
 
 impl Recording {
@@ -22,29 +38,37 @@ impl Recording {
     }
 }
 
-/// The recorder, when `record_dir` or `[foxglove] listen` is configured. A live server that
-/// cannot listen (the port taken) is an error in the log, not a stop: the rig is served.
+/// The recorder, when `record_dir` or `[foxglove] listen` is configured, and the live view.
+/// A live server that cannot listen (the port taken) is an error in the log and the metrics,
+/// not a stop: the rig is served.
 pub(super) fn start_recorder(
     cfg: &DaemonConfig,
     calibration: &Calibration,
     scene_hash: String,
-) -> Result<Option<Recording>, ServiceError> {
-    let live = cfg.file.foxglove.listen.as_deref().and_then(|l| {
-        let addr = config::listen_addr(l).map_err(|e| tracing::error!("{e}")).ok()?;
-        match crate::session::websocket::LiveServer::start(addr, cfg.file.foxglove.backlog) {
+) -> Result<(Option<Recording>, LiveView), ServiceError> {
+    let view = match cfg.file.foxglove.listen.as_deref() {
+        None => LiveView::Off,
+        Some(l) => match config::listen_addr(l).and_then(|addr| {
+            crate::session::websocket::LiveServer::start(addr, cfg.file.foxglove.backlog)
+                .map_err(|e| e.to_string())
+        }) {
             Ok(live) => {
                 tracing::info!(
                     "Foxglove live on ws://{} (open it in Foxglove: Open connection, Foxglove WebSocket)",
                     live.addr()
                 );
-                Some(Arc::new(live))
+                LiveView::Serving(Arc::new(live))
             }
             Err(e) => {
                 tracing::error!("{e}; the session goes on without the live view");
-                None
+                LiveView::Failed(e)
             }
-        }
-    });
+        },
+    };
+    let live = match &view {
+        LiveView::Serving(l) => Some(l.clone()),
+        _ => None,
+    };
     let path = match &cfg.file.service.record_dir {
         Some(dir) => {
             let dir = cfg.resolve(dir);
@@ -61,7 +85,7 @@ pub(super) fn start_recorder(
             Some(dir.join(format!("session-{stamp}-{}.mcap", std::process::id())))
         }
         None if live.is_some() => None,
-        None => return Ok(None),
+        None => return Ok((None, view)),
     };
     let recorder = crate::session::Recorder::start_live(
         path.as_deref(),
@@ -76,11 +100,7 @@ pub(super) fn start_recorder(
     if let Some(path) = &path {
         tracing::info!(path = %path.display(), "recording the session to {}", path.display());
     }
-    Ok(Some(Recording {
-        recorder,
-        path,
-        live,
-    }))
+    Ok((Some(Recording { recorder, path }), view))
 }
 
 /// What is wrong with a `record_dir`: Err when the daemon cannot record there, Ok(warning)

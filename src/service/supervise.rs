@@ -18,7 +18,7 @@ pub(super) async fn supervise(
         &FrameThread,
         Option<&crate::session::RecorderHandle>,
     ),
-    live: Option<&crate::session::websocket::LiveServer>,
+    live: &LiveView,
     rig_done: &mut tokio::sync::oneshot::Receiver<()>,
 ) -> bool {
     use tokio::signal::unix::{SignalKind, signal};
@@ -37,9 +37,7 @@ pub(super) async fn supervise(
         if let Some(r) = recording {
             lines.push(r.status().metrics_line());
         }
-        if let Some(l) = live {
-            lines.push(l.metrics_line());
-        }
+        lines.extend(live.metrics_line());
         if let Some(l) = frame.assessment.as_ref().and_then(|l| l.lock().ok()) {
             lines.push(l.clone());
         }
