@@ -120,6 +120,9 @@ impl View {
     }
 }
 
+/// A triangle on the screen: x, y and depth of each corner.
+type Projected = [(f64, f64, f64); 3];
+
 /// A panel's pixels with a depth buffer for the opaque things.
 struct Panel {
     w: u32,
@@ -168,7 +171,7 @@ impl Panel {
         }
     }
     /// A translucent triangle, in front of what is opaque only.
-    fn triangle(&mut self, p: [(f64, f64, f64); 3], c: [f64; 3], alpha: f64) {
+    fn triangle(&mut self, p: Projected, c: [f64; 3], alpha: f64) {
         let (x0, x1) = (
             p.iter().map(|q| q.0).fold(f64::MAX, f64::min).max(0.0),
             p.iter()
@@ -231,8 +234,8 @@ fn draw_3d(s: &Session, t: u64, orbit: f64, w: u32, h: u32) -> Panel {
     let Some(tip) = at(&s.tips, t) else {
         return panel;
     };
-    let tr = tip.translation.clone().unwrap_or_default();
-    let q = tip.rotation.clone().unwrap_or_default();
+    let tr = tip.translation.unwrap_or_default();
+    let q = tip.rotation.unwrap_or_default();
     let at_tip = DVec3::new(tr.x, tr.y, tr.z);
     let rot = DQuat::from_xyzw(q.x, q.y, q.z, q.w);
     // the layout's camera, following the tip's position
@@ -242,7 +245,7 @@ fn draw_3d(s: &Session, t: u64, orbit: f64, w: u32, h: u32) -> Panel {
     if let Some(u) = at(&s.tubes, t) {
         for e in &u.entities {
             for l in &e.lines {
-                let c = l.color.clone().unwrap_or_default();
+                let c = l.color.unwrap_or_default();
                 let c = [c.r * 255.0, c.g * 255.0, c.b * 255.0];
                 for seg in l.points.windows(2) {
                     panel.line(&v, point(&seg[0]), point(&seg[1]), l.thickness, 2.0, c);
@@ -260,7 +263,7 @@ fn draw_3d(s: &Session, t: u64, orbit: f64, w: u32, h: u32) -> Panel {
     if let Some(u) = at(&s.forces, t) {
         for e in &u.entities {
             for a in &e.arrows {
-                let p = a.pose.clone().unwrap_or_default();
+                let p = a.pose.unwrap_or_default();
                 let o = p.position.unwrap_or_default();
                 let q = p.orientation.unwrap_or_default();
                 let (o, q) = (
@@ -286,8 +289,8 @@ fn draw_3d(s: &Session, t: u64, orbit: f64, w: u32, h: u32) -> Panel {
     if let Some(wall) = &s.wall {
         for e in &wall.entities {
             for tl in &e.triangles {
-                let c = tl.color.clone().unwrap_or_default();
-                let mut tris: Vec<([(f64, f64, f64); 3], f64)> = Vec::new();
+                let c = tl.color.unwrap_or_default();
+                let mut tris: Vec<(Projected, f64)> = Vec::new();
                 for ix in tl.indices.chunks_exact(3) {
                     let p = [0, 1, 2].map(|k| point(&tl.points[ix[k] as usize]));
                     let n = (p[1] - p[0]).cross(p[2] - p[0]).normalize_or_zero();
@@ -457,7 +460,7 @@ fn main() {
                     fg
                 };
                 root.draw(&Text::new(
-                    format!("{key}"),
+                    key.to_string(),
                     ((left + cam_w + 12) as i32, y),
                     ("sans-serif", 14).into_font().color(&dim),
                 ))
@@ -471,7 +474,9 @@ fn main() {
             }
         }
         // the three plots of /scope/state
-        let plots: [(&str, [(&str, &str, RGBColor); 3]); 3] = [
+        // each plot's caption and its series: the state's field, its label, its colour
+        type Series<'a> = [(&'a str, &'a str, RGBColor); 3];
+        let plots: [(&str, Series); 3] = [
             (
                 "insertion (mm) and roll (deg)",
                 [
