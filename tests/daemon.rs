@@ -408,6 +408,10 @@ fn a_recorded_session_gives_the_same_contacts_live_in_replay_and_from_the_record
         assert_eq!(count("/scope/tube", "foxglove.SceneUpdate"), tips);
         assert_eq!(count("/contact/force", "foxglove.SceneUpdate"), tips);
         assert_eq!(count("/scope/state", "endobridge.ScopeState"), tips);
+        assert_eq!(
+            count("/scope/world_from_base", "foxglove.FrameTransform"),
+            tips
+        );
         // the link's counters once a second while the rig streams (1.25 s: one or two)
         assert!(
             (1..=3).contains(&count("/rig/link", "endobridge.LinkCounters")),

@@ -243,7 +243,7 @@ fn an_intact_recording_reads_clean_and_whole() {
     assert_eq!(
         r.metadata.get("channels").map(String::as_str),
         Some(
-            "1=/rig/rx,2=/rig/tx,3=/rig/sample,4=/rig/contact,5=/rig/clock,6=/case/state,7=/render/frame,8=/scope/world_from_tip,9=/scope/tube,10=/contact/force,11=/scene/wall,12=/scope/camera"
+            "1=/rig/rx,2=/rig/tx,3=/rig/sample,4=/rig/contact,5=/rig/clock,6=/case/state,7=/render/frame,8=/rig/link,9=/scope/world_from_tip,10=/scope/tube,11=/contact/force,12=/scene/wall,13=/scope/camera,14=/scope/state,15=/scope/world_from_base"
         )
     );
 }

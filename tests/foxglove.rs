@@ -160,6 +160,27 @@ fn an_exported_recording_holds_foxglove_schemas_and_replays_the_same() {
         .map(|d| serde_json::from_slice(d).unwrap())
         .collect();
     assert_eq!(states.len(), tips.len());
+    // the bending section's base beside each tip, in `world`, behind the tip by at most the
+    // bending section's length (the default scope's: 30 mm; shorter when bent)
+    let bases: Vec<FrameTransform> = ch["/scope/world_from_base"]
+        .3
+        .iter()
+        .map(|d| FrameTransform::decode(&d[..]).unwrap())
+        .collect();
+    assert_eq!(bases.len(), tips.len());
+    for (b, t) in bases.iter().zip(&tips) {
+        assert_eq!(
+            (b.parent_frame_id.as_str(), b.child_frame_id.as_str()),
+            ("world", "base")
+        );
+        assert_eq!(b.timestamp, t.timestamp);
+        let (p, q) = (b.translation.unwrap(), t.translation.unwrap());
+        let d = ((p.x - q.x).powi(2) + (p.y - q.y).powi(2) + (p.z - q.z).powi(2)).sqrt();
+        assert!(
+            d > 0.005 && d <= 0.030 + 1e-9,
+            "{d} m from the base to the tip"
+        );
+    }
     for v in &states {
         assert_eq!(
             (v["comfort_n"].as_f64(), v["max_force_n"].as_f64()),

@@ -21,6 +21,8 @@ use glam::{DAffine3, DQuat, DVec3};
 pub const WORLD: &str = "world";
 /// The tip's frame.
 pub const TIP: &str = "tip";
+/// The bending section's base: where the bend starts (x, y, z as the tip's at no bend).
+pub const BASE: &str = "base";
 /// mm → m.
 const M: f64 = 1e-3;
 /// The force arrow's length per newton, m (10 mm a newton: the comfort limit's 3 N is 30 mm).
@@ -42,17 +44,20 @@ pub enum Topic {
     /// endobridge.ScopeState (JSON): what the plots show, in the project's units (mm,
     /// degrees, N), with the force's comfort and maximum on every message.
     State = 5,
+    /// foxglove.FrameTransform: `base` (the bending section's base) in `world`.
+    Base = 6,
 }
 
 impl Topic {
     /// Every topic, in the order of [`TOPICS`].
-    pub const ALL: [Topic; 6] = [
+    pub const ALL: [Topic; 7] = [
         Topic::Tip,
         Topic::Tube,
         Topic::Force,
         Topic::Wall,
         Topic::Camera,
         Topic::State,
+        Topic::Base,
     ];
 
     /// Its message encoding: Foxglove's schemas are protobuf, the state JSON.
@@ -65,13 +70,14 @@ impl Topic {
 }
 
 /// Each topic's name and schema name, in [`Topic`]'s order.
-pub const TOPICS: [(&str, &str); 6] = [
+pub const TOPICS: [(&str, &str); 7] = [
     ("/scope/world_from_tip", "foxglove.FrameTransform"),
     ("/scope/tube", "foxglove.SceneUpdate"),
     ("/contact/force", "foxglove.SceneUpdate"),
     ("/scene/wall", "foxglove.SceneUpdate"),
     ("/scope/camera", "foxglove.CompressedImage"),
     ("/scope/state", "endobridge.ScopeState"),
+    ("/scope/world_from_base", "foxglove.FrameTransform"),
 ];
 
 /// `/scope/state`'s JSON schema.
@@ -88,7 +94,7 @@ pub struct Limits {
 /// The topic's schema (name, encoding, descriptor set), from the SDK.
 pub fn schema(t: Topic) -> foxglove::Schema {
     match t {
-        Topic::Tip => FrameTransform::get_schema(),
+        Topic::Tip | Topic::Base => FrameTransform::get_schema(),
         Topic::Tube | Topic::Force | Topic::Wall => SceneUpdate::get_schema(),
         Topic::Camera => CompressedImage::get_schema(),
         Topic::State => Some(foxglove::Schema::new(
@@ -163,12 +169,17 @@ fn entity(host_us: u64, id: &str) -> SceneEntity {
 
 /// The tip in the world, on the sample's host time.
 pub fn tip(host_us: u64, world_from_tip: &DAffine3) -> FrameTransform {
-    let (_, q, t) = world_from_tip.to_scale_rotation_translation();
+    transform(host_us, TIP, world_from_tip)
+}
+
+/// The frame `child` in the world, on the sample's host time.
+pub fn transform(host_us: u64, child: &str, world_from: &DAffine3) -> FrameTransform {
+    let (_, q, t) = world_from.to_scale_rotation_translation();
     let p = pose(t, q.normalize()).unwrap_or_default();
     FrameTransform {
         timestamp: stamp(host_us),
         parent_frame_id: WORLD.into(),
-        child_frame_id: TIP.into(),
+        child_frame_id: child.into(),
         translation: p.position,
         rotation: p.orientation,
     }
@@ -322,13 +333,14 @@ pub fn state(p: &crate::pose::FramePose, limits: &Limits) -> Vec<u8> {
 }
 
 /// One sample's scope for Foxglove as the recorder's events: the tip, the tube along
-/// `curve`, the force and the state, each timed and logged at `host_us`.
+/// `curve`, the force, the state and the bending section's base, each timed and logged at
+/// `host_us`.
 pub fn scope(
     host_us: u64,
     p: &crate::pose::FramePose,
     curve: &TubeCurve,
     limits: &Limits,
-) -> [crate::session::Event; 4] {
+) -> [crate::session::Event; 5] {
     let at = &p.pose.world_from_tip;
     [
         event(host_us, Topic::Tip, &tip(host_us, at)),
@@ -343,6 +355,11 @@ pub fn scope(
             topic: Topic::State,
             data: state(p, limits).into(),
         },
+        event(
+            host_us,
+            Topic::Base,
+            &transform(host_us, BASE, &p.pose.world_from_base),
+        ),
     ]
 }
 
