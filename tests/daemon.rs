@@ -472,8 +472,9 @@ fn a_recorded_session_gives_the_same_contacts_live_in_replay_and_from_the_record
 /// Issue 24 §2: the session live in Foxglove while the rig runs. A client (tests/common/ws.rs,
 /// from the published protocol) subscribed to the samples, the contacts, the tip and the wall
 /// gets every sample the rig sent, as the recording holds it, and the wall; a second client
-/// subscribed to everything stops reading; the rig is answered for every sample, nothing
-/// goes stale, and the metrics count both clients.
+/// subscribed to everything never reads (this short session may fit in the sockets' buffers:
+/// tests/foxglove_live.rs floods a stalled client until its queue drops); the rig is
+/// answered for every sample, nothing goes stale, and the metrics count both clients.
 #[test]
 fn the_session_is_live_in_foxglove_and_a_stalled_client_never_holds_up_the_rig() {
     let _one = PTY_TESTS.lock().unwrap_or_else(|e| e.into_inner());

@@ -434,3 +434,63 @@ fn the_shipped_layout_reads_only_what_a_session_holds() {
         "the comfort line"
     );
 }
+
+/// The copy keeps the recording's clock: a recording whose bytes start at 0.5 s (as a
+/// daemon's do: the link's clock runs from its start) is exported with its samples at the
+/// times of the bytes that carried them, and its Foxglove channels and counters on the same
+/// clock, not shifted back to 0.
+#[test]
+fn an_export_keeps_the_recordings_clock() {
+    let dir = tempfile::tempdir().unwrap();
+    let shifted = dir.path().join("late.mcap");
+    let chunks: Vec<(u64, Vec<u8>)> =
+        endobridge_sim::recording::chunks(&fixture("wall_push.bin"), 1000)
+            .unwrap()
+            .into_iter()
+            .map(|(t, b)| (t + 500_000, b))
+            .collect();
+    endobridge::session::write_rx(
+        &shifted,
+        &endobridge::session::SessionInfo::default(),
+        &chunks,
+    )
+    .unwrap();
+    let out = dir.path().join("out.mcap");
+    let r = endobridge()
+        .arg("replay")
+        .arg(&shifted)
+        .arg("--export")
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let bytes = std::fs::read(&out).unwrap();
+    let mut times: BTreeMap<String, Vec<u64>> = BTreeMap::new();
+    for m in mcap::MessageStream::new(&bytes).unwrap() {
+        let m = m.unwrap();
+        times
+            .entry(m.channel.topic.clone())
+            .or_default()
+            .push(m.log_time);
+    }
+    let rx: std::collections::BTreeSet<u64> = times["/rig/rx"].iter().copied().collect();
+    assert_eq!(rx.first(), Some(&500_000_000));
+    // each sample at the time of the bytes it came in
+    assert!(times["/rig/sample"].iter().all(|t| rx.contains(t)));
+    for topic in [
+        "/scope/world_from_tip",
+        "/scope/state",
+        "/rig/link",
+        "/rig/contact",
+    ] {
+        let t = &times[topic];
+        assert!(
+            t.iter()
+                .all(|&t| (500_000_000..=*rx.last().unwrap()).contains(&t)),
+            "{topic}: {:?} against the bytes' {:?}..{:?}",
+            t.first(),
+            rx.first(),
+            rx.last()
+        );
+    }
+}

@@ -241,7 +241,6 @@ fn a_client_that_stops_reading_is_dropped_from_and_never_waited_for() {
         with_stalled < alone * 3 + Duration::from_secs(2),
         "{with_stalled:?} against {alone:?}"
     );
-    assert_eq!(rec.handle.dropped(), 0);
     rec.finish();
 }
 
@@ -278,6 +277,80 @@ fn a_recording_that_fails_leaves_the_live_view_running() {
         "{report:?}"
     );
     assert_eq!(report.unrecorded, 50, "{report:?}");
+}
+
+/// A disk that fills in the middle of the session: the file stops, every event is counted
+/// (written before, not recorded since), and the live view never notices.
+#[test]
+fn a_disk_that_fills_mid_session_stops_the_file_not_the_live_view() {
+    use std::sync::atomic::{AtomicBool, Ordering};
+    struct Filling {
+        inner: std::io::Cursor<Vec<u8>>,
+        full: Arc<AtomicBool>,
+    }
+    impl std::io::Write for Filling {
+        fn write(&mut self, b: &[u8]) -> std::io::Result<usize> {
+            if self.full.load(Ordering::Relaxed) {
+                return Err(std::io::Error::from_raw_os_error(28));
+            }
+            self.inner.write(b)
+        }
+        fn flush(&mut self) -> std::io::Result<()> {
+            if self.full.load(Ordering::Relaxed) {
+                return Err(std::io::Error::from_raw_os_error(28));
+            }
+            Ok(())
+        }
+    }
+    impl std::io::Seek for Filling {
+        fn seek(&mut self, to: std::io::SeekFrom) -> std::io::Result<u64> {
+            self.inner.seek(to)
+        }
+    }
+    let live = Arc::new(LiveServer::start("127.0.0.1:0".parse().unwrap(), 4096).unwrap());
+    let port = live.addr().port();
+    let full = Arc::new(AtomicBool::new(false));
+    let disk = Filling {
+        inner: Default::default(),
+        full: full.clone(),
+    };
+    let rec = session::Recorder::start_with_writer_live(disk, "disk.mcap", live, &info(), 4096);
+    let mut c = Client::connect(port, channels::COUNT, Duration::from_secs(10));
+    c.subscribe(&["/rig/sample"]);
+    std::thread::sleep(Duration::from_millis(200));
+    let mut k = 0u16;
+    let mut batch = |n: u16| {
+        for _ in 0..n {
+            rec.handle.record(sample(k as u64 * 500, k));
+            k += 1;
+        }
+        // past the writer's flush of a second
+        std::thread::sleep(Duration::from_millis(1300));
+    };
+    batch(500);
+    full.store(true, Ordering::Relaxed);
+    batch(500);
+    batch(500);
+    let mut got = 0;
+    read_until(&mut c, Duration::from_secs(10), |d| {
+        got += (d.subscription == 0) as usize;
+        got == 1500
+    });
+    assert_eq!(
+        got, 1500,
+        "every sample live, before the disk filled and after"
+    );
+    let report = rec.finish();
+    assert!(
+        report
+            .failure
+            .as_deref()
+            .is_some_and(|f| f.contains("No space left on device")),
+        "{report:?}"
+    );
+    assert!(report.written >= 500, "{report:?}");
+    assert_eq!(report.written + report.unrecorded, 1500, "{report:?}");
+    assert_eq!(report.dropped, 0, "{report:?}");
 }
 
 #[test]

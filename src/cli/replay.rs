@@ -153,6 +153,8 @@ pub(crate) fn replay(
         }
         None => None,
     };
+    // the recording's first received bytes: where the replay's clock (`ctx.now_us`) starts
+    let t0 = source.chunks().next().map_or(0, |(t, _)| t);
     let every = |hz: f64| (hz > 0.0).then(|| (1e6 / hz) as u64);
     let scene_every = export.as_ref().and_then(|e| every(e.scene_hz));
     let camera_every = export.as_ref().and_then(|e| every(e.camera_hz));
@@ -186,7 +188,8 @@ pub(crate) fn replay(
         // at the end
         if let Some((_, h)) = exporter.as_ref().filter(|(_, h)| h.failed().is_none()) {
             use endobridge::session::foxglove as fox;
-            let t = ctx.now_us;
+            // the replay's clock starts at the first chunk; the copy keeps the recording's
+            let t = ctx.now_us + t0;
             if let endobridge_protocol::Message::RigSample(s) = ctx.frame.message {
                 h.record_waiting(session::Event::Sample {
                     host_us: t,
@@ -266,7 +269,7 @@ pub(crate) fn replay(
         // the link's counters over the session, as the daemon records them
         for (t, c) in &r.counters_over_time {
             h.record_waiting(session::Event::Link {
-                host_us: *t,
+                host_us: *t + t0,
                 json: c.to_json(),
             });
         }

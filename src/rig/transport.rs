@@ -800,7 +800,6 @@ pub async fn run_link_probed<T: Transport>(
                     // a TimePing every second while the rig streams, too (the tick branch
                     // runs only when nothing arrived for 5 ms)
                     core.housekeeping(now_us(), |w| queue.push(w));
-                    core.record_counters(now_us());
                     // a device that stops taking bytes must not stall the haptic path: after
                     // WRITE_TIMEOUT the link counts as lost
                     if !flush(&mut t, &queue).await {
@@ -808,6 +807,8 @@ pub async fn run_link_probed<T: Transport>(
                         core.reset();
                         break;
                     }
+                    // after the answer is on its way
+                    core.record_counters(now_us());
                 }
                 Turn::Tick => {
                     let now = now_us();
@@ -816,8 +817,8 @@ pub async fn run_link_probed<T: Transport>(
                         queue.push(&w);
                     }
                     core.housekeeping(now, |w| queue.push(w));
-                    core.record_counters(now);
                     let _ = flush(&mut t, &queue).await;
+                    core.record_counters(now);
                 }
                 Turn::Stop => {
                     if let Some(w) = core.zero_force_frame(now_us()) {

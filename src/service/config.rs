@@ -287,6 +287,10 @@ impl Default for FoxgloveSection {
     }
 }
 
+/// The most `[foxglove] backlog` may be: each client may hold this many messages, and a
+/// camera frame is tens of kB (10,000 of them: a few hundred MB for a client that stopped).
+pub const MAX_BACKLOG: usize = 10_000;
+
 /// `listen` as a string, or a bare port number.
 fn string_or_port<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Option<String>, D::Error> {
     #[derive(Deserialize)]
@@ -312,7 +316,7 @@ pub fn listen_addr(listen: &str) -> Result<std::net::SocketAddr, String> {
         )
     };
     let digits = |t: &str| !t.is_empty() && t.bytes().all(|b| b.is_ascii_digit());
-    let port = l.trim_start_matches(':');
+    let port = l.strip_prefix(':').unwrap_or(l);
     if digits(port) {
         return match port.parse::<u16>() {
             Ok(p) => Ok(SocketAddr::from((Ipv4Addr::LOCALHOST, p))),
@@ -584,9 +588,9 @@ impl DaemonConfig {
         {
             errors.push(e);
         }
-        if !(1..=1_000_000).contains(&file.foxglove.backlog) {
+        if !(1..=MAX_BACKLOG).contains(&file.foxglove.backlog) {
             errors.push(format!(
-                "[foxglove] backlog = {} must be 1 to 1000000 messages",
+                "[foxglove] backlog = {} must be 1 to {MAX_BACKLOG} messages",
                 file.foxglove.backlog
             ));
         }
@@ -824,6 +828,8 @@ mod tests {
             ("65536", "port 65536 is past 65535"),
             ("127.0.0.1:99999", "port 99999 is past 65535"),
             ("eth0", "an interface's name such as \"eth0\" is not taken"),
+            ("::1", "listen"),
+            ("::8765", "listen"),
             ("8765:", "listen"),
             ("no.such.host.invalid:8765", "listen"),
             ("", "listen"),
@@ -853,7 +859,11 @@ mod tests {
             ("[foxglove]\nlisten = \"x\"\n", "[foxglove] listen = \"x\""),
             (
                 "[foxglove]\nbacklog = 0\n",
-                "backlog = 0 must be 1 to 1000000",
+                "backlog = 0 must be 1 to 10000",
+            ),
+            (
+                "[foxglove]\nbacklog = 10001\n",
+                "backlog = 10001 must be 1 to 10000",
             ),
             ("[foxglove]\nport = 1\n", "port"),
         ] {

@@ -313,6 +313,17 @@ impl Recorder {
         Self::start_to(Some(w), file, None, info, capacity)
     }
 
+    /// [`Self::start_with_writer`], streaming live too.
+    pub fn start_with_writer_live<W: Write + Seek + Send + 'static>(
+        w: W,
+        file: &str,
+        live: Arc<websocket::LiveServer>,
+        info: &SessionInfo,
+        capacity: usize,
+    ) -> Self {
+        Self::start_to(Some(w), file, Some(live), info, capacity)
+    }
+
     /// Record to `path` (when given) and stream live (when given): one thread, one queue,
     /// the same messages (`channels.rs`). `file` names the output in the reports.
     pub fn start_live(
@@ -473,11 +484,16 @@ fn write_session<W: Write + Seek>(
                     shared.written.fetch_add(1, Ordering::Relaxed);
                 }
                 Some(Err(e)) if live.is_some() => {
-                    // the live clients go on being served; the file stops here
+                    // the live clients go on being served; the file stops here, this event
+                    // the first not recorded
                     fail(shared, name, &e);
+                    shared.unrecorded.fetch_add(1, Ordering::Relaxed);
                     w = None;
                 }
-                Some(Err(e)) => return Err(e),
+                Some(Err(e)) => {
+                    shared.unrecorded.fetch_add(1, Ordering::Relaxed);
+                    return Err(e);
+                }
                 None if shared.failed.load(Ordering::Relaxed) => {
                     shared.unrecorded.fetch_add(1, Ordering::Relaxed);
                 }
