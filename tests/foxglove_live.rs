@@ -51,6 +51,29 @@ fn wall() -> Event {
     )
 }
 
+/// The samples (subscription 0) `c` is sent, read until `n` came or 10 s passed.
+fn samples_live(c: &mut Client, n: usize) -> usize {
+    let mut got = 0;
+    read_until(c, Duration::from_secs(10), |d| {
+        got += (d.subscription == 0) as usize;
+        got == n
+    });
+    got
+}
+
+/// The recording's report, which must say the disk was full.
+fn full_disk(rec: session::Recorder) -> session::RecordingReport {
+    let report = rec.finish();
+    assert!(
+        report
+            .failure
+            .as_deref()
+            .is_some_and(|f| f.contains("No space left on device")),
+        "{report:?}"
+    );
+    report
+}
+
 /// Read `c` for `wait` or until `done` says so.
 fn read_until(c: &mut Client, wait: Duration, mut got: impl FnMut(common::ws::Data) -> bool) {
     let t = Instant::now();
@@ -262,20 +285,12 @@ fn a_recording_that_fails_leaves_the_live_view_running() {
     for k in 0..50u16 {
         rec.handle.record(sample(k as u64, k));
     }
-    let mut n = 0;
-    read_until(&mut c, Duration::from_secs(10), |d| {
-        n += (d.subscription == 0) as usize;
-        n == 50
-    });
-    assert_eq!(n, 50, "every sample live, though nothing reached the file");
-    let report = rec.finish();
-    assert!(
-        report
-            .failure
-            .as_deref()
-            .is_some_and(|f| f.contains("No space left on device")),
-        "{report:?}"
+    assert_eq!(
+        samples_live(&mut c, 50),
+        50,
+        "every sample live, though nothing reached the file"
     );
+    let report = full_disk(rec);
     assert_eq!(report.unrecorded, 50, "{report:?}");
 }
 
@@ -331,23 +346,12 @@ fn a_disk_that_fills_mid_session_stops_the_file_not_the_live_view() {
     full.store(true, Ordering::Relaxed);
     batch(500);
     batch(500);
-    let mut got = 0;
-    read_until(&mut c, Duration::from_secs(10), |d| {
-        got += (d.subscription == 0) as usize;
-        got == 1500
-    });
     assert_eq!(
-        got, 1500,
+        samples_live(&mut c, 1500),
+        1500,
         "every sample live, before the disk filled and after"
     );
-    let report = rec.finish();
-    assert!(
-        report
-            .failure
-            .as_deref()
-            .is_some_and(|f| f.contains("No space left on device")),
-        "{report:?}"
-    );
+    let report = full_disk(rec);
     assert!(report.written >= 500, "{report:?}");
     assert_eq!(report.written + report.unrecorded, 1500, "{report:?}");
     assert_eq!(report.dropped, 0, "{report:?}");
