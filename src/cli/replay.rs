@@ -81,12 +81,10 @@ pub(crate) fn replay(
     // a recording of another scene replays, but its contacts are not the live run's
     let scene_hash = format!("{:016x}", baked.meta.input_hash);
     // the force's lines on the plots, as the daemon gives them
-    let limits = endobridge::session::foxglove::Limits {
-        comfort_n: endobridge::assess::run::thresholds(&cfg)
-            .unwrap_or(baked.meta.assessment)
-            .comfort_n,
-        max_force_n: cfg.file.force.max_force_n,
-    };
+    let limits = endobridge::session::foxglove::Limits::of(
+        &endobridge::assess::run::thresholds(&cfg).unwrap_or(baked.meta.assessment),
+        &cfg.file.force,
+    );
     if let Some(recorded) = source
         .metadata()
         .get("scene_hash")
@@ -155,10 +153,15 @@ pub(crate) fn replay(
     };
     // the recording's first received bytes: where the replay's clock (`ctx.now_us`) starts
     let t0 = source.chunks().next().map_or(0, |(t, _)| t);
+    // the scope's and the camera's periods (µs; None: off), each kept by an `Every` on the
+    // host's clock, which only moves forward (a rig that restarts starts its own again)
     let every = |hz: f64| (hz > 0.0).then(|| (1e6 / hz) as u64);
     let scene_every = export.as_ref().and_then(|e| every(e.scene_hz));
     let camera_every = export.as_ref().and_then(|e| every(e.camera_hz));
-    let (mut next_scene_us, mut next_camera_us) = (0u64, 0u64);
+    let (mut scene_due, mut camera_due) = (
+        endobridge::rig::link::Every::default(),
+        endobridge::rig::link::Every::default(),
+    );
     let mut cameras = 0usize;
     drop(baked);
     let bar = indicatif::ProgressBar::new(pieces_total as u64);
@@ -206,21 +209,17 @@ pub(crate) fn replay(
                     contact: *c,
                 });
                 if let Some(every) = scene_every
-                    && t >= next_scene_us
+                    && scene_due.ready(t, every)
                 {
-                    // on the host's clock, which only moves forward (a rig that restarts
-                    // starts its own again)
-                    next_scene_us = t + every;
                     let curve = haptic.scope.tube(&p.pose, 2.0);
                     for e in fox::scope(t, &p, &curve, &limits) {
                         h.record_waiting(e);
                     }
                 }
                 if let (Some(r), Some(every)) = (renderer.as_mut(), camera_every)
-                    && t >= next_camera_us
                     && frame_error.is_none()
+                    && camera_due.ready(t, every)
                 {
-                    next_camera_us = t + every;
                     match draw(r, &haptic.scope, &p) {
                         Ok(f) => {
                             if let Some(c) = fox::camera(t, &f.image) {

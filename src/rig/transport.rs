@@ -324,14 +324,22 @@ impl LinkCore {
         }
     }
 
+    /// The link's counters when [`COUNTERS_US`] has passed since they were last taken: what
+    /// the recording's `/rig/link` holds ([`Self::record_counters`]) and a replay reports.
+    pub fn counters_due(&mut self, now_us: u64) -> Option<super::link::LinkCounters> {
+        self.counters_every
+            .ready(now_us, COUNTERS_US)
+            .then_some(self.supervisor.counters)
+    }
+
     /// The link's counters to the recording (`/rig/link`), at most every [`COUNTERS_US`].
     pub fn record_counters(&mut self, now_us: u64) {
-        if let Some(r) = &self.recorder
-            && self.counters_every.ready(now_us, COUNTERS_US)
+        if let Some(c) = self.counters_due(now_us)
+            && let Some(r) = &self.recorder
         {
             r.record(Event::Link {
                 host_us: now_us,
-                json: self.supervisor.counters.to_json(),
+                json: c.to_json(),
             });
         }
     }

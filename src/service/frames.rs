@@ -50,9 +50,9 @@ pub(super) fn frame_loop(
 ) {
     use crate::session::foxglove as fox;
     let mut next_sheet_us = 0u64;
-    // the camera for Foxglove: its period (host µs; None: off) and next due time
+    // the camera for Foxglove: its period (host µs; None: off), kept on the host's clock
     let camera_every = (camera_hz > 0.0).then(|| (1e6 / camera_hz) as u64);
-    let mut next_camera_us = 0u64;
+    let mut camera_due = crate::rig::link::Every::default();
     let period = Duration::from_secs_f64(1.0 / frame_hz);
     let mut next = Instant::now();
     let started = next;
@@ -99,16 +99,10 @@ pub(super) fn frame_loop(
                         // (on the host's clock, which only moves forward: the rig's starts
                         // again when it restarts)
                         if let (Some(rec), Some(every)) = (&recorder, camera_every)
-                            && p.host_us >= next_camera_us
+                            && camera_due.ready(p.host_us, every)
+                            && let Some(c) = fox::camera(p.host_us, &f.image)
                         {
-                            next_camera_us = p.host_us + every;
-                            if let Some(c) = fox::camera(p.host_us, &f.image) {
-                                rec.record(fox::event(
-                                    p.host_us + photon_us,
-                                    fox::Topic::Camera,
-                                    &c,
-                                ));
-                            }
+                            rec.record(fox::event(p.host_us + photon_us, fox::Topic::Camera, &c));
                         }
                         if let Some(rec) = &recorder {
                             rec.record(crate::session::Event::Frame {

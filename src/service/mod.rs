@@ -167,19 +167,16 @@ pub fn run(cfg: &DaemonConfig, opts: &RunOptions) -> Result<RunReport, ServiceEr
     // the link serves, and welded and decimated on the Foxglove thread
     let wall_source = (recorder.is_some() && cfg.file.service.foxglove_hz > 0.0)
         .then(|| crate::session::foxglove::WallSource::of(&baked));
-    let limits = crate::session::foxglove::Limits {
-        comfort_n: crate::assess::run::thresholds(cfg)
-            .unwrap_or(baked.meta.assessment)
-            .comfort_n,
-        max_force_n: cfg.file.force.max_force_n,
-    };
+    // the scene file's thresholds, as the report at the end takes them: the live
+    // assessment's, and the comfort line on Foxglove's plots
+    let thresholds = crate::assess::run::thresholds(cfg).unwrap_or(baked.meta.assessment);
+    let limits = crate::session::foxglove::Limits::of(&thresholds, &cfg.file.force);
     // what the live assessment needs of the scene (issue 14), before the scene is let go
     let anatomy = cfg.file.service.report.then(|| {
         (
             crate::assess::Anatomy::of(&baked),
             baked.meta.centerline.clone(),
-            // the scene file's thresholds, as the report at the end takes them
-            crate::assess::run::thresholds(cfg).unwrap_or(baked.meta.assessment),
+            thresholds,
         )
     });
     // the scene is kept for the session's report (issue 14), else freed now

@@ -84,7 +84,6 @@ where
 {
     let mut core = LinkCore::new(link, None);
     let mut report = ReplayReport::default();
-    let mut counters_every = crate::rig::link::Every::default();
     let mut chunks = chunks.into_iter().peekable();
     let Some(t0) = chunks.peek().map(|c| c.at_us()) else {
         return report;
@@ -117,10 +116,8 @@ where
         if let Some(w) = core.tick(now) {
             take(&w, &mut report);
         }
-        if counters_every.ready(now, crate::rig::transport::COUNTERS_US) {
-            report
-                .counters_over_time
-                .push((now, core.supervisor.counters));
+        if let Some(c) = core.counters_due(now) {
+            report.counters_over_time.push((now, c));
         }
         let mut out: Vec<Vec<u8>> = Vec::new();
         let refused = core.supervisor.counters.decode_errors;

@@ -91,6 +91,17 @@ pub struct Limits {
     pub max_force_n: f64,
 }
 
+impl Limits {
+    /// From the assessment's thresholds (the scene file's, as the report takes them) and the
+    /// force law's parameters.
+    pub fn of(assessment: &crate::assess::Params, force: &crate::contact::ForceParams) -> Self {
+        Self {
+            comfort_n: assessment.comfort_n,
+            max_force_n: force.max_force_n,
+        }
+    }
+}
+
 /// The topic's schema (name, encoding, descriptor set), from the SDK.
 pub fn schema(t: Topic) -> foxglove::Schema {
     match t {
