@@ -30,6 +30,13 @@ struct Frame {
 
 @group(0) @binding(0) var<uniform> frame: Frame;
 
+// what a fragment writes when the frame draws the collision target too (§4.6): its colour,
+// and in the second target black where it is nearer the camera than the threshold, else white
+struct WithCollision {
+    @location(0) colour: vec4<f32>,
+    @location(1) collision: vec4<f32>,
+};
+
 // the light at the tip: inverse square, clamped near the lens; twin: render::twin::falloff
 fn falloff(d_mm: f32, near_mm: f32, ref_mm: f32) -> f32 {
     let d = max(d_mm, near_mm);

@@ -53,16 +53,11 @@ fn fs_lake(i: LakeOut) -> @location(0) vec4<f32> {
     return lake_colour(i.world);
 }
 
-struct LakeTargets {
-    @location(0) colour: vec4<f32>,
-    // the fluid is not the wall: its pipeline masks this target (a wall seen through the
-    // fluid keeps its own collision pixel)
-    @location(1) collision: vec4<f32>,
-};
-
+// the fluid is not the wall: its pipeline masks the collision target (a wall seen through the
+// fluid keeps its own collision pixel)
 @fragment
-fn fs_lake_collision(i: LakeOut) -> LakeTargets {
-    var o: LakeTargets;
+fn fs_lake_collision(i: LakeOut) -> WithCollision {
+    var o: WithCollision;
     o.colour = lake_colour(i.world);
     o.collision = vec4<f32>(1.0, 0.0, 0.0, 1.0);
     return o;

@@ -402,15 +402,9 @@ fn fs_main(i: VertexOut) -> @location(0) vec4<f32> {
     return colour(i);
 }
 
-struct TwoTargets {
-    @location(0) colour: vec4<f32>,
-    // §4.6: black where the fragment is nearer the camera than the threshold, else white
-    @location(1) collision: vec4<f32>,
-};
-
 @fragment
-fn fs_collision(i: VertexOut) -> TwoTargets {
-    var o: TwoTargets;
+fn fs_collision(i: VertexOut) -> WithCollision {
+    var o: WithCollision;
     o.colour = colour(i);
     // black where the wall is nearer than the threshold; grey where the lens sees the wall's
     // outer side (the lumen's normals face into it): the lens is through the wall

@@ -58,7 +58,9 @@ pub mod header_flags {
     pub const FROM_HOST: u8 = 1 << 1;
 }
 
-/// The 16-byte frame header (little-endian).
+/// The 16-byte frame header (little-endian). In memory it is laid out as the C reference's
+/// `ebp_header` (`#[repr(C)]`), so the C reference's tests pass it to C as it is.
+#[repr(C)]
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
 pub struct Header {
     pub major: u8,

@@ -1,6 +1,11 @@
 //! Message payloads (SPEC.md §4): fixed layouts, little-endian. A payload shorter than its
 //! 1.0 layout (an older minor) is read as if zero-filled; a longer one (a newer minor that
 //! appended fields) is accepted and the extra bytes ignored.
+//!
+//! The message structs are `#[repr(C)]`: in memory they are the C reference's `ebp_hello`,
+//! `ebp_hello_ack`, `ebp_rig_sample`, `ebp_contact`, `ebp_time_pong` and `ebp_error`
+//! (`protocol/c/endobridge_protocol.h`), so its tests hand them to C as they are. The wire
+//! layout is not the memory layout: the codec writes every field at its SPEC offset.
 
 use crate::{DecodeError, MAX_PAYLOAD};
 
@@ -58,6 +63,7 @@ pub mod error_codes {
     pub const OTHER: u16 = 0xFFFF;
 }
 
+#[repr(C)]
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
 pub struct Hello {
     pub device_id: u32,
@@ -70,6 +76,7 @@ pub struct Hello {
     pub hello_nonce: u64,
 }
 
+#[repr(C)]
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
 pub struct HelloAck {
     /// 0x00MMmmpp of the host *software* (informational: the protocol version is the
@@ -86,6 +93,7 @@ pub struct HelloAck {
 }
 
 /// One reading of the rig, in raw encoder counts (SPEC.md §4.3 says why counts).
+#[repr(C)]
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
 pub struct RigSample {
     pub insertion_counts: i32,
@@ -97,6 +105,7 @@ pub struct RigSample {
 }
 
 /// The host's answer to a sample: what the motors should push.
+#[repr(C)]
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
 pub struct Contact {
     /// Sequence number of the `RigSample` this answers (latency is measured on it).
@@ -120,6 +129,7 @@ pub struct TimePing {
     pub host_t0_us: u64,
 }
 
+#[repr(C)]
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
 pub struct TimePong {
     pub host_t0_us: u64,
@@ -148,6 +158,7 @@ impl TimePong {
 /// Longest error text.
 pub const ERROR_TEXT_MAX: usize = 64;
 
+#[repr(C)]
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct ErrorMsg {
     pub code: u16,

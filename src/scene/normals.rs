@@ -5,7 +5,7 @@
 //! degenerate takes the summed area vectors of its triangles, and if even that is zero, +Z.
 //! Every normal that leaves this module is finite and of unit length.
 
-use super::mesh::{Mesh, is_degenerate};
+use super::mesh::{Incidence, Mesh, is_degenerate};
 use glam::DVec3;
 
 /// Used where no direction can be derived at all (a vertex with only collapsed triangles).
@@ -35,43 +35,31 @@ fn corner_angle(p: DVec3, a: DVec3, b: DVec3) -> f64 {
 
 /// Angle-weighted vertex normals (§4.9 1c): each triangle adds its unit normal times its
 /// interior angle at the vertex.
+///
+/// Each vertex sums its own corners, on both cores, in the triangles' order
+/// ([`Incidence`]: compressed rows of each vertex's corners, filled in that order), so every
+/// sum takes the same additions in the same order as a single loop over the triangles would:
+/// the normals are the same to the bit on any number of cores.
 pub fn vertex_normals(mesh: &Mesh, faces: &[Option<DVec3>]) -> Vec<DVec3> {
     use rayon::prelude::*;
-    // each triangle's share at its corners, on both cores (the angles' atan2 is most of the
-    // cost); then summed per vertex in the triangles' order, so the sums are the same to the
-    // bit however the shares were made
-    let shares: Vec<Option<[DVec3; 3]>> = (0..mesh.triangles.len())
+    let incidence = Incidence::new(mesh);
+    (0..mesh.positions.len())
         .into_par_iter()
-        .map(|t| {
-            let n = faces[t]?;
-            let c = mesh.corners(t);
-            Some(std::array::from_fn(|k| {
-                n * corner_angle(c[k], c[(k + 1) % 3], c[(k + 2) % 3])
-            }))
-        })
-        .collect();
-    let mut acc = vec![DVec3::ZERO; mesh.positions.len()];
-    let mut area_acc = vec![DVec3::ZERO; mesh.positions.len()];
-    for (t, (tri, share)) in mesh.triangles.iter().zip(&shares).enumerate() {
-        match share {
-            Some(w) => {
-                for k in 0..3 {
-                    acc[tri[k] as usize] += w[k];
+        .map(|v| {
+            let (mut n, mut area) = (DVec3::ZERO, DVec3::ZERO);
+            for &corner in incidence.corners(v) {
+                let (t, k) = (corner as usize / 3, corner as usize % 3);
+                match faces[t] {
+                    Some(f) => {
+                        let c = mesh.corners(t);
+                        n += f * corner_angle(c[k], c[(k + 1) % 3], c[(k + 2) % 3]);
+                    }
+                    // a degenerate triangle: its area vector, for a vertex with nothing else
+                    None => area += mesh.area_vector(t),
                 }
             }
-            None => {
-                let a = mesh.area_vector(t);
-                for &v in tri {
-                    area_acc[v as usize] += a;
-                }
-            }
-        }
-    }
-    acc.iter()
-        .zip(&area_acc)
-        .map(|(n, a)| {
             n.try_normalize()
-                .or_else(|| a.try_normalize())
+                .or_else(|| area.try_normalize())
                 .unwrap_or(FALLBACK_NORMAL)
         })
         .collect()
@@ -80,6 +68,61 @@ pub fn vertex_normals(mesh: &Mesh, faces: &[Option<DVec3>]) -> Vec<DVec3> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The normals as first written: one loop over the triangles adds each share to its
+    /// vertex.
+    fn vertex_normals_in_one_loop(mesh: &Mesh, faces: &[Option<DVec3>]) -> Vec<DVec3> {
+        let mut acc = vec![DVec3::ZERO; mesh.positions.len()];
+        let mut area_acc = vec![DVec3::ZERO; mesh.positions.len()];
+        for (t, tri) in mesh.triangles.iter().enumerate() {
+            let c = mesh.corners(t);
+            for k in 0..3 {
+                match faces[t] {
+                    Some(n) => {
+                        acc[tri[k] as usize] +=
+                            n * corner_angle(c[k], c[(k + 1) % 3], c[(k + 2) % 3])
+                    }
+                    None => area_acc[tri[k] as usize] += mesh.area_vector(t),
+                }
+            }
+        }
+        acc.iter()
+            .zip(&area_acc)
+            .map(|(n, a)| {
+                n.try_normalize()
+                    .or_else(|| a.try_normalize())
+                    .unwrap_or(FALLBACK_NORMAL)
+            })
+            .collect()
+    }
+
+    #[test]
+    fn each_vertex_summing_its_own_corners_gives_the_one_loops_normals_to_the_bit() {
+        use rand::{RngExt, SeedableRng};
+        for seed in 0..10u64 {
+            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+            let nv = 50 + 40 * seed as usize;
+            let mut positions: Vec<DVec3> = (0..nv)
+                .map(|_| DVec3::new(rng.random(), rng.random(), rng.random()) * 100.0)
+                .collect();
+            // collinear corners and a point twice: degenerate triangles among the others
+            positions[1] = positions[0] * 2.0;
+            positions[2] = positions[0] * 3.0;
+            positions[4] = positions[3];
+            let mut triangles: Vec<[u32; 3]> = (0..nv * 3)
+                .map(|_| std::array::from_fn(|_| rng.random_range(0..nv as u32)))
+                .collect();
+            triangles.extend([[0, 1, 2], [3, 4, 5], [6, 6, 7]]);
+            let m = Mesh::new(positions, triangles);
+            let f = face_normals(&m);
+            assert!(f.iter().filter(|x| x.is_none()).count() >= 3);
+            let (new, old) = (vertex_normals(&m, &f), vertex_normals_in_one_loop(&m, &f));
+            let bits = |v: &[DVec3]| -> Vec<[u64; 3]> {
+                v.iter().map(|n| n.to_array().map(f64::to_bits)).collect()
+            };
+            assert_eq!(bits(&new), bits(&old), "seed {seed}");
+        }
+    }
 
     #[test]
     fn angle_weighting_on_a_cube_corner() {

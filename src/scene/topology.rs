@@ -22,24 +22,48 @@ pub struct Topology {
 }
 
 /// Algorithm 1: one triplet ⟨u, v, t⟩ per edge, sorted, and a dual edge between the two
-/// triangles of every repeated ⟨u, v⟩. The triplet is packed as a 64-bit edge key plus the
-/// triangle and the edge slot, so the sort is one `sort_unstable` over plain integers.
+/// triangles of every repeated ⟨u, v⟩. The triplet is packed as a 64-bit edge key (the lower
+/// vertex, then the higher) plus the triangle and the edge slot. The sort is a counting sort
+/// on the lower vertex, then each vertex's few edges sorted in place: the order of one sort
+/// of every triplet, in two passes over them instead of a comparison sort of millions.
 pub fn dual_graph(mesh: &Mesh) -> Topology {
     let nt = mesh.triangles.len();
-    let mut triplets: Vec<(u64, u32)> = Vec::with_capacity(nt * 3);
-    for (t, tri) in mesh.triangles.iter().enumerate() {
-        for k in 0..3 {
-            let (a, b) = (tri[k], tri[(k + 1) % 3]);
-            if a == b {
-                continue; // an edge of a collapsed triangle joins nothing
-            }
-            let key = ((a.min(b) as u64) << 32) | a.max(b) as u64;
-            // slot (2 bits) and direction (1 bit) ride along with the triangle index
-            triplets.push((key, ((t as u32) << 3) | ((k as u32) << 1) | (a > b) as u32));
+    // a triangle's edges (k, from, to); an edge of a collapsed triangle joins nothing
+    let edges = |tri: &[u32; 3]| {
+        let tri = *tri;
+        (0..3)
+            .map(move |k| (k, tri[k], tri[(k + 1) % 3]))
+            .filter(|&(_, a, b)| a != b)
+    };
+    let nv = mesh
+        .triangles
+        .iter()
+        .flatten()
+        .max()
+        .map_or(0, |&v| v as usize + 1);
+    let mut start = vec![0u32; nv + 1];
+    for tri in &mesh.triangles {
+        for (_, a, b) in edges(tri) {
+            start[a.min(b) as usize + 1] += 1;
         }
     }
-    use rayon::slice::ParallelSliceMut;
-    triplets.par_sort_unstable();
+    for v in 0..nv {
+        start[v + 1] += start[v];
+    }
+    let mut fill = start.clone();
+    let mut triplets: Vec<(u64, u32)> = vec![(0, 0); start[nv] as usize];
+    for (t, tri) in mesh.triangles.iter().enumerate() {
+        for (k, a, b) in edges(tri) {
+            let key = ((a.min(b) as u64) << 32) | a.max(b) as u64;
+            let at = &mut fill[a.min(b) as usize];
+            // slot (2 bits) and direction (1 bit) ride along with the triangle index
+            triplets[*at as usize] = (key, ((t as u32) << 3) | ((k as u32) << 1) | (a > b) as u32);
+            *at += 1;
+        }
+    }
+    for v in 0..nv {
+        triplets[start[v] as usize..start[v + 1] as usize].sort_unstable();
+    }
     let mut topo = Topology {
         dual: vec![[NO_NEIGHBOUR; 3]; nt],
         ..Default::default()
@@ -245,6 +269,66 @@ fn count_inconsistent(mesh: &Mesh, topo: &Topology) -> usize {
 mod tests {
     use super::*;
     use glam::DVec3;
+
+    /// Algorithm 1 as it was first written: every triplet, one comparison sort.
+    fn dual_graph_by_one_sort(mesh: &Mesh) -> Topology {
+        let mut triplets: Vec<(u64, u32)> = Vec::new();
+        for (t, tri) in mesh.triangles.iter().enumerate() {
+            for k in 0..3 {
+                let (a, b) = (tri[k], tri[(k + 1) % 3]);
+                if a != b {
+                    let key = ((a.min(b) as u64) << 32) | a.max(b) as u64;
+                    triplets.push((key, ((t as u32) << 3) | ((k as u32) << 1) | (a > b) as u32));
+                }
+            }
+        }
+        triplets.sort_unstable();
+        let mut topo = Topology {
+            dual: vec![[NO_NEIGHBOUR; 3]; mesh.triangles.len()],
+            ..Default::default()
+        };
+        for run in triplets.chunk_by(|x, y| x.0 == y.0) {
+            match run {
+                [(key, packed)] => {
+                    let (lo, hi) = ((key >> 32) as u32, *key as u32);
+                    topo.boundary
+                        .push(if packed & 1 == 1 { (hi, lo) } else { (lo, hi) });
+                }
+                [(_, p), (_, q)] if p >> 3 != q >> 3 => {
+                    topo.dual[(p >> 3) as usize][((p >> 1) & 3) as usize] = q >> 3;
+                    topo.dual[(q >> 3) as usize][((q >> 1) & 3) as usize] = p >> 3;
+                    topo.inconsistent_edges += ((p & 1) == (q & 1)) as usize;
+                }
+                [_, _] => {}
+                _ => topo.nonmanifold_edges += 1,
+            }
+        }
+        topo
+    }
+
+    #[test]
+    fn the_counting_sort_builds_the_graph_one_sort_does() {
+        use rand::{RngExt, SeedableRng};
+        // random triangles over few vertices: shared, boundary, non-manifold, inconsistent,
+        // collapsed (a repeated corner) and repeated triangles all occur
+        for seed in 0..20u64 {
+            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+            let nv = 4 + seed as u32 * 3;
+            let triangles: Vec<[u32; 3]> = (0..40 + 30 * seed as usize)
+                .map(|_| std::array::from_fn(|_| rng.random_range(0..nv)))
+                .collect();
+            let m = Mesh::new(vec![DVec3::ZERO; nv as usize], triangles);
+            let (new, old) = (dual_graph(&m), dual_graph_by_one_sort(&m));
+            assert_eq!(new, old, "seed {seed}");
+            assert!(
+                old.nonmanifold_edges > 0 || seed > 10,
+                "seed {seed} tests little"
+            );
+        }
+        let shared = dual_graph(&tetra(true));
+        assert_eq!(shared, dual_graph_by_one_sort(&tetra(true)));
+        assert_eq!(dual_graph(&Mesh::new(vec![], vec![])), Topology::default());
+    }
 
     fn tetra(outward: bool) -> Mesh {
         let mut m = Mesh::new(

@@ -12,7 +12,7 @@ use crate::session::foxglove as fox;
 pub(super) fn start_foxglove(
     cfg: &DaemonConfig,
     (scope, wall, limits): (Endoscope, Option<fox::WallSource>, fox::Limits),
-    poses: tokio::sync::watch::Receiver<Option<(FramePose, Instant)>>,
+    poses: Poses,
     recorder: Option<crate::session::RecorderHandle>,
     stop: Arc<AtomicBool>,
 ) -> Option<std::thread::JoinHandle<()>> {
@@ -33,7 +33,7 @@ pub(super) fn start_foxglove(
 
 fn follow(
     (scope, limits): (Endoscope, fox::Limits),
-    mut poses: tokio::sync::watch::Receiver<Option<(FramePose, Instant)>>,
+    mut poses: Poses,
     rec: &crate::session::RecorderHandle,
     hz: f64,
     stop: &AtomicBool,
@@ -41,12 +41,7 @@ fn follow(
     let period = Duration::from_secs_f64(1.0 / hz);
     let mut next = Instant::now();
     while !stop.load(Relaxed) {
-        let pose = if poses.has_changed().unwrap_or(false) {
-            *poses.borrow_and_update()
-        } else {
-            None
-        };
-        if let Some((p, _)) = pose {
+        if let Some((p, _)) = newest(&mut poses) {
             let t = p.host_us;
             let curve = scope.tube(&p.pose, 2.0);
             for e in fox::scope(t, &p, &curve, &limits) {

@@ -31,7 +31,7 @@ pub struct FrameStats {
 /// renderer (red-out from the configured source); without one it only consumes the poses.
 #[allow(clippy::too_many_arguments)]
 pub(super) fn frame_loop(
-    rx: tokio::sync::watch::Receiver<Option<(FramePose, Instant)>>,
+    rx: Poses,
     scope: Endoscope,
     mut renderer: Option<crate::render::Renderer>,
     frame_hz: f64,
@@ -154,7 +154,7 @@ pub(super) fn window_loop(
     (scene, wall): (&crate::scene::BakedScene, Arc<crate::contact::Wall>),
     options: crate::render::RenderOptions,
     win: crate::render::window::WindowOptions,
-    rx: &tokio::sync::watch::Receiver<Option<(FramePose, Instant)>>,
+    rx: &Poses,
     scope: &Endoscope,
     (frames, stats, stop): (&AtomicU64, &Mutex<FrameStats>, &Arc<AtomicBool>),
     // dropped when the window is gone: a window that fails never keeps READY=1 waiting
@@ -322,7 +322,7 @@ pub(super) fn start_frame_thread(
     opts: &RunOptions,
     frames: Frames,
     scope: Endoscope,
-    pose_rx: tokio::sync::watch::Receiver<Option<(FramePose, Instant)>>,
+    pose_rx: Poses,
     notifier: &Notifier,
     recorder: Option<crate::session::RecorderHandle>,
 ) -> Result<FrameThread, ServiceError> {

@@ -20,7 +20,7 @@ pub(super) fn start_live(
         crate::scene::centerline::Centerline,
         crate::assess::Params,
     ),
-    mut poses: tokio::sync::watch::Receiver<Option<(FramePose, Instant)>>,
+    mut poses: Poses,
     stop: Arc<AtomicBool>,
 ) -> Live {
     let text = Arc::new(Mutex::new(String::new()));
@@ -41,7 +41,7 @@ pub(super) fn start_live(
 /// five times a second.
 pub(super) fn follow(
     a: &mut crate::assess::Assessor<'_>,
-    poses: &mut tokio::sync::watch::Receiver<Option<(FramePose, Instant)>>,
+    poses: &mut Poses,
     stop: &AtomicBool,
     out: &Mutex<String>,
 ) {
@@ -50,14 +50,7 @@ pub(super) fn follow(
     }
     let mut last_line = Instant::now();
     while !stop.load(Relaxed) {
-        // the pose copied out first: the watch's lock is held for the copy alone, never
-        // while the sample is assessed (the rig thread's send waits on it)
-        let pose = if poses.has_changed().unwrap_or(false) {
-            *poses.borrow_and_update()
-        } else {
-            None
-        };
-        if let Some((p, _)) = pose {
+        if let Some((p, _)) = newest(poses) {
             a.sample(&p);
         }
         if last_line.elapsed() >= Duration::from_millis(200) {

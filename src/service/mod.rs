@@ -63,6 +63,21 @@ use std::sync::atomic::{AtomicBool, AtomicU64, Ordering::Relaxed};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
+/// The poses the haptic path publishes, each with when it was published, for the threads that
+/// follow them: the frames, the window, the live assessment and the Foxglove channels.
+type Poses = tokio::sync::watch::Receiver<Option<(FramePose, Instant)>>;
+
+/// The newest pose since the last look, if one came. It is copied out at once: the watch's
+/// lock is held for the copy alone, never while the pose is used (the rig thread's send waits
+/// on it).
+fn newest(poses: &mut Poses) -> Option<(FramePose, Instant)> {
+    if poses.has_changed().unwrap_or(false) {
+        *poses.borrow_and_update()
+    } else {
+        None
+    }
+}
+
 /// Start logging: to journald when systemd connected our output to it (the fields, such as
 /// `seq` or `stale_after_ms`, become journal fields), to stderr otherwise, through a
 /// non-blocking writer (a slow terminal or pipe never holds up the rig thread: a line is
@@ -330,7 +345,7 @@ struct Running {
     /// sample, and at its end): the rig thread owns the haptic path and never waits for a
     /// lock the main thread holds.
     haptic: Arc<Mutex<HapticStats>>,
-    pose_rx: tokio::sync::watch::Receiver<Option<(FramePose, Instant)>>,
+    pose_rx: Poses,
 }
 
 /// The haptic path as the rig thread owns it; its counters published on the way.

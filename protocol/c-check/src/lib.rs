@@ -1,6 +1,7 @@
 //! FFI to the C reference of the rig protocol (`protocol/c/`), for tests only: the C code is
 //! held to the same golden vectors as the Rust codec and checked against it both ways. The
-//! `#[repr(C)]` types mirror `endobridge_protocol.h` field for field.
+//! `#[repr(C)]` types (the protocol crate's messages, and the decoder's and signer's state
+//! here) are laid out as `endobridge_protocol.h`'s.
 
 use std::os::raw::c_int;
 
@@ -8,19 +9,11 @@ use std::os::raw::c_int;
 pub const EBP_MAX_COBS: usize = 262;
 /// `EBP_MAX_FRAME`: the largest wire frame, delimiter included.
 pub const EBP_MAX_FRAME: usize = EBP_MAX_COBS + 1;
-pub const EBP_ERROR_TEXT_MAX: usize = 64;
+pub const EBP_ERROR_TEXT_MAX: usize = endobridge_protocol::ERROR_TEXT_MAX;
 
-#[repr(C)]
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
-pub struct Header {
-    pub major: u8,
-    pub minor: u8,
-    pub id: u8,
-    pub flags: u8,
-    pub seq: u16,
-    pub len: u16,
-    pub time_us: u64,
-}
+/// The frame header and the messages are the protocol crate's own types: they are
+/// `#[repr(C)]`, laid out as `ebp_header`, `ebp_hello` and the rest.
+pub use endobridge_protocol::{Contact, ErrorMsg, Header, Hello, HelloAck, RigSample, TimePong};
 
 /// `ebp_status`.
 pub const OK: c_int = 0;
@@ -80,73 +73,6 @@ pub struct Decoder {
     len: usize,
     overlong: c_int,
     auth: *mut Auth,
-}
-
-#[repr(C)]
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
-pub struct Hello {
-    pub device_id: u32,
-    pub firmware_version: u32,
-    pub capabilities: u32,
-    pub max_rate_hz: u16,
-    pub hello_nonce: u64,
-}
-
-#[repr(C)]
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
-pub struct HelloAck {
-    pub host_version: u32,
-    pub accepted_capabilities: u32,
-    pub sample_rate_hz: u16,
-    pub stale_after_ms: u16,
-    pub session_nonce: u64,
-}
-
-#[repr(C)]
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
-pub struct RigSample {
-    pub insertion_counts: i32,
-    pub roll_counts: i32,
-    pub knob_ud_counts: i32,
-    pub knob_lr_counts: i32,
-    pub buttons: u16,
-    pub status: u16,
-}
-
-#[repr(C)]
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
-pub struct Contact {
-    pub answers_seq: u16,
-    pub flags: u8,
-    pub depth_um: i32,
-    pub normal_q15: [i16; 3],
-    pub force_mn: u32,
-}
-
-#[repr(C)]
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
-pub struct TimePong {
-    pub host_t0_us: u64,
-    pub device_rx_us: u64,
-    pub device_tx_us: u64,
-}
-
-#[repr(C)]
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub struct ErrorMsg {
-    pub code: u16,
-    pub text_len: u8,
-    pub text: [u8; EBP_ERROR_TEXT_MAX],
-}
-
-impl Default for ErrorMsg {
-    fn default() -> Self {
-        Self {
-            code: 0,
-            text_len: 0,
-            text: [0; EBP_ERROR_TEXT_MAX],
-        }
-    }
 }
 
 unsafe extern "C" {
@@ -356,79 +282,39 @@ pub fn c_cobs_decode(enc: &[u8]) -> Option<Vec<u8>> {
 pub fn c_pack(m: &endobridge_protocol::Message) -> Vec<u8> {
     use endobridge_protocol::Message as M;
     let mut out = vec![0u8; 4 + EBP_ERROR_TEXT_MAX];
+    let o = out.as_mut_ptr();
     let n = unsafe {
         match m {
             M::Hello(h) => {
-                let c = Hello {
-                    device_id: h.device_id,
-                    firmware_version: h.firmware_version,
-                    capabilities: h.capabilities,
-                    max_rate_hz: h.max_rate_hz,
-                    hello_nonce: h.hello_nonce,
-                };
-                ebp_pack_hello(&c, out.as_mut_ptr());
+                ebp_pack_hello(h, o);
                 24
             }
             M::HelloAck(a) => {
-                let c = HelloAck {
-                    host_version: a.host_version,
-                    accepted_capabilities: a.accepted_capabilities,
-                    sample_rate_hz: a.sample_rate_hz,
-                    stale_after_ms: a.stale_after_ms,
-                    session_nonce: a.session_nonce,
-                };
-                ebp_pack_hello_ack(&c, out.as_mut_ptr());
+                ebp_pack_hello_ack(a, o);
                 20
             }
             M::HelloRequest => 0,
             M::RigSample(s) => {
-                let c = RigSample {
-                    insertion_counts: s.insertion_counts,
-                    roll_counts: s.roll_counts,
-                    knob_ud_counts: s.knob_ud_counts,
-                    knob_lr_counts: s.knob_lr_counts,
-                    buttons: s.buttons,
-                    status: s.status,
-                };
-                ebp_pack_rig_sample(&c, out.as_mut_ptr());
+                ebp_pack_rig_sample(s, o);
                 20
             }
             M::Contact(k) => {
-                let c = Contact {
-                    answers_seq: k.answers_seq,
-                    flags: k.flags,
-                    depth_um: k.depth_um,
-                    normal_q15: k.normal_q15,
-                    force_mn: k.force_mn,
-                };
-                ebp_pack_contact(&c, out.as_mut_ptr());
+                ebp_pack_contact(k, o);
                 20
             }
             M::Heartbeat(h) => {
-                ebp_pack_heartbeat(h.uptime_ms, out.as_mut_ptr());
+                ebp_pack_heartbeat(h.uptime_ms, o);
                 4
             }
             M::TimePing(t) => {
-                ebp_pack_time_ping(t.host_t0_us, out.as_mut_ptr());
+                ebp_pack_time_ping(t.host_t0_us, o);
                 8
             }
             M::TimePong(t) => {
-                let c = TimePong {
-                    host_t0_us: t.host_t0_us,
-                    device_rx_us: t.device_rx_us,
-                    device_tx_us: t.device_tx_us,
-                };
-                ebp_pack_time_pong(&c, out.as_mut_ptr());
+                ebp_pack_time_pong(t, o);
                 24
             }
-            M::Error(e) => {
-                let c = ErrorMsg {
-                    code: e.code,
-                    text_len: e.len,
-                    text: e.text,
-                };
-                ebp_pack_error(&c, out.as_mut_ptr()) as usize
-            }
+            M::Error(e) => ebp_pack_error(e, o) as usize,
         }
     };
     out.truncate(n);
@@ -444,54 +330,23 @@ pub fn c_unpack(id: u8, p: &[u8]) -> Option<endobridge_protocol::Message> {
     if unsafe { ebp_known_id(id) } == 0 {
         return None;
     }
+    // each message as C fills it, in the protocol crate's own (repr(C)) type
+    fn filled<T: Default>(f: impl FnOnce(&mut T)) -> T {
+        let mut m = T::default();
+        f(&mut m);
+        m
+    }
     Some(unsafe {
         match id {
-            ebp::ID_HELLO => {
-                let mut c = Hello::default();
-                ebp_unpack_hello(ptr, len, &mut c);
-                ebp::Message::Hello(ebp::Hello {
-                    device_id: c.device_id,
-                    firmware_version: c.firmware_version,
-                    capabilities: c.capabilities,
-                    max_rate_hz: c.max_rate_hz,
-                    hello_nonce: c.hello_nonce,
-                })
-            }
+            ebp::ID_HELLO => ebp::Message::Hello(filled(|m| ebp_unpack_hello(ptr, len, m))),
             ebp::ID_HELLO_ACK => {
-                let mut c = HelloAck::default();
-                ebp_unpack_hello_ack(ptr, len, &mut c);
-                ebp::Message::HelloAck(ebp::HelloAck {
-                    host_version: c.host_version,
-                    accepted_capabilities: c.accepted_capabilities,
-                    sample_rate_hz: c.sample_rate_hz,
-                    stale_after_ms: c.stale_after_ms,
-                    session_nonce: c.session_nonce,
-                })
+                ebp::Message::HelloAck(filled(|m| ebp_unpack_hello_ack(ptr, len, m)))
             }
             ebp::ID_HELLO_REQUEST => ebp::Message::HelloRequest,
             ebp::ID_RIG_SAMPLE => {
-                let mut c = RigSample::default();
-                ebp_unpack_rig_sample(ptr, len, &mut c);
-                ebp::Message::RigSample(ebp::RigSample {
-                    insertion_counts: c.insertion_counts,
-                    roll_counts: c.roll_counts,
-                    knob_ud_counts: c.knob_ud_counts,
-                    knob_lr_counts: c.knob_lr_counts,
-                    buttons: c.buttons,
-                    status: c.status,
-                })
+                ebp::Message::RigSample(filled(|m| ebp_unpack_rig_sample(ptr, len, m)))
             }
-            ebp::ID_CONTACT => {
-                let mut c = Contact::default();
-                ebp_unpack_contact(ptr, len, &mut c);
-                ebp::Message::Contact(ebp::Contact {
-                    answers_seq: c.answers_seq,
-                    flags: c.flags,
-                    depth_um: c.depth_um,
-                    normal_q15: c.normal_q15,
-                    force_mn: c.force_mn,
-                })
-            }
+            ebp::ID_CONTACT => ebp::Message::Contact(filled(|m| ebp_unpack_contact(ptr, len, m))),
             ebp::ID_HEARTBEAT => ebp::Message::Heartbeat(ebp::Heartbeat {
                 uptime_ms: ebp_unpack_heartbeat(ptr, len),
             }),
@@ -499,24 +354,14 @@ pub fn c_unpack(id: u8, p: &[u8]) -> Option<endobridge_protocol::Message> {
                 host_t0_us: ebp_unpack_time_ping(ptr, len),
             }),
             ebp::ID_TIME_PONG => {
-                let mut c = TimePong::default();
-                ebp_unpack_time_pong(ptr, len, &mut c);
-                ebp::Message::TimePong(ebp::TimePong {
-                    host_t0_us: c.host_t0_us,
-                    device_rx_us: c.device_rx_us,
-                    device_tx_us: c.device_tx_us,
-                })
+                ebp::Message::TimePong(filled(|m| ebp_unpack_time_pong(ptr, len, m)))
             }
             ebp::ID_ERROR => {
-                let mut c = ErrorMsg::default();
-                if ebp_unpack_error(ptr, len, &mut c) != OK {
+                let mut e = ebp::ErrorMsg::new(0, "");
+                if ebp_unpack_error(ptr, len, &mut e) != OK {
                     return None;
                 }
-                ebp::Message::Error(ebp::ErrorMsg {
-                    code: c.code,
-                    len: c.text_len,
-                    text: c.text,
-                })
+                ebp::Message::Error(e)
             }
             _ => return None,
         }

@@ -29,15 +29,7 @@ fn section(name: &str) -> Vec<Value> {
 fn c_frame_json(h: &Header, p: &[u8]) -> Option<Value> {
     let m = c_unpack(h.id, p)?;
     let f = ebp::Frame {
-        header: ebp::Header {
-            major: h.major,
-            minor: h.minor,
-            id: h.id,
-            flags: h.flags,
-            seq: h.seq,
-            len: h.len,
-            time_us: h.time_us,
-        },
+        header: *h,
         message: m,
     };
     Some(frame_json(&f))
