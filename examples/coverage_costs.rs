@@ -21,7 +21,9 @@ fn main() {
             .expect("the configuration"),
         None => endobridge::service::config::DaemonConfig::builtin(),
     };
-    let (baked, how) = endobridge::load::load_scene(&cfg, &Default::default()).expect("the scene");
+    let (baked, how) =
+        endobridge::load::load_scene(&cfg, &Default::default(), endobridge::load::Drawn::No)
+            .expect("the scene");
     eprintln!("{how}");
     let dir = tempfile::tempdir().unwrap();
     let info = endobridge::session::SessionInfo {

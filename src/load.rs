@@ -37,11 +37,20 @@ pub fn scene_hash(cfg: &DaemonConfig) -> Result<u64, ServiceError> {
     Ok(scene::source_hash(&scene_of(cfg)?)?)
 }
 
+/// Whether what loads a scene will draw it: the visible sets are baked only for a scene that is
+/// drawn or cached (a cache serves the daemon too).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Drawn {
+    Yes,
+    No,
+}
+
 /// Load the cache when it matches the scene; bake (and write the cache) when it does not.
 /// Returns the scene and a line saying which happened.
 pub fn load_scene(
     cfg: &DaemonConfig,
     notifier: &Notifier,
+    drawn: Drawn,
 ) -> Result<(BakedScene, String), ServiceError> {
     let scene = scene_of(cfg)?;
     let hash = scene::source_hash(&scene)?;
@@ -76,12 +85,22 @@ pub fn load_scene(
         }
     }
     let t = Instant::now();
-    let baked = scene::bake(&scene, &Log(notifier))?;
+    let sets = drawn == Drawn::Yes || cache_path.is_some();
+    let baked = if sets {
+        scene::bake(&scene, &Log(notifier))?
+    } else {
+        scene::bake_undrawn(&scene, &Log(notifier))?
+    };
     let mut line = format!(
-        "scene {}: {} triangles, baked in {:.1} s",
+        "scene {}: {} triangles, baked in {:.1} s{}",
         baked.meta.stats.source,
         baked.triangles.len(),
-        t.elapsed().as_secs_f64()
+        t.elapsed().as_secs_f64(),
+        if sets {
+            ""
+        } else {
+            " (without the visible sets: nothing is drawn)"
+        }
     );
     if let Some(p) = &cache_path {
         match cache::save(p, &baked) {

@@ -236,7 +236,7 @@ fn replayed(
     stale_after_us: u64,
 ) -> (replay::ReplayReport, String) {
     let cfg = DaemonConfig::load(config).unwrap();
-    let (baked, how) = load::load_scene(&cfg, &Notifier::default()).unwrap();
+    let (baked, how) = load::load_scene(&cfg, &Notifier::default(), load::Drawn::No).unwrap();
     let mut h =
         service::haptic::haptic_path(&cfg, &baked, load::calibration_of(&cfg).unwrap()).unwrap();
     let link = endobridge::rig::link::LinkConfig {

@@ -564,12 +564,13 @@ fn replay_renders_a_session_to_frames_and_a_contact_sheet_without_changing_its_c
             .args(extra)
             .output()
             .unwrap();
-        let text = String::from_utf8_lossy(&o.stdout).into_owned();
-        assert!(
-            o.status.success(),
-            "{text}{}",
+        // (what it says of the scene is on stderr)
+        let text = format!(
+            "{}{}",
+            String::from_utf8_lossy(&o.stdout),
             String::from_utf8_lossy(&o.stderr)
         );
+        assert!(o.status.success(), "{text}");
         text
     };
     let frames = dir.path().join("frames");
@@ -594,6 +595,12 @@ fn replay_renders_a_session_to_frames_and_a_contact_sheet_without_changing_its_c
         digest(&with),
         digest(&without),
         "rendering changes no contact"
+    );
+    // only the replay that draws waits for the visible sets
+    let sets = "without the visible sets: nothing is drawn";
+    assert!(
+        without.contains(sets) && !with.contains(sets),
+        "{without}\n{with}"
     );
     let pngs: Vec<_> = std::fs::read_dir(&frames)
         .unwrap()

@@ -64,7 +64,8 @@ impl Assessing {
     /// Load (or bake) the configuration's scene and open the ID buffer. Without a GPU
     /// adapter the other metrics are still assessed and each report says why coverage is not.
     pub fn new(cfg: DaemonConfig, options: Options) -> Result<Self> {
-        let (baked, how) = load::load_scene(&cfg, &Notifier::default())?;
+        // (its ID buffer draws every triangle: no visible sets)
+        let (baked, how) = load::load_scene(&cfg, &Notifier::default(), load::Drawn::No)?;
         Ok(Self::with_scene(cfg, baked, how, options))
     }
 

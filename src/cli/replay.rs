@@ -76,7 +76,14 @@ pub(crate) fn replay(
         }
         None => load::calibration_of(&cfg)?,
     };
-    let (baked, how) = load::load_scene(&cfg, &Notifier::default())?;
+    // the renderer below is the only reader of the visible sets
+    let camera = export.as_ref().is_some_and(|e| e.camera_hz > 0.0);
+    let drawn = if frames.is_some() || camera {
+        load::Drawn::Yes
+    } else {
+        load::Drawn::No
+    };
+    let (baked, how) = load::load_scene(&cfg, &Notifier::default(), drawn)?;
     eprintln!("{how}");
     // a recording of another scene replays, but its contacts are not the live run's
     let scene_hash = format!("{:016x}", baked.meta.input_hash);
@@ -104,13 +111,12 @@ pub(crate) fn replay(
         std::fs::create_dir_all(dir)
             .with_context(|| format!("{}: cannot create", dir.display()))?;
     }
-    let camera = export.as_ref().is_some_and(|e| e.camera_hz > 0.0);
     let size = match (&frames, &export) {
         (Some((_, _, w, h)), _) => (*w, *h),
         (None, Some(e)) => e.size,
         _ => (0, 0),
     };
-    let mut renderer = if frames.is_some() || camera {
+    let mut renderer = if drawn == load::Drawn::Yes {
         Some(endobridge::render::Renderer::sharing_wall(
             &baked,
             endobridge::render::RenderOptions {

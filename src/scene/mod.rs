@@ -413,7 +413,16 @@ pub fn read_source(scene: &Scene) -> Result<SourceMesh, BakeError> {
 pub fn bake(scene: &Scene, progress: &dyn Progress) -> Result<BakedScene, BakeError> {
     let mut clock = Clock::new(progress);
     let src = read_source(scene)?;
-    bake_source(scene, src, &mut clock)
+    bake_source(scene, src, &mut clock, true)
+}
+
+/// [`bake`] for a scene that will not be drawn (a replay or an assessment without frames): all
+/// of it but the visible sets, which only the renderer reads and which are most of a bake's
+/// time. A renderer given such a scene draws every chunk: right, only slower.
+pub fn bake_undrawn(scene: &Scene, progress: &dyn Progress) -> Result<BakedScene, BakeError> {
+    let mut clock = Clock::new(progress);
+    let src = read_source(scene)?;
+    bake_source(scene, src, &mut clock, false)
 }
 
 /// Bake an in-memory mesh with a scene's parameters (what tests and tools use).
@@ -454,10 +463,16 @@ pub fn bake_mesh(
         max_edge_mm: 0.0,
         name: scene.name.clone(),
     };
-    bake_source(scene, src, &mut clock)
+    bake_source(scene, src, &mut clock, true)
 }
 
-fn bake_source(scene: &Scene, src: SourceMesh, clock: &mut Clock) -> Result<BakedScene, BakeError> {
+/// The bake of a mesh read; the visible sets only when `drawn`.
+fn bake_source(
+    scene: &Scene,
+    src: SourceMesh,
+    clock: &mut Clock,
+    drawn: bool,
+) -> Result<BakedScene, BakeError> {
     use rayon::prelude::*;
     let f = &scene.file;
     let mut effects = f.effects.clone();
@@ -820,12 +835,16 @@ fn bake_source(scene: &Scene, src: SourceMesh, clock: &mut Clock) -> Result<Bake
             .map(|p| p.to_array())
     });
     clock.lap("assemble");
-    let visibility = visibility::compute(
-        &positions,
-        &split.triangles,
-        &line,
-        &visibility::VisibilityParams::default(),
-    );
+    let visibility = drawn
+        .then(|| {
+            visibility::compute(
+                &positions,
+                &split.triangles,
+                &line,
+                &visibility::VisibilityParams::default(),
+            )
+        })
+        .flatten();
     clock.lap("visibility");
     stats.stage_ms = std::mem::take(&mut clock.stats);
     stats.total_ms = clock.started.elapsed().as_secs_f64() * 1e3;

@@ -142,7 +142,7 @@ pub fn run(cfg: &DaemonConfig, opts: &RunOptions) -> Result<RunReport, ServiceEr
     }
     notifier.status("loading the scene");
     let calibration = calibration_of(cfg)?;
-    let (baked, how) = load_scene(cfg, &notifier)?;
+    let (baked, how) = load_scene(cfg, &notifier, crate::load::Drawn::Yes)?;
     tracing::info!("{how}");
     let t = Instant::now();
     let haptic = haptic_path(cfg, &baked, calibration.clone())?;
