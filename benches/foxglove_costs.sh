@@ -11,8 +11,6 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 tri=${1:-100000}
-bin=target/release
-tour_s=13
 . benches/common/session.sh
 bench_build
 bench_work foxglove

@@ -17,8 +17,6 @@ cd "$(dirname "$0")/.."
 tri=${1:-1000000}
 min_scale=${2:-0.25}
 plots=${PLOTS:-docs}
-bin=target/release
-tour_s=13
 . benches/common/session.sh
 bench_build
 [ -n "${NO_BUILD:-}" ] || cargo build --release -q --example frame_trace

@@ -194,7 +194,7 @@ fn main() -> Result<()> {
                 ))
                 .map_err(plot_err)?
                 .label(name.as_str())
-                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], style));
+                .legend(plot::key(style));
         }
         plot::legend(&mut chart, SeriesLabelPosition::UpperLeft);
         root.present().map_err(plot_err)?;
@@ -224,7 +224,7 @@ fn main() -> Result<()> {
     writeln!(md, "## Vertex normals and face adjacency against trimesh\n")?;
     writeln!(
         md,
-        "The same OFF file through both, in one run: our angle-weighted normals (§4.9 1c: face\nnormals, then corner angles as weights; single-threaded, f64) and our dual graph (Algorithm 1:\nsorted edge triplets; the sort uses both cores) against Python trimesh's `vertex_normals`\n(angle-weighted too) and `face_adjacency`, each built from scratch per run (median of 5).\nRatio = trimesh time / ours. The normals agree to the angle shown.\n"
+        "The same OFF file through both, in one run: our angle-weighted normals (§4.9 1c: face\nnormals, then corner angles as weights, f64; summed per vertex on both cores, the same to the bit\nas one loop) and our dual graph (Algorithm 1: edge triplets by a counting sort on the lower\nvertex, both cores) against Python trimesh's `vertex_normals`\n(angle-weighted too) and `face_adjacency`, each built from scratch per run (median of 5).\nRatio = trimesh time / ours. The normals agree to the angle shown.\n"
     )?;
     writeln!(
         md,
@@ -233,30 +233,18 @@ fn main() -> Result<()> {
     writeln!(md, "|---|---:|---:|---:|---:|---:|---:|---:|---:|")?;
     let tmp = tempfile::tempdir()?;
     let mut peers: Vec<(String, std::path::PathBuf)> = Vec::new();
-    let ph = tmp.path().join("phantom_100k.off");
-    std::fs::write(
-        &ph,
-        off::write(
-            &phantom::build(&phantom::PhantomParams {
-                triangles: 100_000,
-                ..Default::default()
-            })
-            .mesh,
-        ),
-    )?;
-    peers.push(("phantom 100k".into(), ph));
-    let ph1 = tmp.path().join("phantom_1m.off");
-    std::fs::write(
-        &ph1,
-        off::write(
-            &phantom::build(&phantom::PhantomParams {
-                triangles: 1_000_000,
-                ..Default::default()
-            })
-            .mesh,
-        ),
-    )?;
-    peers.push(("phantom 1M".into(), ph1));
+    for (name, triangles, file) in [
+        ("phantom 100k", 100_000, "phantom_100k.off"),
+        ("phantom 1M", 1_000_000, "phantom_1m.off"),
+    ] {
+        let path = tmp.path().join(file);
+        let params = phantom::PhantomParams {
+            triangles,
+            ..Default::default()
+        };
+        std::fs::write(&path, off::write(&phantom::build(&params).mesh))?;
+        peers.push((name.into(), path));
+    }
     let stomach = Path::new(env!("CARGO_MANIFEST_DIR"))
         .join("../shared/data/bodyparts3d/FMA7148_Stomach.off");
     if stomach.exists() {
@@ -413,25 +401,16 @@ fn main() -> Result<()> {
             .y_desc("stretch")
             .draw()
             .map_err(plot_err)?;
-        c1.draw_series(LineSeries::new(
-            sweep.iter().map(|s| (s.0, s.2)),
-            BLUE.stroke_width(2),
-        ))
-        .map_err(plot_err)?
-        .label("mean")
-        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLUE));
-        c1.draw_series(LineSeries::new(
-            sweep.iter().map(|s| (s.0, s.3)),
-            RED.stroke_width(2),
-        ))
-        .map_err(plot_err)?
-        .label("max")
-        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], RED));
-        c1.configure_series_labels()
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK)
-            .draw()
-            .map_err(plot_err)?;
+        for (k, colour, label) in [(0, BLUE, "mean"), (1, RED, "max")] {
+            c1.draw_series(LineSeries::new(
+                sweep.iter().map(|s| (s.0, [s.2, s.3][k])),
+                colour.stroke_width(2),
+            ))
+            .map_err(plot_err)?
+            .label(label)
+            .legend(plot::key(colour));
+        }
+        plot::legend(&mut c1, SeriesLabelPosition::UpperRight);
         let pmax = sweep.iter().map(|s| s.1).fold(1.0, f64::max) * 1.1;
         let tmax = sweep.iter().map(|s| s.4).fold(1.0, f64::max) * 1.2;
         let mut c2 = ChartBuilder::on(&b)
@@ -458,20 +437,15 @@ fn main() -> Result<()> {
         ))
         .map_err(plot_err)?
         .label("patches")
-        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], GREEN));
+        .legend(plot::key(GREEN));
         c2.draw_secondary_series(LineSeries::new(
             sweep.iter().map(|s| (s.0, s.4)),
             MAGENTA.stroke_width(2),
         ))
         .map_err(plot_err)?
         .label("ms")
-        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], MAGENTA));
-        c2.configure_series_labels()
-            .position(SeriesLabelPosition::UpperLeft)
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK)
-            .draw()
-            .map_err(plot_err)?;
+        .legend(plot::key(MAGENTA));
+        plot::legend(&mut c2, SeriesLabelPosition::UpperLeft);
         root.present().map_err(plot_err)?;
     }
 
@@ -567,25 +541,17 @@ fn main() -> Result<()> {
             ))
             .map_err(plot_err)?
             .label(name.clone())
-            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], colour));
+            .legend(plot::key(colour));
             c2.draw_series(LineSeries::new(
                 pts.iter().map(|r| (r.1, r.4.max(0.5))),
                 colour.stroke_width(2),
             ))
             .map_err(plot_err)?
             .label(name)
-            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], colour));
+            .legend(plot::key(colour));
         }
-        c1.configure_series_labels()
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK)
-            .draw()
-            .map_err(plot_err)?;
-        c2.configure_series_labels()
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK)
-            .draw()
-            .map_err(plot_err)?;
+        plot::legend(&mut c1, SeriesLabelPosition::UpperRight);
+        plot::legend(&mut c2, SeriesLabelPosition::UpperRight);
         root.present().map_err(plot_err)?;
     }
 

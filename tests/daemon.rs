@@ -386,8 +386,13 @@ fn a_recorded_session_gives_the_same_contacts_live_in_replay_and_from_the_record
     {
         let bytes = std::fs::read(&session).unwrap();
         let mut n: std::collections::BTreeMap<String, (String, usize)> = Default::default();
+        // the counters' log times (ns)
+        let mut link_ns = Vec::new();
         for m in mcap::MessageStream::new(&bytes).unwrap() {
             let m = m.unwrap();
+            if m.channel.topic == "/rig/link" {
+                link_ns.push(m.log_time);
+            }
             let schema = m
                 .channel
                 .schema
@@ -412,10 +417,14 @@ fn a_recorded_session_gives_the_same_contacts_live_in_replay_and_from_the_record
             count("/scope/world_from_base", "foxglove.FrameTransform"),
             tips
         );
-        // the link's counters once a second while the rig streams (1.25 s: one or two)
+        // the link's counters once a second on the rig thread while the link is open (from
+        // the daemon's start, while its renderer starts too: how many depends on how long
+        // that took), never more often
+        assert_eq!(count("/rig/link", "endobridge.LinkCounters"), link_ns.len());
+        assert!(!link_ns.is_empty(), "{n:?}");
         assert!(
-            (1..=3).contains(&count("/rig/link", "endobridge.LinkCounters")),
-            "{n:?}"
+            link_ns.windows(2).all(|w| w[1] - w[0] >= 990_000_000),
+            "the counters more often than once a second: {link_ns:?}"
         );
         assert_eq!(count("/scene/wall", "foxglove.SceneUpdate"), 1);
         assert!(

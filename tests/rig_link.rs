@@ -517,39 +517,33 @@ fn rig_and_sim(
     let (host_port, sim_port) = (free_udp_port(), free_udp_port());
     let host_addr = format!("127.0.0.1:{host_port}");
     let sim_addr = format!("127.0.0.1:{sim_port}");
-    let rig = Command::new(env!("CARGO_BIN_EXE_endobridge"))
-        .args([
-            "rig",
-            "--udp",
-            &host_addr,
-            "--peer",
-            &sim_addr,
-            "--seconds",
-            "4",
-            "--key-file",
-        ])
-        .arg(host_key)
-        .env_remove("RUST_BACKTRACE")
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
+    // started as a user starts it (no RUST_BACKTRACE), both outputs kept
+    let spawn = |c: &mut Command| {
+        c.env_remove("RUST_BACKTRACE")
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap()
+    };
+    let rig = spawn(
+        Command::new(env!("CARGO_BIN_EXE_endobridge"))
+            .args(["rig", "--udp", &host_addr, "--peer", &sim_addr])
+            .args(["--seconds", "4", "--key-file"])
+            .arg(host_key),
+    );
     // the simulator's Hello must not meet a port nobody listens on yet (an ICMP refusal
     // would end it): wait until the rig holds its port
     let t = Instant::now();
     while std::net::UdpSocket::bind(&host_addr).is_ok() && t.elapsed() < Duration::from_secs(10) {
         std::thread::sleep(Duration::from_millis(20));
     }
-    let sim = Command::new(sim)
-        .arg("play")
-        .arg(scenario)
-        .args(["--udp", &host_addr, "--udp-bind", &sim_addr, "--key-file"])
-        .arg(sim_key)
-        .env_remove("RUST_BACKTRACE")
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
+    let sim = spawn(
+        Command::new(sim)
+            .arg("play")
+            .arg(scenario)
+            .args(["--udp", &host_addr, "--udp-bind", &sim_addr, "--key-file"])
+            .arg(sim_key),
+    );
     let sim = sim.wait_with_output().unwrap();
     let rig = rig.wait_with_output().unwrap();
     let text = |o: &std::process::Output| {

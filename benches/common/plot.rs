@@ -68,6 +68,12 @@ pub fn legend<'a, DB: DrawingBackend + 'a, CT: CoordTranslate>(
         .expect("the legend drawn");
 }
 
+/// A line's key in the legend, in its colour or style: `.legend(plot::key(BLUE))`.
+#[allow(dead_code)]
+pub fn key<S: Into<ShapeStyle> + Copy>(style: S) -> impl Fn((i32, i32)) -> PathElement<(i32, i32)> {
+    move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], style)
+}
+
 /// Where a bench's plot `name` goes: `ENDOBRIDGE_PLOTS_DIR` when it is set (benches/gpu.sh:
 /// its output folder, on a machine where this checkout's path does not exist), else docs/.
 #[allow(dead_code)]

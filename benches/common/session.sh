@@ -3,6 +3,11 @@
 # the wall), the simulator's priority, one daemon session against the simulator over a
 # pseudo-terminal, and the figures read from their outputs. Each function says what it needs.
 
+# Where the binaries are (the release build unless a script names another) and the length of the
+# simulator's `tour` scenario, s.
+bin=${bin:-target/release}
+tour_s=${tour_s:-13}
+
 # Build the daemon and the simulator unless NO_BUILD is set or BIN is another build's.
 bench_build() {
   [ -n "${NO_BUILD:-}" ] || [ "$bin" != target/release ] || cargo build --release -q -p endobridge -p endobridge-sim

@@ -327,6 +327,11 @@ mod tests {
     ) -> Vec<Part> {
         parts(v, t, ring, &[], &[], lapped, layout, split)
     }
+
+    /// [`plain`] without lapped blending or rings, in two passes: how `split` alone divides.
+    fn split_only(v: &[BakedVertex], t: &[[u32; 3]], split: Split) -> Vec<Part> {
+        plain(v, t, &vec![0; t.len()], false, VertexLayout::TwoPass, split)
+    }
     use proptest::prelude::*;
 
     #[test]
@@ -435,16 +440,12 @@ mod tests {
         // triangles with a corner past it are in the part whose pipeline weighs the lining
         let v: Vec<BakedVertex> = (0..12).map(vertex).collect();
         let t = vec![[0, 1, 2], [5, 6, 7], [6, 7, 8], [9, 10, 11]];
-        let p = plain(
+        let p = split_only(
             &v,
             &t,
-            &[0; 4],
-            false,
-            VertexLayout::TwoPass,
             Split {
-                zline_blend_mm: None,
-                film: false,
                 duodenum_mm: Some(4.0),
+                ..Split::default()
             },
         );
         let found: Vec<(Vec<u32>, f32)> = p
@@ -463,23 +464,15 @@ mod tests {
         }
         let t = vec![[0, 1, 2], [4, 5, 6], [8, 9, 10], [1, 3, 5]];
         let film = Split {
-            zline_blend_mm: None,
             film: true,
-            duodenum_mm: None,
+            ..Split::default()
         };
-        let p = plain(&v, &t, &[0; 4], false, VertexLayout::TwoPass, film);
+        let p = split_only(&v, &t, film);
         let found: Vec<(bool, Vec<u32>)> = p.iter().map(|p| (p.film, p.source.clone())).collect();
         // one corner with film is enough for the part that weighs it
         assert_eq!(found, vec![(true, vec![1, 2]), (false, vec![0, 3])]);
         // not asked: one part, which weighs the film as the scene says
-        let p = plain(
-            &v,
-            &t,
-            &[0; 4],
-            false,
-            VertexLayout::TwoPass,
-            Split::default(),
-        );
+        let p = split_only(&v, &t, Split::default());
         assert_eq!((p.len(), p[0].film), (1, true));
     }
 
@@ -487,38 +480,18 @@ mod tests {
     fn without_lapped_blending_every_vertex_is_slim_and_bad_indices_are_dropped() {
         let v: Vec<BakedVertex> = (0..4).map(vertex).collect();
         let t = vec![[0, 1, 2], [1, 2, 9], [1, 2, 3]];
-        let p = plain(
-            &v,
-            &t,
-            &[1, 1, 0],
-            false,
-            VertexLayout::TwoPass,
-            Split::default(),
-        );
+        let ringed = |lapped, layout| plain(&v, &t, &[1, 1, 0], lapped, layout, Split::default());
+        let p = ringed(false, VertexLayout::TwoPass);
         assert_eq!(p.len(), 1);
         assert!(!p[0].fat);
         assert_eq!(p[0].triangles.len(), 2);
         assert_eq!(p[0].bytes.len(), 4 * 56);
         // each kept triangle knows where it came from in the scene
         assert_eq!(p[0].source, [0, 2]);
-        let one = plain(
-            &v,
-            &t,
-            &[1, 1, 0],
-            true,
-            VertexLayout::OnePass,
-            Split::default(),
-        );
+        let one = ringed(true, VertexLayout::OnePass);
         assert_eq!((one.len(), one[0].bytes.len()), (1, 4 * 68));
         // the ring of the dropped triangle does not shift onto the next one
-        let two = plain(
-            &v,
-            &t,
-            &[1, 1, 0],
-            true,
-            VertexLayout::TwoPass,
-            Split::default(),
-        );
+        let two = ringed(true, VertexLayout::TwoPass);
         assert_eq!((two[0].triangles.len(), two[1].triangles.len()), (1, 1));
     }
 }

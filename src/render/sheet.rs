@@ -11,24 +11,27 @@ pub struct SheetFrame {
     pub in_contact: bool,
 }
 
-/// 3×5 glyphs, rows top to bottom, 3 bits each (bit 2 = left).
+/// The characters of [`FONT`], in its order.
+const CHARS: &str = "0123456789.s ";
+
+/// 3×5 glyphs as they look, one string a row, top to bottom: the glyph of the k-th of
+/// [`CHARS`] is each row's k-th group of three (`#` a dot).
+const FONT: [&str; 5] = [
+    "### .#. ### ### #.# ### ### ### ### ### ... ... ...",
+    "#.# ##. ..# ..# #.# #.. #.. ..# #.# #.# ... .## ...",
+    "#.# .#. ### ### ### ### ### ..# ### ### ... ##. ...",
+    "#.# .#. #.. ..# ..# ..# #.# ..# #.# ..# ... ..# ...",
+    "### ### ### ### ..# ### ### ..# ### ### .#. ##. ...",
+];
+
+/// A character's 3×5 glyph, rows top to bottom, 3 bits each (bit 2 = left).
 fn glyph(c: char) -> Option<[u8; 5]> {
-    Some(match c {
-        '0' => [7, 5, 5, 5, 7],
-        '1' => [2, 6, 2, 2, 7],
-        '2' => [7, 1, 7, 4, 7],
-        '3' => [7, 1, 7, 1, 7],
-        '4' => [5, 5, 7, 1, 1],
-        '5' => [7, 4, 7, 1, 7],
-        '6' => [7, 4, 7, 5, 7],
-        '7' => [7, 1, 1, 1, 1],
-        '8' => [7, 5, 7, 5, 7],
-        '9' => [7, 5, 7, 1, 7],
-        '.' => [0, 0, 0, 0, 2],
-        's' => [0, 3, 6, 1, 6],
-        ' ' => [0, 0, 0, 0, 0],
-        _ => return None,
-    })
+    let k = CHARS.chars().position(|x| x == c)?;
+    Some(FONT.map(|row| {
+        row.as_bytes()[4 * k..4 * k + 3]
+            .iter()
+            .fold(0, |bits, &b| bits << 1 | u8::from(b == b'#'))
+    }))
 }
 
 /// One dot of a glyph: a `scale`×`scale` square at (x, y), clipped to the image.
@@ -174,6 +177,19 @@ pub fn captioned_grid(pictures: &[(String, RgbaImage)], cols: u32) -> RgbaImage 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_font_reads_as_drawn() {
+        assert_eq!(glyph('0'), Some([7, 5, 5, 5, 7]));
+        assert_eq!(glyph('1'), Some([2, 6, 2, 2, 7]));
+        assert_eq!(glyph('4'), Some([5, 5, 7, 1, 1]));
+        assert_eq!(glyph('.'), Some([0, 0, 0, 0, 2]));
+        assert_eq!(glyph('s'), Some([0, 3, 6, 1, 6]));
+        assert_eq!(glyph(' '), Some([0; 5]));
+        assert_eq!(glyph('x'), None);
+        // every row holds a glyph of three and a space for each character
+        assert!(FONT.iter().all(|r| r.len() == 4 * CHARS.len() - 1));
+    }
 
     #[test]
     fn a_sheet_has_one_thumbnail_a_frame_with_stamps_and_red_frames() {

@@ -22,10 +22,10 @@ pub struct Topology {
 }
 
 /// Algorithm 1: one triplet ⟨u, v, t⟩ per edge, sorted, and a dual edge between the two
-/// triangles of every repeated ⟨u, v⟩. The triplet is packed as a 64-bit edge key (the lower
-/// vertex, then the higher) plus the triangle and the edge slot. The sort is a counting sort
-/// on the lower vertex, then each vertex's few edges sorted in place: the order of one sort
-/// of every triplet, in two passes over them instead of a comparison sort of millions.
+/// triangles of every repeated ⟨u, v⟩. The sort is a counting sort on the lower vertex u,
+/// then each vertex's few edges (the higher vertex v and the packed triangle and edge slot in
+/// one u64) sorted in place: the order of one sort of every triplet, in two passes over them
+/// instead of a comparison sort of millions; the buckets are sorted and read on both cores.
 pub fn dual_graph(mesh: &Mesh) -> Topology {
     let nt = mesh.triangles.len();
     // a triangle's edges (k, from, to); an edge of a collapsed triangle joins nothing
@@ -50,53 +50,117 @@ pub fn dual_graph(mesh: &Mesh) -> Topology {
     for v in 0..nv {
         start[v + 1] += start[v];
     }
+    // each vertex's bucket holds its edges to higher vertices as (higher vertex << 32 |
+    // packed triangle, slot and direction): sorting a bucket's u64s sorts by the edge key
+    // (the lower vertex is the bucket's), then as one sort of every triplet would
     let mut fill = start.clone();
-    let mut triplets: Vec<(u64, u32)> = vec![(0, 0); start[nv] as usize];
+    let mut triplets = vec![0u64; start[nv] as usize];
     for (t, tri) in mesh.triangles.iter().enumerate() {
         for (k, a, b) in edges(tri) {
-            let key = ((a.min(b) as u64) << 32) | a.max(b) as u64;
             let at = &mut fill[a.min(b) as usize];
             // slot (2 bits) and direction (1 bit) ride along with the triangle index
-            triplets[*at as usize] = (key, ((t as u32) << 3) | ((k as u32) << 1) | (a > b) as u32);
+            let packed = ((t as u32) << 3) | ((k as u32) << 1) | (a > b) as u32;
+            triplets[*at as usize] = ((a.max(b) as u64) << 32) | packed as u64;
             *at += 1;
         }
     }
-    for v in 0..nv {
-        triplets[start[v] as usize..start[v + 1] as usize].sort_unstable();
+    drop(fill);
+    // the buckets sorted and read on both cores, in runs of vertices of about equal work;
+    // each run's findings are joined in the vertices' order: the same graph as one pass
+    use rayon::prelude::*;
+    let runs = (rayon::current_num_threads() * 8).max(1);
+    let per_run = (triplets.len() / runs).max(1);
+    let mut bounds = vec![0usize];
+    for v in 1..nv {
+        if start[v] as usize >= bounds.len() * per_run && start[v] < start[nv] {
+            bounds.push(v);
+        }
     }
+    bounds.push(nv);
+    let mut pieces: Vec<(usize, &mut [u64])> = Vec::with_capacity(bounds.len());
+    let mut rest = triplets.as_mut_slice();
+    for w in bounds.windows(2) {
+        let len = (start[w[1]] - start[w[0]]) as usize;
+        let (head, tail) = rest.split_at_mut(len);
+        pieces.push((w[0], head));
+        rest = tail;
+    }
+    let found: Vec<Found> = pieces
+        .into_par_iter()
+        .map(|(first, piece)| {
+            let mut f = Found::default();
+            let mut at = 0usize;
+            for v in first.. {
+                if at == piece.len() {
+                    break;
+                }
+                let len = (start[v + 1] - start[v]) as usize;
+                let bucket = &mut piece[at..at + len];
+                at += len;
+                bucket.sort_unstable();
+                f.read_bucket(v as u32, bucket);
+            }
+            f
+        })
+        .collect();
     let mut topo = Topology {
         dual: vec![[NO_NEIGHBOUR; 3]; nt],
         ..Default::default()
     };
-    let mut i = 0;
-    while i < triplets.len() {
-        let mut j = i + 1;
-        while j < triplets.len() && triplets[j].0 == triplets[i].0 {
-            j += 1;
+    for f in found {
+        for (slot, neighbour) in f.links {
+            topo.dual[slot as usize / 3][slot as usize % 3] = neighbour;
         }
-        match j - i {
-            1 => {
-                let (key, packed) = triplets[i];
-                let (lo, hi) = ((key >> 32) as u32, key as u32);
-                topo.boundary
-                    .push(if packed & 1 == 1 { (hi, lo) } else { (lo, hi) });
-            }
-            2 => {
-                let (p, q) = (triplets[i].1, triplets[i + 1].1);
-                let (tp, tq) = (p >> 3, q >> 3);
-                if tp != tq {
-                    topo.dual[tp as usize][((p >> 1) & 3) as usize] = tq;
-                    topo.dual[tq as usize][((q >> 1) & 3) as usize] = tp;
-                    if (p & 1) == (q & 1) {
-                        topo.inconsistent_edges += 1;
-                    }
-                }
-            }
-            _ => topo.nonmanifold_edges += 1,
-        }
-        i = j;
+        topo.boundary.extend(f.boundary);
+        topo.nonmanifold_edges += f.nonmanifold_edges;
+        topo.inconsistent_edges += f.inconsistent_edges;
     }
     topo
+}
+
+/// What one run of vertices' buckets found: dual edges as (triangle × 3 + slot, neighbour),
+/// boundary edges in order, and the counts.
+#[derive(Default)]
+struct Found {
+    links: Vec<(u32, u32)>,
+    boundary: Vec<(u32, u32)>,
+    nonmanifold_edges: usize,
+    inconsistent_edges: usize,
+}
+
+impl Found {
+    /// The sorted edges of lower vertex `lo`: each higher vertex's run is a boundary edge
+    /// (one triangle), a dual edge (two) or a non-manifold edge (more).
+    fn read_bucket(&mut self, lo: u32, bucket: &[u64]) {
+        let mut i = 0;
+        while i < bucket.len() {
+            let hi = (bucket[i] >> 32) as u32;
+            let mut j = i + 1;
+            while j < bucket.len() && (bucket[j] >> 32) as u32 == hi {
+                j += 1;
+            }
+            match j - i {
+                1 => {
+                    let packed = bucket[i] as u32;
+                    self.boundary
+                        .push(if packed & 1 == 1 { (hi, lo) } else { (lo, hi) });
+                }
+                2 => {
+                    let (p, q) = (bucket[i] as u32, bucket[i + 1] as u32);
+                    let (tp, tq) = (p >> 3, q >> 3);
+                    if tp != tq {
+                        self.links.push((tp * 3 + ((p >> 1) & 3), tq));
+                        self.links.push((tq * 3 + ((q >> 1) & 3), tp));
+                        if (p & 1) == (q & 1) {
+                            self.inconsistent_edges += 1;
+                        }
+                    }
+                }
+                _ => self.nonmanifold_edges += 1,
+            }
+            i = j;
+        }
+    }
 }
 
 /// Connected components of the dual graph: a component id per triangle, and the count.

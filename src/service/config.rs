@@ -806,23 +806,15 @@ mod tests {
     fn the_live_servers_address_is_the_loopbacks_unless_one_is_named() {
         use std::net::SocketAddr;
         let addr = |s: &str| listen_addr(s).unwrap();
-        assert_eq!(
-            addr("8765"),
-            "127.0.0.1:8765".parse::<SocketAddr>().unwrap()
-        );
-        assert_eq!(
-            addr(":8765"),
-            "127.0.0.1:8765".parse::<SocketAddr>().unwrap()
-        );
-        assert_eq!(addr("0"), "127.0.0.1:0".parse::<SocketAddr>().unwrap());
-        assert_eq!(
-            addr("0.0.0.0:9000"),
-            "0.0.0.0:9000".parse::<SocketAddr>().unwrap()
-        );
-        assert_eq!(
-            addr("[::1]:8765"),
-            "[::1]:8765".parse::<SocketAddr>().unwrap()
-        );
+        for (given, meant) in [
+            ("8765", "127.0.0.1:8765"),
+            (":8765", "127.0.0.1:8765"),
+            ("0", "127.0.0.1:0"),
+            ("0.0.0.0:9000", "0.0.0.0:9000"),
+            ("[::1]:8765", "[::1]:8765"),
+        ] {
+            assert_eq!(addr(given), meant.parse::<SocketAddr>().unwrap(), "{given}");
+        }
         assert!(addr("localhost:8765").ip().is_loopback());
         for (bad, says) in [
             ("65536", "port 65536 is past 65535"),

@@ -222,36 +222,28 @@ pub fn c_decode_body(body: &[u8]) -> CResult {
 
 /// Encode a frame with the C reference (empty when C refuses).
 pub fn c_encode(id: u8, seq: u16, time_us: u64, payload: &[u8]) -> Vec<u8> {
-    let mut out = vec![0u8; EBP_MAX_FRAME];
-    let n = unsafe {
-        ebp_encode_frame(
-            id,
-            seq,
-            time_us,
-            payload.as_ptr(),
-            payload.len() as u16,
-            out.as_mut_ptr(),
-            out.len(),
-        )
-    };
-    out.truncate(n);
-    out
+    c_encode_with(None, id, seq, time_us, payload)
 }
 
 /// Encode a signed frame with the C reference from `auth`'s side (empty when C refuses).
 pub fn c_encode_signed(auth: &Auth, id: u8, seq: u16, time_us: u64, payload: &[u8]) -> Vec<u8> {
+    c_encode_with(Some(auth), id, seq, time_us, payload)
+}
+
+/// `ebp_encode_frame_signed` with an `auth`, else `ebp_encode_frame`.
+fn c_encode_with(auth: Option<&Auth>, id: u8, seq: u16, time_us: u64, payload: &[u8]) -> Vec<u8> {
     let mut out = vec![0u8; EBP_MAX_FRAME];
+    let (p, len, o, cap) = (
+        payload.as_ptr(),
+        payload.len() as u16,
+        out.as_mut_ptr(),
+        out.len(),
+    );
     let n = unsafe {
-        ebp_encode_frame_signed(
-            auth,
-            id,
-            seq,
-            time_us,
-            payload.as_ptr(),
-            payload.len() as u16,
-            out.as_mut_ptr(),
-            out.len(),
-        )
+        match auth {
+            Some(a) => ebp_encode_frame_signed(a, id, seq, time_us, p, len, o, cap),
+            None => ebp_encode_frame(id, seq, time_us, p, len, o, cap),
+        }
     };
     out.truncate(n);
     out
