@@ -16,6 +16,9 @@ override SHARPEN: bool = false;
 override CHROMA: bool = false;
 // the field's shape (issue 21): the octagon of a real video processor's mask, or a circle
 override OCTAGON: bool = false;
+// red-out (§4.6), where the scene enables it: the frame is the glow of the wall against the
+// lens (`post.smear.z` 1) inside the field's mask
+override REDOUT: bool = false;
 const OCTAGON_WIDTH: f32 = 1.18;
 const OCTAGON_CORNER: f32 = 1.75;
 
@@ -24,7 +27,7 @@ struct Post {
     // edge width (both in half-heights from the centre)
     lens: vec4<f32>,
     // x: how much of the lens is smeared, 0 to 1; y: 1 when the lens is under the gastric
-    // lake's surface
+    // lake's surface; z: 1 for red-out
     smear: vec4<f32>,
     // x: the noise's standard deviation (of the encoded signal), y: the sharpening's amount,
     // z: the colour fringe at the rim (pixels), w: the frame's noise seed
@@ -72,6 +75,16 @@ fn field_radius(p: vec2<f32>) -> f32 {
 
 fn vignette(r: f32, radius: f32, edge: f32) -> f32 {
     return 1.0 - smoothstep(radius - edge, radius, r);
+}
+
+// red-out (§4.6: "make the screen red"): the lens against the wall sees the lit mucosa out of
+// focus, one red (render::REDOUT_RGBA's linear light) brightest in the field's middle, where
+// the light falls, REDOUT_FALLOFF darker at its edge (`r` the field radius); twin:
+// render::twin::redout_glow
+const REDOUT_LINEAR: vec3<f32> = vec3<f32>(0.434154, 0.005182, 0.003677);
+const REDOUT_FALLOFF: f32 = 0.45;
+fn redout_glow(r: f32) -> vec3<f32> {
+    return REDOUT_LINEAR * (1.0 - REDOUT_FALLOFF * min(r * r, 1.0));
 }
 
 fn smear_hash(p: vec2<f32>) -> f32 {
@@ -187,6 +200,9 @@ fn fs_post(i: VertexOut) -> @location(0) vec4<f32> {
             }
             c = mix(c, mix(blur, film, select(0.45, 0.55, fluid)), m);
         }
+    }
+    if (REDOUT && post.smear.z > 0.5) {
+        c = redout_glow(field_radius(p));
     }
     if (NOISE) {
         // the sensor's noise on the encoded signal: a grain of its own each frame, mostly in

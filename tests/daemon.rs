@@ -492,13 +492,10 @@ fn the_session_is_live_in_foxglove_and_a_stalled_client_never_holds_up_the_rig()
         .local_addr()
         .unwrap()
         .port();
-    // a stale limit a loaded machine keeps (and the 300 ms after the stream within it); a
-    // queue of 64 messages for each client
-    let d = Daemon::start_with(
-        1000,
-        false,
-        &format!("[foxglove]\nlisten = \"{port}\"\nbacklog = 64\n"),
-    );
+    // a stale limit a loaded machine keeps (and the 300 ms after the stream within it); each
+    // client's queue the default's 1024 messages (at 64, on a loaded machine, the reading
+    // client lost the first samples while the wall's half megabyte went out)
+    let d = Daemon::start_with(1000, false, &format!("[foxglove]\nlisten = \"{port}\"\n"));
     let wait = Duration::from_secs(20);
     let mut stalled = common::ws::Client::connect(port, endobridge::session::channels::COUNT, wait);
     let all: Vec<String> = stalled.channels.iter().map(|c| c.topic.clone()).collect();
@@ -512,16 +509,25 @@ fn the_session_is_live_in_foxglove_and_a_stalled_client_never_holds_up_the_rig()
     ];
     c.subscribe(&topics);
     let stop = Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let wall_seen = Arc::new(std::sync::atomic::AtomicBool::new(false));
     let watcher = {
-        let stop = stop.clone();
+        let (stop, wall_seen) = (stop.clone(), wall_seen.clone());
         std::thread::spawn(move || {
             let mut got: Vec<Vec<common::ws::Data>> = vec![Vec::new(); 4];
             while !stop.load(std::sync::atomic::Ordering::Relaxed) && !c.closed {
                 c.next(|d| got[d.subscription as usize].push(d));
+                if !got[3].is_empty() {
+                    wall_seen.store(true, std::sync::atomic::Ordering::Relaxed);
+                }
             }
             got
         })
     };
+    // the rig streams once the reading client holds the wall (sent when it subscribed)
+    let t = std::time::Instant::now();
+    while !wall_seen.load(std::sync::atomic::Ordering::Relaxed) && t.elapsed() < wait {
+        std::thread::sleep(Duration::from_millis(10));
+    }
     let chunks =
         endobridge_sim::recording::chunks(fixture("wall_push.bin").to_str().unwrap(), 1000)
             .unwrap();

@@ -146,6 +146,38 @@ fn opts(w: u32, h: u32) -> RenderOptions {
     RenderOptions::sized(w, h)
 }
 
+/// Red-out as the lens pass draws it for a scene with the distortion and the vignette
+/// (render::twin): the glow in the field's mask, REDOUT_RGBA in the middle, black outside.
+fn red_out_twin(o: &RenderOptions) -> image::RgbaImage {
+    use endobridge::render::twin;
+    let (w, h) = (o.width, o.height);
+    image::RgbaImage::from_fn(w, h, |x, y| {
+        let field = Some((o.vignette_radius, o.vignette_edge));
+        let distort = Some((o.distortion_k, w as f32 / h as f32));
+        let p = twin::pixel_to_point(x, y, w, h);
+        image::Rgba(twin::redout_pixel(p, distort, field, o.octagon))
+    })
+}
+
+/// A red-out frame's shape: the middle REDOUT_RGBA, the corners black, between half and nine
+/// tenths of the frame red (the field), and nothing but red and black.
+fn assert_red_in_the_field(image: &image::RgbaImage, tolerance: i32, what: &str) {
+    let (w, h) = image.dimensions();
+    let mid = image.get_pixel(w / 2, h / 2).0;
+    for k in 0..3 {
+        assert!((mid[k] as i32 - REDOUT_RGBA[k] as i32).abs() <= tolerance, "{what}: middle {mid:?}");
+    }
+    for (x, y) in [(0, 0), (w - 1, 0), (0, h - 1), (w - 1, h - 1)] {
+        assert!(image.get_pixel(x, y).0[..3].iter().all(|&v| v as i32 <= tolerance), "{what}: corner");
+    }
+    let red = image.pixels().filter(|p| p[0] > 60).count() as f64 / (w * h) as f64;
+    assert!((0.5..0.9).contains(&red), "{what}: {red:.3} of the frame red");
+    assert!(
+        image.pixels().all(|p| p[1] as i32 <= p[0] as i32 / 6 + tolerance && p[2] as i32 <= p[0] as i32 / 6 + tolerance),
+        "{what}: not red"
+    );
+}
+
 fn pose(scene: &BakedScene, insertion_mm: f64, ud_deg: f64, lr_deg: f64) -> DAffine3 {
     view(scene, insertion_mm, ud_deg, lr_deg).0
 }
@@ -306,10 +338,10 @@ fn redout_by_whole_buffer_2x2_and_cpu() {
         let at = look(tip + n * 2.0, -n);
         let f = r.render(&at, true).unwrap();
         assert_eq!(f.redout, want, "{src:?}");
-        assert!(
-            f.image.pixels().all(|p| p.0 == REDOUT_RGBA),
-            "{src:?}: the whole view is red"
-        );
+        // §4.6's red in the processor's field (issue 21: the mask stays, black outside),
+        // as the twin draws it
+        assert_red_in_the_field(&f.image, 0, &format!("{src:?}"));
+        assert_eq!(f.image, red_out_twin(&opts(128, 128)), "{src:?}");
         // the same lens looking along the wall: the 2×2 read misses it, the whole buffer not
         let side = endobridge::scope::frames::any_normal(n);
         let f = r.render(&look(tip + n * 2.0, side), false).unwrap();
@@ -1039,11 +1071,17 @@ fn drawing_onto_a_surface_format_gives_the_headless_frame_and_the_red_of_redout(
     let (red, _) = r.draw_to(&target, &blit, &at, Some(&tube), true).unwrap();
     assert!(red, "CPU contact: red-out");
     let shown = r.read_texture(&target).unwrap();
-    for p in shown.pixels() {
-        for k in 0..3 {
-            assert!((p[k] as i32 - REDOUT_RGBA[k] as i32).abs() <= 1, "{p:?}");
-        }
-    }
+    // the window's red-out is the lens pass's (with the sensor's noise on it), the headless
+    // frame's the twin's
+    assert_red_in_the_field(&shown, 8, "the window's red-out");
+    let twin = red_out_twin(&opts(200, 160));
+    let mean = shown
+        .pixels()
+        .zip(twin.pixels())
+        .map(|(p, q)| (0..3).map(|k| (p[k] as f64 - q[k] as f64).abs()).sum::<f64>() / 3.0)
+        .sum::<f64>()
+        / (200.0 * 160.0);
+    assert!(mean < 2.0, "the window's red-out against the twin: mean difference {mean:.2}");
 }
 
 #[test]

@@ -102,14 +102,17 @@ impl Renderer {
         let (_, redout, _) = self.read_collision(world_from_tip, cpu_contact)?;
         let view = target.create_view(&Default::default());
         {
+            // red-out: the lens pass draws its glow in the field's mask; a blit without the
+            // lens fills the frame
             let [r, g, b, _] = REDOUT_RGBA.map(|v| srgb_to_linear(v as f64 / 255.0));
-            let clear = if redout {
+            let clear = if redout && !blit.lens {
                 wgpu::Color { r, g, b, a: 1.0 }
             } else {
                 wgpu::Color::BLACK
             };
             if blit.lens {
                 blit.pass.set_video(&self.queue, self.video_uniform());
+                blit.pass.set_redout(&self.queue, redout);
             }
             let o = &self.options;
             blit.pass
@@ -124,7 +127,7 @@ impl Renderer {
                 );
             }
             let mut pass = colour_pass(&mut enc, &view, "blit", clear);
-            if !redout {
+            if !redout || blit.lens {
                 blit.pass.draw(&mut pass);
             }
         }
@@ -598,9 +601,29 @@ impl Renderer {
                 image
             })?;
         if redout {
-            // §4.6: "make the screen red"
-            for p in image.pixels_mut() {
-                *p = image::Rgba(REDOUT_RGBA);
+            // §4.6: "make the screen red", as the lens pass draws it (its glow in the field's
+            // mask) where the scene has the lens, else the whole frame
+            let lens = self.post.is_some();
+            let o = &self.options;
+            let field = (self.effects.has(Effect::Vignette))
+                .then_some((o.vignette_radius, o.vignette_edge));
+            let distort = (self.effects.has(Effect::LensDistortion))
+                .then_some((o.distortion_k, w as f32 / h as f32));
+            let key = (w, h, lens);
+            if self.redout_frame.as_ref().is_none_or(|(k, _)| *k != key) {
+                let octagon = o.octagon;
+                let red = image::RgbaImage::from_fn(w, h, |x, y| {
+                    let p = twin::pixel_to_point(x, y, w, h);
+                    image::Rgba(if lens {
+                        twin::redout_pixel(p, distort, field, octagon)
+                    } else {
+                        REDOUT_RGBA
+                    })
+                });
+                self.redout_frame = Some((key, red));
+            }
+            if let Some((_, red)) = &self.redout_frame {
+                image.copy_from_slice(red.as_raw());
             }
         }
         // (the copy out of the mapped buffer into the image, and red-out's fill)

@@ -223,12 +223,18 @@ pub(super) struct PostPass {
 }
 
 impl PostPass {
-    /// How much of the lens is smeared, for the next draws (a pass made with SMEAR on).
     /// How much of the lens is smeared, and whether it is under the lake (the fluid view),
     /// for the next draws (a pass made with SMEAR on).
     pub(super) fn set_smear(&self, queue: &wgpu::Queue, amount: f32, submerged: bool) {
-        let w = [amount, f32::from(u8::from(submerged)), 0.0, 0.0];
+        let w = [amount, f32::from(u8::from(submerged))];
         queue.write_buffer(&self.uniform, 16, bytemuck::cast_slice(&w));
+    }
+
+    /// Whether the next draws are red-out (a pass made with REDOUT on): the glow in the
+    /// field's mask instead of the view.
+    pub(super) fn set_redout(&self, queue: &wgpu::Queue, on: bool) {
+        let w = [f32::from(u8::from(on))];
+        queue.write_buffer(&self.uniform, 24, bytemuck::cast_slice(&w));
     }
 
     /// The video processor's settings for the next draws: the sensor noise's standard
@@ -575,6 +581,7 @@ pub(super) fn lens(
             ("SHARPEN", flag(Effect::Sharpen)),
             ("CHROMA", flag(Effect::ChromaticAberration)),
             ("OCTAGON", if o.octagon { 1.0 } else { 0.0 }),
+            ("REDOUT", flag(Effect::Redout)),
         ],
         format,
     )

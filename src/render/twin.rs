@@ -64,6 +64,46 @@ mod tests {
     use super::*;
 
     #[test]
+    fn red_out_glows_in_the_field_and_is_black_outside() {
+        // the middle is REDOUT_RGBA itself; the edge of the field darker, the same hue
+        let mid = redout_pixel([0.0, 0.0], None, Some((0.86, 0.04)), true);
+        assert_eq!(mid, super::super::REDOUT_RGBA);
+        let rim = redout_pixel([0.0, 0.8], None, Some((0.86, 0.04)), true);
+        assert!(rim[0] < mid[0] && rim[0] > 120, "{rim:?}");
+        assert!(rim[1] < 20 && rim[2] < 20, "{rim:?}");
+        // past the mask black: the octagon reaches wider across than a circle of its
+        // height, and its corners are cut
+        let field = Some((0.86, 0.04));
+        assert_eq!(redout_pixel([0.0, 0.95], None, field, true), [0, 0, 0, 255]);
+        assert!(redout_pixel([0.95, 0.0], None, field, true)[0] > 100);
+        assert_eq!(redout_pixel([0.95, 0.0], None, field, false), [0, 0, 0, 255]);
+        assert_eq!(redout_pixel([0.8, 0.8], None, field, true), [0, 0, 0, 255]);
+        // without a vignette the glow reaches the frame's corners, unless the distortion
+        // takes them past the source
+        assert!(redout_pixel([1.25, 1.0], None, None, true)[0] > 100);
+        assert_eq!(redout_pixel([1.25, 1.0], Some((0.3, 1.25)), None, true), [0, 0, 0, 255]);
+        assert!(redout_pixel([1.0, 0.6], Some((0.3, 1.25)), None, true)[0] > 100);
+        // sRGB round trip
+        for v in [0.0, 0.002, 0.2, 0.5, 1.0] {
+            assert!((srgb_to_linear(linear_to_srgb(v)) - v).abs() < 1e-9);
+        }
+    }
+
+    #[test]
+    fn the_shaders_red_out_is_the_twins() {
+        // shaders/post.wgsl's constants: REDOUT_RGBA's linear light and the falloff
+        let src = include_str!("../../shaders/post.wgsl");
+        let line = src.lines().find(|l| l.starts_with("const REDOUT_LINEAR")).unwrap();
+        let inner = &line[line.find("vec3<f32>(").unwrap() + 10..line.rfind(')').unwrap()];
+        let got: Vec<f32> = inner.split(',').map(|v| v.trim().parse().unwrap()).collect();
+        let want = redout_glow(0.0);
+        for k in 0..3 {
+            assert!((got[k] - want[k]).abs() < 2e-6, "{got:?} against {want:?}");
+        }
+        assert!(src.contains(&format!("const REDOUT_FALLOFF: f32 = {REDOUT_FALLOFF};")));
+    }
+
+    #[test]
     fn distortion_fixes_the_centre_and_pushes_the_corners_by_k() {
         assert_eq!(distort_source([0.0, 0.0], 0.3, 1.25), [0.0, 0.0]);
         let corner = [1.25, 1.0];
@@ -236,6 +276,49 @@ pub fn srgb_to_linear(v: f64) -> f64 {
     } else {
         ((v + 0.055) / 1.055).powf(2.4)
     }
+}
+
+/// Linear light (0 to 1) sRGB-encoded: what the colour target's format stores.
+pub fn linear_to_srgb(v: f64) -> f64 {
+    if v <= 0.0031308 {
+        v * 12.92
+    } else {
+        1.055 * v.powf(1.0 / 2.4) - 0.055
+    }
+}
+
+/// How much darker red-out's glow is at the field's edge than in its middle, in linear light
+/// (shaders/post.wgsl `REDOUT_FALLOFF`).
+pub const REDOUT_FALLOFF: f32 = 0.45;
+
+/// Red-out's linear colour `r` out in the field ([`field_radius`]): [`super::REDOUT_RGBA`]'s
+/// light in the middle, falling off as r² to the edge (shaders/post.wgsl `redout_glow`).
+pub fn redout_glow(r: f32) -> [f32; 3] {
+    let k = 1.0 - REDOUT_FALLOFF * (r * r).min(1.0);
+    std::array::from_fn(|c| srgb_to_linear(super::REDOUT_RGBA[c] as f64 / 255.0) as f32 * k)
+}
+
+/// A pixel of red-out at the centred point `p` as the lens pass draws it, sRGB bytes: the
+/// glow, black where the barrel distortion (`distort`: its k and the aspect) reaches past
+/// the source, in the vignette's mask (`field`: its radius and edge) where the scene has
+/// them; the sensor's noise is not drawn here.
+pub fn redout_pixel(
+    p: [f32; 2],
+    distort: Option<(f32, f32)>,
+    field: Option<(f32, f32)>,
+    octagon: bool,
+) -> [u8; 4] {
+    let r = field_radius(p, octagon);
+    let inside = distort.is_none_or(|(k, aspect)| {
+        let q = distort_source(p, k, aspect);
+        q[0].abs() <= aspect && q[1].abs() <= 1.0
+    });
+    let mask = field.map_or(1.0, |(radius, edge)| vignette(r, radius, edge))
+        * f32::from(u8::from(inside));
+    let [a, b, c] = redout_glow(r).map(|v| {
+        (linear_to_srgb((v * mask) as f64).clamp(0.0, 1.0) * 255.0).round() as u8
+    });
+    [a, b, c, 255]
 }
 
 /// Hermite smoothstep from `e0` to `e1` (WGSL's `smoothstep`).
