@@ -165,15 +165,29 @@ fn assert_red_in_the_field(image: &image::RgbaImage, tolerance: i32, what: &str)
     let (w, h) = image.dimensions();
     let mid = image.get_pixel(w / 2, h / 2).0;
     for k in 0..3 {
-        assert!((mid[k] as i32 - REDOUT_RGBA[k] as i32).abs() <= tolerance, "{what}: middle {mid:?}");
+        assert!(
+            (mid[k] as i32 - REDOUT_RGBA[k] as i32).abs() <= tolerance,
+            "{what}: middle {mid:?}"
+        );
     }
     for (x, y) in [(0, 0), (w - 1, 0), (0, h - 1), (w - 1, h - 1)] {
-        assert!(image.get_pixel(x, y).0[..3].iter().all(|&v| v as i32 <= tolerance), "{what}: corner");
+        assert!(
+            image.get_pixel(x, y).0[..3]
+                .iter()
+                .all(|&v| v as i32 <= tolerance),
+            "{what}: corner"
+        );
     }
     let red = image.pixels().filter(|p| p[0] > 60).count() as f64 / (w * h) as f64;
-    assert!((0.5..0.9).contains(&red), "{what}: {red:.3} of the frame red");
     assert!(
-        image.pixels().all(|p| p[1] as i32 <= p[0] as i32 / 6 + tolerance && p[2] as i32 <= p[0] as i32 / 6 + tolerance),
+        (0.5..0.9).contains(&red),
+        "{what}: {red:.3} of the frame red"
+    );
+    assert!(
+        image
+            .pixels()
+            .all(|p| p[1] as i32 <= p[0] as i32 / 6 + tolerance
+                && p[2] as i32 <= p[0] as i32 / 6 + tolerance),
         "{what}: not red"
     );
 }
@@ -1078,10 +1092,18 @@ fn drawing_onto_a_surface_format_gives_the_headless_frame_and_the_red_of_redout(
     let mean = shown
         .pixels()
         .zip(twin.pixels())
-        .map(|(p, q)| (0..3).map(|k| (p[k] as f64 - q[k] as f64).abs()).sum::<f64>() / 3.0)
+        .map(|(p, q)| {
+            (0..3)
+                .map(|k| (p[k] as f64 - q[k] as f64).abs())
+                .sum::<f64>()
+                / 3.0
+        })
         .sum::<f64>()
         / (200.0 * 160.0);
-    assert!(mean < 2.0, "the window's red-out against the twin: mean difference {mean:.2}");
+    assert!(
+        mean < 2.0,
+        "the window's red-out against the twin: mean difference {mean:.2}"
+    );
 }
 
 #[test]

@@ -76,12 +76,18 @@ mod tests {
         let field = Some((0.86, 0.04));
         assert_eq!(redout_pixel([0.0, 0.95], None, field, true), [0, 0, 0, 255]);
         assert!(redout_pixel([0.95, 0.0], None, field, true)[0] > 100);
-        assert_eq!(redout_pixel([0.95, 0.0], None, field, false), [0, 0, 0, 255]);
+        assert_eq!(
+            redout_pixel([0.95, 0.0], None, field, false),
+            [0, 0, 0, 255]
+        );
         assert_eq!(redout_pixel([0.8, 0.8], None, field, true), [0, 0, 0, 255]);
         // without a vignette the glow reaches the frame's corners, unless the distortion
         // takes them past the source
         assert!(redout_pixel([1.25, 1.0], None, None, true)[0] > 100);
-        assert_eq!(redout_pixel([1.25, 1.0], Some((0.3, 1.25)), None, true), [0, 0, 0, 255]);
+        assert_eq!(
+            redout_pixel([1.25, 1.0], Some((0.3, 1.25)), None, true),
+            [0, 0, 0, 255]
+        );
         assert!(redout_pixel([1.0, 0.6], Some((0.3, 1.25)), None, true)[0] > 100);
         // sRGB round trip
         for v in [0.0, 0.002, 0.2, 0.5, 1.0] {
@@ -93,9 +99,15 @@ mod tests {
     fn the_shaders_red_out_is_the_twins() {
         // shaders/post.wgsl's constants: REDOUT_RGBA's linear light and the falloff
         let src = include_str!("../../shaders/post.wgsl");
-        let line = src.lines().find(|l| l.starts_with("const REDOUT_LINEAR")).unwrap();
+        let line = src
+            .lines()
+            .find(|l| l.starts_with("const REDOUT_LINEAR"))
+            .unwrap();
         let inner = &line[line.find("vec3<f32>(").unwrap() + 10..line.rfind(')').unwrap()];
-        let got: Vec<f32> = inner.split(',').map(|v| v.trim().parse().unwrap()).collect();
+        let got: Vec<f32> = inner
+            .split(',')
+            .map(|v| v.trim().parse().unwrap())
+            .collect();
         let want = redout_glow(0.0);
         for k in 0..3 {
             assert!((got[k] - want[k]).abs() < 2e-6, "{got:?} against {want:?}");
@@ -313,11 +325,10 @@ pub fn redout_pixel(
         let q = distort_source(p, k, aspect);
         q[0].abs() <= aspect && q[1].abs() <= 1.0
     });
-    let mask = field.map_or(1.0, |(radius, edge)| vignette(r, radius, edge))
-        * f32::from(u8::from(inside));
-    let [a, b, c] = redout_glow(r).map(|v| {
-        (linear_to_srgb((v * mask) as f64).clamp(0.0, 1.0) * 255.0).round() as u8
-    });
+    let mask =
+        field.map_or(1.0, |(radius, edge)| vignette(r, radius, edge)) * f32::from(u8::from(inside));
+    let [a, b, c] = redout_glow(r)
+        .map(|v| (linear_to_srgb((v * mask) as f64).clamp(0.0, 1.0) * 255.0).round() as u8);
     [a, b, c, 255]
 }
 
