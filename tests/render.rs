@@ -159,6 +159,22 @@ fn red_out_twin(o: &RenderOptions) -> image::RgbaImage {
     })
 }
 
+/// The mean absolute difference of two images of one size, in levels of a colour channel.
+fn mean_difference(a: &image::RgbaImage, b: &image::RgbaImage) -> f64 {
+    assert_eq!(a.dimensions(), b.dimensions());
+    let sum: f64 = a
+        .pixels()
+        .zip(b.pixels())
+        .map(|(p, q)| {
+            (0..3)
+                .map(|k| (p[k] as f64 - q[k] as f64).abs())
+                .sum::<f64>()
+                / 3.0
+        })
+        .sum();
+    sum / (a.width() * a.height()) as f64
+}
+
 /// A red-out frame's shape: the middle REDOUT_RGBA, the corners black, between half and nine
 /// tenths of the frame red (the field), and nothing but red and black.
 fn assert_red_in_the_field(image: &image::RgbaImage, tolerance: i32, what: &str) {
@@ -1067,17 +1083,7 @@ fn drawing_onto_a_surface_format_gives_the_headless_frame_and_the_red_of_redout(
         .unwrap();
     let up = half.read_texture(&big).unwrap();
     let down = image::imageops::resize(&up, 100, 80, image::imageops::FilterType::Triangle);
-    let mean = down
-        .pixels()
-        .zip(small.pixels())
-        .map(|(p, q)| {
-            (0..3)
-                .map(|k| (p[k] as f64 - q[k] as f64).abs())
-                .sum::<f64>()
-                / 3.0
-        })
-        .sum::<f64>()
-        / (100.0 * 80.0);
+    let mean = mean_difference(&down, &small);
     assert!(
         mean < 6.0,
         "scaled up and down again, mean difference {mean:.2}"
@@ -1089,17 +1095,7 @@ fn drawing_onto_a_surface_format_gives_the_headless_frame_and_the_red_of_redout(
     // frame's the twin's
     assert_red_in_the_field(&shown, 8, "the window's red-out");
     let twin = red_out_twin(&opts(200, 160));
-    let mean = shown
-        .pixels()
-        .zip(twin.pixels())
-        .map(|(p, q)| {
-            (0..3)
-                .map(|k| (p[k] as f64 - q[k] as f64).abs())
-                .sum::<f64>()
-                / 3.0
-        })
-        .sum::<f64>()
-        / (200.0 * 160.0);
+    let mean = mean_difference(&shown, &twin);
     assert!(
         mean < 2.0,
         "the window's red-out against the twin: mean difference {mean:.2}"
