@@ -36,26 +36,40 @@ fn corner_angle(p: DVec3, a: DVec3, b: DVec3) -> f64 {
 /// Angle-weighted vertex normals (§4.9 1c): each triangle adds its unit normal times its
 /// interior angle at the vertex.
 ///
-/// Each vertex sums its own corners, on both cores, in the triangles' order
-/// ([`Incidence`]: compressed rows of each vertex's corners, filled in that order), so every
-/// sum takes the same additions in the same order as a single loop over the triangles would:
-/// the normals are the same to the bit on any number of cores.
+/// Each triangle's shares at its three corners are made on both cores, in one pass over the
+/// triangles (the angles' `atan2` is most of the cost); then each vertex sums its own corners'
+/// shares, on both cores, in the triangles' order ([`Incidence`]: compressed rows of each
+/// vertex's corners, filled in that order), so every sum takes the same additions in the same
+/// order as a single loop over the triangles would: the normals are the same to the bit on any
+/// number of cores.
 pub fn vertex_normals(mesh: &Mesh, faces: &[Option<DVec3>]) -> Vec<DVec3> {
     use rayon::prelude::*;
+    // per corner: the face normal times the corner's angle, or (a degenerate triangle) its
+    // area vector, for a vertex with nothing else
+    let mut shares = vec![DVec3::ZERO; mesh.triangles.len() * 3];
+    shares
+        .par_chunks_mut(3)
+        .enumerate()
+        .for_each(|(t, out)| match faces[t] {
+            Some(f) => {
+                let c = mesh.corners(t);
+                for k in 0..3 {
+                    out[k] = f * corner_angle(c[k], c[(k + 1) % 3], c[(k + 2) % 3]);
+                }
+            }
+            None => out.fill(mesh.area_vector(t)),
+        });
     let incidence = Incidence::new(mesh);
     (0..mesh.positions.len())
         .into_par_iter()
         .map(|v| {
             let (mut n, mut area) = (DVec3::ZERO, DVec3::ZERO);
             for &corner in incidence.corners(v) {
-                let (t, k) = (corner as usize / 3, corner as usize % 3);
-                match faces[t] {
-                    Some(f) => {
-                        let c = mesh.corners(t);
-                        n += f * corner_angle(c[k], c[(k + 1) % 3], c[(k + 2) % 3]);
-                    }
-                    // a degenerate triangle: its area vector, for a vertex with nothing else
-                    None => area += mesh.area_vector(t),
+                let share = shares[corner as usize];
+                if faces[corner as usize / 3].is_some() {
+                    n += share;
+                } else {
+                    area += share;
                 }
             }
             n.try_normalize()
