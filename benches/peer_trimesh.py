@@ -5,6 +5,9 @@ Loads an OFF file with trimesh (process=False, so vertices stay as written), tim
 angle-weighted vertex normals (face normals + face angles + weighted sum, from scratch each
 run) and face adjacency, and writes the normals as little-endian f64 to OUT_NORMALS so the Rust
 side can compare values. Prints one JSON line.
+
+Install scipy beside trimesh and numpy: without it trimesh takes a much slower path (a 1M-triangle
+run took over 9 minutes of CPU instead of seconds), and the peer rows would mean nothing.
 """
 import json
 import sys

@@ -5,7 +5,7 @@
 //!
 //!     cargo run --release --example perf_report
 //!
-//! Needs `python3 -m pip install trimesh numpy` for the peer rows (skipped with a note
+//! Needs `python3 -m pip install trimesh numpy scipy` for the peer rows (skipped with a note
 //! otherwise) and a TrueType font for the plots (DejaVu Sans, Debian `fonts-dejavu-core`).
 
 #[path = "../benches/common/plot.rs"]
@@ -328,7 +328,7 @@ fn main() -> Result<()> {
     } else {
         writeln!(
             md,
-            "\nThe peer rows need `python3 -m pip install trimesh numpy`.\n"
+            "\nThe peer rows need `python3 -m pip install trimesh numpy scipy`.\n"
         )?;
     }
 
