@@ -751,17 +751,6 @@ fn gloss_highlights_and_mucous_patches_are_where_their_effects_put_them() {
     );
 }
 
-/// sRGB encoding of a linear value, as the colour target stores it.
-fn srgb_byte(v: f32) -> u8 {
-    let v = v.clamp(0.0, 1.0);
-    let s = if v <= 0.003_130_8 {
-        12.92 * v
-    } else {
-        1.055 * v.powf(1.0 / 2.4) - 0.055
-    };
-    (s * 255.0).round() as u8
-}
-
 /// A texture of the scene sampled as the GPU samples level 0: bilinear, repeating, texel
 /// centres at (i + ½)/size; RGBA 0 to 1 (a linear format: no sRGB decoding).
 fn sample_bilinear(t: &endobridge::scene::textures::Texture, uv: [f32; 2]) -> [f32; 4] {
@@ -964,7 +953,7 @@ fn shader_maths_match_their_cpu_twins_at_sampled_pixels() {
                     }
                 };
                 let got = f.image.get_pixel(x, y)[0];
-                let off = got as i32 - srgb_byte(want) as i32;
+                let off = got as i32 - twin::srgb_byte(want as f64) as i32;
                 compared += 1;
                 agree += (off.abs() <= 3) as u32;
                 if off.abs() > worst.0.abs() {
@@ -1820,7 +1809,9 @@ fn the_normal_map_draws_no_seam_along_patch_borders() {
         // the blend factor, sRGB-encoded in red: 1 inside a patch, 0.5 on the patch border
         // itself, where the own patch's maps alone would jump: pairs of neighbouring pixels
         // both on it straddle the border's line
-        let on_border = |x: u32, y: u32| weights.get_pixel(x, y)[0] <= srgb_byte(0.53);
+        let on_border = |x: u32, y: u32| {
+            weights.get_pixel(x, y)[0] <= endobridge::render::twin::srgb_byte(0.53)
+        };
         let in_patch = |x: u32, y: u32| weights.get_pixel(x, y)[0] == 255;
         for y in 1..h - 1 {
             for x in 1..w - 1 {

@@ -603,26 +603,27 @@ impl Renderer {
         if redout {
             // §4.6: "make the screen red", as the lens pass draws it (its glow in the field's
             // mask) where the scene has the lens, else the whole frame
-            let lens = self.post.is_some();
-            let o = &self.options;
-            let field = (self.effects.has(Effect::Vignette))
-                .then_some((o.vignette_radius, o.vignette_edge));
-            let distort = (self.effects.has(Effect::LensDistortion))
-                .then_some((o.distortion_k, w as f32 / h as f32));
-            let key = (w, h, lens);
-            if self.redout_frame.as_ref().is_none_or(|(k, _)| *k != key) {
-                let octagon = o.octagon;
-                let red = image::RgbaImage::from_fn(w, h, |x, y| {
+            if self
+                .redout_frame
+                .as_ref()
+                .is_none_or(|red| red.dimensions() != (w, h))
+            {
+                let lens = self.post.is_some();
+                let o = &self.options;
+                let field = (self.effects.has(Effect::Vignette))
+                    .then_some((o.vignette_radius, o.vignette_edge));
+                let distort = (self.effects.has(Effect::LensDistortion))
+                    .then_some((o.distortion_k, w as f32 / h as f32));
+                self.redout_frame = Some(image::RgbaImage::from_fn(w, h, |x, y| {
                     let p = twin::pixel_to_point(x, y, w, h);
                     image::Rgba(if lens {
-                        twin::redout_pixel(p, distort, field, octagon)
+                        twin::redout_pixel(p, distort, field, o.octagon)
                     } else {
                         REDOUT_RGBA
                     })
-                });
-                self.redout_frame = Some((key, red));
+                }));
             }
-            if let Some((_, red)) = &self.redout_frame {
+            if let Some(red) = &self.redout_frame {
                 image.copy_from_slice(red.as_raw());
             }
         }

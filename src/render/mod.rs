@@ -405,9 +405,9 @@ pub struct Renderer {
     /// the scene knows its junction (a lens in the oesophagus is never under the lake, though
     /// its surface's plane, with the patient on the side, may lie above it)
     lake_in: Option<(crate::scene::centerline::LineProjector, f64)>,
-    /// The headless frame of red-out, for its size and whether the scene has the lens: made
-    /// once, copied onto each red frame.
-    redout_frame: Option<((u32, u32, bool), image::RgbaImage)>,
+    /// The headless frame of red-out at the output's size: made at the first red frame,
+    /// copied onto each one after.
+    redout_frame: Option<image::RgbaImage>,
 }
 
 /// The reverse-Z depth attachment of a pass: `view` cleared to 0 (the far plane), or its

@@ -299,6 +299,11 @@ pub fn linear_to_srgb(v: f64) -> f64 {
     }
 }
 
+/// A linear value (clamped to 0 to 1) as the byte an sRGB colour target stores.
+pub fn srgb_byte(v: f64) -> u8 {
+    (linear_to_srgb(v.clamp(0.0, 1.0)) * 255.0).round() as u8
+}
+
 /// How much darker red-out's glow is at the field's edge than in its middle, in linear light
 /// (shaders/post.wgsl `REDOUT_FALLOFF`).
 pub const REDOUT_FALLOFF: f32 = 0.45;
@@ -327,8 +332,7 @@ pub fn redout_pixel(
     });
     let mask =
         field.map_or(1.0, |(radius, edge)| vignette(r, radius, edge)) * f32::from(u8::from(inside));
-    let [a, b, c] = redout_glow(r)
-        .map(|v| (linear_to_srgb((v * mask) as f64).clamp(0.0, 1.0) * 255.0).round() as u8);
+    let [a, b, c] = redout_glow(r).map(|v| srgb_byte((v * mask) as f64));
     [a, b, c, 255]
 }
 
